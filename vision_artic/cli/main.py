@@ -1,0 +1,62 @@
+"""``vision-artic``: the parser and the dispatch to one module per subcommand.
+
+Each subcommand module defines ``add_parser(subparsers)`` (argparse only, no heavy
+imports) and ``run(args) -> int`` (unpacks ``args`` and calls one library function).
+Known user errors (:class:`VisionArticError`) print one line on stderr and exit 2;
+anything else is a bug and keeps its traceback (exit 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from vision_artic import __version__
+from vision_artic.errors import VisionArticError
+
+#: Subcommands in the order of the pipeline; each is vision_artic.cli.<name>.
+SUBCOMMANDS = ["calibrate", "track", "learn", "process", "evaluate", "inspect", "render"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="vision-artic",
+        description="Learn kinematic models of articulated objects from marker video: "
+                    "video -> marker poses -> parts -> link models -> kinematic tree.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="more log output (-vv for debug)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in SUBCOMMANDS:
+        importlib.import_module(f"vision_artic.cli.{name}").add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; returns the exit status (0 ok, 2 bad input, 1 internal error)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse exits 2 on usage errors, 0 on --help
+        return int(exc.code or 0)
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return 2
+    level = [logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)]
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    module = importlib.import_module(f"vision_artic.cli.{args.command}")
+    try:
+        return int(module.run(args) or 0)
+    except VisionArticError as exc:
+        print(f"vision-artic {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"vision-artic {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def entry_point() -> None:
+    """Console-script entry point."""
+    sys.exit(main())

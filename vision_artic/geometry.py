@@ -1,0 +1,126 @@
+"""Rigid transforms as 4x4 homogeneous matrices.
+
+Conventions
+-----------
+- ``a_T_b`` maps points in frame ``b`` into frame ``a``: ``p_a = a_T_b @ p_b``. It is
+  the pose of ``b`` in ``a`` (pytransform3d's ``b2a``). Chains read like ``@``:
+  ``cam_T_part = cam_T_marker @ marker_T_part``.
+- Translations in metres, angles in radians, quaternions scalar-last ``quat_xyzw``
+  (``scipy.spatial.transform.Rotation.as_quat()``).
+- Arrays of transforms always have shape (n, 4, 4), also for one transform.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from vision_artic.errors import VisionArticError
+
+
+def check_transforms(T: np.ndarray, name: str = "transforms") -> np.ndarray:
+    """Return ``T`` as a float64 array of shape (n, 4, 4); a (4, 4) becomes (1, 4, 4)."""
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape == (4, 4):
+        T = T[None]
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise VisionArticError(f"{name} must have shape (n, 4, 4), got {T.shape}")
+    return T
+
+
+def make_transforms(rotation: Rotation | np.ndarray | None, translation: np.ndarray) -> np.ndarray:
+    """Build (n, 4, 4) transforms from rotations and translations (n, 3) in metres.
+
+    ``rotation`` is a ``Rotation`` (single or stacked), an (n, 3, 3) array, or None
+    for the identity.
+    """
+    t = np.atleast_2d(np.asarray(translation, dtype=np.float64))
+    n = t.shape[0]
+    if rotation is None:
+        R = np.broadcast_to(np.eye(3), (n, 3, 3))
+    elif isinstance(rotation, Rotation):
+        R = rotation.as_matrix()
+    else:
+        R = np.asarray(rotation, dtype=np.float64)
+    R = R.reshape(-1, 3, 3)
+    if R.shape[0] == 1 and n > 1:
+        R = np.broadcast_to(R, (n, 3, 3))
+    if t.shape[0] == 1 and R.shape[0] > 1:
+        t = np.broadcast_to(t, (R.shape[0], 3))
+    out = np.zeros((R.shape[0], 4, 4))
+    out[:, :3, :3] = R
+    out[:, :3, 3] = t
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def from_pq(position: np.ndarray, quat_xyzw: np.ndarray | None) -> np.ndarray:
+    """Transforms (n, 4, 4) from positions (n, 3) [m] and quaternions (n, 4) xyzw."""
+    rot = None if quat_xyzw is None else Rotation.from_quat(np.atleast_2d(quat_xyzw))
+    return make_transforms(rot, position)
+
+
+def to_pq(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (n, 3) [m] and unit quaternions (n, 4) xyzw with qw >= 0."""
+    T = check_transforms(T)
+    q = Rotation.from_matrix(T[:, :3, :3]).as_quat(canonical=True)
+    return T[:, :3, 3].copy(), q
+
+
+def invert(T: np.ndarray) -> np.ndarray:
+    """Inverse of rigid transforms (n, 4, 4) (uses R^T, not a general inverse)."""
+    T = check_transforms(T)
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(T[:, :3, :3], 1, 2)
+    out[:, :3, :3] = Rt
+    out[:, :3, 3] = -np.einsum("nij,nj->ni", Rt, T[:, :3, 3])
+    out[:, 3, 3] = 1.0
+    return out
+
+
+def relative(w_T_a: np.ndarray, w_T_b: np.ndarray) -> np.ndarray:
+    """``a_T_b = inv(w_T_a) @ w_T_b``: pose of b in a's frame (the paper's Δ_ab)."""
+    return invert(w_T_a) @ check_transforms(w_T_b)
+
+
+def transform_points(a_T_b: np.ndarray, p_b: np.ndarray) -> np.ndarray:
+    """Map points (m, 3) in frame b through one transform (4, 4) into frame a."""
+    a_T_b = np.asarray(a_T_b, dtype=np.float64).reshape(4, 4)
+    p_b = np.atleast_2d(p_b)
+    return p_b @ a_T_b[:3, :3].T + a_T_b[:3, 3]
+
+
+def to_vec6(T: np.ndarray) -> np.ndarray:
+    """(n, 6) vectors: translation [m] then rotation vector [rad]."""
+    T = check_transforms(T)
+    return np.hstack([T[:, :3, 3], Rotation.from_matrix(T[:, :3, :3]).as_rotvec()])
+
+
+def from_vec6(v: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`to_vec6`: (n, 6) -> (n, 4, 4)."""
+    v = np.atleast_2d(np.asarray(v, dtype=np.float64))
+    return make_transforms(Rotation.from_rotvec(v[:, 3:6]), v[:, :3])
+
+
+def pose_errors(T_hat: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position error [m] and orientation error [rad] between two (n, 4, 4) stacks."""
+    T_hat = check_transforms(T_hat)
+    T = check_transforms(T)
+    dp = np.linalg.norm(T_hat[:, :3, 3] - T[:, :3, 3], axis=1)
+    R_rel = np.einsum("nji,njk->nik", T_hat[:, :3, :3], T[:, :3, :3])
+    # angle from the trace, clipped: robust for tiny and near-pi angles alike
+    cos = np.clip((np.trace(R_rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    return dp, np.arccos(cos)
+
+
+def mean_transform(T: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Mean of rigid transforms (1, 4, 4): arithmetic mean of translations and the
+    chordal L2 mean of rotations (``Rotation.mean``), not a mean of quaternion components."""
+    T = check_transforms(T)
+    rot = Rotation.from_matrix(T[:, :3, :3]).mean(weights=weights)
+    if weights is None:
+        t = T[:, :3, 3].mean(axis=0)
+    else:
+        w = np.asarray(weights, dtype=np.float64)
+        t = (T[:, :3, 3] * w[:, None]).sum(axis=0) / w.sum()
+    return make_transforms(rot, t[None])

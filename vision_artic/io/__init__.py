@@ -1,0 +1,1 @@
+"""File formats: tracks CSV, calibration YAML, atomic writes, video frames."""

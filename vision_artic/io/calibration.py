@@ -1,0 +1,106 @@
+"""Camera calibration files: OpenCV FileStorage YAML (contract: calib/*.yaml)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vision_artic.errors import VisionArticError
+from vision_artic.io.atomic import atomic_path
+
+
+@dataclass
+class CameraIntrinsics:
+    """A calibrated pinhole camera with OpenCV's distortion model.
+
+    Attributes
+    ----------
+    camera_matrix : ndarray of shape (3, 3)
+        K in pixels (fx, fy, cx, cy), OpenCV's image frame (x right, y down).
+    dist_coeffs : ndarray of shape (n,)
+        OpenCV distortion coefficients (k1, k2, p1, p2[, k3, ...]); may be all zero.
+    width, height : int
+        Image size in pixels.
+    rms : float or None
+        RMS reprojection error of the calibration, pixels, when known.
+    """
+
+    camera_matrix: np.ndarray
+    dist_coeffs: np.ndarray
+    width: int
+    height: int
+    rms: float | None = None
+    extra: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.camera_matrix = np.asarray(self.camera_matrix, dtype=np.float64).reshape(3, 3)
+        self.dist_coeffs = np.asarray(self.dist_coeffs, dtype=np.float64).reshape(-1)
+
+    @property
+    def fx(self) -> float:
+        return float(self.camera_matrix[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self.camera_matrix[1, 1])
+
+    @property
+    def cx(self) -> float:
+        return float(self.camera_matrix[0, 2])
+
+    @property
+    def cy(self) -> float:
+        return float(self.camera_matrix[1, 2])
+
+
+def read_calibration(path: str | os.PathLike) -> CameraIntrinsics:
+    """Read a calibration YAML; :class:`VisionArticError` if missing or malformed."""
+    path = Path(path)
+    if not path.is_file():
+        raise VisionArticError(f"{path}: calibration file not found")
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except cv2.error as exc:
+        msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else "parse error"
+        raise VisionArticError(f"{path}: not a readable OpenCV YAML calibration ({msg})") from None
+    try:
+        if not fs.isOpened():
+            raise VisionArticError(f"{path}: not a readable OpenCV YAML calibration")
+        K = fs.getNode("camera_matrix").mat()
+        D = fs.getNode("distortion_coefficients").mat()
+        w = fs.getNode("image_width").real()
+        h = fs.getNode("image_height").real()
+        rms_node = fs.getNode("rms")
+        rms = None if rms_node.empty() else float(rms_node.real())
+    finally:
+        fs.release()
+    if K is None or K.shape != (3, 3):
+        raise VisionArticError(f"{path}: camera_matrix missing or not 3x3")
+    if D is None:
+        raise VisionArticError(f"{path}: distortion_coefficients missing")
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(D))):
+        raise VisionArticError(f"{path}: camera_matrix or distortion_coefficients not finite")
+    if K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise VisionArticError(f"{path}: focal lengths must be positive, got {K[0, 0]}, {K[1, 1]}")
+    if not (w > 0 and h > 0):
+        raise VisionArticError(f"{path}: image_width and image_height must be positive")
+    return CameraIntrinsics(K, D.reshape(-1), int(w), int(h), rms)
+
+
+def write_calibration(path: str | os.PathLike, cam: CameraIntrinsics) -> None:
+    """Write ``cam`` as OpenCV FileStorage YAML, atomically."""
+    with atomic_path(path, suffix=".yaml") as tmp:
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+        fs.write("image_width", int(cam.width))
+        fs.write("image_height", int(cam.height))
+        fs.write("camera_matrix", cam.camera_matrix)
+        fs.write("distortion_coefficients", cam.dist_coeffs.reshape(1, -1))
+        if cam.rms is not None:
+            fs.write("rms", float(cam.rms))
+        for k, v in cam.extra.items():
+            fs.write(k, float(v))
+        fs.release()

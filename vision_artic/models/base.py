@@ -1,0 +1,205 @@
+"""The one small interface every link model shares (scikit-learn style).
+
+A link model explains observations ``parent_T_child`` (n, 4, 4) of the pose of a
+child part in its parent's frame (the paper's Δ_ij) through a latent action
+``q`` of shape (n, n_dof): ``fit`` learns the model, ``project`` finds the most
+likely latent value of each observation, ``forward`` maps latent values to poses,
+``log_likelihood`` scores observations (Eq. 2 by Monte Carlo or Eq. 5 by the
+maximum), ``sample`` draws poses for latent values inside the observed range.
+
+Observation model (Eq. 4, with separate position and orientation noise and an
+outlier term): for a predicted pose T̂ and an observation z,
+
+    p(z | a) = (1 - γ) N(e_p; σ_p) N(e_r; σ_r) + γ U
+
+where e_p is the position error (metres, an isotropic 3-D Gaussian), e_r the rotation
+angle between T̂ and z (radians, treated as an isotropic 3-D Gaussian on the rotation
+vector), γ = ``outlier_ratio`` and U a uniform density over a ball of radius
+``OUTLIER_EXTENT_M`` for the position times the uniform density over SO(3). With
+``position_only`` the orientation factors are dropped. The outlier term keeps one
+flipped pose from dominating a cost: beyond about 5.5 σ an observation costs a
+constant.
+
+Subclasses implement ``_fit``, ``project``, ``forward`` and ``params_dict`` and set
+``n_params_``; everything else is here.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+from scipy.special import logsumexp
+from scipy.stats import qmc
+from sklearn.base import BaseEstimator
+from sklearn.exceptions import NotFittedError
+
+from vision_artic.geometry import check_transforms, pose_errors
+
+#: Default standard deviation of position noise, metres.
+DEFAULT_SIGMA_POSITION = 0.01
+#: Default standard deviation of orientation noise, radians (about 2.9 degrees).
+DEFAULT_SIGMA_ORIENTATION = 0.05
+#: Default fraction of observations expected to be outliers.
+DEFAULT_OUTLIER_RATIO = 0.05
+#: Radius of the ball over which the outlier density spreads positions, metres.
+OUTLIER_EXTENT_M = 1.0
+
+_LOG_2PI = float(np.log(2.0 * np.pi))
+_LOG_POS_UNIFORM = -float(np.log(4.0 / 3.0 * np.pi * OUTLIER_EXTENT_M**3))
+_LOG_ROT_UNIFORM = -float(np.log(8.0 * np.pi**2))  # volume of SO(3) in rotation-vector measure
+
+
+def gaussian_log_density(err: np.ndarray, sigma: float, dim: int = 3) -> np.ndarray:
+    """Log density of an isotropic ``dim``-D Gaussian at a residual of norm ``err``."""
+    return -0.5 * (err / sigma) ** 2 - dim * (np.log(sigma) + 0.5 * _LOG_2PI)
+
+
+class LinkModel(BaseEstimator):
+    """Base class of link models.
+
+    Parameters
+    ----------
+    sigma_position : float, default=DEFAULT_SIGMA_POSITION
+        Std. dev. of position noise, metres.
+    sigma_orientation : float, default=DEFAULT_SIGMA_ORIENTATION
+        Std. dev. of orientation noise, radians.
+    outlier_ratio : float, default=DEFAULT_OUTLIER_RATIO
+        Weight γ of the uniform outlier component in the likelihood.
+    position_only : bool, default=False
+        Observations carry no orientation; likelihoods use positions alone.
+
+    Attributes (after fit)
+    ----------------------
+    latent_range_ : ndarray of shape (n_dof, 2)
+        Min and max latent action seen during fit (units of the model's latent).
+    n_params_ : int
+        Number of free parameters (for the complexity penalty).
+    n_train_ : int
+        Number of observations the model was fitted on.
+    """
+
+    #: Name used in MODEL.json (``rigid``, ``prismatic``, ``rotational``, ``lle_gp``).
+    type_name: ClassVar[str] = "base"
+    #: Latent dimension; a class constant for parametric models.
+    n_dof: int = 0
+
+    def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
+                 sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,
+                 outlier_ratio: float = DEFAULT_OUTLIER_RATIO,
+                 position_only: bool = False) -> None:
+        self.sigma_position = sigma_position
+        self.sigma_orientation = sigma_orientation
+        self.outlier_ratio = outlier_ratio
+        self.position_only = position_only
+
+    # ---- to implement -------------------------------------------------------------
+    def _fit(self, parent_T_child: np.ndarray) -> None:
+        """Learn the model parameters from (n, 4, 4) observations; set ``n_params_``."""
+        raise NotImplementedError
+
+    def project(self, parent_T_child: np.ndarray) -> np.ndarray:
+        """Most likely latent action of each observation, (n, n_dof)."""
+        raise NotImplementedError
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """Expected pose ``parent_T_child`` (n, 4, 4) for latent actions q (n, n_dof)."""
+        raise NotImplementedError
+
+    def params_dict(self) -> dict:
+        """JSON-ready parameters (lists, floats), frames and units as in CONTRACT.md."""
+        raise NotImplementedError
+
+    # ---- shared -------------------------------------------------------------------
+    def fit(self, parent_T_child: np.ndarray, y: None = None) -> LinkModel:
+        """Fit on observations ``parent_T_child`` (n, 4, 4); returns self."""
+        T = check_transforms(parent_T_child, "parent_T_child")
+        if len(T) < self.min_samples():
+            raise ValueError(
+                f"{type(self).__name__} needs at least {self.min_samples()} observations, "
+                f"got {len(T)}")
+        self._fit(T)
+        self.n_train_ = len(T)
+        if self.n_dof:
+            q = self.project(T)
+            self.latent_range_ = np.stack([q.min(axis=0), q.max(axis=0)], axis=1)
+        else:
+            self.latent_range_ = np.zeros((0, 2))
+        return self
+
+    def min_samples(self) -> int:
+        """Fewest observations this model can be fitted on."""
+        return 1
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "n_train_"):
+            raise NotFittedError(f"{type(self).__name__} is not fitted yet; call fit first")
+
+    def residuals(self, parent_T_child: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Position [m] and orientation [rad] errors (n,) at the projected latent value."""
+        self._check_fitted()
+        T = check_transforms(parent_T_child, "parent_T_child")
+        T_hat = self.forward(self.project(T)) if self.n_dof else self.forward(
+            np.zeros((len(T), 0)))
+        e_p, e_r = pose_errors(T_hat, T)
+        if self.position_only:
+            e_r = np.zeros_like(e_r)
+        return e_p, e_r
+
+    def _log_obs(self, e_p: np.ndarray, e_r: np.ndarray) -> np.ndarray:
+        """log p(z | a) of Eq. 4 with the outlier term, from errors of any shape."""
+        g = self.outlier_ratio
+        log_in = gaussian_log_density(e_p, self.sigma_position)
+        log_out = np.full_like(log_in, _LOG_POS_UNIFORM)
+        if not self.position_only:
+            log_in = log_in + gaussian_log_density(e_r, self.sigma_orientation)
+            log_out = log_out + _LOG_ROT_UNIFORM
+        if g <= 0:
+            return log_in
+        return np.logaddexp(np.log1p(-g) + log_in, np.log(g) + log_out)
+
+    def log_likelihood(self, parent_T_child: np.ndarray, method: str = "max",
+                       n_mc: int = 512, random_state: int | None = 0) -> np.ndarray:
+        """Log-likelihood (n,) of each observation under the model.
+
+        ``method="max"`` evaluates p(z | a) at the most likely latent value (Eq. 5);
+        ``method="mc"`` integrates over a uniform prior on the latent range (Eq. 2) with
+        ``n_mc`` scrambled-Sobol samples (the range widened by 5% on each side).
+        """
+        self._check_fitted()
+        T = check_transforms(parent_T_child, "parent_T_child")
+        if method == "max" or self.n_dof == 0:
+            e_p, e_r = self.residuals(T)
+            return self._log_obs(e_p, e_r)
+        if method != "mc":
+            raise ValueError(f"method must be 'max' or 'mc', got {method!r}")
+        q = self._latent_grid(n_mc, random_state)
+        T_hat = self.forward(q)  # (k, 4, 4)
+        k = len(T_hat)
+        # errors of every observation against every sample: (n, k)
+        dp = np.linalg.norm(T[:, None, :3, 3] - T_hat[None, :, :3, 3], axis=-1)
+        if self.position_only:
+            dr = np.zeros_like(dp)
+        else:
+            tr = np.einsum("nij,kij->nk", T[:, :3, :3], T_hat[:, :3, :3])
+            dr = np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+        return logsumexp(self._log_obs(dp, dr), axis=1) - np.log(k)
+
+    def _latent_grid(self, n: int, random_state: int | None) -> np.ndarray:
+        lo, hi = self.latent_range_[:, 0], self.latent_range_[:, 1]
+        pad = 0.05 * (hi - lo)
+        u = qmc.Sobol(self.n_dof, scramble=True, seed=random_state).random(n)
+        return (lo - pad) + u * ((hi - lo) + 2 * pad)
+
+    def score(self, parent_T_child: np.ndarray, y: None = None) -> float:
+        """Mean log-likelihood (max approximation), for scikit-learn's cross-validation."""
+        return float(np.mean(self.log_likelihood(parent_T_child)))
+
+    def sample(self, n_samples: int = 1, random_state: int | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Latent values drawn uniformly in ``latent_range_`` (n, n_dof) and their poses."""
+        self._check_fitted()
+        rng = np.random.default_rng(random_state)
+        lo, hi = self.latent_range_[:, 0], self.latent_range_[:, 1]
+        q = lo + rng.random((n_samples, self.n_dof)) * (hi - lo)
+        return q, self.forward(q)

@@ -1,0 +1,93 @@
+"""Pose tracks of rigid parts: what the learner consumes.
+
+A part is one rigid body, a single marker or a super-marker (markers found to move
+rigidly together, see ``vision_artic.parts``). Its frame is the frame of its lowest-id
+marker. Part ids are ``p0, p1, ...`` in the order of their lowest marker id.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import relative
+from vision_artic.io.tracks import Tracks
+
+
+@dataclass
+class PartTracks:
+    """Per-part pose series in one fixed frame.
+
+    Attributes
+    ----------
+    ids : list of str
+        Part ids, ``p0, p1, ...``.
+    markers : dict of str to list of int
+        Marker ids of each part, ascending; the first one defines the part frame.
+    frames : dict of str to ndarray of shape (k,), int64
+        Frames in which the part was observed, ascending.
+    poses : dict of str to ndarray of shape (k, 4, 4)
+        ``fixed_T_part`` in those frames, metres.
+    position_only : bool
+        The poses carry no orientation (identity rotations, ignored by the likelihood).
+    source : str
+        Where the tracks came from, for error messages.
+    """
+
+    ids: list[str]
+    markers: dict[str, list[int]]
+    frames: dict[str, np.ndarray]
+    poses: dict[str, np.ndarray]
+    position_only: bool = False
+    source: str = "<tracks>"
+    time_of_frame: dict[int, float] = field(default_factory=dict)
+
+    @classmethod
+    def from_tracks(cls, tracks: Tracks, groups: list[list[int]] | None = None) -> PartTracks:
+        """One part per marker (``groups=None``), or per group of markers whose poses
+        are already expressed in one frame. For fused super-markers use
+        ``vision_artic.parts`` instead, which builds a PartTracks itself."""
+        if groups is None:
+            groups = [[m] for m in tracks.markers]
+        groups = sorted((sorted(g) for g in groups), key=lambda g: g[0])
+        ids = [f"p{i}" for i in range(len(groups))]
+        out = cls(ids=ids, markers={}, frames={}, poses={},
+                  position_only=tracks.position_only, source=tracks.source)
+        for pid, g in zip(ids, groups, strict=True):
+            f, T = tracks.marker_poses(g[0])
+            out.markers[pid], out.frames[pid], out.poses[pid] = list(g), f, T
+        out.time_of_frame = {int(f): float(t) for f, t in zip(tracks.frame, tracks.time,
+                                                               strict=True)}
+        return out
+
+    def pair(self, parent: str, child: str) -> tuple[np.ndarray, np.ndarray]:
+        """Common frames (m,) and relative poses ``parent_T_child`` (m, 4, 4) (Δ of the paper)."""
+        fa, fb = self.frames[parent], self.frames[child]
+        common, ia, ib = np.intersect1d(fa, fb, assume_unique=True, return_indices=True)
+        if len(common) == 0:
+            return common, np.zeros((0, 4, 4))
+        return common, relative(self.poses[parent][ia], self.poses[child][ib])
+
+    def truncated(self, last_frame: int) -> PartTracks:
+        """Only the frames <= ``last_frame`` (to learn on a growing prefix)."""
+        out = PartTracks(ids=[], markers={}, frames={}, poses={},
+                         position_only=self.position_only, source=self.source,
+                         time_of_frame=self.time_of_frame)
+        for pid in self.ids:
+            keep = self.frames[pid] <= last_frame
+            if keep.any():
+                out.ids.append(pid)
+                out.markers[pid] = self.markers[pid]
+                out.frames[pid] = self.frames[pid][keep]
+                out.poses[pid] = self.poses[pid][keep]
+        return out
+
+    def check_learnable(self) -> None:
+        """Raise VisionArticError if fewer than two parts were observed."""
+        if len(self.ids) < 2:
+            seen = self.markers.get(self.ids[0]) if self.ids else []
+            raise VisionArticError(
+                f"{self.source}: only one part (markers {seen}) was observed; "
+                "a kinematic model needs at least two parts")

@@ -1,4 +1,4 @@
-"""`vision-artic learn` (not yet available)."""
+"""`vision-artic learn TRACKS.csv -o MODEL.json [--rrd REC.rrd]`: tracks to a kinematic model."""
 
 from __future__ import annotations
 
@@ -8,9 +8,77 @@ from vision_artic.errors import VisionArticError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("learn", help="(not yet available)")
-    p.add_argument("args", nargs="*", help=argparse.SUPPRESS)
+    p = sub.add_parser(
+        "learn", help="pose tracks to a kinematic model (link models and tree)",
+        description="Learn a kinematic model (link models and their tree) from a tracks "
+                    "CSV: one part per marker, every pair scored by cross-validation, the "
+                    "minimum spanning tree rooted at the lowest marker's part.")
+    p.add_argument("tracks", metavar="TRACKS.csv", help="tracks file of the contract")
+    p.add_argument("-o", "--output", metavar="MODEL.json", required=True,
+                   help="model file to write (atomically)")
+    p.add_argument("--rrd", metavar="REC.rrd", help="also write a rerun recording")
+    g = p.add_argument_group("likelihood")
+    g.add_argument("--sigma-position", type=float, default=0.01, metavar="METRES",
+                   help="position noise std. dev. (default 0.01 m)")
+    g.add_argument("--sigma-orientation", type=float, default=0.05, metavar="RADIANS",
+                   help="orientation noise std. dev. (default 0.05 rad)")
+    g.add_argument("--outlier-ratio", type=float, default=0.05, metavar="RATIO",
+                   help="weight of the uniform outlier term (default 0.05)")
+    g.add_argument("--likelihood", choices=["max", "mc"], default="max",
+                   help="maximum approximation (Eq. 5, default) or Monte Carlo (Eq. 2)")
+    g.add_argument("--position-only", action="store_true",
+                   help="ignore orientations (also automatic without qx..qw columns)")
+    s = p.add_argument_group("model selection")
+    s.add_argument("--folds", type=int, default=2, help="K of the K-fold CV (default 2)")
+    s.add_argument("--repeats", type=int, default=3, help="CV repetitions (default 3)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the folds (default 0)")
+    s.add_argument("--max-dof", type=int, default=2, choices=[0, 1, 2, 3],
+                   help="largest latent dimension of a candidate (default 2; 3 adds a "
+                        "3-DOF LLE/GP)")
+    s.add_argument("--jobs", type=int, default=1, help="processes for the pairs (default 1)")
+
+
+def _check(args: argparse.Namespace) -> None:
+    for name in ("sigma_position", "sigma_orientation"):
+        if not getattr(args, name) > 0:
+            raise VisionArticError(f"--{name.replace('_', '-')} must be > 0")
+    if not 0 <= args.outlier_ratio < 1:
+        raise VisionArticError("--outlier-ratio must be in [0, 1)")
+    if args.folds < 2:
+        raise VisionArticError("--folds must be at least 2")
+    if args.repeats < 1:
+        raise VisionArticError("--repeats must be at least 1")
 
 
 def run(args: argparse.Namespace) -> int:
-    raise VisionArticError("'learn' is not yet available in this version")
+    _check(args)
+    from vision_artic.io.model_file import write_model
+    from vision_artic.io.tracks import read_tracks
+    from vision_artic.learn import LearnConfig, learn, summary_table
+    from vision_artic.part_tracks import PartTracks
+
+    tracks = read_tracks(args.tracks, position_only=args.position_only)
+    if len(tracks) == 0:
+        raise VisionArticError(f"{args.tracks}: no observations (only a header)")
+    if len(tracks.markers) < 2:
+        raise VisionArticError(
+            f"{args.tracks}: only one marker ({tracks.markers[0]}) in the tracks; a "
+            "kinematic model needs at least two")
+    dofs = tuple(d for d in (1, 2, 3) if d <= args.max_dof)
+    config = LearnConfig(
+        sigma_position=args.sigma_position, sigma_orientation=args.sigma_orientation,
+        outlier_ratio=args.outlier_ratio, likelihood=args.likelihood,
+        position_only=args.position_only or tracks.position_only, folds=args.folds,
+        repeats=args.repeats, seed=args.seed, max_dof=args.max_dof, lle_gp_dofs=dofs,
+        n_jobs=args.jobs)
+    model = learn(PartTracks.from_tracks(tracks), config)
+    write_model(args.output, model)
+    if args.rrd:
+        try:
+            from vision_artic.recording import write_learn_recording
+        except (ImportError, AttributeError):
+            raise VisionArticError("--rrd: recording not yet available") from None
+        write_learn_recording(args.rrd, tracks, model)
+    print(summary_table(model))
+    print(f"wrote {args.output}")
+    return 0

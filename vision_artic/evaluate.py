@@ -1,0 +1,90 @@
+"""How well a kinematic model explains a recording: per-link prediction errors.
+
+For every link, the relative poses ``parent_T_child`` of the recording (frames where
+both parts are seen) are projected to their most likely latent value and mapped back by
+the link model; the errors are the position distance (metres) and rotation angle
+(radians) between prediction and observation, averaged over the frames (CONTRACT.md,
+``vision-artic evaluate``). Each part of the model is located in the recording by its
+frame marker (its lowest-id marker); with position-only tracks, or a model learned from
+them, the orientation error is 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import pose_errors
+from vision_artic.io.tracks import Tracks
+from vision_artic.kinematics import KinematicModel
+from vision_artic.part_tracks import PartTracks
+
+
+def model_part_tracks(model: KinematicModel, tracks: Tracks) -> PartTracks:
+    """The recording's poses of the model's parts (each by its frame marker).
+
+    Raises VisionArticError when a part's frame marker is not in the tracks.
+    """
+    present = set(tracks.markers)
+    missing = {p: model.markers[p][0] for p in model.parts if model.markers[p][0] not in present}
+    if missing:
+        desc = ", ".join(f"{p} (marker {m})" for p, m in missing.items())
+        raise VisionArticError(
+            f"{tracks.source}: markers of the model's parts are not in these tracks: {desc}; "
+            f"the tracks hold markers {sorted(present)}")
+    out = PartTracks(ids=list(model.parts), markers=dict(model.markers), frames={}, poses={},
+                     position_only=tracks.position_only, source=tracks.source)
+    for p in model.parts:
+        out.frames[p], out.poses[p] = tracks.marker_poses(model.markers[p][0])
+    return out
+
+
+def evaluate(model: KinematicModel, part_tracks: PartTracks) -> list[dict]:
+    """Per-link errors of ``model`` on ``part_tracks``.
+
+    Returns
+    -------
+    list of dict
+        One per link: ``parent``, ``child``, ``type``, ``n`` (frames with both parts),
+        ``position_error`` (mean, metres), ``orientation_error`` (mean, radians),
+        ``position_error_max`` and ``orientation_error_max``; errors are None when n = 0.
+    """
+    out = []
+    for lk in model.links:
+        _, T = part_tracks.pair(lk.parent, lk.child)
+        row = {"parent": lk.parent, "child": lk.child, "type": lk.type, "n": int(len(T)),
+               "position_error": None, "orientation_error": None,
+               "position_error_max": None, "orientation_error_max": None}
+        if len(T):
+            q = lk.model.project(T) if lk.dof else np.zeros((len(T), 0))
+            e_p, e_r = pose_errors(lk.model.forward(q), T)
+            if part_tracks.position_only or lk.model.position_only:
+                e_r = np.zeros_like(e_r)
+            row.update(position_error=float(np.mean(e_p)),
+                       orientation_error=float(np.mean(e_r)),
+                       position_error_max=float(np.max(e_p)),
+                       orientation_error_max=float(np.max(e_r)))
+        out.append(row)
+    return out
+
+
+def evaluate_tracks(model: KinematicModel, tracks: Tracks) -> list[dict]:
+    """:func:`evaluate` on a Tracks recording (parts found by their frame markers)."""
+    return evaluate(model, model_part_tracks(model, tracks))
+
+
+def format_table(rows: list[dict]) -> str:
+    """Text table of :func:`evaluate` rows (millimetres and degrees)."""
+    def f(x, scale):
+        return f"{x * scale:.2f}" if x is not None and math.isfinite(x) else "-"
+    lines = [f"{'parent':<7} {'child':<7} {'type':<11} {'n':>6} {'pos err [mm]':>12} "
+             f"{'rot err [deg]':>13} {'pos max [mm]':>12} {'rot max [deg]':>13}"]
+    for r in rows:
+        lines.append(
+            f"{r['parent']:<7} {r['child']:<7} {r['type']:<11} {r['n']:>6} "
+            f"{f(r['position_error'], 1e3):>12} {f(r['orientation_error'], 180 / math.pi):>13} "
+            f"{f(r['position_error_max'], 1e3):>12} "
+            f"{f(r['orientation_error_max'], 180 / math.pi):>13}")
+    return "\n".join(lines)

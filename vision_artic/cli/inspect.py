@@ -1,16 +1,37 @@
-"""`vision-artic inspect` (not yet available)."""
+"""`vision-artic inspect REC.rrd [--json] [--tracks OUT.csv]`: what a saved recording holds."""
 
 from __future__ import annotations
 
 import argparse
-
-from vision_artic.errors import VisionArticError
+import json
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("inspect", help="(not yet available)")
-    p.add_argument("args", nargs="*", help=argparse.SUPPRESS)
+    p = sub.add_parser(
+        "inspect", help="what a saved recording (.rrd) holds: timelines, entities, tracks, "
+                        "the model",
+        description="Read a rerun recording written by vision-artic without a viewer: "
+                    "recording id, timelines and their ranges, entities with their "
+                    "archetypes and row counts, the marker tracks and the model summary.")
+    p.add_argument("recording", metavar="REC.rrd", help="the recording to read")
+    p.add_argument("--json", action="store_true",
+                   help="print the summary as JSON on stdout (for machines)")
+    p.add_argument("--tracks", metavar="OUT.csv", default=None,
+                   help="also export the marker tracks to a tracks CSV (the contract's "
+                        "format, exact values)")
 
 
 def run(args: argparse.Namespace) -> int:
-    raise VisionArticError("'inspect' is not yet available in this version")
+    from vision_artic.inspect_rrd import export_tracks, format_summary, read_recording_summary
+
+    summary = read_recording_summary(args.recording)
+    if args.tracks:
+        tracks = export_tracks(args.recording, args.tracks)
+        summary["tracks_exported"] = {"path": str(args.tracks), "rows": len(tracks)}
+    if args.json:
+        print(json.dumps(summary, indent=2, sort_keys=False))
+    else:
+        print(format_summary(summary))
+        if args.tracks:
+            print(f"wrote {summary['tracks_exported']['rows']} track rows to {args.tracks}")
+    return 0

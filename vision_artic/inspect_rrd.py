@@ -1,0 +1,287 @@
+"""Read a saved recording back without a viewer (rerun 0.41's ``rerun.chunk.RrdReader``).
+
+:func:`read_recording_summary` says what a recording holds (recording id, timelines and
+their ranges, entities with their archetypes and row counts, the model and its markdown
+summary); :func:`export_tracks` turns the exact marker poses written by
+:mod:`vision_artic.recording` (``vision_artic.MarkerPose`` components at
+``camera/markers/<id>``) back into the contract's tracks CSV.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from vision_artic.errors import VisionArticError
+from vision_artic.io.tracks import BASE_COLUMNS, QUAT_COLUMNS, Tracks, write_tracks
+from vision_artic.recording import MODEL_ARCHETYPE, POSE_ARCHETYPE, TRACKS_INFO_ARCHETYPE
+
+MARKERS_PATH = "/camera/markers"
+
+
+def _open(path: str | os.PathLike) -> tuple[Any, Any, Any]:
+    """(reader, recording StoreEntry, LazyStore) of ``path``; VisionArticError if unreadable."""
+    from rerun.chunk import RrdReader
+
+    path = Path(path)
+    if not path.is_file():
+        raise VisionArticError(f"{path}: recording file not found")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            reader = RrdReader(path)
+            recordings = reader.recordings()
+        except (RuntimeError, ValueError, OSError) as exc:
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            msg = msg.removeprefix(f"Failed to read RRD file at {path}: ")
+            what = ("the recording is truncated" if "exceeds file size" in msg
+                    else "not a readable rerun recording (.rrd), or truncated")
+            raise VisionArticError(f"{path}: {what} ({msg})") from None
+    if any("no footer" in str(w.message) for w in caught):
+        raise VisionArticError(
+            f"{path}: the recording has no footer: it is truncated (or was written by an "
+            "interrupted process); record it again")
+    if not recordings:
+        raise VisionArticError(f"{path}: the .rrd file holds no recording (only a blueprint?)")
+    try:
+        store = reader.store(store=recordings[0])
+    except (RuntimeError, ValueError) as exc:
+        raise VisionArticError(f"{path}: cannot open the recording ({exc})") from None
+    return reader, recordings[0], store
+
+
+def _chunks(store: Any, path: Path, **filters: Any) -> list[Any]:
+    try:
+        stream = store.stream()
+        if filters:
+            stream = stream.filter(**filters)
+        return stream.to_chunks()
+    except (RuntimeError, ValueError) as exc:
+        raise VisionArticError(f"{path}: the recording's data cannot be read, the file is "
+                               f"probably truncated or corrupt ({exc})") from None
+
+
+def _meta(field: pa.Field, key: str) -> str | None:
+    md = field.metadata or {}
+    v = md.get(key.encode())
+    return None if v is None else v.decode()
+
+
+def _entity(batch: pa.RecordBatch) -> str:
+    md = batch.schema.metadata or {}
+    return md.get(b"rerun:entity_path", b"?").decode()
+
+
+def _first(values: pa.Array) -> list[Any]:
+    """First element of each row of a list column (None for null or empty rows)."""
+    out = []
+    for v in values.to_pylist():
+        out.append(v[0] if v else None)
+    return out
+
+
+def read_recording_summary(path: str | os.PathLike) -> dict:
+    """What a recording holds.
+
+    Returns
+    -------
+    dict
+        ``path``, ``application_id``, ``recording_id``, ``blueprint`` (bool: a layout is
+        stored), ``timelines`` ({name: {"kind": "sequence"|"duration"|"timestamp",
+        "min", "max"}}; durations in seconds), ``entities`` (list of {"path", "static",
+        "rows", "archetypes": {name: rows}}), ``n_chunks``, ``markers`` (marker ids with
+        exact poses), ``n_track_rows``, ``video`` (bool), ``model`` (the MODEL.json dict
+        or None) and ``summary`` (the latest markdown summary or None).
+    """
+    path = Path(path)
+    reader, entry, store = _open(path)
+    try:
+        blueprints = reader.blueprints()
+    except (RuntimeError, ValueError):
+        blueprints = []
+    chunks = _chunks(store, path)
+    timelines: dict[str, dict] = {}
+    entities: dict[str, dict] = {}
+    model = None
+    summary_rows: list[tuple[int, str]] = []
+    markers: set[int] = set()
+    n_track_rows = 0
+    for ch in chunks:
+        rb = ch.to_record_batch()
+        ent = _entity(rb)
+        if ent.startswith("/__"):
+            continue
+        index_fields = [f for f in rb.schema if _meta(f, "rerun:kind") == "index"]
+        static = not index_fields
+        e = entities.setdefault(ent, {"path": ent, "static": static, "rows": 0,
+                                      "archetypes": {}})
+        e["static"] = e["static"] and static
+        e["rows"] += rb.num_rows
+        for f in index_fields:
+            col = rb.column(f.name)
+            if len(col) == 0:
+                continue
+            if pa.types.is_duration(f.type):
+                kind, vals = "duration", col.cast(pa.int64()).to_numpy() * 1e-9
+            elif pa.types.is_timestamp(f.type):
+                kind, vals = "timestamp", col.cast(pa.int64()).to_numpy() * 1e-9
+            else:
+                kind, vals = "sequence", col.to_numpy()
+            tl = timelines.setdefault(f.name, {"kind": kind, "min": None, "max": None})
+            lo, hi = vals.min().item(), vals.max().item()
+            tl["min"] = lo if tl["min"] is None else min(tl["min"], lo)
+            tl["max"] = hi if tl["max"] is None else max(tl["max"], hi)
+        per_arch: dict[str, np.ndarray] = {}
+        for f in rb.schema:
+            arch = _meta(f, "rerun:archetype")
+            if _meta(f, "rerun:kind") != "data" or arch is None:
+                continue
+            valid = rb.column(f.name).is_valid().to_numpy(zero_copy_only=False)
+            per_arch[arch] = per_arch.get(arch, np.zeros(rb.num_rows, bool)) | valid
+        for arch, valid in per_arch.items():
+            short = arch.removeprefix("rerun.archetypes.")
+            e["archetypes"][short] = e["archetypes"].get(short, 0) + int(valid.sum())
+        names = rb.schema.names
+        if ent == "/model" and f"{MODEL_ARCHETYPE}:json" in names:
+            txt = _first(rb.column(f"{MODEL_ARCHETYPE}:json"))[-1]
+            model = json.loads(txt) if txt else None
+        if ent == "/summary" and "TextDocument:text" in names:
+            frames = (rb.column("frame").to_pylist() if "frame" in names
+                      else [-1] * rb.num_rows)
+            for fr, txt in zip(frames, _first(rb.column("TextDocument:text")), strict=True):
+                if txt is not None:
+                    summary_rows.append((fr, txt))
+        if ent.startswith(MARKERS_PATH + "/") and f"{POSE_ARCHETYPE}:tx" in names:
+            try:
+                markers.add(int(ent.rsplit("/", 1)[1]))
+            except ValueError:
+                pass
+            n_track_rows += rb.num_rows
+    summary_text = max(summary_rows, key=lambda r: r[0])[1] if summary_rows else None
+    video = any("AssetVideo" in e["archetypes"] for e in entities.values())
+    return {
+        "path": str(path),
+        "application_id": entry.application_id,
+        "recording_id": entry.recording_id,
+        "blueprint": bool(blueprints),
+        "n_chunks": len(chunks),
+        "timelines": dict(sorted(timelines.items())),
+        "entities": [entities[k] for k in sorted(entities)],
+        "video": video,
+        "markers": sorted(markers),
+        "n_track_rows": n_track_rows,
+        "model": model,
+        "summary": summary_text,
+    }
+
+
+def format_summary(summary: dict) -> str:
+    """Human-readable text of :func:`read_recording_summary`'s dict."""
+    lines = [f"recording {summary['path']}",
+             f"  application id: {summary['application_id']}",
+             f"  recording id:   {summary['recording_id']}",
+             f"  blueprint:      {'yes' if summary['blueprint'] else 'no'}",
+             f"  video:          {'yes' if summary['video'] else 'no'}",
+             "timelines:"]
+    for name, tl in summary["timelines"].items():
+        unit = " s" if tl["kind"] != "sequence" else ""
+        fmt = (lambda v: f"{v:.6g}") if tl["kind"] != "sequence" else str
+        lines.append(f"  {name} ({tl['kind']}): {fmt(tl['min'])} .. {fmt(tl['max'])}{unit}")
+    lines.append(f"entities ({len(summary['entities'])}):")
+    width = max((len(e["path"]) for e in summary["entities"]), default=10)
+    for e in summary["entities"]:
+        arch = ", ".join(f"{a} ({n})" for a, n in sorted(e["archetypes"].items()))
+        tag = " static" if e["static"] else ""
+        lines.append(f"  {e['path']:<{width}}  {e['rows']:>6} rows{tag}  {arch}")
+    lines.append(f"tracks: {summary['n_track_rows']} rows of markers "
+                 f"{', '.join(map(str, summary['markers'])) or '-'}")
+    model = summary.get("model")
+    if model is None:
+        lines.append("model: none")
+    else:
+        links = model.get("links") or []
+        lines.append(f"model: root {model.get('root')}, {len(model.get('parts') or [])} parts, "
+                     f"{len(links)} links")
+        for lk in links:
+            lines.append(f"  {lk['parent']} -> {lk['child']}: {lk.get('type')} "
+                         f"(dof {lk.get('dof')}, range {lk.get('range')})")
+    if summary.get("summary"):
+        lines += ["summary:", *("  " + s for s in summary["summary"].rstrip().splitlines())]
+    return "\n".join(lines)
+
+
+def read_tracks_from_recording(path: str | os.PathLike) -> Tracks:
+    """The marker tracks stored in a recording (exact float64 copies of the CSV values)."""
+    path = Path(path)
+    _, _, store = _open(path)
+    chunks = _chunks(store, path, content=[MARKERS_PATH, MARKERS_PATH + "/**"])
+    columns: list[str] | None = None
+    position_only = False
+    rows: dict[str, list] = {}
+    frames: list[np.ndarray] = []
+    markers: list[np.ndarray] = []
+    for ch in chunks:
+        rb = ch.to_record_batch()
+        ent = _entity(rb)
+        names = rb.schema.names
+        if ent == MARKERS_PATH and f"{TRACKS_INFO_ARCHETYPE}:columns" in names:
+            columns = rb.column(f"{TRACKS_INFO_ARCHETYPE}:columns").to_pylist()[-1]
+            po = rb.column(f"{TRACKS_INFO_ARCHETYPE}:position_only").to_pylist()[-1]
+            position_only = bool(po and po[0])
+            continue
+        prefix = f"{POSE_ARCHETYPE}:"
+        comps = [n.removeprefix(prefix) for n in names if n.startswith(prefix)]
+        if not comps or "frame" not in names:
+            continue
+        try:
+            marker = int(ent.rsplit("/", 1)[1])
+        except ValueError:
+            continue
+        frames.append(np.asarray(rb.column("frame").to_pylist(), dtype=np.int64))
+        markers.append(np.full(rb.num_rows, marker, dtype=np.int64))
+        for c in comps:
+            vals = [np.nan if v is None else float(v) for v in _first(rb.column(prefix + c))]
+            rows.setdefault(c, []).append((len(frames) - 1, np.asarray(vals)))
+    if columns is None:
+        raise VisionArticError(
+            f"{path}: the recording holds no marker tracks (no {TRACKS_INFO_ARCHETYPE} at "
+            f"{MARKERS_PATH}); it was not written by vision-artic's track/learn/process")
+    n_chunks = len(frames)
+
+    def column(name: str) -> np.ndarray:
+        parts = [None] * n_chunks
+        for ci, v in rows.get(name, []):
+            parts[ci] = v
+        for ci in range(n_chunks):
+            if parts[ci] is None:
+                parts[ci] = np.full(len(frames[ci]), np.nan)
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    for needed in ["time", "tx", "ty", "tz"] + ([] if position_only else QUAT_COLUMNS):
+        if n_chunks and needed not in rows:
+            raise VisionArticError(f"{path}: marker tracks lack the {needed!r} component")
+    frame = np.concatenate(frames) if frames else np.zeros(0, np.int64)
+    marker = np.concatenate(markers) if markers else np.zeros(0, np.int64)
+    known = set(BASE_COLUMNS) | set(QUAT_COLUMNS)
+    extra = {c: column(c) for c in columns if c not in known}
+    tracks = Tracks(frame=frame, time=column("time"), marker=marker,
+                    position=np.stack([column(c) for c in ("tx", "ty", "tz")], axis=1)
+                    if n_chunks else np.zeros((0, 3)),
+                    quat_xyzw=None if position_only else (
+                        np.stack([column(c) for c in QUAT_COLUMNS], axis=1) if n_chunks
+                        else np.zeros((0, 4))),
+                    extra=extra, source=str(path))
+    return tracks.sorted()
+
+
+def export_tracks(path: str | os.PathLike, out_csv: str | os.PathLike) -> Tracks:
+    """Write the recording's marker tracks to ``out_csv`` (the contract's CSV); returns them."""
+    tracks = read_tracks_from_recording(path)
+    write_tracks(out_csv, tracks)
+    return tracks

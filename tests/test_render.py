@@ -1,0 +1,128 @@
+"""Tests of the marker renderer: geometry against the camera model, visibility, seeds."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from scipy.ndimage import map_coordinates
+from scipy.spatial.transform import Rotation
+
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import make_transforms
+from vision_artic.render import default_camera, marker_corners_3d, render_markers_image
+from vision_artic.render.camera import Camera
+
+FLIP = Rotation.from_euler("x", 180, degrees=True)  # marker facing the camera
+
+
+def facing_pose(euler_deg, t) -> np.ndarray:
+    """cam_T_marker: a marker turned by ``euler_deg`` from facing the camera, at ``t``."""
+    rot = Rotation.from_euler("xyz", euler_deg, degrees=True) * FLIP
+    return make_transforms(rot, np.array([t], dtype=float))[0]
+
+
+def edge_corners(gray: np.ndarray, cam: Camera, cam_T_marker: np.ndarray, side: float,
+                 half_width_px: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
+    """Corners measured in the image, and where the camera model projects them.
+
+    Each edge of the black square is located at 9 points by integrating the intensity
+    across it (exact for an area-sampled step), a line is fitted through them, and
+    neighbouring lines are intersected.
+    """
+    g = gray.astype(float) / 255.0
+    c3 = marker_corners_3d(side) @ cam_T_marker[:3, :3].T + cam_T_marker[:3, 3]
+    lines = []
+    s = np.linspace(-half_width_px, half_width_px, 401)
+    for k in range(4):
+        a, b = c3[k], c3[(k + 1) % 4]
+        P = a[None] + np.linspace(0.25, 0.75, 9)[:, None] * (b - a)[None]
+        uv = cam.project(P)
+        tangent = cam.project(P + 1e-4 * (b - a)[None]) - uv
+        tangent /= np.linalg.norm(tangent, axis=1)[:, None]
+        normal = np.stack([-tangent[:, 1], tangent[:, 0]], 1)
+        pts = []
+        for p, nv in zip(uv, normal, strict=True):
+            q = p[None] + s[:, None] * nv[None]
+            w = map_coordinates(g, [q[:, 1], q[:, 0]], order=1)
+            if w[0] > w[-1]:
+                nv, w = -nv, w[::-1]
+            pts.append(p + (half_width_px - np.trapezoid(w, s)) * nv)
+        pts = np.array(pts)
+        m = pts.mean(0)
+        lines.append((m, np.linalg.svd(pts - m)[2][0]))
+    est = []
+    for k in range(4):
+        (m1, d1), (m2, d2) = lines[(k - 1) % 4], lines[k]
+        st = np.linalg.solve(np.stack([d1, -d2], 1), m2 - m1)
+        est.append(m1 + st[0] * d1)
+    return np.array(est), cam.project(c3)
+
+
+@pytest.fixture(scope="module")
+def small_cam() -> Camera:
+    cam = default_camera(320, 180)
+    assert cam.dist[0] == pytest.approx(-0.05)   # distortion is part of the test
+    return cam
+
+
+POSES = [facing_pose([20, -30, 10], [0.07, 0.02, 0.5]),
+         facing_pose([0, 10, 0], [-0.12, -0.03, 0.45]),
+         facing_pose([-35, 5, 60], [0.2, 0.1, 0.55])]      # near the corner: most distorted
+
+
+def test_marker_corners_land_on_the_projection(small_cam):
+    img = render_markers_image(small_cam, [(i, 0.08, T) for i, T in enumerate(POSES)],
+                               background=255, supersample=4, quiet_modules=2)
+    gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    for T in POSES:
+        est, truth = edge_corners(gray, small_cam, T, 0.08)
+        assert np.abs(est - truth).max() < 0.3
+    # and OpenCV finds them, in the printed corner order, near the projection
+    det = cv2.aruco.ArucoDetector(
+        cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11))
+    corners, ids, _ = det.detectMarkers(gray)
+    assert sorted(ids.ravel().tolist()) == [0, 1, 2]
+    for c, i in zip(corners, ids.ravel(), strict=True):
+        T = POSES[int(i)]
+        truth = small_cam.project(marker_corners_3d(0.08) @ T[:3, :3].T + T[:3, 3])
+        assert np.abs(c.reshape(4, 2) - truth).max() < 1.0
+
+
+def test_marker_turned_away_is_not_drawn(small_cam):
+    away = make_transforms(None, np.array([[0.0, 0.0, 0.5]]))[0]   # z along the view: back
+    empty = render_markers_image(small_cam, [], seed=3)
+    img = render_markers_image(small_cam, [(4, 0.08, away)], seed=3)
+    assert np.array_equal(img, empty)
+    front = render_markers_image(small_cam, [(4, 0.08, facing_pose([0, 0, 0], [0, 0, 0.5]))],
+                                 seed=3)
+    assert np.abs(front.astype(int) - empty).max() > 100
+
+
+def test_occlusion_by_depth(small_cam):
+    far = facing_pose([0, 0, 0], [0.0, 0.0, 0.8])
+    near = facing_pose([0, 0, 0], [0.0, 0.0, 0.4])
+    a = render_markers_image(small_cam, [(1, 0.1, far), (2, 0.1, near)], background=128)
+    b = render_markers_image(small_cam, [(2, 0.1, near), (1, 0.1, far)], background=128)
+    only_near = render_markers_image(small_cam, [(2, 0.1, near)], background=128)
+    assert np.array_equal(a, b)                          # order-independent
+    # the near marker hides the far one entirely: the centre region is the near one's
+    assert np.array_equal(a[60:120, 120:200], only_near[60:120, 120:200])
+
+
+def test_same_seed_same_image(small_cam):
+    m = [(7, 0.08, facing_pose([10, 20, 0], [0.0, 0.0, 0.5]))]
+    kw = dict(blur=0.8, noise=4.0, lighting=1.0)
+    a = render_markers_image(small_cam, m, seed=11, **kw)
+    b = render_markers_image(small_cam, m, seed=11, **kw)
+    c = render_markers_image(small_cam, m, seed=12, **kw)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_bad_marker_inputs(small_cam):
+    T = facing_pose([0, 0, 0], [0, 0, 0.5])
+    with pytest.raises(VisionArticError, match="not in DICT_4X4_50"):
+        render_markers_image(small_cam, [(50, 0.05, T)], dictionary="DICT_4X4_50")
+    with pytest.raises(VisionArticError, match="unknown marker dictionary"):
+        render_markers_image(small_cam, [(1, 0.05, T)], dictionary="DICT_NOPE")

@@ -1,0 +1,418 @@
+"""Rendering one frame: textured planar quads, a depth test, lens distortion, the sensor.
+
+How a frame is made (exact for planes):
+
+1. Every planar quad (a box face, a marker with its quiet zone) is mapped from its
+   texture to a *supersampled undistorted* canvas by its exact homography
+   ``K_ss [r1 r2 t] A`` (``A`` maps texels to metres on the plane, ``K_ss`` is the
+   camera's K scaled by the supersampling factor and shifted to the canvas), with
+   ``cv2.warpPerspective`` (nearest texel, restricted to the quad's bounding box).
+   Occlusion is a per-pixel depth test on inverse depth, which is affine in the
+   pixel coordinates for a plane; markers carry a small depth bias so that they win
+   over the face they are printed on. Back-facing quads are not drawn.
+2. The lens distortion is applied once, at the supersampled resolution, with
+   ``cv2.remap`` and maps computed once per camera: for each distorted output pixel,
+   ``cv2.undistortPoints`` (iterated to convergence) gives the ideal pixel to sample;
+   that smooth table is interpolated to the supersampled grid. The samples are then
+   averaged per pixel (``cv2.resize`` INTER_AREA): the anti-aliasing. (Remapping after
+   the downsampling would be cheaper but moves edges by up to ~0.1 px, depending on
+   their phase: bilinear resampling of a box-filtered step is not shift-invariant.)
+3. Defocus (Gaussian blur), a lighting gradient with vignetting, and sensor noise are
+   applied at output resolution. Motion blur is the average of sub-frame canvases
+   (see :mod:`vision_artic.render.scene`).
+
+The canvas is larger than the image by what the barrel distortion pulls in from
+outside the ideal field of view, plus a margin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import check_transforms
+from vision_artic.render.camera import Camera
+from vision_artic.render.markers import (
+    DEFAULT_DICTIONARY,
+    DEFAULT_QUIET_MODULES,
+    marker_texture,
+    quad_scale,
+)
+
+#: Quads are clipped at this depth in front of the camera [m].
+NEAR_PLANE_M = 0.01
+#: Depth bias of a marker towards the camera for the depth test [m] (markers lie on faces).
+MARKER_DEPTH_BIAS_M = 0.003
+
+
+@dataclass
+class Quad:
+    """A textured planar rectangle.
+
+    Attributes
+    ----------
+    cam_T_quad : ndarray of shape (4, 4)
+        Frame of the rectangle's centre in the camera frame: x right and y up along the
+        texture (texture row 0 at +y), z the face normal (out of the visible side).
+    width_m, height_m : float
+        Extents along x and y, metres.
+    texture : ndarray of shape (th, tw, 4), uint8
+        BGRA texture stretched over the rectangle; alpha 0 texels are transparent.
+    depth_bias_m : float
+        Moves the quad towards the camera by this much for the depth test only.
+    key : int or None
+        An id to report visibility for (the marker id), None for no report.
+    """
+
+    cam_T_quad: np.ndarray
+    width_m: float
+    height_m: float
+    texture: np.ndarray
+    depth_bias_m: float = 0.0
+    key: int | None = None
+
+
+@dataclass
+class QuadCoverage:
+    """Where a drawn quad landed on the canvas, for the occlusion report."""
+
+    key: int | None
+    roi: tuple[int, int, int, int]          # x0, y0, x1, y1 (exclusive), canvas pixels
+    mask: np.ndarray                        # (y1-y0, x1-x0) bool, quad covers the sample
+    inv_depth: np.ndarray                   # (y1-y0, x1-x0) float32, 1/z with the bias
+
+
+@dataclass
+class Canvas:
+    """The supersampled undistorted canvas of one (sub-)frame."""
+
+    image: np.ndarray                       # (Hs, Ws, 3) uint8 BGR
+    inv_depth: np.ndarray                   # (Hs, Ws) float32, 0 = nothing drawn
+    drawn: list[QuadCoverage] = field(default_factory=list)
+
+    def copy(self) -> Canvas:
+        return Canvas(self.image.copy(), self.inv_depth.copy(), list(self.drawn))
+
+
+def _face_texture(color_bgr: tuple[float, float, float]) -> np.ndarray:
+    tex = np.empty((1, 1, 4), np.uint8)
+    tex[0, 0, :3] = np.clip(np.round(color_bgr), 0, 255)
+    tex[0, 0, 3] = 255
+    return tex
+
+
+class Rasterizer:
+    """Renders quads for one camera; holds the canvas geometry and the distortion maps.
+
+    Parameters
+    ----------
+    camera : Camera
+        Intrinsics, distortion and image size (the pose is not used here: quads are
+        given in the camera frame).
+    supersample : int
+        Samples per pixel along each axis (4 gives 16 samples per pixel).
+    margin_px : int
+        Extra canvas border beyond the distorted field of view, output pixels.
+    """
+
+    def __init__(self, camera: Camera, supersample: int = 4, margin_px: int = 3) -> None:
+        if int(supersample) < 1:
+            raise VisionArticError(f"supersample must be >= 1, got {supersample}")
+        self.camera = camera
+        self.s = int(supersample)
+        w, h = camera.width, camera.height
+        s = self.s
+        # ideal (undistorted) pixel of every output pixel, on a grid one pixel larger than
+        # the image on each side (so that the supersampled maps interpolate, not clamp)
+        xs, ys = np.meshgrid(np.arange(-1, w + 1, dtype=np.float64),
+                             np.arange(-1, h + 1, dtype=np.float64))
+        ideal = camera.undistort_pixels(np.stack([xs.ravel(), ys.ravel()], axis=1))
+        ideal = ideal.reshape(h + 2, w + 2, 2)
+        lo = np.floor(ideal.reshape(-1, 2).min(axis=0)).astype(int) - margin_px
+        hi = np.ceil(ideal.reshape(-1, 2).max(axis=0)).astype(int) + margin_px
+        #: ideal pixel coordinates of canvas pixel (0, 0)
+        self.origin = lo
+        self.canvas_size = (int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1))  # (w, h)
+        # canvas sample j <-> canvas pixel (j + 0.5) / s - 0.5 <-> ideal pixel - origin
+        K = camera.K
+        self.K_ss = np.array([
+            [K[0, 0] * s, K[0, 1] * s, s * (K[0, 2] - lo[0] + 0.5) - 0.5],
+            [0.0, K[1, 1] * s, s * (K[1, 2] - lo[1] + 0.5) - 0.5],
+            [0.0, 0.0, 1.0]])
+        self.K_ss_inv = np.linalg.inv(self.K_ss)
+        # remap tables at the supersampled output resolution: the smooth 1x table
+        # interpolated (resize uses the same pixel-centre convention), then cropped
+        ss_canvas = s * (ideal - lo + 0.5) - 0.5
+        big = cv2.resize(ss_canvas.astype(np.float32), ((w + 2) * s, (h + 2) * s),
+                         interpolation=cv2.INTER_LINEAR)[s:s + h * s, s:s + w * s]
+        self.map1, self.map2 = cv2.convertMaps(np.ascontiguousarray(big), None,
+                                               cv2.CV_16SC2)
+
+    @property
+    def supersampled_size(self) -> tuple[int, int]:
+        """(width, height) of the supersampled canvas."""
+        return self.canvas_size[0] * self.s, self.canvas_size[1] * self.s
+
+    def new_canvas(self, background: np.ndarray) -> Canvas:
+        """A canvas showing ``background`` (resized to the supersampled canvas)."""
+        ws, hs = self.supersampled_size
+        bg = np.asarray(background)
+        if bg.shape[:2] != (hs, ws):
+            bg = cv2.resize(bg, (ws, hs), interpolation=cv2.INTER_LINEAR)
+        return Canvas(np.ascontiguousarray(bg, dtype=np.uint8).copy(),
+                      np.zeros((hs, ws), np.float32))
+
+    def draw(self, canvas: Canvas, quads: list[Quad]) -> None:
+        """Draw quads onto ``canvas`` with the depth test (any order gives the same image)."""
+        for q in quads:
+            self._draw_quad(canvas, q)
+
+    def _draw_quad(self, canvas: Canvas, q: Quad) -> None:
+        T = np.asarray(q.cam_T_quad, dtype=np.float64)
+        R, t = T[:3, :3], T[:3, 3]
+        n = R[:, 2]
+        d = float(n @ t)                       # plane: n . X = d in the camera frame
+        if d >= 0.0:                           # back-facing or edge-on: hidden
+            return
+        hw, hh = q.width_m / 2.0, q.height_m / 2.0
+        local = np.array([[-hw, hh, 0], [hw, hh, 0], [hw, -hh, 0], [-hw, -hh, 0]])
+        corners = local @ R.T + t
+        poly = _clip_near(corners, NEAR_PLANE_M)
+        if len(poly) < 3:
+            return
+        uvw = poly @ self.K_ss.T
+        uv = uvw[:, :2] / uvw[:, 2:3]
+        ws, hs = self.supersampled_size
+        x0 = max(int(np.floor(uv[:, 0].min())) - 1, 0)
+        y0 = max(int(np.floor(uv[:, 1].min())) - 1, 0)
+        x1 = min(int(np.ceil(uv[:, 0].max())) + 2, ws)
+        y1 = min(int(np.ceil(uv[:, 1].max())) + 2, hs)
+        if x1 <= x0 or y1 <= y0:
+            return
+        tex = q.texture
+        th, tw = tex.shape[:2]
+        # texel (a, b) -> plane (x, y): texel centres at integers, edges at -0.5 and tw-0.5
+        A = np.array([[q.width_m / tw, 0.0, q.width_m / tw * 0.5 - hw],
+                      [0.0, -q.height_m / th, hh - q.height_m / th * 0.5],
+                      [0.0, 0.0, 1.0]])
+        H = self.K_ss @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
+        H = np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1.0]]) @ H
+        H_inv = np.linalg.inv(H)               # ROI pixel -> texel, in double precision
+        w, h = x1 - x0, y1 - y0
+        warped = cv2.warpPerspective(tex, H_inv, (w, h),
+                                     flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                                     borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
+        # inverse depth of the (biased) plane at each sample: affine in the pixel coords
+        g = n @ self.K_ss_inv / (d + q.depth_bias_m)
+        inv_z = ((g[0] * np.arange(x0, x1, dtype=np.float64))[None, :]
+                 + (g[1] * np.arange(y0, y1, dtype=np.float64) + g[2])[:, None]).astype(np.float32)
+        cover = warped[..., 3] > 0
+        z_roi = canvas.inv_depth[y0:y1, x0:x1]
+        win = cover & (inv_z > z_roi)
+        np.copyto(canvas.image[y0:y1, x0:x1], warped[..., :3], where=win[..., None])
+        np.copyto(z_roi, inv_z, where=win)
+        if q.key is not None:
+            canvas.drawn.append(QuadCoverage(q.key, (x0, y0, x1, y1), cover & (inv_z > 0), inv_z))
+
+    def visible_fractions(self, canvas: Canvas) -> dict[int, float]:
+        """Per quad key: the fraction of its samples on the canvas not hidden by others."""
+        out: dict[int, float] = {}
+        for c in canvas.drawn:
+            x0, y0, x1, y1 = c.roi
+            total = int(c.mask.sum())
+            if total == 0:
+                out[c.key] = 0.0
+                continue
+            front = canvas.inv_depth[y0:y1, x0:x1] <= c.inv_depth * (1 + 1e-6)
+            out[c.key] = float((front & c.mask).sum()) / total
+        return out
+
+    def resolve(self, canvas: Canvas) -> np.ndarray:
+        """The canvas through the lens, one sample per pixel: float32 (H, W, 3).
+
+        Distortion is applied at the supersampled resolution (``cv2.remap``, bilinear),
+        then the samples are averaged per pixel (``cv2.resize`` INTER_AREA).
+        """
+        dist = cv2.remap(canvas.image, self.map1, self.map2, interpolation=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+        if self.s == 1:
+            return dist.astype(np.float32)
+        return cv2.resize(dist, (self.camera.width, self.camera.height),
+                          interpolation=cv2.INTER_AREA).astype(np.float32)
+
+    def finish(self, image: np.ndarray, blur_sigma_px: float = 0.0,
+               lighting: np.ndarray | None = None, noise: float = 0.0,
+               rng: np.random.Generator | None = None) -> np.ndarray:
+        """Blur, light and add noise to a resolved frame -> (H, W, 3) uint8.
+
+        Parameters
+        ----------
+        image : ndarray of shape (H, W, 3), float32
+            From :meth:`resolve` (or an average of several, for motion blur).
+        blur_sigma_px : float
+            Standard deviation of the Gaussian defocus blur, output pixels (0: none).
+        lighting : ndarray of shape (H, W) or None
+            Multiplicative illumination field (1 = unchanged).
+        noise : float
+            Standard deviation of additive Gaussian sensor noise, 8-bit gray levels.
+        rng : numpy Generator
+            Source of the noise (required when ``noise > 0``).
+        """
+        img = np.array(image, dtype=np.float32)
+        if blur_sigma_px > 0:
+            img = cv2.GaussianBlur(img, (0, 0), float(blur_sigma_px))
+        if lighting is not None:
+            img *= lighting[..., None].astype(np.float32)
+        if noise > 0:
+            if rng is None:
+                raise ValueError("noise > 0 needs an rng")
+            img += rng.normal(0.0, float(noise), img.shape).astype(np.float32)
+        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def _clip_near(poly: np.ndarray, near: float) -> np.ndarray:
+    """Clip a polygon (m, 3) in the camera frame to z >= near (Sutherland-Hodgman)."""
+    out = []
+    m = len(poly)
+    for i in range(m):
+        a, b = poly[i], poly[(i + 1) % m]
+        ina, inb = a[2] >= near, b[2] >= near
+        if ina:
+            out.append(a)
+        if ina != inb:
+            s = (near - a[2]) / (b[2] - a[2])
+            out.append(a + s * (b - a))
+    return np.array(out).reshape(-1, 3)
+
+
+def textured_background(width: int, height: int, seed: int = 0,
+                        base_bgr: tuple[int, int, int] = (150, 160, 165)) -> np.ndarray:
+    """A seeded, low-contrast textured background (height, width, 3) uint8.
+
+    Smooth noise at two scales plus a few soft-edged rectangles and lines (clutter with
+    edges, as a room has), never darker than a mid-gray nor saturated.
+    """
+    rng = np.random.default_rng([int(seed), 7919])
+    img = np.empty((height, width, 3), np.float32)
+    img[:] = np.asarray(base_bgr, np.float32)
+    for cells, amp in ((6, 22.0), (40, 8.0)):
+        gw, gh = max(2, cells), max(2, int(round(cells * height / max(width, 1))))
+        field_ = rng.normal(0.0, amp, (gh, gw, 3)).astype(np.float32)
+        img += cv2.resize(field_, (width, height), interpolation=cv2.INTER_CUBIC)
+    for _ in range(14):
+        c = tuple(float(v) for v in rng.uniform(70, 220, 3))
+        x0, y0 = int(rng.uniform(0, width)), int(rng.uniform(0, height))
+        if rng.uniform() < 0.6:
+            x1 = x0 + int(rng.uniform(0.05, 0.3) * width)
+            y1 = y0 + int(rng.uniform(0.05, 0.3) * height)
+            layer = img.copy()
+            cv2.rectangle(layer, (x0, y0), (x1, y1), c, -1, cv2.LINE_AA)
+            img = cv2.addWeighted(img, 0.7, layer, 0.3, 0)
+        else:
+            x1, y1 = int(rng.uniform(0, width)), int(rng.uniform(0, height))
+            cv2.line(img, (x0, y0), (x1, y1), c, max(1, int(0.004 * width)), cv2.LINE_AA)
+    return np.clip(img, 40, 235).astype(np.uint8)
+
+
+def lighting_field(width: int, height: int, rng: np.random.Generator,
+                   strength: float = 1.0) -> np.ndarray:
+    """A smooth multiplicative lighting field (height, width) float32 around 1.
+
+    A random linear gradient (up to +-12% across the image) times a vignetting that
+    darkens the corners by about 15%, both scaled by ``strength`` (0: flat).
+    """
+    x = (np.arange(width, dtype=np.float32) / max(width - 1, 1) - 0.5)[None, :]
+    y = (np.arange(height, dtype=np.float32) / max(height - 1, 1) - 0.5)[:, None]
+    gx, gy = rng.uniform(-0.12, 0.12, 2)
+    r2 = (x * x + (y * height / width) ** 2) / (0.25 + 0.25 * (height / width) ** 2)
+    f = (1.0 + gx * x * 2 + gy * y * 2) * (1.0 - 0.15 * r2)
+    return (1.0 + strength * (f - 1.0)).astype(np.float32)
+
+
+def marker_quads(markers: list[tuple[int, float, np.ndarray]], dictionary: str,
+                 quiet_modules: int = DEFAULT_QUIET_MODULES,
+                 depth_bias_m: float = MARKER_DEPTH_BIAS_M) -> list[Quad]:
+    """Quads of markers ``(id, side_m, cam_T_marker)``, quiet zone included."""
+    scale = quad_scale(dictionary, quiet_modules)
+    out = []
+    for marker_id, side_m, cam_T_marker in markers:
+        if not side_m > 0:
+            raise VisionArticError(f"marker {marker_id}: side must be positive, got {side_m}")
+        T = check_transforms(cam_T_marker, f"cam_T_marker of marker {marker_id}")[0]
+        tex = marker_texture(dictionary, int(marker_id), quiet_modules)
+        out.append(Quad(T, side_m * scale, side_m * scale, tex, depth_bias_m, int(marker_id)))
+    return out
+
+
+def _background_image(background, rast: Rasterizer, seed: int) -> np.ndarray:
+    wc, hc = rast.canvas_size
+    if background is None or (isinstance(background, str) and background == "texture"):
+        return textured_background(wc, hc, seed)
+    if isinstance(background, (int, float, np.integer, np.floating)):
+        return np.full((hc, wc, 3), int(np.clip(background, 0, 255)), np.uint8)
+    bg = np.asarray(background)
+    if bg.shape == (3,):
+        return np.broadcast_to(np.clip(bg, 0, 255).astype(np.uint8), (hc, wc, 3)).copy()
+    if bg.ndim == 3 and bg.shape[2] == 3:
+        return bg.astype(np.uint8)
+    raise VisionArticError(
+        f"background must be 'texture', a gray level, a BGR triple or an (h, w, 3) image, "
+        f"got an array of shape {bg.shape}")
+
+
+def render_markers_image(camera: Camera, markers: list[tuple[int, float, np.ndarray]],
+                         dictionary: str = DEFAULT_DICTIONARY, supersample: int = 4,
+                         background: str | float | tuple | np.ndarray | None = "texture",
+                         blur: float = 0.0, noise: float = 0.0, seed: int = 0,
+                         quiet_modules: int = DEFAULT_QUIET_MODULES,
+                         lighting: float = 0.0,
+                         rasterizer: Rasterizer | None = None) -> np.ndarray:
+    """Render markers floating in front of a background, as ``camera`` sees them.
+
+    Parameters
+    ----------
+    camera : Camera
+        Intrinsics, lens distortion and image size (its pose is not used).
+    markers : list of (int, float, ndarray of shape (4, 4))
+        ``(marker id, side of the black square in metres, cam_T_marker)``: the
+        marker's pose in the camera frame (OpenCV marker frame: x right, y up, z out).
+        Markers facing away from the camera are not drawn; overlaps are resolved by
+        depth.
+    dictionary : str
+        ``cv2.aruco`` dictionary name.
+    supersample : int
+        Samples per pixel along each axis (anti-aliasing).
+    background : 'texture', gray level, BGR triple or ndarray of shape (h, w, 3)
+        ``'texture'`` (or None): a seeded textured background. An image is stretched
+        over the undistorted field of view.
+    blur : float
+        Gaussian defocus blur, standard deviation in pixels.
+    noise : float
+        Additive Gaussian sensor noise, standard deviation in gray levels.
+    seed : int
+        Seeds the background texture, the lighting and the noise.
+    quiet_modules : int
+        Width of the white quiet zone around each marker, in modules.
+    lighting : float
+        Strength of the lighting gradient and vignetting (0: none, 1: about +-15%).
+    rasterizer : Rasterizer, optional
+        Reuse one built for this camera and supersampling (its distortion maps take
+        ~0.1-0.5 s to build at 720p).
+
+    Returns
+    -------
+    ndarray of shape (camera.height, camera.width, 3), uint8
+        BGR image. Marker corners land at ``camera.project`` of the marker's corners.
+    """
+    rast = rasterizer
+    if rast is None or rast.camera is not camera or rast.s != int(supersample):
+        rast = Rasterizer(camera, supersample)
+    canvas = rast.new_canvas(_background_image(background, rast, seed))
+    rast.draw(canvas, marker_quads(markers, dictionary, quiet_modules))
+    rng = np.random.default_rng([int(seed), 1])
+    light = (lighting_field(camera.width, camera.height, rng, lighting)
+             if lighting > 0 else None)
+    return rast.finish(rast.resolve(canvas), blur, light, noise, rng)

@@ -86,6 +86,24 @@ def _first(values: pa.Array) -> list[Any]:
     return out
 
 
+def _blueprint_views(reader: Any, entry: Any) -> list[dict]:
+    """The views of a stored blueprint: {"kind", "name", "origin"}, sorted by name."""
+    views = []
+    for ch in reader.store(store=entry).stream().to_chunks():
+        rb = ch.to_record_batch()
+        if "ViewBlueprint:class_identifier" not in rb.schema.names:
+            continue
+        kinds = _first(rb.column("ViewBlueprint:class_identifier"))
+        n = rb.num_rows
+        names = (_first(rb.column("ViewBlueprint:display_name"))
+                 if "ViewBlueprint:display_name" in rb.schema.names else [None] * n)
+        origins = (_first(rb.column("ViewBlueprint:space_origin"))
+                   if "ViewBlueprint:space_origin" in rb.schema.names else [None] * n)
+        views += [{"kind": k, "name": nm, "origin": o}
+                  for k, nm, o in zip(kinds, names, origins, strict=True) if k is not None]
+    return sorted(views, key=lambda v: str(v["name"]))
+
+
 def read_recording_summary(path: str | os.PathLike) -> dict:
     """What a recording holds.
 
@@ -93,7 +111,8 @@ def read_recording_summary(path: str | os.PathLike) -> dict:
     -------
     dict
         ``path``, ``application_id``, ``recording_id``, ``blueprint`` (bool: a layout is
-        stored), ``timelines`` ({name: {"kind": "sequence"|"duration"|"timestamp",
+        stored), ``views`` (the stored layout's views: {"kind", "name", "origin"}),
+        ``timelines`` ({name: {"kind": "sequence"|"duration"|"timestamp",
         "min", "max"}}; durations in seconds), ``entities`` (list of {"path", "static",
         "rows", "archetypes": {name: rows}}), ``n_chunks``, ``markers`` (marker ids with
         exact poses), ``n_track_rows``, ``video`` (bool), ``model`` (the MODEL.json dict
@@ -103,8 +122,9 @@ def read_recording_summary(path: str | os.PathLike) -> dict:
     reader, entry, store = _open(path)
     try:
         blueprints = reader.blueprints()
+        views = _blueprint_views(reader, blueprints[-1]) if blueprints else []
     except (RuntimeError, ValueError):
-        blueprints = []
+        blueprints, views = [], []
     chunks = _chunks(store, path)
     timelines: dict[str, dict] = {}
     entities: dict[str, dict] = {}
@@ -170,6 +190,7 @@ def read_recording_summary(path: str | os.PathLike) -> dict:
         "application_id": entry.application_id,
         "recording_id": entry.recording_id,
         "blueprint": bool(blueprints),
+        "views": views,
         "n_chunks": len(chunks),
         "timelines": dict(sorted(timelines.items())),
         "entities": [entities[k] for k in sorted(entities)],
@@ -189,6 +210,9 @@ def format_summary(summary: dict) -> str:
              f"  blueprint:      {'yes' if summary['blueprint'] else 'no'}",
              f"  video:          {'yes' if summary['video'] else 'no'}",
              "timelines:"]
+    if summary.get("views"):
+        lines.insert(-1, "  views:          " + ", ".join(
+            f"{v['name']} ({v['kind']} of {v['origin']})" for v in summary["views"]))
     for name, tl in summary["timelines"].items():
         unit = " s" if tl["kind"] != "sequence" else ""
         fmt = (lambda v: f"{v:.6g}") if tl["kind"] != "sequence" else str

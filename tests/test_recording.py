@@ -1,0 +1,410 @@
+"""The .rrd recording holds each item of issue 5, checked by reading it back with
+rerun's own reader (``rerun.chunk.RrdReader``), not by trusting the writer."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import make_transforms, to_pq
+from vision_artic.io.calibration import CameraIntrinsics
+from vision_artic.io.tracks import Tracks
+from vision_artic.recording import (
+    TRAIL_FRAMES,
+    write_learn_recording,
+    write_process_recording,
+    write_track_recording,
+)
+
+rr_chunk = pytest.importorskip("rerun.chunk")
+
+N_FRAMES = 40
+FPS = 10.0
+K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
+INTRINSICS = CameraIntrinsics(K, np.zeros(5), 320, 240)
+HALF = 0.015  # half marker side, metres
+GAP = range(10, 15)  # frames in which marker 5 is unseen
+ROT_RADIUS = 0.2
+
+
+# ----------------------------------------------------------------------- scene
+
+
+def make_video(path: Path, n: int = 10) -> None:
+    """A small H.264 mp4 (libx264, yuv420p, 320x240) encoded with PyAV."""
+    av = pytest.importorskip("av")
+    with av.open(str(path), "w") as c:
+        s = c.add_stream("libx264", rate=int(FPS))
+        s.width, s.height, s.pix_fmt = 320, 240, "yuv420p"
+        for i in range(n):
+            img = np.full((240, 320, 3), 20 * i, np.uint8)
+            for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+
+
+def child_poses(q: np.ndarray) -> dict[int, np.ndarray]:
+    """parent_T_marker (n, 4, 4) of each marker for latent values q (n,)."""
+    n = len(q)
+    zero = np.zeros(n)
+    return {
+        1: make_transforms(None, np.zeros((n, 3))),
+        2: make_transforms(None, np.tile([0.05, 0, 0], (n, 1))),  # rigid with 1
+        3: make_transforms(Rotation.from_rotvec(np.outer(q, [0, 0, 1])),
+                           np.c_[ROT_RADIUS * np.cos(q), ROT_RADIUS * np.sin(q), zero]),
+        5: make_transforms(None, np.c_[zero - 0.1, 0.05 * q, zero]),
+        7: make_transforms(Rotation.from_rotvec(np.outer(q, [1, 0, 0])),
+                           np.c_[zero, zero - 0.1, 0.02 * q]),
+    }
+
+
+def make_tracks(seed: int = 0) -> Tracks:
+    """Five markers over N_FRAMES frames, seen by a camera 1 m away, with corners."""
+    rng = np.random.default_rng(seed)
+    cam_T_base = make_transforms(Rotation.from_euler("x", 160, degrees=True), [0, 0, 1.0])[0]
+    q = np.arange(N_FRAMES) / N_FRAMES
+    obj = np.array([[-1, 1, 0], [1, 1, 0], [1, -1, 0], [-1, -1, 0]]) * HALF
+    rows = []
+    for m, T in child_poses(q).items():
+        for f in range(N_FRAMES):
+            if m == 5 and f in GAP:
+                continue
+            cT = cam_T_base @ T[f]
+            p, qq = to_pq(cT)
+            pc = obj @ cT[:3, :3].T + cT[:3, 3]
+            uv = (pc @ K.T)[:, :2] / pc[:, 2:]
+            rows.append([f, f / FPS, m, *p[0], *qq[0], *uv.ravel(), rng.random()])
+    a = np.array(rows)
+    names = [f"c{i}{x}" for i in range(4) for x in "xy"] + ["reproj_err"]
+    extra = {name: a[:, 10 + i] for i, name in enumerate(names)}
+    return Tracks(a[:, 0], a[:, 1], a[:, 2], a[:, 3:6], a[:, 6:10], extra=extra,
+                  source="synthetic").sorted()
+
+
+def samples(kind: str, n: int = 8) -> dict:
+    q = np.linspace(0, 0.9, n)
+    T = child_poses(q)[{"rotational": 3, "prismatic": 5, "lle_gp": 7}[kind]]
+    p, qq = to_pq(T)
+    return {"q": q[:, None].tolist(), "poses": np.hstack([p, qq]).tolist()}
+
+
+def make_model(with_pairs: bool = True) -> dict:
+    model = {
+        "format": "vision-artic/model", "version": 1,
+        "parts": [{"id": "p0", "markers": [1, 2]}, {"id": "p1", "markers": [3]},
+                  {"id": "p2", "markers": [5]}, {"id": "p3", "markers": [7]}],
+        "root": "p0",
+        "links": [
+            {"parent": "p0", "child": "p1", "type": "rotational", "dof": 1,
+             "params": {"axis": [0, 0, 1], "center": [0, 0, 0]}, "range": [[0.0, 0.975]],
+             "cost": -120.5, "error": {"position": 0.001, "orientation": 0.002},
+             "candidates": [{"type": "rigid", "dof": 0, "cost": 300.0},
+                            {"type": "prismatic", "dof": 1, "cost": 80.0},
+                            {"type": "rotational", "dof": 1, "cost": -120.5},
+                            {"type": "lle_gp", "dof": 1, "cost": -100.0}],
+             "samples": samples("rotational")},
+            {"parent": "p0", "child": "p2", "type": "prismatic", "dof": 1,
+             "params": {"axis": [0, 1, 0]}, "range": [[0.0, 0.04875]], "cost": -200.0,
+             "error": {"position": 0.0005, "orientation": 0.001},
+             "candidates": [{"type": "rigid", "dof": 0, "cost": 10.0},
+                            {"type": "prismatic", "dof": 1, "cost": -200.0}],
+             "samples": samples("prismatic")},
+            {"parent": "p0", "child": "p3", "type": "lle_gp", "dof": 1, "params": {},
+             "range": [[0.0, 1.0]], "cost": -50.0,
+             "error": {"position": 0.002, "orientation": 0.01},
+             "candidates": [{"type": "rotational", "dof": 1, "cost": -40.0},
+                            {"type": "lle_gp", "dof": 1, "cost": -50.0}],
+             "samples": samples("lle_gp")},
+        ],
+    }
+    if with_pairs:
+        model["pairs"] = [
+            {"a": "p0", "b": "p1", "best": "rotational", "cost": -120.5},
+            {"a": "p0", "b": "p2", "best": "prismatic", "cost": -200.0},
+            {"a": "p0", "b": "p3", "best": "lle_gp", "cost": -50.0},
+            {"a": "p1", "b": "p2", "best": "lle_gp", "cost": 30.0},
+            {"a": "p1", "b": "p3", "best": "rigid", "cost": 90.0},
+            {"a": "p2", "b": "p3", "best": "prismatic", "cost": 45.0},
+        ]
+    return model
+
+
+def early_model() -> dict:
+    """What the learner might give on the first 25% of the frames: one rigid link."""
+    return {"format": "vision-artic/model", "version": 1,
+            "parts": make_model()["parts"][:2], "root": "p0",
+            "links": [{"parent": "p0", "child": "p1", "type": "rigid", "dof": 0,
+                       "params": {}, "range": [], "cost": 5.0,
+                       "candidates": [{"type": "rigid", "dof": 0, "cost": 5.0},
+                                      {"type": "rotational", "dof": 1, "cost": 7.0}]}]}
+
+
+# ----------------------------------------------------------------------- reading back
+
+
+class Rec:
+    """All chunks of a recording, grouped by entity path, as pyarrow record batches."""
+
+    def __init__(self, path: Path) -> None:
+        reader = rr_chunk.RrdReader(path)
+        self.reader = reader
+        self.entry = reader.recordings()[0]
+        self.store = reader.store()
+        self.schema = self.store.schema()
+        self.batches: dict[str, list] = {}
+        for ch in self.store.stream().to_chunks():
+            rb = ch.to_record_batch()
+            ent = rb.schema.metadata[b"rerun:entity_path"].decode()
+            self.batches.setdefault(ent, []).append(rb)
+
+    def rows(self, entity: str, component: str) -> tuple[list, list]:
+        """(frames, values) of every row of one component, ordered by frame (-1: static)."""
+        frames, values = [], []
+        for rb in self.batches.get(entity, []):
+            if component not in rb.schema.names:
+                continue
+            fr = rb.column("frame").to_pylist() if "frame" in rb.schema.names \
+                else [-1] * rb.num_rows
+            for f, v in zip(fr, rb.column(component).to_pylist(), strict=True):
+                if v is not None:
+                    frames.append(f)
+                    values.append(v)
+        order = np.argsort(frames, kind="stable")
+        return [frames[i] for i in order], [values[i] for i in order]
+
+    def at(self, entity: str, component: str, frame: int):
+        """Latest value of a component at or before ``frame``."""
+        frames, values = self.rows(entity, component)
+        ok = [i for i, f in enumerate(frames) if f <= frame]
+        assert ok, f"no {component} at {entity} up to frame {frame}"
+        return values[ok[-1]]
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory) -> SimpleNamespace:
+    d = tmp_path_factory.mktemp("rec")
+    video = d / "video.mp4"
+    make_video(video)
+    tracks = make_tracks()
+    model = make_model()
+    grouping = SimpleNamespace(groups_=[[1, 2], [3], [5], [7]])
+    growth = [(9, early_model()), (N_FRAMES - 1, model)]
+    path = d / "out" / "recording.rrd"
+    write_process_recording(path, video, INTRINSICS, tracks, model, grouping=grouping,
+                            growth=growth)
+    return SimpleNamespace(path=path, video=video, tracks=tracks, model=model,
+                           rec=Rec(path), dir=d)
+
+
+# ----------------------------------------------------------------------- tests
+
+
+def test_timelines_frame_and_video_time(scene):
+    names = sorted(str(c.name) for c in scene.rec.schema.index_columns())
+    assert {"frame", "time"} <= set(names)
+    frames, _ = scene.rec.rows("/camera/markers/1", "Transform3D:translation")
+    assert frames == list(range(N_FRAMES))
+    rb = scene.rec.batches["/camera/markers/1"][0]
+    t = rb.column("time").cast("int64").to_numpy() * 1e-9
+    np.testing.assert_allclose(t, np.arange(N_FRAMES) / FPS, atol=1e-9)
+    assert scene.path.is_file() and not list(scene.path.parent.glob(".*rrd"))  # atomic
+
+
+def test_video_is_an_asset_with_frame_references(scene):
+    _, blobs = scene.rec.rows("/camera/image", "AssetVideo:blob")
+    assert len(blobs) == 1
+    assert bytes(blobs[0][0]) == scene.video.read_bytes()  # the file itself, not re-encoded
+    frames, ts = scene.rec.rows("/camera/image", "VideoFrameReference:timestamp")
+    assert frames == list(range(10))
+    np.testing.assert_allclose(np.ravel(ts), np.arange(10) / FPS * 1e9, atol=1e3)
+    assert not any("Image:" in n for b in scene.rec.batches["/camera/image"]
+                   for n in b.schema.names)
+
+
+def test_camera_is_a_pinhole_with_rdf_coordinates(scene):
+    _, mats = scene.rec.rows("/camera/image", "Pinhole:image_from_camera")
+    K_back = np.asarray(mats[-1][0]).reshape(3, 3).T  # stored column-major
+    np.testing.assert_allclose(K_back, K)
+    _, res = scene.rec.rows("/camera/image", "Pinhole:resolution")
+    np.testing.assert_allclose(res[-1][0], [320, 240])
+    _, vc = scene.rec.rows("/camera", "ViewCoordinates:xyz")
+    assert len(vc) == 1  # static RDF
+
+
+def test_detected_corners_and_ids_over_the_image(scene):
+    t = scene.tracks
+    for f in (0, 12, 39):
+        strips = scene.rec.at("/camera/image/detections", "LineStrips2D:strips", f)
+        labels = scene.rec.at("/camera/image/detections", "LineStrips2D:labels", f)
+        here = t.select(t.frame == f)
+        assert sorted(labels) == sorted(str(m) for m in here.marker)
+        assert ("5" in labels) == (f not in GAP)
+        for m, strip in zip(labels, strips, strict=True):
+            row = here.select(here.marker == int(m))
+            corners = np.stack([row.extra[f"c{i}{a}"] for i in range(4) for a in "xy"])
+            np.testing.assert_allclose(np.asarray(strip)[:4].ravel(), corners.ravel(),
+                                       atol=1e-3)
+        pts = scene.rec.at("/camera/image/detections/corners", "Points2D:positions", f)
+        assert len(pts) == 4 * len(here)
+
+
+def test_marker_poses_clear_in_gaps_and_trails(scene):
+    t = scene.tracks.of_marker(3)
+    _, trans = scene.rec.rows("/camera/markers/3", "Transform3D:translation")
+    np.testing.assert_allclose(np.asarray(trans)[:, 0], t.position, atol=1e-6)
+    _, quat = scene.rec.rows("/camera/markers/3", "Transform3D:quaternion")
+    np.testing.assert_allclose(np.asarray(quat)[:, 0], t.quat_xyzw, atol=1e-6)
+    clear_frames, _ = scene.rec.rows("/camera/markers/5", "Clear:is_recursive")
+    assert clear_frames == [GAP.start]
+    assert scene.rec.rows("/camera/markers/3", "Clear:is_recursive")[0] == []
+    strip = np.asarray(scene.rec.at("/camera/trails/markers/3", "LineStrips3D:strips", 39)[0])
+    assert len(strip) == min(TRAIL_FRAMES, N_FRAMES)
+    np.testing.assert_allclose(strip[-1], t.position[-1], atol=1e-6)
+
+
+def test_part_poses_with_trails(scene):
+    m3 = scene.tracks.of_marker(3)
+    _, trans = scene.rec.rows("/camera/parts/p1", "Transform3D:translation")
+    np.testing.assert_allclose(np.asarray(trans)[:, 0], m3.position, atol=1e-6)
+    _, mats = scene.rec.rows("/camera/parts/p1", "Transform3D:mat3x3")
+    R_back = np.asarray(mats[5][0]).reshape(3, 3).T  # column-major
+    np.testing.assert_allclose(R_back, Rotation.from_quat(m3.quat_xyzw[5]).as_matrix(),
+                               atol=1e-6)
+    labels = scene.rec.at("/camera/parts/p0", "Points3D:labels", 0)
+    assert labels == ["p0 [1, 2]"]
+    strip = np.asarray(scene.rec.at("/camera/trails/parts/p1", "LineStrips3D:strips", 20)[0])
+    np.testing.assert_allclose(strip, m3.position[:21], atol=1e-6)
+
+
+def test_super_marker_grouping_by_colour(scene):
+    colour = {m: scene.rec.at(f"/camera/markers/{m}", "Points3D:colors", 20)[0]
+              for m in (1, 2, 3, 5, 7)}
+    assert colour[1] == colour[2]
+    assert len({colour[m] for m in (1, 3, 5, 7)}) == 4
+    labels = scene.rec.at("/camera/image/detections", "LineStrips2D:labels", 20)
+    cols = scene.rec.at("/camera/image/detections", "LineStrips2D:colors", 20)
+    by_id = dict(zip(labels, cols, strict=True))
+    assert by_id["1"] == by_id["2"] != by_id["3"]
+
+
+def test_kinematic_graph_candidates_and_tree(scene):
+    edges = scene.rec.at("/graph/candidates", "GraphEdges:edges", 39)
+    pairs = {frozenset((e["first"], e["second"])) for e in edges}
+    for a, b in [("p0", "p1"), ("p1", "p2"), ("p2", "p3")]:
+        assert frozenset((a, f"{a}-{b}")) in pairs and frozenset((f"{a}-{b}", b)) in pairs
+    nodes = scene.rec.at("/graph/candidates", "GraphNodes:node_ids", 39)
+    assert len(nodes) == 4 + 6  # the parts plus one label node per candidate pair
+    tree_type = scene.rec.at("/graph/tree", "GraphEdges:graph_type", 39)
+    assert tree_type == [2]  # GraphType.Directed (candidates: 1, undirected)
+    assert scene.rec.at("/graph/candidates", "GraphEdges:graph_type", 39) == [1]
+    tree = scene.rec.at("/graph/tree", "GraphEdges:edges", 39)
+    assert len(tree) == 2 * 3
+    tl = scene.rec.at("/graph/tree", "GraphNodes:labels", 39)
+    assert {"rotational (-120)", "prismatic (-200)", "lle_gp (-50)"} <= set(tl)
+    early = scene.rec.at("/graph/tree", "GraphNodes:labels", 9)
+    assert "rigid (5)" in early and len(scene.rec.at("/graph/tree", "GraphEdges:edges", 9)) == 2
+
+
+def test_link_models_drawn_in_the_parent_frame(scene):
+    base = "/model/links"
+    # placed with the parent's pose over time
+    _, trans = scene.rec.rows(f"{base}/p0-p1", "Transform3D:translation")
+    np.testing.assert_allclose(np.asarray(trans)[:, 0], scene.tracks.of_marker(1).position,
+                               atol=1e-6)
+    # rotation axis along z through the centre, arc at the radius over the sampled range
+    axis = np.asarray(scene.rec.at(f"{base}/p0-p1/model/axis", "LineStrips3D:strips", 39)[0])
+    d = axis[1] - axis[0]
+    np.testing.assert_allclose(d / np.linalg.norm(d), [0, 0, 1], atol=1e-6)
+    arc = np.asarray(scene.rec.at(f"{base}/p0-p1/model/arc", "LineStrips3D:strips", 39)[0])
+    np.testing.assert_allclose(np.linalg.norm(arc[:, :2], axis=1), ROT_RADIUS, atol=1e-5)
+    ang = np.arctan2(arc[:, 1], arc[:, 0])
+    assert ang.min() == pytest.approx(0.0, abs=1e-5) and ang.max() == pytest.approx(0.9, 1e-4)
+    # prismatic axis and range: along y, from 0 to 0.9 * 0.05 m
+    seg = np.asarray(scene.rec.at(f"{base}/p0-p2/model/range", "LineStrips3D:strips", 39)[0])
+    np.testing.assert_allclose(seg, [[-0.1, 0, 0], [-0.1, 0.045, 0]], atol=1e-6)
+    vec = np.asarray(scene.rec.at(f"{base}/p0-p2/model/axis", "Arrows3D:vectors", 39)[0])
+    np.testing.assert_allclose(vec / np.linalg.norm(vec), [0, 1, 0], atol=1e-6)
+    # LLE/GP samples as ghost poses: 3 axis strips per sample, origins at the samples
+    ghosts = scene.rec.at(f"{base}/p0-p3/model/ghosts", "LineStrips3D:strips", 39)
+    assert len(ghosts) == 3 * 8
+    origins = np.asarray(scene.rec.at(f"{base}/p0-p3/model/ghost_origins",
+                                      "Points3D:positions", 39))
+    np.testing.assert_allclose(origins, np.asarray(samples("lle_gp")["poses"])[:, :3],
+                               atol=1e-6)
+    # the early (rigid) model had no p0-p2 link: nothing drawn there before frame 39
+    assert min(scene.rec.rows(f"{base}/p0-p2/model/range", "LineStrips3D:strips")[0]) == 39
+
+
+def test_candidate_costs_over_time_as_plots(scene):
+    frames, vals = scene.rec.rows("/plots/cost/p0-p1/rigid", "Scalars:scalars")
+    assert frames == [9, 39]
+    np.testing.assert_allclose(np.ravel(vals), [5.0, 300.0])
+    frames, vals = scene.rec.rows("/plots/cost/p0-p1/rotational", "Scalars:scalars")
+    assert frames == [9, 39] and np.ravel(vals).tolist() == [7.0, -120.5]
+    for kind in ("prismatic", "lle_gp"):
+        assert scene.rec.rows(f"/plots/cost/p0-p1/{kind}", "Scalars:scalars")[0] == [39]
+    assert scene.rec.rows("/plots/cost/p0-p2/prismatic", "Scalars:scalars")[1] == [[-200.0]]
+
+
+def test_markdown_summary_and_blueprint(scene):
+    _, media = scene.rec.rows("/summary", "TextDocument:media_type")
+    assert all("markdown" in m[0] for m in media)
+    text = scene.rec.at("/summary", "TextDocument:text", 39)[0]
+    for word in ("rotational", "prismatic", "lle_gp", "| p0 | 1, 2 |", "0.975"):
+        assert word in text
+    assert "rigid" in scene.rec.at("/summary", "TextDocument:text", 9)[0]
+    bps = scene.rec.reader.blueprints()
+    assert bps
+    kinds = set()
+    for ch in scene.rec.reader.store(store=bps[-1]).stream().to_chunks():
+        rb = ch.to_record_batch()
+        if "ViewBlueprint:class_identifier" in rb.schema.names:
+            kinds |= {v[0] for v in rb.column("ViewBlueprint:class_identifier").to_pylist()}
+    assert {"3D", "2D", "Graph", "TimeSeries", "TextDocument"} <= kinds
+
+
+def test_unreadable_codec_skips_the_video_but_writes_the_rest(tmp_path, caplog):
+    video = tmp_path / "mp4v.mp4"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), FPS, (320, 240))
+    for _ in range(5):
+        w.write(np.zeros((240, 320, 3), np.uint8))
+    w.release()
+    path = tmp_path / "t.rrd"
+    with caplog.at_level(logging.WARNING, logger="vision_artic.recording"):
+        write_track_recording(path, video, INTRINSICS, make_tracks(), recording_id="r-1")
+    assert any("mp4v" in r.getMessage() or "codec" in r.getMessage() for r in caplog.records)
+    rec = Rec(path)
+    assert rec.entry.recording_id == "r-1"
+    assert rec.rows("/camera/image", "AssetVideo:blob")[1] == []
+    assert len(rec.rows("/camera/markers/7", "Transform3D:translation")[0]) == N_FRAMES
+
+
+def test_learn_recording_without_pairs_or_part_tracks(tmp_path):
+    path = tmp_path / "learn.rrd"
+    model = make_model(with_pairs=False)
+    write_learn_recording(path, make_tracks(), model)
+    rec = Rec(path)
+    assert "/camera/image" not in rec.batches  # no camera, no video
+    edges = rec.at("/graph/candidates", "GraphEdges:edges", 0)
+    assert len(edges) == 2 * 3  # the tree's links stand in for the missing pairs
+    _, trans = rec.rows("/camera/parts/p2", "Transform3D:translation")
+    assert len(trans) == N_FRAMES - len(GAP)
+    assert "| p0-p2 | prismatic |" in rec.at("/summary", "TextDocument:text", 0)[0]
+
+
+def test_bad_input_leaves_no_file(tmp_path):
+    path = tmp_path / "bad.rrd"
+    with pytest.raises(VisionArticError, match="links"):
+        write_learn_recording(path, make_tracks(), {"links": "nope"})
+    with pytest.raises(VisionArticError, match="video file not found"):
+        write_process_recording(path, tmp_path / "missing.mp4", INTRINSICS, make_tracks(),
+                                make_model())
+    assert list(tmp_path.iterdir()) == []

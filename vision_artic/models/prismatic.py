@@ -1,0 +1,165 @@
+"""Prismatic link: the child slides along a fixed axis of its parent (Eq. 10-11)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from vision_artic.geometry import check_transforms, make_transforms
+from vision_artic.models.base import LinkModel
+from vision_artic.models.robust import (
+    N_SIGMA,
+    RANSAC_SEED,
+    canonical_sign,
+    inlier_mask,
+    robust_mean_rotation,
+    sample_tuples,
+    subset,
+)
+
+#: RANSAC hypotheses (pairs of observations) drawn / kept (the longest ones).
+_N_PAIRS, _N_HYPOTHESES = 256, 128
+#: Observations the RANSAC hypotheses are scored on (evenly spaced subset).
+_N_SCORE = 400
+
+
+def _perp_dist(p: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Distances of points (..., n, 3) to lines through origin (..., 3) along unit axis."""
+    v = p - origin[..., None, :]
+    along = np.einsum("...ni,...i->...n", v, axis)
+    return np.linalg.norm(v - along[..., None] * axis[..., None, :], axis=-1)
+
+
+class PrismaticLink(LinkModel):
+    """The child translates along a unit axis ``e`` of the parent, orientation fixed.
+
+    ``parent_T_child(q) = [R; origin + q e]``, q in metres.
+
+    Fit (robust, deterministic): the fixed orientation is the robust rotation mean
+    (observations more than 3 robust standard deviations from it are outliers, unless
+    ``position_only``); RANSAC over pairs of the remaining observations proposes axes
+    (direction of the position difference), each scored by a truncated quadratic cost
+    of the distances to the line with threshold ``3 sigma_position``; the best line's
+    inliers are refined by PCA (principal direction of their positions), re-selecting
+    inliers within 3 robust standard deviations of the distance to the line, and the
+    orientation is re-averaged on them.
+
+    Latent origin: q = 0 at the *first inlier* observation (as in the paper, Eq. 10),
+    i.e. ``origin`` is that observation's position projected onto the line. The axis sign
+    is chosen so that the mean latent value of the inliers is >= 0 (the range is mostly
+    positive); when all observations coincide the axis is +x of the parent and the range
+    is zero.
+
+    ``n_params_ = 8``: the pose at q = 0 (6) plus the axis direction (2).
+
+    Attributes
+    ----------
+    axis_ : ndarray of shape (3,)
+        Unit sliding direction, parent frame.
+    origin_ : ndarray of shape (3,)
+        Child position at q = 0, parent frame, metres.
+    rotation_ : ndarray of shape (3, 3)
+        Fixed child orientation in the parent frame.
+    inliers_ : ndarray of shape (n_train,), bool
+        Observations the final fit used.
+    """
+
+    type_name = "prismatic"
+    n_dof = 1
+
+    def min_samples(self) -> int:
+        """Two observations define an axis."""
+        return 2
+
+    def fit(self, parent_T_child: np.ndarray, y: None = None) -> PrismaticLink:
+        """Fit on observations ``parent_T_child`` (n, 4, 4); returns self.
+
+        ``latent_range_`` is the range of the *inliers'* latent values (flipped poses and
+        other outliers do not widen it).
+        """
+        super().fit(parent_T_child, y)
+        q = self.project(check_transforms(parent_T_child)[self.inliers_])
+        self.latent_range_ = np.stack([q.min(axis=0), q.max(axis=0)], axis=1)
+        return self
+
+    def _fit(self, parent_T_child: np.ndarray) -> None:
+        T = parent_T_child
+        p = T[:, :3, 3]
+        n = len(T)
+        if self.position_only:
+            R0, rot_ok = np.eye(3), np.ones(n, dtype=bool)
+        else:
+            R0, rot_ok = robust_mean_rotation(T[:, :3, :3])
+        mask = self._ransac(p, rot_ok)
+        # refine on inliers: PCA line, re-select inliers by distance to it
+        for _ in range(4):
+            centre, axis = self._pca_line(p[mask])
+            new = inlier_mask(_perp_dist(p, centre, axis), 2) & rot_ok
+            if not new.any() or np.array_equal(new, mask):
+                break
+            mask = new
+        else:
+            centre, axis = self._pca_line(p[mask])
+        if not self.position_only:
+            R0 = Rotation.from_matrix(T[mask, :3, :3]).mean().as_matrix()
+        first = int(np.flatnonzero(mask)[0])
+        origin = centre + np.dot(p[first] - centre, axis) * axis
+        if np.mean((p[mask] - origin) @ axis) < 0:
+            axis = -axis
+        self.axis_ = axis
+        self.origin_ = origin
+        self.rotation_ = R0
+        self.inliers_ = mask
+        self.n_params_ = 8
+
+    def _ransac(self, p: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """Inlier mask (n,) of the best RANSAC line (all of ``ok`` if no hypothesis)."""
+        cand = np.flatnonzero(ok)
+        pairs = cand[sample_tuples(len(cand), 2, _N_PAIRS, np.random.default_rng(RANSAC_SEED))]
+        if len(pairs) == 0:
+            return ok.copy()
+        d = p[pairs[:, 1]] - p[pairs[:, 0]]
+        length = np.linalg.norm(d, axis=1)
+        order = np.argsort(-length, kind="stable")[:_N_HYPOTHESES]
+        order = order[length[order] > 1e-12]
+        if len(order) == 0:
+            return ok.copy()
+        axes = d[order] / length[order, None]
+        origins = p[pairs[order, 0]]
+        thr = N_SIGMA * self.sigma_position
+        score_idx = cand[subset(len(cand), _N_SCORE)]
+        dist = _perp_dist(p[score_idx][None], origins, axes)  # (k, m)
+        cost = np.minimum(dist / thr, 1.0) ** 2
+        best = int(np.argmin(cost.sum(axis=1)))
+        return (_perp_dist(p, origins[best], axes[best]) <= thr) & ok
+
+    @staticmethod
+    def _pca_line(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centroid (3,) and principal unit direction (3,), canonical sign, of points (m, 3).
+
+        +x when the points do not spread (fewer than two or all equal).
+        """
+        centre = p.mean(axis=0)
+        X = p - centre
+        if len(p) < 2 or not np.any(np.abs(X) > 1e-12):
+            return centre, np.array([1.0, 0.0, 0.0])
+        _, _, vt = np.linalg.svd(X, full_matrices=False)
+        return centre, canonical_sign(vt[0])
+
+    def project(self, parent_T_child: np.ndarray) -> np.ndarray:
+        """Latent q (n, 1) [m]: the position along the axis relative to ``origin_``."""
+        self._check_fitted()
+        T = check_transforms(parent_T_child, "parent_T_child")
+        return ((T[:, :3, 3] - self.origin_) @ self.axis_)[:, None]
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """Poses (n, 4, 4) ``[rotation_; origin_ + q axis_]`` for q (n, 1) [m]."""
+        self._check_fitted()
+        q = np.asarray(q, dtype=np.float64).reshape(-1, 1)
+        return make_transforms(self.rotation_[None], self.origin_ + q * self.axis_)
+
+    def params_dict(self) -> dict:
+        """``{"axis": [3] unit, "origin": [3] m, "quat_xyzw": [4]}``, all in the parent frame."""
+        self._check_fitted()
+        return {"axis": self.axis_.tolist(), "origin": self.origin_.tolist(),
+                "quat_xyzw": Rotation.from_matrix(self.rotation_).as_quat(canonical=True).tolist()}

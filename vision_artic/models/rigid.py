@@ -1,0 +1,73 @@
+"""Rigid link: the child does not move relative to its parent (Eq. 9)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from vision_artic.geometry import check_transforms, mean_transform
+from vision_artic.models.base import LinkModel
+from vision_artic.models.robust import inlier_mask, rotation_angle_between
+
+
+class RigidLink(LinkModel):
+    """A fixed transform between two parts, the robust mean of the observations.
+
+    The mean is :func:`vision_artic.geometry.mean_transform` (arithmetic mean of the
+    positions, chordal L2 mean of the rotations), re-fitted up to four times on the
+    observations within 3 robust standard deviations (estimated from the median residual)
+    of the current mean, in position and, unless ``position_only``, in orientation; a
+    flipped pose therefore does not bias it. No latent action (``n_dof = 0``);
+    ``n_params_ = 6`` (3 translation + 3 rotation; also with ``position_only``).
+
+    Parameters are those of :class:`~vision_artic.models.base.LinkModel`.
+
+    Attributes
+    ----------
+    parent_T_child_ : ndarray of shape (4, 4)
+        The fitted child pose in the parent frame (metres).
+    inliers_ : ndarray of shape (n_train,), bool
+        Observations the final mean was computed from.
+    """
+
+    type_name = "rigid"
+    n_dof = 0
+
+    def _fit(self, parent_T_child: np.ndarray) -> None:
+        T = parent_T_child
+        mask = np.ones(len(T), dtype=bool)
+        for _ in range(4):
+            M = mean_transform(T[mask])[0]
+            new = self._inliers(M, T)
+            if not new.any() or np.array_equal(new, mask):
+                break
+            mask = new
+        else:
+            M = mean_transform(T[mask])[0]
+        self.parent_T_child_ = M
+        self.inliers_ = mask
+        self.n_params_ = 6
+
+    def _inliers(self, M: np.ndarray, T: np.ndarray) -> np.ndarray:
+        ok = inlier_mask(np.linalg.norm(T[:, :3, 3] - M[:3, 3], axis=1), 3)
+        if not self.position_only:
+            ok &= inlier_mask(rotation_angle_between(M[None, :3, :3], T[:, :3, :3]), 3)
+        return ok
+
+    def project(self, parent_T_child: np.ndarray) -> np.ndarray:
+        """No latent action: an empty array of shape (n, 0)."""
+        self._check_fitted()
+        return np.zeros((len(check_transforms(parent_T_child, "parent_T_child")), 0))
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """The fixed pose (n, 4, 4) for each of the n rows of ``q`` (n, 0)."""
+        self._check_fitted()
+        n = len(np.atleast_2d(q)) if np.ndim(q) else 1
+        return np.broadcast_to(self.parent_T_child_, (n, 4, 4)).copy()
+
+    def params_dict(self) -> dict:
+        """``{"translation": [3] m, "quat_xyzw": [4]}``, the child pose in the parent frame."""
+        self._check_fitted()
+        M = self.parent_T_child_
+        return {"translation": M[:3, 3].tolist(),
+                "quat_xyzw": Rotation.from_matrix(M[:3, :3]).as_quat(canonical=True).tolist()}

@@ -1,0 +1,407 @@
+"""Rotational link: the child turns about a fixed axis of its parent (Eq. 12-13)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+from threadpoolctl import threadpool_limits
+
+from vision_artic.geometry import check_transforms, make_transforms
+from vision_artic.models.base import LinkModel
+from vision_artic.models.robust import (
+    N_SIGMA,
+    RANSAC_SEED,
+    canonical_sign,
+    inlier_mask,
+    perpendicular_basis,
+    robust_scale,
+    rot_about,
+    rotation_angle_between,
+    sample_tuples,
+    subset,
+    vee_antisym,
+)
+
+#: Largest radius [m] a fit may return; a straight motion (a drawer) fits a circle of
+#: this radius instead of an unbounded one.
+MAX_RADIUS_M = 100.0
+#: RANSAC: pairs drawn / kept (largest relative rotation), triples drawn.
+_N_PAIRS, _N_PAIR_HYP, _N_TRIPLES = 512, 96, 64
+#: Observations the hypotheses are scored on, and the refinement is run on.
+_N_SCORE, _N_REFINE = 300, 200
+_TWO_PI = 2.0 * math.pi
+
+
+def _angles(axis: np.ndarray, center: np.ndarray, p0: np.ndarray, R0: np.ndarray | None,
+            p: np.ndarray, R: np.ndarray | None, wp: float, wr: float) -> np.ndarray:
+    """Most likely rotation angles (k, m) [rad] of observations for k hinge hypotheses.
+
+    Hypothesis j turns the pose (``p0[j]``, ``R0[j]``) about the line through
+    ``center[j]`` along unit ``axis[j]`` (all (k, 3) / (k, 3, 3)). The angle minimises
+    ``wp |p_hat - p|^2 + wr ||R_hat - R||_F^2`` over the observations (``p`` (m, 3),
+    ``R`` (m, 3, 3)); both terms are ``const - 2 (a cos + b sin)``, so the minimiser is
+    ``atan2(b, a)`` with the terms' a and b summed. ``wr = 0`` or ``R is None``: positions
+    alone.
+    """
+    n = axis[:, None, :]
+    u0 = p0 - center
+    u0 = (u0 - np.sum(u0 * axis, axis=-1, keepdims=True) * axis)[:, None, :]
+    u = p[None] - center[:, None, :]
+    u = u - np.sum(u * n, axis=-1, keepdims=True) * n
+    a = wp * np.sum(u0 * u, axis=-1)
+    b = wp * np.sum(n * np.cross(u0, u), axis=-1)
+    if wr > 0 and R is not None and R0 is not None:
+        M = R[None] @ np.swapaxes(R0, 1, 2)[:, None]  # (k, m, 3, 3): R R0^T
+        Mn = (M @ axis[:, None, :, None])[..., 0]  # (k, m, 3)
+        tr = M[..., 0, 0] + M[..., 1, 1] + M[..., 2, 2]
+        a = a + wr * (tr - np.sum(n * Mn, axis=-1))
+        b = b + wr * np.sum(n * vee_antisym(M), axis=-1)
+    return np.arctan2(b, a)
+
+
+def _predict(axis: np.ndarray, center: np.ndarray, p0: np.ndarray, R0: np.ndarray,
+             theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (k, m, 3) and rotations (k, m, 3, 3) at angles ``theta`` (k, m)."""
+    Rn = rot_about(axis[:, None, :], theta)
+    pos = center[:, None, :] + np.einsum("kmij,kj->kmi", Rn, p0 - center)
+    return pos, Rn @ R0[:, None]
+
+
+def _cap_center(axis: np.ndarray, center: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Centres (k, 3) moved towards ``ref`` (k, 3) so no radius exceeds MAX_RADIUS_M."""
+    d = ref - center
+    d_in = d - np.sum(d * axis, axis=-1, keepdims=True) * axis
+    r = np.linalg.norm(d_in, axis=-1, keepdims=True)
+    scale = np.where(r > MAX_RADIUS_M, 1.0 - MAX_RADIUS_M / np.maximum(r, 1e-300), 0.0)
+    return center + scale * d_in
+
+
+def _latent(phi: np.ndarray, cut: float) -> np.ndarray:
+    """Angles ``phi`` [rad] mapped into the window [cut, cut + 2 pi)."""
+    return cut + np.mod(phi - cut, _TWO_PI)
+
+
+def _cut_in_largest_gap(phi: np.ndarray) -> float:
+    """A cut angle in (-2 pi, 0] in the middle of the largest gap between angles ``phi``."""
+    a = np.sort(np.mod(phi, _TWO_PI))
+    gaps = np.diff(np.r_[a, a[0] + _TWO_PI])
+    i = int(np.argmax(gaps))
+    g = float(np.mod(a[i] + 0.5 * gaps[i], _TWO_PI))
+    return g - _TWO_PI if g > 0 else 0.0
+
+
+class RotationalLink(LinkModel):
+    """The child rotates about an axis ``n`` through a centre ``c`` of the parent.
+
+    ``parent_T_child(q) = [R_c(n), c] @ rot_z(q) @ r`` (Eq. 13): a frame at ``c`` whose z
+    is ``n``, turned by q [rad] about that z, then the rigid offset ``r``. Equivalently
+    ``parent_T_child(q) = A(q) @ T0`` with A(q) the rotation by q about the line (c, n)
+    and T0 the pose at q = 0.
+
+    Fit (robust, deterministic):
+
+    - Hypotheses: with orientations, pairs of observations with the largest relative
+      rotations (axis = direction of the rotation vector of ``R_b R_a^T``, centre = the
+      least-squares solution of ``(I - R_ab) c = t_b - R_ab t_a``), plus circles through
+      triples of positions (both axis signs); ``position_only``: circles through triples.
+      Each is scored on up to 300 observations with a truncated quadratic cost
+      (thresholds ``3 sigma_position`` and ``3 sigma_orientation``).
+    - Refinement: ``scipy.optimize.least_squares`` (``soft_l1`` loss) over the axis
+      direction, the centre in the plane and T0, each observation at its closed-form most
+      likely angle, on up to 300 inliers, residuals scaled by robust noise estimates;
+      then the inliers are re-selected (3 robust standard deviations) and it is run again.
+      ``position_only`` is initialised by an algebraic (Kasa) circle fit in the PCA plane.
+    - Latent value of an observation: the angle minimising
+      ``|p_hat - p|^2 / sigma_position^2 + ||R_hat - R||_F^2 / (2 sigma_orientation^2)``,
+      closed form (``atan2``); positions alone with ``position_only``.
+    - q = 0 at the first inlier observation; the angles are unwrapped in a window of
+      width 2 pi cut in the middle of the largest angular gap of the training data; the
+      axis sign is chosen so that the mean latent value of the inliers is >= 0.
+    - The radius is capped at ``MAX_RADIUS_M`` (a straight motion fits a huge circle).
+
+    ``n_params_ = 10``: the axis (2), the centre in the plane orthogonal to it (2) and
+    the offset ``r`` (6).
+
+    Attributes
+    ----------
+    axis_ : ndarray of shape (3,)
+        Unit rotation axis, parent frame.
+    center_ : ndarray of shape (3,)
+        The point of the axis closest to the mean inlier position, parent frame, metres.
+    radius_ : float
+        Distance of the child origin from the axis, metres.
+    parent_T_zero_ : ndarray of shape (4, 4)
+        Child pose at q = 0 (T0), parent frame.
+    offset_ : ndarray of shape (4, 4)
+        The rigid offset ``r`` (child pose in the rotated hinge frame).
+    cut_ : float
+        Lower end [rad] of the 2 pi window latent values are reported in.
+    inliers_ : ndarray of shape (n_train,), bool
+        Observations the final fit used.
+    """
+
+    type_name = "rotational"
+    n_dof = 1
+
+    def min_samples(self) -> int:
+        """Two poses define a hinge; three positions define a circle (position_only)."""
+        return 3 if self.position_only else 2
+
+    # ---- fit --------------------------------------------------------------------------
+    def _weights(self, sp: float, sr: float) -> tuple[float, float]:
+        return 1.0 / sp**2, (0.0 if self.position_only else 0.5 / sr**2)
+
+    def fit(self, parent_T_child: np.ndarray, y: None = None) -> RotationalLink:
+        """Fit on observations ``parent_T_child`` (n, 4, 4); returns self.
+
+        ``latent_range_`` is the range of the *inliers'* latent values (flipped poses and
+        other outliers do not widen it).
+        """
+        super().fit(parent_T_child, y)
+        q = self.project(check_transforms(parent_T_child)[self.inliers_])
+        self.latent_range_ = np.stack([q.min(axis=0), q.max(axis=0)], axis=1)
+        return self
+
+    def _fit(self, parent_T_child: np.ndarray) -> None:
+        # one BLAS thread: least_squares' small SVDs are much slower multi-threaded on a
+        # loaded machine (150 ms instead of 1 ms for a 1800 x 10 Jacobian, measured)
+        with threadpool_limits(1, user_api="blas"):
+            self._fit_hinge(parent_T_child)
+
+    def _fit_hinge(self, parent_T_child: np.ndarray) -> None:
+        T = parent_T_child
+        p = T[:, :3, 3]
+        R = None if self.position_only else T[:, :3, :3]
+        hyp = self._hypotheses(p, R)
+        if hyp is None:  # no motion to learn from: a degenerate hinge, q = 0 everywhere
+            axis, center = np.array([0.0, 0.0, 1.0]), p.mean(axis=0)
+            p0, R0 = p[0], (np.eye(3) if R is None else R[0])
+            mask = np.ones(len(T), dtype=bool)
+        else:
+            axis, center, p0, R0, mask = self._ransac(hyp, p, R)
+            if self.position_only:
+                axis, center, p0 = self._kasa_init(p[mask], axis, center, p0)
+            for _ in range(2):
+                axis, center, p0, R0, sp, sr = self._refine(axis, center, p0, R0,
+                                                            p[mask], None if R is None
+                                                            else R[mask])
+                e_p, e_r = self._errors(axis, center, p0, R0, p, R, *self._weights(sp, sr))
+                new = inlier_mask(e_p, 2 if R is None else 3)
+                if R is not None:
+                    new &= inlier_mask(e_r, 3)
+                if new.sum() < self.min_samples():
+                    break
+                mask = new
+        self._finalise(axis, center, p0, R0, p, R, mask)
+        self.n_params_ = 10
+
+    def _hypotheses(self, p: np.ndarray, R: np.ndarray | None):
+        """Stacked hypotheses (axis, center, p0, R0) (k, ...) or None without motion."""
+        rng = np.random.default_rng(RANSAC_SEED)
+        axes, centers, refs, rots = [], [], [], []
+        n = len(p)
+        if R is not None:
+            pairs = sample_tuples(n, 2, _N_PAIRS, rng)
+            if len(pairs):
+                a, b = pairs[:, 0], pairs[:, 1]
+                M = R[b] @ np.swapaxes(R[a], 1, 2)
+                rv = Rotation.from_matrix(M).as_rotvec()
+                ang = np.linalg.norm(rv, axis=1)
+                order = np.argsort(-ang, kind="stable")[:_N_PAIR_HYP]
+                order = order[ang[order] > 1e-6]
+                if len(order):
+                    a, b, M = a[order], b[order], M[order]
+                    ax = rv[order] / ang[order, None]
+                    rhs = p[b] - np.einsum("kij,kj->ki", M, p[a])
+                    c = np.einsum("kij,kj->ki", np.linalg.pinv(np.eye(3) - M, rcond=1e-9), rhs)
+                    axes.append(ax)
+                    centers.append(_cap_center(ax, c, p[a]))
+                    refs.append(a)
+        triples = sample_tuples(n, 3, _N_TRIPLES if R is not None else 3 * _N_TRIPLES, rng)
+        if len(triples):
+            pa, pb, pc = p[triples[:, 0]], p[triples[:, 1]], p[triples[:, 2]]
+            u, v = pb - pa, pc - pa
+            w = np.cross(u, v)
+            w2 = np.sum(w * w, axis=1)
+            ok = w2 > 1e-24
+            if ok.any():
+                u, v, w, w2, pa = u[ok], v[ok], w[ok], w2[ok], pa[ok]
+                c = pa + (np.sum(u * u, axis=1)[:, None] * np.cross(v, w)
+                          + np.sum(v * v, axis=1)[:, None] * np.cross(w, u)) / (2 * w2[:, None])
+                ax = w / np.sqrt(w2)[:, None]
+                c = _cap_center(ax, c, pa)
+                ia = triples[ok, 0]
+                signs = (1.0, -1.0) if R is not None else (1.0,)
+                for s in signs:
+                    axes.append(s * ax)
+                    centers.append(c)
+                    refs.append(ia)
+        if not axes:
+            return None
+        ref = np.concatenate(refs)
+        for idx in refs:
+            rots.append(np.eye(3)[None].repeat(len(idx), 0) if R is None else R[idx])
+        return (np.concatenate(axes), np.concatenate(centers), p[ref], np.concatenate(rots))
+
+    def _errors(self, axis, center, p0, R0, p, R, wp, wr):
+        """Position and orientation errors (m,) of one hinge at its most likely angles."""
+        th = _angles(axis[None], center[None], p0[None], R0[None], p, R, wp, wr)
+        pos, rot = _predict(axis[None], center[None], p0[None], R0[None], th)
+        e_p = np.linalg.norm(pos[0] - p, axis=1)
+        e_r = np.zeros(len(p)) if R is None else rotation_angle_between(rot[0], R)
+        return e_p, e_r
+
+    def _ransac(self, hyp, p, R):
+        axes, centers, p0s, R0s = hyp
+        idx = subset(len(p), _N_SCORE)
+        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
+        th = _angles(axes, centers, p0s, R0s, p[idx], None if R is None else R[idx], wp, wr)
+        pos, rot = _predict(axes, centers, p0s, R0s, th)
+        tp, tr = N_SIGMA * self.sigma_position, N_SIGMA * self.sigma_orientation
+        cost = np.minimum(np.linalg.norm(pos - p[idx][None], axis=-1) / tp, 1.0) ** 2
+        if R is not None:
+            cost = cost + np.minimum(rotation_angle_between(rot, R[idx][None]) / tr, 1.0) ** 2
+        cost = np.where(np.isfinite(cost), cost, 2.0).sum(axis=1)
+        j = int(np.argmin(cost))
+        axis, center, p0, R0 = axes[j], centers[j], p0s[j], R0s[j]
+        e_p, e_r = self._errors(axis, center, p0, R0, p, R, wp, wr)
+        mask = e_p <= tp
+        if R is not None:
+            mask &= e_r <= tr
+        if mask.sum() < self.min_samples():
+            mask = np.ones(len(p), dtype=bool)
+        return axis, center, p0, R0, mask
+
+    @staticmethod
+    def _kasa_init(p, axis, center, p0):
+        """Plane by PCA and circle by the algebraic (Kasa) fit of inlier positions (m, 3).
+
+        Keeps the RANSAC hypothesis when the points do not define a plane or a sane circle.
+        """
+        m = p.mean(axis=0)
+        _, s, vt = np.linalg.svd(p - m, full_matrices=False)
+        if len(s) < 3 or not s[2] < 0.5 * s[1]:
+            return axis, center, p0
+        n = vt[2] if np.dot(vt[2], axis) >= 0 else -vt[2]
+        u, v = perpendicular_basis(n)
+        x, y = (p - m) @ u, (p - m) @ v
+        A = np.column_stack([x, y, np.ones_like(x)])
+        sol, *_ = np.linalg.lstsq(A, -(x * x + y * y), rcond=None)
+        cx, cy = -0.5 * sol[0], -0.5 * sol[1]
+        r2 = cx * cx + cy * cy - sol[2]
+        if not (np.isfinite(r2) and 0 < r2 < MAX_RADIUS_M**2):
+            return axis, center, p0
+        c = m + cx * u + cy * v
+        d = p[0] - c
+        d_in = d - np.dot(d, n) * n
+        nd = np.linalg.norm(d_in)
+        if nd < 1e-12:
+            return axis, center, p0
+        return n, c, c + math.sqrt(r2) * d_in / nd
+
+    def _refine(self, axis, center, p0, R0, p, R):
+        """Least-squares refinement of one hinge on inliers; returns it and noise scales."""
+        idx = subset(len(p), _N_REFINE)
+        p, R = p[idx], (None if R is None else R[idx])
+        e_p, e_r = self._errors(axis, center, p0, R0, p, R,
+                                *self._weights(self.sigma_position, self.sigma_orientation))
+        sp = max(robust_scale(e_p, 3), 1e-3 * self.sigma_position, 1e-9)
+        sr = max(robust_scale(e_r, 3), 1e-3 * self.sigma_orientation, 1e-9)
+        wp, wr = self._weights(sp, sr)
+        u1, u2 = perpendicular_basis(axis)
+
+        def unpack(x):
+            n = axis + x[0] * u1 + x[1] * u2
+            n = n / np.linalg.norm(n)
+            c = center + x[2] * u1 + x[3] * u2
+            q0 = p0 + x[4:7]
+            Q0 = R0 if R is None else Rotation.from_rotvec(x[7:10]).as_matrix() @ R0
+            return n, c, q0, Q0
+
+        def fun(x):
+            n, c, q0, Q0 = unpack(x)
+            th = _angles(n[None], c[None], q0[None], Q0[None], p, R, wp, wr)
+            pos, rot = _predict(n[None], c[None], q0[None], Q0[None], th)
+            res = ((pos[0] - p) / sp).ravel()
+            if R is None:
+                return res
+            E = np.swapaxes(rot[0], 1, 2) @ R
+            return np.concatenate([res, (0.5 / sr) * vee_antisym(E).ravel()])
+
+        x0 = np.zeros(7 if R is None else 10)
+        with np.errstate(all="ignore"):
+            sol = least_squares(fun, x0, loss="soft_l1", f_scale=2.0, x_scale="jac",
+                                max_nfev=60)
+        x = sol.x if np.all(np.isfinite(sol.x)) else x0
+        n, c, q0, Q0 = unpack(x)
+        c = _cap_center(n[None], c[None], q0[None])[0]
+        return n, c, q0, Q0, sp, sr
+
+    def _finalise(self, axis, center, p0, R0, p, R, mask) -> None:
+        """Canonical centre, T0 at the first inlier, the latent window and the axis sign."""
+        axis = canonical_sign(axis / np.linalg.norm(axis))
+        first = int(np.flatnonzero(mask)[0])
+        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
+        Rf = None if R is None else R[first:first + 1]
+        th = _angles(axis[None], center[None], p0[None], R0[None], p[first:first + 1], Rf,
+                     wp, wr)
+        pos, rot = _predict(axis[None], center[None], p0[None], R0[None], th)
+        p0, R0 = pos[0, 0], rot[0, 0]
+        mean_p = p[mask].mean(axis=0)
+        center = center + np.dot(mean_p - center, axis) * axis
+        self.axis_, self.center_, self.parent_T_zero_ = axis, center, make_transforms(R0, p0)[0]
+        self.cut_ = 0.0
+        phi = self._phi(p[mask], None if R is None else R[mask])
+        cut = _cut_in_largest_gap(phi)
+        if np.mean(_latent(phi, cut)) < 0:
+            self.axis_ = -axis
+            phi = -phi
+            cut = _cut_in_largest_gap(phi)
+        self.cut_ = cut
+        self.inliers_ = mask
+        d = p0 - center
+        d_in = d - np.dot(d, self.axis_) * self.axis_
+        self.radius_ = float(np.linalg.norm(d_in))
+        x = d_in / self.radius_ if self.radius_ > 1e-12 else perpendicular_basis(self.axis_)[0]
+        hinge = make_transforms(np.column_stack([x, np.cross(self.axis_, x), self.axis_]),
+                                center)[0]
+        self.parent_T_hinge_ = hinge
+        self.offset_ = np.linalg.inv(hinge) @ self.parent_T_zero_
+
+    # ---- interface --------------------------------------------------------------------
+    def _phi(self, p: np.ndarray, R: np.ndarray | None) -> np.ndarray:
+        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
+        T0 = self.parent_T_zero_
+        return _angles(self.axis_[None], self.center_[None], T0[None, :3, 3], T0[None, :3, :3],
+                       p, R, wp, wr)[0]
+
+    def project(self, parent_T_child: np.ndarray) -> np.ndarray:
+        """Latent angle q (n, 1) [rad] of each observation (closed-form most likely value)."""
+        self._check_fitted()
+        T = check_transforms(parent_T_child, "parent_T_child")
+        phi = self._phi(T[:, :3, 3], None if self.position_only else T[:, :3, :3])
+        return _latent(phi, self.cut_)[:, None]
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """Poses (n, 4, 4) ``parent_T_hinge @ rot_z(q) @ offset`` for q (n, 1) [rad]."""
+        self._check_fitted()
+        q = np.asarray(q, dtype=np.float64).reshape(-1)
+        Rz = make_transforms(Rotation.from_rotvec(q[:, None] * np.array([0.0, 0.0, 1.0])),
+                             np.zeros((len(q), 3)))
+        return self.parent_T_hinge_ @ Rz @ self.offset_
+
+    def params_dict(self) -> dict:
+        """``axis`` [3] unit and ``center`` [3] m (parent frame), ``radius`` m, ``offset``
+        (``translation`` m, ``quat_xyzw``: the rigid r after the rotation) and
+        ``latent_cut`` (rad, lower end of the window latent values are reported in)."""
+        self._check_fitted()
+        r = self.offset_
+        return {"axis": self.axis_.tolist(), "center": self.center_.tolist(),
+                "radius": self.radius_,
+                "offset": {"translation": r[:3, 3].tolist(),
+                           "quat_xyzw": Rotation.from_matrix(r[:3, :3])
+                           .as_quat(canonical=True).tolist()},
+                "latent_cut": self.cut_}

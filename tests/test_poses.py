@@ -1,0 +1,119 @@
+"""Planar pose estimation, ambiguity resolution over time, smoothing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from test_detect import camera_720p, marker_corners_3d, pose, project
+
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import pose_errors
+from vision_artic.poses import (
+    estimate_pose,
+    is_valid_pose,
+    marker_object_points,
+    resolve_ambiguity,
+    rotation_angle,
+    smooth_track,
+)
+
+
+def test_object_points_match_contract():
+    pts = marker_object_points(0.1)
+    assert np.allclose(pts, marker_corners_3d(0.1))
+    assert np.allclose(pts[0], [-0.05, 0.05, 0])  # top-left, y up
+
+
+def test_exact_corners_give_exact_pose():
+    cam = camera_720p(np.array([-0.2, 0.05, 0.001, -0.001, 0.0]))
+    T = pose((0.1, -0.05, 1.0), (25, -10, 40))
+    c = project(cam, T, marker_corners_3d(0.06))
+    cand = estimate_pose(c, 0.06, cam)
+    dp, dr = pose_errors(cand.cam_T_marker[:1], T)
+    assert dp[0] < 1e-6 and dr[0] < 1e-6
+    assert cand.reproj_err[0] < 1e-6 and 0 <= cand.ambiguity <= 1
+    # the second solution is the mirrored one: a clearly different rotation
+    assert rotation_angle(cand.cam_T_marker[1, :3, :3], T[:3, :3]) > np.radians(10)
+    with pytest.raises(VisionArticError, match="positive"):
+        estimate_pose(c, 0.0, cam)
+
+
+def _noisy_sequence(n=150, distance=2.0, size=0.06, noise_px=0.3, seed=0):
+    """A small marker swinging slowly at ``distance``: ground truth and both solutions."""
+    rng = np.random.default_rng(seed)
+    cam = camera_720p()
+    frames = np.arange(n)
+    gt, cands, errs = [], [], []
+    for i in frames:
+        a = 25 * np.sin(2 * np.pi * i / 90)
+        T = pose((0.15, 0.05, distance), (a, 12 + 0.2 * a, 5 + i * 0.5))
+        c = project(cam, T, marker_corners_3d(size)) + rng.normal(0, noise_px, (4, 2))
+        cand = estimate_pose(c, size, cam)
+        gt.append(T)
+        cands.append(cand.cam_T_marker)
+        errs.append(cand.reproj_err)
+    return frames, np.array(gt), np.array(cands), np.array(errs)
+
+
+def _flips(T_hat, T_gt, thr_deg=15.0):
+    return int(np.sum(np.degrees(pose_errors(T_hat, T_gt)[1]) > thr_deg))
+
+
+def test_temporal_resolution_removes_flips():
+    frames, gt, cands, errs = _noisy_sequence()
+    baseline = cands[:, 0]  # the lower reprojection error
+    n_base = _flips(baseline, gt)
+    assert n_base >= 5  # the ambiguity is real at this size
+    choice = resolve_ambiguity(frames, cands, errs)
+    ours = cands[np.arange(len(frames)), choice]
+    assert _flips(ours, gt) == 0
+    # with a gap in the middle the two halves are still resolved
+    keep = np.r_[0:60, 100:150]
+    choice = resolve_ambiguity(frames[keep], cands[keep], errs[keep])
+    assert _flips(cands[keep, choice], gt[keep]) == 0
+
+
+def test_resolution_follows_clear_evidence():
+    """A single observation, or clear reprojection errors, pick the better solution."""
+    frames, gt, cands, errs = _noisy_sequence(n=5, distance=0.5, noise_px=0.05)
+    choice = resolve_ambiguity(frames, cands, errs)
+    assert np.all(choice == 0)
+    assert resolve_ambiguity(frames[:0], cands[:0], errs[:0]).shape == (0,)
+
+
+def test_invalid_candidates_never_chosen():
+    frames, gt, cands, errs = _noisy_sequence(n=10)
+    cands = cands.copy()
+    cands[3, 0, :3, :3] = -cands[3, 0, :3, :3]  # det -1
+    cands[5, 0, 0, 0] = np.nan
+    choice = resolve_ambiguity(frames, cands, errs)
+    assert choice[3] == 1 and choice[5] == 1
+    assert not is_valid_pose(cands[3, 0]) and not is_valid_pose(cands[5, 0])
+    assert is_valid_pose(cands[3, 1])
+
+
+def test_smoothing_no_lag_and_resets_on_jump():
+    n = 60
+    frames = np.arange(n)
+    rots = Rotation.from_rotvec(np.outer(frames * 0.01, [0.3, 1.0, 0.2]) /
+                                np.linalg.norm([0.3, 1.0, 0.2]))
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, :3] = rots.as_matrix()
+    T[:, :3, 3] = np.c_[0.002 * frames, np.zeros(n), 1.0 + 0.001 * frames]
+    rng = np.random.default_rng(1)
+    noisy = T.copy()
+    noisy[:, :3, 3] += rng.normal(0, 0.001, (n, 3))
+    sm = smooth_track(frames, noisy)
+    dp_raw, _ = pose_errors(noisy[20:], T[20:])
+    dp_sm, dr_sm = pose_errors(sm[20:], T[20:])
+    assert np.mean(dp_sm) < 0.8 * np.mean(dp_raw)  # less noise
+    # no lag: the mean signed error along the motion stays small
+    assert abs(np.mean((sm - T)[20:, 0, 3])) < 3e-4
+    # a jump (a flip-sized rotation) restarts the filter: the output follows at once
+    jumped = T.copy()
+    flip = Rotation.from_euler("x", 40, degrees=True).as_matrix()
+    jumped[30:, :3, :3] = flip @ jumped[30:, :3, :3]
+    sj = smooth_track(frames, jumped)
+    assert pose_errors(sj[30:31], jumped[30:31])[1][0] < 1e-6
+    assert np.all(is_valid_pose(sj))

@@ -1,0 +1,402 @@
+"""Fiducial marker detection: ``cv2.aruco.ArucoDetector`` plus an unbiased corner refinement.
+
+OpenCV's corners (refinement NONE, SUBPIX, CONTOUR) sit 0.2-0.8 px inside the true
+edge of the black square, and APRILTAG refinement is offset by +0.5 px and slow
+(see TOOLCHAIN.md). :func:`detect_markers` therefore refines every detected quad with
+an edge-line fit (``refinement="edge"``, the default): along each side it samples the
+image on short normals (bilinear, ``cv2.remap``), locates the black-to-white step as the
+centroid of the positive intensity gradient, fits a straight line to those edge points
+(in the undistorted image when the camera has distortion) and intersects adjacent lines.
+
+Pixel convention: OpenCV's, the centre of pixel (0, 0) is at (0, 0).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from vision_artic.errors import VisionArticError
+from vision_artic.io.calibration import CameraIntrinsics
+
+log = logging.getLogger(__name__)
+
+#: cv2.undistortPoints iterates 5 times by default: too few for strong distortion.
+UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-10)
+
+#: Refinement methods: ours ("edge") or OpenCV's own.
+REFINEMENTS = {
+    "edge": cv2.aruco.CORNER_REFINE_NONE,
+    "none": cv2.aruco.CORNER_REFINE_NONE,
+    "subpix": cv2.aruco.CORNER_REFINE_SUBPIX,
+    "contour": cv2.aruco.CORNER_REFINE_CONTOUR,
+    "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
+}
+
+
+def dictionary_names() -> list[str]:
+    """The OpenCV predefined dictionary names accepted by ``--dict`` (``DICT_...``)."""
+    return sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_")
+                  and isinstance(getattr(cv2.aruco, n), int))
+
+
+def get_dictionary(name: str) -> cv2.aruco.Dictionary:
+    """The predefined dictionary called ``name`` (e.g. ``DICT_APRILTAG_36h11``).
+
+    Raises :class:`VisionArticError` for an unknown name, listing the valid ones.
+    """
+    key = name.strip()
+    if not key.upper().startswith("DICT_"):
+        key = "DICT_" + key
+    value = getattr(cv2.aruco, key, None)
+    if not isinstance(value, int):
+        # case-insensitive match (DICT_APRILTAG_36H11 and DICT_APRILTAG_36h11 both exist)
+        matches = [n for n in dictionary_names() if n.lower() == key.lower()]
+        if not matches:
+            raise VisionArticError(
+                f"unknown marker dictionary {name!r}; use one of {', '.join(dictionary_names())}")
+        value = getattr(cv2.aruco, matches[0])
+    return cv2.aruco.getPredefinedDictionary(value)
+
+
+@dataclass
+class Detections:
+    """Markers found in one image.
+
+    Attributes
+    ----------
+    ids : ndarray of shape (n,), int64
+        Marker ids.
+    corners : ndarray of shape (n, 4, 2), float64
+        Image corners in pixels (OpenCV's convention, pixel centres at integers), in
+        OpenCV's detection order: the marker's top-left, top-right, bottom-right,
+        bottom-left as printed.
+    confidence : ndarray of shape (n,), float64
+        OpenCV's detection confidence in [0, 1] (1: every bit cell read cleanly).
+    """
+
+    ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    corners: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 2)))
+    confidence: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def select(self, mask: np.ndarray) -> Detections:
+        """The detections where ``mask`` (bool (n,) or indices) holds."""
+        return Detections(self.ids[mask], self.corners[mask], self.confidence[mask])
+
+
+@dataclass
+class MarkerDetector:
+    """An ``ArucoDetector`` set up for one dictionary, with our corner refinement.
+
+    Build it with :func:`make_detector`; use it with :func:`detect_markers`.
+
+    Attributes
+    ----------
+    dictionary_name : str
+    dictionary : cv2.aruco.Dictionary
+    aruco : cv2.aruco.ArucoDetector
+    refinement : str
+        One of :data:`REFINEMENTS`.
+    min_confidence : float
+        Detections with a lower OpenCV confidence are dropped.
+    allowed_ids : frozenset of int or None
+        When set, other ids are never reported.
+    intrinsics : CameraIntrinsics or None
+        When given and distorted, edge lines are fitted in the undistorted image.
+    """
+
+    dictionary_name: str
+    dictionary: cv2.aruco.Dictionary
+    aruco: cv2.aruco.ArucoDetector
+    refinement: str = "edge"
+    min_confidence: float = 0.0
+    allowed_ids: frozenset[int] | None = None
+    intrinsics: CameraIntrinsics | None = None
+
+    @property
+    def n_ids(self) -> int:
+        """Number of markers in the dictionary (valid ids are 0 .. n_ids - 1)."""
+        return int(self.dictionary.bytesList.shape[0])
+
+    @property
+    def modules(self) -> int:
+        """Cells across a marker, border included (markerSize + 2)."""
+        return int(self.dictionary.markerSize) + 2
+
+
+def detector_parameters(refinement: str = "edge", max_bit_error: float | None = None,
+                        min_marker_perimeter_rate: float = 0.02,
+                        ) -> cv2.aruco.DetectorParameters:
+    """The ``DetectorParameters`` we use.
+
+    Parameters
+    ----------
+    refinement : str
+        One of :data:`REFINEMENTS`; "edge" runs OpenCV without refinement.
+    max_bit_error : float or None
+        OpenCV's ``errorCorrectionRate`` (fraction of the dictionary's correction
+        capacity that may be used); lower rejects more false detections. None keeps
+        OpenCV's default (0.6).
+    min_marker_perimeter_rate : float
+        Smallest marker perimeter relative to the larger image side (0.02: a 1280 px
+        wide image finds squares from about 6 px a side).
+
+    Notes
+    -----
+    Adaptive-threshold windows 5 to 25 px in steps of 10 (OpenCV: 3 to 23 step 10)
+    keep small and large markers while saving some time.
+    """
+    if refinement not in REFINEMENTS:
+        raise VisionArticError(
+            f"unknown corner refinement {refinement!r}; use one of {', '.join(REFINEMENTS)}")
+    p = cv2.aruco.DetectorParameters()
+    p.cornerRefinementMethod = REFINEMENTS[refinement]
+    p.adaptiveThreshWinSizeMin = 5
+    p.adaptiveThreshWinSizeMax = 25
+    p.adaptiveThreshWinSizeStep = 10
+    p.minMarkerPerimeterRate = float(min_marker_perimeter_rate)
+    if max_bit_error is not None:
+        p.errorCorrectionRate = float(max_bit_error)
+    return p
+
+
+def make_detector(dictionary: str = "DICT_APRILTAG_36h11", *, refinement: str = "edge",
+                  min_confidence: float = 0.0, max_bit_error: float | None = None,
+                  allowed_ids: set[int] | frozenset[int] | None = None,
+                  intrinsics: CameraIntrinsics | None = None,
+                  min_marker_perimeter_rate: float = 0.02,
+                  parameters: cv2.aruco.DetectorParameters | None = None) -> MarkerDetector:
+    """Set up a :class:`MarkerDetector` for the dictionary called ``dictionary``.
+
+    ``parameters`` replaces our :func:`detector_parameters` entirely (the plain
+    baseline passes ``cv2.aruco.DetectorParameters()``).
+    """
+    d = get_dictionary(dictionary)
+    if parameters is None:
+        parameters = detector_parameters(refinement, max_bit_error, min_marker_perimeter_rate)
+    elif refinement not in REFINEMENTS:
+        raise VisionArticError(f"unknown corner refinement {refinement!r}")
+    if not 0.0 <= min_confidence <= 1.0:
+        raise VisionArticError(f"min_confidence must be in [0, 1], got {min_confidence}")
+    allowed = None if allowed_ids is None else frozenset(int(i) for i in allowed_ids)
+    return MarkerDetector(dictionary, d, cv2.aruco.ArucoDetector(d, parameters), refinement,
+                          float(min_confidence), allowed, intrinsics)
+
+
+def _to_gray(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if image.ndim == 2:
+        return image
+    if image.ndim == 3 and image.shape[2] == 3:
+        return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if image.ndim == 3 and image.shape[2] == 4:
+        return cv2.cvtColor(image, cv2.COLOR_BGRA2GRAY)
+    if image.ndim == 3 and image.shape[2] == 1:
+        return image[:, :, 0]
+    raise VisionArticError(f"image must be grey or BGR, got shape {image.shape}")
+
+
+def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector) -> Detections:
+    """Detect markers in one image.
+
+    Parameters
+    ----------
+    image_bgr : ndarray of shape (h, w, 3) or (h, w), uint8
+        BGR or grey image.
+    detector : MarkerDetector
+        From :func:`make_detector`.
+
+    Returns
+    -------
+    Detections
+        Sorted by id; ids outside ``allowed_ids`` or below ``min_confidence`` dropped.
+        Corners refined by ``detector.refinement``.
+    """
+    gray = _to_gray(image_bgr)
+    corners, ids, conf, _ = detector.aruco.detectMarkersWithConfidence(gray)
+    if ids is None or len(ids) == 0:
+        return Detections()
+    ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+    c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+    conf = np.asarray(conf, dtype=np.float64).reshape(-1)
+    keep = (ids >= 0) & (ids < detector.n_ids) & (conf >= detector.min_confidence)
+    if detector.allowed_ids is not None:
+        keep &= np.isin(ids, np.fromiter(detector.allowed_ids, np.int64, len(detector.allowed_ids)))
+    ids, c, conf = ids[keep], c[keep], conf[keep]
+    # a marker id seen twice in one frame is ambiguous: keep the more confident one
+    if len(ids) != len(np.unique(ids)):
+        order = np.lexsort((-conf, ids))
+        ids, c, conf = ids[order], c[order], conf[order]
+        first = np.r_[True, ids[1:] != ids[:-1]]
+        ids, c, conf = ids[first], c[first], conf[first]
+    order = np.argsort(ids, kind="stable")
+    ids, c, conf = ids[order], c[order], conf[order]
+    if detector.refinement == "edge" and len(ids):
+        c = refine_corners_edge(gray, c, detector.modules, detector.intrinsics)
+    return Detections(ids, c, conf)
+
+
+def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
+                        intrinsics: CameraIntrinsics | None = None,
+                        step_px: float = 0.25, margin_cells: float = 0.6,
+                        margin_px: float = 0.0, noise_floor: float = 0.05,
+                        half_window_cells: float = 0.5) -> np.ndarray:
+    """Refine marker quads by fitting a line to each side's black-to-white edge.
+
+    Parameters
+    ----------
+    gray : ndarray of shape (h, w), uint8
+        Grey image.
+    corners : ndarray of shape (n, 4, 2)
+        Initial quads in pixels (any consistent winding).
+    modules : int
+        Cells across the marker, border included (the inner black border is one cell
+        wide, which bounds how far inside the edge we may sample).
+    intrinsics : CameraIntrinsics or None
+        With distortion, edge points are undistorted before the line fit and the
+        corners distorted back, so that the sides are straight.
+    step_px : float
+        Sampling step along each normal, pixels.
+    margin_cells, margin_px : float
+        Edge samples keep this far (the larger of the two) from each corner.
+    noise_floor : float
+        Fraction of each profile's peak gradient subtracted before the centroid.
+    half_window_cells : float
+        Half-width of the centroid window about the edge, in cells.
+
+    Returns
+    -------
+    ndarray of shape (n, 4, 2), float64
+        Refined corners; a quad whose refinement fails or moves a corner too far keeps
+        its input corners.
+    """
+    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+    n = len(corners)
+    if n == 0:
+        return corners.copy()
+    distorted = (intrinsics is not None and np.any(intrinsics.dist_coeffs != 0))
+    p0 = corners
+    p1 = np.roll(corners, -1, axis=1)  # side k runs from corner k to corner k+1
+    side = p1 - p0  # (n, 4, 2)
+    length = np.linalg.norm(side, axis=2)  # (n, 4)
+    if np.any(length < 3.0):
+        bad = np.any(length < 3.0, axis=1)
+        out = corners.copy()
+        if np.any(~bad):
+            out[~bad] = refine_corners_edge(gray, corners[~bad], modules, intrinsics, step_px,
+                                            margin_cells, margin_px, noise_floor,
+                                            half_window_cells)
+        return out
+    u = side / length[..., None]
+    normal = np.stack([u[..., 1], -u[..., 0]], axis=-1)
+    centre = corners.mean(axis=1, keepdims=True)
+    mid = 0.5 * (p0 + p1)
+    outward = np.sign(np.sum((mid - centre) * normal, axis=2, keepdims=True))
+    normal = normal * np.where(outward == 0, 1.0, outward)
+    module = length.mean(axis=1) / modules  # (n,) pixels per cell
+    # window along the normal: inside up to ~0.7 cell (the black border), outside a
+    # bit further since OpenCV's corners sit inside the true edge
+    w_in = np.clip(0.7 * module, 1.0, 4.0)
+    w_out = w_in + 1.0
+    n_off = int(np.ceil((w_in.max() + w_out.max()) / step_px)) + 1
+    k = np.arange(n_off) * step_px  # offsets, shifted per marker below
+    n_s = 24  # samples along each side
+    t = (np.arange(n_s) + 0.5) / n_s
+    # keep away from the corners, whose blurred images are rounded
+    margin = np.clip(np.maximum(margin_cells * module[:, None], margin_px) / length, 0.05, 0.35)
+    tt = margin[..., None] + (1.0 - 2.0 * margin[..., None]) * t  # (n, 4, n_s)
+    base = p0[:, :, None, :] + tt[..., None] * side[:, :, None, :]  # (n, 4, n_s, 2)
+    offs = -w_in[:, None] + k[None, :]  # (n, n_off)
+    valid_off = offs <= w_out[:, None] + 1e-9
+    pts = base[:, :, :, None, :] + offs[:, None, None, :, None] * normal[:, :, None, None, :]
+    mapx = pts[..., 0].reshape(-1, n_off).astype(np.float32)
+    mapy = pts[..., 1].reshape(-1, n_off).astype(np.float32)
+    prof = cv2.remap(gray, mapx, mapy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    prof = prof.astype(np.float64).reshape(n, 4, n_s, n_off)
+    grad = np.diff(prof, axis=3)  # between offsets k and k+1
+    gmid = 0.5 * (offs[:, 1:] + offs[:, :-1])  # (n, n_off-1)
+    vm = valid_off[:, 1:]
+    g = np.where(vm[:, None, None, :], np.maximum(grad, 0.0), 0.0)
+    gsum = g.sum(axis=3)
+    d_edge = (g * gmid[:, None, None, :]).sum(axis=3) / np.maximum(gsum, 1e-9)
+    contrast = gsum  # white minus black along this normal
+    # second pass: a window symmetric about the first estimate (a lopsided window
+    # biases the centroid), with a small noise floor subtracted from the gradient
+    # At most half a cell inwards: beyond the middle of the one-cell black border the
+    # gradient of its inner edge (a white bit) would cut the tail and pull outwards.
+    hw = np.clip(half_window_cells * module, 0.75, 4.0)[:, None, None, None]
+    gmax = g.max(axis=3, keepdims=True)
+    g_floor = np.maximum(g - noise_floor * gmax, 0.0)
+    for _ in range(2):
+        g2 = np.where(np.abs(gmid[:, None, None, :] - d_edge[..., None]) <= hw, g_floor, 0.0)
+        d_edge = (g2 * gmid[:, None, None, :]).sum(axis=3) / np.maximum(g2.sum(axis=3), 1e-9)
+    edge_pts = base + d_edge[..., None] * normal[:, :, None, :]
+    out = corners.copy()
+    if distorted:
+        K, D = intrinsics.camera_matrix, intrinsics.dist_coeffs
+        und = cv2.undistortPoints(edge_pts.reshape(-1, 1, 2), K, D, P=K,
+                                  criteria=UNDISTORT_CRITERIA).reshape(edge_pts.shape)
+    else:
+        und = edge_pts
+    for i in range(n):
+        lines = []
+        ok = True
+        for s in range(4):
+            c = contrast[i, s]
+            good = c > 0.25 * np.median(c)
+            if good.sum() < 4 or np.median(c) < 8.0:
+                ok = False
+                break
+            line = _fit_line(und[i, s][good])
+            if line is None:
+                ok = False
+                break
+            lines.append(line)
+        if not ok:
+            continue
+        new = np.array([_intersect(lines[(s - 1) % 4], lines[s]) for s in range(4)])
+        if not np.all(np.isfinite(new)):
+            continue
+        if distorted:
+            K, D = intrinsics.camera_matrix, intrinsics.dist_coeffs
+            norm = cv2.undistortPoints(new.reshape(-1, 1, 2), K, None).reshape(-1, 2)
+            obj = np.c_[norm, np.ones(4)]
+            new = cv2.projectPoints(obj, np.zeros(3), np.zeros(3), K, D)[0].reshape(4, 2)
+        shift = np.linalg.norm(new - corners[i], axis=1)
+        if np.max(shift) > max(2.0, 0.6 * module[i]):
+            continue
+        out[i] = new
+    return out
+
+
+def _fit_line(points: np.ndarray, iterations: int = 2) -> np.ndarray | None:
+    """Total-least-squares line (a, b, c), a x + b y = c with (a, b) unit, with outlier trim."""
+    p = points
+    for it in range(iterations + 1):
+        m = p.mean(axis=0)
+        _, _, vt = np.linalg.svd(p - m, full_matrices=False)
+        nrm = vt[1]
+        c = float(nrm @ m)
+        if it == iterations:
+            break
+        r = np.abs(p @ nrm - c)
+        thr = max(3.0 * 1.4826 * np.median(r), 0.1)
+        keep = r <= thr
+        if keep.sum() < 4 or keep.all():
+            break
+        p = p[keep]
+    return np.array([nrm[0], nrm[1], c])
+
+
+def _intersect(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
+    A = np.array([l1[:2], l2[:2]])
+    det = np.linalg.det(A)
+    if abs(det) < 1e-6:
+        return np.array([np.nan, np.nan])
+    return np.linalg.solve(A, np.array([l1[2], l2[2]]))

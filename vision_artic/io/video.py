@@ -1,0 +1,169 @@
+"""Frame sources: a video file, a folder of images or a glob of images, streamed.
+
+:func:`open_frames` inspects the input and returns a :class:`FrameSource`; iterating
+it yields ``(frame_index, time_s, image_bgr)`` one frame at a time, so memory stays
+flat however long the video. Images come in name order. Problems are
+:class:`VisionArticError` naming the file: a missing input, a file OpenCV cannot open,
+an unreadable image, or a video that ends before the frame count in its header (a
+truncated or corrupt file), the last one raised only after the frames before it were
+yielded.
+"""
+
+from __future__ import annotations
+
+import glob
+import logging
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from vision_artic.errors import VisionArticError
+
+log = logging.getLogger(__name__)
+
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
+#: Frame rate assumed for image sequences, frames per second.
+DEFAULT_IMAGE_FPS = 30.0
+
+
+@dataclass
+class FrameSource:
+    """A stream of frames.
+
+    Attributes
+    ----------
+    path : str
+        The input as given (file, folder or glob pattern).
+    kind : str
+        "video" or "images".
+    fps : float
+        Frames per second (``time_s = frame_index / fps``).
+    n_frames : int or None
+        Number of frames announced (the video header or the image count).
+    width, height : int or None
+        Frame size in pixels (None until known for an empty input).
+    files : list of str
+        The image files, in order (empty for a video).
+    """
+
+    path: str
+    kind: str
+    fps: float
+    n_frames: int | None
+    width: int | None = None
+    height: int | None = None
+    files: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return int(self.n_frames or 0)
+
+    def __iter__(self) -> Iterator[tuple[int, float, np.ndarray]]:
+        if self.kind == "video":
+            yield from self._iter_video()
+        else:
+            yield from self._iter_images()
+
+    def _iter_images(self) -> Iterator[tuple[int, float, np.ndarray]]:
+        for i, f in enumerate(self.files):
+            img = _read_image(f)
+            yield i, i / self.fps, img
+
+    def _iter_video(self) -> Iterator[tuple[int, float, np.ndarray]]:
+        cap = cv2.VideoCapture(self.path)
+        if not cap.isOpened():
+            raise VisionArticError(f"{self.path}: cannot open the video")
+        i = 0
+        try:
+            while True:
+                ok, frame = cap.read()
+                if not ok or frame is None:
+                    break
+                yield i, i / self.fps, frame
+                i += 1
+        finally:
+            cap.release()
+        if self.n_frames is not None and i < self.n_frames:
+            raise VisionArticError(
+                f"{self.path}: video truncated or corrupt: decoding stopped after {i} of "
+                f"{self.n_frames} frames")
+        if i == 0:
+            raise VisionArticError(
+                f"{self.path}: the video holds no decodable frame; check the file or codec")
+
+
+def _read_image(f: str) -> np.ndarray:
+    img = cv2.imread(f, cv2.IMREAD_COLOR)
+    if img is None:
+        raise VisionArticError(f"{f}: cannot read the image (missing, corrupt or not an image)")
+    return img
+
+
+def _natural_files(paths: list[str]) -> list[str]:
+    return sorted(p for p in paths if os.path.isfile(p)
+                  and os.path.splitext(p)[1].lower() in IMAGE_EXTENSIONS)
+
+
+def open_frames(source: str | os.PathLike, fps: float | None = None) -> FrameSource:
+    """Open a video file, a folder of images or a glob pattern of images.
+
+    Parameters
+    ----------
+    source : str or path
+        A video file (anything OpenCV's FFmpeg back end decodes), a folder (its image
+        files in name order) or a glob pattern such as ``"shots/*.png"``.
+    fps : float or None
+        Frame rate for images (default 30) or to override a video's header.
+
+    Returns
+    -------
+    FrameSource
+        Iterable of ``(frame_index, time_s, image_bgr)``.
+    """
+    src = str(source)
+    if fps is not None and not fps > 0:
+        raise VisionArticError(f"frame rate must be positive, got {fps}")
+    p = Path(src)
+    if p.is_dir():
+        files = _natural_files([str(q) for q in p.iterdir()])
+        if not files:
+            raise VisionArticError(f"{src}: folder holds no image files "
+                                   f"({', '.join(IMAGE_EXTENSIONS)})")
+        return _image_source(src, files, fps)
+    if p.is_file():
+        if p.suffix.lower() in IMAGE_EXTENSIONS:
+            return _image_source(src, [src], fps)
+        cap = cv2.VideoCapture(src)
+        try:
+            if not cap.isOpened():
+                raise VisionArticError(
+                    f"{src}: cannot open as a video (corrupt, truncated or unknown format)")
+            n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+            vfps = float(cap.get(cv2.CAP_PROP_FPS))
+            w = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+            h = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        finally:
+            cap.release()
+        if fps is None:
+            if not (vfps > 0 and np.isfinite(vfps)):
+                log.warning("%s: no frame rate in the header, assuming %s fps", src,
+                            DEFAULT_IMAGE_FPS)
+                vfps = DEFAULT_IMAGE_FPS
+            fps = vfps
+        return FrameSource(src, "video", float(fps), n if n > 0 else None,
+                           w or None, h or None)
+    if glob.has_magic(src):
+        files = _natural_files(glob.glob(src))
+        if not files:
+            raise VisionArticError(f"{src}: the pattern matches no image file")
+        return _image_source(src, files, fps)
+    raise VisionArticError(f"{src}: no such video, folder or image pattern")
+
+
+def _image_source(src: str, files: list[str], fps: float | None) -> FrameSource:
+    first = _read_image(files[0])
+    return FrameSource(src, "images", float(fps or DEFAULT_IMAGE_FPS), len(files),
+                       int(first.shape[1]), int(first.shape[0]), files)

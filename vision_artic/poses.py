@@ -1,0 +1,229 @@
+"""Marker poses from image corners: both IPPE solutions, resolved over time.
+
+A planar square seen by one camera has two poses that fit its corners almost equally
+well (the second is mirrored about the line of sight). :func:`estimate_pose` keeps
+both with their reprojection errors; :func:`resolve_ambiguity` picks one per
+observation along a marker's track by dynamic programming (Viterbi over the two
+choices): each choice costs its reprojection error, each step between consecutive
+observations costs the rotation change. Where the reprojection errors clearly differ
+the unary term decides; where they are ambiguous the track's continuity does.
+:func:`smooth_track` is an optional constant-velocity (alpha-beta) filter on SE(3)
+that restarts at gaps and jumps, so it never smooths across a flip.
+
+All poses are ``cam_T_marker``: the marker's pose in the camera frame (OpenCV's marker
+frame: origin at the centre, x right, y up, z out of the face), metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from vision_artic.errors import VisionArticError
+from vision_artic.io.calibration import CameraIntrinsics
+
+
+def marker_object_points(marker_size_m: float) -> np.ndarray:
+    """Corners (4, 3) of a marker of side ``marker_size_m`` in its own frame, metres.
+
+    Order as OpenCV detects them and as ``SOLVEPNP_IPPE_SQUARE`` wants them: top-left,
+    top-right, bottom-right, bottom-left of the printed marker.
+    """
+    h = float(marker_size_m) / 2.0
+    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+
+@dataclass
+class PoseCandidates:
+    """The two IPPE solutions for one marker observation.
+
+    Attributes
+    ----------
+    cam_T_marker : ndarray of shape (2, 4, 4)
+        Both poses, the lower reprojection error first, metres.
+    reproj_err : ndarray of shape (2,)
+        RMS reprojection error of each, pixels (inf when OpenCV gave one solution).
+    """
+
+    cam_T_marker: np.ndarray
+    reproj_err: np.ndarray
+
+    @property
+    def ambiguity(self) -> float:
+        """``reproj_err[0] / reproj_err[1]`` in [0, 1]; near 1 the two fit equally well."""
+        e0, e1 = self.reproj_err
+        if not np.isfinite(e1) or e1 <= 0:
+            return 0.0 if e1 > 0 or not np.isfinite(e1) else 1.0
+        return float(min(e0 / e1, 1.0))
+
+
+def estimate_pose(corners: np.ndarray, marker_size_m: float,
+                  intrinsics: CameraIntrinsics) -> PoseCandidates:
+    """Both planar pose solutions of one marker.
+
+    Parameters
+    ----------
+    corners : ndarray of shape (4, 2)
+        Image corners in pixels, OpenCV's detection order (distorted image).
+    marker_size_m : float
+        Side of the black square, metres.
+    intrinsics : CameraIntrinsics
+        Camera matrix and distortion coefficients.
+
+    Returns
+    -------
+    PoseCandidates
+        ``cv2.solvePnPGeneric(..., SOLVEPNP_IPPE_SQUARE)``'s solutions, best first.
+    """
+    if not marker_size_m > 0:
+        raise VisionArticError(f"marker size must be positive, got {marker_size_m}")
+    img = np.asarray(corners, dtype=np.float64).reshape(4, 1, 2)
+    obj = marker_object_points(marker_size_m).reshape(4, 1, 3)
+    _, rvecs, tvecs, errs = cv2.solvePnPGeneric(
+        obj, img, intrinsics.camera_matrix, intrinsics.dist_coeffs,
+        flags=cv2.SOLVEPNP_IPPE_SQUARE)
+    T = np.tile(np.eye(4), (2, 1, 1))
+    err = np.full(2, np.inf)
+    errs = np.asarray(errs, dtype=np.float64).reshape(-1) if errs is not None else []
+    for k in range(min(2, len(rvecs))):
+        T[k, :3, :3] = cv2.Rodrigues(np.asarray(rvecs[k], dtype=np.float64))[0]
+        T[k, :3, 3] = np.asarray(tvecs[k], dtype=np.float64).reshape(3)
+        err[k] = errs[k] if k < len(errs) else np.nan
+    if len(rvecs) < 2:
+        T[1] = T[0]
+    order = np.argsort(err, kind="stable")
+    return PoseCandidates(T[order], err[order])
+
+
+def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """Angle (radians) of ``R_a^T R_b`` for stacks (..., 3, 3)."""
+    tr = np.einsum("...ji,...ji->...", R_a, R_b)
+    return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+
+
+def is_valid_pose(T: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """True for (..., 4, 4) transforms that are finite, with a proper rotation (det +1)."""
+    T = np.asarray(T, dtype=np.float64)
+    R = T[..., :3, :3]
+    finite = np.all(np.isfinite(T), axis=(-2, -1))
+    Rs = np.where(finite[..., None, None], R, np.eye(3))
+    det_ok = np.abs(np.linalg.det(Rs) - 1.0) < 1e-4
+    orth = np.abs(np.einsum("...ji,...jk->...ik", Rs, Rs) - np.eye(3)).max(axis=(-2, -1)) < 1e-4
+    return finite & det_ok & orth & (T[..., 2, 3] > tol)
+
+
+def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np.ndarray,
+                      sigma_px: float = 0.5, sigma_rot_rad: float = 0.1,
+                      max_gap_frames: int = 30) -> np.ndarray:
+    """Choose one of the two IPPE solutions per observation of one marker track.
+
+    Parameters
+    ----------
+    frames : ndarray of shape (k,), int
+        Frame indices of the observations, increasing.
+    candidates : ndarray of shape (k, 2, 4, 4)
+        Both ``cam_T_marker`` solutions per observation.
+    reproj_err : ndarray of shape (k, 2)
+        Their RMS reprojection errors, pixels.
+    sigma_px : float
+        Corner noise, pixels: weighs the reprojection errors.
+    sigma_rot_rad : float
+        Expected rotation change per frame, radians: weighs continuity.
+    max_gap_frames : int
+        Observations further apart than this are not linked.
+
+    Returns
+    -------
+    ndarray of shape (k,), int
+        0 or 1 per observation: the index of the chosen candidate.
+
+    Notes
+    -----
+    Minimises ``sum_k u_k(s_k) + sum_k p_k(s_{k-1}, s_k)`` exactly (Viterbi), with
+    ``u = 4 e^2 / sigma_px^2`` (four corners' squared residuals) and
+    ``p = angle^2 / (sigma_rot^2 gap)`` (a random walk of the rotation).
+    """
+    frames = np.asarray(frames)
+    k = len(frames)
+    if k == 0:
+        return np.zeros(0, dtype=np.int64)
+    e = np.asarray(reproj_err, dtype=np.float64)
+    e = np.where(np.isfinite(e), e, 1e3)
+    valid = is_valid_pose(candidates)  # (k, 2)
+    unary = 4.0 * e ** 2 / sigma_px ** 2
+    unary = np.where(valid, unary, 1e12)
+    R = np.where(valid[..., None, None], candidates[:, :, :3, :3], np.eye(3))
+    cost = unary[0].copy()
+    back = np.zeros((k, 2), dtype=np.int64)
+    for i in range(1, k):
+        gap = int(frames[i] - frames[i - 1])
+        if gap > max_gap_frames or gap <= 0:
+            pair = np.zeros((2, 2))
+        else:
+            ang = rotation_angle(R[i - 1][:, None], R[i][None, :])  # (prev, cur)
+            pair = np.nan_to_num(ang ** 2 / (sigma_rot_rad ** 2 * gap), nan=1e6)
+        tot = cost[:, None] + pair  # (prev, cur)
+        back[i] = np.argmin(tot, axis=0)
+        cost = tot[back[i], [0, 1]] + unary[i]
+    choice = np.zeros(k, dtype=np.int64)
+    choice[-1] = int(np.argmin(cost))
+    for i in range(k - 1, 0, -1):
+        choice[i - 1] = back[i, choice[i]]
+    return choice
+
+
+def smooth_track(frames: np.ndarray, cam_T_marker: np.ndarray, alpha: float = 0.6,
+                 beta: float = 0.2, max_gap_frames: int = 5,
+                 reset_angle_rad: float = 0.35, reset_dist_m: float = 0.1) -> np.ndarray:
+    """Constant-velocity (alpha-beta) filter on SE(3) along one marker track.
+
+    Parameters
+    ----------
+    frames : ndarray of shape (k,), int
+        Increasing frame indices.
+    cam_T_marker : ndarray of shape (k, 4, 4)
+        Poses, metres.
+    alpha, beta : float
+        Position and velocity gains (1, 0 returns the input). A constant-velocity
+        model does not lag behind steady motion.
+    max_gap_frames, reset_angle_rad, reset_dist_m : float
+        The filter restarts after a gap, or when an observation jumps further than
+        this from the prediction (a flip or a fast move is never smoothed over).
+
+    Returns
+    -------
+    ndarray of shape (k, 4, 4)
+        Filtered poses; always proper rotations.
+    """
+    T = np.asarray(cam_T_marker, dtype=np.float64)
+    out = T.copy()
+    k = len(T)
+    if k == 0:
+        return out
+    pos = T[0, :3, 3].copy()
+    rot = Rotation.from_matrix(T[0, :3, :3])
+    v_pos = np.zeros(3)
+    v_rot = np.zeros(3)  # rotation vector per frame, in the world (camera) frame
+    for i in range(1, k):
+        dt = int(frames[i] - frames[i - 1])
+        z_pos = T[i, :3, 3]
+        z_rot = Rotation.from_matrix(T[i, :3, :3])
+        p_pos = pos + v_pos * dt
+        p_rot = Rotation.from_rotvec(v_rot * dt) * rot
+        r_rot = (z_rot * p_rot.inv()).as_rotvec()
+        r_pos = z_pos - p_pos
+        if (dt > max_gap_frames or dt <= 0 or np.linalg.norm(r_rot) > reset_angle_rad
+                or np.linalg.norm(r_pos) > reset_dist_m):
+            pos, rot = z_pos.copy(), z_rot
+            v_pos, v_rot = np.zeros(3), np.zeros(3)
+            continue
+        pos = p_pos + alpha * r_pos
+        rot = Rotation.from_rotvec(alpha * r_rot) * p_rot
+        v_pos = v_pos + beta * r_pos / dt
+        v_rot = v_rot + beta * r_rot / dt
+        out[i, :3, 3] = pos
+        out[i, :3, :3] = rot.as_matrix()
+    return out

@@ -312,6 +312,51 @@ def test_markers_in_view_and_facing_the_camera(name):
     assert vis.mean() == 1.0
 
 
+def _occluded(sim, step: int = 3) -> dict[int, float]:
+    """Fraction of frames in which a box blocks the line of sight from the camera to the
+    centre or a corner of each marker (ray-box slab test)."""
+    eye = invert(sim.cam_T_world)[0][:3, 3]
+    w_T_m = sim.world_T_marker()
+    frames = range(0, sim.n_frames, step)
+    out = {}
+    for m in sim.object.markers:
+        h = m.size_m / 2
+        pts = np.array([[0, 0, 1e-3], [-h, h, 1e-3], [h, h, 1e-3], [h, -h, 1e-3], [-h, -h, 1e-3]])
+        hits = 0
+        for f in frames:
+            P = pts @ w_T_m[m.id][f, :3, :3].T + w_T_m[m.id][f, :3, 3]
+            for b in sim.object.boxes:
+                b_T_w = invert(sim.world_T_part[b.part][f] @ b.part_T_box)[0]
+                o = P @ b_T_w[:3, :3].T + b_T_w[:3, 3]
+                d = b_T_w[:3, :3] @ eye + b_T_w[:3, 3] - o
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    t1, t2 = (-b.size_m / 2 - o) / d, (b.size_m / 2 - o) / d
+                t_in = np.nanmax(np.minimum(t1, t2), axis=1)
+                t_out = np.nanmin(np.maximum(t1, t2), axis=1)
+                if np.any((t_in <= t_out) & (t_in < 1) & (t_out > 0)):
+                    hits += 1
+                    break
+        out[m.id] = hits / len(frames)
+    return out
+
+
+@pytest.mark.parametrize("name", OBJECT_NAMES)
+def test_markers_sit_on_box_faces_and_are_not_occluded(name):
+    sim = simulate(name, n_frames=90, seed=0)
+    for m in sim.object.markers:
+        on_face = False
+        for b in (b for b in sim.object.boxes if b.part == m.part):
+            b_T_m = invert(b.part_T_box)[0] @ m.part_T_marker
+            c, z = b_T_m[:3, 3], b_T_m[:3, 2]
+            k = int(np.argmax(np.abs(z)))
+            others = [i for i in range(3) if i != k]
+            if (abs(abs(z[k]) - 1) < 1e-9 and 0 < z[k] * c[k] - b.size_m[k] / 2 < 2e-3
+                    and np.all(np.abs(c[others]) + m.size_m / 2 <= b.size_m[others] / 2)):
+                on_face = True
+        assert on_face, f"marker {m.id} is not on a face of a box of {m.part}"
+    assert max(_occluded(sim).values()) == 0.0
+
+
 def test_bad_input():
     with pytest.raises(VisionArticError, match="unknown object 'toaster'.*microwave"):
         make_object("toaster")

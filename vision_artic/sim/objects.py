@@ -293,7 +293,7 @@ def _microwave() -> ArticulatedObject:
     # body frame: front-left-bottom corner, front face at y = 0
     boxes = [_box("body", (0.25, 0.175, 0.15), (0.5, 0.35, 0.3), _GREY),
              _box("door", (0.185, 0.01, 0.15), (0.36, 0.02, 0.28), _DARK)]
-    markers = [Marker(0, "body", pose((0.435, -0.0005, 0.15), R_FRONT), 0.06),
+    markers = [Marker(0, "body", pose((0.46, -0.0005, 0.25), R_FRONT), 0.05),
                Marker(1, "door", pose((0.2, -0.0005, 0.15), R_FRONT), 0.06)]
     hinge = np.array([0.0, -0.02, 0.0])  # front-left edge of the door
     door = Joint("body", "door", "rotational", 1, [[0.0, np.deg2rad(100.0)]],
@@ -301,8 +301,8 @@ def _microwave() -> ArticulatedObject:
     return ArticulatedObject(
         "microwave", ["body", "door"], [door], markers, boxes,
         world_T_root=pose((-0.25, 0.0, 0.0)),
-        view={"target": np.array([-0.07, -0.07, 0.15]), "azimuth": np.deg2rad(40.0),
-              "elevation": np.deg2rad(20.0), "distance": 1.3})
+        view={"target": np.array([-0.05, -0.07, 0.17]), "azimuth": np.deg2rad(35.0),
+              "elevation": np.deg2rad(40.0), "distance": 1.35})
 
 
 def _cabinet() -> ArticulatedObject:
@@ -315,7 +315,7 @@ def _cabinet() -> ArticulatedObject:
              _box(b, (0.25, 0.225, 0.35), (0.46, 0.45, 0.01), _WOOD),
              _box(b, (0.25, 0.44, 0.35), (0.46, 0.02, 0.5), _WOOD)]
     markers = [Marker(0, b, pose((0.08, -0.0005, 0.65), R_FRONT), 0.05),
-               Marker(1, b, pose((0.42, -0.0005, 0.05), R_FRONT), 0.05)]
+               Marker(1, b, pose((0.42, -0.0005, 0.65), R_FRONT), 0.05)]
     joints = []
     for name, z_front, mid_id in (("upper_drawer", 0.4775, 2), ("lower_drawer", 0.2225, 3)):
         boxes += [_box(name, (0.0, 0.01, 0.0), (0.45, 0.02, 0.235), _WHITE),
@@ -327,8 +327,8 @@ def _cabinet() -> ArticulatedObject:
     return ArticulatedObject(
         "cabinet", [b, "upper_drawer", "lower_drawer"], joints, markers, boxes,
         world_T_root=pose((-0.25, 0.0, 0.0)),
-        view={"target": np.array([0.0, -0.15, 0.35]), "azimuth": np.deg2rad(25.0),
-              "elevation": np.deg2rad(25.0), "distance": 1.6})
+        view={"target": np.array([0.0, -0.15, 0.38]), "azimuth": np.deg2rad(25.0),
+              "elevation": np.deg2rad(20.0), "distance": 1.6})
 
 
 def _garage_door() -> ArticulatedObject:

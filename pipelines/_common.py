@@ -1,0 +1,102 @@
+"""Shared runner of the per-video pipelines: process one shipped video end to end.
+
+Each ``pipelines/<scene>.py`` calls :func:`main` with its scene name. The shipped video
+lives in ``videos/<scene>/video.mp4`` with its ground truth beside it; the camera is
+``calib/camera_720p.yaml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # run from a checkout without installing, too
+
+
+def _marker_sizes(gt: dict) -> tuple[float, dict[int, float]]:
+    sizes = {int(m["id"]): float(m["size_m"]) for m in gt.get("markers", [])}
+    default = float(next(iter(sizes.values()))) if sizes else 0.06
+    return default, sizes
+
+
+def compare_with_truth(model: dict, gt: dict) -> list[str]:
+    """Differences between the learned structure and the ground truth (empty if none).
+
+    Links are matched by the marker sets of their parts, in either direction; types are
+    compared with the type the learner should select (``gt["links"][i]["type"]``).
+    """
+    part_markers = {p["id"]: frozenset(p["markers"]) for p in model["parts"]}
+    gt_parts = {p["name"]: frozenset(p["markers"]) for p in gt["parts"]}
+    problems = []
+    if sorted(map(sorted, part_markers.values())) != sorted(map(sorted, gt_parts.values())):
+        problems.append(f"parts {sorted(map(sorted, part_markers.values()))} != truth "
+                        f"{sorted(map(sorted, gt_parts.values()))}")
+        return problems
+    learned = {frozenset([part_markers[lk["parent"]], part_markers[lk["child"]]]):
+               (lk["type"], lk["dof"]) for lk in model["links"]}
+    for lk in gt["links"]:
+        key = frozenset([gt_parts[lk["parent"]], gt_parts[lk["child"]]])
+        want = (lk["type"], lk["dof"])
+        got = learned.get(key)
+        if got is None:
+            problems.append(f"link {lk['parent']}-{lk['child']} missing from the tree")
+        elif got != want:
+            problems.append(f"link {lk['parent']}-{lk['child']}: {got[0]} dof {got[1]}, "
+                            f"truth {want[0]} dof {want[1]}")
+    return problems
+
+
+def main(scene: str, argv: list[str] | None = None, growth: bool = False) -> int:
+    """Run the pipeline of one shipped scene; exit status 0 when it matches the truth."""
+    from vision_artic.errors import VisionArticError
+    from vision_artic.io.calibration import read_calibration
+    from vision_artic.learn import LearnConfig
+    from vision_artic.pipeline import DEFAULT_GROWTH, process_video
+    from vision_artic.track import TrackConfig
+
+    p = argparse.ArgumentParser(description=f"Process the shipped {scene} video end to end.")
+    p.add_argument("-o", "--outdir", default=str(ROOT / "out" / scene),
+                   help=f"output folder (default out/{scene})")
+    p.add_argument("--video", default=str(ROOT / "videos" / scene / "video.mp4"))
+    p.add_argument("--calib", default=str(ROOT / "calib" / "camera_720p.yaml"))
+    p.add_argument("--no-recording", action="store_true", help="skip the .rrd")
+    args = p.parse_args(argv)
+    gt_path = Path(args.video).with_name("ground_truth.json")
+    try:
+        gt = json.loads(gt_path.read_text()) if gt_path.is_file() else None
+        default_size, sizes = _marker_sizes(gt or {})
+        dictionary = (gt or {}).get("dictionary", "DICT_APRILTAG_36h11")
+        intr = read_calibration(args.calib)
+        res = process_video(
+            args.video, intr, args.outdir,
+            track_config=TrackConfig(dictionary=dictionary, marker_size_m=default_size,
+                                     marker_sizes=sizes),
+            learn_config=LearnConfig(), growth=DEFAULT_GROWTH if growth else None,
+            write_recording=not args.no_recording)
+    except VisionArticError as exc:
+        print(f"{scene}: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{scene}: {len(res.tracks)} marker observations, {len(res.parts.ids)} parts")
+    for pid in res.parts.ids:
+        print(f"  part {pid}: markers {res.parts.markers[pid]}")
+    for lk in res.model["links"]:
+        rng = ", ".join(f"[{lo:.3f}, {hi:.3f}]" for lo, hi in lk["range"])
+        print(f"  link {lk['parent']} -> {lk['child']}: {lk['type']} (dof {lk['dof']}) "
+              f"range {rng or '-'} cost {lk['cost']:.2f}")
+    for step, m in res.growth:
+        kinds = ", ".join(f"{lk['type']}/{lk['dof']}" for lk in m["links"])
+        print(f"  up to frame {step}: {kinds}")
+    print("  time per stage: " + ", ".join(f"{k} {v:.1f} s" for k, v in res.timings.items()))
+    print(f"  wrote {res.outdir}/tracks.csv, model.json"
+          + ("" if args.no_recording else ", recording.rrd"))
+    if gt is not None:
+        problems = compare_with_truth(res.model, gt)
+        for msg in problems:
+            print(f"  MISMATCH: {msg}")
+        if not problems:
+            print("  structure and joint types match the ground truth")
+        return 1 if problems else 0
+    return 0

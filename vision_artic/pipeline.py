@@ -1,0 +1,128 @@
+"""The end-to-end job: video -> tracks -> parts (super-markers) -> model -> recording.
+
+Each stage's output is written as soon as the stage is done, atomically, so an
+interrupted or failed run keeps what it already computed:
+``OUTDIR/tracks.csv`` after tracking, ``OUTDIR/model.json`` after learning,
+``OUTDIR/recording.rrd`` at the end.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vision_artic.errors import VisionArticError
+from vision_artic.io.calibration import CameraIntrinsics
+from vision_artic.io.tracks import Tracks
+from vision_artic.part_tracks import PartTracks
+
+log = logging.getLogger(__name__)
+
+#: Fractions of the frames on which the model is re-learned to show it grow (table demo).
+DEFAULT_GROWTH = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+
+
+@dataclass
+class ProcessResult:
+    """What ``process`` produced, with the time spent in each stage (seconds)."""
+
+    outdir: Path
+    tracks: Tracks
+    parts: PartTracks
+    model: dict
+    growth: list[tuple[int, dict]] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    grouping: object | None = None
+
+
+def learn_growth(parts: PartTracks, learn_config, fractions=DEFAULT_GROWTH,
+                 progress: bool | None = None) -> list[tuple[int, dict]]:
+    """Learn on the first 10%, 20%, ... of the frames; returns (last_frame, model dict)."""
+    from vision_artic.learn import learn
+
+    last = max(int(f[-1]) for f in parts.frames.values() if len(f))
+    out: list[tuple[int, dict]] = []
+    for frac in fractions:
+        cut = int(round(frac * last))
+        sub = parts.truncated(cut)
+        try:
+            model = learn(sub, learn_config, progress=False)
+        except VisionArticError as exc:  # too few frames yet: nothing to show at this step
+            log.info("growth step %.0f%% skipped: %s", 100 * frac, exc)
+            continue
+        out.append((cut, model.to_dict()))
+    return out
+
+
+def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str | Path, *,
+                  track_config, learn_config, growth: tuple[float, ...] | None = None,
+                  progress: bool | None = None, write_recording: bool = True
+                  ) -> ProcessResult:
+    """Track, group, learn and record one video into ``outdir``.
+
+    Parameters
+    ----------
+    video : path
+        Video file, image folder or glob.
+    intrinsics : CameraIntrinsics
+        The calibrated camera.
+    outdir : path
+        Receives ``tracks.csv``, ``model.json`` and ``recording.rrd``.
+    track_config, learn_config
+        ``vision_artic.track.TrackConfig`` and ``vision_artic.learn.LearnConfig``.
+    growth : tuple of float, optional
+        Fractions of the frames to re-learn on for the recording's timeline.
+    """
+    from vision_artic.io.model_file import write_model
+    from vision_artic.learn import learn
+    from vision_artic.parts import build_parts
+    from vision_artic.track import track_video
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    tracks = track_video(video, intrinsics, track_config, progress=progress,
+                         out_path=outdir / "tracks.csv")
+    timings["track"] = time.perf_counter() - t0
+    if len(tracks) == 0:
+        raise VisionArticError(f"{video}: no markers of {track_config.dictionary} were found "
+                               "in any frame; check --dict and the video")
+
+    t0 = time.perf_counter()
+    sizes = dict(track_config.marker_sizes or {})
+    grouping, parts = build_parts(tracks, intrinsics=intrinsics,
+                                  marker_sizes=_size_lookup(tracks, track_config, sizes))
+    timings["group"] = time.perf_counter() - t0
+    parts.source = str(video)
+    parts.check_learnable()
+
+    t0 = time.perf_counter()
+    model = learn(parts, learn_config, progress=progress)
+    model_dict = model.to_dict()
+    model_dict["source"] = str(video)
+    write_model(outdir / "model.json", model_dict)
+    timings["learn"] = time.perf_counter() - t0
+
+    growth_models: list[tuple[int, dict]] = []
+    if growth:
+        t0 = time.perf_counter()
+        growth_models = learn_growth(parts, learn_config, growth, progress=progress)
+        timings["growth"] = time.perf_counter() - t0
+
+    if write_recording:
+        from vision_artic.recording import write_process_recording
+
+        t0 = time.perf_counter()
+        write_process_recording(outdir / "recording.rrd", video, intrinsics, tracks,
+                                model_dict, part_tracks=parts, grouping=grouping,
+                                growth=growth_models or None)
+        timings["record"] = time.perf_counter() - t0
+    return ProcessResult(outdir, tracks, parts, model_dict, growth_models, timings, grouping)
+
+
+def _size_lookup(tracks: Tracks, track_config, sizes: dict[int, float]) -> dict[int, float]:
+    return {m: float(sizes.get(m, track_config.marker_size_m)) for m in tracks.markers}

@@ -14,11 +14,15 @@ from vision_artic.geometry import invert, relative
 from vision_artic.io.tracks import read_tracks, write_tracks
 from vision_artic.sim import (
     OBJECT_NAMES,
+    ArticulatedObject,
+    Box,
     Joint,
+    Marker,
     make_object,
     save,
     simulate,
 )
+from vision_artic.sim.objects import R_FRONT, pose
 from vision_artic.sim.simulate import MIN_FLIP_ANGLE
 
 
@@ -355,6 +359,23 @@ def test_markers_sit_on_box_faces_and_are_not_occluded(name):
                 on_face = True
         assert on_face, f"marker {m.id} is not on a face of a box of {m.part}"
     assert max(_occluded(sim).values()) == 0.0
+
+
+def test_custom_object_with_a_rigid_link():
+    obj = ArticulatedObject(
+        "two_boxes", ["a", "b"],
+        [Joint("a", "b", "rigid", 0, np.zeros((0, 2)), origin=pose((0.3, 0.0, 0.0)))],
+        [Marker(5, "a", pose((0.0, -0.05, 0.0), R_FRONT), 0.06),
+         Marker(2, "b", pose((0.0, -0.05, 0.0), R_FRONT), 0.06)],
+        [Box("a", np.eye(4), np.array([0.1, 0.1, 0.1]), (0, 0, 255))], world_T_root=np.eye(4))
+    sim = simulate(obj, n_frames=20, seed=0)
+    rel = relative(sim.cam_T_marker[5], sim.cam_T_marker[2])
+    assert np.allclose(rel[:, :3, 3], [0.3, 0.0, 0.0], atol=1e-12)
+    gt = sim.ground_truth()
+    assert gt["links"][0]["type"] == "rigid" and gt["links"][0]["dof"] == 0
+    assert sim.tracks.extra["visible"].all()  # the default view looks at the markers
+    with pytest.raises(VisionArticError, match="tree"):
+        ArticulatedObject("bad", ["a", "b"], [], [], [], np.eye(4))
 
 
 def test_bad_input():

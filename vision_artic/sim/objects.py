@@ -264,8 +264,15 @@ class ArticulatedObject:
         return {m.id: world_T_part[m.part] @ m.part_T_marker for m in self.markers}
 
     def cam_T_world(self) -> np.ndarray:
-        """The default camera ``cam_T_world`` (4, 4), from :attr:`view`."""
-        v = self.view
+        """The default camera ``cam_T_world`` (4, 4), from :attr:`view`; without a view,
+        1.6 m from the markers' centroid at mid-limits, 20 deg left and 20 deg above."""
+        v = dict(self.view)
+        if "target" not in v:
+            w_T_m = self.world_T_markers(self.world_T_parts(self.q_mid()))
+            v["target"] = np.mean([T[0, :3, 3] for T in w_T_m.values()], axis=0)
+        v.setdefault("azimuth", np.deg2rad(20.0))
+        v.setdefault("elevation", np.deg2rad(20.0))
+        v.setdefault("distance", 1.6)
         az, el, d = v["azimuth"], v["elevation"], v["distance"]
         target = np.asarray(v["target"], dtype=np.float64)
         direction = np.array([-np.sin(az) * np.cos(el), -np.cos(az) * np.cos(el), np.sin(el)])

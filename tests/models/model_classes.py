@@ -89,3 +89,40 @@ def point_line_distance(x: np.ndarray, origin: np.ndarray, direction: np.ndarray
     d = unit(direction)
     v = x - origin
     return float(np.linalg.norm(v - np.dot(v, d) * d))
+
+
+def make_hinge(rng: np.random.Generator, n: int, q_max: float = 1.5,
+               radius: float = 0.3) -> dict:
+    """Poses (n, 4, 4) of a child turning about a random axis: ``T``, ``axis``, ``center``,
+    ``q`` (the true angles, rad, swept 0 -> q_max -> 0 in random order of time).
+
+    parent_T_child(q) = [R_c(axis), center] @ rot_z(q) @ r with r a random rotation and a
+    translation of in-plane length ``radius``.
+    """
+    from vision_artic.models.robust import perpendicular_basis
+
+    axis = unit(rng.normal(size=3))
+    center = rng.normal(size=3) * 0.3
+    u, v = perpendicular_basis(axis)
+    hinge = make_transforms(np.column_stack([u, v, axis]), center)[0]
+    r = make_transforms(random_rotation(rng), np.array([radius, 0.0, 0.1]))[0]
+    q = q_max * np.sin(np.linspace(0, np.pi, n)) ** 2 + rng.normal(scale=0.01, size=n)
+    q = np.clip(q, 0.0, q_max)
+    Rz = make_transforms(Rotation.from_rotvec(q[:, None] * [0.0, 0.0, 1.0]), np.zeros((n, 3)))
+    return {"T": hinge @ Rz @ r, "axis": axis, "center": center, "q": q, "radius": radius}
+
+
+def make_slider(rng: np.random.Generator, n: int, length: float = 0.4) -> dict:
+    """Poses (n, 4, 4) of a child sliding along a random axis with a fixed random
+    orientation: ``T``, ``axis``, ``origin``, ``rotation``, ``q`` (metres, 0 -> length -> 0)."""
+    axis = unit(rng.normal(size=3))
+    origin = rng.normal(size=3) * 0.3
+    rot = random_rotation(rng)
+    q = length * np.sin(np.linspace(0, np.pi, n)) ** 2
+    return {"T": make_transforms(rot, origin + q[:, None] * axis), "axis": axis,
+            "origin": origin, "rotation": rot.as_matrix(), "q": q}
+
+
+#: (name, sigma_position [m], sigma_orientation [rad]) of the noise levels tested.
+NOISE_LEVELS = [("clean", 0.0, 0.0), ("1mm", 0.001, np.deg2rad(0.5)),
+                ("5mm", 0.005, np.deg2rad(2.0))]

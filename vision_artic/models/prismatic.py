@@ -36,12 +36,12 @@ class PrismaticLink(LinkModel):
     ``parent_T_child(q) = [R; origin + q e]``, q in metres.
 
     Fit (robust, deterministic): the fixed orientation is the robust rotation mean
-    (observations more than 3 robust standard deviations from it are outliers, unless
+    (observations more than 3.5 robust standard deviations from it are outliers, unless
     ``position_only``); RANSAC over pairs of the remaining observations proposes axes
     (direction of the position difference), each scored by a truncated quadratic cost
-    of the distances to the line with threshold ``3 sigma_position``; the best line's
+    of the distances to the line with threshold ``3.5 sigma_position``; the best line's
     inliers are refined by PCA (principal direction of their positions), re-selecting
-    inliers within 3 robust standard deviations of the distance to the line, and the
+    inliers within 3.5 robust standard deviations of the distance to the line, and the
     orientation is re-averaged on them.
 
     Latent origin: q = 0 at the *first inlier* observation (as in the paper, Eq. 10),

@@ -15,7 +15,7 @@ class RigidLink(LinkModel):
 
     The mean is :func:`vision_artic.geometry.mean_transform` (arithmetic mean of the
     positions, chordal L2 mean of the rotations), re-fitted up to four times on the
-    observations within 3 robust standard deviations (estimated from the median residual)
+    observations within 3.5 robust standard deviations (estimated from the median residual)
     of the current mean, in position and, unless ``position_only``, in orientation; a
     flipped pose therefore does not bias it. No latent action (``n_dof = 0``);
     ``n_params_ = 6`` (3 translation + 3 rotation; also with ``position_only``).

@@ -29,9 +29,9 @@ from vision_artic.models.robust import (
 #: this radius instead of an unbounded one.
 MAX_RADIUS_M = 100.0
 #: RANSAC: pairs drawn / kept (largest relative rotation), triples drawn.
-_N_PAIRS, _N_PAIR_HYP, _N_TRIPLES = 512, 96, 64
+_N_PAIRS, _N_PAIR_HYP, _N_TRIPLES = 512, 96, 32
 #: Observations the hypotheses are scored on, and the refinement is run on.
-_N_SCORE, _N_REFINE = 300, 200
+_N_SCORE, _N_REFINE = 150, 200
 _TWO_PI = 2.0 * math.pi
 
 
@@ -107,12 +107,13 @@ class RotationalLink(LinkModel):
       rotations (axis = direction of the rotation vector of ``R_b R_a^T``, centre = the
       least-squares solution of ``(I - R_ab) c = t_b - R_ab t_a``), plus circles through
       triples of positions (both axis signs); ``position_only``: circles through triples.
-      Each is scored on up to 300 observations with a truncated quadratic cost
-      (thresholds ``3 sigma_position`` and ``3 sigma_orientation``).
+      Each is scored on up to 150 observations with a truncated quadratic cost
+      (thresholds ``3.5 sigma_position`` and ``3.5 sigma_orientation``).
     - Refinement: ``scipy.optimize.least_squares`` (``soft_l1`` loss) over the axis
       direction, the centre in the plane and T0, each observation at its closed-form most
-      likely angle, on up to 300 inliers, residuals scaled by robust noise estimates;
-      then the inliers are re-selected (3 robust standard deviations) and it is run again.
+      likely angle, on up to 200 inliers, residuals scaled by robust noise estimates;
+      then the inliers are re-selected (3.5 robust standard deviations) and, if they
+      changed, it is run again.
       ``position_only`` is initialised by an algebraic (Kasa) circle fit in the PCA plane.
     - Latent value of an observation: the angle minimising
       ``|p_hat - p|^2 / sigma_position^2 + ||R_hat - R||_F^2 / (2 sigma_orientation^2)``,
@@ -192,7 +193,7 @@ class RotationalLink(LinkModel):
                 new = inlier_mask(e_p, 2 if R is None else 3)
                 if R is not None:
                     new &= inlier_mask(e_r, 3)
-                if new.sum() < self.min_samples():
+                if new.sum() < self.min_samples() or np.array_equal(new, mask):
                     break
                 mask = new
         self._finalise(axis, center, p0, R0, p, R, mask)
@@ -220,7 +221,7 @@ class RotationalLink(LinkModel):
                     axes.append(ax)
                     centers.append(_cap_center(ax, c, p[a]))
                     refs.append(a)
-        triples = sample_tuples(n, 3, _N_TRIPLES if R is not None else 3 * _N_TRIPLES, rng)
+        triples = sample_tuples(n, 3, _N_TRIPLES if R is not None else 6 * _N_TRIPLES, rng)
         if len(triples):
             pa, pb, pc = p[triples[:, 0]], p[triples[:, 1]], p[triples[:, 2]]
             u, v = pb - pa, pc - pa
@@ -396,12 +397,18 @@ class RotationalLink(LinkModel):
     def params_dict(self) -> dict:
         """``axis`` [3] unit and ``center`` [3] m (parent frame), ``radius`` m, ``offset``
         (``translation`` m, ``quat_xyzw``: the rigid r after the rotation) and
-        ``latent_cut`` (rad, lower end of the window latent values are reported in)."""
+        ``zero_pose`` (``translation`` m, ``quat_xyzw``: the child pose T0 at q = 0 in the
+        parent frame; ``forward(q)`` is T0 turned by q about the line (center, axis)) and
+        ``latent_cut`` (rad, lower end of the 2 pi window latent values are reported in).
+
+        The hinge frame ``[R_c(n), c]`` has z = axis and x towards the child origin at
+        q = 0, so ``offset`` has translation ``(radius, 0, h)``."""
         self._check_fitted()
-        r = self.offset_
+
+        def pose(M: np.ndarray) -> dict:
+            return {"translation": M[:3, 3].tolist(),
+                    "quat_xyzw": Rotation.from_matrix(M[:3, :3]).as_quat(canonical=True).tolist()}
+
         return {"axis": self.axis_.tolist(), "center": self.center_.tolist(),
-                "radius": self.radius_,
-                "offset": {"translation": r[:3, 3].tolist(),
-                           "quat_xyzw": Rotation.from_matrix(r[:3, :3])
-                           .as_quat(canonical=True).tolist()},
-                "latent_cut": self.cut_}
+                "radius": self.radius_, "offset": pose(self.offset_),
+                "zero_pose": pose(self.parent_T_zero_), "latent_cut": self.cut_}

@@ -1,0 +1,145 @@
+"""RotationalLink recovers a hinge (axis, centre, angle range) from synthetic poses."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from tests.models.model_classes import (
+    NOISE_LEVELS,
+    add_noise,
+    axis_angle_deg,
+    flip,
+    make_hinge,
+    make_slider,
+    point_line_distance,
+    position_only,
+)
+from vision_artic.geometry import from_pq, make_transforms, pose_errors
+from vision_artic.models.rotational import MAX_RADIUS_M, RotationalLink
+
+N = 300
+#: noise level -> (axis error deg, centre distance m, latent error rad, held-out m, rad)
+TOL = {"clean": (1e-4, 1e-6, 1e-6, 1e-6, 1e-6),
+       "1mm": (0.5, 0.003, 0.02, 0.002, 0.01),
+       "5mm": (2.0, 0.012, 0.06, 0.008, 0.04)}
+
+
+def _data(seed: int, sp: float, sr: float, pos_only: bool, flipped: bool):
+    rng = np.random.default_rng(seed)
+    truth = make_hinge(rng, 2 * N)
+    T = add_noise(truth["T"], sp, sr, rng)
+    train, test = np.arange(0, 2 * N, 2), np.arange(1, 2 * N, 2)
+    Ttr = T[train]
+    flips = np.zeros(N, dtype=bool)
+    if flipped:
+        Ttr, flips = flip(Ttr, 0.05, rng)
+    if pos_only:
+        Ttr, T = position_only(Ttr), position_only(T)
+    return truth, Ttr, flips, T[test], truth["T"][test], truth["q"][train]
+
+
+@pytest.mark.parametrize("flipped", [False, True], ids=["inliers", "flipped5%"])
+@pytest.mark.parametrize("pos_only", [False, True], ids=["6dof", "position_only"])
+@pytest.mark.parametrize("level,sp,sr", NOISE_LEVELS, ids=[lv[0] for lv in NOISE_LEVELS])
+def test_recovers_hinge(level, sp, sr, pos_only, flipped):
+    truth, Ttr, flips, Tte, Tte_true, q_true = _data(7, sp, sr, pos_only, flipped)
+    tol_axis, tol_c, tol_q, tol_p, tol_r = TOL[level]
+    m = RotationalLink(sigma_position=max(sp, 0.002), sigma_orientation=max(sr, 0.01),
+                       position_only=pos_only).fit(Ttr)
+    assert axis_angle_deg(m.axis_, truth["axis"]) < tol_axis
+    assert point_line_distance(truth["center"], m.center_, m.axis_) < tol_c
+    assert abs(m.radius_ - np.hypot(truth["radius"], 0.0)) < tol_c
+    # latent: q = 0 at the first (inlier) observation, the truth up to its sign
+    q = m.project(Ttr)[:, 0]
+    s = np.sign(np.dot(m.axis_, truth["axis"]))
+    ok = ~flips
+    assert np.max(np.abs(q[ok] - s * (q_true[ok] - q_true[0]))) < tol_q + 4 * sp / 0.3
+    lo, hi = m.latent_range_[0]
+    assert abs((hi - lo) - np.ptp(q_true)) < 2 * tol_q + 6 * sp / 0.3
+    assert hi >= -lo  # mostly positive
+    # held-out poses, projected then regenerated, match the noise-free truth
+    e_p, e_r = pose_errors(m.forward(m.project(Tte)), Tte_true)
+    assert np.mean(e_p) < tol_p
+    if not pos_only:
+        assert np.mean(e_r) < tol_r
+        if flipped:
+            assert not m.inliers_[flips].any()
+
+
+def test_params_dict_rebuilds_forward(rng):
+    truth = make_hinge(rng, 100)
+    m = RotationalLink().fit(add_noise(truth["T"], 0.001, 0.01, rng))
+    par = json.loads(json.dumps(m.params_dict()))
+    axis, center = np.array(par["axis"]), np.array(par["center"])
+    assert abs(np.linalg.norm(axis) - 1) < 1e-12
+    T0 = from_pq(np.array(par["zero_pose"]["translation"]),
+                 np.array(par["zero_pose"]["quat_xyzw"]))[0]
+    q = np.linspace(*m.latent_range_[0], 7)
+    # T0 turned by q about the line (center, axis)
+    A = make_transforms(Rotation.from_rotvec(q[:, None] * axis), np.zeros((7, 3)))
+    A[:, :3, 3] = center - np.einsum("nij,j->ni", A[:, :3, :3], center)
+    e_p, e_r = pose_errors(A @ T0, m.forward(q[:, None]))
+    assert e_p.max() < 1e-9 and e_r.max() < 1e-7
+    # Eq. 13 form: the offset sits at (radius, 0, h) in the hinge frame
+    off = np.array(par["offset"]["translation"])
+    assert abs(off[0] - par["radius"]) < 1e-9 and abs(off[1]) < 1e-9
+    assert -2 * np.pi < par["latent_cut"] <= 0
+
+
+def test_deterministic(rng):
+    T = add_noise(make_hinge(rng, 150)["T"], 0.003, 0.02, rng)
+    a, b = RotationalLink().fit(T), RotationalLink().fit(T.copy())
+    assert a.params_dict() == b.params_dict()
+    np.testing.assert_array_equal(a.latent_range_, b.latent_range_)
+
+
+def test_large_range_beyond_pi_is_one_window(rng):
+    """A hinge swept over 300 degrees: angles are unwrapped in one window, no jump."""
+    truth = make_hinge(rng, 200, q_max=np.deg2rad(300))
+    m = RotationalLink().fit(add_noise(truth["T"], 0.001, 0.005, rng))
+    lo, hi = m.latent_range_[0]
+    assert abs((hi - lo) - np.ptp(truth["q"])) < 0.02
+    s = np.sign(np.dot(m.axis_, truth["axis"]))
+    q = m.project(truth["T"])[:, 0]
+    assert np.max(np.abs(q - s * (truth["q"] - truth["q"][0]))) < 0.02
+
+
+def test_child_on_axis(rng):
+    """The child origin on the axis (radius 0): the axis from the orientations alone."""
+    truth = make_hinge(rng, 150, radius=0.0)
+    T = add_noise(truth["T"], 0.001, 0.005, rng)
+    m = RotationalLink().fit(T)
+    assert axis_angle_deg(m.axis_, truth["axis"]) < 1.0
+    assert m.radius_ < 0.005
+    lo, hi = m.latent_range_[0]
+    assert abs((hi - lo) - np.ptp(truth["q"])) < 0.05
+
+
+@pytest.mark.parametrize("pos_only", [False, True], ids=["6dof", "position_only"])
+def test_straight_motion_stays_sane(rng, pos_only):
+    """A drawer fits a circle of capped radius that still reproduces the positions."""
+    truth = make_slider(rng, 200)
+    T = add_noise(truth["T"], 0.001, 0.005, rng)
+    if pos_only:
+        T = position_only(T)
+    m = RotationalLink(position_only=pos_only).fit(T)
+    assert np.all(np.isfinite(m.axis_)) and np.all(np.isfinite(m.center_))
+    assert m.radius_ <= MAX_RADIUS_M + 1e-6
+    e_p, _ = pose_errors(m.forward(m.project(T)), truth["T"])
+    assert np.median(e_p) < 0.005
+    assert np.all(np.isfinite(m.log_likelihood(T)))
+
+
+@pytest.mark.parametrize("pos_only", [False, True], ids=["6dof", "position_only"])
+def test_degenerate_inputs(pos_only):
+    T = make_transforms(Rotation.from_rotvec([0.1, 0.2, 0.3]), np.array([[0.1, 0.2, 0.3]]))
+    m = RotationalLink(position_only=pos_only)
+    with pytest.raises(ValueError, match="at least"):
+        m.fit(np.repeat(T, m.min_samples() - 1, axis=0))
+    m.fit(np.repeat(T, 10, axis=0))  # no motion: a model, zero range, no crash
+    np.testing.assert_allclose(m.latent_range_, 0.0, atol=1e-9)
+    assert np.all(np.isfinite(m.forward(np.zeros((3, 1)))))

@@ -1,4 +1,4 @@
-"""`vision-artic track` (not yet available)."""
+"""`vision-artic track INPUT --calib CALIB.yaml --dict NAME --marker-size M -o TRACKS.csv`."""
 
 from __future__ import annotations
 
@@ -8,9 +8,96 @@ from vision_artic.errors import VisionArticError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("track", help="(not yet available)")
-    p.add_argument("args", nargs="*", help=argparse.SUPPRESS)
+    p = sub.add_parser(
+        "track", help="marker video to per-frame 6-DOF marker poses (tracks CSV)",
+        description="Detect fiducial markers in a video, a folder of images (name order) "
+                    "or a glob of images, and write each marker's pose in the camera frame "
+                    "per frame (camera <- marker), with its image corners, reprojection "
+                    "error and planar-ambiguity ratio.")
+    p.add_argument("input", metavar="INPUT", help="video file, folder of images, or glob")
+    p.add_argument("--calib", metavar="CALIB.yaml", required=True,
+                   help="camera calibration (OpenCV YAML, from `vision-artic calibrate`)")
+    p.add_argument("--dict", default="DICT_APRILTAG_36h11", metavar="NAME",
+                   help="OpenCV marker dictionary (default DICT_APRILTAG_36h11)")
+    p.add_argument("--marker-size", type=float, metavar="METRES",
+                   help="side of the black square, metres")
+    p.add_argument("--marker-sizes", metavar="ID=M,...",
+                   help="per-marker sides overriding --marker-size, e.g. 3=0.05,7=0.1")
+    p.add_argument("--ids", metavar="ID,...", help="report only these marker ids")
+    p.add_argument("-o", "--output", metavar="TRACKS.csv", required=True,
+                   help="tracks file to write (atomically; also on Ctrl-C or a truncated "
+                        "video, with the frames so far)")
+    p.add_argument("--rrd", metavar="REC.rrd", help="also write a rerun recording")
+    g = p.add_argument_group("detection and pose")
+    g.add_argument("--refinement", default="edge",
+                   choices=["edge", "none", "subpix", "contour", "apriltag"],
+                   help="corner refinement (default edge: unbiased edge-line fit)")
+    g.add_argument("--min-confidence", type=float, default=0.0, metavar="C",
+                   help="drop detections of lower OpenCV confidence, 0..1 (default 0)")
+    g.add_argument("--max-bit-error", type=float, default=None, metavar="RATE",
+                   help="OpenCV errorCorrectionRate, 0..1 (default 0.6); lower rejects "
+                        "more false detections")
+    g.add_argument("--smoothing", choices=["none", "cv"], default="none",
+                   help="none (default, raw poses) or cv (constant-velocity filter)")
+    g.add_argument("--fps", type=float, default=None,
+                   help="frame rate for image sequences (default 30)")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar on stderr (default: only on a terminal)")
+
+
+def parse_sizes(text: str | None) -> dict[int, float]:
+    """``"3=0.05,7=0.1"`` -> ``{3: 0.05, 7: 0.1}``; :class:`VisionArticError` if malformed."""
+    out: dict[int, float] = {}
+    if not text:
+        return out
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        try:
+            k, v = item.split("=")
+            out[int(k)] = float(v)
+        except ValueError:
+            raise VisionArticError(
+                f"--marker-sizes: cannot read {item!r}; write ID=METRES,... e.g. 3=0.05"
+            ) from None
+        if not out[int(k)] > 0:
+            raise VisionArticError(f"--marker-sizes: size of id {k} must be positive")
+    return out
+
+
+def parse_ids(text: str | None) -> set[int] | None:
+    """``"1,2,3"`` -> ``{1, 2, 3}``; None for no allow-list."""
+    if not text:
+        return None
+    try:
+        return {int(t) for t in text.split(",") if t.strip()}
+    except ValueError:
+        raise VisionArticError(f"--ids: cannot read {text!r}; write ID,ID,... e.g. 1,2,3"
+                               ) from None
 
 
 def run(args: argparse.Namespace) -> int:
-    raise VisionArticError("'track' is not yet available in this version")
+    from pathlib import Path
+
+    from vision_artic.detect import get_dictionary
+    from vision_artic.io.calibration import read_calibration
+    from vision_artic.track import TrackConfig, track_video
+
+    get_dictionary(args.dict)  # fail early on a bad name
+    config = TrackConfig(dictionary=args.dict, marker_size_m=args.marker_size,
+                         marker_sizes=parse_sizes(args.marker_sizes),
+                         allowed_ids=parse_ids(args.ids), refinement=args.refinement,
+                         min_confidence=args.min_confidence, max_bit_error=args.max_bit_error,
+                         smoothing=args.smoothing, fps=args.fps)
+    config.validate()
+    intrinsics = read_calibration(args.calib)
+    out = Path(args.output)
+    tracks = track_video(args.input, intrinsics, config, progress=args.progress, out_path=out)
+    if args.rrd:
+        try:
+            from vision_artic.recording import write_track_recording
+        except (ImportError, AttributeError):
+            raise VisionArticError("recording not yet available") from None
+        write_track_recording(args.rrd, args.input, intrinsics, tracks)
+    return 0

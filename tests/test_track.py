@@ -1,0 +1,186 @@
+"""track_video and `vision-artic track` on rendered sequences with ground truth."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from test_detect import pose
+
+from vision_artic.cli.main import main
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import pose_errors
+from vision_artic.io.calibration import write_calibration
+from vision_artic.io.tracks import read_tracks
+from vision_artic.io.video import open_frames
+from vision_artic.render import Rasterizer, default_camera, render_markers_image
+from vision_artic.track import TrackConfig, track_video
+
+N_FRAMES = 16
+SIZE = 0.06
+
+
+def _gt(i: int) -> list[tuple[int, float, np.ndarray]]:
+    """Markers 1 and 2 at about 1 m, marker 3 at 2 m, 4 at 3 m; all swinging slowly."""
+    a = 20 * np.sin(2 * np.pi * i / N_FRAMES)
+    return [
+        (1, SIZE, pose((-0.15, 0.02, 1.0), (15 + 0.5 * a, a, 10 + i))),
+        (2, SIZE, pose((0.15, -0.05, 1.05), (-25, 0.7 * a, -30 + 2 * i))),
+        (3, SIZE, pose((0.25, 0.15, 2.0), (a, 10, 5 * i))),
+        (4, SIZE, pose((-0.6, -0.2, 3.0), (35, -0.5 * a, 90))),
+    ]
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory):
+    """A 720p PNG sequence (16 frames) of four markers, its camera and ground truth."""
+    cam = default_camera()
+    d = tmp_path_factory.mktemp("seq")
+    rast = Rasterizer(cam, 2)
+    frames = []
+    for i in range(N_FRAMES):
+        img = render_markers_image(cam, _gt(i), supersample=2, noise=1.0, seed=i,
+                                   rasterizer=rast)
+        cv2.imwrite(str(d / f"frame_{i:04d}.png"), img)
+        frames.append(img)
+    calib = d / "calib.yaml"
+    write_calibration(calib, cam.intrinsics)
+    return cam, d, calib, frames
+
+
+def _errors(tracks, marker):
+    t = tracks.of_marker(marker)
+    gt = np.array([dict((m, T) for m, _, T in _gt(f))[marker] for f in t.frame])
+    dp, dr = pose_errors(t.matrices(), gt)
+    return t.frame, dp, np.degrees(dr)
+
+
+def test_track_accuracy_and_columns(sequence):
+    cam, folder, _, _ = sequence
+    tracks = track_video(folder, cam.intrinsics, TrackConfig(marker_size_m=SIZE),
+                         progress=False)
+    # every visible marker in every frame
+    for m in (1, 2, 3, 4):
+        assert sorted(tracks.of_marker(m).frame.tolist()) == list(range(N_FRAMES)), m
+    for m, pos_mm, rot_deg in [(1, 1.0, 0.3), (2, 1.0, 0.3), (3, 2.0, 0.6)]:
+        _, dp, dr = _errors(tracks, m)
+        assert np.median(dp) * 1e3 < pos_mm, (m, np.median(dp))
+        assert np.median(dr) < rot_deg, (m, np.median(dr))
+    # no flip left anywhere, also for the 3 m marker
+    for m in (1, 2, 3, 4):
+        assert np.max(_errors(tracks, m)[2]) < 5.0, m
+    for col in ["c0x", "c3y", "reproj_err", "ambiguity"]:
+        assert col in tracks.extra
+    assert np.all((tracks.extra["ambiguity"] >= 0) & (tracks.extra["ambiguity"] <= 1))
+    assert np.allclose(tracks.time, tracks.frame / 30.0)
+    assert np.all(np.isfinite(tracks.quat_xyzw))
+
+
+def test_allow_list_and_sizes(sequence):
+    cam, folder, _, _ = sequence
+    cfg = TrackConfig(marker_size_m=None, marker_sizes={1: SIZE, 3: SIZE, 9: 0.1})
+    tracks = track_video(str(folder / "frame_000[0-3].png"), cam.intrinsics, cfg,
+                         progress=False)
+    assert tracks.markers == [1, 3] and tracks.n_frames == 4
+    # a wrong size scales the distance: 2x size reads 2x as far
+    cfg2 = TrackConfig(marker_size_m=SIZE, marker_sizes={1: 2 * SIZE}, allowed_ids={1, 2})
+    t2 = track_video(str(folder / "frame_0000.png"), cam.intrinsics, cfg2, progress=False)
+    assert t2.markers == [1, 2]
+    z1 = t2.of_marker(1).position[0, 2]
+    assert abs(z1 - 2.0) < 0.01
+
+
+def test_cli_track_writes_contract_csv(sequence, tmp_path):
+    cam, folder, calib, _ = sequence
+    out = tmp_path / "tracks.csv"
+    rc = main(["track", str(folder), "--calib", str(calib), "--dict", "DICT_APRILTAG_36h11",
+               "--marker-size", str(SIZE), "-o", str(out), "--ids", "1,2",
+               "--no-progress"])
+    assert rc == 0
+    header = out.read_text().splitlines()[0].split(",")
+    assert header[:10] == "frame,time,marker,tx,ty,tz,qx,qy,qz,qw".split(",")
+    assert header[10:] == [f"c{i}{a}" for i in range(4) for a in "xy"] + ["reproj_err",
+                                                                         "ambiguity"]
+    t = read_tracks(out)
+    assert t.markers == [1, 2] and t.n_frames == N_FRAMES
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--marker-size", "0.06", "--dict", "DICT_NOPE"], "unknown marker dictionary"),
+    ([], "marker size"),
+    (["--marker-size", "0.06", "--marker-sizes", "3:0.05"], "marker-sizes"),
+    (["--marker-size", "-1"], "positive"),
+    (["--marker-size", "0.06", "--ids", "a,b"], "--ids"),
+])
+def test_cli_bad_arguments(sequence, tmp_path, capsys, args, message):
+    _, folder, calib, _ = sequence
+    rc = main(["track", str(folder), "--calib", str(calib), "-o", str(tmp_path / "t.csv"),
+               *args])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_bad_inputs(sequence, tmp_path, capsys):
+    cam, folder, calib, _ = sequence
+    out = str(tmp_path / "t.csv")
+    assert main(["track", str(tmp_path / "nope.mp4"), "--calib", str(calib),
+                 "--marker-size", "0.06", "-o", out]) == 2
+    assert "no such video" in capsys.readouterr().err
+    assert main(["track", str(folder), "--calib", str(tmp_path / "no.yaml"),
+                 "--marker-size", "0.06", "-o", out]) == 2
+    assert "calibration file not found" in capsys.readouterr().err
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"\x00not a video" * 100)
+    assert main(["track", str(bad), "--calib", str(calib), "--marker-size", "0.06",
+                 "-o", out]) == 2
+    assert "cannot open" in capsys.readouterr().err
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(VisionArticError, match="no image files"):
+        open_frames(empty)
+    # calibration of another image size
+    small = cam.scaled(640, 360)
+    with pytest.raises(VisionArticError, match="calibration is for 640x360"):
+        track_video(folder, small.intrinsics, TrackConfig(marker_size_m=SIZE), progress=False)
+
+
+def test_truncated_video_keeps_tracks(sequence, tmp_path):
+    cam, _, _, frames = sequence
+    video = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (cam.width,
+                                                                         cam.height))
+    for f in frames:
+        w.write(f)
+    w.release()
+    data = video.read_bytes()
+    cut = tmp_path / "cut.avi"
+    cut.write_bytes(data[: len(data) // 2])
+    out = tmp_path / "partial.csv"
+    with pytest.raises(VisionArticError, match="truncated or corrupt"):
+        track_video(cut, cam.intrinsics, TrackConfig(marker_size_m=SIZE), progress=False,
+                    out_path=out)
+    t = read_tracks(out)
+    assert 2 <= t.n_frames < N_FRAMES and 1 in t.markers
+    # the whole video tracks fine and gives the video's frame count
+    full = track_video(video, cam.intrinsics, TrackConfig(marker_size_m=SIZE, allowed_ids={1}),
+                       progress=False)
+    assert full.n_frames == N_FRAMES
+
+
+def test_interrupt_keeps_tracks(sequence, tmp_path):
+    cam, folder, _, _ = sequence
+    out = tmp_path / "int.csv"
+    seen = []
+
+    def on_frame(i, image, det):
+        seen.append((i, len(det)))
+        if i == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        track_video(folder, cam.intrinsics, TrackConfig(marker_size_m=SIZE, allowed_ids={1}),
+                    progress=False, out_path=out, on_frame=on_frame)
+    t = read_tracks(out)
+    assert t.frame.tolist() == [0, 1, 2, 3, 4]
+    assert seen[0] == (0, 1)

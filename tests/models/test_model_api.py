@@ -1,0 +1,109 @@
+"""The interface contract every link model keeps (scikit-learn style, on pose arrays).
+
+sklearn's ``check_estimator`` assumes 2-D features, so the relevant checks are written
+out here and run over every model class of ``model_classes.MODEL_CLASSES``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+from sklearn.exceptions import NotFittedError
+
+from tests.models.model_classes import MODEL_CLASSES, add_noise, make_hinge, position_only
+
+
+@pytest.fixture(scope="module")
+def poses() -> np.ndarray:
+    rng = np.random.default_rng(5)
+    return add_noise(make_hinge(rng, 80)["T"], 0.002, 0.01, rng)
+
+
+def _model(cls, kw, **more):
+    return cls(**kw, sigma_position=0.004, sigma_orientation=0.02, **more)
+
+
+@pytest.mark.parametrize("cls,kw", MODEL_CLASSES)
+def test_clone_and_get_params_round_trip(cls, kw):
+    m = _model(cls, kw, outlier_ratio=0.1, position_only=True)
+    params = m.get_params()
+    assert params["sigma_position"] == 0.004 and params["position_only"] is True
+    c = clone(m)
+    assert c is not m and c.get_params() == params
+    assert cls(**params).get_params() == params
+    c.set_params(sigma_orientation=0.5)
+    assert c.get_params()["sigma_orientation"] == 0.5 and m.sigma_orientation == 0.02
+
+
+@pytest.mark.parametrize("cls,kw", MODEL_CLASSES)
+def test_not_fitted_errors(cls, kw, poses):
+    m = _model(cls, kw)
+    for call in (lambda: m.project(poses), lambda: m.log_likelihood(poses),
+                 lambda: m.sample(3), lambda: m.residuals(poses)):
+        with pytest.raises(NotFittedError):
+            call()
+
+
+@pytest.mark.parametrize("pos_only", [False, True], ids=["6dof", "position_only"])
+@pytest.mark.parametrize("cls,kw", MODEL_CLASSES)
+def test_fit_and_shapes(cls, kw, poses, pos_only):
+    T = position_only(poses) if pos_only else poses
+    m = _model(cls, kw, position_only=pos_only)
+    assert m.fit(T) is m
+    d = m.n_dof
+    assert m.type_name in ("rigid", "prismatic", "rotational", "lle_gp")
+    assert m.n_train_ == len(T)
+    assert isinstance(m.n_params_, int | np.integer) and m.n_params_ > 0
+    assert m.latent_range_.shape == (d, 2)
+    assert np.all(m.latent_range_[:, 0] <= m.latent_range_[:, 1])
+    q = m.project(T[:7])
+    assert q.shape == (7, d) and np.all(np.isfinite(q))
+    F = m.forward(q)
+    assert F.shape == (7, 4, 4) and np.all(np.isfinite(F))
+    np.testing.assert_allclose(F[:, 3], np.tile([0.0, 0.0, 0.0, 1.0], (7, 1)), atol=1e-12)
+    R = F[:, :3, :3]
+    np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape),
+                               atol=1e-9)
+    for method in ("max", "mc"):
+        ll = m.log_likelihood(T[:9], method=method, n_mc=64)
+        assert ll.shape == (9,) and np.all(np.isfinite(ll))
+    assert isinstance(m.score(T), float)
+    e_p, e_r = m.residuals(T[:5])
+    assert e_p.shape == e_r.shape == (5,)
+    qs, Ts = m.sample(11, random_state=0)
+    assert qs.shape == (11, d) and Ts.shape == (11, 4, 4)
+    lo, hi = m.latent_range_[:, 0], m.latent_range_[:, 1]
+    assert np.all((qs >= lo - 1e-12) & (qs <= hi + 1e-12))
+    np.testing.assert_allclose(Ts, m.forward(qs), atol=1e-12)
+    json.dumps(m.params_dict())  # JSON-ready
+
+
+@pytest.mark.parametrize("cls,kw", MODEL_CLASSES)
+def test_fit_is_deterministic_and_leaves_input_alone(cls, kw, poses):
+    T = poses.copy()
+    a = _model(cls, kw).fit(T)
+    np.testing.assert_array_equal(T, poses)
+    b = _model(cls, kw).fit(poses)
+    assert a.params_dict() == b.params_dict()
+    np.testing.assert_array_equal(a.latent_range_, b.latent_range_)
+
+
+@pytest.mark.parametrize("cls,kw", MODEL_CLASSES)
+def test_too_few_observations_is_a_value_error(cls, kw, poses):
+    m = _model(cls, kw)
+    with pytest.raises(ValueError, match="at least"):
+        m.fit(poses[: m.min_samples() - 1])
+
+
+@pytest.mark.parametrize("cls,kw", MODEL_CLASSES)
+def test_sensible_on_the_hinge(cls, kw, poses):
+    """The hinge is explained closely by the rotational and LLE/GP models, not by rigid."""
+    m = _model(cls, kw).fit(poses)
+    e_p, _ = m.residuals(poses)
+    if m.type_name in ("rotational", "lle_gp"):
+        assert np.median(e_p) < 0.01
+    elif m.type_name == "rigid":
+        assert np.median(e_p) > 0.05  # a moving child is not rigid

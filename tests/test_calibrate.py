@@ -1,0 +1,78 @@
+"""ChArUco calibration: the real OpenCV image set, and bad inputs."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from vision_artic.calibrate import calibrate_charuco, make_board
+from vision_artic.cli.main import main
+from vision_artic.errors import VisionArticError
+from vision_artic.io.calibration import read_calibration
+
+# tutorial_camera_charuco.yml, obtained by OpenCV from the same four images
+REF = {"fx": 452.51, "fy": 456.77, "cx": 317.70, "cy": 277.75}
+
+
+def test_real_charuco_images_cli(data_dir, tmp_path, capsys):
+    out = tmp_path / "calib.yaml"
+    rc = main(["calibrate", str(data_dir / "opencv_aruco" / "img_0[0-3].jpg"), "-o", str(out),
+               "--squares", "5x7", "--square-size", "0.04", "--marker-size", "0.02",
+               "--dict", "DICT_6X6_250"])
+    assert rc == 0
+    assert "RMS" in capsys.readouterr().out
+    cam = read_calibration(out)
+    assert (cam.width, cam.height) == (640, 480)
+    assert abs(cam.fx / REF["fx"] - 1) < 0.02 and abs(cam.fy / REF["fy"] - 1) < 0.02
+    assert abs(cam.cx - REF["cx"]) < 4 and abs(cam.cy - REF["cy"]) < 4
+    assert cam.rms is not None and cam.rms < 0.3
+    fs = cv2.FileStorage(str(out), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("camera_matrix").mat().shape == (3, 3)
+    fs.release()
+
+
+def test_too_few_views_and_bad_board(data_dir, tmp_path, capsys):
+    imgs = str(data_dir / "opencv_aruco" / "img_0[0-3].jpg")
+    with pytest.raises(VisionArticError, match="found in 4 view"):
+        calibrate_charuco(imgs, min_views=5)
+    with pytest.raises(VisionArticError, match="found in 0 view"):
+        calibrate_charuco(imgs, dictionary="DICT_4X4_50")
+    with pytest.raises(VisionArticError, match="RMS reprojection error"):
+        calibrate_charuco(imgs, max_rms_px=0.01)
+    rc = main(["calibrate", imgs, "-o", str(tmp_path / "c.yaml"), "--squares", "5by7",
+               "--square-size", "0.04", "--marker-size", "0.02"])
+    assert rc == 2 and "--squares" in capsys.readouterr().err
+    assert not (tmp_path / "c.yaml").exists()
+
+
+def test_board_geometry_checked():
+    with pytest.raises(VisionArticError, match="smaller than the square"):
+        make_board((5, 7), 0.02, 0.04, "DICT_6X6_250")
+    with pytest.raises(VisionArticError, match="2x2"):
+        make_board((1, 7), 0.04, 0.02, "DICT_6X6_250")
+
+
+def test_synthetic_board_video_recovers_intrinsics(tmp_path):
+    """Many rendered board views: fx within 1.5 %, and view selection caps the count."""
+    board = make_board((5, 7), 0.04, 0.02, "DICT_6X6_250")
+    tex = board.generateImage((1000, 1400), marginSize=100)
+    K = np.array([[800.0, 0, 319.5], [0, 800.0, 239.5], [0, 0, 1]])
+    rng = np.random.default_rng(0)
+    folder = tmp_path / "views"
+    folder.mkdir()
+    for i in range(12):
+        # board plane: texture pixel -> metres -> camera; random tilts and offsets
+        rvec = np.r_[rng.uniform(-0.5, 0.5, 2), rng.uniform(-0.3, 0.3)]
+        R = cv2.Rodrigues(rvec)[0]
+        t = np.r_[rng.uniform(-0.05, 0.05, 2) - [0.1, 0.14], rng.uniform(0.45, 0.6)]
+        px = 0.2 / 1000  # the board (5 squares of 4 cm) is 1000 px wide
+        A = np.array([[px, 0, -100 * px], [0, px, -100 * px], [0, 0, 1]])
+        H = K @ np.c_[R[:, 0], R[:, 1], t] @ A
+        img = cv2.warpPerspective(tex, H, (640, 480), flags=cv2.INTER_AREA,
+                                  borderValue=255)
+        cv2.imwrite(str(folder / f"v{i:02d}.png"), img)
+    res = calibrate_charuco(folder, max_views=8)
+    assert res.n_views == 8 and res.n_candidates >= 10
+    assert abs(res.intrinsics.fx / 800 - 1) < 0.015  # simple warp, 8 views
+    assert res.rms < 0.5

@@ -119,19 +119,22 @@ def test_child_on_axis(rng):
     assert abs((hi - lo) - np.ptp(truth["q"])) < 0.05
 
 
+@pytest.mark.parametrize("noisy", [False, True], ids=["clean", "noisy"])
 @pytest.mark.parametrize("pos_only", [False, True], ids=["6dof", "position_only"])
-def test_straight_motion_stays_sane(rng, pos_only):
+def test_straight_motion_stays_sane(rng, pos_only, noisy):
     """A drawer fits a circle of capped radius that still reproduces the positions."""
     truth = make_slider(rng, 200)
-    T = add_noise(truth["T"], 0.001, 0.005, rng)
+    T = add_noise(truth["T"], 0.001, 0.005, rng) if noisy else truth["T"]
     if pos_only:
         T = position_only(T)
     m = RotationalLink(position_only=pos_only).fit(T)
     assert np.all(np.isfinite(m.axis_)) and np.all(np.isfinite(m.center_))
     assert m.radius_ <= MAX_RADIUS_M + 1e-6
     e_p, _ = pose_errors(m.forward(m.project(T)), truth["T"])
-    assert np.median(e_p) < 0.005
+    assert np.median(e_p) < (0.002 if noisy else 0.0005)
     assert np.all(np.isfinite(m.log_likelihood(T)))
+    lo, hi = m.latent_range_[0]
+    assert abs((hi - lo) * m.radius_ - np.ptp(truth["q"])) < 0.01  # the travel, as an arc
 
 
 @pytest.mark.parametrize("pos_only", [False, True], ids=["6dof", "position_only"])

@@ -106,7 +106,9 @@ class RotationalLink(LinkModel):
     - Hypotheses: with orientations, pairs of observations with the largest relative
       rotations (axis = direction of the rotation vector of ``R_b R_a^T``, centre = the
       least-squares solution of ``(I - R_ab) c = t_b - R_ab t_a``), plus circles through
-      triples of positions (both axis signs); ``position_only``: circles through triples.
+      triples of positions (both axis signs); ``position_only``: circles through triples;
+      always also the circle of radius ``MAX_RADIUS_M`` tangent to the principal line of
+      the positions (a straight motion).
       Each is scored on up to 150 observations with a truncated quadratic cost
       (thresholds ``3.5 sigma_position`` and ``3.5 sigma_orientation``).
     - Refinement: ``scipy.optimize.least_squares`` (``soft_l1`` loss) over the axis
@@ -184,7 +186,7 @@ class RotationalLink(LinkModel):
         else:
             axis, center, p0, R0, mask = self._ransac(hyp, p, R)
             if self.position_only:
-                axis, center, p0 = self._kasa_init(p[mask], axis, center, p0)
+                axis, center, p0 = self._kasa_init(p[mask], axis, center, p0, R0)
             for _ in range(2):
                 axis, center, p0, R0, sp, sr = self._refine(axis, center, p0, R0,
                                                             p[mask], None if R is None
@@ -240,6 +242,20 @@ class RotationalLink(LinkModel):
                     axes.append(s * ax)
                     centers.append(c)
                     refs.append(ia)
+        # a straight motion: the circle of radius MAX_RADIUS_M tangent to the principal
+        # line of the positions at the observation nearest their mean
+        sub = p[subset(n, _N_SCORE)]
+        mean = sub.mean(axis=0)
+        _, sv, vt = np.linalg.svd(sub - mean, full_matrices=False)
+        if len(sv) and sv[0] > 1e-12:
+            d = vt[0]
+            ax = vt[2] if len(vt) == 3 else perpendicular_basis(d)[0]
+            i = int(np.argmin(np.linalg.norm(p - mean, axis=1)))
+            c = p[i] + MAX_RADIUS_M * np.cross(ax, d)
+            for s in ((1.0, -1.0) if R is not None else (1.0,)):
+                axes.append(s * ax[None])
+                centers.append(c[None])
+                refs.append(np.array([i]))
         if not axes:
             return None
         ref = np.concatenate(refs)
@@ -276,12 +292,26 @@ class RotationalLink(LinkModel):
             mask = np.ones(len(p), dtype=bool)
         return axis, center, p0, R0, mask
 
-    @staticmethod
-    def _kasa_init(p, axis, center, p0):
+    def _kasa_init(self, p, axis, center, p0, R0):
         """Plane by PCA and circle by the algebraic (Kasa) fit of inlier positions (m, 3).
 
-        Keeps the RANSAC hypothesis when the points do not define a plane or a sane circle.
+        Keeps the RANSAC hypothesis when the points do not define a plane or a sane
+        circle, or when it explains the points better (truncated quadratic cost).
         """
+        n, c, q0 = self._kasa(p, axis, center, p0)
+        if n is axis:
+            return axis, center, p0
+        wp, _ = self._weights(self.sigma_position, self.sigma_orientation)
+        thr = N_SIGMA * self.sigma_position
+
+        def cost(a, ce, pz):
+            e_p, _ = self._errors(a, ce, pz, R0, p, None, wp, 0.0)
+            return float(np.sum(np.minimum(e_p / thr, 1.0) ** 2))
+
+        return (n, c, q0) if cost(n, c, q0) < cost(axis, center, p0) else (axis, center, p0)
+
+    @staticmethod
+    def _kasa(p, axis, center, p0):
         m = p.mean(axis=0)
         _, s, vt = np.linalg.svd(p - m, full_matrices=False)
         if len(s) < 3 or not s[2] < 0.5 * s[1]:

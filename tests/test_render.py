@@ -126,3 +126,109 @@ def test_bad_marker_inputs(small_cam):
         render_markers_image(small_cam, [(50, 0.05, T)], dictionary="DICT_4X4_50")
     with pytest.raises(VisionArticError, match="unknown marker dictionary"):
         render_markers_image(small_cam, [(1, 0.05, T)], dictionary="DICT_NOPE")
+
+
+# -- scenes, video, ground truth ---------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def rendered_scene(tmp_path_factory):
+    from vision_artic.render.scene import RenderSettings, render_scene
+
+    st = RenderSettings(width=320, height=180, seconds=1.0, seed=5)
+    out = tmp_path_factory.mktemp("render") / "cabinet"
+    return render_scene("cabinet", out, st, progress=False), st
+
+
+def test_ground_truth_tracks_match_the_simulator(rendered_scene):
+    from vision_artic.geometry import pose_errors
+    from vision_artic.io.calibration import read_calibration
+    from vision_artic.io.tracks import read_tracks
+    from vision_artic.render.scene import simulate_scene
+
+    paths, st = rendered_scene
+    tracks = read_tracks(paths["tracks"])
+    sim = simulate_scene("cabinet", st)
+    assert len(tracks) == sim.n_frames * len(sim.object.markers)   # every marker, every frame
+    for mid, T in sim.cam_T_marker.items():
+        frames, poses = tracks.marker_poses(mid)
+        assert np.array_equal(frames, np.arange(sim.n_frames))
+        dp, dr = pose_errors(poses, T)
+        assert dp.max() < 1e-8 and dr.max() < 1e-7                 # 9 significant digits
+    assert set(tracks.extra["visible"].tolist()) <= {0.0, 1.0}
+    assert tracks.extra["visible"].mean() > 0.9
+    calib = read_calibration(paths["calib"])
+    assert (calib.width, calib.height) == (320, 180)
+    gt = __import__("json").loads(paths["ground_truth"].read_text())
+    assert gt["dictionary"] == "DICT_APRILTAG_36h11"
+    assert {int(k): v for k, v in gt["marker_sizes"].items()} == {
+        m.id: m.size_m for m in sim.object.markers}
+    assert [lk["type"] for lk in gt["links"]] == ["prismatic", "prismatic"]
+    # the corner columns are the projection of the pose with the calibration's camera
+    from vision_artic.render.camera import Camera
+    cam = Camera(calib)
+    row = np.flatnonzero(tracks.marker == 2)[7]
+    T = tracks.matrices()[row]
+    uv = cam.project(marker_corners_3d(0.06) @ T[:3, :3].T + T[:3, 3])
+    got = np.array([[tracks.extra[f"c{i}{a}"][row] for a in "xy"] for i in range(4)])
+    assert np.abs(uv - got).max() < 1e-4
+
+
+def test_video_reads_back_with_opencv_and_rerun(rendered_scene):
+    import rerun as rr
+
+    paths, st = rendered_scene
+    cap = cv2.VideoCapture(str(paths["video"]))
+    assert cap.get(cv2.CAP_PROP_FRAME_COUNT) == st.n_frames
+    assert cap.get(cv2.CAP_PROP_FPS) == pytest.approx(30.0)
+    n = 0
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        assert frame.shape == (180, 320, 3)
+        n += 1
+    assert n == st.n_frames
+    ts = rr.AssetVideo(path=str(paths["video"])).read_frame_timestamps_nanos()
+    assert len(ts) == st.n_frames
+    assert np.allclose(np.diff(ts), 1e9 / 30, atol=1)
+
+
+def test_scene_frames_are_seeded_and_match_a_full_render():
+    from vision_artic.render.scene import RenderSettings, SceneRenderer, simulate_scene
+
+    st = RenderSettings(width=320, height=180, seconds=1.0, seed=2)
+    sim = simulate_scene("microwave", st)
+    a = SceneRenderer(sim, st)
+    b = SceneRenderer(simulate_scene("microwave", st), st)
+    for f in (0, 17, 29):
+        assert np.array_equal(a.render_frame(f)[0], b.render_frame(f)[0])
+    # the partial redraw (moving parts only) equals drawing everything, sharp and noiseless
+    sharp = RenderSettings(width=320, height=180, seconds=1.0, seed=2, blur=False, noise=0.0,
+                           lighting=0.0)
+    r = SceneRenderer(sim, sharp)
+    img, fractions = r.render_frame(20)
+    canvas = r.rast.new_canvas(r.background)
+    r.rast.draw(canvas, r._quads(r._world_T_parts_at(20), set(sim.object.parts)))
+    full = r.rast.finish(r.rast.resolve(canvas))
+    assert np.array_equal(img, full)
+    assert fractions.keys() == {0, 1}
+
+
+def test_render_cli_bad_scene_lists_valid_ones(tmp_path, capsys):
+    from vision_artic.cli.main import main
+
+    assert main(["render", "sofa", "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "sofa" in err and "table_on_floor" in err and "microwave" in err
+    assert main(["render", "cabinet", "-o", str(tmp_path), "--dict", "DICT_X"]) == 2
+
+
+def test_charuco_views_calibrate_the_camera():
+    from vision_artic.render.charuco import calibrate_from_views, render_charuco_views
+
+    cam = default_camera(640, 360)
+    imgs, _ = render_charuco_views(cam, n_views=10, seed=1, supersample=2)
+    rms, K, _ = calibrate_from_views(imgs)
+    assert rms < 0.5
+    assert K[0, 0] == pytest.approx(cam.K[0, 0], rel=0.03)
+    assert K[1, 2] == pytest.approx(cam.K[1, 2], abs=6)

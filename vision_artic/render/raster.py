@@ -80,21 +80,31 @@ class QuadCoverage:
     """Where a drawn quad landed on the canvas, for the occlusion report."""
 
     key: int | None
-    roi: tuple[int, int, int, int]          # x0, y0, x1, y1 (exclusive), canvas pixels
+    roi: tuple[int, int, int, int]          # x0, y0, x1, y1 (exclusive), global samples
     mask: np.ndarray                        # (y1-y0, x1-x0) bool, quad covers the sample
     inv_depth: np.ndarray                   # (y1-y0, x1-x0) float32, 1/z with the bias
 
 
 @dataclass
 class Canvas:
-    """The supersampled undistorted canvas of one (sub-)frame."""
+    """The supersampled undistorted canvas of one (sub-)frame, or a rectangle of it.
 
-    image: np.ndarray                       # (Hs, Ws, 3) uint8 BGR
-    inv_depth: np.ndarray                   # (Hs, Ws) float32, 0 = nothing drawn
+    ``offset`` is the global sample coordinate (x, y) of ``image[0, 0]``.
+    """
+
+    image: np.ndarray                       # (h, w, 3) uint8 BGR
+    inv_depth: np.ndarray                   # (h, w) float32, 0 = nothing drawn
     drawn: list[QuadCoverage] = field(default_factory=list)
+    offset: tuple[int, int] = (0, 0)
 
     def copy(self) -> Canvas:
-        return Canvas(self.image.copy(), self.inv_depth.copy(), list(self.drawn))
+        return Canvas(self.image.copy(), self.inv_depth.copy(), list(self.drawn), self.offset)
+
+    def crop(self, rect: tuple[int, int, int, int]) -> Canvas:
+        """A copy of the global rectangle ``rect`` (x0, y0, x1, y1) of this full canvas."""
+        x0, y0, x1, y1 = rect
+        return Canvas(self.image[y0:y1, x0:x1].copy(), self.inv_depth[y0:y1, x0:x1].copy(),
+                      [], (x0, y0))
 
 
 def _face_texture(color_bgr: tuple[float, float, float]) -> np.ndarray:
@@ -170,19 +180,17 @@ class Rasterizer:
         for q in quads:
             self._draw_quad(canvas, q)
 
-    def _draw_quad(self, canvas: Canvas, q: Quad) -> None:
+    def quad_bounds(self, q: Quad) -> tuple[int, int, int, int] | None:
+        """Global sample rectangle (x0, y0, x1, y1) a quad may cover; None if not drawn."""
         T = np.asarray(q.cam_T_quad, dtype=np.float64)
         R, t = T[:3, :3], T[:3, 3]
-        n = R[:, 2]
-        d = float(n @ t)                       # plane: n . X = d in the camera frame
-        if d >= 0.0:                           # back-facing or edge-on: hidden
-            return
+        if float(R[:, 2] @ t) >= 0.0:          # back-facing or edge-on: hidden
+            return None
         hw, hh = q.width_m / 2.0, q.height_m / 2.0
         local = np.array([[-hw, hh, 0], [hw, hh, 0], [hw, -hh, 0], [-hw, -hh, 0]])
-        corners = local @ R.T + t
-        poly = _clip_near(corners, NEAR_PLANE_M)
+        poly = _clip_near(local @ R.T + t, NEAR_PLANE_M)
         if len(poly) < 3:
-            return
+            return None
         uvw = poly @ self.K_ss.T
         uv = uvw[:, :2] / uvw[:, 2:3]
         ws, hs = self.supersampled_size
@@ -191,7 +199,24 @@ class Rasterizer:
         x1 = min(int(np.ceil(uv[:, 0].max())) + 2, ws)
         y1 = min(int(np.ceil(uv[:, 1].max())) + 2, hs)
         if x1 <= x0 or y1 <= y0:
+            return None
+        return x0, y0, x1, y1
+
+    def _draw_quad(self, canvas: Canvas, q: Quad) -> None:
+        bounds = self.quad_bounds(q)
+        if bounds is None:
             return
+        ox, oy = canvas.offset
+        ch, cw = canvas.inv_depth.shape
+        x0, y0 = max(bounds[0], ox), max(bounds[1], oy)
+        x1, y1 = min(bounds[2], ox + cw), min(bounds[3], oy + ch)
+        if x1 <= x0 or y1 <= y0:
+            return
+        T = np.asarray(q.cam_T_quad, dtype=np.float64)
+        R, t = T[:3, :3], T[:3, 3]
+        n = R[:, 2]
+        d = float(n @ t)                       # plane: n . X = d in the camera frame
+        hw, hh = q.width_m / 2.0, q.height_m / 2.0
         tex = q.texture
         th, tw = tex.shape[:2]
         # texel (a, b) -> plane (x, y): texel centres at integers, edges at -0.5 and tw-0.5
@@ -207,20 +232,29 @@ class Rasterizer:
                                      borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
         # inverse depth of the (biased) plane at each sample: affine in the pixel coords
         g = n @ self.K_ss_inv / (d + q.depth_bias_m)
-        inv_z = ((g[0] * np.arange(x0, x1, dtype=np.float64))[None, :]
-                 + (g[1] * np.arange(y0, y1, dtype=np.float64) + g[2])[:, None]).astype(np.float32)
-        cover = warped[..., 3] > 0
-        z_roi = canvas.inv_depth[y0:y1, x0:x1]
-        win = cover & (inv_z > z_roi)
-        np.copyto(canvas.image[y0:y1, x0:x1], warped[..., :3], where=win[..., None])
-        np.copyto(z_roi, inv_z, where=win)
+        inv_z = np.add.outer((g[1] * np.arange(y0, y1) + g[2]).astype(np.float32),
+                             (g[0] * np.arange(x0, x1)).astype(np.float32))
+        z_roi = canvas.inv_depth[y0 - oy:y1 - oy, x0 - ox:x1 - ox]
+        win = cv2.compare(inv_z, z_roi, cv2.CMP_GT)          # 0 / 255
+        cv2.bitwise_and(win, warped[..., 3], dst=win)
+        img_roi = canvas.image[y0 - oy:y1 - oy, x0 - ox:x1 - ox]
+        tmp = np.ascontiguousarray(img_roi)
+        cv2.copyTo(cv2.cvtColor(warped, cv2.COLOR_BGRA2BGR), win, tmp)
+        img_roi[...] = tmp
+        np.copyto(z_roi, inv_z, where=win > 0)
         if q.key is not None:
-            canvas.drawn.append(QuadCoverage(q.key, (x0, y0, x1, y1), cover & (inv_z > 0), inv_z))
+            cover = (warped[..., 3] > 0) & (inv_z > 0)
+            canvas.drawn.append(QuadCoverage(q.key, (x0, y0, x1, y1), cover, inv_z))
 
-    def visible_fractions(self, canvas: Canvas) -> dict[int, float]:
-        """Per quad key: the fraction of its samples on the canvas not hidden by others."""
+    def visible_fractions(self, canvas: Canvas,
+                          drawn: list[QuadCoverage] | None = None) -> dict[int, float]:
+        """Per quad key: the fraction of its samples on the canvas not hidden by others.
+
+        ``canvas`` is a full canvas (offset 0) holding the final depths; ``drawn``
+        defaults to the quads drawn on it.
+        """
         out: dict[int, float] = {}
-        for c in canvas.drawn:
+        for c in canvas.drawn if drawn is None else drawn:
             x0, y0, x1, y1 = c.roi
             total = int(c.mask.sum())
             if total == 0:
@@ -242,6 +276,55 @@ class Rasterizer:
             return dist.astype(np.float32)
         return cv2.resize(dist, (self.camera.width, self.camera.height),
                           interpolation=cv2.INTER_AREA).astype(np.float32)
+
+    def resolve_region(self, image_ss: np.ndarray,
+                       rect: tuple[int, int, int, int]) -> np.ndarray:
+        """:meth:`resolve` of the output pixels ``rect`` (x0, y0, x1, y1) only.
+
+        ``image_ss`` is the full supersampled canvas image. Returns (y1-y0, x1-x0, 3)
+        float32, identical to the same block of the full :meth:`resolve`.
+        """
+        x0, y0, x1, y1 = rect
+        s = self.s
+        m1 = self.map1[y0 * s:y1 * s, x0 * s:x1 * s]
+        m2 = self.map2[y0 * s:y1 * s, x0 * s:x1 * s]
+        dist = cv2.remap(image_ss, m1, m2, interpolation=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+        if s == 1:
+            return dist.astype(np.float32)
+        return cv2.resize(dist, (x1 - x0, y1 - y0),
+                          interpolation=cv2.INTER_AREA).astype(np.float32)
+
+    def image_bounds(self, quads: list[Quad], margin_px: int = 3,
+                     samples_per_edge: int = 8) -> tuple[int, int, int, int] | None:
+        """Output pixel rectangle (x0, y0, x1, y1) the quads may change after distortion.
+
+        None when none is drawn; the whole image when one crosses the near plane.
+        """
+        pts = []
+        full = (0, 0, self.camera.width, self.camera.height)
+        u = np.linspace(0.0, 1.0, samples_per_edge, endpoint=False)
+        for q in quads:
+            if self.quad_bounds(q) is None:
+                continue
+            T = np.asarray(q.cam_T_quad, dtype=np.float64)
+            hw, hh = q.width_m / 2.0, q.height_m / 2.0
+            c = np.array([[-hw, hh, 0], [hw, hh, 0], [hw, -hh, 0], [-hw, -hh, 0]])
+            edge = np.concatenate([c[k] + u[:, None] * (c[(k + 1) % 4] - c[k]) for k in range(4)])
+            p = edge @ T[:3, :3].T + T[:3, 3]
+            if np.any(p[:, 2] < NEAR_PLANE_M):
+                return full
+            pts.append(p)
+        if not pts:
+            return None
+        uv = self.camera.project(np.concatenate(pts))
+        x0 = max(int(np.floor(uv[:, 0].min())) - margin_px, 0)
+        y0 = max(int(np.floor(uv[:, 1].min())) - margin_px, 0)
+        x1 = min(int(np.ceil(uv[:, 0].max())) + margin_px + 1, self.camera.width)
+        y1 = min(int(np.ceil(uv[:, 1].max())) + margin_px + 1, self.camera.height)
+        if x1 <= x0 or y1 <= y0:
+            return None
+        return x0, y0, x1, y1
 
     def finish(self, image: np.ndarray, blur_sigma_px: float = 0.0,
                lighting: np.ndarray | None = None, noise: float = 0.0,
@@ -269,8 +352,12 @@ class Rasterizer:
         if noise > 0:
             if rng is None:
                 raise ValueError("noise > 0 needs an rng")
-            img += rng.normal(0.0, float(noise), img.shape).astype(np.float32)
-        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+            n = rng.standard_normal(img.shape, dtype=np.float32)
+            n *= np.float32(noise)
+            img += n
+        img += np.float32(0.5)                 # round to nearest on the cast below
+        np.clip(img, 0, 255, out=img)
+        return img.astype(np.uint8)
 
 
 def _clip_near(poly: np.ndarray, near: float) -> np.ndarray:
@@ -298,12 +385,15 @@ def textured_background(width: int, height: int, seed: int = 0,
     rng = np.random.default_rng([int(seed), 7919])
     img = np.empty((height, width, 3), np.float32)
     img[:] = np.asarray(base_bgr, np.float32)
-    for cells, amp in ((6, 22.0), (40, 8.0)):
+    for cells, amp, chroma in ((6, 22.0, 5.0), (40, 8.0, 2.0)):
         gw, gh = max(2, cells), max(2, int(round(cells * height / max(width, 1))))
-        field_ = rng.normal(0.0, amp, (gh, gw, 3)).astype(np.float32)
+        lum = rng.normal(0.0, amp, (gh, gw, 1))
+        col = rng.normal(0.0, chroma, (gh, gw, 3))
+        field_ = (lum + col).astype(np.float32)
         img += cv2.resize(field_, (width, height), interpolation=cv2.INTER_CUBIC)
     for _ in range(14):
-        c = tuple(float(v) for v in rng.uniform(70, 220, 3))
+        gray = rng.uniform(70, 220)
+        c = tuple(float(gray + v) for v in rng.normal(0, 12, 3))
         x0, y0 = int(rng.uniform(0, width)), int(rng.uniform(0, height))
         if rng.uniform() < 0.6:
             x1 = x0 + int(rng.uniform(0.05, 0.3) * width)

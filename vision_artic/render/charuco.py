@@ -1,0 +1,177 @@
+"""ChArUco board views rendered with a camera, for the calibration command.
+
+The board (``cv2.aruco.CharucoBoard``: squares across x down, square and marker sides
+in metres, a dictionary) is drawn from ``board.generateImage`` at an integer number of
+texels per marker module, so that, sampled nearest-neighbour through the exact
+homography, its edges land where the geometry puts them. A white paper margin
+surrounds it. Views are seeded random poses that cover the image, corners included.
+
+Board frame (OpenCV's ``CharucoBoard``): origin at the top-left corner of the
+top-left square, x along the columns, y down the rows, z into the board; the printed
+face is seen from -z, so the quad's normal is -z.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from vision_artic.errors import VisionArticError
+from vision_artic.io.atomic import atomic_path
+from vision_artic.render.camera import Camera
+from vision_artic.render.markers import get_dictionary
+from vision_artic.render.raster import Quad, Rasterizer, lighting_field, textured_background
+
+
+@dataclass
+class CharucoSpec:
+    """A ChArUco board: ``squares`` (columns, rows), sides in metres, dictionary."""
+
+    squares: tuple[int, int] = (5, 7)
+    square_m: float = 0.04
+    marker_m: float = 0.03
+    dictionary: str = "DICT_6X6_250"
+    margin_m: float = 0.02
+
+    def board(self) -> cv2.aruco.CharucoBoard:
+        return cv2.aruco.CharucoBoard(tuple(self.squares), self.square_m, self.marker_m,
+                                      get_dictionary(self.dictionary))
+
+
+def board_texture(spec: CharucoSpec) -> tuple[np.ndarray, float]:
+    """BGRA texture of the board with its white margin, and its texel size in metres."""
+    d = get_dictionary(spec.dictionary)
+    modules = d.markerSize + 2
+    # texels per module k: the marker (modules * k) and the square's rim must be integers
+    for k in range(2, 64):
+        texel = spec.marker_m / (modules * k)
+        sq = spec.square_m / texel
+        mg = spec.margin_m / texel
+        if abs(sq - round(sq)) < 1e-6 and abs((sq - modules * k) / 2 - round((sq - modules * k)
+                                                                               / 2)) < 1e-6 \
+                and abs(mg - round(mg)) < 1e-6:
+            break
+    else:
+        raise VisionArticError("ChArUco board: square, marker and margin sizes have no common "
+                               "texel size; use e.g. 0.04 / 0.03 / 0.02 m")
+    cols, rows = spec.squares
+    sq = int(round(spec.square_m / texel))
+    img = spec.board().generateImage((cols * sq, rows * sq), marginSize=0, borderBits=1)
+    mg = int(round(spec.margin_m / texel))
+    img = cv2.copyMakeBorder(img, mg, mg, mg, mg, cv2.BORDER_CONSTANT, value=255)
+    tex = np.empty(img.shape + (4,), np.uint8)
+    tex[..., :3] = img[..., None]
+    tex[..., 3] = 255
+    return tex, texel
+
+
+def random_board_poses(camera: Camera, spec: CharucoSpec, n_views: int,
+                       seed: int = 0) -> list[np.ndarray]:
+    """Seeded ``cam_T_board`` (4, 4) poses whose board corners all fall inside the image.
+
+    Distances 0.35-0.75 m, tilts up to about 45 degrees, positions spread over a grid of
+    the image so that the corners of the image (strongest distortion) are covered.
+    """
+    rng = np.random.default_rng([seed, 31])
+    cols, rows = spec.squares
+    w_m, h_m = cols * spec.square_m, rows * spec.square_m
+    out: list[np.ndarray] = []
+    targets = [(u, v) for v in (0.22, 0.5, 0.78) for u in (0.18, 0.5, 0.82)]
+    tries = 0
+    while len(out) < n_views:
+        tries += 1
+        if tries > 20000:
+            raise VisionArticError("could not place the ChArUco board in the image")
+        u, v = targets[len(out) % len(targets)]
+        u += rng.uniform(-0.08, 0.08)
+        v += rng.uniform(-0.08, 0.08)
+        z = rng.uniform(0.35, 0.75)
+        ray = np.linalg.solve(camera.K, [u * camera.width, v * camera.height, 1.0])
+        centre = ray / ray[2] * z
+        # face the camera (board z into the board = away from the camera), then tilt
+        tilt = Rotation.from_euler("xyz", rng.uniform(-45, 45, 2).tolist()
+                                   + [rng.uniform(-30, 30)], degrees=True)
+        R = tilt.as_matrix()
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = centre - R @ np.array([w_m / 2, h_m / 2, 0.0])
+        corners = np.array([[0, 0, 0], [w_m, 0, 0], [w_m, h_m, 0], [0, h_m, 0]])
+        p = corners @ R.T + T[:3, 3]
+        if np.any(p[:, 2] < 0.2) or (R[:, 2] @ T[:3, 3]) <= 0:
+            continue
+        uv = camera.project(p)
+        if np.all((uv[:, 0] > 8) & (uv[:, 0] < camera.width - 9) & (uv[:, 1] > 8)
+                  & (uv[:, 1] < camera.height - 9)):
+            out.append(T)
+    return out
+
+
+def render_charuco_views(camera: Camera, spec: CharucoSpec | None = None, n_views: int = 18,
+                         seed: int = 0, supersample: int = 3, blur: float = 0.5,
+                         noise: float = 1.5) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Rendered views (H, W, 3) uint8 of a ChArUco board and their ``cam_T_board``."""
+    spec = spec or CharucoSpec()
+    tex, texel = board_texture(spec)
+    th, tw = tex.shape[:2]
+    cols, rows = spec.squares
+    rast = Rasterizer(camera, supersample)
+    wc, hc = rast.canvas_size
+    bg = textured_background(wc, hc, seed + 100)
+    images, poses = [], []
+    for i, T in enumerate(random_board_poses(camera, spec, n_views, seed)):
+        # quad frame: centre of the board, x along columns, y up (= -board y), z out (= -z)
+        quad_T = T.copy()
+        quad_T[:3, 1] = -T[:3, 1]
+        quad_T[:3, 2] = -T[:3, 2]
+        quad_T[:3, 3] = T[:3, :3] @ np.array([cols * spec.square_m / 2,
+                                               rows * spec.square_m / 2, 0.0]) + T[:3, 3]
+        canvas = rast.new_canvas(bg)
+        rast.draw(canvas, [Quad(quad_T, tw * texel, th * texel, tex)])
+        rng = np.random.default_rng([seed, 32, i])
+        light = lighting_field(camera.width, camera.height, rng, 1.0)
+        images.append(rast.finish(rast.resolve(canvas), blur, light, noise, rng))
+        poses.append(T)
+    return images, poses
+
+
+def write_charuco_set(outdir: str | os.PathLike, camera: Camera,
+                      spec: CharucoSpec | None = None, n_views: int = 18, seed: int = 0,
+                      jpeg_quality: int = 92) -> list[Path]:
+    """Render ``n_views`` board views to ``outdir/view_XX.jpg``; returns the paths."""
+    images, _ = render_charuco_views(camera, spec, n_views, seed)
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i, img in enumerate(images):
+        p = outdir / f"view_{i:02d}.jpg"
+        with atomic_path(p) as tmp:
+            if not cv2.imwrite(str(tmp), img, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)]):
+                raise VisionArticError(f"{p}: cannot write image")
+        paths.append(p)
+    return paths
+
+
+def calibrate_from_views(images: list[np.ndarray], spec: CharucoSpec | None = None
+                         ) -> tuple[float, np.ndarray, np.ndarray]:
+    """OpenCV calibration from board views: (rms px, K (3, 3), dist (n,)). For checks."""
+    spec = spec or CharucoSpec()
+    board = spec.board()
+    det = cv2.aruco.CharucoDetector(board)
+    obj_pts, img_pts = [], []
+    for img in images:
+        cc, ci, _, _ = det.detectBoard(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
+        if ci is None or len(ci) < 6:
+            continue
+        o, p = board.matchImagePoints(cc, ci)
+        obj_pts.append(o)
+        img_pts.append(p)
+    if len(obj_pts) < 3:
+        raise VisionArticError(f"only {len(obj_pts)} usable ChArUco views")
+    h, w = images[0].shape[:2]
+    rms, K, dist, _, _ = cv2.calibrateCamera(obj_pts, img_pts, (w, h), None, None)
+    return float(rms), K, dist.ravel()

@@ -215,7 +215,8 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector) -> Detection
     Returns
     -------
     Detections
-        Sorted by id; ids outside ``allowed_ids`` or below ``min_confidence`` dropped.
+        Sorted by id (an id printed several times is reported each time); ids outside
+        ``allowed_ids`` or below ``min_confidence`` dropped.
         Corners refined by ``detector.refinement``.
     """
     gray = _to_gray(image_bgr)
@@ -229,13 +230,8 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector) -> Detection
     if detector.allowed_ids is not None:
         keep &= np.isin(ids, np.fromiter(detector.allowed_ids, np.int64, len(detector.allowed_ids)))
     ids, c, conf = ids[keep], c[keep], conf[keep]
-    # a marker id seen twice in one frame is ambiguous: keep the more confident one
-    if len(ids) != len(np.unique(ids)):
-        order = np.lexsort((-conf, ids))
-        ids, c, conf = ids[order], c[order], conf[order]
-        first = np.r_[True, ids[1:] != ids[:-1]]
-        ids, c, conf = ids[first], c[first], conf[first]
-    order = np.argsort(ids, kind="stable")
+    # the same id may appear several times (several printed copies): all are reported
+    order = np.lexsort((c[:, 0, 1], c[:, 0, 0], ids))
     ids, c, conf = ids[order], c[order], conf[order]
     if detector.refinement == "edge" and len(ids):
         c = refine_corners_edge(gray, c, detector.modules, detector.intrinsics)

@@ -221,9 +221,11 @@ def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackC
                     f"{src}: frame {i} is {image.shape[1]}x{image.shape[0]} but the "
                     f"calibration is for {intrinsics.width}x{intrinsics.height}")
             det = detect_markers(image, detector)
+            uniq, counts = np.unique(det.ids, return_counts=True)
+            repeated = set(uniq[counts > 1].tolist())
             for mid, corners in zip(det.ids, det.corners, strict=True):
                 size = config.size_of(int(mid))
-                if size is None:
+                if size is None or int(mid) in repeated:  # which copy is the track's?
                     continue
                 cand = estimate_pose(corners, size, intrinsics)
                 if not np.isfinite(cand.reproj_err[0]) or \

@@ -17,7 +17,7 @@ from tests.models.model_classes import (
     point_line_distance,
     position_only,
 )
-from vision_artic.geometry import make_transforms, pose_errors
+from vision_artic.geometry import from_pq, make_transforms, pose_errors
 from vision_artic.models.prismatic import PrismaticLink
 from vision_artic.models.robust import rotation_angle_between
 
@@ -103,3 +103,24 @@ def test_identical_observations_do_not_crash():
 def test_too_few_observations():
     with pytest.raises(ValueError, match="at least 2"):
         PrismaticLink().fit(np.eye(4)[None])
+
+
+def _log(data_dir, name):
+    a = np.loadtxt(data_dir / "articulation" / name, ndmin=2)
+    return from_pq(a[:, :3], a[:, 3:7] if a.shape[1] >= 7 else None), a.shape[1] < 7
+
+
+@pytest.mark.parametrize("name,tol_p", [("kitchen/M2U00394.log", 0.0015),
+                                        ("kitchen/M2U00407.log", 0.0015),
+                                        ("mechanisms_iros_2010/drawer/001.log", 0.003)])
+def test_real_drawers(data_dir, name, tol_p):
+    """Real drawer logs (the authors' data; the kitchen ones hold orientation outliers):
+    held-out poses within about a millimetre or two, a stroke of a few decimetres."""
+    T, pos_only = _log(data_dir, name)
+    m = PrismaticLink(position_only=pos_only).fit(T[::2])
+    e_p, e_r = m.residuals(T[1::2])
+    assert np.mean(e_p) < tol_p
+    if not pos_only:
+        assert np.median(e_r) < np.deg2rad(1.0)
+    assert 0.3 < np.ptp(m.latent_range_) < 0.6
+    assert m.latent_range_[0, 1] >= -m.latent_range_[0, 0]

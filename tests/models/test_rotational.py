@@ -19,6 +19,7 @@ from tests.models.model_classes import (
     position_only,
 )
 from vision_artic.geometry import from_pq, make_transforms, pose_errors
+from vision_artic.models.prismatic import PrismaticLink
 from vision_artic.models.rotational import MAX_RADIUS_M, RotationalLink
 
 N = 300
@@ -146,3 +147,27 @@ def test_degenerate_inputs(pos_only):
     m.fit(np.repeat(T, 10, axis=0))  # no motion: a model, zero range, no crash
     np.testing.assert_allclose(m.latent_range_, 0.0, atol=1e-9)
     assert np.all(np.isfinite(m.forward(np.zeros((3, 1)))))
+
+
+def _log(data_dir, name):
+    a = np.loadtxt(data_dir / "articulation" / name, ndmin=2)
+    return from_pq(a[:, :3], a[:, 3:7] if a.shape[1] >= 7 else None), a.shape[1] < 7
+
+
+@pytest.mark.parametrize("name,tol_p", [("kitchen/M2U00389.log", 0.005),
+                                        ("kitchen/M2U00393.log", 0.004),
+                                        ("mechanisms_iros_2010/dishwasher/001.log", 0.002),
+                                        ("mechanisms_iros_2010/left_door/001.log", 0.005)])
+def test_real_doors(data_dir, name, tol_p):
+    """Real door logs (the authors' data): held-out poses within millimetres, a radius of
+    a door's width and an opening of tens of degrees; a prismatic fit is far worse."""
+    T, pos_only = _log(data_dir, name)
+    m = RotationalLink(position_only=pos_only).fit(T[::2])
+    e_p, e_r = m.residuals(T[1::2])
+    assert np.mean(e_p) < tol_p
+    if not pos_only:
+        assert np.mean(e_r) < np.deg2rad(2.0)
+    assert 0.2 < m.radius_ < 1.0
+    assert np.ptp(m.latent_range_) > np.deg2rad(40)
+    lin = PrismaticLink(position_only=pos_only).fit(T[::2])
+    assert np.mean(lin.residuals(T[1::2])[0]) > 3 * np.mean(e_p)

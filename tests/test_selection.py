@@ -1,0 +1,97 @@
+"""Model selection for one link: the right model wins on the simulated objects, also
+with 5% flipped-pose outliers and with the Monte Carlo likelihood; the cost is Eq. 8."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vision_artic.models.selection import (
+    SelectionConfig,
+    candidate_specs,
+    complexity_penalty,
+    cross_validate,
+    evenly_spaced,
+    select_model,
+)
+from vision_artic.part_tracks import PartTracks
+
+sim = pytest.importorskip("vision_artic.sim")
+pytest.importorskip("vision_artic.models.rotational")
+pytest.importorskip("vision_artic.models.lle_gp")
+
+OBJECTS = ["microwave", "cabinet", "garage_door", "yard_stick", "table_on_floor"]
+#: 2 folds x 1 repeat keeps the tests fast; the default (3 repeats) is what the CLI uses.
+FAST = dict(repeats=1)
+
+
+def _first_link(name: str, n: int = 60, outliers: float = 0.0, seed: int = 1):
+    """Relative poses parent_T_child of the object's first link and its truth."""
+    s = sim.simulate(name, n_frames=n, seed=seed, noise=(0.002, 0.01), outliers=outliers)
+    truth = s.ground_truth()["links"][0]
+    pt = PartTracks.from_tracks(s.tracks)
+    by_marker = {pt.markers[p][0]: p for p in pt.ids}
+    _, T = pt.pair(by_marker[truth["parent_marker"]], by_marker[truth["child_marker"]])
+    return T, truth
+
+
+@pytest.mark.parametrize("name", OBJECTS)
+def test_right_model_wins(name):
+    T, truth = _first_link(name)
+    r = select_model(T, SelectionConfig(**FAST))
+    assert (r.best.type, r.best.dof) == (truth["type"], truth["dof"]), r.candidates
+    assert r.model is not None and r.model.type_name == truth["type"]
+    # the winner predicts held-out poses within a few noise sigmas (2-DOF: 30 training
+    # samples over a 0.8 m x 0.6 m area)
+    assert r.best.error_position < (0.01 if truth["dof"] < 2 else 0.025)
+    # the range of the final model covers the true one (1-DOF parametric)
+    if truth["type"] in ("rotational", "prismatic"):
+        (lo, hi), (tlo, thi) = r.model.latent_range_[0], truth["range"][0]
+        assert hi - lo == pytest.approx(thi - tlo, abs=0.05)
+
+
+@pytest.mark.parametrize("name", OBJECTS)
+def test_outliers_change_no_selection(name):
+    T, truth = _first_link(name, outliers=0.05)
+    r = select_model(T, SelectionConfig(**FAST))
+    assert (r.best.type, r.best.dof) == (truth["type"], truth["dof"]), r.candidates
+
+
+@pytest.mark.parametrize("name", ["microwave", "cabinet", "garage_door", "table_on_floor"])
+def test_mc_selects_like_max(name):
+    T, truth = _first_link(name)
+    r = select_model(T, SelectionConfig(likelihood="mc", n_mc=256, **FAST))
+    assert (r.best.type, r.best.dof) == (truth["type"], truth["dof"]), r.candidates
+
+
+def test_cost_components():
+    T, _ = _first_link("cabinet", n=40)
+    cfg = SelectionConfig(folds=2, repeats=2, candidates=("rigid", "prismatic"))
+    res = cross_validate("prismatic", 1, T, cfg)
+    assert res.ok and res.cost == pytest.approx(res.nll + res.penalty)
+    # n = 40, 2 folds: 20 train / 20 test in every split
+    expect = 0.5 * 1 * math.log(20) + 0.5 * res.n_params * math.log(20) / 20
+    assert res.penalty == pytest.approx(expect)
+    assert complexity_penalty(0, 6, 100, 50) == pytest.approx(3 * math.log(100) / 50)
+    assert complexity_penalty(2, 0, 10, 10) == pytest.approx(math.log(10))
+    # the data term is minus the mean held-out log-likelihood of the max approximation
+    rigid = cross_validate("rigid", 0, T, cfg)
+    assert rigid.nll > res.nll  # a drawer is not rigid
+
+
+def test_candidates_and_failures():
+    specs = candidate_specs(SelectionConfig())
+    assert specs == [("rigid", 0), ("prismatic", 1), ("rotational", 1), ("lle_gp", 1),
+                     ("lle_gp", 2)]
+    assert candidate_specs(SelectionConfig(max_dof=0)) == [("rigid", 0)]
+    assert ("lle_gp", 3) in candidate_specs(SelectionConfig(max_dof=3, lle_gp_dofs=(1, 2, 3)))
+    # 6 observations: LLE/GP cannot be fitted on 3 training samples: skipped, not fatal
+    T, _ = _first_link("cabinet", n=6)
+    r = select_model(T, SelectionConfig(**FAST))
+    failed = {(c.type, c.dof) for c in r.candidates if not c.ok}
+    assert ("lle_gp", 2) in failed and all(c.failed for c in r.candidates if not c.ok)
+    assert r.best is not None and r.best.type in ("rigid", "prismatic", "rotational")
+    assert list(evenly_spaced(10, 4)) == [0, 3, 6, 9]
+    assert np.array_equal(evenly_spaced(3, 5), np.arange(3))

@@ -8,6 +8,7 @@ interrupted or failed run keeps what it already computed:
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -37,8 +38,8 @@ class ProcessResult:
     grouping: object | None = None
 
 
-def learn_growth(parts: PartTracks, learn_config, fractions=DEFAULT_GROWTH,
-                 progress: bool | None = None) -> list[tuple[int, dict]]:
+def learn_growth(parts: PartTracks, learn_config, fractions=DEFAULT_GROWTH
+                 ) -> list[tuple[int, dict]]:
     """Learn on the first 10%, 20%, ... of the frames; returns (last_frame, model dict)."""
     from vision_artic.learn import learn
 
@@ -48,7 +49,7 @@ def learn_growth(parts: PartTracks, learn_config, fractions=DEFAULT_GROWTH,
         cut = int(round(frac * last))
         sub = parts.truncated(cut)
         try:
-            model = learn(sub, learn_config, progress=False)
+            model = learn(sub, dataclasses.replace(learn_config, progress=False))
         except VisionArticError as exc:  # too few frames yet: nothing to show at this step
             log.info("growth step %.0f%% skipped: %s", 100 * frac, exc)
             continue
@@ -101,7 +102,7 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     parts.check_learnable()
 
     t0 = time.perf_counter()
-    model = learn(parts, learn_config, progress=progress)
+    model = learn(parts, dataclasses.replace(learn_config, progress=progress))
     model_dict = model.to_dict()
     model_dict["source"] = str(video)
     write_model(outdir / "model.json", model_dict)
@@ -110,7 +111,7 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     growth_models: list[tuple[int, dict]] = []
     if growth:
         t0 = time.perf_counter()
-        growth_models = learn_growth(parts, learn_config, growth, progress=progress)
+        growth_models = learn_growth(parts, learn_config, growth)
         timings["growth"] = time.perf_counter() - t0
 
     if write_recording:

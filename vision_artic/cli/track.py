@@ -15,6 +15,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "per frame (camera <- marker), with its image corners, reprojection "
                     "error and planar-ambiguity ratio.")
     p.add_argument("input", metavar="INPUT", help="video file, folder of images, or glob")
+    add_track_options(p)
+    p.add_argument("-o", "--output", metavar="TRACKS.csv", required=True,
+                   help="tracks file to write (atomically; also on Ctrl-C or a truncated "
+                        "video, with the frames so far)")
+    p.add_argument("--rrd", metavar="REC.rrd", help="also write a rerun recording")
+
+
+def add_track_options(p: argparse.ArgumentParser) -> None:
+    """The camera, dictionary, marker and detection options (shared with ``process``)."""
     p.add_argument("--calib", metavar="CALIB.yaml", required=True,
                    help="camera calibration (OpenCV YAML, from `vision-artic calibrate`)")
     p.add_argument("--dict", default="DICT_APRILTAG_36h11", metavar="NAME",
@@ -24,10 +33,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--marker-sizes", metavar="ID=M,...",
                    help="per-marker sides overriding --marker-size, e.g. 3=0.05,7=0.1")
     p.add_argument("--ids", metavar="ID,...", help="report only these marker ids")
-    p.add_argument("-o", "--output", metavar="TRACKS.csv", required=True,
-                   help="tracks file to write (atomically; also on Ctrl-C or a truncated "
-                        "video, with the frames so far)")
-    p.add_argument("--rrd", metavar="REC.rrd", help="also write a rerun recording")
     g = p.add_argument_group("detection and pose")
     g.add_argument("--refinement", default="edge",
                    choices=["edge", "none", "subpix", "contour", "apriltag"],
@@ -43,6 +48,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="frame rate for image sequences (default 30)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: only on a terminal)")
+
+
+def config_from_args(args: argparse.Namespace):
+    """TrackConfig from the options of :func:`add_track_options`, validated."""
+    from vision_artic.detect import get_dictionary
+    from vision_artic.track import TrackConfig
+
+    get_dictionary(args.dict)  # fail early on a bad name
+    config = TrackConfig(dictionary=args.dict, marker_size_m=args.marker_size,
+                         marker_sizes=parse_sizes(args.marker_sizes),
+                         allowed_ids=parse_ids(args.ids), refinement=args.refinement,
+                         min_confidence=args.min_confidence, max_bit_error=args.max_bit_error,
+                         smoothing=args.smoothing, fps=args.fps)
+    config.validate()
+    return config
 
 
 def parse_sizes(text: str | None) -> dict[int, float]:
@@ -80,17 +100,10 @@ def parse_ids(text: str | None) -> set[int] | None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from vision_artic.detect import get_dictionary
     from vision_artic.io.calibration import read_calibration
-    from vision_artic.track import TrackConfig, track_video
+    from vision_artic.track import track_video
 
-    get_dictionary(args.dict)  # fail early on a bad name
-    config = TrackConfig(dictionary=args.dict, marker_size_m=args.marker_size,
-                         marker_sizes=parse_sizes(args.marker_sizes),
-                         allowed_ids=parse_ids(args.ids), refinement=args.refinement,
-                         min_confidence=args.min_confidence, max_bit_error=args.max_bit_error,
-                         smoothing=args.smoothing, fps=args.fps)
-    config.validate()
+    config = config_from_args(args)
     intrinsics = read_calibration(args.calib)
     out = Path(args.output)
     tracks = track_video(args.input, intrinsics, config, progress=args.progress, out_path=out)

@@ -1,0 +1,113 @@
+"""The kinematic tree: the yard stick chain and the two-drawer cabinet give the right
+trees; the learned model reproduces held-out poses of every part; MODEL.json round trip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vision_artic.geometry import pose_errors
+from vision_artic.io.model_file import read_model, read_model_dict, write_model
+from vision_artic.kinematics import KinematicModel, latent_grid
+from vision_artic.learn import LearnConfig, learn
+from vision_artic.part_tracks import PartTracks
+
+sim = pytest.importorskip("vision_artic.sim")
+pytest.importorskip("vision_artic.models.rotational")
+pytest.importorskip("vision_artic.models.lle_gp")
+
+FAST = LearnConfig(repeats=1, max_dof=1)
+
+
+def _learn(name: str, n: int = 60, seed: int = 2):
+    s = sim.simulate(name, n_frames=n, seed=seed, noise=(0.002, 0.01))
+    pt = PartTracks.from_tracks(s.tracks)
+    return s, pt, learn(pt, FAST)
+
+
+def _edges(model: KinematicModel) -> dict[frozenset, str]:
+    return {frozenset((lk.parent, lk.child)): lk.type for lk in model.links}
+
+
+@pytest.fixture(scope="module")
+def yard_stick():
+    return _learn("yard_stick")
+
+
+def test_yard_stick_chain(yard_stick):
+    s, pt, model = yard_stick
+    assert model.root == "p0" and model.parts == ["p0", "p1", "p2", "p3"]
+    # markers 0..3 sit on segments 0..3: the chain p0-p1-p2-p3, every link rotational
+    assert _edges(model) == {frozenset(("p0", "p1")): "rotational",
+                             frozenset(("p1", "p2")): "rotational",
+                             frozenset(("p2", "p3")): "rotational"}
+    assert [(lk.parent, lk.child) for lk in model.links] == [("p0", "p1"), ("p1", "p2"),
+                                                            ("p2", "p3")]
+    truth = s.ground_truth()["links"]
+    for lk, t in zip(model.links, truth, strict=True):
+        p = lk.model.params_dict()
+        assert abs(np.dot(p["axis"], t["axis"])) > np.cos(np.radians(2))
+        # the true centre lies on the learned axis (parent frame)
+        d = np.asarray(t["center"]) - np.asarray(p["center"])
+        assert np.linalg.norm(d - np.dot(d, p["axis"]) * np.asarray(p["axis"])) < 0.01
+
+
+def test_generative_model_reproduces_held_out_poses(yard_stick):
+    s, pt, model = yard_stick
+    # a new recording of the same object: project it, forward it, compare every part
+    s2 = sim.simulate("yard_stick", n_frames=30, seed=9, noise=(0.0, 0.0))
+    pt2 = PartTracks.from_tracks(s2.tracks)
+    frames = set(pt2.frames["p0"])
+    for p in pt2.ids:
+        frames &= set(pt2.frames[p])
+    frames = np.array(sorted(frames))
+    poses = {p: pt2.poses[p][np.searchsorted(pt2.frames[p], frames)] for p in pt2.ids}
+    q = model.project_part_poses(poses)
+    pred = model.predict_part_poses(q)
+    for p in pt2.ids[1:]:
+        root_T_p = np.linalg.inv(poses["p0"]) @ poses[p]
+        e_p, e_r = pose_errors(pred[p], root_T_p)
+        assert np.mean(e_p) < 0.01 and np.mean(e_r) < np.radians(2), p  # errors add up
+    # sampled configurations stay inside the ranges and give every part a pose
+    q_s, T_s = model.sample_configurations(50, random_state=0)
+    assert set(T_s) == set(model.parts) and all(v.shape == (50, 4, 4) for v in T_s.values())
+    for lk in model.links:
+        lo, hi = lk.latent_range[:, 0], lk.latent_range[:, 1]
+        assert np.all((q_s[lk.child] >= lo) & (q_s[lk.child] <= hi))
+    # a sampled p3 pose is reachable: segment lengths keep p3 within reach of p0
+    assert np.all(np.linalg.norm(T_s["p3"][:, :3, 3], axis=1) < 1.5)
+
+
+def test_model_file_round_trip(yard_stick, tmp_path):
+    _, _, model = yard_stick
+    path = tmp_path / "m.json"
+    write_model(path, model)
+    d = read_model_dict(path)
+    assert path.stat().st_size < 200_000
+    lk = d["links"][0]
+    assert len(lk["samples"]["q"]) == 25 and len(lk["samples"]["poses"]) == 25
+    assert lk["likelihood"] == "max" and lk["sigma_position"] == 0.01
+    back = read_model(path)
+    q, T = model.sample_configurations(20, random_state=1)
+    T2 = back.predict_part_poses(q)
+    for p in model.parts:
+        e_p, e_r = pose_errors(T2[p], T[p])
+        assert e_p.max() < 1e-5 and e_r.max() < 1e-5
+
+
+def test_cabinet_tree():
+    _, _, model = _learn("cabinet")
+    e = _edges(model)
+    # markers 0 and 1 on the body (p0, p1: rigid), 2 and 3 on the two drawers
+    assert e.pop(frozenset(("p0", "p1"))) == "rigid"
+    assert len(e) == 2
+    for drawer in ("p2", "p3"):
+        (edge,) = [k for k in e if drawer in k]
+        assert edge - {drawer} <= {"p0", "p1"} and e[edge] == "prismatic"
+
+
+def test_latent_grid():
+    assert latent_grid(np.zeros((0, 2))).shape == (1, 0)
+    g = latent_grid(np.array([[0.0, 1.0]]))
+    assert g.shape == (25, 1) and g[0, 0] == 0 and g[-1, 0] == 1
+    assert latent_grid(np.array([[0.0, 1.0], [2.0, 3.0]])).shape == (49, 2)

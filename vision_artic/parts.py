@@ -35,8 +35,8 @@ tracks test the distance |p_b - p_a| instead):
   consecutive common frames (x1 - ((1-w) x0 + w x2), w the time fraction, normalised
   by sqrt(1 + (1-w)^2 + w^2)): smooth relative motion cancels in them, white
   observation noise does not. Their covariance is estimated robustly (iteratively
-  trimmed at a chi-square quantile, so flips and other outliers do not inflate it). This includes the
-  lever-arm effect of a's orientation noise on b's relative position and any
+  trimmed at a chi-square quantile, so flips and other outliers do not inflate it). This
+  includes the lever-arm effect of a's orientation noise on b's relative position and any
   anisotropy, so no per-marker model is needed. When a pair has too few consecutive
   triples, the covariance is propagated from the two markers' own noise (estimated
   the same way from each marker's camera-frame track): sigma_t^2 = s_ta^2 + s_tb^2 +
@@ -49,13 +49,15 @@ tracks test the distance |p_b - p_a| instead):
   pair is rigid only if their fraction is at most ``max_outlier_fraction`` (so a marker
   that flips once, or in a few percent of the frames, does not break a group).
 - *Spread test*: over the inlier frames, the largest eigenvalue of the covariance of the
-  whitened residuals (the robust spread about the robust mean in units of the measured
-  noise, worst direction) must stay below k^2 with k^2 the F quantile
-  ``f.ppf(1 - (1 - level) / 3, m_in, nu)``: the variance-ratio test between the spread
-  (m_in degrees of freedom) and the noise estimate (nu = number of second differences
-  / 2, their effective degrees of freedom given that neighbouring differences share
-  samples), Bonferroni-corrected for the 3 directions. With a known noise (nu -> inf)
-  this is ``chi2.ppf(level', m_in) / m_in``.
+  whitened residuals (the spread about the robust mean in units of the measured noise,
+  worst direction) must stay below the ``level`` quantile of its null distribution: the
+  largest root of S_nu^-1 S_m for independent Wishart sample covariances with m_in
+  (spread) and nu (noise estimate: number of second differences / 2, their effective
+  degrees of freedom since neighbouring differences share samples) degrees of freedom.
+  That is the multivariate form of the variance-ratio F test (for one direction it is
+  ``f.ppf(level, m_in, nu)``; with a known noise ``chi2.ppf(level, m_in) / m_in``), with
+  quantiles drawn by seeded Monte Carlo (Bartlett-decomposed Wishart draws) because the maximum
+  over directions is larger than any one direction's F variable.
 - *Slow-motion test*: the same on means over ``n_blocks`` blocks of consecutive
   inlier frames, against the noise covariance divided by the block length: white noise
   averages out, a slow relative motion (a drawer moving a few millimetres) does not.
@@ -67,17 +69,18 @@ two markers one part on its own, but grouping is transitive through known rigid 
 Grouping and the chaining guard
 -------------------------------
 Rigid pairs are edges of a graph over markers; its connected components would be the
-parts (union-find). Plain components could chain two parts
-through a marker seen only briefly, or through a rigid test that passed by chance, so the
-union-find is constrained: rigid pairs are merged in order of evidence (largest p-value
-first) and two groups are never joined when any pair across them was found moving. Every
-pair with enough common frames inside a final group is therefore rigid (the check the
-issue asks for holds by construction, no split is needed), while unknown pairs are bridged
-transitively through known rigid ones.
+parts (union-find). Plain components could chain two parts through a marker seen only
+briefly, or through a rigid test that passed by chance, so the union-find is constrained:
+rigid pairs are merged in order of how decisive their test was (smallest noise per square
+root of common frames first) and two groups are never joined when any pair across them
+was found moving. Every pair with enough common frames inside a final group is therefore
+rigid (the check the issue asks for holds by construction, no split is needed), while
+unknown pairs are bridged transitively through known rigid ones.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 from dataclasses import dataclass
 
@@ -276,18 +279,54 @@ def _whiten(r: np.ndarray, cov: np.ndarray) -> np.ndarray:
     return np.linalg.solve(L, r.T).T
 
 
+@functools.lru_cache(maxsize=512)
+def _largest_root_null(p: int, m: int, nu: int, n_draws: int = 20000) -> np.ndarray:
+    """Sorted null draws of the largest eigenvalue of S_nu^-1 S_m (Roy's largest root).
+
+    S_m and S_nu are independent Wishart(I_p) sample covariances with m and nu degrees of
+    freedom: the spread of m whitened residuals and the noise estimate. The largest
+    eigenvalue over all directions is larger than any one direction's F variable, so its
+    quantiles are drawn by Monte Carlo (seeded, deterministic).
+    """
+    rng = np.random.default_rng(p * 1_000_003 + m * 1009 + nu)
+
+    def bartlett(df: int) -> np.ndarray:
+        # Wishart(I_p, df) / df via the Bartlett decomposition A = L L^T (scipy's method)
+        L = np.zeros((n_draws, p, p))
+        idx = np.arange(p)
+        L[:, idx, idx] = np.sqrt(rng.chisquare(df - idx, size=(n_draws, p)))
+        low = np.tril_indices(p, -1)
+        L[:, low[0], low[1]] = rng.standard_normal((n_draws, len(low[0])))
+        return L @ np.swapaxes(L, 1, 2) / df
+
+    a, b = bartlett(m), bartlett(nu)
+    lam = np.linalg.eigvals(np.linalg.solve(b, a)).real.max(axis=1)
+    return np.sort(lam)
+
+
+def _largest_root_test(lam: float, p: int, m: int, nu: float, level: float
+                       ) -> tuple[float, float]:
+    """Threshold (the ``level`` quantile) and p-value of a largest-root statistic."""
+    # on a geometric grid (steps of about 5 %) so that the Monte Carlo draws are cached
+    m = int(round(1.05 ** round(np.log(max(m, p)) / np.log(1.05))))
+    nu = int(round(1.05 ** round(np.log(max(nu, p + 1)) / np.log(1.05))))
+    if p == 1:
+        return float(f.ppf(level, m, nu)), float(f.sf(lam, m, nu))
+    null = _largest_root_null(p, m, nu)
+    thr = float(np.quantile(null, level))
+    pval = (len(null) - np.searchsorted(null, lam) + 1) / (len(null) + 1)
+    return thr, float(pval)
+
+
 def _spread_tests(r: np.ndarray, inlier: np.ndarray, cov: np.ndarray, res: float, nu: float,
                   cfg: GroupingConfig) -> dict:
     """Per-frame and slow-motion spread statistics of residuals r (n, p) about the mean."""
     p = r.shape[1]
     eye = np.eye(p) * (res ** 2 + 1e-18)
-    alpha = (1.0 - cfg.level) / p
     z = _whiten(r[inlier], cov + eye)
     m = len(z)
     lam = float(np.linalg.eigvalsh(z.T @ z / max(m, 1))[-1]) if m else np.inf
-    thr = float(f.ppf(1.0 - alpha, max(m, 1), nu))
-    # p-value of the largest of p eigenvalues (Bonferroni): small = evidence of motion
-    pval = min(1.0, p * float(f.sf(lam, max(m, 1), nu)))
+    thr, pval = _largest_root_test(lam, p, m, nu, cfg.level)
     out = {"ratio": lam, "threshold": thr, "p": pval, "passed": bool(lam <= thr)}
     nb = int(cfg.n_blocks)
     w = m // nb if nb else 0
@@ -295,9 +334,8 @@ def _spread_tests(r: np.ndarray, inlier: np.ndarray, cov: np.ndarray, res: float
         rb = r[inlier][: nb * w].reshape(nb, w, p).mean(axis=1)
         zb = _whiten(rb, cov / w + eye)
         lam_b = float(np.linalg.eigvalsh(zb.T @ zb / nb)[-1])
-        thr_b = float(f.ppf(1.0 - alpha, nb, nu))
-        out.update(block_ratio=lam_b, block_threshold=thr_b,
-                   block_p=min(1.0, p * float(f.sf(lam_b, nb, nu))))
+        thr_b, p_b = _largest_root_test(lam_b, p, nb, nu, cfg.level)
+        out.update(block_ratio=lam_b, block_threshold=thr_b, block_p=p_b)
         out["passed"] = out["passed"] and lam_b <= thr_b
     return out
 
@@ -483,19 +521,26 @@ class RigidPartGrouping:
     def _merge(self, ids: list[int]) -> list[set[int]]:
         """Union-find over rigid pairs with the chaining guard built in.
 
-        Rigid pairs are merged in order of their evidence (largest smallest p-value of
-        their spread tests first, then most common frames); two groups
+        Rigid pairs are merged in order of how decisive their test was (smallest
+        measured noise per square root of the number of common frames first: a rigid
+        verdict from a precise pair is stronger evidence than one from a noisy pair,
+        whose test could have missed a small motion); two groups
         are joined only if no pair across them is known to move ("moving" is a
         significant rejection, "rigid" only a failure to reject). So every pair with
         enough common frames inside a final group is rigid, while unknown pairs are
         bridged transitively.
         """
-        def score(st: dict) -> float:
-            return min(st.get(k, 1.0) for k in ("pos_p", "pos_block_p", "rot_p", "rot_block_p"))
+        cfg = self.config if self.config is not None else GroupingConfig()
+
+        def sensitivity(st: dict) -> float:
+            # smallest relative motion the pair's tests resolve, in units of the resolution
+            rel = st["pos_noise_m"] / max(cfg.resolution_m, 1e-9)
+            if "rot_noise_rad" in st:
+                rel = max(rel, st["rot_noise_rad"] / max(cfg.resolution_rad, 1e-9))
+            return rel / np.sqrt(st["n_common"])
 
         rigid = sorted((k for k, st in self.pair_stats_.items() if st["rigid"]),
-                       key=lambda k: (-score(self.pair_stats_[k]),
-                                      -self.pair_stats_[k]["n_common"]))
+                       key=lambda k: sensitivity(self.pair_stats_[k]))
         group_of = {m: {m} for m in ids}
         for a, b in rigid:
             ga, gb = group_of[a], group_of[b]
@@ -628,6 +673,11 @@ class _Fuser:
         d = np.linalg.norm(proj.reshape(-1, 2) - np.concatenate(corners), axis=1)
         return np.sqrt(np.mean(d.reshape(len(ms), 4) ** 2, axis=1))
 
+    def _refine(self, obj: np.ndarray, img: np.ndarray, T: np.ndarray) -> np.ndarray:
+        rvec, tvec = _rvec_tvec(T)
+        rvec, tvec = cv2.solvePnPRefineLM(obj, img, self.K, self.D, rvec, tvec)
+        return _from_rvec_tvec(rvec, tvec)
+
     def pnp(self, ms: list[int], cam_T_m: np.ndarray, corners: list[np.ndarray]
             ) -> tuple[np.ndarray, list[int], float]:
         seeds = [cam_T_m[i] @ self.m_T_part[m] for i, m in enumerate(ms)]
@@ -639,26 +689,22 @@ class _Fuser:
                 continue
             for r, t in zip(rv, tv, strict=False):
                 seeds.append(_from_rvec_tvec(r, t) @ self.m_T_part[m])
+        obj_all = np.concatenate([self.obj[m] for m in ms])
+        img_all = np.concatenate(corners)
         scored = []
-        for s in seeds:
-            e = self._errors(s, ms, corners)
+        for seed in seeds:
+            T = self._refine(obj_all, img_all, seed)
+            e = self._errors(T, ms, corners)
             ok = e <= self.tol
-            scored.append((int(ok.sum()), -float(np.sum(np.minimum(e, 1e3))), s, ok))
-        n_ok, _, seed, ok = max(scored, key=lambda x: (x[0], x[1]))
+            scored.append((int(ok.sum()), -float(np.sum(np.minimum(e, 1e3))), T, ok))
+        n_ok, _, T, ok = max(scored, key=lambda x: (x[0], x[1]))
         if n_ok == 0:
             T, used = self.average(ms, cam_T_m)
             return T, used, float("nan")
-        T = seed
-        for _ in range(3):
+        if not ok.all():  # leave out the markers that disagree with the joint pose
             obj = np.concatenate([self.obj[m] for m, o in zip(ms, ok, strict=True) if o])
             img = np.concatenate([c for c, o in zip(corners, ok, strict=True) if o])
-            rvec, tvec = _rvec_tvec(T)
-            rvec, tvec = cv2.solvePnPRefineLM(obj, img, self.K, self.D, rvec, tvec)
-            T = _from_rvec_tvec(rvec, tvec)
-            new_ok = self._errors(T, ms, corners) <= self.tol
-            if not new_ok.any() or np.array_equal(new_ok, ok):
-                break
-            ok = new_ok
+            T = self._refine(obj, img, T)
         used = [m for m, o in zip(ms, ok, strict=True) if o]
         err = self._errors(T, used, [c for c, o in zip(corners, ok, strict=True) if o])
         return T, used, float(np.sqrt(np.mean(err ** 2)))
@@ -674,11 +720,11 @@ def fuse_part_poses(tracks: Tracks, grouping: RigidPartGrouping,
     tracks: a joint PnP per frame over all visible corners of the part (object points =
     the marker corners mapped into the part frame by ``part_T_marker_``). Seeds are the
     marker-implied part poses ``cam_T_marker @ inv(part_T_marker)`` of the tracker and of
-    both IPPE solutions of each marker; the seed whose projection agrees (RMS corner
-    error <= ``pixel_tolerance``) with the most markers wins (ties: smallest total
-    error), which resolves each marker's planar ambiguity by the others' agreement; it is
-    refined by ``cv2.solvePnPRefineLM`` over the corners of the agreeing markers (markers
-    that still disagree, e.g. mis-detections, are left out). Otherwise (no corners,
+    both IPPE solutions of each marker; each is refined by ``cv2.solvePnPRefineLM`` over
+    all the part's visible corners, and the result that agrees (RMS corner error <=
+    ``pixel_tolerance``) with the most markers wins (ties: smallest total error), which
+    resolves each marker's planar ambiguity by the others' agreement; markers that still
+    disagree (mis-detections) are left out of a last refinement. Otherwise (no corners,
     camera or sizes; or a row whose corners are NaN): the markers' implied part poses are
     averaged robustly: the largest set of mutually consistent ones (within the
     chi-square ``outlier_level`` bound of the measured marker noise) is averaged with

@@ -273,3 +273,46 @@ def test_bad_input_raises_one_line_errors():
         fuse_part_poses(tracks, g, cam, {})
     with pytest.raises(VisionArticError, match="not fitted"):
         fuse_part_poses(tracks, RigidPartGrouping())
+
+
+# --------------------------------------------------------------------------- rendered video
+
+
+def test_rendered_cabinet_video_groups_with_a_coarser_resolution():
+    """On the tracker's output for the rendered cabinet video the two body markers'
+    relative pose drifts by about 1 mm / 0.3 deg (detector bias changing over time)
+    while their frame-to-frame noise is about 0.03 mm: the default resolution keeps
+    them apart (never a false merge); a resolution of 1.5 mm / 0.3 deg groups them."""
+    import json
+    from pathlib import Path
+
+    track = pytest.importorskip("vision_artic.track")
+    from vision_artic.io.calibration import read_calibration
+
+    d = Path(__file__).resolve().parents[1] / "videos" / "cabinet"
+    if not (d / "video.mp4").is_file():
+        pytest.skip("rendered cabinet video not present")
+    gt = json.loads((d / "ground_truth.json").read_text())
+    sizes = {m["id"]: m["size_m"] for m in gt["markers"]}
+    cam = read_calibration(d / "calib.yaml")
+    tracks = track.track_video(d / "video.mp4", cam,
+                               track.TrackConfig(dictionary=gt["dictionary"],
+                                                 marker_sizes=sizes), progress=False)
+    parts_gt = sorted(sorted(p["markers"]) for p in gt["parts"])
+    g = group_markers(tracks)
+    for gr in g.groups_:  # default: possibly split, never merged across parts
+        assert any(set(gr) <= set(p) for p in parts_gt)
+    cfg = GroupingConfig(resolution_m=1.5e-3, resolution_rad=np.deg2rad(0.3))
+    g, parts = build_parts(tracks, cam, sizes, cfg)
+    assert g.groups_ == parts_gt
+    ref = read_tracks_gt(d)
+    f0, T0 = ref.marker_poses(0)
+    fr = parts.frames["p0"]
+    dp, dr = pose_errors(parts.poses["p0"], T0[np.searchsorted(f0, fr)])
+    assert np.median(dp) < 3e-3 and np.median(dr) < np.deg2rad(0.5)
+
+
+def read_tracks_gt(d):
+    from vision_artic.io.tracks import read_tracks
+
+    return read_tracks(d / "tracks_gt.csv")

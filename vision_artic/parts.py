@@ -23,7 +23,8 @@ a's frame). Metres, radians; rotation residuals are rotation vectors in the loca
 
 The rigidity test of a pair (a, b), all in :class:`GroupingConfig`
 -------------------------------------------------------------------
-Over the m common frames, the relative pose ``a_T_b`` is split into a translation
+Over the m common frames (runs of bit-identical relative poses, i.e. a static scene
+imaged again, count once), the relative pose ``a_T_b`` is split into a translation
 (in a's frame, metres) and a rotation; each is tested the same way (position-only
 tracks test the distance |p_b - p_a| instead):
 
@@ -201,6 +202,28 @@ def _robust_vector_mean(x: np.ndarray) -> np.ndarray:
     return mean
 
 
+def _dedupe(frames: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Collapse runs of identical consecutive poses (n, 4, 4) into one sample.
+
+    A static scene imaged again (or a duplicated frame, or a video codec repeating a
+    block) gives bit-identical detections: repeats of one measurement, not independent
+    ones, which would make the measured noise zero. Returns the kept samples with
+    "effective" frame indices in which the repeated frames are squeezed out (a gap of
+    missing frames is kept), so second differences join consecutive distinct samples.
+    """
+    if len(T) < 2:
+        return frames, T
+    flat = T[:, :3, :].reshape(len(T), -1)
+    new = np.r_[True, np.any(np.abs(np.diff(flat, axis=0)) > 1e-12, axis=1)]
+    if new.all():
+        return frames, T
+    idx = np.flatnonzero(new)
+    gaps = np.diff(frames[idx])
+    n_between = np.diff(idx) - 1  # repeated samples between two distinct ones
+    eff = np.r_[0, np.cumsum(np.maximum(gaps - n_between, 1))] + frames[idx[0]]
+    return eff.astype(np.int64), T[idx]
+
+
 def _triples(frames: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray]:
     """Indices i of samples (i, i+1, i+2) with gaps <= max_gap, and the time fraction w."""
     if len(frames) < 3:
@@ -265,6 +288,9 @@ def _robust_cov(e: np.ndarray, level: float = 0.975) -> np.ndarray:
 def _marker_noise(frames: np.ndarray, T: np.ndarray, cfg: GroupingConfig,
                   position_only: bool) -> dict | None:
     """Per-axis RMS noise of one marker's own track from its second differences."""
+    fu, Tu = _dedupe(frames, T)
+    if len(fu) >= cfg.min_common_frames:
+        frames, T = fu, Tu
     et, er = _second_differences(frames, T, cfg.max_gap_frames, position_only)
     if len(et) < cfg.min_common_frames:
         return None
@@ -372,6 +398,10 @@ def _pair_test(fa: np.ndarray, Ta: np.ndarray, fb: np.ndarray, Tb: np.ndarray,
         a_T_b = make_transforms(None, np.array([[0.0, 0.0, float(mean[0])]]))[0]
     else:
         rel = relative(Ta[ia], Tb[ib])
+        common_u, rel_u = _dedupe(common, rel)
+        if len(common_u) >= cfg.min_common_frames:  # else (almost) constant: keep all
+            common, rel = common_u, rel_u
+            n = len(common)
         rots = Rotation.from_matrix(rel[:, :3, :3])
         R_mean = _robust_rotation_mean(rots)
         t = rel[:, :3, 3]

@@ -36,6 +36,7 @@ class ProcessResult:
     growth: list[tuple[int, dict]] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     grouping: object | None = None
+    model_obj: object | None = None
 
 
 def learn_growth(parts: PartTracks, learn_config, fractions=DEFAULT_GROWTH
@@ -122,7 +123,8 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
                                 model_dict, part_tracks=parts, grouping=grouping,
                                 growth=growth_models or None)
         timings["record"] = time.perf_counter() - t0
-    return ProcessResult(outdir, tracks, parts, model_dict, growth_models, timings, grouping)
+    return ProcessResult(outdir, tracks, parts, model_dict, growth_models, timings, grouping,
+                         model)
 
 
 def _size_lookup(tracks: Tracks, track_config, sizes: dict[int, float]) -> dict[int, float]:

@@ -18,8 +18,14 @@ Decisions (Sturm et al. 2009, III.B-C):
       cost = -mean_test log p(z | M) + C(M)
       C(M) = (d / 2) log(n_test) + (k_M / 2) log(n_train) / n_test
 
-  d = latent dimension, k_M = ``model.n_params_``: a BIC-like penalty counting d latent
-  values per held-out observation plus the model's own parameters.
+  d = latent dimension, k_M the model's number of parameters: a BIC-like penalty
+  counting d latent values per held-out observation plus the model's own parameters.
+  k_M = ``model.n_params_`` for the parametric models; for the non-parametric LLE/GP
+  it is at least the GP's effective degrees of freedom, m * tr(K_f (K_f + s^2 I)^-1)
+  for m output dimensions (the trace of the GP smoother matrix, what the GP can bend to
+  its training data): its own ``n_params_`` (a few kernel hyperparameters) under-counts
+  a model that can follow any smooth curve, and let it beat the right parametric model
+  on real doors (see :func:`effective_n_params`).
 - A candidate that fails (too few samples, numerical failure, non-finite cost) is
   skipped with a logged reason and reported with ``failed``; it never crashes the run.
 - The best candidate (lowest cost) is refitted on all data of the pair (LLE/GP on at
@@ -132,7 +138,7 @@ class CandidateResult:
     penalty: float = math.nan
     error_position: float = math.nan
     error_orientation: float = math.nan
-    n_params: int | None = None
+    n_params: float | None = None
     failed: str | None = None
 
     @property
@@ -148,7 +154,7 @@ class CandidateResult:
              "error": {"position": f(self.error_position),
                        "orientation": f(self.error_orientation)}}
         if self.n_params is not None:
-            d["n_params"] = int(self.n_params)
+            d["n_params"] = round(float(self.n_params), 3)
         if self.failed is not None:
             d["failed"] = self.failed
         return d
@@ -198,7 +204,7 @@ def candidate_specs(config: SelectionConfig) -> list[tuple[str, int]]:
     return specs
 
 
-def complexity_penalty(dof: int, n_params: int, n_train: int, n_test: int) -> float:
+def complexity_penalty(dof: int, n_params: float, n_train: int, n_test: int) -> float:
     """C(M) of Eq. 8 per held-out observation: (d/2) log n_test + (k/2) log n_train / n_test."""
     return 0.5 * dof * math.log(n_test) + 0.5 * n_params * math.log(n_train) / n_test
 
@@ -208,6 +214,23 @@ def evenly_spaced(n: int, k: int) -> np.ndarray:
     if n <= k:
         return np.arange(n)
     return np.unique(np.round(np.linspace(0, n - 1, k)).astype(np.int64))
+
+
+def effective_n_params(model: LinkModel) -> float:
+    """k_M of Eq. 8's penalty: ``n_params_``, or for a model holding a fitted
+    scikit-learn GP ``gp_`` with kernel ``k1 + WhiteKernel`` the larger of that and
+    m * tr(K_f (K_f + (s^2 + alpha) I)^-1), m = number of GP outputs."""
+    k = float(getattr(model, "n_params_", 0))
+    gp = getattr(model, "gp_", None)
+    try:
+        kern = gp.kernel_
+        X = gp.X_train_
+        noise = float(kern.k2.noise_level) + float(np.mean(np.atleast_1d(gp.alpha)))
+        lam = np.clip(np.linalg.eigvalsh(kern.k1(X)), 0.0, None)
+        m = gp.y_train_.shape[1] if gp.y_train_.ndim == 2 else 1
+        return max(k, float(m * np.sum(lam / (lam + noise))))
+    except (AttributeError, TypeError, ValueError, np.linalg.LinAlgError):
+        return k
 
 
 def _fit_subset(type_name: str, idx: np.ndarray, config: SelectionConfig) -> np.ndarray:
@@ -258,7 +281,7 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
             res.failed = "non-finite log-likelihood"
             logger.info("candidate %s (d=%d) skipped: %s", type_name, dof, res.failed)
             return res
-        n_params = int(getattr(model, "n_params_", 0))
+        n_params = effective_n_params(model)
         nll.append(-float(np.mean(ll)))
         pen.append(complexity_penalty(dof, n_params, len(train), len(test)))
         ep.append(float(np.mean(e_p)))
@@ -267,7 +290,7 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
     res.nll, res.penalty = float(np.mean(nll)), float(np.mean(pen))
     res.cost = res.nll + res.penalty
     res.error_position, res.error_orientation = float(np.mean(ep)), float(np.mean(er))
-    res.n_params = int(round(np.mean(k)))
+    res.n_params = float(np.mean(k))
     return res
 
 

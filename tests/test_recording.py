@@ -349,7 +349,7 @@ def test_candidate_costs_over_time_as_plots(scene):
     np.testing.assert_allclose(np.ravel(vals), [5.0, 300.0])
     frames, vals = scene.rec.rows("/plots/cost/p0-p1/rotational", "Scalars:scalars")
     assert frames == [9, 39] and np.ravel(vals).tolist() == [7.0, -120.5]
-    for kind in ("prismatic", "lle_gp"):
+    for kind in ("prismatic", "lle_gp_1d"):
         assert scene.rec.rows(f"/plots/cost/p0-p1/{kind}", "Scalars:scalars")[0] == [39]
     assert scene.rec.rows("/plots/cost/p0-p2/prismatic", "Scalars:scalars")[1] == [[-200.0]]
 
@@ -408,3 +408,19 @@ def test_bad_input_leaves_no_file(tmp_path):
         write_process_recording(path, tmp_path / "missing.mp4", INTRINSICS, make_tracks(),
                                 make_model())
     assert list(tmp_path.iterdir()) == []
+
+
+def test_failed_candidates_and_two_lle_gp_dofs_are_kept_apart():
+    from vision_artic.recording import model_markdown
+
+    link = {"parent": "p0", "child": "p1", "type": "lle_gp", "dof": 2, "params": {},
+            "range": [[0, 1], [0, 1]], "cost": -3.0,
+            "candidates": [{"type": "rigid", "dof": 0, "cost": 9.0},
+                           {"type": "lle_gp", "dof": 1, "cost": None},
+                           {"type": "lle_gp", "dof": 2, "cost": -3.0}]}
+    text = model_markdown({"parts": [{"id": "p0", "markers": [0]},
+                                     {"id": "p1", "markers": [1]}],
+                           "root": "p0", "links": [link]})
+    cands = text.split("Candidate costs")[1]
+    # cheapest first, the failed candidate last
+    assert cands.index("lle_gp -3") < cands.index("rigid 9") < cands.index("lle_gp ?")

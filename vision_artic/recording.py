@@ -533,6 +533,18 @@ def log_graph(rec: rr.RecordingStream, model: dict) -> None:
                 rr.GraphEdges(edges, graph_type="directed" if directed else "undirected"))
 
 
+def _cost_key(c: dict) -> float:
+    """Sort key of a candidate: its cost, failed candidates (cost None) last."""
+    cost = c.get("cost")
+    return float(cost) if cost is not None else float("inf")
+
+
+def _candidate_name(c: dict) -> str:
+    """``rigid``, ``prismatic``, ``rotational``, ``lle_gp_1d``, ``lle_gp_2d``..."""
+    kind = str(c.get("type"))
+    return f"{kind}_{int(c.get('dof', 0))}d" if kind == "lle_gp" else kind
+
+
 def model_markdown(model: dict, *, title: str = "Kinematic model") -> str:
     """A markdown summary of a MODEL.json dict."""
     lines = [f"# {title}", ""]
@@ -558,7 +570,7 @@ def model_markdown(model: dict, *, title: str = "Kinematic model") -> str:
         cands = lk.get("candidates") or []
         if cands:
             cs = ", ".join(f"{c.get('type')} {_fmt_cost(c.get('cost'))}" for c in
-                           sorted(cands, key=lambda c: float(c.get("cost", np.inf))))
+                           sorted(cands, key=_cost_key))
             cand_lines.append(f"- **{_link_name(lk)}**: {cs}")
     if cand_lines:
         lines += ["", "## Candidate costs (lower is better)", "", *cand_lines]
@@ -595,8 +607,8 @@ def log_model(rec: rr.RecordingStream, model: dict, parts: PartTracks | None, *,
         rec.log(base, rr.Clear(recursive=True))
         for key, arch in link_drawings(lk, observed).items():
             rec.log(f"{base}/{key}", arch)
-        costs = {str(c.get("type")): c.get("cost") for c in lk.get("candidates") or []}
-        costs.setdefault(str(lk.get("type")), lk.get("cost"))
+        costs = {_candidate_name(c): c.get("cost") for c in lk.get("candidates") or []}
+        costs.setdefault(_candidate_name(lk), lk.get("cost"))
         for kind, cost in costs.items():
             if cost is not None and np.isfinite(float(cost)):
                 rec.log(f"plots/cost/{name}/{kind}", rr.Scalars([float(cost)]))

@@ -1,0 +1,96 @@
+"""track_video on the shipped rendered videos (videos/<scene>/) against tracks_gt.csv.
+
+Each whole video is tracked (the planar ambiguity is resolved over the sequence, so no
+frame subsampling): no flip left (no observation more than 10 deg off), every marker
+the ground truth calls visible detected in nearly every frame, nothing reported where
+the ground truth sees no marker, and small median errors. Measured on the shipped renders
+(all five scenes, about 3 s each): 0 flips, worst rotation error 3.1 deg; detection rate
+99.5% of the visible observations (100% up to 45 deg from frontal, 97% at 45-60 deg,
+100% at 60-80 deg, 53% at 80-85 deg: the microwave door opened to ~100 deg); per-marker
+median position error 0.5-1.9 mm, median rotation error 0.07-0.40 deg.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vision_artic.geometry import pose_errors
+from vision_artic.io.calibration import read_calibration
+from vision_artic.io.tracks import read_tracks
+from vision_artic.track import TrackConfig, track_video
+
+VIDEOS = Path(__file__).resolve().parents[1] / "videos"
+SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick"]
+
+
+def viewing_angle_deg(cam_T_marker: np.ndarray) -> np.ndarray:
+    """Angle (n,) between each marker's face normal and its line of sight, degrees."""
+    z = cam_T_marker[:, :3, 2]
+    p = cam_T_marker[:, :3, 3]
+    cos = -np.sum(z * p, axis=1) / np.linalg.norm(p, axis=1)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+@pytest.fixture(scope="module", params=SCENES)
+def tracked(request):
+    """(scene, tracks, ground-truth tracks) for one shipped video, whole sequence."""
+    d = VIDEOS / request.param
+    if not (d / "video.mp4").is_file():
+        pytest.skip(f"{d}/video.mp4 not shipped")
+    info = json.loads((d / "ground_truth.json").read_text())
+    config = TrackConfig(dictionary=info["dictionary"],
+                         marker_sizes={int(k): float(v)
+                                       for k, v in info["marker_sizes"].items()})
+    tracks = track_video(d / "video.mp4", read_calibration(d / "calib.yaml"), config,
+                         progress=False)
+    return request.param, tracks, read_tracks(d / "tracks_gt.csv")
+
+
+def _matched(tracks, gt, marker):
+    e, g = tracks.of_marker(marker), gt.of_marker(marker)
+    _, ig, ie = np.intersect1d(g.frame, e.frame, return_indices=True)
+    return e, g, ig, ie
+
+
+def test_no_flip_left(tracked):
+    scene, tracks, gt = tracked
+    assert set(tracks.markers) <= set(gt.markers), scene
+    for m in gt.markers:
+        e, g, ig, ie = _matched(tracks, gt, m)
+        assert len(ie) == len(e), f"{scene} marker {m}: frames not in the ground truth"
+        _, dr = pose_errors(e.matrices()[ie], g.matrices()[ig])
+        worst = np.degrees(dr.max()) if len(dr) else 0.0
+        assert worst < 10.0, f"{scene} marker {m}: orientation off by {worst:.1f} deg"
+        R = e.matrices()[:, :3, :3]
+        assert np.all(np.isfinite(R)) and np.allclose(np.linalg.det(R), 1.0, atol=1e-6)
+
+
+def test_visible_markers_detected(tracked):
+    scene, tracks, gt = tracked
+    for m in gt.markers:
+        e, g, ig, _ = _matched(tracks, gt, m)
+        vis = g.extra["visible"] > 0
+        det = np.zeros(len(g), bool)
+        det[ig] = True
+        assert not np.any(det & ~vis), f"{scene} marker {m}: reported while not visible"
+        ang = viewing_angle_deg(g.matrices())
+        rate = det[vis].mean()
+        assert rate >= 0.9, f"{scene} marker {m}: {rate:.1%} of visible frames detected"
+        # up to 80 deg from frontal, essentially every visible frame
+        near = vis & (ang < 80.0)
+        rate_near = det[near].mean()
+        assert rate_near >= 0.95, f"{scene} marker {m}: {rate_near:.1%} below 80 deg"
+
+
+def test_median_errors_small(tracked):
+    scene, tracks, gt = tracked
+    for m in gt.markers:
+        e, g, ig, ie = _matched(tracks, gt, m)
+        dp, dr = pose_errors(e.matrices()[ie], g.matrices()[ig])
+        assert np.median(dp) < 2.5e-3, f"{scene} marker {m}: {1e3 * np.median(dp):.2f} mm"
+        assert np.degrees(np.median(dr)) < 0.6, f"{scene} marker {m}"
+        assert np.percentile(dp, 90) < 0.03, f"{scene} marker {m}"

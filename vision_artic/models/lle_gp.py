@@ -1,0 +1,531 @@
+"""The non-parametric LLE/GP link model (Sturm et al. 2009, Sec. III.D.4).
+
+Locally linear embedding (:class:`sklearn.manifold.LocallyLinearEmbedding`) finds a
+``d``-dimensional latent action of the observations ``parent_T_child``; a Gaussian
+process (:class:`sklearn.gaussian_process.GaussianProcessRegressor`) maps latent values
+back to poses.
+
+Feature vector of a pose (what LLE embeds and what the GP predicts), shape (m,) with
+m = 6 (m = 3 with ``position_only``):
+
+    f = [t - t̄,  s · log(R̄ᵀ R) - r̄]
+
+with t the translation [m], R̄ the (chordal) mean rotation of the training inliers,
+``log`` the rotation vector [rad], s = ``sigma_position / sigma_orientation`` [m/rad]
+so that one standard deviation of orientation noise weighs as much as one of position
+noise, and (t̄, r̄) the feature mean of the training inliers (features are centred).
+
+Latent units: the raw LLE coordinates have an arbitrary scale, so they are rescaled
+by the square root of the mean metric tensor Jᵀ J of the local Jacobians J (feature
+change per latent change, from each training point's neighbourhood). One latent unit
+is then on average one metre along the manifold in feature space ("approximately
+metres along the manifold", rotations counting s metres per radian). For d = 1 the
+latent is further reparametrised by the arc length of the GP mean curve, so it is
+metres of arc length (in feature space) up to the GP's accuracy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+from sklearn.exceptions import NotFittedError
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+from sklearn.manifold import LocallyLinearEmbedding
+from sklearn.neighbors import NearestNeighbors
+from threadpoolctl import threadpool_limits
+
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import check_transforms, make_transforms
+from vision_artic.models.base import (
+    DEFAULT_OUTLIER_RATIO,
+    DEFAULT_SIGMA_ORIENTATION,
+    DEFAULT_SIGMA_POSITION,
+    LinkModel,
+)
+
+#: Latent units written into ``params_dict()``.
+LATENT_UNITS = ("approximately metres along the manifold in feature space "
+                "(rotations count sigma_position/sigma_orientation metres per radian)")
+
+#: Grid points per latent dimension used by ``project`` (d = 1, 2, 3).
+_GRID_SIZE = {1: 1024, 2: 96, 3: 32}
+#: Fraction of the latent range added on each side of the projection grid.
+_GRID_PAD = 0.1
+#: Gauss-Newton iterations after the grid search.
+_GN_ITERATIONS = 6
+#: Observations processed at once in ``project`` (bounds memory to a few tens of MB).
+_CHUNK = 512
+
+
+def default_n_neighbors(n: int, n_components: int, method: str) -> int:
+    """The neighbourhood size used when ``n_neighbors`` is None.
+
+    ``k = max(k_min, min(12, n // 3))``, capped at ``n - 1``, with ``k_min = d + 2``
+    (``d (d + 3) / 2 + 1`` for Hessian LLE, which needs more than ``d (d + 3) / 2``
+    neighbours). Twelve neighbours keep LLE's neighbourhoods local on curved manifolds;
+    ``n // 3`` keeps them from spanning the whole data set when it is small.
+
+    Parameters
+    ----------
+    n : int
+        Number of observations LLE is run on.
+    n_components : int
+        Latent dimension d.
+    method : str
+        LLE method (``standard``, ``modified``, ``hessian``, ``ltsa``).
+
+    Returns
+    -------
+    int
+    """
+    d = int(n_components)
+    k_min = d * (d + 3) // 2 + 1 if method == "hessian" else d + 2
+    return int(min(max(k_min, min(12, n // 3)), n - 1))
+
+
+def _denoise(F: np.ndarray, k: int, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Local-PCA denoising: each point projected onto the d-dimensional affine plane
+    fitted to itself and its k nearest neighbours. Returns the denoised features (n, m)
+    and the neighbour indices (n, k) (without the point itself)."""
+    _, idx = NearestNeighbors(n_neighbors=k + 1).fit(F).kneighbors(F)
+    P = F[idx]  # (n, k + 1, m)
+    mu = P.mean(axis=1)
+    _, _, Vt = np.linalg.svd(P - mu[:, None, :], full_matrices=False)
+    U = Vt[:, :d, :]  # (n, d, m)
+    c = np.einsum("ndm,nm->nd", U, F - mu)
+    return mu + np.einsum("nd,ndm->nm", c, U), idx[:, 1:]
+
+
+def _latent_neighbour_error(Q: np.ndarray, F: np.ndarray, k: int) -> float:
+    """Mean distance (metres) between each feature row and the mean of the features of
+    its k nearest neighbours in the latent Q (itself excluded)."""
+    k = min(k, len(Q) - 1)
+    _, idx = NearestNeighbors(n_neighbors=k + 1).fit(Q).kneighbors(Q)
+    pred = F[idx[:, 1:]].mean(axis=1)
+    return float(np.mean(np.linalg.norm(F - pred, axis=1)))
+
+
+class LleGpLink(LinkModel):
+    """Non-parametric link: LLE latent action, Gaussian-process pose map.
+
+    Parameters
+    ----------
+    n_components : int, default=1
+        Latent dimension d (1, 2 or 3): the link's degrees of freedom.
+    n_neighbors : int or None, default=None
+        LLE neighbourhood size; None picks :func:`default_n_neighbors`.
+    method : str, default="auto"
+        LLE method (``standard``, ``modified``, ``hessian``, ``ltsa``). "auto" embeds
+        with modified LLE, LTSA and standard LLE at k and 2 k neighbours, on raw and on
+        locally denoised features, and keeps the embedding whose latent neighbours best
+        predict the observations (see ``_embed``); a named method is tried alone.
+    sigma_position : float, default=DEFAULT_SIGMA_POSITION
+        Std. dev. of position noise, metres. Also the lower bound of the GP noise.
+    sigma_orientation : float, default=DEFAULT_SIGMA_ORIENTATION
+        Std. dev. of orientation noise, radians.
+    outlier_ratio : float, default=DEFAULT_OUTLIER_RATIO
+        Weight of the uniform outlier term in the likelihood.
+    position_only : bool, default=False
+        Observations carry no orientation (rotations are ignored).
+    n_restarts_optimizer : int, default=1
+        Restarts of the GP hyperparameter optimiser (one from the initial kernel, one
+        random: enough on these smooth, low-dimensional problems).
+    random_state : int or None, default=0
+        Seed for LLE's eigensolver and the GP optimiser restarts.
+
+    Attributes
+    ----------
+    inlier_mask_ : ndarray of shape (n_train,)
+        Observations kept for LLE and the GP (far-from-neighbours poses dropped).
+    mean_rotation_ : ndarray of shape (3, 3)
+        Chordal mean rotation R̄ of the inliers, in the parent frame.
+    feature_mean_ : ndarray of shape (m,)
+        Mean feature of the inliers (metres).
+    latent_train_ : ndarray of shape (n_inliers, d)
+        Latent values of the inliers the GP was trained on.
+    n_neighbors_ : int
+        LLE neighbourhood size used.
+    method_ : str
+        LLE method used.
+    embedding_error_ : float
+        Selection score of the kept embedding: mean leave-one-out error (metres) of
+        predicting a feature vector from its d + 2 latent neighbours.
+    kernel_ : Kernel
+        The fitted GP kernel (on features divided by ``output_scale_``).
+    output_scale_ : float
+        Common scale (metres) dividing all centred features before the GP.
+    latent_range_ : ndarray of shape (d, 2)
+        Min and max latent value of the training inliers and their projections.
+    n_params_ : int
+        ``m + len(kernel_.theta) + m * d``: the feature offset, the optimised kernel
+        hyperparameters (amplitude, d length scales, noise) and a linear map's worth
+        of shape parameters per latent dimension.
+    """
+
+    type_name = "lle_gp"
+
+    def __init__(self, n_components: int = 1, *, n_neighbors: int | None = None,
+                 method: str = "auto",
+                 sigma_position: float = DEFAULT_SIGMA_POSITION,
+                 sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,
+                 outlier_ratio: float = DEFAULT_OUTLIER_RATIO,
+                 position_only: bool = False, n_restarts_optimizer: int = 1,
+                 random_state: int | None = 0) -> None:
+        super().__init__(sigma_position=sigma_position, sigma_orientation=sigma_orientation,
+                         outlier_ratio=outlier_ratio, position_only=position_only)
+        self.n_components = n_components
+        self.n_neighbors = n_neighbors
+        self.method = method
+        self.n_restarts_optimizer = n_restarts_optimizer
+        self.random_state = random_state
+
+    # ---- interface ----------------------------------------------------------------
+    @property
+    def n_dof(self) -> int:  # type: ignore[override]
+        """Latent dimension, equal to ``n_components``."""
+        return int(self.n_components)
+
+    def min_samples(self) -> int:
+        """Fewest observations: ``5 d + 3`` (LLE needs a few neighbours per point)."""
+        return 5 * int(self.n_components) + 3
+
+    def fit(self, parent_T_child: np.ndarray, y: None = None) -> LleGpLink:
+        """Fit on observations ``parent_T_child`` (n, 4, 4) in the parent frame.
+
+        ``latent_range_`` spans the inliers' training latents and their projections
+        (outliers are not allowed to stretch it into the extrapolated region).
+        """
+        # BLAS on one thread: these matrices are small (n of a few hundred) and multi-
+        # threaded OpenBLAS on a busy 2-core machine made one fit 25x slower (15.6 s
+        # against 0.65 s, measured)
+        with threadpool_limits(limits=1):
+            super().fit(parent_T_child)
+            T = check_transforms(parent_T_child, "parent_T_child")
+            q = np.vstack([self.latent_train_, self.project(T[self.inlier_mask_])])
+        self.latent_range_ = np.stack([q.min(axis=0), q.max(axis=0)], axis=1)
+        return self
+
+    def _fit(self, parent_T_child: np.ndarray) -> None:
+        d = int(self.n_components)
+        if d not in (1, 2, 3):
+            raise VisionArticError(f"LleGpLink: n_components must be 1, 2 or 3, got {d}")
+        method = "modified" if self.method == "auto" else self.method
+        if method not in ("standard", "modified", "hessian", "ltsa"):
+            raise VisionArticError(f"LleGpLink: unknown LLE method {self.method!r}")
+        T = parent_T_child
+        n = len(T)
+        self.rotation_scale_ = float(self.sigma_position / self.sigma_orientation)
+
+        # features relative to a first mean rotation, outliers, then the inliers' mean
+        self.mean_rotation_ = self._mean_rotation(T)
+        self.feature_mean_ = np.zeros(3 if self.position_only else 6)
+        F = self._features(T)
+        mask = self._inliers(F, d)
+        if mask.sum() < self.min_samples():
+            mask = np.ones(n, dtype=bool)
+        self.inlier_mask_ = mask
+        self.mean_rotation_ = self._mean_rotation(T[mask])
+        F = self._features(T[mask])
+        self.feature_mean_ = F.mean(axis=0)
+        F = F - self.feature_mean_
+        n_in = len(F)
+        k0 = int(min(self.n_neighbors or default_n_neighbors(n_in, d, method), n_in - 1))
+        Q, self.n_neighbors_, self.method_, self.embedding_error_ = self._embed(F, d, k0)
+
+        self.output_scale_ = float(np.sqrt(np.mean(F**2))) or 1.0
+        Y = F / self.output_scale_
+        self._fit_gp(Q, F, restarts=self.n_restarts_optimizer)
+        # one principal-curve step: each training latent becomes the projection of its
+        # own observation onto the GP mean (what a held-out observation gets), then
+        # (d = 1) arc length of the mean curve; refit the GP from the previous kernel
+        Q_new = self._project_features(Y)
+        if d == 1:
+            Q_new = self._arc_length(Q_new)
+        self._fit_gp(Q_new, F, restarts=0, previous=(Q, self.kernel_))
+        Q = Q_new
+        self.latent_train_ = Q
+        m = F.shape[1]
+        self.n_params_ = int(m + len(self.kernel_.theta) + m * d)
+
+    def project(self, parent_T_child: np.ndarray) -> np.ndarray:
+        """Most likely latent value (n, d) of each observation (n, 4, 4).
+
+        Nearest point of the GP mean on a dense grid over the padded latent range, then
+        a few vectorised Gauss-Newton steps on the feature residual (metres; a rotation
+        counts ``sigma_position / sigma_orientation`` metres per radian), each kept only
+        where it lowers the residual.
+        """
+        self._check_fitted_gp()
+        T = check_transforms(parent_T_child, "parent_T_child")
+        with threadpool_limits(limits=1):
+            return self._project_features((self._features(T) - self.feature_mean_)
+                                          / self.output_scale_)
+
+    def _project_features(self, Y: np.ndarray) -> np.ndarray:
+        """Latent values (n, d) of centred features divided by ``output_scale_`` (n, m)."""
+        grid, g_mean = self._grid()
+        g_sq = np.sum(g_mean**2, axis=1)
+        q = np.empty((len(Y), self.n_dof))
+        for s in range(0, len(Y), _CHUNK):
+            y = Y[s:s + _CHUNK]
+            d2 = g_sq[None, :] - 2.0 * y @ g_mean.T
+            q[s:s + _CHUNK] = grid[np.argmin(d2, axis=1)]
+        return self._gauss_newton(q, Y)
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """Expected pose ``parent_T_child`` (n, 4, 4) for latent values q (n, d).
+
+        The GP mean gives the feature vector; translation is its first three entries
+        plus the feature mean, rotation ``R̄ · exp(rotation feature / s)``.
+        """
+        self._check_fitted_gp()
+        q = self._check_latent(q)
+        f = self._gp_mean(q)[0] * self.output_scale_ + self.feature_mean_
+        t = f[:, :3]
+        if self.position_only:
+            return make_transforms(None, t)
+        rot = Rotation.from_matrix(self.mean_rotation_) * Rotation.from_rotvec(
+            f[:, 3:] / self.rotation_scale_)
+        return make_transforms(rot, t)
+
+    def params_dict(self) -> dict:
+        """JSON-ready parameters: enough to rebuild the GP mean (training latents and
+        features, kernel hyperparameters) plus descriptive entries."""
+        self._check_fitted_gp()
+        return {
+            "n_components": int(self.n_components),
+            "n_neighbors": int(self.n_neighbors_),
+            "method": self.method_,
+            "kernel": str(self.kernel_),
+            "kernel_theta": [float(v) for v in self.kernel_.theta],
+            "latent_units": LATENT_UNITS,
+            "n_train": int(self.n_train_),
+            "n_inliers": int(self.inlier_mask_.sum()),
+            "position_only": bool(self.position_only),
+            "mean_rotation_xyzw": Rotation.from_matrix(self.mean_rotation_).as_quat(
+                canonical=True).tolist(),
+            "feature_mean": self.feature_mean_.tolist(),
+            "rotation_scale_m_per_rad": self.rotation_scale_,
+            "output_scale_m": self.output_scale_,
+            "latent_train": self.latent_train_.tolist(),
+            "features_train": (self._y_train * self.output_scale_).tolist(),
+        }
+
+    # ---- features -----------------------------------------------------------------
+    def _mean_rotation(self, T: np.ndarray) -> np.ndarray:
+        if self.position_only:
+            return np.eye(3)
+        return Rotation.from_matrix(T[:, :3, :3]).mean().as_matrix()
+
+    def _features(self, T: np.ndarray) -> np.ndarray:
+        """Uncentred-by-``feature_mean_`` features (n, m), metres."""
+        t = T[:, :3, 3]
+        if self.position_only:
+            return t.copy()
+        R_rel = np.einsum("ji,njk->nik", self.mean_rotation_, T[:, :3, :3])
+        rv = Rotation.from_matrix(R_rel).as_rotvec() * self.rotation_scale_
+        return np.hstack([t, rv])
+
+    @staticmethod
+    def _inliers(F: np.ndarray, d: int) -> np.ndarray:
+        """Drop observations whose (d+2)-th neighbour is far (flipped poses).
+
+        Threshold on the distance r to the (d+2)-th nearest neighbour: above
+        ``max(3 median(r), median(r) + 8 · 1.4826 · MAD(r))``.
+        """
+        k = min(d + 2, len(F) - 1)
+        dist, _ = NearestNeighbors(n_neighbors=k + 1).fit(F).kneighbors(F)
+        r = dist[:, k]
+        med = float(np.median(r))
+        mad = 1.4826 * float(np.median(np.abs(r - med)))
+        return r <= max(3.0 * med, med + 8.0 * mad)
+
+    def _embed(self, F: np.ndarray, d: int, k0: int) -> tuple[np.ndarray, int, str, float]:
+        """LLE embedding of centred features F (n, m), rescaled to metres.
+
+        LLE is brittle: at some neighbourhood sizes it returns an eigenvector localised
+        on a few points (measured: |Spearman rho| with the true action 0.17 for one noisy
+        door at k = 12, 0.999 at k = 8 or 20). So unless ``method`` and ``n_neighbors``
+        are both given, several candidates are embedded (methods modified, LTSA and
+        standard; k0 and 2 k0 neighbours; raw and locally denoised features) and the
+        one whose latent neighbours best predict each observation is kept: the score is
+        the mean leave-one-out error (metres) of predicting a point's features by the
+        mean of its d + 2 nearest neighbours in the latent.
+
+        Returns the latent (n, d), the k and method used and that score.
+        """
+        n = len(F)
+        methods = ("modified", "ltsa", "standard") if self.method == "auto" else (self.method,)
+        ks = [k0] if self.n_neighbors else sorted({k0, min(2 * k0, n - 1)})
+        F_dn, _ = _denoise(F, k0, d)
+        best = None
+        for method in methods:
+            for k in ks:
+                if method == "hessian" and k <= d * (d + 3) // 2:
+                    continue
+                for G in (F, F_dn):
+                    lle = LocallyLinearEmbedding(
+                        n_neighbors=k, n_components=d, method=method, reg=1e-3,
+                        eigen_solver="dense" if n <= 2000 else "arpack",
+                        random_state=self.random_state)
+                    try:
+                        Q = lle.fit_transform(G)
+                    except (ValueError, np.linalg.LinAlgError):
+                        continue
+                    _, nbr = lle.nbrs_.kneighbors(G, n_neighbors=k + 1)
+                    Q = self._metric_rescale(Q, G, nbr[:, 1:])
+                    if not np.all(np.isfinite(Q)) or np.ptp(Q, axis=0).min() <= 0:
+                        continue
+                    err = _latent_neighbour_error(Q, F, d + 2)
+                    if best is None or err < best[3]:
+                        best = (Q, k, method, err)
+        if best is None:
+            raise VisionArticError("LleGpLink: LLE failed on every candidate embedding "
+                                   "(too few or degenerate observations)")
+        return best
+
+    @staticmethod
+    def _metric_rescale(Q: np.ndarray, F: np.ndarray, nbr: np.ndarray) -> np.ndarray:
+        """Map LLE coordinates to approximately metres along the manifold.
+
+        Local Jacobians J_i (d, m) from each point's neighbours by least squares
+        (dF ≈ dQ J_i); the latent is centred and multiplied by the symmetric square
+        root of the mean metric Σ J_i J_iᵀ / n, then turned onto its principal axes
+        with signs fixed by the feature principal directions.
+        """
+        Q = Q - Q.mean(axis=0)
+        dQ = Q[nbr] - Q[:, None, :]  # (n, k, d)
+        dF = F[nbr] - F[:, None, :]  # (n, k, m)
+        d = Q.shape[1]
+        A = np.einsum("nki,nkj->nij", dQ, dQ) + 1e-12 * np.eye(d)
+        B = np.einsum("nki,nkj->nij", dQ, dF)
+        J = np.linalg.solve(A, B)  # (n, d, m)
+        G = np.einsum("nij,nkj->ik", J, J) / len(Q)
+        w, V = np.linalg.eigh(G)
+        Q = Q @ (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
+        # principal axes of the rescaled latent, deterministic signs
+        _, _, Vt = np.linalg.svd(Q, full_matrices=False)
+        Q = Q @ Vt.T
+        _, _, Ft = np.linalg.svd(F, full_matrices=False)
+        for j in range(d):
+            c = Q[:, j] @ (F @ Ft[j])
+            if c < 0:
+                Q[:, j] = -Q[:, j]
+        return Q
+
+    def _arc_length(self, Q: np.ndarray) -> np.ndarray:
+        """d = 1: latent -> arc length (feature metres) of the GP mean curve from its start."""
+        lo, hi = Q.min(), Q.max()
+        g = np.linspace(lo, hi, 2048)[:, None]
+        f = self._gp_mean(g)[0] * self.output_scale_
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(f, axis=0), axis=1))])
+        s_q = np.interp(Q[:, 0], g[:, 0], s)
+        return (s_q - s_q.mean())[:, None]
+
+    # ---- the GP ---------------------------------------------------------------------
+    def _fit_gp(self, Q: np.ndarray, F: np.ndarray, restarts: int,
+                previous: tuple[np.ndarray, object] | None = None) -> None:
+        """GP from latent Q (n, d) to features F / output_scale_ (n, m).
+
+        Kernel ``C * RBF(per-dimension length scale) + White``: length scales within
+        [1e-3, 10] x the latent span, initially span / 5 (or the previous fit's, scaled
+        with the span); noise variance bounded below by (0.1 sigma_position)^2 and above
+        by max(4 sigma_position^2, (output_scale_ / 4)^2), in units of output_scale_^2,
+        so the optimiser can neither interpolate the noise nor call the motion noise.
+        """
+        d = Q.shape[1]
+        span = np.maximum(np.ptp(Q, axis=0), 1e-9)
+        noise0 = (self.sigma_position / self.output_scale_) ** 2
+        amp0, ls0 = 1.0, span / 5.0
+        if previous is not None:
+            Q_old, k_old = previous
+            amp0 = float(k_old.k1.k1.constant_value)
+            ls0 = (np.asarray(k_old.k1.k2.length_scale, dtype=float)
+                   * span / np.maximum(np.ptp(Q_old, axis=0), 1e-9))
+            noise0 = float(k_old.k2.noise_level)
+        lo_ls, hi_ls = float(span.min()) * 1e-3, float(span.max()) * 10
+        ls0 = np.clip(ls0, lo_ls * 1.001, hi_ls * 0.999)
+        n_lo = 1e-2 * (self.sigma_position / self.output_scale_) ** 2
+        n_hi = max(0.0625, 4 * (self.sigma_position / self.output_scale_) ** 2)
+        noise0 = float(np.clip(noise0, n_lo * 1.001, n_hi * 0.999))
+        kernel = (ConstantKernel(amp0, (1e-3, 1e3))
+                  * RBF(length_scale=ls0, length_scale_bounds=(lo_ls, hi_ls))
+                  + WhiteKernel(noise0, noise_level_bounds=(n_lo, n_hi)))
+        Y = F / self.output_scale_
+        gp = GaussianProcessRegressor(kernel=kernel, normalize_y=False,
+                                      n_restarts_optimizer=restarts,
+                                      random_state=self.random_state)
+        gp.fit(Q, Y)
+        self.gp_ = gp
+        self.kernel_ = gp.kernel_
+        self._x_train = Q.copy()
+        self._y_train = Y
+        k1 = gp.kernel_.k1  # ConstantKernel * RBF
+        self._amp = float(k1.k1.constant_value)
+        self._ls = np.broadcast_to(np.asarray(k1.k2.length_scale, dtype=float), (d,)).copy()
+        self._alpha = gp.alpha_.reshape(len(Q), -1)
+        self._grid_cache = None
+
+    def _gp_mean(self, q: np.ndarray, jacobian: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray | None]:
+        """GP mean (n, m) in scaled units and optionally its Jacobian (n, m, d)."""
+        diff = (q[:, None, :] - self._x_train[None, :, :]) / self._ls  # (n, N, d)
+        K = self._amp * np.exp(-0.5 * np.sum(diff**2, axis=2))  # (n, N)
+        mean = K @ self._alpha
+        if not jacobian:
+            return mean, None
+        dK = -K[:, :, None] * diff / self._ls  # (n, N, d)
+        return mean, np.einsum("nNd,Nm->nmd", dK, self._alpha)
+
+    def _grid(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._grid_cache is None:
+            lo, hi = self._padded_range()
+            n_g = _GRID_SIZE[self.n_dof]
+            axes = [np.linspace(a, b, n_g) for a, b in zip(lo, hi, strict=True)]
+            grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, self.n_dof)
+            self._grid_cache = (grid, self._gp_mean(grid)[0])
+            self._grid_step = (hi - lo) / (n_g - 1)
+        return self._grid_cache
+
+    def _padded_range(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = self._x_train.min(axis=0), self._x_train.max(axis=0)
+        pad = _GRID_PAD * (hi - lo)
+        return lo - pad, hi + pad
+
+    def _gauss_newton(self, q: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        lo, hi = self._padded_range()
+        step_max = 2.0 * self._grid_step
+        d = self.n_dof
+        mean, J = self._gp_mean(q, jacobian=True)
+        r = Y - mean
+        cost = np.sum(r**2, axis=1)
+        for _ in range(_GN_ITERATIONS):
+            JtJ = np.einsum("nmi,nmj->nij", J, J) + 1e-9 * np.eye(d)
+            Jtr = np.einsum("nmi,nm->ni", J, r)
+            dq = np.linalg.solve(JtJ, Jtr[:, :, None])[:, :, 0]
+            dq = np.clip(dq, -step_max, step_max)
+            q_new = np.clip(q + dq, lo, hi)
+            mean_n, J_n = self._gp_mean(q_new, jacobian=True)
+            r_n = Y - mean_n
+            cost_n = np.sum(r_n**2, axis=1)
+            better = cost_n < cost
+            q[better], r[better], J[better], cost[better] = (
+                q_new[better], r_n[better], J_n[better], cost_n[better])
+            if not better.any():
+                break
+        return q
+
+    # ---- checks ---------------------------------------------------------------------
+    def _check_fitted_gp(self) -> None:
+        if not hasattr(self, "gp_"):
+            raise NotFittedError("LleGpLink is not fitted yet; call fit first")
+
+    def _check_latent(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim == 1 and self.n_dof == 1:
+            q = q[:, None]
+        if q.ndim != 2 or q.shape[1] != self.n_dof:
+            raise VisionArticError(
+                f"latent values must have shape (n, {self.n_dof}), got {q.shape}")
+        return q

@@ -26,9 +26,11 @@ metres of arc length (in feature space) up to the GP's accuracy.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.spatial.transform import Rotation
-from sklearn.exceptions import NotFittedError
+from sklearn.exceptions import ConvergenceWarning, NotFittedError
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 from sklearn.manifold import LocallyLinearEmbedding
@@ -157,6 +159,10 @@ class LleGpLink(LinkModel):
         Common scale (metres) dividing all centred features before the GP.
     latent_range_ : ndarray of shape (d, 2)
         Min and max latent value of the training inliers and their projections.
+    effective_dof_ : float
+        Effective degrees of freedom of the GP smoother, trace(K_f (K_f + σ² I)⁻¹),
+        per output: about 6 for a planar table in 2-D, over 80 when a 1-D curve snakes
+        through a 2-D area (a sign of the wrong latent dimension).
     n_params_ : int
         ``m + len(kernel_.theta) + m * d``: the feature offset, the optimised kernel
         hyperparameters (amplitude, d length scales, noise) and a linear map's worth
@@ -245,6 +251,8 @@ class LleGpLink(LinkModel):
         self._fit_gp(Q_new, F, restarts=0, previous=(Q, self.kernel_))
         Q = Q_new
         self.latent_train_ = Q
+        K_f = self.kernel_.k1(Q)
+        self.effective_dof_ = float(np.trace(np.linalg.solve(K_f + self.kernel_.k2(Q), K_f)))
         m = F.shape[1]
         self.n_params_ = int(m + len(self.kernel_.theta) + m * d)
 
@@ -302,6 +310,8 @@ class LleGpLink(LinkModel):
             "latent_units": LATENT_UNITS,
             "n_train": int(self.n_train_),
             "n_inliers": int(self.inlier_mask_.sum()),
+            "effective_dof": self.effective_dof_,
+            "embedding_error_m": self.embedding_error_,
             "position_only": bool(self.position_only),
             "mean_rotation_xyzw": Rotation.from_matrix(self.mean_rotation_).as_quat(
                 canonical=True).tolist(),
@@ -456,7 +466,11 @@ class LleGpLink(LinkModel):
         gp = GaussianProcessRegressor(kernel=kernel, normalize_y=False,
                                       n_restarts_optimizer=restarts,
                                       random_state=self.random_state)
-        gp.fit(Q, Y)
+        with warnings.catch_warnings():
+            # hyperparameters at a bound are expected (e.g. noise at its floor on clean
+            # data, length scale at its cap on a flat manifold)
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            gp.fit(Q, Y)
         self.gp_ = gp
         self.kernel_ = gp.kernel_
         self._x_train = Q.copy()

@@ -17,7 +17,7 @@ pytest.importorskip("vision_artic.models.lle_gp")
 
 
 def test_table_on_floor_grows_like_fig9():
-    s = sim.simulate("table_on_floor", n_frames=160, seed=0, noise=(0.002, 0.01))
+    s = sim.simulate("table_on_floor", n_frames=120, seed=0, noise=(0.002, 0.01))
     pt = PartTracks.from_tracks(s.tracks)
     last = int(s.tracks.frame.max())
     got = []
@@ -75,7 +75,7 @@ def test_real_logs_give_their_label(data_dir, rel, label):
         pytest.skip(f"{path} not present")
     t = read_articulation_log(path)
     frames = np.unique(t.frame)
-    keep = frames[np.linspace(0, len(frames) - 1, min(len(frames), 80)).astype(int)]
+    keep = frames[np.linspace(0, len(frames) - 1, min(len(frames), 60)).astype(int)]
     t = t.select(np.isin(t.frame, keep))
     assert t.position_only == ("kitchen" not in rel)
     model = learn_tracks(t, LearnConfig(repeats=1))

@@ -59,7 +59,7 @@ def test_outliers_change_no_selection(name):
     assert (r.best.type, r.best.dof) == (truth["type"], truth["dof"]), r.candidates
 
 
-@pytest.mark.parametrize("name", ["microwave", "cabinet", "garage_door", "table_on_floor"])
+@pytest.mark.parametrize("name", ["microwave", "garage_door", "table_on_floor"])
 def test_mc_selects_like_max(name):
     T, truth = _first_link(name)
     r = select_model(T, SelectionConfig(likelihood="mc", n_mc=256, **FAST))

@@ -1,14 +1,18 @@
 """Frames per second of `track` on 720p and 1080p videos, beside decoding alone and
 decoding + default detection, in one run.
 
-Renders a short H.264 video per resolution (six markers) into a temporary folder.
+Renders a short H.264 video per resolution (six markers) into a temporary folder, and
+also times the shipped ``videos/cabinet`` (720p, four markers) when present. Each
+measurement is the best of ``--repeat`` runs, the three measurements interleaved, so
+that load from other processes hits all three alike; the load average is printed.
 
-    python benchmarks/track_speed.py [--frames 90]
+    python benchmarks/track_speed.py [--frames 90] [--repeat 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -36,9 +40,13 @@ def _scene(i: int) -> list:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=90)
+    ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    print(f"cv2 threads: {cv2.getNumThreads()}")
-    print(f"{'video':>6} {'decode':>8} {'dec+detect':>11} {'track':>8}  (frames per second)")
+    print(f"cv2 threads: {cv2.getNumThreads()}, cpus: {os.cpu_count()}, load average before: "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"{'video':>8} {'decode':>8} {'dec+detect':>11} {'track':>8} {'ratio':>7}  "
+          "(frames per second; ratio = dec+detect / track)")
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for w, h in ((1280, 720), (1920, 1080)):
             cam = default_camera().scaled(w, h)
@@ -48,28 +56,52 @@ def main() -> None:
                 for i in range(args.frames):
                     vw.write(render_markers_image(cam, _scene(i), supersample=1, noise=1.0,
                                                   seed=i, rasterizer=rast))
-            t = time.perf_counter()
-            cap = cv2.VideoCapture(str(path))
-            n = 0
-            while cap.read()[0]:
-                n += 1
-            fps_dec = n / (time.perf_counter() - t)
-            det = cv2.aruco.ArucoDetector(
-                cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11))
-            t = time.perf_counter()
-            cap = cv2.VideoCapture(str(path))
-            while True:
-                ok, f = cap.read()
-                if not ok:
-                    break
-                det.detectMarkers(f)
-            fps_det = n / (time.perf_counter() - t)
-            t = time.perf_counter()
-            tracks = track_video(path, cam.intrinsics, TrackConfig(marker_size_m=0.06),
-                                 progress=False)
-            fps_track = n / (time.perf_counter() - t)
-            print(f"{h:>5}p {fps_dec:8.1f} {fps_det:11.1f} {fps_track:8.1f}   "
-                  f"({len(tracks)} observations, {n} frames)")
+            rows.append((f"{h}p", path, cam.intrinsics, TrackConfig(marker_size_m=0.06)))
+        shipped = Path(__file__).resolve().parents[1] / "videos" / "cabinet"
+        if (shipped / "video.mp4").is_file():
+            import json
+
+            from vision_artic.io.calibration import read_calibration
+            info = json.loads((shipped / "ground_truth.json").read_text())
+            sizes = {int(k): float(v) for k, v in info["marker_sizes"].items()}
+            rows.append(("cabinet", shipped / "video.mp4",
+                         read_calibration(shipped / "calib.yaml"),
+                         TrackConfig(dictionary=info["dictionary"], marker_sizes=sizes)))
+        for name, path, intrinsics, config in rows:
+            best = {"decode": 0.0, "detect": 0.0, "track": 0.0}
+            for _ in range(args.repeat):
+                n, fps = _decode(path)
+                best["decode"] = max(best["decode"], fps)
+                best["detect"] = max(best["detect"], _decode_detect(path, n))
+                t = time.perf_counter()
+                tracks = track_video(path, intrinsics, config, progress=False)
+                best["track"] = max(best["track"], n / (time.perf_counter() - t))
+            print(f"{name:>8} {best['decode']:8.1f} {best['detect']:11.1f} {best['track']:8.1f} "
+                  f"{best['detect'] / best['track']:7.2f}   ({len(tracks)} observations, "
+                  f"{n} frames)")
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+
+
+def _decode(path: Path) -> tuple[int, float]:
+    t = time.perf_counter()
+    cap = cv2.VideoCapture(str(path))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    return n, n / (time.perf_counter() - t)
+
+
+def _decode_detect(path: Path, n: int) -> float:
+    det = cv2.aruco.ArucoDetector(
+        cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11))
+    t = time.perf_counter()
+    cap = cv2.VideoCapture(str(path))
+    while True:
+        ok, f = cap.read()
+        if not ok:
+            break
+        det.detectMarkers(f)
+    return n / (time.perf_counter() - t)
 
 
 if __name__ == "__main__":

@@ -131,7 +131,7 @@ class MarkerDetector:
 
 
 def detector_parameters(refinement: str = "edge", max_bit_error: float | None = None,
-                        min_marker_perimeter_rate: float = 0.02,
+                        min_marker_perimeter_rate: float = 0.03,
                         ) -> cv2.aruco.DetectorParameters:
     """The ``DetectorParameters`` we use.
 
@@ -144,13 +144,16 @@ def detector_parameters(refinement: str = "edge", max_bit_error: float | None = 
         capacity that may be used); lower rejects more false detections. None keeps
         OpenCV's default (0.6).
     min_marker_perimeter_rate : float
-        Smallest marker perimeter relative to the larger image side (0.02: a 1280 px
-        wide image finds squares from about 6 px a side).
+        Smallest marker perimeter relative to the larger image side (0.03, OpenCV's
+        default: a 1280 px wide image finds squares from about 10 px a side, below the
+        ~1.5 px per cell that decoding needs for any dictionary).
 
     Notes
     -----
-    Adaptive-threshold windows 5 to 25 px in steps of 10 (OpenCV: 3 to 23 step 10)
-    keep small and large markers while saving some time.
+    Two adaptive-threshold windows, 5 and 25 px (OpenCV: 3, 13, 23). Measured on the
+    shipped 720p videos and the speed benchmark's six markers at 1-2.5 m: the same
+    markers found (829 of 837 visible, 180 of 180) at half the detection time
+    (2.5 against 5.0 ms per 720p frame).
     """
     if refinement not in REFINEMENTS:
         raise VisionArticError(
@@ -159,7 +162,7 @@ def detector_parameters(refinement: str = "edge", max_bit_error: float | None = 
     p.cornerRefinementMethod = REFINEMENTS[refinement]
     p.adaptiveThreshWinSizeMin = 5
     p.adaptiveThreshWinSizeMax = 25
-    p.adaptiveThreshWinSizeStep = 10
+    p.adaptiveThreshWinSizeStep = 20
     p.minMarkerPerimeterRate = float(min_marker_perimeter_rate)
     if max_bit_error is not None:
         p.errorCorrectionRate = float(max_bit_error)
@@ -170,7 +173,7 @@ def make_detector(dictionary: str = "DICT_APRILTAG_36h11", *, refinement: str = 
                   min_confidence: float = 0.0, max_bit_error: float | None = None,
                   allowed_ids: set[int] | frozenset[int] | None = None,
                   intrinsics: CameraIntrinsics | None = None,
-                  min_marker_perimeter_rate: float = 0.02,
+                  min_marker_perimeter_rate: float = 0.03,
                   parameters: cv2.aruco.DetectorParameters | None = None) -> MarkerDetector:
     """Set up a :class:`MarkerDetector` for the dictionary called ``dictionary``.
 
@@ -269,8 +272,8 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
     Returns
     -------
     ndarray of shape (n, 4, 2), float64
-        Refined corners; a quad whose refinement fails or moves a corner too far keeps
-        its input corners.
+        Refined corners; a quad whose refinement fails or moves a corner further than
+        0.9 cell (at least 2 px) keeps its input corners.
     """
     corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
     n = len(corners)
@@ -340,59 +343,86 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
                                   criteria=UNDISTORT_CRITERIA).reshape(edge_pts.shape)
     else:
         und = edge_pts
-    for i in range(n):
-        lines = []
-        ok = True
-        for s in range(4):
-            c = contrast[i, s]
-            good = c > 0.25 * np.median(c)
-            if good.sum() < 4 or np.median(c) < 8.0:
-                ok = False
-                break
-            line = _fit_line(und[i, s][good])
-            if line is None:
-                ok = False
-                break
-            lines.append(line)
-        if not ok:
-            continue
-        new = np.array([_intersect(lines[(s - 1) % 4], lines[s]) for s in range(4)])
-        if not np.all(np.isfinite(new)):
-            continue
-        if distorted:
-            K, D = intrinsics.camera_matrix, intrinsics.dist_coeffs
-            norm = cv2.undistortPoints(new.reshape(-1, 1, 2), K, None).reshape(-1, 2)
-            obj = np.c_[norm, np.ones(4)]
-            new = cv2.projectPoints(obj, np.zeros(3), np.zeros(3), K, D)[0].reshape(4, 2)
-        shift = np.linalg.norm(new - corners[i], axis=1)
-        if np.max(shift) > max(2.0, 0.6 * module[i]):
-            continue
-        out[i] = new
+    # per side: drop samples of low contrast (occluded or off the marker), fit a line
+    med_c = np.median(contrast, axis=2)  # (n, 4)
+    good = contrast > 0.25 * med_c[..., None]
+    side_ok = (good.sum(axis=2) >= 4) & (med_c >= 8.0)
+    lines = _fit_lines(und, good)  # (n, 4, 3)
+    # corner k is where side k-1 (corner k-1 to k) meets side k (corner k to k+1)
+    new = _intersect_lines(np.roll(lines, 1, axis=1), lines)  # (n, 4, 2)
+    ok = np.all(side_ok, axis=1) & np.all(np.isfinite(new), axis=(1, 2))
+    if distorted and np.any(ok):
+        K, D = intrinsics.camera_matrix, intrinsics.dist_coeffs
+        pts = new[ok].reshape(-1, 2)
+        norm = (pts - K[:2, 2]) / np.array([K[0, 0], K[1, 1]])
+        norm[:, 0] -= K[0, 1] / K[0, 0] * norm[:, 1]  # skew, if any
+        obj = np.c_[norm, np.ones(len(norm))]
+        new[ok] = cv2.projectPoints(obj, np.zeros(3), np.zeros(3), K, D)[0].reshape(-1, 4, 2)
+    shift = np.linalg.norm(np.where(ok[:, None, None], new, corners) - corners, axis=2)
+    # motion-blurred quads start up to ~0.8 cell off (measured on the shipped videos);
+    # a move beyond a cell means the fit locked onto another edge
+    ok &= np.max(shift, axis=1) <= np.maximum(2.0, 0.9 * module)
+    out[ok] = new[ok]
     return out
 
 
-def _fit_line(points: np.ndarray, iterations: int = 2) -> np.ndarray | None:
-    """Total-least-squares line (a, b, c), a x + b y = c with (a, b) unit, with outlier trim."""
-    p = points
+def _fit_lines(points: np.ndarray, mask: np.ndarray, iterations: int = 2) -> np.ndarray:
+    """Total-least-squares lines through masked point sets, with outlier trimming.
+
+    Parameters
+    ----------
+    points : ndarray of shape (..., m, 2)
+    mask : ndarray of shape (..., m), bool
+        Points to use.
+    iterations : int
+        Trimming rounds: points further than 3 robust sigmas (at least 0.1 px) from the
+        line are dropped and the line refitted (a set never drops below 4 points).
+
+    Returns
+    -------
+    ndarray of shape (..., 3)
+        ``(a, b, c)`` with ``a x + b y = c`` and ``(a, b)`` unit; NaN for sets of fewer
+        than two points.
+    """
+    w = mask.astype(np.float64)
     for it in range(iterations + 1):
-        m = p.mean(axis=0)
-        _, _, vt = np.linalg.svd(p - m, full_matrices=False)
-        nrm = vt[1]
-        c = float(nrm @ m)
+        sw = w.sum(axis=-1)
+        m = (w[..., None] * points).sum(axis=-2) / np.maximum(sw, 1e-12)[..., None]
+        d = points - m[..., None, :]
+        cxx = (w * d[..., 0] ** 2).sum(axis=-1)
+        cyy = (w * d[..., 1] ** 2).sum(axis=-1)
+        cxy = (w * d[..., 0] * d[..., 1]).sum(axis=-1)
+        # normal: eigenvector of the smaller eigenvalue of [[cxx, cxy], [cxy, cyy]]
+        theta = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)  # direction of the line
+        nrm = np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
+        c = (nrm * m).sum(axis=-1)
         if it == iterations:
             break
-        r = np.abs(p @ nrm - c)
-        thr = max(3.0 * 1.4826 * np.median(r), 0.1)
-        keep = r <= thr
-        if keep.sum() < 4 or keep.all():
-            break
-        p = p[keep]
-    return np.array([nrm[0], nrm[1], c])
+        r = np.abs((points * nrm[..., None, :]).sum(axis=-1) - c[..., None])
+        med = _masked_median(r, w > 0)
+        thr = np.maximum(3.0 * 1.4826 * med, 0.1)
+        keep = (w > 0) & (r <= thr[..., None])
+        enough = keep.sum(axis=-1) >= 4
+        w = np.where(enough[..., None], keep, w > 0).astype(np.float64)
+    lines = np.concatenate([nrm, c[..., None]], axis=-1)
+    return np.where((sw >= 2)[..., None], lines, np.nan)
 
 
-def _intersect(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
-    A = np.array([l1[:2], l2[:2]])
-    det = np.linalg.det(A)
-    if abs(det) < 1e-6:
-        return np.array([np.nan, np.nan])
-    return np.linalg.solve(A, np.array([l1[2], l2[2]]))
+def _masked_median(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Median along the last axis of the masked entries (0 where none)."""
+    k = mask.sum(axis=-1)
+    xs = np.sort(np.where(mask, x, np.inf), axis=-1)
+    lo = np.take_along_axis(xs, np.maximum((k - 1) // 2, 0)[..., None], axis=-1)[..., 0]
+    hi = np.take_along_axis(xs, (k // 2)[..., None], axis=-1)[..., 0]
+    med = 0.5 * (lo + hi)
+    return np.where(k > 0, med, 0.0)
+
+
+def _intersect_lines(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
+    """Intersections (..., 2) of lines (..., 3) ``a x + b y = c``; NaN when parallel."""
+    det = l1[..., 0] * l2[..., 1] - l1[..., 1] * l2[..., 0]
+    x = l1[..., 2] * l2[..., 1] - l1[..., 1] * l2[..., 2]
+    y = l1[..., 0] * l2[..., 2] - l1[..., 2] * l2[..., 0]
+    bad = np.abs(det) < 1e-6
+    det = np.where(bad, 1.0, det)
+    return np.where(bad[..., None], np.nan, np.stack([x / det, y / det], axis=-1))

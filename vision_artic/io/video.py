@@ -7,6 +7,10 @@ flat however long the video. Images come in name order. Problems are
 an unreadable image, or a video that ends before the frame count in its header (a
 truncated or corrupt file), the last one raised only after the frames before it were
 yielded.
+
+Video frames are decoded one or two frames ahead in a background thread (OpenCV
+releases the GIL while decoding), so decoding overlaps the caller's work on the
+previous frame; memory stays bounded by the prefetch depth.
 """
 
 from __future__ import annotations
@@ -14,7 +18,9 @@ from __future__ import annotations
 import glob
 import logging
 import os
-from collections.abc import Iterator
+import queue
+import threading
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,6 +54,8 @@ class FrameSource:
         Frame size in pixels (None until known for an empty input).
     files : list of str
         The image files, in order (empty for a video).
+    prefetch : int
+        Frames decoded ahead in a background thread (0: decode in the caller's thread).
     """
 
     path: str
@@ -57,15 +65,17 @@ class FrameSource:
     width: int | None = None
     height: int | None = None
     files: list[str] = field(default_factory=list)
+    prefetch: int = 2
 
     def __len__(self) -> int:
         return int(self.n_frames or 0)
 
     def __iter__(self) -> Iterator[tuple[int, float, np.ndarray]]:
-        if self.kind == "video":
-            yield from self._iter_video()
+        make = self._iter_video if self.kind == "video" else self._iter_images
+        if self.prefetch > 0:
+            yield from _prefetched(make, self.prefetch)
         else:
-            yield from self._iter_images()
+            yield from make()
 
     def _iter_images(self) -> Iterator[tuple[int, float, np.ndarray]]:
         for i, f in enumerate(self.files):
@@ -93,6 +103,58 @@ class FrameSource:
         if i == 0:
             raise VisionArticError(
                 f"{self.path}: the video holds no decodable frame; check the file or codec")
+
+
+def _prefetched(make: Callable[[], Iterator], depth: int) -> Iterator:
+    """Run the iterator ``make()`` in a background thread, ``depth`` items ahead.
+
+    Items, the end, and any exception of the iterator reach the caller in order. When
+    the caller stops early (break, Ctrl-C, an exception) the thread is told to stop and
+    the iterator closed (releasing the video).
+    """
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def put(msg) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(msg, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work() -> None:
+        it = make()
+        try:
+            for item in it:
+                if not put((0, item)):
+                    return
+            put((1, None))
+        except BaseException as e:  # handed to the caller
+            put((2, e))
+        finally:
+            it.close()
+
+    thread = threading.Thread(target=work, name="frame-reader", daemon=True)
+    thread.start()
+    try:
+        while True:
+            kind, value = q.get()
+            if kind == 0:
+                yield value
+            elif kind == 1:
+                return
+            else:
+                raise value
+    finally:
+        stop.set()
+        while True:  # unblock a pending put
+            try:
+                q.get_nowait()
+            except queue.Empty:
+                break
+        thread.join(timeout=5.0)
 
 
 def _read_image(f: str) -> np.ndarray:

@@ -14,12 +14,21 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from vision_artic.errors import VisionArticError
 from vision_artic.io.calibration import CameraIntrinsics
 from vision_artic.io.tracks import Tracks
 from vision_artic.part_tracks import PartTracks
 
 log = logging.getLogger(__name__)
+
+#: Rigidity resolution for marker poses tracked from video: a tracker's poses carry
+#: view-dependent biases of about a millimetre and a few tenths of a degree between two
+#: markers of one body (measured on the rendered cabinet video: 1.1 mm / 0.3 deg), which
+#: frame-to-frame noise does not show; motions of a few millimetres or degrees stay apart.
+VIDEO_RESOLUTION_M = 2e-3
+VIDEO_RESOLUTION_RAD = float(np.deg2rad(0.5))
 
 #: Fractions of the frames on which the model is re-learned to show it grow (table demo).
 DEFAULT_GROWTH = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
@@ -79,7 +88,7 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     """
     from vision_artic.io.model_file import write_model
     from vision_artic.learn import learn
-    from vision_artic.parts import build_parts
+    from vision_artic.parts import GroupingConfig, build_parts
     from vision_artic.track import track_video
 
     outdir = Path(outdir)
@@ -96,8 +105,11 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
 
     t0 = time.perf_counter()
     sizes = dict(track_config.marker_sizes or {})
-    grouping, parts = build_parts(tracks, intrinsics=intrinsics,
-                                  marker_sizes=_size_lookup(tracks, track_config, sizes))
+    grouping, parts = build_parts(
+        tracks, intrinsics=intrinsics,
+        marker_sizes=_size_lookup(tracks, track_config, sizes),
+        config=GroupingConfig(resolution_m=VIDEO_RESOLUTION_M,
+                              resolution_rad=VIDEO_RESOLUTION_RAD))
     timings["group"] = time.perf_counter() - t0
     parts.source = str(video)
     parts.check_learnable()

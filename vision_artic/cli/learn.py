@@ -17,6 +17,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", metavar="MODEL.json", required=True,
                    help="model file to write (atomically)")
     p.add_argument("--rrd", metavar="REC.rrd", help="also write a rerun recording")
+    p.add_argument("--no-grouping", action="store_true",
+                   help="one part per marker (default: markers that move rigidly together "
+                        "become one part, a super-marker)")
+    add_learn_options(p)
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar on stderr (default: only on a terminal)")
+
+
+def add_learn_options(p: argparse.ArgumentParser) -> None:
+    """Likelihood and model-selection options (shared with ``process``)."""
     g = p.add_argument_group("likelihood")
     g.add_argument("--sigma-position", type=float, default=0.01, metavar="METRES",
                    help="position noise std. dev. (default 0.01 m)")
@@ -50,11 +60,25 @@ def _check(args: argparse.Namespace) -> None:
         raise VisionArticError("--repeats must be at least 1")
 
 
+def learn_config_from_args(args: argparse.Namespace, position_only: bool = False):
+    """LearnConfig from the options of :func:`add_learn_options`, validated."""
+    from vision_artic.learn import LearnConfig
+
+    _check(args)
+    dofs = tuple(d for d in (1, 2, 3) if d <= args.max_dof)
+    return LearnConfig(
+        sigma_position=args.sigma_position, sigma_orientation=args.sigma_orientation,
+        outlier_ratio=args.outlier_ratio, likelihood=args.likelihood,
+        position_only=args.position_only or position_only, folds=args.folds,
+        repeats=args.repeats, seed=args.seed, max_dof=args.max_dof, lle_gp_dofs=dofs,
+        n_jobs=args.jobs, progress=getattr(args, "progress", None))
+
+
 def run(args: argparse.Namespace) -> int:
     _check(args)
     from vision_artic.io.model_file import write_model
     from vision_artic.io.tracks import read_tracks
-    from vision_artic.learn import LearnConfig, learn, summary_table
+    from vision_artic.learn import learn, summary_table
     from vision_artic.part_tracks import PartTracks
 
     tracks = read_tracks(args.tracks, position_only=args.position_only)
@@ -64,21 +88,21 @@ def run(args: argparse.Namespace) -> int:
         raise VisionArticError(
             f"{args.tracks}: only one marker ({tracks.markers[0]}) in the tracks; a "
             "kinematic model needs at least two")
-    dofs = tuple(d for d in (1, 2, 3) if d <= args.max_dof)
-    config = LearnConfig(
-        sigma_position=args.sigma_position, sigma_orientation=args.sigma_orientation,
-        outlier_ratio=args.outlier_ratio, likelihood=args.likelihood,
-        position_only=args.position_only or tracks.position_only, folds=args.folds,
-        repeats=args.repeats, seed=args.seed, max_dof=args.max_dof, lle_gp_dofs=dofs,
-        n_jobs=args.jobs)
-    model = learn(PartTracks.from_tracks(tracks), config)
+    config = learn_config_from_args(args, position_only=tracks.position_only)
+    if args.no_grouping:
+        parts = PartTracks.from_tracks(tracks)
+    else:
+        from vision_artic.parts import build_parts
+
+        parts = build_parts(tracks)[1]
+        parts.source = str(args.tracks)
+        parts.check_learnable()
+    model = learn(parts, config)
     write_model(args.output, model)
     if args.rrd:
-        try:
-            from vision_artic.recording import write_learn_recording
-        except (ImportError, AttributeError):
-            raise VisionArticError("--rrd: recording not yet available") from None
-        write_learn_recording(args.rrd, tracks, model)
+        from vision_artic.recording import write_learn_recording
+
+        write_learn_recording(args.rrd, tracks, model.to_dict(), part_tracks=parts)
     print(summary_table(model))
     print(f"wrote {args.output}")
     return 0

@@ -1,16 +1,68 @@
-"""`vision-artic process` (not yet available)."""
+"""`vision-artic process VIDEO --calib CALIB.yaml --dict NAME --marker-size M -o OUTDIR`.
+
+Track, group markers into parts (super-markers), learn the kinematic model and write the
+recording: ``OUTDIR/tracks.csv``, ``OUTDIR/model.json``, ``OUTDIR/recording.rrd``, each as
+soon as its stage is done.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
 
 from vision_artic.errors import VisionArticError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("process", help="(not yet available)")
-    p.add_argument("args", nargs="*", help=argparse.SUPPRESS)
+    from vision_artic.cli.learn import add_learn_options
+    from vision_artic.cli.track import add_track_options
+
+    p = sub.add_parser(
+        "process", help="video to tracks, kinematic model and recording in one go",
+        description="Track the markers of a video, group markers that move rigidly "
+                    "together into parts, learn the kinematic model and write a rerun "
+                    "recording. Writes OUTDIR/tracks.csv, OUTDIR/model.json and "
+                    "OUTDIR/recording.rrd, each as soon as its stage is done.")
+    p.add_argument("input", metavar="VIDEO", help="video file, folder of images, or glob")
+    p.add_argument("-o", "--outdir", metavar="OUTDIR", required=True, help="output folder")
+    add_track_options(p)
+    add_learn_options(p)
+    p.add_argument("--growth", metavar="F,F,...", default=None,
+                   help="also learn on these fractions of the frames (e.g. "
+                        "0.1,0.2,...,1) and show the model grow on the recording's timeline")
+    p.add_argument("--no-recording", action="store_true", help="skip recording.rrd")
+
+
+def _fractions(text: str | None) -> tuple[float, ...] | None:
+    if not text:
+        return None
+    try:
+        fr = tuple(float(t) for t in text.split(",") if t.strip())
+    except ValueError:
+        raise VisionArticError(f"--growth: cannot read {text!r}; write e.g. 0.25,0.5,1"
+                               ) from None
+    if not fr or any(not 0 < f <= 1 for f in fr):
+        raise VisionArticError("--growth: fractions must be in (0, 1]")
+    return fr
 
 
 def run(args: argparse.Namespace) -> int:
-    raise VisionArticError("'process' is not yet available in this version")
+    from vision_artic.cli.learn import learn_config_from_args
+    from vision_artic.cli.track import config_from_args
+    from vision_artic.io.calibration import read_calibration
+    from vision_artic.learn import summary_table
+    from vision_artic.pipeline import process_video
+
+    track_config = config_from_args(args)
+    learn_config = learn_config_from_args(args)
+    growth = _fractions(args.growth)
+    intrinsics = read_calibration(args.calib)
+    res = process_video(args.input, intrinsics, args.outdir, track_config=track_config,
+                        learn_config=learn_config, growth=growth, progress=args.progress,
+                        write_recording=not args.no_recording)
+    print(summary_table(res.model_obj) if res.model_obj is not None else "")
+    stages = ", ".join(f"{k} {v:.1f} s" for k, v in res.timings.items())
+    print(f"wrote {res.outdir}/tracks.csv, model.json"
+          + ("" if args.no_recording else ", recording.rrd") + f" ({stages})",
+          file=sys.stderr)
+    return 0

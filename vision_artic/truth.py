@@ -1,0 +1,30 @@
+"""Compare a learned model with a scene's ground truth (``ground_truth.json``)."""
+
+from __future__ import annotations
+
+
+def compare_with_truth(model: dict, gt: dict) -> list[str]:
+    """Differences between the learned structure and the ground truth (empty if none).
+
+    Links are matched by the marker sets of their parts, in either direction; types are
+    compared with the type the learner should select (``gt["links"][i]["type"]``).
+    """
+    part_markers = {p["id"]: frozenset(p["markers"]) for p in model["parts"]}
+    gt_parts = {p["name"]: frozenset(p["markers"]) for p in gt["parts"]}
+    problems = []
+    if sorted(map(sorted, part_markers.values())) != sorted(map(sorted, gt_parts.values())):
+        problems.append(f"parts {sorted(map(sorted, part_markers.values()))} != truth "
+                        f"{sorted(map(sorted, gt_parts.values()))}")
+        return problems
+    learned = {frozenset([part_markers[lk["parent"]], part_markers[lk["child"]]]):
+               (lk["type"], lk["dof"]) for lk in model["links"]}
+    for lk in gt["links"]:
+        key = frozenset([gt_parts[lk["parent"]], gt_parts[lk["child"]]])
+        want = (lk["type"], lk["dof"])
+        got = learned.get(key)
+        if got is None:
+            problems.append(f"link {lk['parent']}-{lk['child']} missing from the tree")
+        elif got != want:
+            problems.append(f"link {lk['parent']}-{lk['child']}: {got[0]} dof {got[1]}, "
+                            f"truth {want[0]} dof {want[1]}")
+    return problems

@@ -64,13 +64,15 @@ def read_calibration(path: str | os.PathLike) -> CameraIntrinsics:
         raise VisionArticError(f"{path}: calibration file not found")
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
+    except (cv2.error, SystemError) as exc:  # OpenCV 5.1 raises SystemError on a parse error
         msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else "parse error"
         raise VisionArticError(f"{path}: not a readable OpenCV YAML calibration ({msg})") from None
     try:
         if not fs.isOpened():
             raise VisionArticError(f"{path}: not a readable OpenCV YAML calibration")
         K = fs.getNode("camera_matrix").mat()
+        if K is None:
+            raise VisionArticError(f"{path}: camera_matrix missing (not a calibration file?)")
         D = fs.getNode("distortion_coefficients").mat()
         w = fs.getNode("image_width").real()
         h = fs.getNode("image_height").real()

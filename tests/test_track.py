@@ -184,3 +184,26 @@ def test_interrupt_keeps_tracks(sequence, tmp_path):
     t = read_tracks(out)
     assert t.frame.tolist() == [0, 1, 2, 3, 4]
     assert seen[0] == (0, 1)
+
+
+def test_prefetched_frames_match_and_stop_cleanly():
+    """The background decoder yields the same frames in order and stops on an early break."""
+    import threading
+    from pathlib import Path
+
+    video = Path(__file__).resolve().parents[1] / "videos" / "cabinet" / "video.mp4"
+    if not video.is_file():
+        pytest.skip("shipped video absent")
+    src = open_frames(video)
+    direct = []
+    src.prefetch = 0
+    for i, _, img in src:
+        direct.append(img)
+        if i == 4:
+            break
+    src.prefetch = 2
+    for i, _, img in src:
+        assert np.array_equal(img, direct[i])
+        if i == 4:
+            break
+    assert not any(t.name == "frame-reader" and t.is_alive() for t in threading.enumerate())

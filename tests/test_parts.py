@@ -251,6 +251,26 @@ def test_joint_pnp_resolves_a_flipped_single_marker(rng):
     assert np.max(dr) < np.deg2rad(6.0)
 
 
+def test_a_single_visible_marker_keeps_its_tracked_pose(rng):
+    # a part seen through one marker takes the tracker's pose unchanged: the tracker
+    # chose between the two planar solutions over time, a 4-corner re-solve would not
+    r = sim.simulate("microwave", n_frames=60, seed=3, noise=NOISE)
+    tracks, sizes = corner_tracks(r, rng, px_noise=1.0)
+    cam = CameraIntrinsics(K, np.zeros(5), 1280, 720)
+    g = group_markers(r.tracks)
+    assert g.groups_ == [[0], [1]]
+    # give the tracks the true poses (as a temporally resolved tracker would)
+    T_true = np.concatenate([r.cam_T_marker[int(m)][[f]] for f, m in
+                             zip(tracks.frame, tracks.marker, strict=True)])
+    tracks.position = T_true[:, :3, 3]
+    tracks.quat_xyzw = Rotation.from_matrix(T_true[:, :3, :3]).as_quat()
+    parts = fuse_part_poses(tracks, g, cam, sizes)
+    for pid, m in (("p0", 0), ("p1", 1)):
+        f, T = tracks.marker_poses(m)
+        np.testing.assert_array_equal(parts.frames[pid], f)
+        np.testing.assert_allclose(parts.poses[pid], T, atol=1e-12)
+
+
 # --------------------------------------------------------------------------- errors
 
 

@@ -746,6 +746,9 @@ def fuse_part_poses(tracks: Tracks, grouping: RigidPartGrouping,
                     pixel_tolerance: float | None = None) -> PartTracks:
     """One pose per part and frame from all the part's visible markers.
 
+    A frame in which only one of the part's markers is seen takes that marker's tracked
+    pose (mapped through ``part_T_marker_``): the tracker already chose between the two
+    planar solutions over time, and a re-solve from four corners would undo that.
     With ``intrinsics``, ``marker_sizes`` and the corner columns ``c0x..c3y`` in the
     tracks: a joint PnP per frame over all visible corners of the part (object points =
     the marker corners mapped into the part frame by ``part_T_marker_``). Seeds are the
@@ -823,7 +826,12 @@ def fuse_part_poses(tracks: Tracks, grouping: RigidPartGrouping,
             ms = [int(m) for m in tracks.marker[rows[s:e]]]
             cam_T_m = Tm[s:e]
             T = None
-            if use_pnp:
+            if len(ms) == 1:
+                # one marker in view: its tracked pose (the tracker resolved the planar
+                # ambiguity over time; re-solving from 4 corners alone would bring the
+                # mirrored solution back) mapped into the part frame
+                T = cam_T_m[0] @ invert(grouping.part_T_marker_[ms[0]])[0]
+            elif use_pnp:
                 cs = corners_all[rows[s:e]]
                 good = np.flatnonzero(np.all(np.isfinite(cs), axis=1))
                 if len(good):

@@ -7,7 +7,9 @@ the ground truth sees no marker, and small median errors. Measured on the shippe
 (all five scenes, about 3 s each): 0 flips, worst rotation error 3.1 deg; detection rate
 99.5% of the visible observations (100% up to 45 deg from frontal, 97% at 45-60 deg,
 100% at 60-80 deg, 53% at 80-85 deg: the microwave door opened to ~100 deg); per-marker
-median position error 0.5-1.9 mm, median rotation error 0.07-0.40 deg.
+median position error 0.5-1.9 mm, median rotation error 0.07-0.40 deg. Views more
+oblique than TrackConfig.max_view_angle_deg (75 deg) are dropped: their depth is
+ill-determined (median 55 mm off beyond 80 deg on the microwave door).
 """
 
 from __future__ import annotations
@@ -78,12 +80,13 @@ def test_visible_markers_detected(tracked):
         det[ig] = True
         assert not np.any(det & ~vis), f"{scene} marker {m}: reported while not visible"
         ang = viewing_angle_deg(g.matrices())
-        rate = det[vis].mean()
-        assert rate >= 0.9, f"{scene} marker {m}: {rate:.1%} of visible frames detected"
-        # up to 80 deg from frontal, essentially every visible frame
-        near = vis & (ang < 80.0)
+        # clear of the grazing-view cut (TrackConfig.max_view_angle_deg, 75 deg), essentially
+        # every visible frame; beyond it, grazing views are dropped on purpose
+        near = vis & (ang < TrackConfig.max_view_angle_deg - 3.0)
         rate_near = det[near].mean()
-        assert rate_near >= 0.95, f"{scene} marker {m}: {rate_near:.1%} below 80 deg"
+        assert rate_near >= 0.95, f"{scene} marker {m}: {rate_near:.1%} below 72 deg"
+        assert not np.any(det & (ang > TrackConfig.max_view_angle_deg + 5.0)), \
+            f"{scene} marker {m}: a grazing view (> 80 deg) was reported"
 
 
 def test_median_errors_small(tracked):
@@ -93,4 +96,4 @@ def test_median_errors_small(tracked):
         dp, dr = pose_errors(e.matrices()[ie], g.matrices()[ig])
         assert np.median(dp) < 2.5e-3, f"{scene} marker {m}: {1e3 * np.median(dp):.2f} mm"
         assert np.degrees(np.median(dr)) < 0.6, f"{scene} marker {m}"
-        assert np.percentile(dp, 90) < 0.03, f"{scene} marker {m}"
+        assert np.percentile(dp, 90) < 0.015, f"{scene} marker {m}"

@@ -57,6 +57,11 @@ class TrackConfig:
         OpenCV's ``errorCorrectionRate`` (None: its default 0.6).
     max_reproj_err_px : float
         Drop observations whose best pose reprojects worse than this (pixels).
+    max_view_angle_deg : float
+        Drop observations whose marker normal is further than this from the line of sight
+        (degrees). A grazing view squeezes the marker into a sliver whose depth is
+        ill-determined: on the rendered microwave door the median position error was
+        0.4-0.8 mm up to 70 deg, 2 mm (p90 17 mm) at 70-80 deg and 55 mm beyond 80 deg.
     smoothing : str
         "none" (default: raw observations) or "cv" (constant-velocity filter).
     sigma_px, sigma_rot_rad, max_gap_frames
@@ -74,6 +79,7 @@ class TrackConfig:
     min_confidence: float = 0.0
     max_bit_error: float | None = None
     max_reproj_err_px: float = 3.0
+    max_view_angle_deg: float = 75.0
     smoothing: str = "none"
     sigma_px: float = 0.5
     sigma_rot_rad: float = 0.1
@@ -104,6 +110,14 @@ class TrackConfig:
             sized = {int(i) for i in self.marker_sizes}
             ids = sized if ids is None else ids & sized
         return ids
+
+
+def view_angles(cam_T_marker: np.ndarray) -> np.ndarray:
+    """Angle (n,) [rad] between each marker's normal (z) and its direction to the camera."""
+    z = cam_T_marker[:, :3, 2]
+    to_cam = -cam_T_marker[:, :3, 3]
+    cos = np.einsum("ni,ni->n", z, to_cam) / np.maximum(np.linalg.norm(to_cam, axis=1), 1e-12)
+    return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 class _Collector:
@@ -149,6 +163,11 @@ class _Collector:
         ok = is_valid_pose(T) & np.isfinite(chosen_err)
         if not np.all(ok):
             log.warning("%d observations without a valid pose dropped", int((~ok).sum()))
+        grazing = ok & (view_angles(T) > np.deg2rad(config.max_view_angle_deg))
+        if grazing.any():
+            log.info("%d observations seen more obliquely than %.0f deg dropped",
+                     int(grazing.sum()), config.max_view_angle_deg)
+            ok &= ~grazing
         corners = np.asarray(self.corners).reshape(-1, 8)
         extra = {name: corners[:, j] for j, name in enumerate(CORNER_COLUMNS)}
         extra["reproj_err"] = chosen_err

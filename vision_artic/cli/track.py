@@ -42,6 +42,9 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--max-bit-error", type=float, default=None, metavar="RATE",
                    help="OpenCV errorCorrectionRate, 0..1 (default 0.6); lower rejects "
                         "more false detections")
+    g.add_argument("--max-view-angle", type=float, default=75.0, metavar="DEG",
+                   help="drop views more oblique than this, degrees from frontal "
+                        "(default 75: grazing views have ill-determined depth)")
     g.add_argument("--smoothing", choices=["none", "cv"], default="none",
                    help="none (default, raw poses) or cv (constant-velocity filter)")
     g.add_argument("--fps", type=float, default=None,
@@ -60,7 +63,8 @@ def config_from_args(args: argparse.Namespace):
                          marker_sizes=parse_sizes(args.marker_sizes),
                          allowed_ids=parse_ids(args.ids), refinement=args.refinement,
                          min_confidence=args.min_confidence, max_bit_error=args.max_bit_error,
-                         smoothing=args.smoothing, fps=args.fps)
+                         smoothing=args.smoothing, fps=args.fps,
+                         max_view_angle_deg=args.max_view_angle)
     config.validate()
     return config
 

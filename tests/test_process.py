@@ -1,0 +1,76 @@
+"""`vision-artic process` on every shipped video: the right parts, tree and joint types,
+each stage's output on disk, and a recording that holds what it should (read back)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vision_artic.cli.main import main
+from vision_artic.inspect_rrd import read_recording_summary
+from vision_artic.io.model_file import read_model_dict
+from vision_artic.io.tracks import read_tracks
+from vision_artic.truth import compare_with_truth
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick"]
+
+
+@pytest.fixture(scope="module", params=SCENES)
+def processed(request, tmp_path_factory):
+    scene = request.param
+    d = ROOT / "videos" / scene
+    if not (d / "video.mp4").is_file():
+        pytest.skip(f"{d}/video.mp4 not shipped")
+    gt = json.loads((d / "ground_truth.json").read_text())
+    sizes = ",".join(f"{k}={v}" for k, v in gt["marker_sizes"].items())
+    out = tmp_path_factory.mktemp(scene)
+    argv = ["process", str(d / "video.mp4"), "--calib", str(ROOT / "calib" / "camera_720p.yaml"),
+            "--dict", gt["dictionary"], "--marker-sizes", sizes, "-o", str(out),
+            "--no-progress", "--repeats", "1"]
+    if scene == "table_on_floor":
+        argv += ["--growth", "0.1,0.3,0.6,1"]
+    assert main(argv) == 0
+    return scene, gt, out
+
+
+def test_structure_and_types_match_the_truth(processed):
+    scene, gt, out = processed
+    model = read_model_dict(out / "model.json")
+    assert compare_with_truth(model, gt) == [], scene
+    if scene == "cabinet":  # the body's two markers form one super-marker
+        assert sorted(p["markers"] for p in model["parts"])[0] == [0, 1]
+
+
+def test_rotational_axes_near_the_truth(processed):
+    scene, gt, out = processed
+    model = read_model_dict(out / "model.json")
+    by_markers = {p["id"]: p["markers"][0] for p in model["parts"]}
+    for lk in model["links"]:
+        if lk["type"] != "rotational":
+            continue
+        truth = next(t for t in gt["links"] if t["parent_marker"] == by_markers[lk["parent"]]
+                     and t["child_marker"] == by_markers[lk["child"]])
+        cos = abs(np.dot(lk["params"]["axis"], truth["axis"]))
+        assert np.degrees(np.arccos(min(cos, 1.0))) < 3.0, (scene, lk["params"]["axis"])
+        # the learned centre lies on the true axis (within 1.5 cm)
+        c = np.subtract(lk["params"]["center"], truth["center"])
+        off_axis = np.linalg.norm(c - np.dot(c, truth["axis"]) * np.asarray(truth["axis"]))
+        assert off_axis < 0.015, (scene, off_axis)
+
+
+def test_tracks_and_recording_written_and_readable(processed):
+    scene, gt, out = processed
+    tracks = read_tracks(out / "tracks.csv")
+    assert set(tracks.markers) == {m["id"] for m in gt["markers"]}
+    s = read_recording_summary(out / "recording.rrd")
+    assert {"frame", "time"} <= set(s["timelines"])
+    paths = {e["path"] for e in s["entities"]}
+    assert any(p.startswith("/camera/markers/") for p in paths)
+    assert any(p.startswith("/camera/parts/") for p in paths)
+    assert any("graph" in p for p in paths)
+    assert s["model"]["links"] == read_model_dict(out / "model.json")["links"]
+    assert s["video"], "the video is referenced as a video asset"

@@ -1,17 +1,54 @@
 """The layout stored in every recording, so that a user who opens it sees everything.
 
-Left: the 3D scene (camera frustum with the video, marker and part poses with their
-trails, the link models) above the candidate-cost plots. Right: the camera image with
-the detections, the candidate-link graph and the chosen kinematic tree side by side,
-and the markdown summary of the model.
+Top row: the camera image with the detections (left) beside the 3D scene (camera frustum
+with the video, marker and part poses with their trails, the link models), seen from
+behind and above the camera. Bottom row: the candidate-cost plots, the candidate-link
+graph, the chosen kinematic tree and the markdown summary of the model. The blueprint and
+selection side panels start collapsed and the time panel shows only its playback bar, on
+the ``frame`` timeline, so the views get the whole window.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
+import numpy as np
 import rerun.blueprint as rrb
 
 
-def blueprint(*, has_camera: bool = True, has_model: bool = True) -> rrb.Blueprint:
+def scene_eye(points: np.ndarray) -> rrb.EyeControls3D | None:
+    """A 3D-view eye behind, above and right of the camera, looking at ``points``.
+
+    Parameters
+    ----------
+    points : (n, 3) array
+        Positions in the camera frame (RDF: x right, y down, z forward; metres), e.g. all
+        marker positions. Non-finite rows are ignored.
+
+    Returns
+    -------
+    EyeControls3D or None
+        None when no finite point lies in front of the camera (the viewer's default eye).
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if len(p) == 0:
+        return None
+    # the middle of the bulk of the points, so a much-seen static marker does not pull it
+    lo, hi = np.percentile(p, [5, 95], axis=0)
+    # a little towards the camera, so that its frustum stays in the picture
+    target = 0.8 * 0.5 * (lo + hi)
+    dist = float(np.linalg.norm(target))
+    if not np.isfinite(dist) or dist < 1e-6:
+        return None
+    # behind (-z), above (-y) and to the right (+x) of the camera, scaled to the scene
+    eye = dist * np.array([0.35, -0.45, -0.4])
+    return rrb.EyeControls3D(kind="Orbital", position=eye.tolist(), look_target=target.tolist(),
+                             eye_up=[0.0, -1.0, 0.0])
+
+
+def blueprint(*, has_camera: bool = True, has_model: bool = True,
+              scene_points: np.ndarray | Sequence | None = None) -> rrb.Blueprint:
     """The default blueprint of a vision-artic recording.
 
     Parameters
@@ -20,23 +57,30 @@ def blueprint(*, has_camera: bool = True, has_model: bool = True) -> rrb.Bluepri
         Add the 2D camera view (``camera/image``: video and detections).
     has_model : bool, default=True
         Add the graph, cost-plot and summary views.
+    scene_points : (n, 3) array, optional
+        Positions (camera frame, metres) the 3D view's eye looks at (see
+        :func:`scene_eye`); the viewer's default eye without them.
     """
+    eye = scene_eye(np.asarray(scene_points)) if scene_points is not None else None
     scene = rrb.Spatial3DView(origin="/", contents=["/camera/**", "/model/**"],
-                              name="3D scene")
-    left: list = [scene]
-    right: list = []
+                              name="3D scene", eye_controls=eye)
+    top: list = []
     if has_camera:
-        right.append(rrb.Spatial2DView(origin="/camera/image", name="Camera"))
+        top.append(rrb.Spatial2DView(origin="/camera/image", name="Camera"))
+    top.append(scene)
+    rows: list = [rrb.Horizontal(*top) if len(top) > 1 else top[0]]
     if has_model:
-        left.append(rrb.TimeSeriesView(origin="/plots/cost", name="Candidate model costs"))
-        right.append(rrb.Horizontal(
-            rrb.GraphView(origin="/graph/candidates", name="Candidate links"),
-            rrb.GraphView(origin="/graph/tree", name="Kinematic tree"),
-        ))
-        right.append(rrb.TextDocumentView(origin="/summary", name="Model"))
-    left_c = rrb.Vertical(*left, row_shares=[3, 1][: len(left)])
-    if not right:
-        return rrb.Blueprint(left_c, collapse_panels=False)
-    right_c = rrb.Vertical(*right)
-    return rrb.Blueprint(rrb.Horizontal(left_c, right_c, column_shares=[3, 2]),
-                         collapse_panels=False)
+        rows.append(rrb.Horizontal(
+            rrb.TimeSeriesView(origin="/plots/cost", name="Candidate model costs",
+                               plot_legend=rrb.PlotLegend(corner="LeftTop")),
+            rrb.GraphView(origin="/graph/candidates", name="Candidates"),
+            rrb.GraphView(origin="/graph/tree", name="Chosen tree"),
+            rrb.TextDocumentView(origin="/summary", name="Model"),
+            column_shares=[2.9, 1.2, 1.2, 3.7]))
+    root = rrb.Vertical(*rows, row_shares=[5, 3]) if len(rows) > 1 else rows[0]
+    return rrb.Blueprint(
+        root,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline="frame"),
+    )

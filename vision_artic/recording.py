@@ -89,6 +89,14 @@ PALETTE = np.array([
 ], dtype=np.uint8)
 
 
+# colour of each candidate kind in the cost plots
+COST_COLOURS = {
+    "rigid": [150, 150, 150, 255], "prismatic": [31, 119, 180, 255],
+    "rotational": [44, 160, 44, 255], "lle_gp_1d": [255, 127, 14, 255],
+    "lle_gp_2d": [214, 39, 40, 255], "lle_gp_3d": [148, 103, 189, 255],
+}
+
+
 def color_of(index: int, alpha: int = 255) -> list[int]:
     """RGBA colour of group/part number ``index`` (tab10, cycling)."""
     return [*map(int, PALETTE[index % len(PALETTE)]), alpha]
@@ -99,18 +107,21 @@ def color_of(index: int, alpha: int = 255) -> list[int]:
 
 @contextlib.contextmanager
 def open_recording(path: str | os.PathLike, *, recording_id: str | None = None,
-                   has_camera: bool = True, has_model: bool = True
+                   has_camera: bool = True, has_model: bool = True,
+                   scene_points: np.ndarray | None = None
                    ) -> Iterator[rr.RecordingStream]:
     """A recording stream saving to ``path`` atomically, blueprint included.
 
     Data goes to a temporary file beside ``path`` which replaces ``path`` only once the
-    stream was flushed and closed without an exception.
+    stream was flushed and closed without an exception. ``scene_points`` ((n, 3), camera
+    frame, metres) aim the 3D view's eye (see :func:`vision_artic.blueprint.scene_eye`).
     """
     with atomic_path(path, suffix=".rrd") as tmp:
         rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
         rec.set_log_time_enabled(False)
         rec.set_log_tick_enabled(False)
-        rec.save(tmp, default_blueprint=blueprint(has_camera=has_camera, has_model=has_model))
+        rec.save(tmp, default_blueprint=blueprint(has_camera=has_camera, has_model=has_model,
+                                                  scene_points=scene_points))
         try:
             yield rec
         finally:
@@ -525,7 +536,7 @@ def log_graph(rec: rr.RecordingStream, model: dict) -> None:
             node_pos.append(0.5 * (pos[a] + pos[b]))
             node_lab.append(f"{it['best']} ({_fmt_cost(it['cost'])})")
             radii.append(3.0)
-            colors.append([200, 200, 200, 255])
+            colors.append([128, 128, 128, 255])  # readable on dark and light themes
             edges += [(a, mid), (mid, b)]
         rec.log(f"graph/{sub}",
                 rr.GraphNodes(node_ids, positions=node_pos, labels=node_lab, radii=radii,
@@ -654,7 +665,12 @@ def log_models(rec: rr.RecordingStream, model: dict, parts: PartTracks | None, *
         "json": [json.dumps(model, sort_keys=True)]}), static=True)
     for name, kinds in sorted(_cost_paths(model, steps).items()):
         for kind in sorted(kinds):
-            rec.log(f"plots/cost/{name}/{kind}", rr.SeriesLines(names=[kind]), static=True)
+            # one fixed colour per model kind; points too, so that a cost logged at a
+            # single frame is visible
+            rgba = COST_COLOURS.get(kind, [200, 200, 200, 255])
+            rec.log(f"plots/cost/{name}/{kind}", rr.SeriesLines(names=[kind], colors=[rgba]),
+                    rr.SeriesPoints(names=[kind], colors=[rgba], marker_sizes=[3.0]),
+                    static=True)
 
 
 def _cost_paths(model: dict, steps: list[tuple[int, dict]]) -> dict[str, set[str]]:
@@ -662,8 +678,9 @@ def _cost_paths(model: dict, steps: list[tuple[int, dict]]) -> dict[str, set[str
     for m in [model] + [s[1] for s in steps]:
         for lk in m.get("links") or []:
             kinds = out.setdefault(_link_name(lk), set())
-            kinds.add(str(lk.get("type")))
-            kinds |= {str(c.get("type")) for c in lk.get("candidates") or []}
+            # the names the costs are logged under (lle_gp_1d, lle_gp_2d, not lle_gp)
+            kinds.add(_candidate_name(lk))
+            kinds |= {_candidate_name(c) for c in lk.get("candidates") or []}
     return out
 
 
@@ -734,7 +751,7 @@ def _write(path: str | os.PathLike, *, video_path: Any, intrinsics: CameraIntrin
         raise VisionArticError(f"tracks must be a Tracks, got {type(tracks).__name__}")
     has_camera = intrinsics is not None or video_path is not None
     with open_recording(path, recording_id=recording_id, has_camera=has_camera,
-                        has_model=model is not None) as rec:
+                        has_model=model is not None, scene_points=tracks.position) as rec:
         clock = _Clock({int(f): float(t) for f, t in zip(tracks.frame, tracks.time,
                                                           strict=True)})
         n_frames = tracks.n_frames

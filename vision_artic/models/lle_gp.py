@@ -133,6 +133,14 @@ class LleGpLink(LinkModel):
     n_restarts_optimizer : int, default=1
         Restarts of the GP hyperparameter optimiser (one from the initial kernel, one
         random: enough on these smooth, low-dimensional problems).
+    neighbor_scales : tuple of int, default=(1, 2)
+        With ``n_neighbors`` None, the neighbourhood sizes tried are these multiples of
+        :func:`default_n_neighbors` (capped at n - 1).
+    denoise : tuple of bool, default=(False, True)
+        Embed the raw features (False) and/or the locally denoised ones (True).
+        :meth:`choose_embedding` gives the single ``method``, ``neighbor_scales`` and
+        ``denoise`` of the embedding "auto" keeps on some data, to reuse on similar data
+        (the cross-validation folds of one pair) at a twelfth of the embedding cost.
     random_state : int or None, default=0
         Seed for LLE's eigensolver and the GP optimiser restarts.
 
@@ -177,6 +185,8 @@ class LleGpLink(LinkModel):
                  sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,
                  outlier_ratio: float = DEFAULT_OUTLIER_RATIO,
                  position_only: bool = False, n_restarts_optimizer: int = 1,
+                 neighbor_scales: tuple[int, ...] = (1, 2),
+                 denoise: tuple[bool, ...] = (False, True),
                  random_state: int | None = 0) -> None:
         super().__init__(sigma_position=sigma_position, sigma_orientation=sigma_orientation,
                          outlier_ratio=outlier_ratio, position_only=position_only)
@@ -184,6 +194,8 @@ class LleGpLink(LinkModel):
         self.n_neighbors = n_neighbors
         self.method = method
         self.n_restarts_optimizer = n_restarts_optimizer
+        self.neighbor_scales = neighbor_scales
+        self.denoise = denoise
         self.random_state = random_state
 
     # ---- interface ----------------------------------------------------------------
@@ -212,7 +224,20 @@ class LleGpLink(LinkModel):
         self.latent_range_ = np.stack([q.min(axis=0), q.max(axis=0)], axis=1)
         return self
 
-    def _fit(self, parent_T_child: np.ndarray) -> None:
+    def choose_embedding(self, parent_T_child: np.ndarray) -> dict:
+        """The embedding :meth:`fit` would keep on ``parent_T_child`` (n, 4, 4), as
+        parameters for :meth:`set_params`: ``{"method": str, "neighbor_scales": (s,),
+        "denoise": (bool,)}``. Runs the outlier test and the embedding candidates only
+        (no GP)."""
+        T = check_transforms(parent_T_child, "parent_T_child")
+        with threadpool_limits(limits=1):
+            F, d, k0 = self._prepare(T)
+            _, _, method, _ = self._embed(F, d, k0)
+        return {"method": method, "neighbor_scales": (int(self.neighbor_scale_),),
+                "denoise": (bool(self.denoised_),)}
+
+    def _prepare(self, parent_T_child: np.ndarray) -> tuple[np.ndarray, int, int]:
+        """Features of the inliers, centred (n_in, m); d; the base neighbourhood size."""
         d = int(self.n_components)
         if d not in (1, 2, 3):
             raise VisionArticError(f"LleGpLink: n_components must be 1, 2 or 3, got {d}")
@@ -237,6 +262,10 @@ class LleGpLink(LinkModel):
         F = F - self.feature_mean_
         n_in = len(F)
         k0 = int(min(self.n_neighbors or default_n_neighbors(n_in, d, method), n_in - 1))
+        return F, d, k0
+
+    def _fit(self, parent_T_child: np.ndarray) -> None:
+        F, d, k0 = self._prepare(parent_T_child)
         Q, self.n_neighbors_, self.method_, self.embedding_error_ = self._embed(F, d, k0)
 
         self.output_scale_ = float(np.sqrt(np.mean(F**2))) or 1.0
@@ -367,14 +396,19 @@ class LleGpLink(LinkModel):
         """
         n = len(F)
         methods = ("modified", "ltsa", "standard") if self.method == "auto" else (self.method,)
-        ks = [k0] if self.n_neighbors else sorted({k0, min(2 * k0, n - 1)})
-        F_dn, _ = _denoise(F, k0, d)
+        ks = ([k0] if self.n_neighbors else
+              sorted({min(int(sc) * k0, n - 1) for sc in self.neighbor_scales}))
+        variants = []
+        if False in self.denoise:
+            variants.append((False, F))
+        if True in self.denoise:
+            variants.append((True, _denoise(F, k0, d)[0]))
         best = None
         for method in methods:
             for k in ks:
                 if method == "hessian" and k <= d * (d + 3) // 2:
                     continue
-                for G in (F, F_dn):
+                for denoised, G in variants:
                     lle = LocallyLinearEmbedding(
                         n_neighbors=k, n_components=d, method=method, reg=1e-3,
                         eigen_solver="dense" if n <= 2000 else "arpack",
@@ -390,6 +424,10 @@ class LleGpLink(LinkModel):
                     err = _latent_neighbour_error(Q, F, d + 2)
                     if best is None or err < best[3]:
                         best = (Q, k, method, err)
+                        self.denoised_ = denoised
+                        self.neighbor_scale_ = next(
+                            (int(sc) for sc in sorted(self.neighbor_scales)
+                             if min(int(sc) * k0, n - 1) == k), 1)
         if best is None:
             raise VisionArticError("LleGpLink: LLE failed on every candidate embedding "
                                    "(too few or degenerate observations)")

@@ -7,9 +7,16 @@ Decisions (Sturm et al. 2009, III.B-C):
   with the noise settings of :class:`SelectionConfig`.
 - Cross-validation: repeated K-fold (default 2 folds x 3 repeats), shuffled, seeded
   (``sklearn.model_selection.RepeatedKFold``). Each candidate is fitted on the training
-  folds and scored on the held-out fold. LLE/GP candidates are fitted on at most
-  ``max_gp_samples`` training observations, evenly spaced in time (speed); the held-out
-  fold is always scored in full.
+  folds and scored on the held-out fold. In cross-validation LLE/GP candidates are
+  fitted on at most ``max_cv_gp_samples`` training observations, the parametric ones on
+  at most ``max_cv_fit_samples``, evenly spaced in time (speed: a GP fit grows with the
+  cube of its samples; 150 evenly spaced samples of a 1-2 DOF motion already pin it
+  down); the held-out fold is always scored in full, and n_train of the penalty is
+  the number actually fitted on. An LLE/GP candidate with ``method="auto"`` picks its
+  embedding (LLE method, neighbourhood size, raw or denoised features) once per pair,
+  on the cross-validation sample size of all the pair's data, and every fold reuses it
+  (``reuse_embedding``; :meth:`LleGpLink.choose_embedding`); the final model picks
+  its own on all data.
 - Likelihood: the model's ``log_likelihood(method="max")`` (Eq. 5, default) or
   ``method="mc"`` (Eq. 2, Monte Carlo over the latent range), selectable; both include
   the outlier term of :mod:`vision_artic.models.base`.
@@ -26,6 +33,17 @@ Decisions (Sturm et al. 2009, III.B-C):
   its training data): its own ``n_params_`` (a few kernel hyperparameters) under-counts
   a model that can follow any smooth curve, and let it beat the right parametric model
   on real doors (see :func:`effective_n_params`).
+- Exact pruning (``prune``, default on): no model scores an observation above the
+  likelihood at zero residual, L0 = ``LinkModel._log_obs(0, 0)`` (also for the Monte
+  Carlo likelihood, a mean of such terms), so an LLE/GP candidate's cost is at least
+  ``-L0 + mean over folds of C(M)`` with its smallest possible k_M
+  (:func:`lle_gp_min_n_params`). Candidates are scored simplest first; an LLE/GP
+  candidate whose bound is not below the best cost so far cannot win and is not
+  fitted (d = 2 is bounded against d = 1 the same way). While one is cross-validated,
+  its folds so far plus that bound for the remaining folds give a running bound; it is
+  stopped as soon as that reaches the best cost. Pruned candidates stay in the list
+  (``pruned`` with their ``bound``, no cost). The selection is the same as without
+  pruning.
 - A candidate that fails (too few samples, numerical failure, non-finite cost) is
   skipped with a logged reason and reported with ``failed``; it never crashes the run.
 - The best candidate (lowest cost) is refitted on all data of the pair (LLE/GP on at
@@ -95,6 +113,13 @@ class SelectionConfig:
         Most observations an LLE/GP model is fitted on (evenly spaced subsample).
     max_fit_samples : int
         Most observations a parametric final model is fitted on.
+    max_cv_gp_samples, max_cv_fit_samples : int
+        Most training observations of an LLE/GP and of a parametric candidate in each
+        cross-validation fold (evenly spaced subsample).
+    reuse_embedding : bool
+        Choose an LLE/GP candidate's embedding once per pair, reused by every fold.
+    prune : bool
+        Skip LLE/GP candidates whose lower cost bound shows they cannot win (exact).
     """
 
     sigma_position: float = DEFAULT_SIGMA_POSITION
@@ -111,6 +136,10 @@ class SelectionConfig:
     candidates: tuple[str, ...] = ("rigid", "prismatic", "rotational", "lle_gp")
     max_gp_samples: int = 250
     max_fit_samples: int = 500
+    max_cv_gp_samples: int = 150
+    max_cv_fit_samples: int = 250
+    reuse_embedding: bool = True
+    prune: bool = True
 
     def to_dict(self) -> dict:
         """JSON-ready settings."""
@@ -128,7 +157,8 @@ class CandidateResult:
     ``penalty`` its complexity term C(M); ``error_position`` [m] and
     ``error_orientation`` [rad] the mean held-out prediction errors at the projected
     latent value. ``failed`` holds the reason when the candidate could not be scored
-    (then the numbers are NaN).
+    (then the numbers are NaN). ``pruned`` marks a candidate not (fully) scored because
+    its lower cost bound ``bound`` showed it could not beat the best one.
     """
 
     type: str
@@ -140,10 +170,12 @@ class CandidateResult:
     error_orientation: float = math.nan
     n_params: float | None = None
     failed: str | None = None
+    pruned: bool = False
+    bound: float = math.nan
 
     @property
     def ok(self) -> bool:
-        return self.failed is None and math.isfinite(self.cost)
+        return self.failed is None and not self.pruned and math.isfinite(self.cost)
 
     def to_dict(self) -> dict:
         """The MODEL.json ``candidates`` entry (NaNs become null)."""
@@ -157,6 +189,9 @@ class CandidateResult:
             d["n_params"] = round(float(self.n_params), 3)
         if self.failed is not None:
             d["failed"] = self.failed
+        if self.pruned:
+            d["pruned"] = True
+            d["bound"] = f(self.bound)
         return d
 
 
@@ -233,8 +268,12 @@ def effective_n_params(model: LinkModel) -> float:
         return k
 
 
-def _fit_subset(type_name: str, idx: np.ndarray, config: SelectionConfig) -> np.ndarray:
-    cap = config.max_gp_samples if type_name == "lle_gp" else config.max_fit_samples
+def _fit_subset(type_name: str, idx: np.ndarray, config: SelectionConfig,
+                cv: bool = False) -> np.ndarray:
+    if cv:
+        cap = config.max_cv_gp_samples if type_name == "lle_gp" else config.max_cv_fit_samples
+    else:
+        cap = config.max_gp_samples if type_name == "lle_gp" else config.max_fit_samples
     return idx[evenly_spaced(len(idx), cap)]
 
 
@@ -244,9 +283,47 @@ def _score(model: LinkModel, T: np.ndarray, config: SelectionConfig) -> np.ndarr
     return model.log_likelihood(T, method="mc", n_mc=config.n_mc, random_state=config.seed)
 
 
+def cv_splits(n: int, config: SelectionConfig) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(train, test) index arrays of the repeated K-fold of ``config``, train sorted."""
+    cv = RepeatedKFold(n_splits=config.folds, n_repeats=config.repeats,
+                       random_state=config.seed)
+    return [(np.sort(tr), te) for tr, te in cv.split(np.arange(n))]
+
+
+def lle_gp_min_n_params(dof: int, position_only: bool) -> int:
+    """Smallest k_M an LLE/GP candidate of latent dimension ``dof`` can be given:
+    its ``n_params_ = m + (d + 2) + m d`` (m = 3 or 6 features; the effective degrees of
+    freedom only raise it, see :func:`effective_n_params`)."""
+    m = 3 if position_only else 6
+    return m + dof + 2 + m * dof
+
+
+def cost_lower_bound(type_name: str, dof: int, n: int, config: SelectionConfig,
+                     splits: list[tuple[np.ndarray, np.ndarray]] | None = None
+                     ) -> np.ndarray:
+    """Per-fold lower bounds (n_splits,) of a candidate's Eq. 8 cost on ``n`` observations.
+
+    ``-L0 + C(M)`` with L0 the log-likelihood at zero residual (no observation scores
+    higher, with either likelihood) and C(M) at the smallest k_M the candidate can have
+    (LLE/GP: :func:`lle_gp_min_n_params`; others 0), n_train as fitted (subsampled).
+    """
+    proto = make_model(type_name, dof, config)
+    l0 = float(proto._log_obs(np.zeros(1), np.zeros(1))[0])
+    k = lle_gp_min_n_params(dof, config.position_only) if type_name == "lle_gp" else 0
+    splits = cv_splits(n, config) if splits is None else splits
+    n_fit = [len(_fit_subset(type_name, tr, config, cv=True)) for tr, _ in splits]
+    return np.array([-l0 + complexity_penalty(dof, k, m, len(te))
+                     for m, (_, te) in zip(n_fit, splits, strict=True)])
+
+
 def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
-                   config: SelectionConfig) -> CandidateResult:
-    """Cost of one candidate by repeated K-fold cross-validation (see the module doc)."""
+                   config: SelectionConfig, stop_above: float = math.inf) -> CandidateResult:
+    """Cost of one candidate by repeated K-fold cross-validation (see the module doc).
+
+    ``stop_above``: the best cost so far; an LLE/GP candidate is stopped (``pruned``)
+    as soon as its folds so far plus :func:`cost_lower_bound` for the others show
+    that its cost cannot be below it.
+    """
     T = check_transforms(parent_T_child, "parent_T_child")
     res = CandidateResult(type=type_name, dof=dof)
     try:
@@ -258,21 +335,39 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
     if n < 2 * config.folds or n < config.folds * 1:
         res.failed = f"only {n} observations for {config.folds}-fold cross-validation"
         return res
-    cv = RepeatedKFold(n_splits=config.folds, n_repeats=config.repeats,
-                       random_state=config.seed)
+    splits = cv_splits(n, config)
+    if (config.reuse_embedding and hasattr(proto, "choose_embedding")
+            and getattr(proto, "method", None) == "auto"):
+        sub = _fit_subset(type_name, np.arange(n), config, cv=True)
+        try:
+            with np.errstate(all="ignore"):
+                proto.set_params(**clone(proto).choose_embedding(T[sub]))
+        except Exception as exc:  # the folds then choose their own
+            logger.info("candidate %s (d=%d): no shared embedding (%s)", type_name, dof, exc)
+    prune = (config.prune and type_name == "lle_gp" and math.isfinite(stop_above))
+    bounds = cost_lower_bound(type_name, dof, n, config, splits) if prune else None
     nll, pen, ep, er, k = [], [], [], [], []
-    for train, test in cv.split(np.arange(n)):
-        train = _fit_subset(type_name, np.sort(train), config)
+    for f, (train, test) in enumerate(splits):
+        train = _fit_subset(type_name, train, config, cv=True)
         model = clone(proto)
         try:
             if len(train) < model.min_samples():
                 raise ValueError(f"needs at least {model.min_samples()} training "
                                  f"observations, got {len(train)}")
+            if prune:
+                bound = (sum(nll) + sum(pen) + float(np.sum(bounds[f:]))) / len(splits)
+                if bound >= stop_above:
+                    res.pruned, res.bound = True, bound
+                    logger.info("candidate %s (d=%d) pruned after %d folds: bound %.3f "
+                                ">= best %.3f", type_name, dof, f, bound, stop_above)
+                    return res
             with np.errstate(all="ignore"), warnings.catch_warnings():
                 warnings.simplefilter("ignore", ConvergenceWarning)
                 model.fit(T[train])
-                ll = _score(model, T[test], config)
                 e_p, e_r = model.residuals(T[test])
+                # Eq. 5 is the likelihood at these residuals: project the fold once
+                ll = (model._log_obs(e_p, e_r) if config.likelihood == "max"
+                      else _score(model, T[test], config))
         except Exception as exc:  # a failing candidate is skipped, never fatal
             res.failed = f"{type(exc).__name__}: {exc}"
             logger.info("candidate %s (d=%d) skipped: %s", type_name, dof, res.failed)
@@ -324,14 +419,41 @@ def select_model(parent_T_child: np.ndarray, config: SelectionConfig | None = No
     """
     config = config or SelectionConfig()
     T = check_transforms(parent_T_child, "parent_T_child")
-    results = [cross_validate(t, d, T, config) for t, d in candidate_specs(config)]
-    ranked = sorted((r for r in results if r.ok), key=lambda r: r.cost)
-    for best in ranked:  # the winner must also fit on all data; else the next one
-        try:
+    specs = candidate_specs(config)
+    # parametric first, then LLE/GP by rising d, so each can be bounded by the best so far
+    order = sorted(range(len(specs)), key=lambda i: (specs[i][0] == "lle_gp", specs[i][1], i))
+    results: list[CandidateResult | None] = [None] * len(specs)
+
+    def best_cost(exclude: set[int] = frozenset()) -> float:
+        ok = [r.cost for i, r in enumerate(results) if r is not None and r.ok
+              and i not in exclude]
+        return min(ok, default=math.inf)
+
+    for i in order:
+        t, d = specs[i]
+        results[i] = cross_validate(t, d, T, config,
+                                    stop_above=best_cost() if config.prune else math.inf)
+    dropped: set[int] = set()
+    while True:
+        ok = [i for i, r in enumerate(results) if r.ok and i not in dropped]
+        if not ok:
+            return SelectionResult(results, None, None, len(T), None)
+        # a pruned candidate could only be skipped against a winner that stays: if one
+        # was pruned against a cost that is no longer the best, score it after all
+        floor = best_cost(dropped)
+        redo = [i for i, r in enumerate(results)
+                if r.pruned and r.bound < floor and r.failed is None]
+        if redo:
+            for i in redo:
+                results[i] = cross_validate(*specs[i], T, config, stop_above=floor)
+            continue
+        i_best = min(ok, key=lambda i: (results[i].cost, i))
+        best = results[i_best]
+        try:  # the winner must also fit on all data; else the next one
             model, used = fit_final(best.type, best.dof, T, config)
         except Exception as exc:
             best.failed = f"final fit failed: {type(exc).__name__}: {exc}"
             logger.info("candidate %s (d=%d) dropped: %s", best.type, best.dof, best.failed)
+            dropped.add(i_best)
             continue
         return SelectionResult(results, best, model, len(T), used)
-    return SelectionResult(results, None, None, len(T), None)

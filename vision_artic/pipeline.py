@@ -46,6 +46,7 @@ class ProcessResult:
     timings: dict[str, float] = field(default_factory=dict)
     grouping: object | None = None
     model_obj: object | None = None
+    rrd_path: Path | None = None
 
 
 def learn_growth(parts: PartTracks, learn_config, fractions=DEFAULT_GROWTH
@@ -69,8 +70,8 @@ def learn_growth(parts: PartTracks, learn_config, fractions=DEFAULT_GROWTH
 
 def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str | Path, *,
                   track_config, learn_config, growth: tuple[float, ...] | None = None,
-                  progress: bool | None = None, write_recording: bool = True
-                  ) -> ProcessResult:
+                  progress: bool | None = None, write_recording: bool = True,
+                  rrd_path: str | Path | None = None) -> ProcessResult:
     """Track, group, learn and record one video into ``outdir``.
 
     Parameters
@@ -85,6 +86,8 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
         ``vision_artic.track.TrackConfig`` and ``vision_artic.learn.LearnConfig``.
     growth : tuple of float, optional
         Fractions of the frames to re-learn on for the recording's timeline.
+    write_recording : bool
+        Write the rerun recording (default ``outdir/recording.rrd``, or ``rrd_path``).
     """
     from vision_artic.io.model_file import write_model
     from vision_artic.learn import learn
@@ -131,12 +134,13 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
         from vision_artic.recording import write_process_recording
 
         t0 = time.perf_counter()
-        write_process_recording(outdir / "recording.rrd", video, intrinsics, tracks,
+        rrd_path = Path(rrd_path) if rrd_path is not None else outdir / "recording.rrd"
+        write_process_recording(rrd_path, video, intrinsics, tracks,
                                 model_dict, part_tracks=parts, grouping=grouping,
                                 growth=growth_models or None)
         timings["record"] = time.perf_counter() - t0
     return ProcessResult(outdir, tracks, parts, model_dict, growth_models, timings, grouping,
-                         model)
+                         model, rrd_path if write_recording else None)
 
 
 def _size_lookup(tracks: Tracks, track_config, sizes: dict[int, float]) -> dict[int, float]:

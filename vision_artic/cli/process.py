@@ -30,7 +30,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--growth", metavar="F,F,...", default=None,
                    help="also learn on these fractions of the frames (e.g. "
                         "0.1,0.2,...,1) and show the model grow on the recording's timeline")
-    p.add_argument("--no-recording", action="store_true", help="skip recording.rrd")
+    p.add_argument("--rrd", metavar="REC.rrd", default=None,
+                   help="write the recording here instead of OUTDIR/recording.rrd")
+    p.add_argument("--no-recording", action="store_true", help="skip the recording")
 
 
 def _fractions(text: str | None) -> tuple[float, ...] | None:
@@ -59,10 +61,9 @@ def run(args: argparse.Namespace) -> int:
     intrinsics = read_calibration(args.calib)
     res = process_video(args.input, intrinsics, args.outdir, track_config=track_config,
                         learn_config=learn_config, growth=growth, progress=args.progress,
-                        write_recording=not args.no_recording)
+                        write_recording=not args.no_recording, rrd_path=args.rrd)
     print(summary_table(res.model_obj) if res.model_obj is not None else "")
     stages = ", ".join(f"{k} {v:.1f} s" for k, v in res.timings.items())
-    print(f"wrote {res.outdir}/tracks.csv, model.json"
-          + ("" if args.no_recording else ", recording.rrd") + f" ({stages})",
-          file=sys.stderr)
+    rec = "" if args.no_recording else f", {res.rrd_path}"
+    print(f"wrote {res.outdir}/tracks.csv, model.json{rec} ({stages})", file=sys.stderr)
     return 0

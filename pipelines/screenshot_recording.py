@@ -65,7 +65,11 @@ def _wait_port(port: int, timeout: float, proc: subprocess.Popen) -> None:
 
 
 def _find_chromium(path: str | None) -> str:
-    for cand in [path, "/usr/bin/chromium", shutil.which("chromium"),
+    if path is not None:
+        if os.path.isfile(path) and os.access(path, os.X_OK):
+            return path
+        raise ScreenshotError(f"{path}: no chromium executable there")
+    for cand in ["/usr/bin/chromium", shutil.which("chromium"),
                  shutil.which("chromium-browser")]:
         if cand and os.path.isfile(cand) and os.access(cand, os.X_OK):
             return cand
@@ -152,8 +156,9 @@ def screenshot(rrd: str | os.PathLike, png: str | os.PathLike, *, seconds_to_wai
     web_port, grpc_port = _free_port(), _free_port()
     cmd = [rerun_exe, "--serve-web", "--web-viewer-port", str(web_port), "--port",
            str(grpc_port), str(rrd)]
-    log = open(png.with_suffix(".rerun.log") if False else os.devnull, "w")  # noqa: SIM115
-    proc = subprocess.Popen(cmd, stdout=log, stderr=log, start_new_session=True)
+    # its own process group (session), ended as a whole below
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
     try:
         _wait_port(web_port, 60.0, proc)
         _wait_port(grpc_port, 60.0, proc)
@@ -189,7 +194,6 @@ def screenshot(rrd: str | os.PathLike, png: str | os.PathLike, *, seconds_to_wai
                 os.killpg(proc.pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-        log.close()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -72,7 +72,8 @@ class LinkModel(BaseEstimator):
     Attributes (after fit)
     ----------------------
     latent_range_ : ndarray of shape (n_dof, 2)
-        Min and max latent action seen during fit (units of the model's latent).
+        Min and max latent action seen during fit (units of the model's latent), over
+        the inliers when the subclass sets a boolean ``inliers_`` mask in ``_fit``.
     n_params_ : int
         Number of free parameters (for the complexity penalty).
     n_train_ : int
@@ -121,7 +122,10 @@ class LinkModel(BaseEstimator):
         self._fit(T)
         self.n_train_ = len(T)
         if self.n_dof:
-            q = self.project(T)
+            # a robust model marks its inliers (``inliers_``): outliers such as flipped
+            # poses must not widen the latent range
+            inliers = getattr(self, "inliers_", None)
+            q = self.project(T if inliers is None or not np.any(inliers) else T[inliers])
             self.latent_range_ = np.stack([q.min(axis=0), q.max(axis=0)], axis=1)
         else:
             self.latent_range_ = np.zeros((0, 2))

@@ -71,17 +71,6 @@ class PrismaticLink(LinkModel):
         """Two observations define an axis."""
         return 2
 
-    def fit(self, parent_T_child: np.ndarray, y: None = None) -> PrismaticLink:
-        """Fit on observations ``parent_T_child`` (n, 4, 4); returns self.
-
-        ``latent_range_`` is the range of the *inliers'* latent values (flipped poses and
-        other outliers do not widen it).
-        """
-        super().fit(parent_T_child, y)
-        q = self.project(check_transforms(parent_T_child)[self.inliers_])
-        self.latent_range_ = np.stack([q.min(axis=0), q.max(axis=0)], axis=1)
-        return self
-
     def _fit(self, parent_T_child: np.ndarray) -> None:
         T = parent_T_child
         p = T[:, :3, 3]

@@ -157,17 +157,6 @@ class RotationalLink(LinkModel):
     def _weights(self, sp: float, sr: float) -> tuple[float, float]:
         return 1.0 / sp**2, (0.0 if self.position_only else 0.5 / sr**2)
 
-    def fit(self, parent_T_child: np.ndarray, y: None = None) -> RotationalLink:
-        """Fit on observations ``parent_T_child`` (n, 4, 4); returns self.
-
-        ``latent_range_`` is the range of the *inliers'* latent values (flipped poses and
-        other outliers do not widen it).
-        """
-        super().fit(parent_T_child, y)
-        q = self.project(check_transforms(parent_T_child)[self.inliers_])
-        self.latent_range_ = np.stack([q.min(axis=0), q.max(axis=0)], axis=1)
-        return self
-
     def _fit(self, parent_T_child: np.ndarray) -> None:
         # one BLAS thread: least_squares' small SVDs are much slower multi-threaded on a
         # loaded machine (150 ms instead of 1 ms for a 1800 x 10 Jacobian, measured)

@@ -109,6 +109,9 @@ class MarkerDetector:
         When set, other ids are never reported.
     intrinsics : CameraIntrinsics or None
         When given and distorted, edge lines are fitted in the undistorted image.
+    second : cv2.aruco.ArucoDetector or None
+        The "thorough" profile's more sensitive pass: it only adds markers the first
+        pass did not find (the first pass's quads are the more accurate ones).
     """
 
     dictionary_name: str
@@ -118,6 +121,7 @@ class MarkerDetector:
     min_confidence: float = 0.0
     allowed_ids: frozenset[int] | None = None
     intrinsics: CameraIntrinsics | None = None
+    second: cv2.aruco.ArucoDetector | None = None
 
     @property
     def n_ids(self) -> int:
@@ -130,8 +134,12 @@ class MarkerDetector:
         return int(self.dictionary.markerSize) + 2
 
 
+#: Detector profiles: "fast" for video (real time), "thorough" for still images.
+PROFILES = ("fast", "thorough")
+
+
 def detector_parameters(refinement: str = "edge", max_bit_error: float | None = None,
-                        min_marker_perimeter_rate: float = 0.03,
+                        min_marker_perimeter_rate: float = 0.03, profile: str = "fast",
                         ) -> cv2.aruco.DetectorParameters:
     """The ``DetectorParameters`` we use.
 
@@ -147,6 +155,12 @@ def detector_parameters(refinement: str = "edge", max_bit_error: float | None = 
         Smallest marker perimeter relative to the larger image side (0.03, OpenCV's
         default: a 1280 px wide image finds squares from about 10 px a side, below the
         ~1.5 px per cell that decoding needs for any dictionary).
+    profile : str
+        "fast" (video, below) or "thorough" (still images, where time does not matter):
+        adaptive-threshold windows 3 to 23 px in steps of 4, markers down to a perimeter
+        of 0.5% of the image side, 8 px per cell when reading the bits with a 20% margin.
+        On the three AprilTag photos of the test data (47 reference tags, down to 10 px a
+        side) OpenCV's defaults find 36, "fast" 32, "thorough" 41.
 
     Notes
     -----
@@ -158,12 +172,23 @@ def detector_parameters(refinement: str = "edge", max_bit_error: float | None = 
     if refinement not in REFINEMENTS:
         raise VisionArticError(
             f"unknown corner refinement {refinement!r}; use one of {', '.join(REFINEMENTS)}")
+    if profile not in PROFILES:
+        raise VisionArticError(f"unknown detector profile {profile!r}; use one of "
+                               f"{', '.join(PROFILES)}")
     p = cv2.aruco.DetectorParameters()
     p.cornerRefinementMethod = REFINEMENTS[refinement]
-    p.adaptiveThreshWinSizeMin = 5
-    p.adaptiveThreshWinSizeMax = 25
-    p.adaptiveThreshWinSizeStep = 20
-    p.minMarkerPerimeterRate = float(min_marker_perimeter_rate)
+    if profile == "fast":
+        p.adaptiveThreshWinSizeMin = 5
+        p.adaptiveThreshWinSizeMax = 25
+        p.adaptiveThreshWinSizeStep = 20
+        p.minMarkerPerimeterRate = float(min_marker_perimeter_rate)
+    else:
+        p.adaptiveThreshWinSizeMin = 3
+        p.adaptiveThreshWinSizeMax = 23
+        p.adaptiveThreshWinSizeStep = 4
+        p.minMarkerPerimeterRate = min(0.005, float(min_marker_perimeter_rate))
+        p.perspectiveRemovePixelPerCell = 8
+        p.perspectiveRemoveIgnoredMarginPerCell = 0.2
     if max_bit_error is not None:
         p.errorCorrectionRate = float(max_bit_error)
     return p
@@ -174,22 +199,30 @@ def make_detector(dictionary: str = "DICT_APRILTAG_36h11", *, refinement: str = 
                   allowed_ids: set[int] | frozenset[int] | None = None,
                   intrinsics: CameraIntrinsics | None = None,
                   min_marker_perimeter_rate: float = 0.03,
-                  parameters: cv2.aruco.DetectorParameters | None = None) -> MarkerDetector:
+                  parameters: cv2.aruco.DetectorParameters | None = None,
+                  profile: str = "fast") -> MarkerDetector:
     """Set up a :class:`MarkerDetector` for the dictionary called ``dictionary``.
 
     ``parameters`` replaces our :func:`detector_parameters` entirely (the plain
     baseline passes ``cv2.aruco.DetectorParameters()``).
     """
     d = get_dictionary(dictionary)
+    second = None
     if parameters is None:
         parameters = detector_parameters(refinement, max_bit_error, min_marker_perimeter_rate)
+        if profile == "thorough":
+            second = cv2.aruco.ArucoDetector(d, detector_parameters(
+                refinement, max_bit_error, min_marker_perimeter_rate, "thorough"))
+        elif profile != "fast":
+            raise VisionArticError(f"unknown detector profile {profile!r}; use one of "
+                                   f"{', '.join(PROFILES)}")
     elif refinement not in REFINEMENTS:
         raise VisionArticError(f"unknown corner refinement {refinement!r}")
     if not 0.0 <= min_confidence <= 1.0:
         raise VisionArticError(f"min_confidence must be in [0, 1], got {min_confidence}")
     allowed = None if allowed_ids is None else frozenset(int(i) for i in allowed_ids)
     return MarkerDetector(dictionary, d, cv2.aruco.ArucoDetector(d, parameters), refinement,
-                          float(min_confidence), allowed, intrinsics)
+                          float(min_confidence), allowed, intrinsics, second)
 
 
 def _to_gray(image: np.ndarray) -> np.ndarray:
@@ -224,11 +257,24 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector) -> Detection
     """
     gray = _to_gray(image_bgr)
     corners, ids, conf, _ = detector.aruco.detectMarkersWithConfidence(gray)
-    if ids is None or len(ids) == 0:
-        return Detections()
-    ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+    ids = np.asarray(ids if ids is not None else [], dtype=np.int64).reshape(-1)
     c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
-    conf = np.asarray(conf, dtype=np.float64).reshape(-1)
+    conf = np.asarray(conf if conf is not None else [], dtype=np.float64).reshape(-1)
+    if detector.second is not None:
+        c2, ids2, conf2, _ = detector.second.detectMarkersWithConfidence(gray)
+        if ids2 is not None and len(ids2):
+            ids2 = np.asarray(ids2, dtype=np.int64).reshape(-1)
+            c2 = np.asarray(c2, dtype=np.float64).reshape(-1, 4, 2)
+            conf2 = np.asarray(conf2, dtype=np.float64).reshape(-1)
+            # keep the second pass's markers whose centre is not near a first-pass one
+            centres = c.mean(axis=1)
+            new = [k for k in range(len(ids2)) if len(centres) == 0 or np.min(
+                np.linalg.norm(centres - c2[k].mean(axis=0), axis=1)) > 3.0]
+            ids = np.concatenate([ids, ids2[new]])
+            c = np.concatenate([c, c2[new]])
+            conf = np.concatenate([conf, conf2[new]])
+    if len(ids) == 0:
+        return Detections()
     keep = (ids >= 0) & (ids < detector.n_ids) & (conf >= detector.min_confidence)
     if detector.allowed_ids is not None:
         keep &= np.isin(ids, np.fromiter(detector.allowed_ids, np.int64, len(detector.allowed_ids)))

@@ -57,6 +57,9 @@ class TrackConfig:
         OpenCV's ``errorCorrectionRate`` (None: its default 0.6).
     max_reproj_err_px : float
         Drop observations whose best pose reprojects worse than this (pixels).
+    detector_profile : str
+        "fast" (real time), "thorough" (more small markers, slower) or "auto" (default:
+        "thorough" for folders and globs of still images, "fast" for videos).
     max_view_angle_deg : float
         Drop observations whose marker normal is further than this from the line of sight
         (degrees). A grazing view squeezes the marker into a sliver whose depth is
@@ -80,6 +83,7 @@ class TrackConfig:
     max_bit_error: float | None = None
     max_reproj_err_px: float = 3.0
     max_view_angle_deg: float = 75.0
+    detector_profile: str = "auto"
     smoothing: str = "none"
     sigma_px: float = 0.5
     sigma_rot_rad: float = 0.1
@@ -179,12 +183,21 @@ class _Collector:
         return tracks.select(ok).sorted()
 
 
-def make_track_detector(config: TrackConfig, intrinsics: CameraIntrinsics) -> MarkerDetector:
-    """The :class:`MarkerDetector` that :func:`track_video` uses for ``config``."""
+def make_track_detector(config: TrackConfig, intrinsics: CameraIntrinsics,
+                        kind: str = "video") -> MarkerDetector:
+    """The :class:`MarkerDetector` that :func:`track_video` uses for ``config``.
+
+    ``kind`` is the frame source's ("video" or "images"), which picks the detector
+    profile when ``config.detector_profile`` is "auto".
+    """
+    profile = config.detector_profile
+    if profile == "auto":
+        profile = "thorough" if kind == "images" else "fast"
     return make_detector(config.dictionary, refinement=config.refinement,
                          min_confidence=config.min_confidence,
                          max_bit_error=config.max_bit_error,
-                         allowed_ids=config.tracked_ids(), intrinsics=intrinsics)
+                         allowed_ids=config.tracked_ids(), intrinsics=intrinsics,
+                         profile=profile)
 
 
 def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackConfig,
@@ -223,7 +236,7 @@ def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackC
         raise VisionArticError(
             f"{source}: frames are {frames.width}x{frames.height} but the calibration is for "
             f"{intrinsics.width}x{intrinsics.height}; use the calibration of this camera mode")
-    detector = make_track_detector(config, intrinsics)
+    detector = make_track_detector(config, intrinsics, frames.kind)
     collector = _Collector()
     if progress is None:
         progress = sys.stderr.isatty()

@@ -42,6 +42,9 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--max-bit-error", type=float, default=None, metavar="RATE",
                    help="OpenCV errorCorrectionRate, 0..1 (default 0.6); lower rejects "
                         "more false detections")
+    g.add_argument("--detector-profile", choices=["auto", "fast", "thorough"], default="auto",
+                   help="fast (real time), thorough (finds smaller markers, slower) or auto "
+                        "(default: thorough for image folders and globs, fast for videos)")
     g.add_argument("--max-view-angle", type=float, default=75.0, metavar="DEG",
                    help="drop views more oblique than this, degrees from frontal "
                         "(default 75: grazing views have ill-determined depth)")
@@ -64,7 +67,8 @@ def config_from_args(args: argparse.Namespace):
                          allowed_ids=parse_ids(args.ids), refinement=args.refinement,
                          min_confidence=args.min_confidence, max_bit_error=args.max_bit_error,
                          smoothing=args.smoothing, fps=args.fps,
-                         max_view_angle_deg=args.max_view_angle)
+                         max_view_angle_deg=args.max_view_angle,
+                         detector_profile=args.detector_profile)
     config.validate()
     return config
 

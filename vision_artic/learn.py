@@ -14,10 +14,12 @@ parent part's frame.
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from dataclasses import dataclass, fields
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from vision_artic.errors import VisionArticError
@@ -44,14 +46,15 @@ class LearnConfig(SelectionConfig):
     min_common_frames : int
         Fewest frames two parts must share to be a candidate pair; 0 (default) means
         ``max(4, 2 * folds)`` (each training fold then holds at least 2 observations).
-    n_jobs : int
-        Processes for the pairs (joblib); 1 runs them in this process.
+    n_jobs : int or None
+        Processes for the pairs (joblib, loky; each worker's BLAS on one thread);
+        1 runs them in this process; None (default) picks :func:`auto_n_jobs`.
     progress : bool or None
         Show a tqdm bar over pairs on stderr; None: only when stderr is a terminal.
     """
 
     min_common_frames: int = 0
-    n_jobs: int = 1
+    n_jobs: int | None = None
     progress: bool | None = None
 
     def needed_frames(self) -> int:
@@ -67,8 +70,25 @@ class LearnConfig(SelectionConfig):
         return SelectionConfig(**kw)
 
 
+#: ``n_jobs=None`` runs pairs in parallel from this many pairs and this many relative
+#: poses over all pairs on. Measured (2 cores, load 1.2-1.4, cold start: the workers'
+#: imports cost about 2 s): 4 parts x 300 frames (6 pairs) 7.4 s -> 6.3 s, x 1000
+#: frames 8.1 -> 6.3 s, 8 parts x 300 frames 40 -> 22 s; one pair costs 1-3 s of CPU.
+PARALLEL_MIN_PAIRS = 5
+PARALLEL_MIN_POSES = 1200
+
+
+def auto_n_jobs(n_pairs: int, n_poses: int) -> int:
+    """Processes ``n_jobs=None`` uses: min(2, CPUs) for at least ``PARALLEL_MIN_PAIRS``
+    pairs holding at least ``PARALLEL_MIN_POSES`` relative poses together, else 1."""
+    if n_pairs < PARALLEL_MIN_PAIRS or n_poses < PARALLEL_MIN_POSES:
+        return 1
+    return max(1, min(2, os.cpu_count() or 1))
+
+
 def _select_pair(T: np.ndarray, cfg: SelectionConfig) -> SelectionResult:
-    return select_model(T, cfg)
+    with threadpool_limits(limits=1):
+        return select_model(T, cfg)
 
 
 def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> KinematicModel:
@@ -114,10 +134,19 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
 
     show = sys.stderr.isatty() if config.progress is None else config.progress
     results: dict[tuple[str, str], SelectionResult] = {}
-    if config.n_jobs != 1 and len(pairs) > 1:
-        from joblib import Parallel, delayed
-        out = Parallel(n_jobs=config.n_jobs)(delayed(_select_pair)(T, cfg) for _, T in pairs)
-        results = {key: r for (key, _), r in zip(pairs, out, strict=True)}
+    n_jobs = (auto_n_jobs(len(pairs), sum(len(T) for _, T in pairs))
+              if config.n_jobs is None else config.n_jobs)
+    if n_jobs != 1 and len(pairs) > 1:
+        from joblib import Parallel, delayed, parallel_config
+        # longest pairs first, so no worker is left with a long one at the end
+        order = sorted(range(len(pairs)), key=lambda i: -len(pairs[i][1]))
+        with parallel_config(backend="loky", inner_max_num_threads=1):
+            out = Parallel(n_jobs=n_jobs, return_as="generator")(
+                delayed(_select_pair)(pairs[i][1], cfg) for i in order)
+            out = list(tqdm(out, total=len(pairs), desc="pairs", unit="pair",
+                            disable=not show, file=sys.stderr, leave=False))
+        results = {pairs[i][0]: r for i, r in zip(order, out, strict=True)}
+        results = {key: results[key] for key, _ in pairs}
     else:
         for key, T in tqdm(pairs, desc="pairs", unit="pair", disable=not show,
                            file=sys.stderr, leave=False):

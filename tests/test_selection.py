@@ -95,3 +95,30 @@ def test_candidates_and_failures():
     assert r.best is not None and r.best.type in ("rigid", "prismatic", "rotational")
     assert list(evenly_spaced(10, 4)) == [0, 3, 6, 9]
     assert np.array_equal(evenly_spaced(3, 5), np.arange(3))
+
+
+def test_pruning_is_exact_and_recorded():
+    """Pruned candidates could not have won: the selection and every scored cost are
+    those of the unpruned run; pruned ones are listed with a bound above the best."""
+    T, truth = _first_link("microwave")
+    on = select_model(T, SelectionConfig(**FAST))
+    off = select_model(T, SelectionConfig(prune=False, **FAST))
+    assert (on.best.type, on.best.dof) == (off.best.type, off.best.dof) == ("rotational", 1)
+    pruned = [c for c in on.candidates if c.pruned]
+    assert {(c.type, c.dof) for c in pruned} >= {("lle_gp", 2)}
+    full = {(c.type, c.dof): c for c in off.candidates}
+    for c in on.candidates:
+        ref = full[(c.type, c.dof)]
+        if c.pruned:
+            assert c.bound >= on.best.cost and ref.cost >= c.bound  # a true lower bound
+            d = c.to_dict()
+            assert d["pruned"] is True and d["cost"] is None and d["bound"] == c.bound
+        else:
+            assert c.cost == pytest.approx(ref.cost, abs=1e-12)
+    # a rigid pair: the 1-DOF models are bounded away by the rigid cost
+    rng = np.random.default_rng(0)
+    R = np.tile(np.eye(4), (40, 1, 1))
+    R[:, :3, 3] = [0.3, 0.1, 0.0] + rng.normal(0, 0.002, (40, 3))
+    r = select_model(R, SelectionConfig(**FAST))
+    assert r.best.type == "rigid"
+    assert all(c.pruned for c in r.candidates if c.dof > 0)

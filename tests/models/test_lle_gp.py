@@ -255,3 +255,13 @@ def test_estimator_contract():
     fitted = LleGpLink(1).fit(dataset(drawer, 1, 0, n_train=40)["train"])
     with pytest.raises(VisionArticError, match="shape"):
         fitted.forward(np.zeros((3, 2)))
+
+
+def test_choose_embedding_is_what_auto_keeps():
+    data = dataset(garage, 1, 2, n_train=60, noise=NOISE)
+    auto = LleGpLink(1).fit(data["train"])
+    choice = LleGpLink(1).choose_embedding(data["train"])
+    assert choice["method"] == auto.method_ and len(choice["denoise"]) == 1
+    fixed = LleGpLink(1).set_params(**choice).fit(data["train"])
+    assert fixed.method_ == auto.method_ and fixed.n_neighbors_ == auto.n_neighbors_
+    np.testing.assert_allclose(fixed.latent_train_, auto.latent_train_, atol=1e-9)

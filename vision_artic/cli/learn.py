@@ -45,7 +45,9 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
     s.add_argument("--max-dof", type=int, default=2, choices=[0, 1, 2, 3],
                    help="largest latent dimension of a candidate (default 2; 3 adds a "
                         "3-DOF LLE/GP)")
-    s.add_argument("--jobs", type=int, default=1, help="processes for the pairs (default 1)")
+    s.add_argument("--jobs", type=int, default=None,
+                   help="processes for the pairs (default: 2 when there are enough pairs "
+                        "and poses for it to pay, else 1)")
 
 
 def _check(args: argparse.Namespace) -> None:

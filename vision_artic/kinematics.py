@@ -156,6 +156,9 @@ class KinematicModel:
         The learner's settings (JSON-ready).
     source : str
         Where the observations came from.
+    pairs : list of dict
+        Every candidate pair of parts (the graph the spanning tree was chosen from, the
+        paper's Fig. 2): ``{"a", "b", "best", "dof", "cost", "in_tree", "candidates"}``.
     """
 
     parts: list[str]
@@ -164,6 +167,7 @@ class KinematicModel:
     links: list[Link]
     settings: dict = field(default_factory=dict)
     source: str = ""
+    pairs: list[dict] = field(default_factory=list)
 
     def link_of(self, child: str) -> Link:
         """The link whose child is ``child``."""
@@ -241,6 +245,7 @@ class KinematicModel:
             "links": [lk.to_dict() for lk in self.links],
             "settings": _jsonable(self.settings),
             "source": self.source,
+            "pairs": _jsonable(self.pairs),
         }
 
     @classmethod
@@ -275,21 +280,25 @@ class KinematicModel:
         return cls(parts=[p["id"] for p in d["parts"]],
                    markers={p["id"]: [int(m) for m in p["markers"]] for p in d["parts"]},
                    root=d["root"], links=links, settings=dict(d.get("settings", {})),
-                   source=str(d.get("source", "")))
+                   source=str(d.get("source", "")), pairs=list(d.get("pairs", [])))
 
 
-def build_graph(part_ids: list[str], edges: Mapping[tuple[str, str], object]) -> nx.Graph:
+def build_graph(part_ids: list[str], edges: Mapping[tuple[str, str], object],
+                occam: Mapping[tuple[str, str], float] | None = None) -> nx.Graph:
     """Graph over parts, one edge per pair (i, j) with a selected model.
 
     ``edges[(i, j)]`` is a SelectionResult-like object with ``best.cost``; the edge
-    attributes are ``cost`` and ``selection`` (and ``fitted_as = (i, j)``: the model
-    explains ``i_T_j``).
+    attributes are ``cost`` (the tree's weight: the best cost minus ``occam[(i, j)]``
+    when given), ``model_cost`` (the best cost itself) and ``selection`` (and
+    ``fitted_as = (i, j)``: the model explains ``i_T_j``).
     """
     G = nx.Graph()
     G.add_nodes_from(part_ids)
     for (i, j), sel in edges.items():
         if sel.best is not None:
-            G.add_edge(i, j, cost=float(sel.best.cost), selection=sel, fitted_as=(i, j))
+            extra = -float(occam.get((i, j), 0.0)) if occam else 0.0
+            G.add_edge(i, j, cost=float(sel.best.cost) + extra,
+                       model_cost=float(sel.best.cost), selection=sel, fitted_as=(i, j))
     return G
 
 

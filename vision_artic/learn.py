@@ -156,7 +156,19 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
             reasons = "; ".join(f"{c.type}/{c.dof}: {c.failed}" for c in r.candidates)
             logger.warning("pair %s-%s: no candidate could be fitted (%s)", *key, reasons)
 
-    G = build_graph(ids, results)
+    # The tree's edge weights take the Occam factor of Eq. 2 (Laplace approximation, see
+    # LinkModel.log_occam_factor) of each pair's chosen model when the costs come from
+    # the maximum approximation: of two links that explain the data equally well (a
+    # second drawer seen from the body or from the first drawer, whose relative stroke
+    # is twice as long), the one whose latent action needs the smaller range wins, as it
+    # does with the Monte Carlo likelihood. The model chosen per pair is unchanged.
+    occam = {}
+    if cfg.likelihood == "max":
+        for key, r in results.items():
+            if r.best is not None and r.model is not None:
+                with np.errstate(all="ignore"):
+                    occam[key] = r.model.log_occam_factor()
+    G = build_graph(ids, results, occam)
     try:
         tree = spanning_tree(G, ids[0])
     except VisionArticError as exc:
@@ -186,8 +198,17 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
                           likelihood=cfg.likelihood))
     settings = cfg.to_dict()
     settings.update(min_common_frames=need)
+    in_tree = {frozenset(e) for e in tree}
+    graph = [{"a": a, "b": b, "best": r.best.type if r.best else None,
+              "dof": r.best.dof if r.best else None,
+              "cost": r.best.cost if r.best else None,
+              "tree_weight": G.edges[a, b]["cost"] if G.has_edge(a, b) else None,
+              "in_tree": frozenset((a, b)) in in_tree,
+              "candidates": [c.to_dict() for c in r.candidates]}
+             for (a, b), r in results.items()]
     return KinematicModel(parts=ids, markers={p: list(part_tracks.markers[p]) for p in ids},
-                          root=ids[0], links=links, settings=settings, source=src)
+                          root=ids[0], links=links, settings=settings, source=src,
+                          pairs=graph)
 
 
 def learn_tracks(tracks: Tracks, config: LearnConfig | None = None) -> KinematicModel:

@@ -29,6 +29,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 from scipy.special import logsumexp
 from scipy.stats import qmc
 from sklearn.base import BaseEstimator
@@ -188,6 +189,54 @@ class LinkModel(BaseEstimator):
             tr = np.einsum("nij,kij->nk", T[:, :3, :3], T_hat[:, :3, :3])
             dr = np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
         return logsumexp(self._log_obs(dp, dr), axis=1) - np.log(k)
+
+    def log_occam_factor(self) -> float:
+        """Laplace approximation of log(Eq. 2 / Eq. 5), in nats per observation (<= 0).
+
+        Around the most likely latent value a*, p(z | a) is approximately Gaussian in a
+        with the Fisher information I(a) = J_p^T J_p / σ_p² + J_r^T J_r / σ_r² (J: the
+        derivative of the position and rotation of ``forward`` with respect to a), so
+        with the uniform prior 1/V of Eq. 2 over the padded latent range,
+
+            log p(z) ≈ log p(z | a*) + (d/2) log 2π − ½ log det I(a*) − log V.
+
+        The last three terms are averaged over a grid of the latent range and clipped at
+        0 (an Occam factor only penalises: a latent range within the noise costs nothing).
+        Cached after the first call; 0 for rigid models.
+        """
+        self._check_fitted()
+        if self.n_dof == 0:
+            return 0.0
+        cached = getattr(self, "_occam_cache", None)
+        if cached is not None and cached[0] is self.latent_range_:
+            return cached[1]
+        d = self.n_dof
+        lo, hi = self.latent_range_[:, 0], self.latent_range_[:, 1]
+        width = hi - lo
+        pad = 0.05 * width
+        log_v = float(np.sum(np.log(np.maximum(width + 2 * pad, 1e-12))))
+        per_dim = {1: 16, 2: 6, 3: 4}.get(d, 3)
+        axes = [np.linspace(a + 0.1 * w, a + 0.9 * w, per_dim) for a, w in zip(lo, width,
+                                                                                 strict=True)]
+        q = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+        h = 1e-4 * np.maximum(width, 1e-6)
+        J_p = np.empty((len(q), 3, d))
+        J_r = np.empty((len(q), 3, d))
+        for k in range(d):
+            dq = np.zeros(d)
+            dq[k] = h[k]
+            Tp, Tm = self.forward(q + dq), self.forward(q - dq)
+            J_p[:, :, k] = (Tp[:, :3, 3] - Tm[:, :3, 3]) / (2 * h[k])
+            R_rel = np.einsum("nji,njk->nik", Tm[:, :3, :3], Tp[:, :3, :3])
+            J_r[:, :, k] = Rotation.from_matrix(R_rel).as_rotvec() / (2 * h[k])
+        info = np.einsum("nik,nil->nkl", J_p, J_p) / self.sigma_position**2
+        if not self.position_only:
+            info += np.einsum("nik,nil->nkl", J_r, J_r) / self.sigma_orientation**2
+        _, logdet = np.linalg.slogdet(info + 1e-12 * np.eye(d))
+        term = 0.5 * d * _LOG_2PI - 0.5 * logdet - log_v
+        value = float(min(0.0, np.mean(term)))
+        self._occam_cache = (self.latent_range_, value)
+        return value
 
     def _latent_grid(self, n: int, random_state: int | None) -> np.ndarray:
         lo, hi = self.latent_range_[:, 0], self.latent_range_[:, 1]

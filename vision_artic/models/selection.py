@@ -124,6 +124,10 @@ class SelectionConfig:
         model's default, 1); the final model keeps the default. 0 (default) changed no
         selection and no cost by more than 0.005 on the tests, the real logs and the
         speed benchmark, and saves a third of the GP fitting.
+    one_se_rule : bool
+        Select the simplest candidate (rigid, prismatic, rotational, LLE/GP by rising d)
+        whose cost is within one standard error of the lowest, and within
+        :data:`ONE_SE_CAP` (see :func:`_within_one_se`), rather than the lowest.
     prune : bool
         Skip LLE/GP candidates whose lower cost bound shows they cannot win (exact).
     """
@@ -147,6 +151,7 @@ class SelectionConfig:
     reuse_embedding: bool = True
     cv_gp_restarts: int | None = 0
     prune: bool = True
+    one_se_rule: bool = True
 
     def to_dict(self) -> dict:
         """JSON-ready settings."""
@@ -179,6 +184,8 @@ class CandidateResult:
     failed: str | None = None
     pruned: bool = False
     bound: float = math.nan
+    cost_se: float = math.nan
+    fold_costs: list[float] = field(default_factory=list, repr=False)
 
     @property
     def ok(self) -> bool:
@@ -189,7 +196,7 @@ class CandidateResult:
         def f(x: float) -> float | None:
             return float(x) if math.isfinite(x) else None
         d = {"type": self.type, "dof": self.dof, "cost": f(self.cost), "nll": f(self.nll),
-             "penalty": f(self.penalty),
+             "penalty": f(self.penalty), "cost_se": f(self.cost_se),
              "error": {"position": f(self.error_position),
                        "orientation": f(self.error_orientation)}}
         if self.n_params is not None:
@@ -401,6 +408,10 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
         k.append(n_params)
     res.nll, res.penalty = float(np.mean(nll)), float(np.mean(pen))
     res.cost = res.nll + res.penalty
+    fold_costs = np.add(nll, pen)
+    res.fold_costs = [float(c) for c in fold_costs]
+    res.cost_se = (float(np.std(fold_costs, ddof=1) / np.sqrt(len(fold_costs)))
+                   if len(fold_costs) > 1 else 0.0)
     res.error_position, res.error_orientation = float(np.mean(ep)), float(np.mean(er))
     res.n_params = float(np.mean(k))
     return res
@@ -417,6 +428,26 @@ def fit_final(type_name: str, dof: int, parent_T_child: np.ndarray,
         warnings.simplefilter("ignore", ConvergenceWarning)
         model.fit(T[idx])
     return model, T[idx]
+
+
+#: Largest tolerance of the one-standard-error rule, nats per held-out observation: two
+#: candidates closer than this are practically equivalent (a likelihood ratio of 1.1).
+ONE_SE_CAP = 0.1
+
+
+def _within_one_se(cand: CandidateResult, best: CandidateResult) -> bool:
+    """The one-standard-error rule of cross-validation, with a cap.
+
+    ``cand`` counts as good as ``best`` when its cost exceeds the lowest by no more than
+    the standard error of the lowest cost over the folds, and by at most
+    :data:`ONE_SE_CAP`: a 100 m-radius "hinge" fits a drawer's stroke 0.01 nats better
+    than the slider that it is, and the simpler slider is kept; a model worse by more
+    than the cap is never preferred, however noisy the folds.
+    """
+    if cand is best:
+        return True
+    se = best.cost_se if math.isfinite(best.cost_se) else 0.0
+    return cand.cost - best.cost <= min(se, ONE_SE_CAP)
 
 
 def select_model(parent_T_child: np.ndarray, config: SelectionConfig | None = None
@@ -465,6 +496,9 @@ def select_model(parent_T_child: np.ndarray, config: SelectionConfig | None = No
                 results[i] = cross_validate(*specs[i], T, config, stop_above=floor)
             continue
         i_best = min(ok, key=lambda i: (results[i].cost, i))
+        if config.one_se_rule:
+            i_best = min((i for i in ok if _within_one_se(results[i], results[i_best])),
+                         key=order.index)
         best = results[i_best]
         try:  # the winner must also fit on all data; else the next one
             model, used = fit_final(best.type, best.dof, T, config)

@@ -45,7 +45,8 @@ def main() -> int:
         print(f"data not found at {args.root}")
         return 0
     max_obs = args.max_obs or (80 if args.fast else None)
-    config = LearnConfig(repeats=1 if args.fast else 3, seed=args.seed, progress=False)
+    config = LearnConfig(repeats=1 if args.fast else LearnConfig.repeats, seed=args.seed,
+                         progress=False)
     logs = [lg for lg in labelled_logs(args.root) if args.only in str(lg.path)]
     conf: Counter = Counter()
     errs: dict[str, list[float]] = defaultdict(list)

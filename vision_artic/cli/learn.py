@@ -40,7 +40,7 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
                    help="ignore orientations (also automatic without qx..qw columns)")
     s = p.add_argument_group("model selection")
     s.add_argument("--folds", type=int, default=2, help="K of the K-fold CV (default 2)")
-    s.add_argument("--repeats", type=int, default=3, help="CV repetitions (default 3)")
+    s.add_argument("--repeats", type=int, default=2, help="CV repetitions (default 2)")
     s.add_argument("--seed", type=int, default=0, help="seed of the folds (default 0)")
     s.add_argument("--max-dof", type=int, default=2, choices=[0, 1, 2, 3],
                    help="largest latent dimension of a candidate (default 2; 3 adds a "

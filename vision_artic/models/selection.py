@@ -5,7 +5,7 @@ Decisions (Sturm et al. 2009, III.B-C):
 - Candidates: rigid (d = 0), prismatic and rotational (d = 1), LLE/GP with d = 1 and
   d = 2 (d = 3 optional, off by default), limited by ``max_dof``. Each is a fresh clone
   with the noise settings of :class:`SelectionConfig`.
-- Cross-validation: repeated K-fold (default 2 folds x 3 repeats), shuffled, seeded
+- Cross-validation: repeated K-fold (default 2 folds x 2 repeats), shuffled, seeded
   (``sklearn.model_selection.RepeatedKFold``). Each candidate is fitted on the training
   folds and scored on the held-out fold. In cross-validation LLE/GP candidates are
   fitted on at most ``max_cv_gp_samples`` training observations, the parametric ones on
@@ -139,7 +139,7 @@ class SelectionConfig:
     likelihood: str = "max"
     n_mc: int = 256
     folds: int = 2
-    repeats: int = 3
+    repeats: int = 2
     seed: int = 0
     max_dof: int = 2
     lle_gp_dofs: tuple[int, ...] = (1, 2)

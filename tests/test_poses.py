@@ -8,13 +8,12 @@ from scipy.spatial.transform import Rotation
 from test_detect import camera_720p, marker_corners_3d, pose, project
 
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import pose_errors
+from vision_artic.geometry import pose_errors, rotation_angle
 from vision_artic.poses import (
     estimate_pose,
     is_valid_pose,
     marker_object_points,
     resolve_ambiguity,
-    rotation_angle,
     smooth_track,
 )
 

@@ -102,15 +102,19 @@ def from_vec6(v: np.ndarray) -> np.ndarray:
     return make_transforms(Rotation.from_rotvec(v[:, 3:6]), v[:, :3])
 
 
+def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """Angle [rad] of ``R_a^T R_b`` for broadcastable stacks of rotations (..., 3, 3)."""
+    tr = np.einsum("...ji,...ji->...", R_a, R_b)
+    # angle from the trace, clipped: robust for tiny and near-pi angles alike
+    return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+
+
 def pose_errors(T_hat: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Position error [m] and orientation error [rad] between two (n, 4, 4) stacks."""
     T_hat = check_transforms(T_hat)
     T = check_transforms(T)
     dp = np.linalg.norm(T_hat[:, :3, 3] - T[:, :3, 3], axis=1)
-    R_rel = np.einsum("nji,njk->nik", T_hat[:, :3, :3], T[:, :3, :3])
-    # angle from the trace, clipped: robust for tiny and near-pi angles alike
-    cos = np.clip((np.trace(R_rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    return dp, np.arccos(cos)
+    return dp, rotation_angle(T_hat[:, :3, :3], T[:, :3, :3])
 
 
 def mean_transform(T: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:

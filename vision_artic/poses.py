@@ -23,6 +23,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vision_artic.errors import VisionArticError
+from vision_artic.geometry import rotation_angle
 from vision_artic.io.calibration import CameraIntrinsics
 
 
@@ -96,12 +97,6 @@ def estimate_pose(corners: np.ndarray, marker_size_m: float,
         T[1] = T[0]
     order = np.argsort(err, kind="stable")
     return PoseCandidates(T[order], err[order])
-
-
-def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
-    """Angle (radians) of ``R_a^T R_b`` for stacks (..., 3, 3)."""
-    tr = np.einsum("...ji,...ji->...", R_a, R_b)
-    return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
 
 
 def is_valid_pose(T: np.ndarray, tol: float = 1e-6) -> np.ndarray:

@@ -17,9 +17,8 @@ from tests.models.model_classes import (
     point_line_distance,
     position_only,
 )
-from vision_artic.geometry import from_pq, make_transforms, pose_errors
+from vision_artic.geometry import from_pq, make_transforms, pose_errors, rotation_angle
 from vision_artic.models.prismatic import PrismaticLink
-from vision_artic.models.robust import rotation_angle_between
 
 N = 300
 #: noise level -> (axis error deg, line distance m, orientation rad, latent m, held-out m)
@@ -50,7 +49,7 @@ def test_recovers_slider(level, sp, sr, pos_only, flipped):
     assert axis_angle_deg(m.axis_, truth["axis"]) < tol_axis
     assert point_line_distance(m.origin_, truth["origin"], truth["axis"]) < tol_line
     if not pos_only:
-        assert rotation_angle_between(m.rotation_, truth["rotation"]) < tol_rot
+        assert rotation_angle(m.rotation_, truth["rotation"]) < tol_rot
     # q = 0 at the first observation, increasing towards the later (opened) ones
     q = m.project(Ttr)[:, 0]
     assert np.dot(m.axis_, truth["axis"]) > 0

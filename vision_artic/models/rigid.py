@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vision_artic.geometry import check_transforms, mean_transform
+from vision_artic.geometry import check_transforms, mean_transform, rotation_angle
 from vision_artic.models.base import LinkModel
-from vision_artic.models.robust import inlier_mask, rotation_angle_between
+from vision_artic.models.robust import inlier_mask
 
 
 class RigidLink(LinkModel):
@@ -51,7 +51,7 @@ class RigidLink(LinkModel):
     def _inliers(self, M: np.ndarray, T: np.ndarray) -> np.ndarray:
         ok = inlier_mask(np.linalg.norm(T[:, :3, 3] - M[:3, 3], axis=1), 3)
         if not self.position_only:
-            ok &= inlier_mask(rotation_angle_between(M[None, :3, :3], T[:, :3, :3]), 3)
+            ok &= inlier_mask(rotation_angle(M[None, :3, :3], T[:, :3, :3]), 3)
         return ok
 
     def project(self, parent_T_child: np.ndarray) -> np.ndarray:

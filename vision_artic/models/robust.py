@@ -15,6 +15,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
+from vision_artic.geometry import rotation_angle
+
 #: Seed of the RANSAC samplers (fits are deterministic).
 RANSAC_SEED = 0
 #: Inlier threshold in estimated standard deviations.
@@ -78,12 +80,6 @@ def subset(n: int, k: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, k)).astype(np.int64))
 
 
-def rotation_angle_between(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """Angle [rad] of ``Ra^T Rb`` for broadcastable stacks of rotation matrices (..., 3, 3)."""
-    tr = np.einsum("...ji,...ji->...", Ra, Rb)
-    return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
-
-
 def robust_mean_rotation(R: np.ndarray, n_iter: int = 4, n_sigma: float = N_SIGMA
                          ) -> tuple[np.ndarray, np.ndarray]:
     """Mean of rotations (n, 3, 3) that ignores gross outliers (e.g. flipped poses).
@@ -95,7 +91,7 @@ def robust_mean_rotation(R: np.ndarray, n_iter: int = 4, n_sigma: float = N_SIGM
     mask = np.ones(len(R), dtype=bool)
     M = Rotation.from_matrix(R).mean().as_matrix()
     for _ in range(n_iter):
-        new = inlier_mask(rotation_angle_between(M[None], R), 3, n_sigma)
+        new = inlier_mask(rotation_angle(M[None], R), 3, n_sigma)
         if not new.any():
             break
         if np.array_equal(new, mask):

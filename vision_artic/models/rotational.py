@@ -9,7 +9,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
-from vision_artic.geometry import check_transforms, make_transforms
+from vision_artic.geometry import check_transforms, make_transforms, rotation_angle
 from vision_artic.models.base import LinkModel
 from vision_artic.models.robust import (
     N_SIGMA,
@@ -19,7 +19,6 @@ from vision_artic.models.robust import (
     perpendicular_basis,
     robust_scale,
     rot_about,
-    rotation_angle_between,
     sample_tuples,
     subset,
     vee_antisym,
@@ -257,7 +256,7 @@ class RotationalLink(LinkModel):
         th = _angles(axis[None], center[None], p0[None], R0[None], p, R, wp, wr)
         pos, rot = _predict(axis[None], center[None], p0[None], R0[None], th)
         e_p = np.linalg.norm(pos[0] - p, axis=1)
-        e_r = np.zeros(len(p)) if R is None else rotation_angle_between(rot[0], R)
+        e_r = np.zeros(len(p)) if R is None else rotation_angle(rot[0], R)
         return e_p, e_r
 
     def _ransac(self, hyp, p, R):
@@ -269,7 +268,7 @@ class RotationalLink(LinkModel):
         tp, tr = N_SIGMA * self.sigma_position, N_SIGMA * self.sigma_orientation
         cost = np.minimum(np.linalg.norm(pos - p[idx][None], axis=-1) / tp, 1.0) ** 2
         if R is not None:
-            cost = cost + np.minimum(rotation_angle_between(rot, R[idx][None]) / tr, 1.0) ** 2
+            cost = cost + np.minimum(rotation_angle(rot, R[idx][None]) / tr, 1.0) ** 2
         cost = np.where(np.isfinite(cost), cost, 2.0).sum(axis=1)
         j = int(np.argmin(cost))
         axis, center, p0, R0 = axes[j], centers[j], p0s[j], R0s[j]

@@ -13,7 +13,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import invert, make_transforms, pose_errors, relative
+from vision_artic.geometry import invert, make_transforms, marker_corners, pose_errors, relative
 from vision_artic.io.calibration import CameraIntrinsics
 from vision_artic.io.tracks import CORNER_COLUMNS, Tracks, empty_tracks
 from vision_artic.parts import (
@@ -22,7 +22,6 @@ from vision_artic.parts import (
     build_parts,
     fuse_part_poses,
     group_markers,
-    marker_corners,
 )
 
 sim = pytest.importorskip("vision_artic.sim")

@@ -8,18 +8,17 @@ from scipy.spatial.transform import Rotation
 from test_detect import camera_720p, marker_corners_3d, pose, project
 
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import pose_errors, rotation_angle
+from vision_artic.geometry import marker_corners, pose_errors, rotation_angle
 from vision_artic.poses import (
     estimate_pose,
     is_valid_pose,
-    marker_object_points,
     resolve_ambiguity,
     smooth_track,
 )
 
 
 def test_object_points_match_contract():
-    pts = marker_object_points(0.1)
+    pts = marker_corners(0.1)
     assert np.allclose(pts, marker_corners_3d(0.1))
     assert np.allclose(pts[0], [-0.05, 0.05, 0])  # top-left, y up
 

@@ -9,8 +9,8 @@ from scipy.ndimage import map_coordinates
 from scipy.spatial.transform import Rotation
 
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import make_transforms
-from vision_artic.render import default_camera, marker_corners_3d, render_markers_image
+from vision_artic.geometry import make_transforms, marker_corners
+from vision_artic.render import default_camera, render_markers_image
 from vision_artic.render.camera import Camera
 
 FLIP = Rotation.from_euler("x", 180, degrees=True)  # marker facing the camera
@@ -31,7 +31,7 @@ def edge_corners(gray: np.ndarray, cam: Camera, cam_T_marker: np.ndarray, side: 
     neighbouring lines are intersected.
     """
     g = gray.astype(float) / 255.0
-    c3 = marker_corners_3d(side) @ cam_T_marker[:3, :3].T + cam_T_marker[:3, 3]
+    c3 = marker_corners(side) @ cam_T_marker[:3, :3].T + cam_T_marker[:3, 3]
     lines = []
     s = np.linspace(-half_width_px, half_width_px, 401)
     for k in range(4):
@@ -85,7 +85,7 @@ def test_marker_corners_land_on_the_projection(small_cam):
     assert sorted(ids.ravel().tolist()) == [0, 1, 2]
     for c, i in zip(corners, ids.ravel(), strict=True):
         T = POSES[int(i)]
-        truth = small_cam.project(marker_corners_3d(0.08) @ T[:3, :3].T + T[:3, 3])
+        truth = small_cam.project(marker_corners(0.08) @ T[:3, :3].T + T[:3, 3])
         assert np.abs(c.reshape(4, 2) - truth).max() < 1.0
 
 
@@ -168,7 +168,7 @@ def test_ground_truth_tracks_match_the_simulator(rendered_scene):
     cam = Camera(calib)
     row = np.flatnonzero(tracks.marker == 2)[7]
     T = tracks.matrices()[row]
-    uv = cam.project(marker_corners_3d(0.06) @ T[:3, :3].T + T[:3, 3])
+    uv = cam.project(marker_corners(0.06) @ T[:3, :3].T + T[:3, 3])
     got = np.array([[tracks.extra[f"c{i}{a}"][row] for a in "xy"] for i in range(4)])
     assert np.abs(uv - got).max() < 1e-4
 

@@ -67,6 +67,17 @@ def to_pq(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return T[:, :3, 3].copy(), q
 
 
+def marker_corners(side_m: float) -> np.ndarray:
+    """Corners (4, 3) of a square marker's black square in the marker frame, metres.
+
+    OpenCV's marker frame (origin at the centre, x right, y up, z out of the face) and
+    detection order: top-left, top-right, bottom-right, bottom-left of the printed marker,
+    as ``ArucoDetector`` reports them and ``SOLVEPNP_IPPE_SQUARE`` wants them.
+    """
+    h = float(side_m) / 2.0
+    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+
 def invert(T: np.ndarray) -> np.ndarray:
     """Inverse of rigid transforms (n, 4, 4) (uses R^T, not a general inverse)."""
     T = check_transforms(T)

@@ -92,7 +92,13 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import chi2, f
 
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import check_transforms, invert, make_transforms, relative
+from vision_artic.geometry import (
+    check_transforms,
+    invert,
+    make_transforms,
+    marker_corners,
+    relative,
+)
 from vision_artic.io.calibration import CameraIntrinsics
 from vision_artic.io.tracks import CORNER_COLUMNS, Tracks
 from vision_artic.part_tracks import PartTracks
@@ -103,7 +109,6 @@ __all__ = [
     "build_parts",
     "fuse_part_poses",
     "group_markers",
-    "marker_corners",
 ]
 
 log = logging.getLogger(__name__)
@@ -608,13 +613,6 @@ def group_markers(tracks: Tracks, config: GroupingConfig | None = None) -> Rigid
 
 
 # --------------------------------------------------------------------------- fusion
-
-
-def marker_corners(size_m: float) -> np.ndarray:
-    """The 4 corners (4, 3) of a square marker of side ``size_m`` in its own frame, in
-    OpenCV's detection order (top-left, top-right, bottom-right, bottom-left)."""
-    h = 0.5 * float(size_m)
-    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
 
 
 def _sizes_lookup(marker_sizes: dict[int, float] | float, markers: list[int],

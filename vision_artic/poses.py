@@ -23,18 +23,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import rotation_angle
+from vision_artic.geometry import marker_corners, rotation_angle
 from vision_artic.io.calibration import CameraIntrinsics
-
-
-def marker_object_points(marker_size_m: float) -> np.ndarray:
-    """Corners (4, 3) of a marker of side ``marker_size_m`` in its own frame, metres.
-
-    Order as OpenCV detects them and as ``SOLVEPNP_IPPE_SQUARE`` wants them: top-left,
-    top-right, bottom-right, bottom-left of the printed marker.
-    """
-    h = float(marker_size_m) / 2.0
-    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
 
 
 @dataclass
@@ -82,7 +72,7 @@ def estimate_pose(corners: np.ndarray, marker_size_m: float,
     if not marker_size_m > 0:
         raise VisionArticError(f"marker size must be positive, got {marker_size_m}")
     img = np.asarray(corners, dtype=np.float64).reshape(4, 1, 2)
-    obj = marker_object_points(marker_size_m).reshape(4, 1, 3)
+    obj = marker_corners(marker_size_m).reshape(4, 1, 3)
     _, rvecs, tvecs, errs = cv2.solvePnPGeneric(
         obj, img, intrinsics.camera_matrix, intrinsics.dist_coeffs,
         flags=cv2.SOLVEPNP_IPPE_SQUARE)

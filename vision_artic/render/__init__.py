@@ -10,10 +10,10 @@
 """
 
 from vision_artic.render.camera import Camera, default_camera, default_camera_1080p, look_at
-from vision_artic.render.markers import marker_corners_3d, marker_texture
+from vision_artic.render.markers import marker_texture
 from vision_artic.render.raster import Quad, Rasterizer, render_markers_image
 
 __all__ = [
     "Camera", "Quad", "Rasterizer", "default_camera", "default_camera_1080p", "look_at",
-    "marker_corners_3d", "marker_texture", "render_markers_image",
+    "marker_texture", "render_markers_image",
 ]

@@ -85,11 +85,3 @@ def marker_texture(name: str, marker_id: int,
     return _texture(name, int(marker_id), int(quiet_modules))
 
 
-def marker_corners_3d(side_m: float) -> np.ndarray:
-    """Corners (4, 3) of the black square in the marker frame [m], OpenCV's order.
-
-    Top-left, top-right, bottom-right, bottom-left as printed: the order of
-    ``ArucoDetector.detectMarkers`` and of ``SOLVEPNP_IPPE_SQUARE``.
-    """
-    h = side_m / 2.0
-    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])

@@ -33,7 +33,7 @@ import numpy as np
 from tqdm import tqdm
 
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import invert, to_pq
+from vision_artic.geometry import invert, marker_corners, to_pq
 from vision_artic.io.atomic import write_text_atomic
 from vision_artic.io.calibration import write_calibration
 from vision_artic.io.tracks import Tracks, write_tracks
@@ -42,7 +42,6 @@ from vision_artic.render.markers import (
     DEFAULT_DICTIONARY,
     DEFAULT_QUIET_MODULES,
     dictionary_size,
-    marker_corners_3d,
     marker_texture,
     quad_scale,
 )
@@ -290,7 +289,7 @@ class SceneRenderer:
         for m in sorted(sim.object.markers, key=lambda m: m.id):
             T = sim.cam_T_marker[m.id]
             n = len(T)
-            c3 = np.einsum("nij,kj->nki", T[:, :3, :3], marker_corners_3d(m.size_m))
+            c3 = np.einsum("nij,kj->nki", T[:, :3, :3], marker_corners(m.size_m))
             c3 += T[:, None, :3, 3]
             uv = cam.project(c3.reshape(-1, 3)).reshape(n, 4, 2)
             in_front = np.all(c3[..., 2] > 0.01, axis=1)

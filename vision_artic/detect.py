@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -43,6 +44,7 @@ def dictionary_names() -> list[str]:
                   and isinstance(getattr(cv2.aruco, n), int))
 
 
+@lru_cache(maxsize=32)
 def get_dictionary(name: str) -> cv2.aruco.Dictionary:
     """The predefined dictionary called ``name`` (e.g. ``DICT_APRILTAG_36h11``).
 

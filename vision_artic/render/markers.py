@@ -17,26 +17,13 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from vision_artic.detect import get_dictionary
 from vision_artic.errors import VisionArticError
 
 #: Default dictionary of the project's markers.
 DEFAULT_DICTIONARY = "DICT_APRILTAG_36h11"
 #: Default width of the white quiet zone around the black square, in modules.
 DEFAULT_QUIET_MODULES = 1
-
-
-def dictionary_names() -> list[str]:
-    """All predefined dictionary names of ``cv2.aruco`` (``DICT_...``)."""
-    return sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_"))
-
-
-@lru_cache(maxsize=32)
-def get_dictionary(name: str) -> cv2.aruco.Dictionary:
-    """The predefined ``cv2.aruco`` dictionary called ``name`` (e.g. ``DICT_4X4_50``)."""
-    if not isinstance(name, str) or not name.startswith("DICT_") or not hasattr(cv2.aruco, name):
-        raise VisionArticError(
-            f"unknown marker dictionary {name!r}; valid: {', '.join(dictionary_names())}")
-    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
 
 
 def dictionary_size(name: str) -> int:

@@ -107,10 +107,9 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
                                "in any frame; check --dict and the video")
 
     t0 = time.perf_counter()
-    sizes = dict(track_config.marker_sizes or {})
     grouping, parts = build_parts(
         tracks, intrinsics=intrinsics,
-        marker_sizes=_size_lookup(tracks, track_config, sizes),
+        marker_sizes={m: track_config.size_of(m) for m in tracks.markers},
         config=GroupingConfig(resolution_m=VIDEO_RESOLUTION_M,
                               resolution_rad=VIDEO_RESOLUTION_RAD))
     timings["group"] = time.perf_counter() - t0
@@ -142,6 +141,3 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     return ProcessResult(outdir, tracks, parts, model_dict, growth_models, timings, grouping,
                          model, rrd_path if write_recording else None)
 
-
-def _size_lookup(tracks: Tracks, track_config, sizes: dict[int, float]) -> dict[int, float]:
-    return {m: float(sizes.get(m, track_config.marker_size_m)) for m in tracks.markers}

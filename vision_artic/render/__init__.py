@@ -9,11 +9,11 @@
 - :mod:`~vision_artic.render.charuco`: ChArUco board views for calibration.
 """
 
-from vision_artic.render.camera import Camera, default_camera, default_camera_1080p, look_at
+from vision_artic.render.camera import Camera, default_camera, default_camera_1080p
 from vision_artic.render.markers import marker_texture
 from vision_artic.render.raster import Quad, Rasterizer, render_markers_image
 
 __all__ = [
-    "Camera", "Quad", "Rasterizer", "default_camera", "default_camera_1080p", "look_at",
+    "Camera", "Quad", "Rasterizer", "default_camera", "default_camera_1080p",
     "marker_texture", "render_markers_image",
 ]

@@ -150,21 +150,3 @@ def default_camera(width: int = 1280, height: int = 720, fps: float = 30.0,
 def default_camera_1080p(fps: float = 30.0, world_T_cam: np.ndarray | None = None) -> Camera:
     """:func:`default_camera` scaled to 1920x1080 (fx = fy = 1350 px)."""
     return default_camera(1920, 1080, fps, world_T_cam)
-
-
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
-    """``world_T_cam`` (4, 4) of an OpenCV camera at ``eye`` looking at ``target`` [m].
-
-    The camera's z axis points at the target, its y axis (image down) towards ``-up``.
-    """
-    eye = np.asarray(eye, dtype=np.float64)
-    z = np.asarray(target, dtype=np.float64) - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, -np.asarray(up, dtype=np.float64))
-    if np.linalg.norm(x) < 1e-9:
-        raise VisionArticError("look_at: viewing direction parallel to up")
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
-    return T

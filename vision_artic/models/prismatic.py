@@ -11,15 +11,15 @@ from vision_artic.models.robust import (
     N_SIGMA,
     RANSAC_SEED,
     canonical_sign,
+    evenly_spaced,
     inlier_mask,
     robust_mean_rotation,
     sample_tuples,
-    subset,
 )
 
 #: RANSAC hypotheses (pairs of observations) drawn / kept (the longest ones).
 _N_PAIRS, _N_HYPOTHESES = 256, 128
-#: Observations the RANSAC hypotheses are scored on (evenly spaced subset).
+#: Observations the RANSAC hypotheses are scored on (evenly spaced evenly_spaced).
 _N_SCORE = 400
 
 
@@ -116,7 +116,7 @@ class PrismaticLink(LinkModel):
         axes = d[order] / length[order, None]
         origins = p[pairs[order, 0]]
         thr = N_SIGMA * self.sigma_position
-        score_idx = cand[subset(len(cand), _N_SCORE)]
+        score_idx = cand[evenly_spaced(len(cand), _N_SCORE)]
         dist = _perp_dist(p[score_idx][None], origins, axes)  # (k, m)
         cost = np.minimum(dist / thr, 1.0) ** 2
         best = int(np.argmin(cost.sum(axis=1)))

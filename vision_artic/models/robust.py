@@ -73,7 +73,7 @@ def sample_tuples(n: int, size: int, k: int, rng: np.random.Generator) -> np.nda
     return out[keep].astype(np.int64)
 
 
-def subset(n: int, k: int) -> np.ndarray:
+def evenly_spaced(n: int, k: int) -> np.ndarray:
     """At most ``k`` evenly spaced indices of ``range(n)``, first and last included."""
     if n <= k:
         return np.arange(n)

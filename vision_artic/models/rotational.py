@@ -15,12 +15,12 @@ from vision_artic.models.robust import (
     N_SIGMA,
     RANSAC_SEED,
     canonical_sign,
+    evenly_spaced,
     inlier_mask,
     perpendicular_basis,
     robust_scale,
     rot_about,
     sample_tuples,
-    subset,
     vee_antisym,
 )
 
@@ -232,7 +232,7 @@ class RotationalLink(LinkModel):
                     refs.append(ia)
         # a straight motion: the circle of radius MAX_RADIUS_M tangent to the principal
         # line of the positions at the observation nearest their mean
-        sub = p[subset(n, _N_SCORE)]
+        sub = p[evenly_spaced(n, _N_SCORE)]
         mean = sub.mean(axis=0)
         _, sv, vt = np.linalg.svd(sub - mean, full_matrices=False)
         if len(sv) and sv[0] > 1e-12:
@@ -261,7 +261,7 @@ class RotationalLink(LinkModel):
 
     def _ransac(self, hyp, p, R):
         axes, centers, p0s, R0s = hyp
-        idx = subset(len(p), _N_SCORE)
+        idx = evenly_spaced(len(p), _N_SCORE)
         wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
         th = _angles(axes, centers, p0s, R0s, p[idx], None if R is None else R[idx], wp, wr)
         pos, rot = _predict(axes, centers, p0s, R0s, th)
@@ -323,7 +323,7 @@ class RotationalLink(LinkModel):
 
     def _refine(self, axis, center, p0, R0, p, R):
         """Least-squares refinement of one hinge on inliers; returns it and noise scales."""
-        idx = subset(len(p), _N_REFINE)
+        idx = evenly_spaced(len(p), _N_REFINE)
         p, R = p[idx], (None if R is None else R[idx])
         e_p, e_r = self._errors(axis, center, p0, R0, p, R,
                                 *self._weights(self.sigma_position, self.sigma_orientation))

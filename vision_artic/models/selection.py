@@ -72,6 +72,7 @@ from vision_artic.models.base import (
     DEFAULT_SIGMA_POSITION,
     LinkModel,
 )
+from vision_artic.models.robust import evenly_spaced
 
 logger = logging.getLogger(__name__)
 
@@ -256,13 +257,6 @@ def candidate_specs(config: SelectionConfig) -> list[tuple[str, int]]:
 def complexity_penalty(dof: int, n_params: float, n_train: int, n_test: int) -> float:
     """C(M) of Eq. 8 per held-out observation: (d/2) log n_test + (k/2) log n_train / n_test."""
     return 0.5 * dof * math.log(n_test) + 0.5 * n_params * math.log(n_train) / n_test
-
-
-def evenly_spaced(n: int, k: int) -> np.ndarray:
-    """Indices of at most ``k`` of ``n`` items, evenly spaced, first and last included."""
-    if n <= k:
-        return np.arange(n)
-    return np.unique(np.round(np.linspace(0, n - 1, k)).astype(np.int64))
 
 
 def effective_n_params(model: LinkModel) -> float:

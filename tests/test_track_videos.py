@@ -20,21 +20,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vision_artic.geometry import pose_errors
+from vision_artic.geometry import pose_errors, view_angles
 from vision_artic.io.calibration import read_calibration
 from vision_artic.io.tracks import read_tracks
 from vision_artic.track import TrackConfig, track_video
 
 VIDEOS = Path(__file__).resolve().parents[1] / "videos"
 SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick"]
-
-
-def viewing_angle_deg(cam_T_marker: np.ndarray) -> np.ndarray:
-    """Angle (n,) between each marker's face normal and its line of sight, degrees."""
-    z = cam_T_marker[:, :3, 2]
-    p = cam_T_marker[:, :3, 3]
-    cos = -np.sum(z * p, axis=1) / np.linalg.norm(p, axis=1)
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 @pytest.fixture(scope="module", params=SCENES)
@@ -79,7 +71,7 @@ def test_visible_markers_detected(tracked):
         det = np.zeros(len(g), bool)
         det[ig] = True
         assert not np.any(det & ~vis), f"{scene} marker {m}: reported while not visible"
-        ang = viewing_angle_deg(g.matrices())
+        ang = np.degrees(view_angles(g.matrices()))
         # clear of the grazing-view cut (TrackConfig.max_view_angle_deg, 75 deg), essentially
         # every visible frame; beyond it, grazing views are dropped on purpose
         near = vis & (ang < TrackConfig.max_view_angle_deg - 3.0)

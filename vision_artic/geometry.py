@@ -78,6 +78,16 @@ def marker_corners(side_m: float) -> np.ndarray:
     return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
 
 
+def view_angles(cam_T_marker: np.ndarray) -> np.ndarray:
+    """Angle (n,) [rad] between each marker's normal (its z axis) and its line of sight to
+    the camera: 0 seen head-on, pi/2 edge-on, more when it faces away."""
+    cam_T_marker = check_transforms(cam_T_marker, "cam_T_marker")
+    z = cam_T_marker[:, :3, 2]
+    to_cam = -cam_T_marker[:, :3, 3]
+    cos = np.einsum("ni,ni->n", z, to_cam) / np.maximum(np.linalg.norm(to_cam, axis=1), 1e-12)
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
 def invert(T: np.ndarray) -> np.ndarray:
     """Inverse of rigid transforms (n, 4, 4) (uses R^T, not a general inverse)."""
     T = check_transforms(T)

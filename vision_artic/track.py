@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from vision_artic.detect import Detections, MarkerDetector, detect_markers, make_detector
 from vision_artic.errors import VisionArticError
+from vision_artic.geometry import view_angles
 from vision_artic.io.calibration import CameraIntrinsics
 from vision_artic.io.tracks import CORNER_COLUMNS, Tracks, empty_tracks, write_tracks
 from vision_artic.io.video import open_frames
@@ -114,14 +115,6 @@ class TrackConfig:
             sized = {int(i) for i in self.marker_sizes}
             ids = sized if ids is None else ids & sized
         return ids
-
-
-def view_angles(cam_T_marker: np.ndarray) -> np.ndarray:
-    """Angle (n,) [rad] between each marker's normal (z) and its direction to the camera."""
-    z = cam_T_marker[:, :3, 2]
-    to_cam = -cam_T_marker[:, :3, 3]
-    cos = np.einsum("ni,ni->n", z, to_cam) / np.maximum(np.linalg.norm(to_cam, axis=1), 1e-12)
-    return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 class _Collector:

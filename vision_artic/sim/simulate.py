@@ -18,7 +18,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import invert
+from vision_artic.geometry import invert, view_angles
 from vision_artic.io.atomic import write_text_atomic
 from vision_artic.io.tracks import Tracks, write_tracks
 from vision_artic.sim.objects import LEARNER_TYPE, ArticulatedObject, make_object
@@ -134,10 +134,7 @@ def make_trajectories(obj: ArticulatedObject, n_frames: int,
 
 def facing(cam_T_marker: np.ndarray, threshold: float = FACING_THRESHOLD) -> np.ndarray:
     """(n,) bool: the marker's z axis points towards the camera (dot > ``threshold``)."""
-    z = cam_T_marker[:, :3, 2]
-    t = cam_T_marker[:, :3, 3]
-    to_cam = -t / np.linalg.norm(t, axis=1, keepdims=True)
-    return np.einsum("ni,ni->n", z, to_cam) > threshold
+    return np.cos(view_angles(cam_T_marker)) > threshold
 
 
 def flip_poses(cam_T_marker: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -39,6 +39,7 @@ _API = {
     "TrackConfig": "vision_artic.tracking.config",
     "DetectorConfig": "vision_artic.tracking.config",
     "track_video": "vision_artic.tracking.track",
+    "MarkerTracker": "vision_artic.tracking.track",
     "GroupingConfig": "vision_artic.parts",
     "build_parts": "vision_artic.parts",
     "LearnConfig": "vision_artic.learning.learn",

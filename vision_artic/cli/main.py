@@ -20,7 +20,7 @@ from vision_artic.errors import VisionArticError
 
 #: Subcommands in the order of the pipeline; each is vision_artic.cli.<name>.
 SUBCOMMANDS = ["calibrate", "track", "convert", "learn", "process", "evaluate", "inspect",
-               "render"]
+               "render", "print", "export", "live", "batch"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -153,6 +153,99 @@ class _CopyNumbering:
         return [marker + int(k) * self.n_ids for k in copy]
 
 
+class MarkerTracker:
+    """Frame-by-frame tracking state: feed images with :meth:`add_frame`, then :meth:`finish`.
+
+    :func:`track_video` drives it over a file; ``vision-artic live`` over a camera. Each
+    frame's detections and both pose candidates per marker are kept; the planar ambiguity
+    is resolved along each track only in :meth:`finish`, so the poses :meth:`add_frame`
+    returns are provisional (the candidate with the lower reprojection error).
+
+    Parameters
+    ----------
+    intrinsics : CameraIntrinsics
+        The camera's calibration; every image must have its size.
+    config : TrackConfig
+        Validated here (:class:`VisionArticError` when inconsistent).
+    kind : str
+        ``"video"`` (consecutive frames: the last frame's quads are detection hints and
+        rejected candidates are searched only while there are none) or ``"images"``.
+    source : str
+        The input's name, for messages and the tracks' ``source``.
+    """
+
+    def __init__(self, intrinsics: CameraIntrinsics, config: TrackConfig,
+                 kind: str = "video", source: str = "") -> None:
+        config.validate()
+        self.intrinsics = intrinsics
+        self.config = config
+        self.kind = kind
+        self.source = source
+        self.detector = make_detector(config.dictionary, config.detector, kind=kind,
+                                      allowed_ids=config.tracked_ids(), intrinsics=intrinsics)
+        self._collector = _Collector()
+        self._copies = _CopyNumbering(self.detector.n_ids, config.max_gap_frames)
+        self._previous = None  # the last frame's quads: hints for the detector
+
+    def __len__(self) -> int:
+        """Observations kept so far."""
+        return len(self._collector.frame)
+
+    def add_frame(self, i: int, t: float, image: np.ndarray
+                  ) -> tuple[Detections, dict[int, np.ndarray]]:
+        """Detect and estimate the markers of one frame.
+
+        Parameters
+        ----------
+        i : int
+            Frame index (increasing).
+        t : float
+            Time of the frame, seconds.
+        image : np.ndarray
+            (H, W, 3) BGR uint8 or (H, W) grey image.
+
+        Returns
+        -------
+        detections : Detections
+            What the detector found in this frame.
+        poses : dict
+            Reported marker number -> provisional ``cam_T_marker`` (4, 4), metres, for
+            each accepted observation of this frame.
+        """
+        intr = self.intrinsics
+        if image.shape[1] != intr.width or image.shape[0] != intr.height:
+            raise VisionArticError(
+                f"{self.source}: frame {i} is {image.shape[1]}x{image.shape[0]} but the "
+                f"calibration is for {intr.width}x{intr.height}")
+        previous = self._previous
+        # around the first pass's rejected candidates: in every image of a folder; in
+        # a video only while the last frame gave no quads to look around (the cost of
+        # every frame, 15% of the detection time, is more than the speed budget)
+        det = detect_markers(image, self.detector, hints=previous, search_rejected=(
+            self.kind != "video" or previous is None or len(previous) == 0))
+        self._previous = det.corners
+        numbers = det.ids.copy()
+        for m in np.unique(det.ids):
+            idx = np.flatnonzero(det.ids == m)
+            numbers[idx] = self._copies.numbers(i, int(m), det.corners[idx])
+        poses: dict[int, np.ndarray] = {}
+        for mid, number, corners in zip(det.ids, numbers, det.corners, strict=True):
+            size = self.config.size_of(int(mid))
+            if size is None:
+                continue
+            cand = estimate_pose(corners, size, intr)
+            if not np.isfinite(cand.reproj_err[0]) or \
+                    cand.reproj_err[0] > self.config.max_reproj_err_px:
+                continue
+            self._collector.add(i, t, int(number), cand, corners)
+            poses[int(number)] = cand.cam_T_marker[int(np.argmin(cand.reproj_err))]
+        return det, poses
+
+    def finish(self) -> Tracks:
+        """All observations so far with the ambiguity resolved along each track."""
+        return self._collector.finish(self.config, self.source)
+
+
 def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackConfig,
                 progress: bool | None = None, out_path: Path | None = None,
                 on_frame: Callable[[int, np.ndarray, Detections], None] | None = None,
@@ -191,11 +284,7 @@ def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackC
         raise VisionArticError(
             f"{source}: frames are {frames.width}x{frames.height} but the calibration is for "
             f"{intrinsics.width}x{intrinsics.height}; use the calibration of this camera mode")
-    detector = make_detector(config.dictionary, config.detector, kind=frames.kind,
-                             allowed_ids=config.tracked_ids(), intrinsics=intrinsics)
-    collector = _Collector()
-    copies = _CopyNumbering(detector.n_ids, config.max_gap_frames)
-    previous = None  # the last frame's quads: hints for the detector
+    tracker = MarkerTracker(intrinsics, config, kind=frames.kind, source=str(source))
     if progress is None:
         progress = sys.stderr.isatty()
     bar = None
@@ -203,47 +292,24 @@ def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackC
         from tqdm import tqdm
         bar = tqdm(total=frames.n_frames, unit="frame", desc="track", file=sys.stderr,
                    dynamic_ncols=True)
-    src = str(source)
     try:
         for i, t, image in frames:
-            if image.shape[1] != intrinsics.width or image.shape[0] != intrinsics.height:
-                raise VisionArticError(
-                    f"{src}: frame {i} is {image.shape[1]}x{image.shape[0]} but the "
-                    f"calibration is for {intrinsics.width}x{intrinsics.height}")
-            # around the first pass's rejected candidates: in every image of a folder; in
-            # a video only while the last frame gave no quads to look around (the cost of
-            # every frame, 15% of the detection time, is more than the speed budget)
-            det = detect_markers(image, detector, hints=previous, search_rejected=(
-                frames.kind != "video" or previous is None or len(previous) == 0))
-            previous = det.corners
-            numbers = det.ids.copy()
-            for m in np.unique(det.ids):
-                idx = np.flatnonzero(det.ids == m)
-                numbers[idx] = copies.numbers(i, int(m), det.corners[idx])
-            for mid, number, corners in zip(det.ids, numbers, det.corners, strict=True):
-                size = config.size_of(int(mid))
-                if size is None:
-                    continue
-                cand = estimate_pose(corners, size, intrinsics)
-                if not np.isfinite(cand.reproj_err[0]) or \
-                        cand.reproj_err[0] > config.max_reproj_err_px:
-                    continue
-                collector.add(i, t, int(number), cand, corners)
+            det, _ = tracker.add_frame(i, t, image)
             if on_frame is not None:
                 on_frame(i, image, det)
             if bar is not None:
                 bar.update(1)
     except (KeyboardInterrupt, VisionArticError):
-        tracks = collector.finish(config, src)
+        tracks = tracker.finish()
         if out_path is not None:
             write_tracks(out_path, tracks)
-            log.warning("%s: stopped early; %d observations so far written to %s", src,
+            log.warning("%s: stopped early; %d observations so far written to %s", source,
                         len(tracks), out_path)
         raise
     finally:
         if bar is not None:
             bar.close()
-    tracks = collector.finish(config, src)
+    tracks = tracker.finish()
     if out_path is not None:
         write_tracks(out_path, tracks)
     return tracks

@@ -1,4 +1,5 @@
-"""``vision-artic print``: markers and boards to print at true scale (PDF or PNG)."""
+"""``vision-artic print markers|board``: markers and ChArUco boards to print at true scale
+(a PDF with the page size in the file, or PNGs with their DPI when ``-o`` ends in .png)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,79 @@ from vision_artic.errors import VisionArticError
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    subparsers.add_parser("print", help="markers and boards to print at true scale (PDF or PNG)")
+    from vision_artic.core.dictionaries import DEFAULT_BOARD_DICTIONARY, DEFAULT_DICTIONARY
+
+    p = subparsers.add_parser(
+        "print", help="markers and boards to print at true scale (PDF or PNG)",
+        description="Lay out markers or a ChArUco board on paper at true scale. Every page "
+                    "has a 100 mm scale bar: print at 100%% / \"actual size\" and measure it.")
+    kinds = p.add_subparsers(dest="print_kind", metavar="KIND", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-o", "--output", required=True, metavar="FILE.pdf|FILE.png",
+                        help="a PDF (one page each) or PNG (FILE-1.png, ... for several pages)")
+    common.add_argument("--paper", default="a4", choices=["a4", "letter"],
+                        help="paper size (default a4)")
+    common.add_argument("--dpi", type=float, default=600.0,
+                        help="resolution of the pages, dots per inch (default 600)")
+    m = kinds.add_parser("markers", parents=[common], help="markers, as many per page as fit",
+                         description="Markers at true scale (the black square is --size "
+                                     "metres on paper), each labelled with its id, dictionary "
+                                     "and size, with a white quiet zone around it.")
+    m.add_argument("--dict", default=DEFAULT_DICTIONARY, metavar="NAME",
+                   help=f"marker dictionary (default {DEFAULT_DICTIONARY})")
+    m.add_argument("--ids", required=True, metavar="IDS",
+                   help="marker ids: a list and ranges, e.g. 0-7 or 0,3,10-12")
+    m.add_argument("--size", type=float, required=True, metavar="METRES",
+                   help="side of the black square, metres (track's --marker-size)")
+    m.add_argument("--quiet-zone", type=int, default=1, metavar="MODULES",
+                   help="white border around each marker, modules (default 1, at least 1)")
+    b = kinds.add_parser("board", parents=[common], help="a ChArUco board for calibrate",
+                         description="A ChArUco board that calibrate accepts with the same "
+                                     "--squares, --square-size, --marker-size and --dict.")
+    b.add_argument("--squares", default="5x7", metavar="XxY",
+                   help="board squares across x down (default 5x7)")
+    b.add_argument("--square-size", type=float, required=True, metavar="METRES",
+                   help="side of a chessboard square, metres")
+    b.add_argument("--marker-size", type=float, required=True, metavar="METRES",
+                   help="side of a board marker, metres")
+    b.add_argument("--dict", default=DEFAULT_BOARD_DICTIONARY, metavar="NAME",
+                   help=f"the board's marker dictionary (default {DEFAULT_BOARD_DICTIONARY})")
+
+
+def parse_ids(text: str) -> list[int]:
+    """``"0-3,7"`` -> ``[0, 1, 2, 3, 7]`` (order kept, duplicates dropped)."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                a, b = (int(v) for v in part.split("-"))
+                if b < a:
+                    raise ValueError
+                out.extend(range(a, b + 1))
+            else:
+                out.append(int(part))
+    except ValueError:
+        raise VisionArticError(f"--ids: cannot read {text!r}; write e.g. 0-7 or 0,3,10-12"
+                               ) from None
+    return list(dict.fromkeys(out))
 
 
 def run(args: argparse.Namespace) -> int:
-    raise VisionArticError("print: not available yet")
+    from vision_artic.cli.calibrate import parse_squares
+    from vision_artic.printing import board_page, marker_pages, write_pages
+
+    if args.print_kind == "markers":
+        pages = marker_pages(parse_ids(args.ids), args.dict, args.size, args.paper, args.dpi,
+                             args.quiet_zone)
+        what = f"{len(parse_ids(args.ids))} marker(s) of {args.size * 1000:g} mm"
+    else:
+        squares = parse_squares(args.squares)
+        pages = [board_page(squares, args.square_size, args.marker_size, args.dict,
+                            args.paper, args.dpi)]
+        what = f"a {squares[0]}x{squares[1]} ChArUco board of {args.square_size * 1000:g} mm"
+    paths = write_pages(args.output, pages)
+    print(f"wrote {what} on {len(pages)} {args.paper} page(s) at {args.dpi:g} dpi: "
+          f"{', '.join(str(p) for p in paths)}. Print at 100% / \"actual size\" and check "
+          "that the scale bar measures 100 mm.")
+    return 0

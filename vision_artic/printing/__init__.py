@@ -1,0 +1,18 @@
+"""Printable markers and ChArUco boards at true scale.
+
+:func:`marker_pages` and :func:`board_page` lay them out on paper
+(:mod:`~vision_artic.printing.layout`, rasterised by :mod:`~vision_artic.printing.page`);
+:func:`write_pages` writes a PDF or PNGs (:mod:`~vision_artic.printing.output`).
+"""
+
+from vision_artic.printing.layout import (
+    DEFAULT_DPI,
+    PAPER_SIZES_M,
+    PrintedPage,
+    board_page,
+    marker_pages,
+)
+from vision_artic.printing.output import write_pages
+
+__all__ = ["DEFAULT_DPI", "PAPER_SIZES_M", "PrintedPage", "board_page", "marker_pages",
+           "write_pages"]

@@ -1,0 +1,270 @@
+"""Marker sheets and ChArUco boards laid out on paper at true scale.
+
+Every page carries a header (what is on it, and to print it at 100% / "actual size"), a
+100 mm scale bar to measure after printing, and, for markers, each marker's id,
+dictionary and size beside it. Markers get a white quiet zone of at least one module
+(of their own grid) around the black square; as many as fit go on each page, in id
+order. A board is the ``cv2.aruco.CharucoBoard`` that ``calibrate`` builds from the same
+options (:func:`vision_artic.tracking.calibrate.make_board`), on one page, turned to
+landscape when only that fits.
+
+Positions are metres from the page's top-left corner (x right, y down).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from PIL import Image
+
+from vision_artic.core.dictionaries import get_dictionary
+from vision_artic.errors import VisionArticError
+from vision_artic.printing.page import Page
+
+#: Paper sizes (width, height) in metres, portrait.
+PAPER_SIZES_M = {"a4": (0.210, 0.297), "letter": (0.2159, 0.2794)}
+#: Blank border kept on every side of the page (printers do not print to the edge), metres.
+MARGIN_M = 0.008
+#: Height of the header text and the scale bar's caption, metres (about 8 pt).
+TEXT_M = 0.0028
+#: Height of the header (two lines) and of the footer (the scale bar), metres.
+HEADER_M = 2.6 * TEXT_M
+FOOTER_M = 0.0045 + 1.4 * TEXT_M
+#: Length of the scale bar, metres.
+SCALE_BAR_M = 0.100
+#: Space between markers (for cutting), metres.
+GAP_M = 0.004
+#: Marker labels: largest and smallest text height, metres (about 7 and 4 pt).
+LABEL_MAX_M, LABEL_MIN_M = 0.0025, 0.0014
+#: Default resolution of the written pages, dots per inch.
+DEFAULT_DPI = 600.0
+PRINT_LINE = ('Print at 100% / "actual size" (not "fit to page"), '
+              "then measure the bar at the bottom.")
+
+
+@dataclass
+class PrintedPage:
+    """One laid-out page.
+
+    Attributes
+    ----------
+    image : PIL.Image.Image
+        The page, mode ``"1"``, ``round(paper * dpi / 0.0254)`` pixels.
+    dpi : float
+        Its resolution, dots per inch.
+    paper_m : (float, float)
+        Page width and height, metres (landscape when the board needed it).
+    markers : dict of int to (float, float)
+        Marker id -> centre of its black square on the page, metres.
+    board_origin_m : (float, float) or None
+        Where the board frame's origin (the top-left corner of the top-left square;
+        board x along the columns, y down the rows) lies on the page, metres.
+    """
+
+    image: Image.Image
+    dpi: float
+    paper_m: tuple[float, float]
+    markers: dict[int, tuple[float, float]] = field(default_factory=dict)
+    board_origin_m: tuple[float, float] | None = None
+
+
+def paper_size(name: str) -> tuple[float, float]:
+    """(width, height) of the paper called ``name``, metres, portrait."""
+    key = name.strip().lower()
+    if key not in PAPER_SIZES_M:
+        raise VisionArticError(f"unknown paper {name!r}; use one of {', '.join(PAPER_SIZES_M)}")
+    return PAPER_SIZES_M[key]
+
+
+def _check_dpi(dpi: float) -> None:
+    if not 72 <= dpi <= 2400:
+        raise VisionArticError(f"--dpi must be between 72 and 2400, got {dpi:g}")
+
+
+def _marker_bits(dictionary: cv2.aruco.Dictionary, marker_id: int) -> np.ndarray:
+    """(n, n) uint8 modules of a marker, its one-module black border included."""
+    n = int(dictionary.markerSize) + 2
+    return cv2.aruco.generateImageMarker(dictionary, int(marker_id), n, borderBits=1)
+
+
+def _frame(page: Page, lines: list[str]) -> None:
+    """Header lines at the top, the scale bar centred at the bottom."""
+    w, h = page.paper_m
+    for k, line in enumerate(lines):
+        page.text(MARGIN_M, MARGIN_M + k * 1.3 * TEXT_M, line, TEXT_M)
+    page.scale_bar((w - SCALE_BAR_M) / 2, h - MARGIN_M - FOOTER_M + 0.003, SCALE_BAR_M,
+                   TEXT_M)
+
+
+def _usable(paper_m: tuple[float, float]) -> tuple[float, float]:
+    """Width and height left for content between margins, header and footer, metres."""
+    return paper_m[0] - 2 * MARGIN_M, paper_m[1] - 2 * MARGIN_M - HEADER_M - FOOTER_M
+
+
+def marker_pages(ids: list[int], dictionary: str, size_m: float, paper: str = "a4",
+                 dpi: float = DEFAULT_DPI, quiet_modules: int = 1) -> list[PrintedPage]:
+    """Pages of markers at true scale: each black square ``size_m`` metres across.
+
+    Parameters
+    ----------
+    ids : list of int
+        Marker ids, in the order they are laid out.
+    dictionary : str
+        OpenCV dictionary name.
+    size_m : float
+        Side of the black square (the marker's border included), metres.
+    paper : str
+        A key of :data:`PAPER_SIZES_M`.
+    dpi : float
+        Resolution of the pages, dots per inch.
+    quiet_modules : int
+        White quiet zone around each black square, in modules (at least 1).
+
+    Raises
+    ------
+    VisionArticError
+        Unknown dictionary or paper, an id outside the dictionary, no ids, a quiet zone
+        under one module, or a marker that does not fit the paper (the message says the
+        largest size that fits).
+    """
+    d = get_dictionary(dictionary)
+    paper_m = paper_size(paper)
+    _check_dpi(dpi)
+    n_dict = int(d.bytesList.shape[0])
+    if not ids:
+        raise VisionArticError("print markers: no marker ids given (--ids, e.g. 0-7)")
+    bad = [i for i in ids if not 0 <= i < n_dict]
+    if bad:
+        raise VisionArticError(f"print markers: id {bad[0]} is not in {dictionary} "
+                               f"(ids 0..{n_dict - 1})")
+    if quiet_modules < 1:
+        raise VisionArticError(f"--quiet-zone must be at least 1 module, got {quiet_modules}")
+    if not size_m > 0:
+        raise VisionArticError(f"--size must be positive, got {size_m:g} m")
+    n_mod = int(d.markerSize) + 2
+    quiet = quiet_modules * size_m / n_mod
+    cell = size_m + 2 * quiet
+    label_m = float(np.clip(cell / 14, LABEL_MIN_M, LABEL_MAX_M))
+    probe = Page(paper_m, 72)
+    label_w = max(probe.text_width_m(f"id {max(ids)}  {size_m * 1000:g} mm", label_m),
+                  probe.text_width_m(dictionary, label_m))
+    cell_w, cell_h = max(cell, label_w), cell + 2.6 * label_m
+    usable_w, usable_h = _usable(paper_m)
+    cols = int((usable_w + GAP_M) // (cell_w + GAP_M))
+    rows = int((usable_h + GAP_M) // (cell_h + GAP_M))
+    if cols < 1 or rows < 1:
+        fit = math.floor(min(usable_w, usable_h - 2.6 * label_m) / (1 + 2 * quiet_modules
+                                                                    / n_mod) * 1e4) / 1e4
+        raise VisionArticError(
+            f"print markers: a {size_m * 1000:g} mm marker (with its quiet zone, "
+            f"{cell * 1000:.1f} mm) does not fit on {paper} paper "
+            f"({usable_w * 1000:.0f} x {usable_h * 1000:.0f} mm printable); the largest "
+            f"that fits is --size {fit:g}")
+    per_page = cols * rows
+    n_pages = -(-len(ids) // per_page)
+    x_start = MARGIN_M + (usable_w - (cols * cell_w + (cols - 1) * GAP_M)) / 2
+    y_start = MARGIN_M + HEADER_M
+    pages = []
+    for p in range(n_pages):
+        page = Page(paper_m, dpi)
+        chunk = ids[p * per_page:(p + 1) * per_page]
+        _frame(page, [f"vision-artic markers: {dictionary}, black square {size_m * 1000:g} mm "
+                      f"(--dict {dictionary} --marker-size {size_m:g}), page {p + 1} of "
+                      f"{n_pages}", PRINT_LINE])
+        centres = {}
+        for k, marker_id in enumerate(chunk):
+            r, c = divmod(k, cols)
+            x = x_start + c * (cell_w + GAP_M) + (cell_w - cell) / 2 + quiet
+            y = y_start + r * (cell_h + GAP_M) + quiet
+            page.modules(_marker_bits(d, marker_id), x, y, size_m)
+            cx = x + size_m / 2
+            page.text(cx, y + size_m + quiet + 0.3 * label_m,
+                      f"id {marker_id}  {size_m * 1000:g} mm", label_m, "ma")
+            page.text(cx, y + size_m + quiet + 1.5 * label_m, dictionary, label_m, "ma")
+            centres[int(marker_id)] = (cx, y + size_m / 2)
+        pages.append(PrintedPage(page.image(), float(dpi), paper_m, centres))
+    return pages
+
+
+def board_page(squares: tuple[int, int], square_m: float, marker_m: float, dictionary: str,
+               paper: str = "a4", dpi: float = DEFAULT_DPI) -> PrintedPage:
+    """The ChArUco board ``calibrate`` accepts with the same options, on one page.
+
+    The board is ``cv2.aruco.CharucoBoard(squares, square_m, marker_m, dictionary)``
+    (OpenCV >= 4.6 layout) as :func:`vision_artic.tracking.calibrate.make_board` builds
+    it: chessboard squares ``square_m`` across, markers ``marker_m`` across in the white
+    squares. The page turns to landscape when only that fits.
+
+    Raises
+    ------
+    VisionArticError
+        An impossible board (as ``calibrate`` would refuse it), unknown paper, or a board
+        that fits the paper neither way (the message says what fits).
+    """
+    from vision_artic.tracking.calibrate import make_board
+    from vision_artic.tracking.config import CalibrationConfig
+
+    config = CalibrationConfig(squares=tuple(int(n) for n in squares), square_size_m=square_m,
+                               marker_size_m=marker_m, dictionary=dictionary)
+    board = make_board(config)
+    paper_m = paper_size(paper)
+    _check_dpi(dpi)
+    cols, rows = config.squares
+    d = board.getDictionary()
+    n_mod = int(d.markerSize) + 2
+    rim = max(marker_m / n_mod, 0.003)          # white border around the board
+    bw, bh = cols * square_m + 2 * rim, rows * square_m + 2 * rim
+    caption_m = 1.4 * TEXT_M
+    orientations = [paper_m, paper_m[::-1]]
+    fits = [o for o in orientations
+            if bw <= _usable(o)[0] and bh + caption_m <= _usable(o)[1]]
+    if not fits:
+        raise VisionArticError(_board_fit_message(config, paper, orientations, rim,
+                                                  caption_m))
+    paper_m = fits[0]
+    usable_w, usable_h = _usable(paper_m)
+    page = Page(paper_m, dpi)
+    command = (f"vision-artic calibrate VIDEO -o camera.yaml --squares {cols}x{rows} "
+               f"--square-size {square_m:g} --marker-size {marker_m:g} --dict {dictionary}")
+    _frame(page, [f"vision-artic ChArUco board {cols}x{rows}: squares {square_m * 1000:g} mm, "
+                  f"markers {marker_m * 1000:g} mm, {dictionary}", PRINT_LINE])
+    x0 = MARGIN_M + (usable_w - bw) / 2 + rim
+    y0 = MARGIN_M + HEADER_M + (usable_h - caption_m - bh) / 2 + rim
+    obj = board.getObjPoints()
+    ids = np.asarray(board.getIds()).ravel()
+    with_marker = set()
+    for corners, marker_id in zip(obj, ids, strict=True):
+        tl = np.asarray(corners, dtype=np.float64).reshape(4, 3)[0]
+        with_marker.add((int(tl[0] // square_m), int(tl[1] // square_m)))
+        page.modules(_marker_bits(d, int(marker_id)), x0 + tl[0], y0 + tl[1], marker_m)
+    for r in range(rows):
+        for c in range(cols):
+            if (c, r) not in with_marker:
+                page.fill(x0 + c * square_m, y0 + r * square_m, square_m, square_m)
+    page.text(paper_m[0] / 2, y0 + rows * square_m + rim + 0.4 * TEXT_M, command, TEXT_M, "ma")
+    return PrintedPage(page.image(), float(dpi), paper_m, {}, (x0, y0))
+
+
+def _board_fit_message(config, paper: str, orientations, rim: float, caption_m: float) -> str:
+    cols, rows = config.squares
+    sq, mk = config.square_size_m, config.marker_size_m
+    best = 0.0
+    counts = (0, 0)
+    for o in orientations:
+        uw, uh = _usable(o)
+        best = max(best, min((uw - 2 * rim) / cols, (uh - caption_m - 2 * rim) / rows))
+        fc, fr = int((uw - 2 * rim) // sq), int((uh - caption_m - 2 * rim) // sq)
+        if min(fc, fr) >= 2 and fc * fr > counts[0] * counts[1]:
+            counts = (fc, fr)
+    best = math.floor(best * 1e4) / 1e4
+    uw, uh = _usable(orientations[0])
+    msg = (f"print board: a {cols}x{rows} board of {sq * 1000:g} mm squares "
+           f"({cols * sq * 1000:g} x {rows * sq * 1000:g} mm) does not fit on {paper} paper "
+           f"({uw * 1000:.0f} x {uh * 1000:.0f} mm printable); what fits: {cols}x{rows} with "
+           f"--square-size {best:g} --marker-size {math.floor(best * mk / sq * 1e4) / 1e4:g}")
+    if counts[0]:
+        msg += f", or --squares {counts[0]}x{counts[1]} at {sq * 1000:g} mm"
+    return msg

@@ -4,11 +4,13 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from vision_artic.errors import VisionArticError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    from vision_artic.tracking.calibrate import MAX_VIDEO_FRAMES
     from vision_artic.tracking.config import CalibrationConfig
 
     d = CalibrationConfig()
@@ -16,7 +18,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "calibrate", help="camera intrinsics from a video or images of a ChArUco board",
         description="Calibrate a camera (K and distortion) from a video, a folder or a glob "
                     "of images of a ChArUco board; well-spread views are picked, the RMS "
-                    "reprojection error is printed and a bad calibration is rejected.")
+                    "reprojection error and a coverage report (image regions the board "
+                    "reached, its tilts, per-view errors) are printed, warnings say what to "
+                    "film more of, and a bad calibration is rejected.")
     p.add_argument("input", metavar="INPUT", help="video file, folder of images, or glob")
     p.add_argument("-o", "--output", metavar="CALIB.yaml", required=True,
                    help="calibration file to write (OpenCV YAML, atomically)")
@@ -41,6 +45,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-rms", type=float, default=d.max_rms_px, metavar="PX",
                    help="reject a calibration with a larger RMS error (default "
                         f"{d.max_rms_px:g} px)")
+    p.add_argument("--max-frames", type=int, default=MAX_VIDEO_FRAMES, metavar="N",
+                   help="examine at most N evenly spaced frames of a video for the board "
+                        f"(default {MAX_VIDEO_FRAMES}; image folders and globs: every image)")
 
 
 def parse_squares(text: str) -> tuple[int, int]:
@@ -62,10 +69,16 @@ def run(args: argparse.Namespace) -> int:
                                dictionary=args.dict, legacy=args.legacy,
                                max_views=args.max_views, min_views=args.min_views,
                                max_rms_px=args.max_rms, fisheye=args.fisheye)
-    res = calibrate_charuco(args.input, config)
+    if args.max_frames < 1:
+        raise VisionArticError(f"--max-frames must be at least 1, got {args.max_frames}")
+    res = calibrate_charuco(args.input, config, max_frames=args.max_frames)
     write_calibration(args.output, res.intrinsics)
     k = res.intrinsics
     print(f"calibrated a {k.model} camera from {res.n_views} views ({res.n_candidates} with "
           f"the board): RMS {res.rms:.3f} px, fx {k.fx:.2f} fy {k.fy:.2f} cx {k.cx:.2f} "
           f"cy {k.cy:.2f}; wrote {args.output}")
+    for line in res.report.lines():
+        print(line)
+    for w in res.report.warnings:
+        print(f"warning: {w}", file=sys.stderr)
     return 0

@@ -14,7 +14,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "print", help="markers and boards to print at true scale (PDF or PNG)",
         description="Lay out markers or a ChArUco board on paper at true scale. Every page "
-                    "has a 100 mm scale bar: print at 100%% / \"actual size\" and measure it.")
+                    "has a 100 mm scale bar: print at 100% / \"actual size\" and measure it.")
     kinds = p.add_subparsers(dest="print_kind", metavar="KIND", required=True)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("-o", "--output", required=True, metavar="FILE.pdf|FILE.png",

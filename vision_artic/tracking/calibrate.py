@@ -1,10 +1,16 @@
-"""Camera calibration from views of a ChArUco board.
+"""Camera calibration from views of a ChArUco board, and how well the views cover it.
 
-:func:`calibrate_charuco` detects the board in every frame of a video, folder or glob
-(``cv2.aruco.CharucoDetector``), picks well-spread views (greedy farthest-point
-selection on where the board sits in the image and how it is turned), runs
-``cv2.calibrateCamera`` (or, for a fisheye lens, ``cv2.fisheye.calibrate``) and rejects
-a bad result (too few views, RMS too high) with a :class:`VisionArticError`.
+:func:`calibrate_charuco` detects the board in the frames of a video (at most
+``max_frames`` of them, evenly spaced), folder or glob (``cv2.aruco.CharucoDetector``),
+picks well-spread views (greedy farthest-point selection on where the board sits in the
+image, how large it is, how it is turned in the image and how it is tilted), runs
+``cv2.calibrateCameraExtended`` (or, for a fisheye lens, ``cv2.fisheye.calibrate``) and
+rejects a bad result (too few views, RMS too high) with a :class:`VisionArticError`.
+
+:func:`coverage_report` says what the chosen views leave out: which regions of the image
+(a grid of :data:`COVERAGE_GRID` cells) no board corner reached, the spread of the
+board's tilts (left/right and up/down, degrees), and each view's reprojection error; its
+warnings say what to film more of.
 """
 
 from __future__ import annotations
@@ -26,6 +32,18 @@ log = logging.getLogger(__name__)
 
 #: Flags of ``cv2.fisheye.calibrate``: extrinsics re-estimated every iteration, no skew.
 FISHEYE_FLAGS = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+#: Image regions of the coverage report: (columns, rows).
+COVERAGE_GRID = (5, 5)
+#: A view is "tilted" left/right or up/down when the board turns at least this much, degrees.
+TILT_DEG = 15.0
+#: Fewer views tilted each way than this is warned about.
+MIN_TILTED_VIEWS = 2
+#: A view whose RMS error is above this many times the median, and above
+#: :data:`BAD_VIEW_MIN_PX`, is named in a warning.
+BAD_VIEW_FACTOR = 3.0
+BAD_VIEW_MIN_PX = 0.5
+#: Frames of a video examined for the board, at most (evenly spaced).
+MAX_VIDEO_FRAMES = 400
 #: Stopping rule of ``cv2.fisheye.calibrate`` (its default, 100 iterations or a change
 #: of 2.2e-16, may stop on the iteration count before converging).
 FISHEYE_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-10)
@@ -48,6 +66,8 @@ class CalibrationResult:
         Frames in which the board was found with enough corners.
     frames : list of int
         Frame indices of the used views.
+    report : CoverageReport
+        What the used views cover, their tilts and per-view errors, and the warnings.
     """
 
     intrinsics: CameraIntrinsics
@@ -55,6 +75,74 @@ class CalibrationResult:
     n_views: int
     n_candidates: int
     frames: list[int]
+    report: CoverageReport
+
+
+@dataclass
+class ViewReport:
+    """One used view of the board.
+
+    Attributes
+    ----------
+    frame : int
+        Frame index in the input.
+    rms_px : float
+        RMS reprojection error of its corners, pixels.
+    n_corners : int
+        ChArUco corners seen.
+    tilt_deg : float
+        Angle between the board's normal and the camera's optical axis, degrees.
+    yaw_deg, pitch_deg : float
+        The board turned left/right (about the camera's y axis) and up/down (about its x
+        axis), degrees; 0 when it faces the camera.
+    """
+
+    frame: int
+    rms_px: float
+    n_corners: int
+    tilt_deg: float
+    yaw_deg: float
+    pitch_deg: float
+
+
+@dataclass
+class CoverageReport:
+    """What the calibration's views cover.
+
+    Attributes
+    ----------
+    grid : ndarray of shape (rows, cols), int
+        Board corners that fell in each image region (:data:`COVERAGE_GRID`), all views.
+    views : list of ViewReport
+        The used views, in frame order.
+    warnings : list of str
+        What is missing and what to film more of (empty when nothing is).
+    """
+
+    grid: np.ndarray
+    views: list[ViewReport]
+    warnings: list[str]
+
+    @property
+    def covered_fraction(self) -> float:
+        """Fraction of the image regions some board corner reached."""
+        return float(np.mean(self.grid > 0))
+
+    def lines(self) -> list[str]:
+        """The report as text lines: the coverage map, tilts, per-view errors."""
+        rows, cols = self.grid.shape
+        out = [f"coverage: board corners reached {int(np.sum(self.grid > 0))} of "
+               f"{rows * cols} image regions ({cols}x{rows} grid; # reached, . not):"]
+        out += ["  " + "".join("#" if v else "." for v in row) for row in self.grid]
+        yaw = [v.yaw_deg for v in self.views]
+        pitch = [v.pitch_deg for v in self.views]
+        tilt = [v.tilt_deg for v in self.views]
+        out.append(f"tilts: left/right {min(yaw):+.0f} to {max(yaw):+.0f} deg, up/down "
+                   f"{min(pitch):+.0f} to {max(pitch):+.0f} deg, median tilt "
+                   f"{np.median(tilt):.0f} deg")
+        out.append("per-view RMS (px): " + ", ".join(f"frame {v.frame} {v.rms_px:.2f}"
+                                                      for v in self.views))
+        return out
 
 
 def make_board(config: CalibrationConfig, legacy: bool = False) -> cv2.aruco.CharucoBoard:
@@ -68,18 +156,35 @@ def make_board(config: CalibrationConfig, legacy: bool = False) -> cv2.aruco.Cha
     return board
 
 
-def _view_feature(img_pts: np.ndarray, width: int, height: int) -> np.ndarray:
-    """Where the board is and how it looks: centre, size, and a perspective cue."""
+#: Focal length assumed before calibrating, per pixel of the image's longer side (a
+#: phone's main camera is 0.8-0.9), for the tilt cue of the view selection only.
+GUESS_FOCAL_PER_SIDE = 0.85
+
+
+def _view_feature(obj_pts: np.ndarray, img_pts: np.ndarray, width: int,
+                  height: int) -> np.ndarray:
+    """Where the board is and how it looks: centre, size, in-image angle, and its tilt.
+
+    The tilt (the board normal's x and y in the camera frame) comes from a planar PnP
+    (IPPE) with a guessed, undistorted camera: a cue to spread the views over, not a
+    measurement.
+    """
     p = img_pts.reshape(-1, 2)
     c = p.mean(axis=0) / [width, height]
     cov = np.cov((p / max(width, height)).T)
     ev, evec = np.linalg.eigh(cov)
     ang = np.arctan2(evec[1, 1], evec[0, 1])
-    return np.r_[c, np.sqrt(np.abs(ev)) * 4, np.cos(2 * ang), np.sin(2 * ang)]
+    f = GUESS_FOCAL_PER_SIDE * max(width, height)
+    K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]])
+    ok, rvec, _ = cv2.solvePnP(obj_pts.reshape(-1, 3).astype(np.float64),
+                               p.astype(np.float64), K, None, flags=cv2.SOLVEPNP_IPPE)
+    n = cv2.Rodrigues(rvec)[0][:, 2] if ok else np.array([0.0, 0.0, 1.0])
+    n = n if n[2] >= 0 else -n
+    return np.r_[c, np.sqrt(np.abs(ev)) * 4, np.cos(2 * ang), np.sin(2 * ang), 1.5 * n[:2]]
 
 
 def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | None = None,
-                      ) -> CalibrationResult:
+                      *, max_frames: int = MAX_VIDEO_FRAMES) -> CalibrationResult:
     """Calibrate a camera from ChArUco board views.
 
     Parameters
@@ -89,12 +194,16 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
     config : CalibrationConfig or None
         The board (squares, sides in metres, dictionary, layout), how many views to use
         and the largest RMS error accepted (None: the defaults); validated here.
+    max_frames : int
+        A video's frames are examined for the board every ``ceil(n_frames / max_frames)``
+        frames (images: all of them), so a long video costs no more than this many
+        detections.
 
     Returns
     -------
     CalibrationResult
         K in pixels and distortion of OpenCV's model (``config.fisheye``: the
-        equidistant one), for the frames' image size.
+        equidistant one), for the frames' image size, and its :class:`CoverageReport`.
 
     Raises
     ------
@@ -106,13 +215,20 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
     config.validate()
     squares, dictionary = config.squares, config.dictionary
     min_corners, min_views = config.min_corners, config.min_views
+    if max_frames < 1:
+        raise VisionArticError(f"max_frames must be at least 1, got {max_frames}")
     frames = open_frames(source)
+    step = 1
+    if frames.kind == "video" and frames.n_frames:
+        step = -(-int(frames.n_frames) // int(max_frames))
     legacies = [False, True] if config.legacy is None else [bool(config.legacy)]
     boards = [make_board(config, lg) for lg in legacies]
     detectors = [cv2.aruco.CharucoDetector(b) for b in boards]
     views: list[list[tuple[int, np.ndarray, np.ndarray]]] = [[] for _ in boards]
     size = None
     for i, _, image in frames:
+        if i % step:
+            continue
         gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
         if size is None:
             size = (gray.shape[1], gray.shape[0])
@@ -139,9 +255,9 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
     obj = [cands[k][1] for k in chosen]
     img = [cands[k][2] for k in chosen]
     if config.fisheye:
-        rms, K, D = _calibrate_fisheye(obj, img, size, source)
+        rms, K, D, rvecs, tvecs = _calibrate_fisheye(obj, img, size, source)
     else:
-        rms, K, D, _, _ = cv2.calibrateCamera(obj, img, size, None, None)
+        rms, K, D, rvecs, tvecs = cv2.calibrateCameraExtended(obj, img, size, None, None)[:5]
     rms = float(rms)
     log.info("calibration: %d views, RMS %.3f px", len(chosen), rms)
     if not np.isfinite(rms) or rms > config.max_rms_px:
@@ -152,13 +268,90 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
         raise VisionArticError(f"{source}: calibration rejected: degenerate camera matrix")
     intr = CameraIntrinsics(K, D.reshape(-1), size[0], size[1], rms,
                             model="fisheye" if config.fisheye else "pinhole")
-    return CalibrationResult(intr, rms, len(chosen), len(cands),
-                             [cands[k][0] for k in chosen])
+    used = [cands[k][0] for k in chosen]
+    report = coverage_report(intr, obj, img, rvecs, tvecs, used)
+    return CalibrationResult(intr, rms, len(chosen), len(cands), used, report)
+
+
+def _project(intr: CameraIntrinsics, obj: np.ndarray, rvec: np.ndarray,
+             tvec: np.ndarray) -> np.ndarray:
+    """Pixels (n, 2) of board points ``obj`` (n, 3) [m] seen from the view (rvec, tvec)."""
+    R = cv2.Rodrigues(np.asarray(rvec, np.float64).reshape(3))[0]
+    p_cam = obj.reshape(-1, 3).astype(np.float64) @ R.T + np.asarray(tvec).reshape(1, 3)
+    return intr.project_points(p_cam)
+
+
+def coverage_report(intr: CameraIntrinsics, obj: list[np.ndarray], img: list[np.ndarray],
+                    rvecs, tvecs, frames: list[int]) -> CoverageReport:
+    """What calibration views cover, with warnings naming what to film more of.
+
+    Parameters
+    ----------
+    intr : CameraIntrinsics
+        The calibration (image size, lens).
+    obj, img : list of ndarray
+        Per view, the board corners (n_i, 3) in the board frame (metres) and their pixels
+        (n_i, 2).
+    rvecs, tvecs : sequence of ndarray
+        Per view, the board's pose in the camera frame (``cam_T_board`` as a Rodrigues
+        vector, radians, and a translation, metres), as the calibration found it.
+    frames : list of int
+        Per view, its frame index.
+    """
+    cols, rows = COVERAGE_GRID
+    grid = np.zeros((rows, cols), int)
+    views = []
+    for o, p, rv, tv, f in zip(obj, img, rvecs, tvecs, frames, strict=True):
+        p = p.reshape(-1, 2)
+        gx = np.clip((p[:, 0] / intr.width * cols).astype(int), 0, cols - 1)
+        gy = np.clip((p[:, 1] / intr.height * rows).astype(int), 0, rows - 1)
+        np.add.at(grid, (gy, gx), 1)
+        err = np.linalg.norm(_project(intr, o, rv, tv) - p, axis=1)
+        n = cv2.Rodrigues(np.asarray(rv, np.float64).reshape(3))[0][:, 2]
+        n = n if n[2] >= 0 else -n          # the normal pointing away from the camera
+        views.append(ViewReport(int(f), float(np.sqrt(np.mean(err ** 2))), len(p),
+                                float(np.degrees(np.arccos(np.clip(n[2], -1.0, 1.0)))),
+                                float(np.degrees(np.arctan2(n[0], n[2]))),
+                                float(np.degrees(np.arctan2(n[1], n[2])))))
+    views.sort(key=lambda v: v.frame)
+    return CoverageReport(grid, views, _coverage_warnings(grid, views))
+
+
+def _coverage_warnings(grid: np.ndarray, views: list[ViewReport]) -> list[str]:
+    rows, cols = grid.shape
+    out = []
+    corners = {"top-left": grid[0, 0], "top-right": grid[0, -1],
+               "bottom-left": grid[-1, 0], "bottom-right": grid[-1, -1]}
+    missing = [name for name, v in corners.items() if v == 0]
+    if missing:
+        out.append(f"no board corner reached the {', '.join(missing)} corner(s) of the image "
+                   "(lens distortion is strongest there): film the board near "
+                   f"{'them' if len(missing) > 1 else 'it'} too")
+    edges = {"top": grid[0, 1:-1], "bottom": grid[-1, 1:-1], "left": grid[1:-1, 0],
+             "right": grid[1:-1, -1]}
+    empty = [name for name, v in edges.items() if not np.any(v)]
+    if empty:
+        out.append(f"no board corner reached the {', '.join(empty)} edge(s) of the image: "
+                   "move the board along them too")
+    for name, key in (("left/right", "yaw_deg"), ("up/down", "pitch_deg")):
+        n_tilted = sum(abs(getattr(v, key)) >= TILT_DEG for v in views)
+        if n_tilted < MIN_TILTED_VIEWS:
+            out.append(f"only {n_tilted} of {len(views)} views turn the board {name} by "
+                       f"{TILT_DEG:g} degrees or more: film it turned {name} by 20-45 degrees "
+                       "too (the focal length needs tilted views)")
+    med = float(np.median([v.rms_px for v in views]))
+    bad = [v for v in views if v.rms_px > max(BAD_VIEW_FACTOR * med, BAD_VIEW_MIN_PX)]
+    if bad:
+        out.append("views fitting worse than the rest (blurred, or a bent board?): "
+                   + ", ".join(f"frame {v.frame} {v.rms_px:.2f} px" for v in bad)
+                   + f" against a median {med:.2f} px; film those positions again, slower")
+    return out
 
 
 def _calibrate_fisheye(obj: list[np.ndarray], img: list[np.ndarray], size: tuple[int, int],
-                       source: str | os.PathLike) -> tuple[float, np.ndarray, np.ndarray]:
-    """``cv2.fisheye.calibrate`` on board views: (RMS px, K (3, 3), (k1, k2, k3, k4)).
+                       source: str | os.PathLike) -> tuple:
+    """``cv2.fisheye.calibrate`` on board views: (RMS px, K (3, 3), (k1, k2, k3, k4),
+    rvecs, tvecs) with each view's ``cam_T_board`` as a Rodrigues vector and a translation.
 
     ``obj`` (n_i, 3) board points in metres and ``img`` (n_i, 2) pixels per view; OpenCV's
     fisheye functions want them as (n_i, 1, 3) and (n_i, 1, 2) float64.
@@ -166,7 +359,7 @@ def _calibrate_fisheye(obj: list[np.ndarray], img: list[np.ndarray], size: tuple
     obj = [o.reshape(-1, 1, 3).astype(np.float64) for o in obj]
     img = [p.reshape(-1, 1, 2).astype(np.float64) for p in img]
     try:
-        rms, K, D, _, _ = cv2.fisheye.calibrate(obj, img, size, None, None,
+        rms, K, D, rvecs, tvecs = cv2.fisheye.calibrate(obj, img, size, None, None,
                                                 flags=FISHEYE_FLAGS,
                                                 criteria=FISHEYE_CRITERIA)
     except cv2.error as exc:
@@ -174,7 +367,7 @@ def _calibrate_fisheye(obj: list[np.ndarray], img: list[np.ndarray], size: tuple
         raise VisionArticError(
             f"{source}: fisheye calibration failed ({msg}); add views or check the lens "
             "model") from None
-    return float(rms), K, D.reshape(-1)
+    return float(rms), K, D.reshape(-1), rvecs, tvecs
 
 
 def _spread_views(cands: list, size: tuple[int, int], max_views: int) -> list[int]:
@@ -182,7 +375,7 @@ def _spread_views(cands: list, size: tuple[int, int], max_views: int) -> list[in
     n = len(cands)
     if n <= max_views:
         return list(range(n))
-    feats = np.array([_view_feature(c[2], *size) for c in cands])
+    feats = np.array([_view_feature(c[1], c[2], *size) for c in cands])
     counts = np.array([len(c[1]) for c in cands])
     chosen = [int(np.argmax(counts))]
     dist = np.linalg.norm(feats - feats[chosen[0]], axis=1)

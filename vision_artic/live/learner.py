@@ -1,0 +1,147 @@
+"""Learning the model on the poses so far, in a background process.
+
+:func:`learn_from_tracks` is ``process``'s path from tracks to a model (parts by
+:func:`~vision_artic.parts.build_parts` with the video rigidity test, the static camera
+part with ``--static-camera``, then :func:`~vision_artic.learning.learn.learn`).
+:class:`BackgroundLearner` runs it in one worker process (spawned: the tracking
+process has threads and a rerun stream a fork would copy) at a lower scheduling
+priority, so learning never holds up tracking; while a learn runs, the next one is
+skipped rather than queued.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import multiprocessing as mp
+import os
+import signal
+from dataclasses import dataclass
+
+from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.part_tracks import PartTracks
+from vision_artic.core.tracks import Tracks
+from vision_artic.errors import VisionArticError
+from vision_artic.learning.kinematics import KinematicModel
+from vision_artic.learning.learn import LearnConfig
+from vision_artic.parts import GroupingConfig, RigidPartGrouping
+from vision_artic.tracking.config import TrackConfig
+
+log = logging.getLogger(__name__)
+
+#: Niceness added to the learning worker (tracking keeps the CPU first).
+WORKER_NICENESS = 5
+
+
+@dataclass
+class LearnJob:
+    """What a learn needs besides the tracks.
+
+    Attributes
+    ----------
+    intrinsics : CameraIntrinsics
+        The camera (joint PnP of a super-marker's corners).
+    track : TrackConfig
+        The tracker's settings (each marker's side, metres: ``size_of``).
+    grouping : GroupingConfig
+        The rigidity test.
+    learn : LearnConfig
+        The learner.
+    static_camera : bool
+        The camera stood still: it becomes the part ``camera``, the model's root.
+    """
+
+    intrinsics: CameraIntrinsics
+    track: TrackConfig
+    grouping: GroupingConfig
+    learn: LearnConfig
+    static_camera: bool = False
+
+
+def parts_from_tracks(tracks: Tracks, job: LearnJob
+                      ) -> tuple[RigidPartGrouping, PartTracks]:
+    """The parts (super-markers) of ``tracks`` as ``process`` builds them, checked to be
+    learnable (:class:`VisionArticError` otherwise, naming ``--static-camera``)."""
+    from vision_artic.parts import build_parts
+
+    grouping, parts = build_parts(
+        tracks, intrinsics=job.intrinsics,
+        marker_sizes={m: job.track.size_of(m) for m in tracks.markers}, config=job.grouping)
+    parts.source = str(tracks.source)
+    if job.static_camera:
+        parts = parts.with_static_camera()
+    parts.check_learnable()
+    return grouping, parts
+
+
+def learn_from_tracks(tracks: Tracks, job: LearnJob) -> KinematicModel:
+    """The kinematic model of ``tracks`` (``cam_T_marker``, metres), learned as ``process``
+    learns it."""
+    from vision_artic.learning.learn import learn
+
+    _, parts = parts_from_tracks(tracks, job)
+    return learn(parts, job.learn)
+
+
+def _init_worker() -> None:
+    """In the worker: Ctrl-C is the parent's to handle; tracking comes first."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.nice(WORKER_NICENESS)
+    import vision_artic.learning.learn  # noqa: F401 - pay the imports before the first learn
+    import vision_artic.parts  # noqa: F401
+
+
+def _learn_in_worker(tracks: Tracks, job: LearnJob) -> tuple[KinematicModel | None, str | None]:
+    try:
+        return learn_from_tracks(tracks, job), None
+    except VisionArticError as exc:  # too few frames or parts yet: not a failure
+        return None, str(exc)
+
+
+class BackgroundLearner:
+    """One worker process that learns models on request, one at a time.
+
+    Parameters
+    ----------
+    job : LearnJob
+        The settings of every learn (``learn.progress`` off, one pair process: the
+        worker shares the machine with the tracker).
+    """
+
+    def __init__(self, job: LearnJob) -> None:
+        self.job = dataclasses.replace(
+            job, learn=dataclasses.replace(job.learn, progress=False, n_jobs=1))
+        self._pool = mp.get_context("spawn").Pool(1, initializer=_init_worker)
+        self._pending = None
+        self._frame = -1
+        #: Requests refused because a learn was still running.
+        self.skipped = 0
+
+    @property
+    def busy(self) -> bool:
+        """A learn is running."""
+        return self._pending is not None and not self._pending.ready()
+
+    def submit(self, tracks: Tracks, frame: int) -> bool:
+        """Start learning on ``tracks`` (the poses up to ``frame``); False (and counted in
+        :attr:`skipped`) when the previous learn still runs or its result was not taken."""
+        if self._pending is not None:
+            self.skipped += 1
+            return False
+        self._frame = frame
+        self._pending = self._pool.apply_async(_learn_in_worker, (tracks, self.job))
+        return True
+
+    def poll(self) -> tuple[int, KinematicModel | None, str | None] | None:
+        """The finished learn, once: (frame, model or None, why not); None while running
+        or when none was asked for."""
+        if self._pending is None or not self._pending.ready():
+            return None
+        pending, self._pending = self._pending, None
+        model, why = pending.get()
+        return self._frame, model, why
+
+    def close(self) -> None:
+        """Stop the worker, abandoning a learn still running."""
+        self._pool.terminate()
+        self._pool.join()

@@ -1,0 +1,308 @@
+"""A live run: frames tracked as they arrive, the model re-learned as it grows, the
+result written like ``process`` writes it.
+
+:func:`run_live` takes frames from a :class:`~vision_artic.live.source.LiveSource`
+(newest first, dropped frames counted), tracks each with a
+:class:`~vision_artic.tracking.track.MarkerTracker`, sends the poses (then the image) to
+the viewer and queues the frame for the captured video. Every ``update_every_s`` seconds
+the tracks so far (ambiguity resolved) go to the
+:class:`~vision_artic.live.learner.BackgroundLearner`; each model it returns is logged
+on the viewer's timeline and its changes announced. When the source ends, is lost or
+Ctrl-C is pressed, ``OUTDIR/tracks.csv``, ``OUTDIR/model.json`` (learned on every
+frame), ``OUTDIR/video.mp4`` (the tracked frames) and ``OUTDIR/recording.rrd``
+(``process``'s recording of them, the live models on its timeline as growth steps)
+are written, each atomically; a lost source then raises
+:class:`~vision_artic.live.source.SourceLost`.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.tracks import Tracks
+from vision_artic.errors import VisionArticError
+from vision_artic.learning.kinematics import KinematicModel
+from vision_artic.learning.learn import LearnConfig
+from vision_artic.live.changes import model_changes
+from vision_artic.live.learner import BackgroundLearner, LearnJob, parts_from_tracks
+from vision_artic.live.source import LiveSource, SourceLost
+from vision_artic.live.viewer import VIEWER_MODES
+from vision_artic.parts import GroupingConfig
+from vision_artic.pipeline import video_grouping_config
+from vision_artic.tracking.config import TrackConfig
+
+log = logging.getLogger(__name__)
+
+#: Default seconds between two re-learns.
+DEFAULT_UPDATE_EVERY_S = 2.0
+
+
+@dataclass
+class LiveConfig:
+    """Settings of :func:`run_live`.
+
+    Attributes
+    ----------
+    track, grouping, learn, static_camera
+        As in :class:`~vision_artic.pipeline.ProcessConfig`.
+    update_every_s : float
+        Seconds between re-learns on the poses so far (a learn still running skips one).
+    realtime : bool
+        Pace a video file at its frame rate (frames the run is too slow for are dropped).
+    viewer : str
+        Where the live stream goes, one of :data:`~vision_artic.live.viewer.VIEWER_MODES`.
+    connect_url : str or None
+        The viewer's gRPC URL with ``viewer="connect"``.
+    progress : bool or None
+        Progress bar on stderr; None: only on a terminal.
+    """
+
+    track: TrackConfig = field(default_factory=TrackConfig)
+    grouping: GroupingConfig = field(default_factory=video_grouping_config)
+    learn: LearnConfig = field(default_factory=LearnConfig)
+    static_camera: bool = False
+    update_every_s: float = DEFAULT_UPDATE_EVERY_S
+    realtime: bool = False
+    viewer: str = "auto"
+    connect_url: str | None = None
+    progress: bool | None = None
+
+    def validate(self) -> None:
+        """Check every setting; VisionArticError with one line naming the first bad one."""
+        self.track.validate()
+        self.grouping.validate()
+        self.learn.validate()
+        if not (np.isfinite(self.update_every_s) and self.update_every_s > 0):
+            raise VisionArticError(f"update_every_s must be a positive number of seconds, "
+                                   f"got {self.update_every_s!r}")
+        if self.viewer not in VIEWER_MODES:
+            raise VisionArticError(f"viewer must be one of {', '.join(VIEWER_MODES)}, "
+                                   f"got {self.viewer!r}")
+        if self.viewer == "connect" and not self.connect_url:
+            raise VisionArticError("viewer 'connect' needs connect_url (a gRPC URL)")
+
+
+@dataclass
+class LiveStats:
+    """What a live run measured (wall-clock seconds from ``time.perf_counter``).
+
+    Attributes
+    ----------
+    frames_read, frames_tracked, frames_dropped : int
+        Frames the source delivered, that were tracked, that were dropped unseen.
+    latency_s : list of float
+        Per tracked frame, seconds from its arrival to its poses logged (sent to the
+        viewer's stream when there is one, else estimated).
+    model_wall_s : list of float
+        Seconds after the start at which each live model arrived.
+    learns_skipped : int
+        Re-learns skipped because the previous one still ran.
+    wall_s : float
+        Seconds from the start to the end of tracking.
+    """
+
+    frames_read: int = 0
+    frames_tracked: int = 0
+    frames_dropped: int = 0
+    latency_s: list[float] = field(default_factory=list)
+    model_wall_s: list[float] = field(default_factory=list)
+    learns_skipped: int = 0
+    wall_s: float = 0.0
+
+
+@dataclass
+class LiveResult:
+    """What a live run wrote.
+
+    ``growth`` holds (last frame, model learned on the frames up to it) of each live
+    model; ``model`` is learned on every frame (None when there was too little to learn,
+    ``error`` says why); ``stopped`` is ``"end"``, ``"interrupted"`` or ``"lost"``.
+    """
+
+    outdir: Path
+    tracks: Tracks
+    model: KinematicModel | None
+    growth: list[tuple[int, KinematicModel]]
+    stats: LiveStats
+    stopped: str
+    rrd_path: Path | None = None
+    error: str | None = None
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, config: LiveConfig,
+             *, announce: Callable[[str], None] = _stderr) -> LiveResult:
+    """Track ``source`` live, re-learn as it goes, then write ``process``'s outputs.
+
+    Parameters
+    ----------
+    source : str
+        A camera index (``"0"``), a stream URL OpenCV opens, or a video file.
+    intrinsics : CameraIntrinsics
+        The camera; its image size must be the source's.
+    outdir : path
+        Receives ``tracks.csv``, ``model.json``, ``video.mp4`` and ``recording.rrd``.
+    config : LiveConfig
+        Validated here.
+    announce : callable
+        Called with each line about a new model (default: printed on stderr).
+
+    Raises
+    ------
+    SourceLost
+        The camera or stream was lost (after the outputs were written).
+    VisionArticError
+        Bad settings, a source that cannot be opened or has another size than the
+        calibration, no marker seen at all, or too little to learn (after the tracks and
+        the recording were written).
+    """
+    from vision_artic.live.capture import CaptureWriter
+    from vision_artic.live.viewer import LiveStream, open_viewer_stream
+    from vision_artic.tracking.track import MarkerTracker
+
+    config.validate()
+    outdir = Path(outdir)
+    src = LiveSource(source, realtime=config.realtime)
+    try:
+        if (src.width, src.height) != (intrinsics.width, intrinsics.height):
+            raise VisionArticError(
+                f"{source}: frames are {src.width}x{src.height} but the calibration is for "
+                f"{intrinsics.width}x{intrinsics.height}; use the calibration of this camera "
+                "mode")
+        tracker = MarkerTracker(intrinsics, config.track, kind="video", source=str(source))
+        job = LearnJob(intrinsics, config.track, config.grouping, config.learn,
+                       config.static_camera)
+        outdir.mkdir(parents=True, exist_ok=True)
+        rec = open_viewer_stream(config.viewer, config.connect_url)
+    except BaseException:
+        src.stop()
+        raise
+    stream = LiveStream(rec, intrinsics) if rec is not None else None
+    learner = BackgroundLearner(job)
+    capture = CaptureWriter(outdir / "video.mp4", src.width, src.height, src.fps)
+    stats = LiveStats()
+    growth: list[tuple[int, KinematicModel]] = []
+    times: list[float] = []
+    stopped, lost = "end", None
+    bar = _progress_bar(config.progress, src.n_frames if not src.drops else None)
+    t_start = time.perf_counter()
+    next_learn = t_start + config.update_every_s
+    last_model: KinematicModel | None = None
+    src.start()
+    try:
+        while True:
+            frame = src.get()
+            now = time.perf_counter()
+            if frame is not None:
+                i = stats.frames_tracked
+                det, poses = tracker.add_frame(i, frame.time_s, frame.image)
+                if stream is not None:
+                    stream.log_poses(i, frame.time_s, det, poses)
+                stats.latency_s.append(time.perf_counter() - frame.arrival)
+                if stream is not None:
+                    stream.log_image(i, frame.time_s, frame.image)
+                capture.write(frame.image, frame.time_s)
+                times.append(frame.time_s)
+                stats.frames_tracked += 1
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(dropped=src.frames_dropped, refresh=False)
+            elif src.finished:
+                break
+            done = learner.poll()
+            if done is not None:
+                f, model, why = done
+                if model is None:
+                    log.info("no model at frame %d yet: %s", f, why)
+                else:
+                    stats.model_wall_s.append(time.perf_counter() - t_start)
+                    growth.append((f, model))
+                    for line in model_changes(last_model, model):
+                        announce(f"live: frame {f} ({times[f]:.1f} s): {line}")
+                    last_model = model
+                    if stream is not None:
+                        stream.log_model(f, times[f], model)
+            if now >= next_learn and stats.frames_tracked:
+                next_learn = now + config.update_every_s
+                if not learner.busy and len(tracker):
+                    tracks = tracker.finish()
+                    learner.submit(tracks, int(tracks.frame.max()))
+                else:
+                    learner.skipped += 1
+    except KeyboardInterrupt:
+        stopped = "interrupted"
+    except SourceLost as exc:
+        stopped, lost = "lost", exc
+    finally:
+        stats.wall_s = time.perf_counter() - t_start
+        src.stop()
+        learner.close()
+        if bar is not None:
+            bar.close()
+        if stream is not None:
+            stream.close()
+        video = capture.close()
+    stats.frames_read, stats.frames_dropped = src.frames_read, src.frames_dropped
+    stats.learns_skipped = learner.skipped
+    try:
+        result = _write_outputs(source, intrinsics, outdir, tracker.finish(), job, growth,
+                                video, stats, stopped)
+    except VisionArticError as exc:
+        if lost is None:
+            raise
+        raise SourceLost(f"{lost}; {exc}") from None
+    if lost is not None:
+        raise SourceLost(f"{lost}; wrote what was recorded to {outdir}")
+    return result
+
+
+def _progress_bar(progress: bool | None, total: int | None):
+    if progress is None:
+        progress = sys.stderr.isatty()
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="frame", desc="live", file=sys.stderr, dynamic_ncols=True)
+
+
+def _write_outputs(source: str, intrinsics: CameraIntrinsics, outdir: Path, tracks: Tracks,
+                   job: LearnJob, growth: list[tuple[int, KinematicModel]],
+                   video: Path | None, stats: LiveStats, stopped: str) -> LiveResult:
+    """tracks.csv, then model.json (learned on every frame), then recording.rrd."""
+    from vision_artic.io.model_file import write_model
+    from vision_artic.io.tracks import write_tracks
+    from vision_artic.learning.learn import learn
+    from vision_artic.recording.writer import write_process_recording, write_track_recording
+
+    write_tracks(outdir / "tracks.csv", tracks)
+    rrd = outdir / "recording.rrd"
+    if len(tracks) == 0:
+        write_track_recording(rrd, video, intrinsics, tracks)
+        raise VisionArticError(f"{source}: no markers of {job.track.dictionary} were seen in "
+                               f"{stats.frames_tracked} frames; check --dict and the camera")
+    try:
+        grouping, parts = parts_from_tracks(tracks, job)
+        model = learn(parts, job.learn)
+    except VisionArticError as exc:
+        write_track_recording(rrd, video, intrinsics, tracks)
+        raise VisionArticError(f"{exc} (tracks.csv and recording.rrd written to {outdir})"
+                               ) from None
+    write_model(outdir / "model.json", model)
+    write_process_recording(rrd, video, intrinsics, tracks, model, part_tracks=parts,
+                            groups=grouping.groups_, growth=growth or None)
+    return LiveResult(outdir, tracks, model, growth, stats, stopped, rrd)
+
+
+__all__ = ["LiveConfig", "LiveResult", "LiveStats", "run_live"]

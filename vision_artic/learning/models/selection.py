@@ -56,10 +56,11 @@ Decisions (Sturm et al. 2009, III.B-C):
 - The winner (``one_se_rule``, default): the simplest candidate whose cost exceeds the
   lowest by at most one standard error (see :func:`_simplest_within_one_se`). Between
   candidates of the same latent dimension that error is measured on the pair: the two
-  models' held-out log-likelihoods of each observation (first repeat of the folds),
-  paired, their difference's standard deviation over sqrt(n / tau), tau its
-  autocorrelation time (successive poses share tracker errors, so n poses are fewer
-  independent observations); a non-parametric model must also not predict the
+  models' held-out log-likelihoods of each observation (first repeat of the folds,
+  recorded while cross-validating: no model is fitted again for it), paired, their
+  difference's standard deviation over sqrt(n / tau), tau its autocorrelation time
+  (successive poses share tracker errors, so n poses are fewer independent
+  observations); a non-parametric model must also not predict the
   positions worse than a parametric one (else the orientations disagree with the
   positions, and the positions decide). Across latent dimensions it is the standard
   error of the lowest cost over the folds, at most ``ONE_SE_CAP``.
@@ -251,6 +252,12 @@ class CandidateResult:
         Standard error of ``cost`` over the folds, nats per held-out observation.
     fold_costs : list of float
         The cost of each fold, nats per held-out observation.
+    held_out : ndarray of shape (n,) or None
+        Log-likelihood of every observation of the pair (time order) in the first
+        repeat of the folds, where it was held out once: the selection's likelihood of
+        the pose, nats (None unless the candidate was scored on every fold).
+    held_out_position : ndarray of shape (n,) or None
+        The same for the observation's position alone.
     """
 
     type: str
@@ -266,6 +273,8 @@ class CandidateResult:
     bound: float = math.nan
     cost_se: float = math.nan
     fold_costs: list[float] = field(default_factory=list, repr=False)
+    held_out: np.ndarray | None = field(default=None, repr=False, compare=False)
+    held_out_position: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -386,6 +395,8 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
         except Exception as exc:  # the folds then choose their own
             logger.info("candidate %s (d=%d): no shared fold settings (%s)", type_name,
                         dof, exc)
+    positions = make_model(type_name, dof, dataclasses.replace(config, position_only=True))
+    held, held_pos = np.full(n, np.nan), np.full(n, np.nan)
     nll, pen, ep, er, k = [], [], [], [], []
     for f, (train, test) in enumerate(splits):
         train = _fit_subset(type_name, train, config, cv=True)
@@ -416,6 +427,8 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
             res.failed = "non-finite log-likelihood"
             logger.info("candidate %s (d=%d) skipped: %s", type_name, dof, res.failed)
             return res
+        if f < config.folds:  # the first repeat holds every observation out once
+            held[test], held_pos[test] = ll, positions.log_obs(e_p, e_r)
         n_params = model.effective_n_params()
         nll.append(-float(np.mean(ll)))
         pen.append(complexity_penalty(dof, n_params, len(train), len(test)))
@@ -430,6 +443,7 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
                    if len(fold_costs) > 1 else 0.0)
     res.error_position, res.error_orientation = float(np.mean(ep)), float(np.mean(er))
     res.n_params = float(np.mean(k))
+    res.held_out, res.held_out_position = held, held_pos
     return res
 
 
@@ -489,27 +503,16 @@ def held_out_log_likelihood(type_name: str, dof: int, parent_T_child: np.ndarray
     position alone: the candidate fitted as in :func:`cross_validate` on the other
     folds of the first repeat of :func:`cv_splits` (each observation held out once),
     each observation at its most likely latent value. With ``position_only`` the two
-    are the same."""
-    T = parent_T_child
-    n = len(T)
-    proto = make_model(type_name, dof, config, cv=True)
-    positions = make_model(type_name, dof, dataclasses.replace(config, position_only=True))
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        if config.reuse_embedding:
-            try:
-                proto = proto.for_subsets_of(T[_fit_subset(type_name, np.arange(n), config,
-                                                           cv=True)])
-            except Exception:  # the folds then choose their own, as in cross_validate
-                pass
-        ll, ll_pos = np.empty(n), np.empty(n)
-        for train, test in cv_splits(n, config)[:config.folds]:
-            model = clone(proto).fit(T[_fit_subset(type_name, train, config, cv=True)])
-            e_p, e_r = model.residuals(T[test])
-            ll[test] = (model.log_obs(e_p, e_r) if config.likelihood == "max"
-                        else _score(model, T[test], config))
-            ll_pos[test] = positions.log_obs(e_p, e_r)
-    return ll, ll_pos
+    are the same. (:func:`cross_validate` records them as ``held_out`` and
+    ``held_out_position``; this scores the first repeat alone.)
+
+    Raises ValueError when the candidate cannot be scored on these folds.
+    """
+    res = cross_validate(type_name, dof, parent_T_child,
+                         dataclasses.replace(config, repeats=1))
+    if not res.ok:
+        raise ValueError(f"candidate {type_name} (d={dof}) not scored: {res.failed}")
+    return res.held_out, res.held_out_position
 
 
 #: Largest tolerance of the one-standard-error rule between candidates of different
@@ -559,12 +562,11 @@ def _simplest_within_one_se(T: np.ndarray, config: SelectionConfig,
       (Between parametric models positions are no fair referee: a hinge near its axis
       shows its turn in the orientations alone.)
     """
-    cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
     def held_out(i: int) -> tuple[np.ndarray, np.ndarray]:
-        if i not in cache:
-            cache[i] = held_out_log_likelihood(results[i].type, results[i].dof, T, config)
-        return cache[i]
+        r = results[i]
+        if r.held_out is None or r.held_out_position is None:
+            raise ValueError("no held-out log-likelihoods recorded")
+        return r.held_out, r.held_out_position
 
     ok = list(ok)
     while True:

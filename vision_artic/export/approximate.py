@@ -98,9 +98,10 @@ def _mean_errors(model: LinkModel | PlanarJoint, T: np.ndarray, position_only: b
 def _own_errors(link: Link) -> tuple[float, float]:
     """The link's mean held-out error (m, rad); its residuals where MODEL.json has none."""
     stated = [(link.error or {}).get(k) for k in ("position", "orientation")]
-    fitted = _mean_errors(link.model, link.fit_poses, bool(link.model.position_only))
-    return tuple(float(s) if s is not None and math.isfinite(s) else f
-                 for s, f in zip(stated, fitted, strict=True))
+    position_only = bool(link.model.position_only)
+    if all(s is not None and math.isfinite(s) for s in stated[:1 if position_only else 2]):
+        return float(stated[0]), (math.nan if position_only else float(stated[1]))
+    return _mean_errors(link.model, link.fit_poses, position_only)
 
 
 def _ratio(err: tuple[float, float], own: tuple[float, float]) -> float:

@@ -16,8 +16,8 @@
   ``<child>_hinge__<child>`` carries the part (``hinge_T_child``). A revolute or
   prismatic joint exported as such takes the MODEL.json latent value (radians, metres),
   its limits the observed range.
-- A link that closes a loop (a second parent of a part) has no place in URDF's tree:
-  it is left out, with a note.
+- A link that closes a loop (to a part an earlier link of ``model.links`` already
+  placed) has no place in URDF's tree: it is left out, with a note.
 
 The forward kinematics of the result reproduce the model's ``root_T_part`` for every
 configuration of its revolute, prismatic and fixed links.
@@ -110,21 +110,7 @@ class UrdfModel:
 
 def urdf_model(model: KinematicModel, name: str) -> UrdfModel:
     """The URDF links and joints of ``model`` (see the module docstring); robot ``name``."""
-    children = defaultdict(list)
-    for lk in model.links:
-        children[lk.parent].append(lk)
-    placed, order, notes = {model.root}, [], []
-    queue = [model.root]
-    while queue:  # breadth-first from the root: a second parent closes a loop
-        part = queue.pop(0)
-        for lk in children[part]:
-            if lk.child in placed:
-                notes.append(f"{lk.parent}-{lk.child}: {lk.type} link closes a loop; a URDF "
-                             "is a tree: left out")
-                continue
-            placed.add(lk.child)
-            order.append(lk)
-            queue.append(lk.child)
+    order, notes = _tree_links(model)
     joints: list[UrdfJoint] = []
     for lk in order:
         new = _link_joints(lk)
@@ -139,6 +125,27 @@ def urdf_model(model: KinematicModel, name: str) -> UrdfModel:
         if f"{part}_hinge" in attach:
             links.append(UrdfLink(f"{part}_hinge"))
     return UrdfModel(name, links, joints, notes, model.source)
+
+
+def _tree_links(model: KinematicModel) -> tuple[list[Link], list[str]]:
+    """The links of the tree, breadth-first from the root, and a note per link left out:
+    a link to a part that an earlier link (or the root) already placed closes a loop."""
+    placed, children, notes = {model.root}, defaultdict(list), []
+    for lk in model.links:
+        if lk.child in placed:
+            notes.append(f"{lk.parent}-{lk.child}: {lk.type} link closes a loop; a URDF is "
+                         "a tree: left out")
+        else:
+            placed.add(lk.child)
+            children[lk.parent].append(lk)
+    order, queue = [], [model.root]
+    while queue:
+        for lk in children.pop(queue.pop(0), []):
+            order.append(lk)
+            queue.append(lk.child)
+    notes += [f"{lk.parent}-{lk.child}: {lk.type} link not connected to the root "
+              f"{model.root}: left out" for lks in children.values() for lk in lks]
+    return order, notes
 
 
 def _link_joints(lk: Link) -> list[UrdfJoint]:

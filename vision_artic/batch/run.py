@@ -1,0 +1,171 @@
+"""Run a batch on Dask: one ``process`` per video, on a LocalCluster or a cluster.
+
+The driver (this process) skips complete videos, submits the others (as many at a time as
+the workers have threads, so that a worker that dies takes down only the video it was
+running), rewrites the summary as each one finishes and turns every way a video can end
+into its row: done, bad input (``error``), an internal error or a worker lost too often
+(``failed``; the scheduler re-runs a video whose worker died, up to Dask's
+``distributed.scheduler.allowed-failures`` times), or ``cancelled`` by Ctrl-C, which
+cancels the rest and keeps what finished.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import logging
+import os
+import sys
+import uuid
+from pathlib import Path
+
+from vision_artic.batch.inputs import BatchJob
+from vision_artic.batch.record import cached_row, settings_of
+from vision_artic.batch.summary import SummaryRow, write_summary
+from vision_artic.batch.task import job_config, process_job
+from vision_artic.errors import VisionArticError
+from vision_artic.pipeline import ProcessConfig
+
+log = logging.getLogger(__name__)
+
+
+def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessConfig,
+              calib: str | os.PathLike, *, workers: int | None = None,
+              scheduler: str | None = None, memory_limit: str | float = "auto",
+              progress: bool | None = None) -> list[SummaryRow]:
+    """Process every job's video into ``outdir/<job.name>/`` and return the rows.
+
+    Parameters
+    ----------
+    jobs : list of BatchJob
+        The videos (see :func:`vision_artic.batch.inputs.collect_jobs`).
+    outdir : path
+        Receives one folder per video and ``summary.csv`` / ``summary.md``, rewritten
+        (atomically) before the first video and after each one.
+    config : ProcessConfig
+        The settings of every video (a job's own list-file line replaces its part).
+    calib : path
+        The calibration of the videos whose line names none.
+    workers : int or None
+        Worker processes of the LocalCluster, one thread each (default: one per CPU, at
+        most one per video to process); ignored with ``scheduler``.
+    scheduler : str or None
+        Address of a running Dask scheduler (``tcp://host:8786``) to use instead of a
+        LocalCluster; its workers must see the same paths.
+    memory_limit : str or float
+        Memory of each LocalCluster worker (Dask's: ``"4GB"``, bytes, or ``"auto"``, the
+        machine's memory shared out); a worker above it is restarted and its video
+        re-run, then reported.
+    progress : bool or None
+        A bar over the videos on stderr; None: only on a terminal.
+    """
+    config.validate()
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    rows = [SummaryRow(j.video) for j in jobs]
+    todo: list[tuple[int, BatchJob, ProcessConfig, str]] = []
+    for i, job in enumerate(jobs):
+        cfg = job_config(job, config)
+        cal = str(Path(job.calib or calib).absolute())
+        cached = cached_row(outdir / job.name, job.video, settings_of(cfg, cal))
+        if cached is None:
+            todo.append((i, job, cfg, cal))
+        else:
+            rows[i] = cached
+    write_summary(outdir, rows)
+    log.info("%d videos, %d complete already", len(jobs), len(jobs) - len(todo))
+    if not todo:
+        return rows
+
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(_quiet_dask())
+        client = _client(stack, scheduler, workers or min(os.cpu_count() or 1, len(todo)),
+                         memory_limit)
+        run_id = uuid.uuid4().hex[:8]
+        waiting = collections.deque(todo)
+        index: dict = {}
+        running = as_completed()
+
+        def submit_next() -> None:
+            i, job, cfg, cal = waiting.popleft()
+            fut = client.submit(process_job, job, str(outdir), cfg, cal, pure=False,
+                                key=f"process-{job.name}-{run_id}")
+            index[fut] = i
+            running.add(fut)
+
+        def top_up() -> None:  # as many videos in flight as the workers have threads
+            while waiting and running.count() < max(1, sum(client.nthreads().values())):
+                submit_next()
+
+        bar = stack.enter_context(tqdm(
+            total=len(jobs), initial=len(jobs) - len(todo), unit="video", desc="batch",
+            file=sys.stderr, disable=not (sys.stderr.isatty() if progress is None
+                                          else progress)))
+        try:
+            top_up()
+            for fut in running:
+                i = index[fut]
+                rows[i] = _row(fut, jobs[i])
+                write_summary(outdir, rows)
+                bar.set_postfix_str(f"{jobs[i].name}: {rows[i].status}")
+                bar.update()
+                top_up()
+        except KeyboardInterrupt:
+            client.cancel(list(index))
+            for r in rows:
+                if r.status == "pending":
+                    r.status, r.error = "cancelled", "interrupted before it finished"
+            write_summary(outdir, rows)
+            raise
+    return rows
+
+
+def _client(stack: contextlib.ExitStack, scheduler: str | None, workers: int,
+            memory_limit: str | float):
+    """A Dask client of the scheduler at ``scheduler``, or of a new LocalCluster of
+    ``workers`` processes with one thread each; closed with ``stack``."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            return stack.enter_context(Client(scheduler, timeout="10s"))
+        except (OSError, TimeoutError) as exc:
+            raise VisionArticError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+    cluster = stack.enter_context(LocalCluster(
+        n_workers=workers, threads_per_worker=1, processes=True, memory_limit=memory_limit,
+        dashboard_address=":0", silence_logs=logging.ERROR))
+    client = stack.enter_context(Client(cluster))
+    log.info("Dask dashboard at %s", client.dashboard_link)
+    return client
+
+
+@contextlib.contextmanager
+def _quiet_dask():
+    """Dask's own log records (cluster start, worker restarts) only with ``-v`` (when the
+    root logger lets INFO records through); its errors always."""
+    dask_log = logging.getLogger("distributed")
+    level = dask_log.level
+    if not logging.getLogger().isEnabledFor(logging.INFO):
+        dask_log.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        dask_log.setLevel(level)
+
+
+def _row(fut, job: BatchJob) -> SummaryRow:
+    """The row of a finished future: its result, or why there is none."""
+    from distributed import KilledWorker
+
+    try:
+        return fut.result()
+    except KilledWorker:
+        return SummaryRow(job.video, "failed", error="its worker died every time it was "
+                          "run (killed, or over its memory limit)")
+    except Exception as exc:  # a bug on this video: reported, the others go on
+        log.error("%s: internal error", job.video, exc_info=exc)
+        return SummaryRow(job.video, "failed", error=f"internal error: {type(exc).__name__}: "
+                          f"{str(exc).splitlines()[0] if str(exc) else ''}".rstrip(": "))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -129,3 +131,49 @@ def test_fisheye_calibration_of_rendered_views(tmp_path, capsys):
     rays = np.c_[(ideal - cam.K[:2, 2]) / cam.K[0, 0], np.ones(len(uv))]
     d = np.linalg.norm(est.project_points(rays) - uv, axis=1)
     assert np.median(d) < 0.5 and d.max() < 1.0
+
+
+def test_coverage_report_of_the_shipped_set_and_real_images(data_dir, tmp_path, capsys):
+    """The shipped rendered set covers the image and tilts both ways: no warning. OpenCV's
+    four real images (board in the middle, seen from above): the image's corners and
+    left/right tilts are missing, and the warnings say so."""
+    shipped = Path(__file__).resolve().parents[1] / "calib" / "charuco_720p"
+    res = calibrate_charuco(shipped, CalibrationConfig((5, 7), 0.04, 0.03, "DICT_6X6_250"))
+    rep = res.report
+    assert rep.warnings == [] and rep.covered_fraction == 1.0
+    assert [v.frame for v in rep.views] == res.frames
+    assert max(v.yaw_deg for v in rep.views) > 20 and min(v.yaw_deg for v in rep.views) < -20
+    assert all(0 < v.rms_px < 0.5 for v in rep.views)
+    imgs = str(data_dir / "opencv_aruco" / "img_0[0-3].jpg")
+    rc = main(["calibrate", imgs, "-o", str(tmp_path / "c.yaml"), "--square-size", "0.04",
+               "--marker-size", "0.02", "--dict", "DICT_6X6_250"])
+    out, err = capsys.readouterr()
+    assert rc == 0 and "coverage: board corners reached" in out and "per-view RMS" in out
+    assert "top-left, top-right, bottom-left, bottom-right corner(s)" in err
+    assert "turn the board left/right" in err
+    assert "turn the board up/down" not in err       # they are seen from above, 21-25 deg
+
+
+def test_bad_view_named(tmp_path):
+    from vision_artic.tracking.calibrate import ViewReport, _coverage_warnings
+
+    views = [ViewReport(i, 0.1, 24, 30.0, 25.0 * (-1) ** i, 25.0 * (-1) ** (i // 2))
+             for i in range(8)]
+    views[5].rms_px = 1.2
+    grid = np.ones((5, 5), int)
+    (warning,) = _coverage_warnings(grid, views)
+    assert "frame 5 1.20 px" in warning
+
+
+def test_video_examined_at_most_max_frames(tmp_path):
+    shipped = sorted((Path(__file__).resolve().parents[1] / "calib" / "charuco_720p")
+                     .glob("*.jpg"))
+    video = tmp_path / "board.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (1280, 720))
+    for f in shipped:
+        writer.write(cv2.imread(str(f)))
+    writer.release()
+    res = calibrate_charuco(video, CalibrationConfig((5, 7), 0.04, 0.03, "DICT_6X6_250"),
+                            max_frames=6)
+    assert res.n_candidates == 6 and all(f % 3 == 0 for f in res.frames)
+    assert abs(res.intrinsics.fx / 900 - 1) < 0.02

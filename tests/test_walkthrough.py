@@ -41,12 +41,12 @@ def write_views(folder: Path, images: list[np.ndarray]) -> None:
 
 def test_print_calibrate_track(tmp_path, capsys):
     camera = Camera(read_calibration(ROOT / "calib" / "camera_720p.yaml"))
-    board_args = ["--squares", "5x7", "--square-size", "0.035", "--marker-size", "0.026",
+    board_args = ["--squares", "5x7", "--square-size", "0.033", "--marker-size", "0.025",
                   "--dict", "DICT_6X6_250"]
     assert main(["print", "board", *board_args, "-o", str(tmp_path / "board.pdf")]) == 0
     page, size_m = rasterised(tmp_path / "board.pdf")
-    origin = board_page((5, 7), 0.035, 0.026, "DICT_6X6_250").board_origin_m
-    poses = board_page_poses(camera, (5, 7), 0.035, origin, n_views=14, seed=4)
+    origin = board_page((5, 7), 0.033, 0.025, "DICT_6X6_250").board_origin_m
+    poses = board_page_poses(camera, (5, 7), 0.033, origin, n_views=14, seed=4)
     write_views(tmp_path / "board_views", render_page_views(camera, page, size_m, poses))
     calib = tmp_path / "camera.yaml"
     capsys.readouterr()
@@ -58,32 +58,32 @@ def test_print_calibrate_track(tmp_path, capsys):
     assert abs(est.fx / camera.intrinsics.fx - 1) < 0.01
     assert abs(est.fy / camera.intrinsics.fy - 1) < 0.01
 
-    assert main(["print", "markers", "--dict", "DICT_APRILTAG_36h11", "--ids", "0-3",
-                 "--size", "0.05", "-o", str(tmp_path / "markers.pdf")]) == 0
+    assert main(["print", "markers", "--dict", "DICT_APRILTAG_36h11", "--ids", "0-7",
+                 "--size", "0.06", "-o", str(tmp_path / "markers.pdf")]) == 0
     page, size_m = rasterised(tmp_path / "markers.pdf")
-    centres = marker_pages([0, 1, 2, 3], "DICT_APRILTAG_36h11", 0.05)[0].markers
+    centres = marker_pages(list(range(8)), "DICT_APRILTAG_36h11", 0.06)[0].markers
     rng = np.random.default_rng(5)
     poses = []
-    for _ in range(8):            # the page held 0.5-0.8 m away, turned up to 30 degrees
+    for _ in range(8):            # page 1 held 0.7-1 m away, turned up to 30 degrees
         T = np.eye(4)
         T[:3, :3] = Rotation.from_euler("xyz", rng.uniform(-30, 30, 3), degrees=True) \
             .as_matrix()
-        centre = np.r_[rng.uniform(-0.05, 0.05, 2), rng.uniform(0.5, 0.8)]
+        centre = np.r_[rng.uniform(-0.05, 0.05, 2), rng.uniform(0.7, 1.0)]
         T[:3, 3] = centre - T[:3, :3] @ np.r_[size_m[0] / 2, size_m[1] / 2, 0.0]
         poses.append(T)
     write_views(tmp_path / "marker_views", render_page_views(camera, page, size_m, poses,
                                                              seed=1))
     tracks_csv = tmp_path / "tracks.csv"
     assert main(["track", str(tmp_path / "marker_views"), "--calib", str(calib),
-                 "--dict", "DICT_APRILTAG_36h11", "--marker-size", "0.05",
+                 "--dict", "DICT_APRILTAG_36h11", "--marker-size", "0.06",
                  "-o", str(tracks_csv)]) == 0
     tracks = read_tracks(tracks_csv)
-    assert sorted(set(tracks.marker.tolist())) == [0, 1, 2, 3]
-    printed = np.linalg.norm(np.subtract(centres[0], centres[3]))
+    assert sorted(set(tracks.marker.tolist())) == sorted(centres) == [0, 1, 2, 3, 4, 5]
+    printed = np.linalg.norm(np.subtract(centres[0], centres[5]))
     pos = {(int(f), int(m)): p for f, m, p in zip(tracks.frame, tracks.marker,
                                                   tracks.position, strict=True)}
     for f in range(len(poses)):
-        measured = np.linalg.norm(pos[f, 0] - pos[f, 3])
+        measured = np.linalg.norm(pos[f, 0] - pos[f, 5])
         assert abs(measured / printed - 1) < 0.01, (f, measured, printed)
         # and where the camera put it: the page pose's marker centre, within 1% of the range
         truth = (poses[f] @ np.r_[centres[0][0], centres[0][1], 0.0, 1.0])[:3]

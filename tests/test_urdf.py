@@ -15,6 +15,7 @@ import sys
 import numpy as np
 import pytest
 import yourdfpy
+from scipy.spatial.transform import Rotation
 
 from vision_artic import sim
 from vision_artic.cli.main import main
@@ -25,6 +26,7 @@ from vision_artic.io.model_file import read_model, write_model
 from vision_artic.io.tracks import write_tracks
 from vision_artic.io.urdf import urdf_xml, write_urdf
 from vision_artic.learning.learn import LearnConfig, learn
+from vision_artic.learning.models.rigid import RigidLink
 from vision_artic.learning.models.selection import SelectionConfig
 
 MAX_POSITION_ERROR_M = 1e-4  # 0.1 mm
@@ -218,6 +220,21 @@ def test_a_loop_closing_link_is_left_out(yard_stick):
     assert urdf.notes == ["p0-p2: rotational link closes a loop; a URDF is a tree: left out"]
     assert [j.name for j in urdf.joints] == [j.name for j in urdf_model(model, "x").joints]
     assert "<!-- p0-p2: rotational link closes a loop" in urdf_xml(urdf)
+
+
+def test_a_fixed_joint_at_pitch_90_degrees_keeps_its_pose(yard_stick, tmp_path, recwarn):
+    # rpy at gimbal lock: the angles are not unique but still give the rotation
+    _, model = yard_stick
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", [0.3, np.pi / 2, 0.2]).as_matrix()
+    T[:3, 3] = [0.1, -0.2, 0.3]
+    rigid = RigidLink().fit(np.stack([T, T]))
+    lk = dataclasses.replace(model.links[0], model=rigid, fit_poses=np.stack([T, T]))
+    two = dataclasses.replace(model, parts=["p0", "p1"], links=[lk])
+    _, _, robot = _export(two, tmp_path)
+    pos, rot = pose_errors(robot.get_transform(frame_to="p1", frame_from="p0")[None], T[None])
+    assert pos[0] < 1e-12 and rot[0] < 1e-6
+    assert not [w for w in recwarn if "Gimbal" in str(w.message)]
 
 
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys):

@@ -70,8 +70,12 @@ def approximate_link(link: Link) -> Approximation:
             f"joint; the nearest, {joint_type}, has {_describe(err)} on its {len(T)} "
             f"observations against its own {_describe(own)} ({ratio:.2f}x")
     if ratio <= EXPLAINS_FACTOR:
-        return Approximation(joint_type, model, None,
-                             f"{what}, within {EXPLAINS_FACTOR:g}x): exported as {joint_type}")
+        note = f"{what}, within {EXPLAINS_FACTOR:g}x): exported as {joint_type}"
+        if joint_type == "planar":
+            c = model.project(T)
+            note += (f", observed x {_interval(c[:, 0])} m, y {_interval(c[:, 1])} m, "
+                     f"theta {_interval(c[:, 2])} rad")
+        return Approximation(joint_type, model, None, note)
     q = np.median(link.model.project(T), axis=0)
     return Approximation("fixed", None, link.model.forward(q[None])[0],
                          f"{what}, over {EXPLAINS_FACTOR:g}x): exported as fixed at the "
@@ -114,6 +118,10 @@ def _ratio(err: tuple[float, float], own: tuple[float, float]) -> float:
 def _describe(err: tuple[float, float]) -> str:
     text = f"{1000 * err[0]:.1f} mm"
     return text if not math.isfinite(err[1]) else f"{text}, {math.degrees(err[1]):.2f} deg"
+
+
+def _interval(v: np.ndarray) -> str:
+    return f"[{np.min(v):.3g}, {np.max(v):.3g}]"
 
 
 def _latent(q: np.ndarray) -> str:

@@ -13,6 +13,7 @@ the header comment.
 from __future__ import annotations
 
 import os
+import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -90,7 +91,9 @@ def _comment(text: str) -> str:
 
 
 def _origin(parent: ET.Element, T: np.ndarray) -> None:
-    rpy = Rotation.from_matrix(T[:3, :3]).as_euler("xyz")
+    with warnings.catch_warnings():  # at pitch +-90 deg the angles still give the rotation
+        warnings.filterwarnings("ignore", message="Gimbal lock detected")
+        rpy = Rotation.from_matrix(T[:3, :3]).as_euler("xyz")
     ET.SubElement(parent, "origin", xyz=_vec(T[:3, 3]), rpy=_vec(rpy))
 
 

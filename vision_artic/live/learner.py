@@ -3,10 +3,12 @@
 :func:`learn_from_tracks` is ``process``'s path from tracks to a model (parts by
 :func:`~vision_artic.parts.build_parts` with the video rigidity test, the static camera
 part with ``--static-camera``, then :func:`~vision_artic.learning.learn.learn`).
-:class:`BackgroundLearner` runs it in one worker process (spawned: the tracking
-process has threads and a rerun stream a fork would copy) at a lower scheduling
-priority, so learning never holds up tracking; while a learn runs, the next one is
-skipped rather than queued.
+:class:`BackgroundLearner` runs it in one worker process at a lower scheduling priority,
+so learning never holds up tracking; while a learn runs, the next one is skipped rather
+than queued. The worker is forked where the learner forks its own pair workers
+(:func:`~vision_artic.learning.learn.fork_workers`: Linux; 0.1 s, against seconds for a
+spawned interpreter's imports, which would delay the first model) and must then be
+created before the reader thread and the viewer stream start; elsewhere it is spawned.
 """
 
 from __future__ import annotations
@@ -111,7 +113,10 @@ class BackgroundLearner:
     def __init__(self, job: LearnJob) -> None:
         self.job = dataclasses.replace(
             job, learn=dataclasses.replace(job.learn, progress=False, n_jobs=1))
-        self._pool = mp.get_context("spawn").Pool(1, initializer=_init_worker)
+        from vision_artic.learning.learn import fork_workers
+
+        method = "fork" if fork_workers() else "spawn"
+        self._pool = mp.get_context(method).Pool(1, initializer=_init_worker)
         self._pending = None
         self._frame = -1
         #: Requests refused because a learn was still running.

@@ -103,6 +103,9 @@ class LiveStats:
         viewer's stream when there is one, else estimated).
     model_wall_s : list of float
         Seconds after the start at which each live model arrived.
+    images_skipped : int
+        Tracked frames whose image was not sent to the viewer because a newer frame
+        was already waiting (their poses were sent).
     learns_skipped : int
         Re-learns skipped because the previous one still ran.
     wall_s : float
@@ -114,6 +117,7 @@ class LiveStats:
     frames_dropped: int = 0
     latency_s: list[float] = field(default_factory=list)
     model_wall_s: list[float] = field(default_factory=list)
+    images_skipped: int = 0
     learns_skipped: int = 0
     wall_s: float = 0.0
 
@@ -174,22 +178,23 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
     config.validate()
     outdir = Path(outdir)
     src = LiveSource(source, realtime=config.realtime)
+    if (src.width, src.height) != (intrinsics.width, intrinsics.height):
+        src.stop()
+        raise VisionArticError(
+            f"{source}: frames are {src.width}x{src.height} but the calibration is for "
+            f"{intrinsics.width}x{intrinsics.height}; use the calibration of this camera mode")
+    job = LearnJob(intrinsics, config.track, config.grouping, config.learn,
+                   config.static_camera)
+    learner = BackgroundLearner(job)  # first: its worker may be forked (no threads yet)
     try:
-        if (src.width, src.height) != (intrinsics.width, intrinsics.height):
-            raise VisionArticError(
-                f"{source}: frames are {src.width}x{src.height} but the calibration is for "
-                f"{intrinsics.width}x{intrinsics.height}; use the calibration of this camera "
-                "mode")
         tracker = MarkerTracker(intrinsics, config.track, kind="video", source=str(source))
-        job = LearnJob(intrinsics, config.track, config.grouping, config.learn,
-                       config.static_camera)
         outdir.mkdir(parents=True, exist_ok=True)
         rec = open_viewer_stream(config.viewer, config.connect_url)
     except BaseException:
         src.stop()
+        learner.close()
         raise
     stream = LiveStream(rec, intrinsics) if rec is not None else None
-    learner = BackgroundLearner(job)
     capture = CaptureWriter(outdir / "video.mp4", src.width, src.height, src.fps)
     stats = LiveStats()
     growth: list[tuple[int, KinematicModel]] = []
@@ -210,8 +215,11 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
                 if stream is not None:
                     stream.log_poses(i, frame.time_s, det, poses)
                 stats.latency_s.append(time.perf_counter() - frame.arrival)
-                if stream is not None:
-                    stream.log_image(i, frame.time_s, frame.image)
+                if stream is not None:  # the image only when no newer frame waits
+                    if src.drops and src.pending:
+                        stats.images_skipped += 1
+                    else:
+                        stream.log_image(i, frame.time_s, frame.image)
                 capture.write(frame.image, frame.time_s)
                 times.append(frame.time_s)
                 stats.frames_tracked += 1

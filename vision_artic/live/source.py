@@ -191,6 +191,12 @@ class LiveSource:
             return frame
 
     @property
+    def pending(self) -> bool:
+        """A newer frame waits in the slot (the consumer is behind)."""
+        with self._cond:
+            return self._slot is not None
+
+    @property
     def finished(self) -> bool:
         """The reader stopped and every frame it read was taken."""
         with self._cond:

@@ -1,91 +1,247 @@
-"""Tracker accuracy against ground truth at 0.5, 1, 2 and 3 m: ours beside the baseline.
+"""Tracker accuracy against ground truth: ours beside plain OpenCV and AprilTag 3.
 
-Baseline: default ``ArucoDetector`` (no refinement) + the IPPE solution with the lower
-reprojection error. Ours: edge-line corners + temporal ambiguity resolution. Six 6 cm
-AprilTag 36h11 markers per distance swing slowly in front of the project's 720p camera
-(``vision_artic.render.default_camera``), rendered with noise. Prints one table.
+Scenes (``vision_artic.sim.scenes_tracking``, 6 cm AprilTag 36h11 markers, the project's
+720p camera ``vision_artic.render.default_camera``): six markers spread over the view at
+0.5, 1, 2 and 3 m; one marker nearly head-on at 1.8 m (``frontal``); a body carrying two
+markers nearly head-on at 1.8 m with a drawer below (``cabinet``); a marker sliding across
+the view 60 degrees off frontal (``window``). Each clip is rendered with sensor noise,
+encoded to H.264 and decoded again, as a user's video is; every method sees the same
+decoded frames.
 
-    python benchmarks/track_accuracy.py [--frames 30]
+- ``opencv``: default ``ArucoDetector`` + ``SOLVEPNP_IPPE_SQUARE``'s lower-error solution.
+- ``at3-d2``, ``at3-d1``: AprilTag 3 (``pupil_apriltags``, quad_decimate 2 and 1) on the
+  image undistorted by ``cv2.remap``, with its own pose estimate.
+- ``ours``: ``MarkerTracker`` with its defaults (the tracks ``vision-artic track``
+  writes).
+- ``ours cv``: the same with ``TrackConfig(smoothing="cv")`` (``smooth_track``: a
+  two-sided constant-velocity fit over +-7 frames).
+- ``ours+parts``: the markers of a multi-marker part at the pose its fused part pose
+  implies (``build_parts`` with ``process``'s video grouping: what the learner uses);
+  other markers as ``ours``. ``ours+parts cv``: from the ``ours cv`` tracks, the part
+  poses smoothed by ``smooth_track`` too.
+- ``oracle 0.1``, ``oracle 0.05``: the true corners plus Gaussian noise of 0.1 / 0.05 px,
+  IPPE and our ambiguity resolution: what four corners of that quality can give.
+
+Per method: detection rate (of the markers in view, facing the camera within 75 deg),
+median and 90th percentile position (mm) and orientation (deg) error, flips (> 10 deg).
+
+    python benchmarks/track_accuracy.py [--frames 60] [--scenes frontal,cabinet]
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import tempfile
+from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
+from common import table
 
-from vision_artic.geometry import pose_errors
+from vision_artic.geometry import marker_corners, pose_errors, transform_points, view_angles
+from vision_artic.parts.fusion import build_parts
+from vision_artic.pipeline import video_grouping_config
 from vision_artic.render import Rasterizer, default_camera, render_markers_image
-from vision_artic.tracking.config import DetectorConfig
+from vision_artic.render.video import VideoWriter, read_video_frames
+from vision_artic.sim.scenes_tracking import SCENES, SIZE
+from vision_artic.tracking.config import DetectorConfig, TrackConfig
 from vision_artic.tracking.detect import detect_markers, make_detector
-from vision_artic.tracking.poses import estimate_pose, resolve_ambiguity
+from vision_artic.tracking.poses import estimate_pose, resolve_ambiguity, smooth_track
+from vision_artic.tracking.track import MarkerTracker
 
-SIZE = 0.06
+#: OpenCV's marker frame in AprilTag 3's tag frame (pose_R maps tag to camera): x and z
+#: reversed (measured on frontal renders).
+AT_T_MARKER = np.diag([-1.0, 1.0, -1.0])
+FLIP_DEG = 10.0
+
+Poses = dict[tuple[int, int], np.ndarray]  # (frame, marker) -> cam_T_marker
 
 
-def scene(distance: float, i: int, n_frames: int) -> list:
-    rng = np.random.default_rng(int(distance * 10))
-    out = []
-    for k in range(6):
-        base = rng.uniform(-35, 35, 2)
-        a = 15 * np.sin(2 * np.pi * i / n_frames + k)
-        R = Rotation.from_euler("x", 180, degrees=True) * Rotation.from_euler(
-            "xyz", [base[0] + a, base[1] - a, 30 * k + i], degrees=True)
-        T = np.eye(4)
-        T[:3, :3] = R.as_matrix()
-        T[:3, 3] = [((k % 3) - 1) * 0.4 * distance, ((k // 3) - 0.5) * 0.3 * distance, distance]
-        out.append((k + 1, SIZE, T))
+def render_clip(cam, scene, n_frames: int, workdir: Path) -> tuple[list, Poses, set]:
+    """Decoded H.264 frames, the true poses, and the (frame, marker) keys in view."""
+    rast = Rasterizer(cam, 2)
+    truth: Poses = {}
+    in_view = set()
+    path = workdir / f"{scene.name}.mp4"
+    writer = VideoWriter(path, cam.width, cam.height, cam.fps)
+    for i in range(n_frames):
+        markers = scene.markers(i, n_frames)
+        writer.write(render_markers_image(cam, markers, supersample=2, noise=1.5, seed=i,
+                                          lighting=0.3, rasterizer=rast))
+        for m, size, T in markers:
+            truth[(i, m)] = T
+            uv = cam.project(transform_points(T, marker_corners(size)))
+            inside = np.all((uv >= 0) & (uv < [cam.width, cam.height]))
+            if inside and view_angles(T[None])[0] < np.deg2rad(75):
+                in_view.add((i, m))
+    writer.close()
+    return read_video_frames(path), truth, in_view
+
+
+def run_opencv(frames: list, cam) -> Poses:
+    det = make_detector(config=DetectorConfig(refinement="none"),
+                        parameters=cv2.aruco.DetectorParameters())
+    out: Poses = {}
+    for i, img in enumerate(frames):
+        d = detect_markers(img, det)
+        for m, c in zip(d.ids, d.corners, strict=True):
+            out[(i, int(m))] = estimate_pose(c, SIZE, cam.intrinsics).cam_T_marker[0]
     return out
 
 
+def _apriltag_worker(frames: list, cam, decimate: float, start: int, conn) -> None:
+    """Send ``(frame, [(tag id, cam_T_marker)])`` for ``frames[start:]``, then None."""
+    from pupil_apriltags import Detector
+
+    K, D = cam.intrinsics.camera_matrix, cam.intrinsics.dist_coeffs
+    mx, my = cv2.initUndistortRectifyMap(K, D, None, K, (cam.width, cam.height),
+                                         cv2.CV_32FC1)
+    det = Detector(families="tag36h11", quad_decimate=decimate)
+    params = (K[0, 0], K[1, 1], K[0, 2], K[1, 2])
+    for i in range(start, len(frames)):
+        gray = cv2.remap(cv2.cvtColor(frames[i], cv2.COLOR_BGR2GRAY), mx, my,
+                         cv2.INTER_LINEAR)
+        found = []
+        for tag in det.detect(gray, estimate_tag_pose=True, camera_params=params,
+                              tag_size=SIZE):
+            T = np.eye(4)
+            T[:3, :3] = tag.pose_R @ AT_T_MARKER
+            T[:3, 3] = tag.pose_t.reshape(3)
+            found.append((int(tag.tag_id), T))
+        conn.send((i, found))
+    conn.send(None)
+
+
+def run_apriltag(frames: list, cam, decimate: float) -> tuple[Poses, int]:
+    """AprilTag 3's poses, and the number of frames on which the library crashed.
+
+    Its pose estimate now and then corrupts the heap and aborts the process (a known
+    fault of ``estimate_tag_pose``), so it runs in a forked child that is restarted after
+    the frame it died on; such a frame counts as not detected.
+    """
+    ctx = multiprocessing.get_context("fork")
+    out: Poses = {}
+    crashed, start = 0, 0
+    while start < len(frames):
+        recv, send = ctx.Pipe(duplex=False)
+        child = ctx.Process(target=_apriltag_worker, args=(frames, cam, decimate, start, send))
+        child.start()
+        send.close()
+        done = False
+        try:
+            while (msg := recv.recv()) is not None:
+                i, found = msg
+                start = i + 1
+                out.update({(i, m): T for m, T in found})
+            done = True
+        except EOFError:
+            crashed += 1
+            start += 1
+        child.join()
+        if done:
+            break
+    return out, crashed
+
+
+def run_ours(frames: list, cam, smoothing: str = "none"):
+    tracker = MarkerTracker(cam.intrinsics, TrackConfig(marker_size_m=SIZE, smoothing=smoothing),
+                            kind="video")
+    for i, img in enumerate(frames):
+        tracker.add_frame(i, i / cam.fps, img)
+    return tracker.finish()
+
+
+def tracks_to_poses(tracks) -> Poses:
+    T = tracks.matrices()
+    return {(int(f), int(m)): T[k] for k, (f, m) in enumerate(zip(tracks.frame, tracks.marker,
+                                                                  strict=True))}
+
+
+def run_parts(tracks, cam, smooth: bool = False) -> Poses:
+    """Markers of multi-marker parts at their fused part pose (``smooth``: the part poses
+    through ``smooth_track``); the others as tracked."""
+    out = tracks_to_poses(tracks)
+    grouping, parts = build_parts(tracks, cam.intrinsics, SIZE, video_grouping_config())
+    for pid, group in zip(parts.ids, grouping.groups_, strict=True):
+        if len(group) < 2:
+            continue
+        poses = parts.poses[pid]
+        if smooth:
+            poses = smooth_track(parts.frames[pid], poses)
+        for f, cam_T_part in zip(parts.frames[pid], poses, strict=True):
+            for m in group:
+                if (int(f), m) in out:
+                    out[(int(f), m)] = cam_T_part @ grouping.part_T_marker_[m]
+    return out
+
+
+def run_oracle(truth: Poses, in_view: set, cam, sigma_px: float, seed: int) -> Poses:
+    rng = np.random.default_rng(seed)
+    by_marker: dict[int, list] = {}
+    for (i, m) in sorted(in_view):
+        uv = cam.project(transform_points(truth[(i, m)], marker_corners(SIZE)))
+        cand = estimate_pose(uv + rng.normal(0, sigma_px, uv.shape), SIZE, cam.intrinsics)
+        by_marker.setdefault(m, []).append((i, cand))
+    cfg = TrackConfig()
+    out: Poses = {}
+    for m, obs in by_marker.items():
+        frames = np.array([i for i, _ in obs])
+        cand = np.array([c.cam_T_marker for _, c in obs])
+        err = np.array([c.reproj_err for _, c in obs])
+        choice = resolve_ambiguity(frames, cand, err, cfg.sigma_px, cfg.sigma_rot_rad,
+                                   cfg.max_gap_frames)
+        for k, i in enumerate(frames):
+            out[(int(i), m)] = cand[k, choice[k]]
+    return out
+
+
+def score(est: Poses, truth: Poses, in_view: set) -> list:
+    keys = [k for k in est if k in truth]
+    if not keys:
+        return [0.0] + ["-"] * 5
+    dp, dr = pose_errors(np.array([est[k] for k in keys]), np.array([truth[k] for k in keys]))
+    dp, dr = dp * 1e3, np.degrees(dr)
+    rate = 100.0 * len(set(keys) & in_view) / max(len(in_view), 1)
+    return [f"{rate:.1f}", f"{np.median(dp):.2f}", f"{np.percentile(dp, 90):.2f}",
+            f"{np.median(dr):.3f}", f"{np.percentile(dr, 90):.2f}", int(np.sum(dr > FLIP_DEG))]
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--frames", type=int, default=30)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--scenes", default=",".join(SCENES),
+                    help=f"comma-separated, of {', '.join(SCENES)}")
     args = ap.parse_args()
     cam = default_camera()
-    rast = Rasterizer(cam, 2)
-    ours_det = make_detector(intrinsics=cam.intrinsics)
-    base_det = make_detector(config=DetectorConfig(refinement="none"),
-                             parameters=cv2.aruco.DetectorParameters())
-    print(f"{'dist':>5} {'method':>8} {'det%':>6} {'pos med':>8} {'p90':>7} {'max':>7} "
-          f"{'rot med':>8} {'p90':>6} {'max':>6} {'flips':>5}   (mm, deg)")
-    for dist in (0.5, 1.0, 2.0, 3.0):
-        obs = {"ours": {}, "baseline": {}}
-        n_vis = 0
-        gts = {}
-        for i in range(args.frames):
-            gt = scene(dist, i, args.frames)
-            n_vis += len(gt)
-            img = render_markers_image(cam, gt, supersample=2, noise=1.5, seed=i,
-                                       rasterizer=rast)
-            for name, det in (("ours", ours_det), ("baseline", base_det)):
-                d = detect_markers(img, det)
-                for mid, c in zip(d.ids, d.corners, strict=True):
-                    obs[name].setdefault(int(mid), []).append(
-                        (i, estimate_pose(c, SIZE, cam.intrinsics)))
-            for mid, _, T in gt:
-                gts[(i, mid)] = T
-        for name in ("ours", "baseline"):
-            dps, drs, n = [], [], 0
-            for mid, lst in obs[name].items():
-                frames = np.array([f for f, _ in lst])
-                cand = np.array([c.cam_T_marker for _, c in lst])
-                err = np.array([c.reproj_err for _, c in lst])
-                ch = (resolve_ambiguity(frames, cand, err) if name == "ours"
-                      else np.zeros(len(lst), int))
-                T = cand[np.arange(len(lst)), ch]
-                gt = np.array([gts[(f, mid)] for f in frames])
-                dp, dr = pose_errors(T, gt)
-                dps.append(dp)
-                drs.append(np.degrees(dr))
-                n += len(lst)
-            dp = np.concatenate(dps) * 1e3
-            dr = np.concatenate(drs)
-            print(f"{dist:5.1f} {name:>8} {100 * n / n_vis:6.1f} {np.median(dp):8.2f} "
-                  f"{np.percentile(dp, 90):7.2f} {dp.max():7.2f} {np.median(dr):8.3f} "
-                  f"{np.percentile(dr, 90):6.2f} {dr.max():6.1f} {int(np.sum(dr > 10)):5d}")
+    rows, notes = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.scenes.split(","):
+            scene = SCENES[name]
+            frames, truth, in_view = render_clip(cam, scene, args.frames, Path(tmp))
+            tracks = run_ours(frames, cam)
+            methods = {"opencv": run_opencv(frames, cam)}
+            for decimate in (2, 1):
+                methods[f"at3-d{decimate}"], n_crashed = run_apriltag(frames, cam, decimate)
+                if n_crashed:
+                    notes.append(f"{name}: AprilTag 3 (decimate {decimate}) crashed on "
+                                 f"{n_crashed} frame(s), counted as not detected")
+            methods["ours"] = tracks_to_poses(tracks)
+            smoothed = run_ours(frames, cam, "cv")
+            methods["ours cv"] = tracks_to_poses(smoothed)
+            if scene.bodies:
+                methods["ours+parts"] = run_parts(tracks, cam)
+                methods["ours+parts cv"] = run_parts(smoothed, cam, smooth=True)
+            for sigma in (0.1, 0.05):
+                methods[f"oracle {sigma:g}"] = run_oracle(truth, in_view, cam, sigma, 0)
+            for method, est in methods.items():
+                rows.append([name, method] + score(est, truth, in_view))
+    print(table(rows, ["scene", "method", "det%", "pos med", "p90", "rot med", "p90",
+                       "flips"]))
+    print("(position mm, orientation deg; flips: orientation off by more than "
+          f"{FLIP_DEG:g} deg)")
+    for note in notes:
+        print(note)
 
 
 if __name__ == "__main__":

@@ -7,8 +7,9 @@ observation along a marker's track by dynamic programming (Viterbi over the two
 choices): each choice costs its reprojection error, each step between consecutive
 observations costs the rotation change. Where the reprojection errors clearly differ
 the unary term decides; where they are ambiguous the track's continuity does.
-:func:`smooth_track` is an optional constant-velocity (alpha-beta) filter on SE(3)
-that restarts at gaps and jumps, so it never smooths across a flip.
+:func:`smooth_track` is an optional two-sided constant-velocity smoother on SE(3)
+(a local linear fit over a window of frames: no lag) that restarts at gaps and jumps,
+so it never smooths across a flip.
 
 All poses are ``cam_T_marker``: the marker's pose in the camera frame (OpenCV's marker
 frame: origin at the centre, x right, y up, z out of the face), metres.
@@ -174,10 +175,30 @@ def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np
     return choice
 
 
-def smooth_track(frames: np.ndarray, cam_T_marker: np.ndarray, alpha: float = 0.6,
-                 beta: float = 0.2, max_gap_frames: int = 5,
-                 reset_angle_rad: float = 0.35, reset_dist_m: float = 0.1) -> np.ndarray:
-    """Constant-velocity (alpha-beta) filter on SE(3) along one marker track.
+def _segments(frames: np.ndarray, T: np.ndarray, max_gap_frames: int,
+              reset_angle_rad: float, reset_dist_m: float) -> np.ndarray:
+    """Start index of the segment of each observation: a new one after a gap or a jump."""
+    if len(T) < 2:
+        return np.zeros(len(T), dtype=np.int64)
+    gap = np.diff(frames)
+    ang = rotation_angle(T[:-1, :3, :3], T[1:, :3, :3])
+    dist = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
+    cut = (gap > max_gap_frames) | (gap <= 0) | (ang > reset_angle_rad) | (dist > reset_dist_m)
+    starts = np.r_[0, np.flatnonzero(cut) + 1]
+    return starts[np.searchsorted(starts, np.arange(len(T)), side="right") - 1]
+
+
+def smooth_track(frames: np.ndarray, cam_T_marker: np.ndarray, half_window: int = 10,
+                 max_gap_frames: int = 5, reset_angle_rad: float = 0.35,
+                 reset_dist_m: float = 0.1) -> np.ndarray:
+    """Two-sided constant-velocity smoothing on SE(3) along one marker track.
+
+    Each pose is replaced by a local linear fit (a constant velocity, tricube weights)
+    of the positions and of the rotation vectors relative to it over the observations
+    within ``half_window`` frames on either side: steady motion comes out unchanged (no
+    lag, the fit is centred), noise shrinks by about ``sqrt(half_window)``. A track is
+    cut into independent segments at gaps and jumps, so a flip or a fast move is never
+    smoothed over.
 
     Parameters
     ----------
@@ -185,44 +206,37 @@ def smooth_track(frames: np.ndarray, cam_T_marker: np.ndarray, alpha: float = 0.
         Increasing frame indices.
     cam_T_marker : ndarray of shape (k, 4, 4)
         Poses, metres.
-    alpha, beta : float
-        Position and velocity gains (1, 0 returns the input). A constant-velocity
-        model does not lag behind steady motion.
+    half_window : int
+        Frames on either side that take part in each fit (0 returns the input).
     max_gap_frames, reset_angle_rad, reset_dist_m : float
-        The filter restarts after a gap, or when an observation jumps further than
-        this from the prediction (a flip or a fast move is never smoothed over).
+        A new segment starts after a gap longer than ``max_gap_frames``, or where
+        consecutive observations differ by more than ``reset_angle_rad`` radians or
+        ``reset_dist_m`` metres.
 
     Returns
     -------
     ndarray of shape (k, 4, 4)
-        Filtered poses; always proper rotations.
+        Smoothed poses; always proper rotations.
     """
+    frames = np.asarray(frames)
     T = np.asarray(cam_T_marker, dtype=np.float64)
     out = T.copy()
-    k = len(T)
-    if k == 0:
+    if len(T) < 3 or half_window < 1:
         return out
-    pos = T[0, :3, 3].copy()
-    rot = Rotation.from_matrix(T[0, :3, :3])
-    v_pos = np.zeros(3)
-    v_rot = np.zeros(3)  # rotation vector per frame, in the world (camera) frame
-    for i in range(1, k):
-        dt = int(frames[i] - frames[i - 1])
-        z_pos = T[i, :3, 3]
-        z_rot = Rotation.from_matrix(T[i, :3, :3])
-        p_pos = pos + v_pos * dt
-        p_rot = Rotation.from_rotvec(v_rot * dt) * rot
-        r_rot = (z_rot * p_rot.inv()).as_rotvec()
-        r_pos = z_pos - p_pos
-        if (dt > max_gap_frames or dt <= 0 or np.linalg.norm(r_rot) > reset_angle_rad
-                or np.linalg.norm(r_pos) > reset_dist_m):
-            pos, rot = z_pos.copy(), z_rot
-            v_pos, v_rot = np.zeros(3), np.zeros(3)
+    seg = _segments(frames, T, max_gap_frames, reset_angle_rad, reset_dist_m)
+    rot = Rotation.from_matrix(T[:, :3, :3])
+    for i in range(len(T)):
+        near = np.flatnonzero((seg == seg[i]) & (np.abs(frames - frames[i]) <= half_window))
+        if len(near) < 3:
             continue
-        pos = p_pos + alpha * r_pos
-        rot = Rotation.from_rotvec(alpha * r_rot) * p_rot
-        v_pos = v_pos + beta * r_pos / dt
-        v_rot = v_rot + beta * r_rot / dt
-        out[i, :3, 3] = pos
-        out[i, :3, :3] = rot.as_matrix()
+        dt = (frames[near] - frames[i]).astype(np.float64)
+        w = (1.0 - (np.abs(dt) / (half_window + 1)) ** 3) ** 3
+        X = np.c_[np.ones_like(dt), dt, dt ** 2][:, :min(3, len(near) - 1)]
+        A = X.T @ (w[:, None] * X)
+        if np.linalg.cond(A) > 1e9:
+            continue
+        y = np.c_[T[near, :3, 3], (rot[i].inv() * rot[near]).as_rotvec()]
+        coef = np.linalg.solve(A, X.T @ (w[:, None] * y))[0]
+        out[i, :3, 3] = coef[:3]
+        out[i, :3, :3] = (rot[i] * Rotation.from_rotvec(coef[3:])).as_matrix()
     return out

@@ -105,6 +105,25 @@ def test_grpc_server_receives_poses_images_and_models(live_run):
     assert {"/summary", "/graph/tree"} <= paths
 
 
+def test_ctrl_c_stops_cleanly_and_writes_the_outputs(video, tmp_path):
+    paths, gt = video
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "vision_artic", "live", str(paths["video"]),
+                             "--realtime", "--no-viewer", *_args(paths, gt, out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    while not (out / "video.mp4").parent.is_dir() and time.monotonic() < deadline:
+        time.sleep(0.1)  # the output folder appears when tracking starts
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert "(interrupted)" in err
+    tracks = read_tracks(out / "tracks.csv")
+    assert 0 < tracks.n_frames < 120
+    assert (out / "model.json").is_file() and (out / "recording.rrd").is_file()
+
+
 def test_slow_consumer_drops_frames_and_counts_them(video):
     paths, _ = video
     src = LiveSource(str(paths["video"]), realtime=True).start()

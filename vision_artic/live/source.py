@@ -28,6 +28,9 @@ log = logging.getLogger(__name__)
 
 #: Frame rate assumed when a camera or stream announces none, frames per second.
 DEFAULT_FPS = 30.0
+#: Seconds without a new frame after which a camera or stream counts as lost (a read
+#: from an unplugged device or a dead connection may block rather than fail).
+STALL_TIMEOUT_S = 5.0
 #: Kinds of source (see :func:`source_kind`).
 KINDS = ("camera", "stream", "file")
 
@@ -115,10 +118,12 @@ class LiveSource:
         self._error: VisionArticError | None = None
         self._stop = threading.Event()
         self._cond = threading.Condition()
+        self._last_arrival = time.perf_counter()
         self._thread = threading.Thread(target=self._run, name="live-source", daemon=True)
 
     def start(self) -> LiveSource:
         """Start reading; returns self."""
+        self._last_arrival = time.perf_counter()
         self._thread.start()
         return self
 
@@ -144,6 +149,7 @@ class LiveSource:
                     t_first = arrival if t_first is None else t_first
                     t = arrival - t_first
                 self.frames_read += 1
+                self._last_arrival = arrival
                 self._publish(LiveFrame(i, t, arrival, image))
         finally:
             with self._cond:
@@ -179,7 +185,8 @@ class LiveSource:
         Raises
         ------
         SourceLost
-            Once the frames read before the loss are taken.
+            Once the frames read before the loss are taken; for a camera or stream also
+            when no frame came for :data:`STALL_TIMEOUT_S` seconds.
         """
         with self._cond:
             if self._slot is None and not self._done:
@@ -188,6 +195,10 @@ class LiveSource:
             self._cond.notify_all()
             if frame is None and self._done and self._error is not None:
                 raise self._error
+            stalled = time.perf_counter() - self._last_arrival
+            if frame is None and self.kind != "file" and stalled > STALL_TIMEOUT_S:
+                raise SourceLost(f"{self.spec}: the {self.kind} delivered no frame for "
+                                 f"{stalled:.0f} s (after {self.frames_read})")
             return frame
 
     @property
@@ -208,5 +219,6 @@ class LiveSource:
         with self._cond:
             self._cond.notify_all()
         if self._thread.is_alive():
-            self._thread.join()
-        self._cap.release()
+            self._thread.join(timeout=1.0)
+        if not self._thread.is_alive():  # a read blocked on a dead device keeps it
+            self._cap.release()

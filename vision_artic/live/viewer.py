@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import os
 import sys
+from urllib.parse import quote
 
 import cv2
 import numpy as np
@@ -71,7 +72,7 @@ def open_viewer_stream(mode: str, url: str | None = None) -> rr.RecordingStream 
     else:
         grpc_url = rec.serve_grpc(default_blueprint=bp)
         rr.serve_web_viewer(web_port=WEB_PORT, open_browser=False, connect_to=grpc_url)
-        print(f"live: web viewer at http://localhost:{WEB_PORT}/?url={grpc_url}",
+        print(f"live: web viewer at http://localhost:{WEB_PORT}/?url={quote(grpc_url, safe='')}",
               file=sys.stderr)
     return rec
 

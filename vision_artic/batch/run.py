@@ -115,9 +115,17 @@ def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessCo
                 top_up()
         except KeyboardInterrupt:
             client.cancel(list(index))
-            for r in rows:
-                if r.status == "pending":
-                    r.status, r.error = "cancelled", "interrupted before it finished"
+            for i, job, cfg, cal in todo:
+                if rows[i].status != "pending":
+                    continue
+                # a video may have finished while the news was on its way
+                done = cached_row(outdir / job.name, job.video, settings_of(cfg, cal))
+                if done is None:
+                    rows[i] = SummaryRow(job.video, "cancelled",
+                                         error="interrupted before it finished")
+                else:
+                    done.status = "done"
+                    rows[i] = done
             write_summary(outdir, rows)
             raise
     return rows

@@ -22,7 +22,7 @@ from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.learning.kinematics import KinematicModel
 from vision_artic.learning.learn import LearnConfig, learn
-from vision_artic.parts import GroupingConfig, build_parts
+from vision_artic.parts import GroupingConfig, RigidPartGrouping, build_parts
 from vision_artic.tracking.config import TrackConfig
 
 log = logging.getLogger(__name__)
@@ -122,6 +122,43 @@ def learn_growth(parts: PartTracks, learn_config: LearnConfig,
     return out
 
 
+def build_learnable_parts(tracks: Tracks, intrinsics: CameraIntrinsics,
+                          track_config: TrackConfig, grouping_config: GroupingConfig, *,
+                          static_camera: bool = False, source: str | None = None
+                          ) -> tuple[RigidPartGrouping, PartTracks]:
+    """The parts (super-markers) of video tracks, checked to be learnable.
+
+    Parameters
+    ----------
+    tracks : Tracks
+        ``cam_T_marker`` per marker per frame (metres).
+    intrinsics : CameraIntrinsics
+        The camera (joint PnP of each super-marker's corners).
+    track_config : TrackConfig
+        The tracker's settings (each marker's side, metres: ``size_of``).
+    grouping_config : GroupingConfig
+        The rigidity test.
+    static_camera : bool
+        The camera stood still: it becomes the part ``camera``, the model's root.
+    source : str or None
+        The parts' ``source`` (default: the tracks').
+
+    Raises
+    ------
+    VisionArticError
+        Fewer than two parts (naming ``--static-camera``) or too few frames to learn.
+    """
+    grouping, parts = build_parts(
+        tracks, intrinsics=intrinsics,
+        marker_sizes={m: track_config.size_of(m) for m in tracks.markers},
+        config=grouping_config)
+    parts.source = str(tracks.source) if source is None else source
+    if static_camera:
+        parts = parts.with_static_camera()
+    parts.check_learnable()
+    return grouping, parts
+
+
 def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str | Path,
                   config: ProcessConfig, *, write_recording: bool = True,
                   rrd_path: str | Path | None = None) -> ProcessResult:
@@ -158,15 +195,10 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
                                "in any frame; check --dict and the video")
 
     t0 = time.perf_counter()
-    grouping, parts = build_parts(
-        tracks, intrinsics=intrinsics,
-        marker_sizes={m: config.track.size_of(m) for m in tracks.markers},
-        config=config.grouping)
+    grouping, parts = build_learnable_parts(tracks, intrinsics, config.track, config.grouping,
+                                            static_camera=config.static_camera,
+                                            source=str(video))
     timings["group"] = time.perf_counter() - t0
-    parts.source = str(video)
-    if config.static_camera:
-        parts = parts.with_static_camera()
-    parts.check_learnable()
 
     t0 = time.perf_counter()
     model = learn(parts, learn_config)

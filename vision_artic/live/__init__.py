@@ -7,7 +7,8 @@ what ``process`` writes at the end.
 - :mod:`~vision_artic.live.capture`: the tracked frames as H.264 (the recording's video);
 - :mod:`~vision_artic.live.learner`: ``process``'s learning path, in a background process;
 - :mod:`~vision_artic.live.changes`: what changed between two models, for the terminal;
-- :mod:`~vision_artic.live.viewer`: the live stream to a viewer;
+- :mod:`~vision_artic.recording.live` (in recording/, which alone talks to rerun): the
+  live stream to a viewer;
 - :mod:`~vision_artic.live.session`: :func:`run_live`, the loop and the final outputs.
 """
 

@@ -64,16 +64,10 @@ def parts_from_tracks(tracks: Tracks, job: LearnJob
                       ) -> tuple[RigidPartGrouping, PartTracks]:
     """The parts (super-markers) of ``tracks`` as ``process`` builds them, checked to be
     learnable (:class:`VisionArticError` otherwise, naming ``--static-camera``)."""
-    from vision_artic.parts import build_parts
+    from vision_artic.pipeline import build_learnable_parts
 
-    grouping, parts = build_parts(
-        tracks, intrinsics=job.intrinsics,
-        marker_sizes={m: job.track.size_of(m) for m in tracks.markers}, config=job.grouping)
-    parts.source = str(tracks.source)
-    if job.static_camera:
-        parts = parts.with_static_camera()
-    parts.check_learnable()
-    return grouping, parts
+    return build_learnable_parts(tracks, job.intrinsics, job.track, job.grouping,
+                                 static_camera=job.static_camera)
 
 
 def learn_from_tracks(tracks: Tracks, job: LearnJob) -> KinematicModel:

@@ -34,9 +34,9 @@ from vision_artic.learning.learn import LearnConfig
 from vision_artic.live.changes import model_changes
 from vision_artic.live.learner import BackgroundLearner, LearnJob, parts_from_tracks
 from vision_artic.live.source import LiveSource, SourceLost
-from vision_artic.live.viewer import VIEWER_MODES
 from vision_artic.parts import GroupingConfig
 from vision_artic.pipeline import video_grouping_config
+from vision_artic.recording.live import VIEWER_MODES
 from vision_artic.tracking.config import TrackConfig
 
 log = logging.getLogger(__name__)
@@ -58,7 +58,7 @@ class LiveConfig:
     realtime : bool
         Pace a video file at its frame rate (frames the run is too slow for are dropped).
     viewer : str
-        Where the live stream goes, one of :data:`~vision_artic.live.viewer.VIEWER_MODES`.
+        Where the live stream goes, one of :data:`~vision_artic.recording.live.VIEWER_MODES`.
     connect_url : str or None
         The viewer's gRPC URL with ``viewer="connect"``.
     progress : bool or None
@@ -172,7 +172,7 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
         the recording were written).
     """
     from vision_artic.live.capture import CaptureWriter
-    from vision_artic.live.viewer import LiveStream, open_viewer_stream
+    from vision_artic.recording.live import LiveStream, open_viewer_stream
     from vision_artic.tracking.track import MarkerTracker
 
     config.validate()

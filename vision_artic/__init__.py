@@ -52,6 +52,21 @@ _API = {
     "evaluate_tracks": "vision_artic.learning.evaluate",
     "ProcessConfig": "vision_artic.pipeline",
     "process_video": "vision_artic.pipeline",
+    "build_learnable_parts": "vision_artic.pipeline",
+    # live and export
+    "LiveConfig": "vision_artic.live",
+    "LiveResult": "vision_artic.live",
+    "run_live": "vision_artic.live",
+    "SourceLost": "vision_artic.live",
+    "urdf_model": "vision_artic.export.urdf_model",
+    "write_urdf": "vision_artic.io.urdf",
+    "urdf_xml": "vision_artic.io.urdf",
+    # printing and calibration
+    "marker_pages": "vision_artic.printing",
+    "board_page": "vision_artic.printing",
+    "write_pages": "vision_artic.printing",
+    "PrintedPage": "vision_artic.printing",
+    "CoverageReport": "vision_artic.tracking.calibrate",
 }
 
 __all__ = ["VisionArticError", "__version__", *sorted(_API)]

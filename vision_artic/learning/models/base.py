@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
@@ -64,6 +64,10 @@ _LOG_POS_UNIFORM = -float(np.log(4.0 / 3.0 * np.pi * OUTLIER_EXTENT_M**3))
 _LOG_ROT_UNIFORM = -float(np.log(8.0 * np.pi**2))  # volume of SO(3) in rotation-vector measure
 
 
+#: Depth of nested :func:`single_blas_thread` blocks in this process.
+_SINGLE_THREAD_DEPTH = 0
+
+
 @contextmanager
 def single_blas_thread() -> Iterator[None]:
     """Run the block (or the decorated function) with BLAS and OpenMP on one thread.
@@ -71,10 +75,17 @@ def single_blas_thread() -> Iterator[None]:
     The link models' matrices are small (a few hundred rows): multi-threaded OpenBLAS on
     a busy 2-core machine made one LLE/GP fit 25x slower (15.6 s against 0.65 s) and
     ``least_squares``' small SVDs of the rotational fit 150x (150 ms instead of 1 ms for
-    a 1800 x 10 Jacobian), measured. Results do not depend on the thread count.
+    a 1800 x 10 Jacobian), measured. Results do not depend on the thread count. Inside
+    such a block a nested one changes nothing (``threadpool_limits`` costs about 1 ms a
+    call, scanning the loaded libraries; a pair's selection enters some 20 blocks).
     """
-    with threadpool_limits(limits=1):
-        yield
+    global _SINGLE_THREAD_DEPTH
+    with threadpool_limits(limits=1) if _SINGLE_THREAD_DEPTH == 0 else nullcontext():
+        _SINGLE_THREAD_DEPTH += 1
+        try:
+            yield
+        finally:
+            _SINGLE_THREAD_DEPTH -= 1
 
 
 def is_number(x: object) -> bool:

@@ -31,7 +31,7 @@ import warnings
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.linalg import cho_solve, cholesky
+from scipy.linalg import cho_solve, cholesky, lapack
 from scipy.spatial.transform import Rotation
 from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning, NotFittedError
@@ -158,7 +158,11 @@ class _LatentGp(GaussianProcessRegressor):
         a = cho_solve((L, True), Y, check_finite=False)
         ll = (-0.5 * float(np.sum(Y * a)) - m * float(np.sum(np.log(np.diag(L))))
               - m * n / 2 * np.log(2 * np.pi))
-        W = a @ a.T - m * cho_solve((L, True), np.eye(n), check_finite=False)
+        K_inv, info = lapack.dpotri(L, lower=1)  # from the factor: half cho_solve's cost
+        if info != 0:
+            return -np.inf, np.zeros_like(theta)
+        K_inv = np.tril(K_inv) + np.tril(K_inv, -1).T
+        W = a @ a.T - m * K_inv
         WK = W * K_f
         grad = np.empty(len(theta))
         grad[0] = 0.5 * np.sum(WK)
@@ -328,12 +332,14 @@ class LleGpLink(LinkModel):
         """An unfitted clone for fitting subsets of ``parent_T_child`` (n, 4, 4): with
         ``method="auto"``, the embedding :meth:`choose_embedding` keeps on all of them is
         fixed, so each subset embeds once instead of twelve times; else a plain clone.
-        The choice is remembered for the same settings and data (the last few)."""
+        The choice is remembered for the same settings (the GP's optimiser restarts
+        aside: the embedding does not depend on them) and data (the last few)."""
         model = clone(self)
         if self.method == "auto":
             T = np.ascontiguousarray(parent_T_child, dtype=np.float64)
-            key = (repr(sorted(self.get_params().items())), T.shape,
-                   hashlib.sha1(T.tobytes()).hexdigest())
+            params = self.get_params()
+            params.pop("n_restarts_optimizer")
+            key = (repr(sorted(params.items())), T.shape, hashlib.sha1(T.tobytes()).hexdigest())
             if key not in _EMBEDDING_CHOICES:
                 if len(_EMBEDDING_CHOICES) >= _EMBEDDING_CHOICES_KEPT:
                     del _EMBEDDING_CHOICES[next(iter(_EMBEDDING_CHOICES))]

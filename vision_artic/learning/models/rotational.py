@@ -39,37 +39,92 @@ from vision_artic.learning.models.robust import (
     sample_tuples,
 )
 
+#: Relative decrease of the refinement's robust cost below which ``least_squares``
+#: stops (scipy's ``ftol``; its default 1e-8 took a third more evaluations and moved
+#: no cross-validation cost by more than 0.003 nats on the synthetic speed tracks and
+#: a sixth of the real logs, measured).
+REFINE_FTOL = 1e-5
 #: Largest radius [m] a fit may return; a straight motion (a drawer) fits a circle of
 #: this radius instead of an unbounded one.
 MAX_RADIUS_M = 100.0
 _TWO_PI = 2.0 * math.pi
 
 
-def _angles(axis: np.ndarray, center: np.ndarray, p0: np.ndarray, R0: np.ndarray | None,
-            p: np.ndarray, R: np.ndarray | None, wp: float, wr: float) -> np.ndarray:
-    """Most likely rotation angles (k, m) [rad] of observations for k hinge hypotheses.
+def _hinge_terms(axis: np.ndarray, center: np.ndarray, p0: np.ndarray,
+                 R0: np.ndarray | None, p: np.ndarray, R: np.ndarray | None
+                 ) -> dict[str, np.ndarray]:
+    """Coefficients (k, m) of the fit of m observations to k hinge hypotheses.
 
     Hypothesis j turns the pose (``p0[j]``, ``R0[j]``) about the line through
-    ``center[j]`` along unit ``axis[j]`` (all (k, 3) / (k, 3, 3)). The angle minimises
-    ``wp |p_hat - p|^2 + wr ||R_hat - R||_F^2`` over the observations (``p`` (m, 3),
-    ``R`` (m, 3, 3)); both terms are ``const - 2 (a cos + b sin)``, so the minimiser is
-    ``atan2(b, a)`` with the terms' a and b summed. ``wr = 0`` or ``R is None``: positions
-    alone.
+    ``center[j]`` along unit ``axis[j]`` (all (k, 3) / (k, 3, 3)); observations are
+    ``p`` (m, 3) and ``R`` (m, 3, 3) or None. With v = p0 - c and w = p - c, by
+    Rodrigues' formula the turned pose at angle t agrees with the observation as
+
+        w . R_n(t) v = cos t ap + sin t bp + hh,    tr(R_hat(t)^T R) = cos t ar + sin t br + cr
+
+    with ap = w.v - (n.w)(n.v), bp = w.(n x v), hh = (n.w)(n.v) and, for M = R R0^T,
+    ar = tr M - n^T M n, br = n . vee(M - M^T), cr = n^T M n. Each is a matrix product
+    over the flattened observations, so no (k, m, 3, 3) stack is formed. Also ``vv`` =
+    |v|^2 (k, 1) and ``ww`` = |w|^2 (k, m); the rotation terms only when R and R0 are
+    given.
     """
-    n = axis[:, None, :]
-    u0 = p0 - center
-    u0 = (u0 - np.sum(u0 * axis, axis=-1, keepdims=True) * axis)[:, None, :]
-    u = p[None] - center[:, None, :]
-    u = u - np.sum(u * n, axis=-1, keepdims=True) * n
-    a = wp * np.sum(u0 * u, axis=-1)
-    b = wp * np.sum(n * np.cross(u0, u), axis=-1)
-    if wr > 0 and R is not None and R0 is not None:
-        M = R[None] @ np.swapaxes(R0, 1, 2)[:, None]  # (k, m, 3, 3): R R0^T
-        Mn = (M @ axis[:, None, :, None])[..., 0]  # (k, m, 3)
-        tr = M[..., 0, 0] + M[..., 1, 1] + M[..., 2, 2]
-        a = a + wr * (tr - np.sum(n * Mn, axis=-1))
-        b = b + wr * np.sum(n * vee_antisym(M), axis=-1)
+    v = p0 - center
+    nv = np.sum(axis * v, axis=-1)
+    nw = p @ axis.T - np.sum(axis * center, axis=-1)  # (m, k)
+    wv = p @ v.T - np.sum(center * v, axis=-1)
+    nxv = np.cross(axis, v)
+    bp = p @ nxv.T - np.sum(center * nxv, axis=-1)
+    ww = (np.sum(p * p, axis=-1)[:, None] - 2.0 * p @ center.T
+          + np.sum(center * center, axis=-1))
+    hh = nw * nv
+    out = {"ap": (wv - hh).T, "bp": bp.T, "hh": hh.T, "ww": ww.T,
+           "vv": np.sum(v * v, axis=-1)[:, None]}
+    if R is not None and R0 is not None:
+        k, m = len(axis), len(R)
+        Rf = R.reshape(m, 9)
+        tr = Rf @ R0.reshape(k, 9).T
+        # n^T R R0^T n = R : (n (R0^T n)^T);  n . vee(M - M^T) = R : ([n]x R0)
+        u = np.einsum("kji,kj->ki", R0, axis)
+        cr = Rf @ (axis[:, :, None] * u[:, None, :]).reshape(k, 9).T
+        br = Rf @ (skew(axis) @ R0).reshape(k, 9).T
+        out.update(ar=(tr - cr).T, br=br.T, cr=cr.T)
+    return out
+
+
+def _angles_from(terms: dict[str, np.ndarray], wp: float, wr: float) -> np.ndarray:
+    """Most likely angles (k, m) [rad] from :func:`_hinge_terms`: the minimiser of
+    ``wp |p_hat - p|^2 + wr ||R_hat - R||_F^2``, both ``const - 2 (a cos + b sin)``, is
+    ``atan2(b, a)`` with the terms' a and b summed (positions alone without rotation
+    terms or with ``wr = 0``)."""
+    a, b = wp * terms["ap"], wp * terms["bp"]
+    if wr > 0 and "ar" in terms:
+        a, b = a + wr * terms["ar"], b + wr * terms["br"]
     return np.arctan2(b, a)
+
+
+def _errors_at(terms: dict[str, np.ndarray], theta: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Position [m] and orientation [rad] errors (k, m) at angles ``theta`` (k, m), from
+    :func:`_hinge_terms` (orientation None without its rotation terms). The position
+    error is the root of a difference of squares: good to about 1e-8 m, for scoring
+    hypotheses against noise thresholds, not for noise-free data."""
+    c, s = np.cos(theta), np.sin(theta)
+    d2 = terms["vv"] + terms["ww"] - 2.0 * (c * terms["ap"] + s * terms["bp"] + terms["hh"])
+    e_p = np.sqrt(np.maximum(d2, 0.0))
+    if "ar" not in terms:
+        return e_p, None
+    tr = c * terms["ar"] + s * terms["br"] + terms["cr"]
+    return e_p, np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+
+
+def _angles(axis: np.ndarray, center: np.ndarray, p0: np.ndarray, R0: np.ndarray | None,
+            p: np.ndarray, R: np.ndarray | None, wp: float, wr: float) -> np.ndarray:
+    """Most likely rotation angles (k, m) [rad] of observations for k hinge hypotheses
+    (see :func:`_hinge_terms` and :func:`_angles_from`); ``wr = 0`` or ``R is None``:
+    positions alone."""
+    use_R = wr > 0 and R is not None and R0 is not None
+    return _angles_from(_hinge_terms(axis, center, p0, R0 if use_R else None, p,
+                                     R if use_R else None), wp, wr)
 
 
 def _predict(axis: np.ndarray, center: np.ndarray, p0: np.ndarray, R0: np.ndarray,
@@ -506,7 +561,9 @@ class RotationalLink(LinkModel):
         return (np.concatenate(axes), np.concatenate(centers), p[ref], np.concatenate(rots))
 
     def _errors(self, axis, center, p0, R0, p, R, wp, wr):
-        """Position and orientation errors (m,) of one hinge at its most likely angles."""
+        """Position and orientation errors (m,) of one hinge at its most likely angles
+        (from the predicted poses: precise down to the errors of noise-free data, where
+        the inliers are chosen relative to them)."""
         th = _angles(axis[None], center[None], p0[None], R0[None], p, R, wp, wr)
         pos, rot = _predict(axis[None], center[None], p0[None], R0[None], th)
         e_p = np.linalg.norm(pos[0] - p, axis=1)
@@ -517,12 +574,12 @@ class RotationalLink(LinkModel):
         axes, centers, p0s, R0s = hyp
         idx = evenly_spaced(len(p), self.ransac_score_samples)
         wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
-        th = _angles(axes, centers, p0s, R0s, p[idx], None if R is None else R[idx], wp, wr)
-        pos, rot = _predict(axes, centers, p0s, R0s, th)
+        terms = _hinge_terms(axes, centers, p0s, R0s, p[idx], None if R is None else R[idx])
+        e_p, e_r = _errors_at(terms, _angles_from(terms, wp, wr))
         tp, tr = self.n_sigma * self.sigma_position, self.n_sigma * self.sigma_orientation
-        cost = np.minimum(np.linalg.norm(pos - p[idx][None], axis=-1) / tp, 1.0) ** 2
+        cost = np.minimum(e_p / tp, 1.0) ** 2
         if R is not None:
-            cost = cost + np.minimum(rotation_angle(rot, R[idx][None]) / tr, 1.0) ** 2
+            cost = cost + np.minimum(e_r / tr, 1.0) ** 2
         cost = np.where(np.isfinite(cost), cost, 2.0).sum(axis=1)
         j = int(np.argmin(cost))
         axis, center, p0, R0 = axes[j], centers[j], p0s[j], R0s[j]
@@ -592,7 +649,7 @@ class RotationalLink(LinkModel):
         x0 = np.zeros(prob.n_params)
         with np.errstate(all="ignore"):
             sol = least_squares(prob.residuals, x0, jac=prob.jacobian, loss="soft_l1",
-                                f_scale=2.0, x_scale="jac", max_nfev=60)
+                                f_scale=2.0, x_scale="jac", max_nfev=60, ftol=REFINE_FTOL)
         x = sol.x if np.all(np.isfinite(sol.x)) else x0
         n, c, q0, Q0 = prob.unpack(x)
         c, q0 = _cap_hinge(n, c, q0, p.mean(axis=0))

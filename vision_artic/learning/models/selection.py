@@ -19,8 +19,9 @@ Decisions (Sturm et al. 2009, III.B-C):
   candidate can share across folds are made once per pair, on the cross-validation
   sample size of all the pair's data (``reuse_embedding``;
   :meth:`LinkModel.for_subsets_of`): an LLE/GP candidate with ``method="auto"`` picks
-  its embedding (LLE method, neighbourhood size, raw or denoised features) so; the final
-  model picks its own on all data.
+  its embedding (LLE method, neighbourhood size, raw or denoised features) so, and the
+  final model keeps it (the model delivered is the one cross-validated, and its fit
+  embeds once instead of twelve times).
 - Likelihood: the model's ``log_likelihood(method="max")`` (Eq. 5, default) or
   ``method="mc"`` (Eq. 2, Monte Carlo over the latent range), selectable; both include
   the outlier term of :mod:`vision_artic.learning.models.base`.
@@ -135,7 +136,8 @@ class SelectionConfig:
         Most training observations of a non-parametric (LLE/GP) and of a parametric
         candidate in each cross-validation fold (evenly spaced subsample).
     reuse_embedding : bool
-        Choose an LLE/GP candidate's embedding once per pair, reused by every fold.
+        Choose an LLE/GP candidate's embedding once per pair, reused by every fold and
+        by the final model.
     cv_gp_restarts : int or None
         GP optimiser restarts of the LLE/GP candidates in cross-validation (None: the
         model's default, 1); the final model keeps the default. 0 (default) changed no
@@ -337,6 +339,25 @@ def _score(model: LinkModel, T: np.ndarray, config: SelectionConfig) -> np.ndarr
     return model.log_likelihood(T, method="mc", n_mc=config.n_mc, random_state=config.seed)
 
 
+def _shared_settings(model: LinkModel, parent_T_child: np.ndarray,
+                     config: SelectionConfig) -> LinkModel:
+    """``model`` with the data-dependent choices it shares across the folds and the
+    final fit of one pair fixed (``reuse_embedding``; :meth:`LinkModel.for_subsets_of`
+    on the cross-validation sample of all the pair's poses ``parent_T_child``), or
+    ``model`` itself when that is off or fails (each fit then chooses its own)."""
+    if not config.reuse_embedding:
+        return model
+    T = parent_T_child
+    sub = _fit_subset(model.type_name, np.arange(len(T)), config, cv=True)
+    try:
+        with np.errstate(all="ignore"):
+            return model.for_subsets_of(T[sub])
+    except Exception as exc:  # each fit then chooses its own
+        logger.info("candidate %s (d=%d): no shared settings (%s)", model.type_name,
+                    model.n_dof, exc)
+        return model
+
+
 def cv_splits(n: int, config: SelectionConfig) -> list[tuple[np.ndarray, np.ndarray]]:
     """(train, test) index arrays of the repeated K-fold of ``config``, train sorted."""
     cv = RepeatedKFold(n_splits=config.folds, n_repeats=config.repeats,
@@ -387,14 +408,7 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
         logger.info("candidate %s (d=%d) pruned: bound %.3f >= best %.3f", type_name, dof,
                     res.bound, stop_above)
         return res
-    if config.reuse_embedding:
-        sub = _fit_subset(type_name, np.arange(n), config, cv=True)
-        try:
-            with np.errstate(all="ignore"):
-                proto = proto.for_subsets_of(T[sub])
-        except Exception as exc:  # the folds then choose their own
-            logger.info("candidate %s (d=%d): no shared fold settings (%s)", type_name,
-                        dof, exc)
+    proto = _shared_settings(proto, T, config)
     positions = make_model(type_name, dof, dataclasses.replace(config, position_only=True))
     held, held_pos = np.full(n, np.nan), np.full(n, np.nan)
     nll, pen, ep, er, k = [], [], [], [], []
@@ -449,11 +463,12 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
 
 def fit_final(type_name: str, dof: int, parent_T_child: np.ndarray,
               config: SelectionConfig) -> tuple[LinkModel, np.ndarray]:
-    """Fit one candidate on all observations (subsampled as stated); returns the model
-    and the poses (m, 4, 4) it was fitted on."""
+    """Fit one candidate on all observations (subsampled as stated), with the settings
+    its cross-validation folds shared (:func:`_shared_settings`); returns the model and
+    the poses (m, 4, 4) it was fitted on."""
     T = check_transforms(parent_T_child, "parent_T_child")
     idx = _fit_subset(type_name, np.arange(len(T)), config)
-    model = make_model(type_name, dof, config)
+    model = _shared_settings(make_model(type_name, dof, config), T, config)
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         model.fit(T[idx])

@@ -18,7 +18,9 @@ decoded frames.
 - ``ours+parts``: the markers of a multi-marker part at the pose its fused part pose
   implies (``build_parts`` with ``process``'s video grouping: what the learner uses);
   other markers as ``ours``. ``ours+parts cv``: from the ``ours cv`` tracks, the part
-  poses smoothed by ``smooth_track`` too.
+  poses smoothed too (``fuse_part_poses(..., smooth=True)``). ``true parts`` /
+  ``true parts cv``: the same fusion with the scene's true grouping and marker offsets
+  (what fusion gives once the grouping is right).
 - ``oracle 0.1``, ``oracle 0.05``: the true corners plus Gaussian noise of 0.1 / 0.05 px,
   IPPE and our ambiguity resolution: what four corners of that quality can give.
 
@@ -40,14 +42,15 @@ import numpy as np
 from common import table
 
 from vision_artic.geometry import marker_corners, pose_errors, transform_points, view_angles
-from vision_artic.parts.fusion import build_parts
+from vision_artic.parts.fusion import fuse_part_poses
+from vision_artic.parts.grouping import RigidPartGrouping, group_markers
 from vision_artic.pipeline import video_grouping_config
 from vision_artic.render import Rasterizer, default_camera, render_markers_image
 from vision_artic.render.video import VideoWriter, read_video_frames
 from vision_artic.sim.scenes_tracking import SCENES, SIZE
 from vision_artic.tracking.config import DetectorConfig, TrackConfig
 from vision_artic.tracking.detect import detect_markers, make_detector
-from vision_artic.tracking.poses import estimate_pose, resolve_ambiguity, smooth_track
+from vision_artic.tracking.poses import estimate_pose, resolve_ambiguity
 from vision_artic.tracking.track import MarkerTracker
 
 #: OpenCV's marker frame in AprilTag 3's tag frame (pose_R maps tag to camera): x and z
@@ -158,18 +161,34 @@ def tracks_to_poses(tracks) -> Poses:
                                                                   strict=True))}
 
 
-def run_parts(tracks, cam, smooth: bool = False) -> Poses:
-    """Markers of multi-marker parts at their fused part pose (``smooth``: the part poses
-    through ``smooth_track``); the others as tracked."""
+def true_grouping(scene, truth: Poses, markers: list[int]) -> RigidPartGrouping:
+    """The scene's bodies as a grouping with the true marker offsets (an oracle)."""
+    g = RigidPartGrouping(video_grouping_config())
+    in_body = {m for body in scene.bodies for m in body}
+    g.groups_ = [list(b) for b in scene.bodies] + [[m] for m in markers if m not in in_body]
+    g.groups_.sort(key=lambda grp: grp[0])
+    g.labels_ = {m: k for k, grp in enumerate(g.groups_) for m in grp}
+    g.marker_noise_, g.part_T_marker_ = {}, {}
+    i0 = min(i for i, _ in truth)
+    for grp in g.groups_:
+        for m in grp:
+            g.part_T_marker_[m] = np.linalg.inv(truth[(i0, grp[0])]) @ truth[(i0, m)]
+    return g
+
+
+def run_parts(tracks, cam, smooth: bool = False,
+              grouping: RigidPartGrouping | None = None) -> Poses:
+    """Markers of multi-marker parts at their fused part pose (``smooth``: smoothed by
+    ``fuse_part_poses``); the others as tracked. ``grouping``: given, else found
+    from the tracks with ``process``'s video grouping."""
     out = tracks_to_poses(tracks)
-    grouping, parts = build_parts(tracks, cam.intrinsics, SIZE, video_grouping_config())
+    if grouping is None:
+        grouping = group_markers(tracks, video_grouping_config())
+    parts = fuse_part_poses(tracks, grouping, cam.intrinsics, SIZE, smooth=smooth)
     for pid, group in zip(parts.ids, grouping.groups_, strict=True):
         if len(group) < 2:
             continue
-        poses = parts.poses[pid]
-        if smooth:
-            poses = smooth_track(parts.frames[pid], poses)
-        for f, cam_T_part in zip(parts.frames[pid], poses, strict=True):
+        for f, cam_T_part in zip(parts.frames[pid], parts.poses[pid], strict=True):
             for m in group:
                 if (int(f), m) in out:
                     out[(int(f), m)] = cam_T_part @ grouping.part_T_marker_[m]
@@ -232,6 +251,9 @@ def main() -> None:
             if scene.bodies:
                 methods["ours+parts"] = run_parts(tracks, cam)
                 methods["ours+parts cv"] = run_parts(smoothed, cam, smooth=True)
+                oracle_groups = true_grouping(scene, truth, smoothed.markers)
+                methods["true parts"] = run_parts(tracks, cam, grouping=oracle_groups)
+                methods["true parts cv"] = run_parts(smoothed, cam, True, oracle_groups)
             for sigma in (0.1, 0.05):
                 methods[f"oracle {sigma:g}"] = run_oracle(truth, in_view, cam, sigma, 0)
             for method, est in methods.items():

@@ -334,3 +334,19 @@ def test_rendered_cabinet_video_groups_with_a_coarser_resolution():
     fr = parts.frames["p0"]
     dp, dr = pose_errors(parts.poses["p0"], T0[np.searchsorted(f0, fr)])
     assert np.median(dp) < 3e-3 and np.median(dr) < np.deg2rad(0.5)
+
+
+def test_smoothed_fusion_beats_per_frame_fusion(rng):
+    """``smooth=True`` passes each part's fused poses through the tracker's two-sided
+    smoother: on a moving body of ~30 px markers, lower median errors, no flip made."""
+    r = sim.simulate("cabinet", n_frames=150, seed=8, noise=NOISE)
+    tracks, sizes = corner_tracks(r, rng)
+    cam = CameraIntrinsics(K, np.zeros(5), 1280, 720)
+    g = group_markers(r.tracks)
+    med = {}
+    for smooth in (False, True):
+        parts = fuse_part_poses(tracks, g, cam, sizes, smooth=smooth)
+        dp, dr = pose_errors(parts.poses["p0"], r.cam_T_marker[0][parts.frames["p0"]])
+        med[smooth] = (np.median(dp), np.median(dr), dr.max())
+    assert med[True][0] < med[False][0] and med[True][1] < 0.8 * med[False][1], med
+    assert med[True][2] <= med[False][2] + np.deg2rad(1.0), med

@@ -115,3 +115,40 @@ def test_smoothing_no_lag_and_resets_on_jump():
     sj = smooth_track(frames, jumped)
     assert pose_errors(sj[30:31], jumped[30:31])[1][0] < 1e-6
     assert np.all(is_valid_pose(sj))
+
+
+def test_smoothing_follows_curved_motion_without_lag_and_shrinks_noise():
+    """A hand-held wobble (3 deg, 2 s period) and a 5 cm sway: the smoother reproduces
+    the noiseless motion (no lag or overshoot at the turns) and cuts white orientation
+    and position noise by more than half."""
+    n = 120
+    frames = np.arange(n)
+    u = 2 * np.pi * frames / 60
+    rots = Rotation.from_euler("xyz", np.c_[3 * np.sin(u), 2 * np.cos(1.3 * u), 0.2 * frames],
+                               degrees=True)
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, :3] = rots.as_matrix()
+    T[:, :3, 3] = np.c_[0.05 * np.sin(0.7 * u), np.zeros(n), 1.8 + 0.03 * np.sin(1.1 * u)]
+    dp, dr = pose_errors(smooth_track(frames, T), T)
+    assert dp.max() < 5e-4 and np.degrees(dr.max()) < 0.05  # 1% of the 5 cm sway
+    rng = np.random.default_rng(3)
+    noisy = T.copy()
+    noisy[:, :3, :3] = (Rotation.from_rotvec(rng.normal(0, np.deg2rad(1.0), (n, 3)))
+                        * rots).as_matrix()
+    noisy[:, :3, 3] += rng.normal(0, 0.002, (n, 3))
+    dp_raw, dr_raw = pose_errors(noisy, T)
+    dp_sm, dr_sm = pose_errors(smooth_track(frames, noisy), T)
+    assert np.median(dr_sm) < 0.5 * np.median(dr_raw)
+    assert np.median(dp_sm) < 0.5 * np.median(dp_raw)
+
+
+def test_smoothing_keeps_segments_apart():
+    """A gap longer than max_gap_frames starts a new segment: poses on either side are
+    fitted from their own side only (a constant pose on each side comes back exactly)."""
+    frames = np.r_[np.arange(10), np.arange(30, 40)]
+    T = np.tile(np.eye(4), (20, 1, 1))
+    T[10:, :3, 3] = [0.05, 0.0, 0.0]  # moved 5 cm while unseen
+    T[10:, :3, :3] = Rotation.from_euler("z", 15, degrees=True).as_matrix()
+    sm = smooth_track(frames, T)
+    dp, dr = pose_errors(sm, T)
+    assert dp.max() < 1e-9 and dr.max() < 1e-9

@@ -32,7 +32,7 @@ from vision_artic.geometry import (
 )
 from vision_artic.parts.grouping import GroupingConfig, RigidPartGrouping, group_markers
 from vision_artic.parts.rigidity import MarkerNoise
-from vision_artic.tracking.poses import estimate_pose
+from vision_artic.tracking.poses import estimate_pose, smooth_track
 
 __all__ = ["build_parts", "fuse_part_poses"]
 
@@ -172,7 +172,7 @@ class _Fuser:
 def fuse_part_poses(tracks: Tracks, grouping: RigidPartGrouping,
                     intrinsics: CameraIntrinsics | None = None,
                     marker_sizes: dict[int, float] | float | None = None, *,
-                    pixel_tolerance: float | None = None) -> PartTracks:
+                    pixel_tolerance: float | None = None, smooth: bool = False) -> PartTracks:
     """One pose per part and frame from all the part's visible markers.
 
     A frame in which only one of the part's markers is seen takes that marker's tracked
@@ -210,6 +210,11 @@ def fuse_part_poses(tracks: Tracks, grouping: RigidPartGrouping,
     pixel_tolerance : float, optional
         RMS corner error (pixels) under which a marker agrees with a pose; default
         ``max(2, 5 * median(reproj_err))`` (2 px without a ``reproj_err`` column).
+    smooth : bool
+        Pass each part's fused poses through
+        :func:`vision_artic.tracking.poses.smooth_track` (a two-sided fit over +-10
+        frames, no lag; what ``TrackConfig(smoothing="cv")`` does to marker tracks, which
+        a joint PnP from the corners would otherwise undo).
 
     Returns
     -------
@@ -276,18 +281,20 @@ def fuse_part_poses(tracks: Tracks, grouping: RigidPartGrouping,
             poses_out.append(T)
         out.frames[pid] = np.asarray(frames_out, dtype=np.int64)
         out.poses[pid] = np.asarray(poses_out).reshape(-1, 4, 4)
+        if smooth:
+            out.poses[pid] = smooth_track(out.frames[pid], out.poses[pid])
     return out
 
 
 def build_parts(tracks: Tracks, intrinsics: CameraIntrinsics | None = None,
                 marker_sizes: dict[int, float] | float | None = None,
-                config: GroupingConfig | None = None
+                config: GroupingConfig | None = None, *, smooth: bool = False
                 ) -> tuple[RigidPartGrouping, PartTracks]:
     """Group the markers into parts and fuse each part's poses (the learner's input).
 
     ``group_markers(tracks, config)`` then ``fuse_part_poses(tracks, grouping, intrinsics,
-    marker_sizes)``; see those for the arguments (``cam_T_marker`` tracks, metres; marker
-    sides in metres).
+    marker_sizes, smooth=smooth)``; see those for the arguments (``cam_T_marker`` tracks,
+    metres; marker sides in metres).
 
     Returns
     -------
@@ -297,4 +304,5 @@ def build_parts(tracks: Tracks, intrinsics: CameraIntrinsics | None = None,
         ``cam_T_part`` per part and frame, metres.
     """
     grouping = group_markers(tracks, config)
-    return grouping, fuse_part_poses(tracks, grouping, intrinsics, marker_sizes)
+    return grouping, fuse_part_poses(tracks, grouping, intrinsics, marker_sizes,
+                                     smooth=smooth)

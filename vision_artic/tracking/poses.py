@@ -7,9 +7,9 @@ observation along a marker's track by dynamic programming (Viterbi over the two
 choices): each choice costs its reprojection error, each step between consecutive
 observations costs the rotation change. Where the reprojection errors clearly differ
 the unary term decides; where they are ambiguous the track's continuity does.
-:func:`smooth_track` is an optional two-sided constant-velocity smoother on SE(3)
-(a local linear fit over a window of frames: no lag) that restarts at gaps and jumps,
-so it never smooths across a flip.
+:func:`smooth_track` is an optional two-sided smoother on SE(3) (a local quadratic fit
+over a window of frames: no lag) that restarts at gaps and jumps, so it never smooths
+across a flip.
 
 All poses are ``cam_T_marker``: the marker's pose in the camera frame (OpenCV's marker
 frame: origin at the centre, x right, y up, z out of the face), metres.
@@ -191,14 +191,15 @@ def _segments(frames: np.ndarray, T: np.ndarray, max_gap_frames: int,
 def smooth_track(frames: np.ndarray, cam_T_marker: np.ndarray, half_window: int = 10,
                  max_gap_frames: int = 5, reset_angle_rad: float = 0.35,
                  reset_dist_m: float = 0.1) -> np.ndarray:
-    """Two-sided constant-velocity smoothing on SE(3) along one marker track.
+    """Two-sided smoothing on SE(3) along one marker track (offline, no lag).
 
-    Each pose is replaced by a local linear fit (a constant velocity, tricube weights)
-    of the positions and of the rotation vectors relative to it over the observations
-    within ``half_window`` frames on either side: steady motion comes out unchanged (no
-    lag, the fit is centred), noise shrinks by about ``sqrt(half_window)``. A track is
-    cut into independent segments at gaps and jumps, so a flip or a fast move is never
-    smoothed over.
+    Each pose is replaced by a local quadratic fit (tricube weights) of the positions and
+    of the rotation vectors relative to it over the observations within ``half_window``
+    frames on either side. The fit is centred, so motion at constant velocity or
+    acceleration comes out unchanged (no lag, no overshoot at turns); white noise
+    shrinks by about ``sqrt(half_window / 3)``. A track is cut into independent
+    segments at gaps and jumps, so a flip or a fast move is never smoothed over. Biases
+    constant over the window (a corner bias of a static marker) are not reduced.
 
     Parameters
     ----------

@@ -8,8 +8,10 @@ marker ids that move rigidly together (one part each), so part fusion can be mea
 against the same truth.
 
 - ``spread_<d>``: six markers spread over the view at ``d`` metres, swinging slowly
-  (15 degrees) about tilted rest poses (up to 35 degrees off frontal).
-- ``frontal``: one marker at 1.8 m, within 4 degrees of head-on, wobbling as if hand-held.
+  (15 degrees) about tilted rest poses (up to 35 degrees off the optical axis, up to
+  80 degrees off their line of sight).
+- ``frontal``: one marker at 1.8 m, within 7 degrees of head-on (of its line of sight),
+  wobbling as if hand-held.
 - ``cabinet``: a body carrying two markers 0.36 m apart, nearly head-on at 1.8 m, with a
   drawer marker sliding out below them.
 - ``window``: one marker on a sash sliding 0.8 m across the view, seen 60 degrees off

@@ -187,7 +187,7 @@ def test_ground_truth_axes_in_parent_marker_frame(name):
     assert {p["name"] for p in gt["parts"]} == set(sim.object.parts)
     for p in gt["parts"]:
         assert p["frame_marker"] == min(p["markers"])
-    for link, q in zip(gt["links"], sim.q, strict=True):
+    for link, q in zip(gt["links"], sim.q + sim.q_loops, strict=True):
         pm, cm = link["parent_marker"], link["child_marker"]
         rel = relative(sim.cam_T_marker[pm], sim.cam_T_marker[cm])  # from the camera's view
         i, k = int(np.argmin(q[:, 0])), int(np.argmax(q[:, 0]))

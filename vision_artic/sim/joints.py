@@ -106,3 +106,53 @@ def garage_motion(q: np.ndarray, panel_length: float, straight: float,
     rot = Rotation.from_rotvec(np.outer(-tilt, [1.0, 0.0, 0.0]))
     t = np.stack([np.zeros_like(z_bottom), np.zeros_like(z_bottom), z_bottom], axis=1)
     return make_transforms(rot.as_matrix().reshape(-1, 3, 3), t)
+
+
+def four_bar_angles(theta_crank: np.ndarray, ground: np.ndarray, crank: float,
+                    coupler: float, rocker: float, branch: float = 1.0
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form loop closure of a planar four-bar linkage.
+
+    Pivots A (crank on the ground) at the origin and D (rocker on the ground) at
+    ``ground``; the crank A -> B of length ``crank`` at angle ``theta_crank``, the coupler
+    B -> C, the rocker D -> C. C is the intersection of the circles (B, ``coupler``) and
+    (D, ``rocker``) on the side ``branch`` (+1: C to the left of the line B -> D).
+    Angles are measured in the mechanism's plane from its x axis towards its y axis.
+
+    Parameters
+    ----------
+    theta_crank : ndarray of shape (n,)
+        Crank angles, radians.
+    ground : ndarray of shape (2,)
+        D - A in the plane, metres.
+    crank, coupler, rocker : float
+        Link lengths, metres.
+    branch : float
+        +1 or -1: the assembly mode.
+
+    Returns
+    -------
+    theta_coupler, theta_rocker : ndarray of shape (n,)
+        Absolute angles of B -> C and D -> C, radians.
+
+    Raises
+    ------
+    ValueError
+        Where the loop cannot close (the circles do not meet).
+    """
+    th = np.asarray(theta_crank, dtype=np.float64).reshape(-1)
+    d_pt = np.asarray(ground, dtype=np.float64).reshape(2)
+    b = crank * np.stack([np.cos(th), np.sin(th)], axis=1)
+    bd = d_pt[None] - b
+    dist = np.linalg.norm(bd, axis=1)
+    # distance from B along B -> D to the chord through both intersections
+    along = (coupler**2 - rocker**2 + dist**2) / (2.0 * dist)
+    h2 = coupler**2 - along**2
+    if np.any(h2 < -1e-12):
+        raise ValueError("four-bar loop cannot close at some crank angles")
+    h = np.sqrt(np.maximum(h2, 0.0))
+    u = bd / dist[:, None]
+    left = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    c = b + along[:, None] * u + branch * h[:, None] * left
+    bc, dc = c - b, c - d_pt[None]
+    return np.arctan2(bc[:, 1], bc[:, 0]), np.arctan2(dc[:, 1], dc[:, 0])

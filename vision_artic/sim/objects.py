@@ -5,11 +5,16 @@ roughly along +y); objects face -y. Every part frame has the world's orientation
 all joints are at q = 0. Marker frames are OpenCV's (origin at the square's centre,
 x right, y up as printed, z out of the face). Metres and radians throughout.
 
-The five objects (Sturm et al. 2009, section IV) are built by :func:`make_object`.
+The five objects of Sturm et al. 2009 (section IV) and three closed chains (a parallel
+four-bar lamp arm, a crank-rocker four-bar and a scissor linkage, each of one degree of
+freedom) are built by :func:`make_object`; :func:`lazy_tongs` builds scissor linkages of
+any number of cells. A closed chain is a tree of joints plus loop-closing joints and a
+:class:`LoopMechanism` giving every joint's latent value from the mechanism's own.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,7 +23,10 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import invert, make_transforms
 from vision_artic.sim import joints as jf
 
-OBJECT_NAMES = ("microwave", "cabinet", "garage_door", "yard_stick", "table_on_floor")
+#: The closed chains among :data:`OBJECT_NAMES`.
+LOOP_OBJECT_NAMES = ("lamp_arm", "four_bar", "scissor")
+OBJECT_NAMES = ("microwave", "cabinet", "garage_door", "yard_stick", "table_on_floor",
+                *LOOP_OBJECT_NAMES)
 JOINT_TYPES = ("rigid", "prismatic", "rotational", "garage", "planar")
 #: The link model the learner should select for each simulator joint type.
 LEARNER_TYPE = {"rigid": "rigid", "prismatic": "prismatic", "rotational": "rotational",
@@ -28,6 +36,9 @@ LEARNER_TYPE = {"rigid": "rigid", "prismatic": "prismatic", "rotational": "rotat
 R_FRONT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 #: Marker lying face up: x = world x, y = world y, z = world z.
 R_UP = np.eye(3)
+#: Axis of a planar mechanism's joints: rotating about it by an angle turns world x
+#: towards world z by that angle (the mechanism's plane is x-z, facing the camera).
+PLANE_AXIS = np.array([0.0, -1.0, 0.0])
 
 
 def pose(t: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0),
@@ -170,8 +181,32 @@ class Joint:
 
 
 @dataclass
+class LoopMechanism:
+    """How a closed chain moves: its own latent values give every joint's.
+
+    Attributes
+    ----------
+    dof : int
+        Degrees of freedom of the whole mechanism.
+    limits : ndarray of shape (dof, 2)
+        Range of each of the mechanism's latent values (radians or metres).
+    joint_latents : callable
+        ``joint_latents(u)`` with u (n, dof) returns one (n, dof_i) array per joint of
+        the object's ``joints`` followed by one per joint of its ``loops``: the loop
+        closure solved.
+    """
+
+    dof: int
+    limits: np.ndarray
+    joint_latents: Callable[[np.ndarray], list[np.ndarray]]
+
+    def __post_init__(self) -> None:
+        self.limits = np.asarray(self.limits, dtype=np.float64).reshape(self.dof, 2)
+
+
+@dataclass
 class ArticulatedObject:
-    """A kinematic tree of rigid parts carrying markers.
+    """A kinematic tree of rigid parts carrying markers, possibly closed by loops.
 
     Attributes
     ----------
@@ -190,6 +225,10 @@ class ArticulatedObject:
     view : dict
         The default camera: ``target`` (3,) world point, ``azimuth`` (rad, positive =
         camera to the left of -y), ``elevation`` (rad), ``distance`` (m).
+    loops : list of Joint
+        Loop-closing joints between parts the tree already places (empty for a tree).
+    mechanism : LoopMechanism or None
+        For a closed chain: the mechanism's latent values and the closure's solution.
     """
 
     name: str
@@ -199,6 +238,8 @@ class ArticulatedObject:
     boxes: list[Box]
     world_T_root: np.ndarray
     view: dict = field(default_factory=dict)
+    loops: list[Joint] = field(default_factory=list)
+    mechanism: LoopMechanism | None = None
 
     def __post_init__(self) -> None:
         self.world_T_root = np.asarray(self.world_T_root, dtype=np.float64).reshape(4, 4)
@@ -209,6 +250,30 @@ class ArticulatedObject:
         ids = [m.id for m in self.markers]
         if len(set(ids)) != len(ids):
             raise VisionArticError(f"object {self.name}: duplicate marker ids {ids}")
+        if self.loops and self.mechanism is None:
+            raise VisionArticError(f"object {self.name}: loop joints need a mechanism")
+        bad = [f"{j.parent}-{j.child}" for j in self.loops
+               if j.parent not in self.parts or j.child not in self.parts]
+        if bad:
+            raise VisionArticError(f"object {self.name}: loop joints {bad} join unknown parts")
+
+    @property
+    def dof(self) -> int:
+        """Degrees of freedom of the object (the mechanism's for a closed chain)."""
+        if self.mechanism is not None:
+            return self.mechanism.dof
+        return sum(j.dof for j in self.joints)
+
+    def loop_closure_error(self, q: list[np.ndarray], q_loops: list[np.ndarray]
+                           ) -> np.ndarray:
+        """Largest position error (n,) [m] between each loop joint's child pose through
+        the loop joint and through the tree, per configuration."""
+        w = self.world_T_parts(q)
+        err = np.zeros(max((len(x) for x in q), default=1))
+        for j, ql in zip(self.loops, q_loops, strict=True):
+            via = w[j.parent] @ j.parent_T_child(ql)
+            err = np.maximum(err, np.linalg.norm(via[:, :3, 3] - w[j.child][:, :3, 3], axis=1))
+        return err
 
     def marker(self, marker_id: int) -> Marker:
         """The marker with this id."""
@@ -279,7 +344,11 @@ class ArticulatedObject:
         return look_at(target + d * direction, target)
 
     def q_mid(self) -> list[np.ndarray]:
-        """Latent values at the middle of every joint's limits, each (1, dof)."""
+        """Latent values at the middle of every joint's limits, each (1, dof) (of the
+        mechanism's limits, loop closed, for a closed chain)."""
+        if self.mechanism is not None:
+            u = self.mechanism.limits.mean(axis=1)[None]
+            return self.mechanism.joint_latents(u)[:len(self.joints)]
         return [j.limits.mean(axis=1)[None] for j in self.joints]
 
 
@@ -401,8 +470,165 @@ def _table_on_floor() -> ArticulatedObject:
               "elevation": np.deg2rad(60.0), "distance": 2.3})
 
 
+# ---------------------------------------------------------------------------------------
+# Closed chains (planar, in the world's x-z plane, facing the camera)
+
+#: Bar cross-section: depth along y and height in the plane, metres.
+_BAR = (0.008, 0.03)
+#: Side of the white plate carrying a bar's marker, metres.
+_PLATE = 0.065
+_BAR_COLORS = [(60, 200, 240), (200, 140, 60), (80, 180, 90), (40, 120, 230)]
+
+
+def _bar(part: str, length: float, y: float, marker_id: int, at: float, color,
+         marker_size: float = 0.05) -> tuple[list[Box], Marker]:
+    """A bar from its part frame's origin along +x (centre plane at depth ``y``), with a
+    marker plate at ``at`` metres along it, facing -y."""
+    front = y - _BAR[0] / 2
+    boxes = [_box(part, (length / 2, y, 0.0), (length + 0.03, _BAR[0], _BAR[1]), color),
+             _box(part, (at, front - 0.0015, 0.0), (_PLATE, 0.003, _PLATE), _WHITE)]
+    return boxes, Marker(marker_id, part, pose((at, front - 0.0035, 0.0), R_FRONT),
+                         marker_size)
+
+
+def _limits_over(values: np.ndarray) -> list[list[float]]:
+    return [[float(np.min(values)), float(np.max(values))]]
+
+
+def _four_bar(name: str, ground: tuple[float, float], crank: float, coupler: float,
+              rocker: float, crank_limits: tuple[float, float], branch: float,
+              view: dict, marker_at: tuple[float, float, float]) -> ArticulatedObject:
+    """A planar four-bar: ground pivots A (origin) and D (``ground``, (x, z) metres),
+    crank A -> B, coupler B -> C, rocker D -> C; the crank angle (radians from world x
+    towards z) drives it. Tree: ground -> crank -> coupler, ground -> rocker; the joint
+    at C (coupler -> rocker) closes the loop. Layers: ground plate behind, rocker,
+    coupler, crank in front."""
+    dx, dz = ground
+    y = {"rocker": 0.012, "coupler": 0.0, "crank": -0.012}
+    parts = ["ground", "crank", "coupler", "rocker"]
+
+    def solve(u: np.ndarray) -> list[np.ndarray]:
+        th2 = np.asarray(u, dtype=np.float64).reshape(-1)
+        th3, th4 = jf.four_bar_angles(th2, np.array([dx, dz]), crank, coupler, rocker,
+                                      branch)
+        return [th2[:, None], (th3 - th2)[:, None], th4[:, None], (th4 - th3)[:, None]]
+
+    grid = solve(np.linspace(*crank_limits, 721))
+    a = PLANE_AXIS
+    joints = [
+        Joint("ground", "crank", "rotational", 1, [list(crank_limits)],
+              origin=pose((0.0, y["crank"], 0.0)), axis=a, center=np.zeros(3)),
+        Joint("crank", "coupler", "rotational", 1, _limits_over(grid[1]),
+              origin=pose((crank, y["coupler"] - y["crank"], 0.0)), axis=a,
+              center=np.array([crank, 0.0, 0.0])),
+        Joint("ground", "rocker", "rotational", 1, _limits_over(grid[2]),
+              origin=pose((dx, y["rocker"], dz)), axis=a, center=np.array([dx, 0.0, dz])),
+    ]
+    loop = Joint("coupler", "rocker", "rotational", 1, _limits_over(grid[3]),
+                 origin=pose((coupler - rocker, y["rocker"] - y["coupler"], 0.0)), axis=a,
+                 center=np.array([coupler, 0.0, 0.0]))
+    boxes, markers = [], []
+    lo_x, hi_x = min(0.0, dx) - 0.25, max(0.0, dx) + 0.08
+    lo_z, hi_z = min(0.0, dz) - 0.08, max(0.0, dz) + 0.08
+    boxes.append(_box("ground", ((lo_x + hi_x) / 2, 0.03, (lo_z + hi_z) / 2),
+                      (hi_x - lo_x, 0.01, hi_z - lo_z), _WOOD))
+    boxes.append(_box("ground", (lo_x + 0.08, 0.0235, (lo_z + hi_z) / 2),
+                      (_PLATE, 0.003, _PLATE), _WHITE))
+    markers.append(Marker(0, "ground", pose((lo_x + 0.08, 0.0215, (lo_z + hi_z) / 2),
+                                            R_FRONT), 0.05))
+    for k, (part, length) in enumerate((("crank", crank), ("coupler", coupler),
+                                        ("rocker", rocker))):
+        b, m = _bar(part, length, 0.0, k + 1, marker_at[k] * length, _BAR_COLORS[k])
+        # the bar's boxes and marker in the part frame: the part frame sits at its layer
+        boxes += b
+        markers.append(m)
+    return ArticulatedObject(name, parts, joints, markers, boxes, world_T_root=np.eye(4),
+                             view=view, loops=[loop],
+                             mechanism=LoopMechanism(1, [list(crank_limits)], solve))
+
+
+def _lamp_arm() -> ArticulatedObject:
+    # a parallel-arm lamp: two 0.4 m arms on pivots 0.16 m apart vertically, the lamp
+    # head's bracket (the coupler) stays vertical
+    return _four_bar("lamp_arm", (0.0, 0.16), crank=0.4, coupler=0.16, rocker=0.4,
+                     crank_limits=(np.deg2rad(-35.0), np.deg2rad(35.0)), branch=-1.0,
+                     view={"target": np.array([0.12, 0.0, 0.06]),
+                           "azimuth": np.deg2rad(15.0), "elevation": np.deg2rad(15.0),
+                           "distance": 1.5},
+                     marker_at=(0.45, 0.5, 0.7))
+
+
+def _crank_rocker() -> ArticulatedObject:
+    # Grashof crank-rocker: s + l = 0.10 + 0.32 <= p + q = 0.30 + 0.22
+    return _four_bar("four_bar", (0.30, 0.0), crank=0.10, coupler=0.32, rocker=0.22,
+                     crank_limits=(np.deg2rad(20.0), np.deg2rad(160.0)), branch=1.0,
+                     view={"target": np.array([0.08, 0.0, 0.12]),
+                           "azimuth": np.deg2rad(15.0), "elevation": np.deg2rad(15.0),
+                           "distance": 1.3},
+                     marker_at=(0.62, 0.5, 0.5))
+
+
+def lazy_tongs(n_cells: int = 2, half_length: float = 0.2,
+               angle_limits: tuple[float, float] = (np.deg2rad(60.0), np.deg2rad(110.0))
+               ) -> ArticulatedObject:
+    """A scissor (lazy-tongs) linkage of ``n_cells`` cells, 2 * ``n_cells`` bars.
+
+    Bars ``a<k>`` and ``b<k>`` of length 2 * ``half_length`` cross at their middles; the
+    right end of ``a<k>`` is pinned to the left end of ``b<k+1>``, the right end of
+    ``b<k>`` to the left end of ``a<k+1>``. ``a0`` is held fixed (the root); the opening
+    angle psi between crossing bars (``angle_limits``, radians) is the one degree of
+    freedom and every joint's latent value. Tree: the chain a0 - b0 - a1 - b1 ...; the
+    joints ``a<k> -> b<k+1>`` close ``n_cells - 1`` loops. The b bars lie 15 mm in front
+    of the a bars.
+    """
+    if int(n_cells) != n_cells or n_cells < 1:
+        raise VisionArticError(f"lazy_tongs: n_cells must be a positive integer, got {n_cells}")
+    n_cells, s, dy = int(n_cells), float(half_length), 0.015
+    parts = [f"{ab}{k}" for k in range(n_cells) for ab in "ab"]
+    up = -PLANE_AXIS  # rotating about +y turns x away from z: b bars at -psi
+    lim = [list(angle_limits)]
+    joints, loops = [], []
+    for k in range(n_cells):
+        joints.append(Joint(f"a{k}", f"b{k}", "rotational", 1, lim,
+                            origin=pose((0.0, -dy, 0.0)), axis=up, center=np.zeros(3)))
+        if k + 1 < n_cells:
+            joints.append(Joint(f"b{k}", f"a{k + 1}", "rotational", 1, lim,
+                                origin=pose((2 * s, dy, 0.0)), axis=PLANE_AXIS,
+                                center=np.array([s, 0.0, 0.0])))
+            loops.append(Joint(f"a{k}", f"b{k + 1}", "rotational", 1, lim,
+                               origin=pose((2 * s, -dy, 0.0)), axis=up,
+                               center=np.array([s, 0.0, 0.0])))
+    boxes, markers = [], []
+    for i, p in enumerate(parts):
+        y = 0.0 if p[0] == "a" else -dy
+        at = 0.5 * s if p[0] == "a" else -0.5 * s
+        b, m = _bar(p, 2 * s, y, i, at + s, _BAR_COLORS[i % 2])
+        shift = pose((-s, 0.0, 0.0))  # _bar starts at the origin: centre the bar
+        boxes += [Box(bx.part, shift @ bx.part_T_box, bx.size_m, bx.color_bgr) for bx in b]
+        markers.append(Marker(m.id, m.part, shift @ m.part_T_marker, m.size_m))
+    n_joints = len(joints) + len(loops)
+
+    def solve(u: np.ndarray) -> list[np.ndarray]:
+        psi = np.asarray(u, dtype=np.float64).reshape(-1, 1)
+        return [psi.copy() for _ in range(n_joints)]
+
+    psi_mid = float(np.mean(angle_limits))
+    # tilt the fixed bar so the tongs extend along the world's x axis at mid-opening
+    world_R_root = jf.rotational_motion(np.array([[psi_mid / 2]]), PLANE_AXIS,
+                                        np.zeros(3))[0, :3, :3]
+    extent = 2 * s * n_cells * np.cos(psi_mid / 2)
+    name = "scissor" if n_cells == 2 else f"lazy_tongs_{n_cells}"
+    return ArticulatedObject(
+        name, parts, joints, markers, boxes,
+        world_T_root=pose((-extent / 2 + s * np.cos(psi_mid / 2), 0.0, 0.0), world_R_root),
+        view={"target": np.array([0.0, 0.0, 0.0]), "azimuth": np.deg2rad(15.0),
+              "elevation": np.deg2rad(15.0), "distance": max(1.4, 1.6 * extent)},
+        loops=loops, mechanism=LoopMechanism(1, lim, solve))
+
+
 _BUILDERS = {"microwave": _microwave, "cabinet": _cabinet, "garage_door": _garage_door,
-             "yard_stick": _yard_stick, "table_on_floor": _table_on_floor}
+             "yard_stick": _yard_stick, "table_on_floor": _table_on_floor,
+             "lamp_arm": _lamp_arm, "four_bar": _crank_rocker, "scissor": lazy_tongs}
 
 
 def make_object(name: str) -> ArticulatedObject:

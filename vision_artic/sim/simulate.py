@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -104,12 +104,21 @@ def make_trajectories(obj: ArticulatedObject, n_frames: int,
                       rng: np.random.Generator) -> list[np.ndarray]:
     """Seeded smooth latent trajectories, one (n_frames, dof) array per joint.
 
-    1-DOF joints go back and forth over their whole limits (1.5-3 cycles per sequence,
-    distinct numbers of cycles for the joints of one object, so that e.g. the cabinet's
-    drawers move independently, also in overlapping periods); the planar joint follows
+    A closed chain (``obj.mechanism``) moves its own latent values back and forth over
+    their limits and gets every joint's from the loop closure: one array per joint of
+    ``obj.joints`` followed by one per joint of ``obj.loops``. Otherwise 1-DOF joints
+    go back and forth over their whole limits (1.5-3 cycles per sequence, distinct
+    numbers of cycles for the joints of one object, so that e.g. the cabinet's drawers
+    move independently, also in overlapping periods); the planar joint follows
     :func:`table_trajectory`; rigid joints get (n_frames, 0).
     """
     tau = np.linspace(0.0, 1.0, n_frames) if n_frames > 1 else np.zeros(1)
+    mech = obj.mechanism
+    if mech is not None:
+        u = np.stack([lo + (hi - lo) * cycle_profile(tau, 1.5 + 0.7 * k + rng.uniform(0, 0.3),
+                                                    rng)
+                      for k, (lo, hi) in enumerate(mech.limits)], axis=1)
+        return mech.joint_latents(u)
     one_dof = [i for i, j in enumerate(obj.joints) if j.dof == 1]
     cycles = 1.5 + 0.55 * rng.permutation(len(one_dof)) + rng.uniform(0.0, 0.3, len(one_dof))
     cyc = dict(zip(one_dof, cycles, strict=True))
@@ -179,7 +188,7 @@ class SimResult:
     time : ndarray of shape (n,)
         Seconds, frame / fps.
     q : list of ndarray of shape (n, dof)
-        Latent values per joint (radians for rotational, metres otherwise).
+        Latent values per joint of the tree (radians for rotational, metres otherwise).
     world_T_part : dict of str to ndarray of shape (n, 4, 4)
         Ground-truth part poses in the world.
     cam_T_world : ndarray of shape (4, 4)
@@ -193,6 +202,8 @@ class SimResult:
         Frames whose observation of the marker is a flipped-pose outlier.
     fps : float
         Frames per second.
+    q_loops : list of ndarray of shape (n, dof)
+        Latent values per loop-closing joint of a closed chain (consistent with ``q``).
     """
 
     object: ArticulatedObject
@@ -204,6 +215,7 @@ class SimResult:
     tracks: Tracks
     outlier_mask: dict[int, np.ndarray]
     fps: float = 30.0
+    q_loops: list[np.ndarray] = field(default_factory=list)
 
     @property
     def n_frames(self) -> int:
@@ -223,13 +235,17 @@ class SimResult:
         type; ``axis`` (unit) and ``center`` (metres) are in the parent part's contract
         frame (its lowest-id marker's frame), None where not defined (lle_gp links; the
         planar link adds ``plane_normal`` in that frame); ``range`` is the observed
-        [min, max] of each latent value, ``limits`` the joint's.
+        [min, max] of each latent value, ``limits`` the joint's. The loop-closing joints
+        of a closed chain follow the tree's with ``"loop": true``; ``dof`` is the whole
+        mechanism's number of degrees of freedom.
         """
         obj = self.object
         parts = [{"name": p, "markers": obj.markers_of(p), "frame_marker": obj.frame_marker(p)}
                  for p in obj.parts]
         links = []
-        for j, q in zip(obj.joints, self.q, strict=True):
+        for j, q, loop in zip(obj.joints + obj.loops, self.q + self.q_loops,
+                              [False] * len(obj.joints) + [True] * len(obj.loops),
+                              strict=True):
             fm = obj.marker(obj.frame_marker(j.parent))
             marker_T_part = invert(fm.part_T_marker)[0]
             R, t = marker_T_part[:3, :3], marker_T_part[:3, 3]
@@ -245,14 +261,14 @@ class SimResult:
                               for k in range(j.dof)] if len(q) else [],
                     "limits": j.limits.tolist(),
                     "parent_marker": fm.id,
-                    "child_marker": obj.frame_marker(j.child)}
+                    "child_marker": obj.frame_marker(j.child), "loop": loop}
             if j.type == "planar":
                 link["plane_normal"] = (R @ j.axis).tolist()
             if j.type == "garage":
                 link["rail"] = {k: float(v) for k, v in j.params.items()}
             links.append(link)
         return {"object": obj.name, "n_frames": self.n_frames, "fps": self.fps,
-                "parts": parts, "links": links,
+                "parts": parts, "links": links, "dof": obj.dof,
                 "markers": [{"id": m.id, "part": m.part, "size_m": m.size_m}
                             for m in sorted(obj.markers, key=lambda m: m.id)],
                 "cam_T_world": self.cam_T_world.tolist()}
@@ -311,6 +327,7 @@ def simulate(obj: str | ArticulatedObject, n_frames: int = 300, fps: float = 30.
     rng_traj, rng_noise, rng_drop, rng_out = (
         np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
     q = make_trajectories(obj, n_frames, rng_traj)
+    q, q_loops = q[:len(obj.joints)], q[len(obj.joints):]
     world_T_part = obj.world_T_parts(q)
     cam_T_world = obj.cam_T_world()
     time = np.arange(n_frames) / float(fps)
@@ -343,7 +360,7 @@ def simulate(obj: str | ArticulatedObject, n_frames: int = 300, fps: float = 30.
         extra={"visible": np.concatenate([r[3] for r in rows])},
         source=f"<sim {obj.name} seed {seed}>").sorted()
     return SimResult(obj, time, q, world_T_part, cam_T_world, cam_T_marker, tracks,
-                     outlier_mask, fps=float(fps))
+                     outlier_mask, fps=float(fps), q_loops=q_loops)
 
 
 def write_ground_truth(path: str | os.PathLike, sim: SimResult) -> None:

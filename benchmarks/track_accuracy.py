@@ -14,14 +14,14 @@ decoded frames.
 - ``ours``: ``MarkerTracker`` with its defaults (the tracks ``vision-artic track``
   writes).
 - ``ours cv``: the same with ``TrackConfig(smoothing="cv")`` (``smooth_track``: a
-  two-sided constant-velocity fit over +-7 frames).
-- ``ours+parts``: the markers of a multi-marker part at the pose its fused part pose
-  implies (``build_parts`` with ``process``'s video grouping: what the learner uses);
-  other markers as ``ours``. ``ours+parts cv``: from the ``ours cv`` tracks, the part
-  poses smoothed too (``fuse_part_poses(..., smooth=True)``). ``true parts`` /
-  ``true parts cv``: the same fusion with the scene's true grouping and marker offsets
-  (what fusion gives once the grouping is right).
-- ``oracle 0.1``, ``oracle 0.05``: the true corners plus Gaussian noise of 0.1 / 0.05 px,
+  two-sided local quadratic fit, its window chosen per track by cross-validation).
+- ``parts``, ``parts smooth``: every marker at the pose its part's fused pose implies
+  (``build_parts`` on the ``ours`` tracks with ``process``'s video grouping: what the
+  learner uses; ``smooth``: ``fuse_part_poses(..., smooth=True)``); a one-marker part is
+  its marker. ``parts`` is shown only where a body carries several markers (elsewhere it
+  is ``ours``). ``true parts`` / ``true parts smooth``: the same fusion with the scene's
+  true grouping and marker offsets (what fusion gives once the grouping is right).
+- ``oracle 0.1`` / ``0.05`` / ``0.02``: the true corners plus Gaussian noise of that many px,
   IPPE and our ambiguity resolution: what four corners of that quality can give.
 
 Per method: detection rate (of the markers in view, facing the camera within 75 deg),
@@ -178,19 +178,18 @@ def true_grouping(scene, truth: Poses, markers: list[int]) -> RigidPartGrouping:
 
 def run_parts(tracks, cam, smooth: bool = False,
               grouping: RigidPartGrouping | None = None) -> Poses:
-    """Markers of multi-marker parts at their fused part pose (``smooth``: smoothed by
-    ``fuse_part_poses``); the others as tracked. ``grouping``: given, else found
-    from the tracks with ``process``'s video grouping."""
-    out = tracks_to_poses(tracks)
+    """Every marker at the pose its part's fused pose implies (``smooth``: the part poses
+    smoothed by ``fuse_part_poses``). ``grouping``: given, else found from the tracks
+    with ``process``'s video grouping."""
     if grouping is None:
         grouping = group_markers(tracks, video_grouping_config())
     parts = fuse_part_poses(tracks, grouping, cam.intrinsics, SIZE, smooth=smooth)
+    seen = set(tracks_to_poses(tracks))
+    out: Poses = {}
     for pid, group in zip(parts.ids, grouping.groups_, strict=True):
-        if len(group) < 2:
-            continue
         for f, cam_T_part in zip(parts.frames[pid], parts.poses[pid], strict=True):
             for m in group:
-                if (int(f), m) in out:
+                if (int(f), m) in seen:
                     out[(int(f), m)] = cam_T_part @ grouping.part_T_marker_[m]
     return out
 
@@ -249,12 +248,13 @@ def main() -> None:
             smoothed = run_ours(frames, cam, "cv")
             methods["ours cv"] = tracks_to_poses(smoothed)
             if scene.bodies:
-                methods["ours+parts"] = run_parts(tracks, cam)
-                methods["ours+parts cv"] = run_parts(smoothed, cam, smooth=True)
-                oracle_groups = true_grouping(scene, truth, smoothed.markers)
+                methods["parts"] = run_parts(tracks, cam)
+            methods["parts smooth"] = run_parts(tracks, cam, smooth=True)
+            if scene.bodies:
+                oracle_groups = true_grouping(scene, truth, tracks.markers)
                 methods["true parts"] = run_parts(tracks, cam, grouping=oracle_groups)
-                methods["true parts cv"] = run_parts(smoothed, cam, True, oracle_groups)
-            for sigma in (0.1, 0.05):
+                methods["true parts smooth"] = run_parts(tracks, cam, True, oracle_groups)
+            for sigma in (0.1, 0.05, 0.02):
                 methods[f"oracle {sigma:g}"] = run_oracle(truth, in_view, cam, sigma, 0)
             for method, est in methods.items():
                 rows.append([name, method] + score(est, truth, in_view))

@@ -1,0 +1,164 @@
+"""Closed kinematic chains: simulated loops, mechanism DOF, whole-graph structure search."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vision_artic.geometry import pose_errors, relative
+from vision_artic.learning.learn import candidate_pairs, choose_tree, score_pairs
+from vision_artic.learning.models.selection import SelectionConfig
+from vision_artic.learning.structure import Mechanism, select_structure
+from vision_artic.parts.fusion import build_parts
+from vision_artic.sim import simulate
+from vision_artic.sim.objects import lazy_tongs, make_object
+
+NOISE = (0.002, 0.01)
+#: Parametric candidates only: the pairs' selection takes a few seconds, and pairs that no
+#: joint explains get a (poor) parametric best, which the search may try as a loop link.
+PARAMETRIC = SelectionConfig(candidates=("rigid", "prismatic", "rotational"))
+
+
+def _search(name: str, config: SelectionConfig, n_frames: int = 200, seed: int = 1):
+    sim = simulate(name, n_frames=n_frames, seed=seed, noise=NOISE)
+    _, pt = build_parts(sim.tracks)
+    results = score_pairs(candidate_pairs(pt, 4), config, n_jobs=1)
+    G, tree = choose_tree(list(pt.ids), results, config, root=pt.ids[0])
+    return sim, pt, select_structure(pt, G, tree, config, pt.ids[0])
+
+
+def _true_links(sim, pt) -> set[frozenset]:
+    """The truth's links (tree and loop) as pairs of the learner's part ids."""
+    by_markers = {tuple(sorted(ms)): pid for pid, ms in pt.markers.items()}
+    part_of = {p["name"]: by_markers[tuple(sorted(p["markers"]))]
+               for p in sim.ground_truth()["parts"]}
+    return {frozenset((part_of[lk["parent"]], part_of[lk["child"]]))
+            for lk in sim.ground_truth()["links"]}
+
+
+@pytest.fixture(scope="module")
+def four_bar():
+    return _search("four_bar", PARAMETRIC)
+
+
+# --------------------------------------------------------------------------- simulator
+
+
+@pytest.mark.parametrize("name", ["lamp_arm", "four_bar", "scissor"])
+def test_simulated_loops_close(name):
+    sim = simulate(name, n_frames=120, seed=0)
+    obj = sim.object
+    assert obj.dof == 1 and len(obj.loops) >= 1
+    assert obj.loop_closure_error(sim.q, sim.q_loops).max() < 1e-12
+    gt = sim.ground_truth()
+    assert gt["dof"] == 1
+    assert sum(lk["loop"] for lk in gt["links"]) == len(obj.loops)
+    assert len(gt["links"]) == len(obj.parts) - 1 + len(obj.loops)
+
+
+def test_parallel_four_bar_coupler_translates():
+    sim = simulate("lamp_arm", n_frames=120, seed=0)
+    R = sim.world_T_part["coupler"][:, :3, :3]
+    assert np.allclose(R, R[0], atol=1e-12)  # the lamp head keeps its orientation
+    p = sim.world_T_part["coupler"][:, :3, 3]
+    assert np.ptp(p[:, 2]) > 0.3  # while it moves 0.46 m up and down
+
+
+def test_four_bar_closure_matches_link_lengths():
+    obj = make_object("four_bar")
+    u = np.linspace(*obj.mechanism.limits[0], 50)[:, None]
+    q = obj.mechanism.joint_latents(u)
+    w = obj.world_T_parts(q[:len(obj.joints)])
+    # C, the coupler's tip, is the rocker's length from D in the plane (x, z)
+    c = (w["coupler"] @ np.array([0.32, 0.0, 0.0, 1.0]))[:, [0, 2]]
+    d = (w["rocker"] @ np.array([0.0, 0.0, 0.0, 1.0]))[:, [0, 2]]
+    assert np.allclose(np.linalg.norm(c - d, axis=1), 0.22, atol=1e-12)
+    assert np.allclose(d, [0.30, 0.0], atol=1e-12)
+
+
+def test_lazy_tongs_has_one_dof_and_n_minus_one_loops():
+    obj = lazy_tongs(5)
+    assert len(obj.parts) == 10 and len(obj.loops) == 4 and obj.dof == 1
+    sim = simulate(obj, n_frames=30, seed=0)
+    assert obj.loop_closure_error(sim.q, sim.q_loops).max() < 1e-12
+
+
+# --------------------------------------------------------------------------- structure
+
+
+def test_four_bar_becomes_a_one_dof_loop(four_bar):
+    sim, pt, res = four_bar
+    assert res.dof == 1
+    assert {e.key for e in res.edges} == _true_links(sim, pt)
+    assert all(e.model.type_name == "rotational" for e in res.edges)
+    assert res.score.cost < res.tree_score.cost
+    assert res.tree_score.dof == 3
+
+
+def test_four_bar_predicts_every_part_from_one_latent(four_bar):
+    sim, pt, res = four_bar
+    mech = Mechanism(pt.ids[0], res.edges, sigma=NOISE)
+    train = {p: pt.poses[p] for p in pt.ids}
+    theta_train = mech.initial_configurations(train)
+    rank = mech.constraint_rank(theta_train)
+    assert mech.n_latent - rank == 1
+    assert len(mech.independent_latents(theta_train)) == 1
+    # the crank's latent drives the simulator: the model's crank link drives the model
+    crank = frozenset(("p0", "p1"))
+    indep = np.array([mech.slices[crank].start])
+    # fresh crank angles; true (noiseless) poses of the parts' frame markers
+    obj = sim.object
+    u = np.random.default_rng(5).uniform(*obj.mechanism.limits[0], 40)[:, None]
+    q = obj.mechanism.joint_latents(u)
+    w_T_part = obj.world_T_parts(q[:len(obj.joints)])
+    frame_marker = {f"p{i}": obj.frame_marker(p) for i, p in enumerate(obj.parts)}
+    w_T_m = {pid: w_T_part[obj.marker(m).part] @ obj.marker(m).part_T_marker
+             for pid, m in frame_marker.items()}
+    true = {pid: relative(w_T_m["p0"], T) for pid, T in w_T_m.items()}
+    # the independent latent from its own link's true relative pose, the rest solved
+    edge = next(e for e in res.edges if mech.slices[e.key].start == indep[0])
+    start = np.tile(np.median(theta_train, axis=0), (len(u), 1))
+    start[:, indep[0]] = edge.model.project(relative(true[edge.a], true[edge.b]))[:, 0]
+    nearest = np.argmin(np.abs(theta_train[:, indep[0]][None] - start[:, indep[0]][:, None]),
+                        axis=1)
+    start[:, [k for k in range(mech.n_latent) if k != indep[0]]] = theta_train[
+        nearest][:, [k for k in range(mech.n_latent) if k != indep[0]]]
+    theta = mech.solve_closure(start, indep, rank)
+    pred = mech.part_poses(theta)
+    for pid in pt.ids[1:]:
+        err = np.linalg.norm(pred[pid][:, :3, 3] - true[pid][:, :3, 3], axis=1)
+        assert np.max(err) < 0.006, (pid, np.max(err))  # 3 sigma of the marker noise
+    for e in mech.loops:  # the loop link's own prediction agrees with the tree's
+        e_p, e_r = pose_errors(e.model.forward(theta[:, mech.slices[e.key]]),
+                               relative(pred[e.a], pred[e.b]))
+        assert e_p.max() < 0.003 and e_r.max() < 0.03
+
+
+def test_four_bar_with_every_candidate_drops_the_curved_link():
+    sim, pt, res = _search("four_bar", SelectionConfig(), n_frames=200, seed=0)
+    assert res.dof == 1
+    assert {e.key for e in res.edges} == _true_links(sim, pt)
+    assert all(e.model.type_name == "rotational" for e in res.edges)
+
+
+def test_scissor_closes_its_loop():
+    sim, pt, res = _search("scissor", PARAMETRIC)
+    assert res.dof == 1
+    assert {e.key for e in res.edges} == _true_links(sim, pt)
+
+
+@pytest.mark.parametrize("name", ["yard_stick", "cabinet"])
+def test_open_chains_stay_open(name):
+    sim, pt, res = _search(name, PARAMETRIC)
+    assert len(res.edges) == len(pt.ids) - 1
+    assert res.steps == []
+    assert {e.key for e in res.edges} == _true_links(sim, pt)
+    assert res.dof == sum(lk["dof"] for lk in sim.ground_truth()["links"])
+
+
+def test_mechanism_without_loops_has_the_links_dof(four_bar):
+    _, pt, res = four_bar
+    tree_only = [e for e in res.edges if e.key != frozenset(("p2", "p3"))]
+    mech = Mechanism(pt.ids[0], tree_only)
+    theta = mech.initial_configurations({p: pt.poses[p] for p in pt.ids})
+    assert not mech.loops and mech.dof_at(theta) == 3

@@ -1,0 +1,570 @@
+"""The structure as a whole: closed kinematic chains and whole-graph model selection.
+
+A *mechanism* is a connected graph over the parts whose edges are link models: a
+spanning tree rooted at the root part places every part, and each further edge (a
+*loop link*) closes a loop, constraining the tree's latent values. Its degrees of
+freedom are
+
+    d = sum of the links' latent dimensions - rank of the loop-closure Jacobian
+
+(Sturm, Stachniss and Burgard, JAIR 2011, section 5.3): the closure error of every loop
+link (the pose its model gives against the pose the tree gives, a 6-vector in noise
+units) is differentiated numerically with respect to all links' latent values at the
+observed configurations, each latent scaled by its observed range, and the singular
+values above :data:`RANK_TOLERANCE` (a closure error of one noise standard deviation
+over the whole range) are counted. A planar four-bar has 4 latents and a closure of
+rank 3: d = 1.
+
+Whole-graph score (the seed's Eq. 8 over the graph instead of one link): on held-out
+frames, the configuration of the mechanism that best explains every part's observed
+pose relative to the root is found (the loop closures enforced in their rank-r
+directions, a generalisation of the most likely latent value of Eq. 5), and
+
+    cost = -mean over frames of sum over parts of log p(root_T_part | configuration)
+           + (d/2) log n_test + (k/2) log n_train / n_test
+
+with the links' observation noise and outlier term, d the mechanism's DOF and k the
+sum of the links' parameter counts. The links are fitted again on the training frames
+of each of 2 folds.
+
+Search (:func:`select_structure`): from the minimum spanning tree, greedily apply the
+move that lowers the cost most, until none does: add a loop link (a non-tree pair whose
+best model is parametric) or remove a link (keeping the graph connected). Each move
+costs one evaluation per candidate, so the search is polynomial in the number of parts.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import networkx as nx
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import qr
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from vision_artic.core.part_tracks import PartTracks
+from vision_artic.geometry import invert, relative, to_vec6
+from vision_artic.learning.models import LINK_MODELS
+from vision_artic.learning.models.base import LinkModel
+from vision_artic.learning.models.selection import (
+    SelectionConfig,
+    SelectionResult,
+    complexity_penalty,
+    fit_final,
+    make_model,
+)
+
+logger = logging.getLogger(__name__)
+
+#: A closure direction counts as a constraint when moving the latents over their whole
+#: observed range along it changes the closure error by more than this many noise
+#: standard deviations.
+RANK_TOLERANCE = 1.0
+#: Weight of the enforced closure residuals relative to the observations' (noise units).
+CLOSURE_WEIGHT = 30.0
+#: Fewest frames with every part seen for the whole-graph search (else the tree stays).
+MIN_COMMON_FRAMES = 20
+#: Most held-out frames scored per fold (evenly spaced).
+MAX_TEST_FRAMES = 100
+#: Folds of the whole-graph cross-validation.
+FOLDS = 2
+#: Finite-difference step of the closure Jacobian, relative to each latent's range.
+_FD_STEP = 1e-4
+
+
+@dataclass
+class Edge:
+    """One link of a mechanism: ``model`` explains ``a_T_b``.
+
+    Attributes
+    ----------
+    a, b : str
+        Part ids.
+    model : LinkModel
+        Fitted link model (parameters in ``a``'s frame).
+    """
+
+    a: str
+    b: str
+    model: LinkModel
+
+    @property
+    def key(self) -> frozenset:
+        return frozenset((self.a, self.b))
+
+    @property
+    def dof(self) -> int:
+        return int(self.model.n_dof)
+
+    def pose(self, q: np.ndarray, parent: str) -> np.ndarray:
+        """``parent_T_other`` (n, 4, 4) for latent values q (n, dof), ``parent`` one of
+        the edge's parts."""
+        T = self.model.forward(q)
+        return T if parent == self.a else invert(T)
+
+
+class Mechanism:
+    """A spanning tree plus loop links over parts, with its closure and DOF.
+
+    Parameters
+    ----------
+    root : str
+        The fixed part.
+    edges : sequence of Edge
+        Connected over the parts; the tree is their minimum spanning tree by
+        ``weights`` (default: in order), the rest are loop links.
+    weights : mapping of frozenset to float, optional
+        Edge weights for choosing the tree (lower first).
+    sigma : (float, float)
+        Position (metres) and orientation (radians) noise of the links.
+    position_only : bool
+        Observations without orientations.
+
+    Attributes
+    ----------
+    tree : list of (str, str, Edge)
+        (parent, child, edge) breadth-first from the root.
+    loops : list of Edge
+        The loop-closing edges.
+    slices : dict of frozenset to slice
+        Columns of each edge's latent values in a configuration vector (n, n_latent).
+    """
+
+    def __init__(self, root: str, edges: Sequence[Edge],
+                 weights: Mapping[frozenset, float] | None = None,
+                 sigma: tuple[float, float] = (0.01, 0.05), position_only: bool = False
+                 ) -> None:
+        self.root = root
+        self.edges = list(edges)
+        self.sigma = (float(sigma[0]), float(sigma[1]))
+        self.position_only = bool(position_only)
+        G = nx.Graph()
+        G.add_node(root)
+        for i, e in enumerate(self.edges):
+            w = weights.get(e.key, float(i)) if weights else float(i)
+            G.add_edge(e.a, e.b, weight=w, edge=e)
+        T = nx.minimum_spanning_tree(G, weight="weight")
+        self.parts = sorted(G.nodes)
+        self.tree = [(p, c, G.edges[p, c]["edge"])
+                     for p, c in nx.bfs_edges(T, root, sort_neighbors=sorted)]
+        in_tree = {e.key for _, _, e in self.tree}
+        self.loops = [e for e in self.edges if e.key not in in_tree]
+        self.slices: dict[frozenset, slice] = {}
+        k = 0
+        for e in [e for _, _, e in self.tree] + self.loops:
+            self.slices[e.key] = slice(k, k + e.dof)
+            k += e.dof
+        self.n_latent = k
+        scale = []
+        for e in [e for _, _, e in self.tree] + self.loops:
+            rng = np.asarray(getattr(e.model, "latent_range_", np.zeros((e.dof, 2))),
+                             dtype=np.float64).reshape(e.dof, 2)
+            w = rng[:, 1] - rng[:, 0]
+            scale += list(np.where(w > 1e-9, w, 1.0))
+        #: (n_latent,) each latent's observed range (radians or metres; 1 if none)
+        self.latent_scale = np.asarray(scale, dtype=np.float64)
+        self._basis: np.ndarray | None = None
+
+    # -- kinematics ------------------------------------------------------------------
+    def part_poses(self, theta: np.ndarray) -> dict[str, np.ndarray]:
+        """``root_T_part`` (n, 4, 4) of every part for configurations theta (n, n_latent)
+        (through the tree; loop links' latents unused)."""
+        theta = np.atleast_2d(theta)
+        n = len(theta)
+        out = {self.root: np.broadcast_to(np.eye(4), (n, 4, 4)).copy()}
+        for parent, child, e in self.tree:
+            out[child] = out[parent] @ e.pose(theta[:, self.slices[e.key]], parent)
+        return out
+
+    def _noise_vec(self, T: np.ndarray) -> np.ndarray:
+        v = to_vec6(T)
+        v[:, :3] /= self.sigma[0]
+        if self.position_only:
+            return v[:, :3]
+        v[:, 3:] /= self.sigma[1]
+        return v
+
+    def closure(self, theta: np.ndarray, poses: dict[str, np.ndarray] | None = None
+                ) -> np.ndarray:
+        """Closure errors (n, 6 * n_loops) in noise units (3 per loop with positions
+        only): each loop link's pose against the tree's, in its child's frame."""
+        theta = np.atleast_2d(theta)
+        if not self.loops:
+            return np.zeros((len(theta), 0))
+        poses = self.part_poses(theta) if poses is None else poses
+        out = []
+        for e in self.loops:
+            via_tree = relative(poses[e.a], poses[e.b])
+            via_link = e.model.forward(theta[:, self.slices[e.key]])
+            out.append(self._noise_vec(invert(via_link) @ via_tree))
+        return np.hstack(out)
+
+    def closure_jacobian(self, theta: np.ndarray) -> np.ndarray:
+        """(n, n_closure, n_latent) derivative of :meth:`closure` with respect to the
+        range-scaled latents (noise units per whole observed range)."""
+        theta = np.atleast_2d(theta)
+        c0 = self.closure(theta)
+        J = np.empty((len(theta), c0.shape[1], self.n_latent))
+        for k in range(self.n_latent):
+            h = _FD_STEP * self.latent_scale[k]
+            th = theta.copy()
+            th[:, k] += h
+            J[:, :, k] = (self.closure(th) - c0) / _FD_STEP
+        return J
+
+    def constraint_rank(self, theta: np.ndarray) -> int:
+        """Rank of the loop closure at configurations theta (n, n_latent): the median
+        over the configurations of the singular values above :data:`RANK_TOLERANCE`."""
+        if not self.loops:
+            return 0
+        s = np.linalg.svd(self.closure_jacobian(theta), compute_uv=False)
+        return int(np.median(np.sum(s > RANK_TOLERANCE, axis=1)))
+
+    def dof_at(self, theta: np.ndarray) -> int:
+        """Degrees of freedom of the mechanism at configurations theta (n, n_latent)."""
+        return max(0, self.n_latent - self.constraint_rank(theta))
+
+    def _bases(self, theta: np.ndarray, rank: int) -> np.ndarray:
+        """(n, rank, n_closure): the closure's constrained directions per configuration
+        (its Jacobian's leading left singular vectors)."""
+        U, _, _ = np.linalg.svd(self.closure_jacobian(theta), full_matrices=False)
+        return np.transpose(U[:, :, :rank], (0, 2, 1))
+
+    # -- configurations ----------------------------------------------------------------
+    def initial_configurations(self, poses: Mapping[str, np.ndarray]) -> np.ndarray:
+        """(n, n_latent) each link's most likely latent value for observed part poses
+        (``fixed_T_part`` (n, 4, 4) in one fixed frame), independently."""
+        n = len(poses[self.root])
+        theta = np.zeros((n, self.n_latent))
+        for e in self.edges:
+            if e.dof:
+                theta[:, self.slices[e.key]] = e.model.project(relative(poses[e.a], poses[e.b]))
+        return theta
+
+    def fit_configurations(self, poses: Mapping[str, np.ndarray], rank: int | None = None
+                           ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The configurations (n, n_latent) that best explain observed part poses.
+
+        Every part's pose relative to the root against the prediction, in noise units,
+        with the loop closures enforced (weight :data:`CLOSURE_WEIGHT`) along their
+        ``rank`` constrained directions (default: :meth:`constraint_rank`), starting
+        from :meth:`initial_configurations`. Returns the configurations and the
+        observed ``root_T_part`` of every part.
+        """
+        root_T = {p: relative(poses[self.root], poses[p]) for p in self.parts}
+        theta0 = self.initial_configurations(poses)
+        n, D = theta0.shape
+        if D == 0:
+            return theta0, root_T
+        if rank is None:
+            rank = self.constraint_rank(theta0)
+        basis = self._bases(theta0, rank) if (self.loops and rank) else None
+        movers = [p for p in self.parts if p != self.root]
+        obs_inv = {p: invert(root_T[p]) for p in movers}
+
+        def residuals(x: np.ndarray) -> np.ndarray:
+            theta = x.reshape(n, D) * self.latent_scale
+            pred = self.part_poses(theta)
+            res = [self._noise_vec(obs_inv[p] @ pred[p]) for p in movers]
+            if basis is not None:
+                c = self.closure(theta, pred)
+                res.append(CLOSURE_WEIGHT * np.einsum("nrc,nc->nr", basis, c))
+            return np.hstack(res).ravel()
+
+        n_res = len(residuals(theta0.ravel() / np.tile(self.latent_scale, n))) // n
+        sparsity = sp.kron(sp.eye(n, format="csr"), np.ones((n_res, D)), format="csr")
+        with np.errstate(all="ignore"):
+            sol = least_squares(residuals, (theta0 / self.latent_scale).ravel(),
+                                jac_sparsity=sparsity, method="trf", x_scale=1.0,
+                                max_nfev=30, xtol=1e-6, ftol=1e-6)
+        return sol.x.reshape(n, D) * self.latent_scale, root_T
+
+    def log_likelihood(self, theta: np.ndarray, root_T_part: Mapping[str, np.ndarray],
+                       proto: LinkModel) -> np.ndarray:
+        """(n,) sum over the parts of log p(root_T_part | configuration): ``proto``'s
+        observation model (noise, outlier term) on each part's predicted pose."""
+        pred = self.part_poses(theta)
+        ll = np.zeros(len(theta))
+        for p in self.parts:
+            if p == self.root:
+                continue
+            e_p = np.linalg.norm(pred[p][:, :3, 3] - root_T_part[p][:, :3, 3], axis=1)
+            rel = np.einsum("nji,njk->nik", pred[p][:, :3, :3], root_T_part[p][:, :3, :3])
+            e_r = np.linalg.norm(Rotation.from_matrix(rel).as_rotvec(), axis=1)
+            if self.position_only:
+                e_r = np.zeros_like(e_r)
+            ll += proto.log_obs(e_p, e_r)
+        return ll
+
+    # -- generative use ----------------------------------------------------------------
+    def independent_latents(self, theta: np.ndarray) -> np.ndarray:
+        """Indices (d,) of latents that fix the others through the loop closure, chosen
+        at configurations theta (n, n_latent) (column-pivoted QR of the closure's null
+        space)."""
+        rank = self.constraint_rank(theta)
+        d = self.n_latent - rank
+        if not self.loops or rank == 0:
+            return np.arange(self.n_latent)
+        J = np.median(self.closure_jacobian(theta), axis=0)
+        _, _, vt = np.linalg.svd(J)
+        null = vt[rank:].T  # (n_latent, d)
+        _, _, piv = qr(null.T, pivoting=True)
+        return np.sort(piv[:d])
+
+    def solve_closure(self, theta_start: np.ndarray, independent: np.ndarray,
+                      rank: int) -> np.ndarray:
+        """Configurations (n, n_latent): the ``independent`` latents as in theta_start,
+        the others solved for the loop closure (least squares on its ``rank``
+        constrained directions) from theta_start."""
+        theta_start = np.atleast_2d(np.asarray(theta_start, dtype=np.float64))
+        n, D = theta_start.shape
+        dep = np.setdiff1d(np.arange(D), independent)
+        if not self.loops or len(dep) == 0:
+            return theta_start.copy()
+        basis = self._bases(theta_start, rank)
+        scale = self.latent_scale[dep]
+
+        def residuals(x: np.ndarray) -> np.ndarray:
+            theta = theta_start.copy()
+            theta[:, dep] = x.reshape(n, len(dep)) * scale
+            return np.einsum("nrc,nc->nr", basis, self.closure(theta)).ravel()
+
+        sparsity = sp.kron(sp.eye(n, format="csr"), np.ones((rank, len(dep))), format="csr")
+        with np.errstate(all="ignore"):
+            sol = least_squares(residuals, (theta_start[:, dep] / scale).ravel(),
+                                jac_sparsity=sparsity, method="trf", max_nfev=100,
+                                xtol=1e-10, ftol=1e-10)
+        out = theta_start.copy()
+        out[:, dep] = sol.x.reshape(n, len(dep)) * scale
+        return out
+
+
+# ---------------------------------------------------------------------------------------
+# Whole-graph selection
+
+
+@dataclass
+class GraphScore:
+    """Cross-validated whole-graph cost of one mechanism (lower is better).
+
+    Attributes
+    ----------
+    cost : float
+        Mean over folds of -mean log-likelihood + penalty, nats per frame.
+    nll, penalty : float
+        Its two terms.
+    dof : int
+        The mechanism's degrees of freedom (at the held-out configurations).
+    position_error : float
+        Mean over parts and held-out frames of the predicted pose's position error
+        relative to the root, metres.
+    """
+
+    cost: float
+    nll: float
+    penalty: float
+    dof: int
+    position_error: float
+
+
+@dataclass
+class StructureResult:
+    """The selected mechanism and the search's record.
+
+    Attributes
+    ----------
+    edges : list of Edge
+        The chosen links (their models fitted on all the pairs' frames).
+    dof : int
+        Mechanism DOF.
+    score : GraphScore or None
+        Its whole-graph score; None when the search was skipped.
+    tree_score : GraphScore or None
+        The minimum spanning tree's score.
+    steps : list of str
+        The moves applied, in order (``+a-b`` adds, ``-a-b`` removes a link).
+    """
+
+    edges: list[Edge]
+    dof: int
+    score: GraphScore | None
+    tree_score: GraphScore | None
+    steps: list[str] = field(default_factory=list)
+
+
+class GraphScorer:
+    """Scores mechanisms over a fixed set of candidate edges on 2-fold held-out frames.
+
+    Parameters
+    ----------
+    part_tracks : PartTracks
+        The parts' poses; only frames where every part is seen are used.
+    candidates : mapping of frozenset to (str, str, str, int)
+        For every candidate edge: ``(a, b, type, dof)`` of its model (explaining a_T_b).
+    config : SelectionConfig
+        Noise, outlier ratio, fitting settings and seed.
+    root : str
+        The fixed part.
+    """
+
+    def __init__(self, part_tracks: PartTracks, candidates: Mapping[frozenset, tuple],
+                 config: SelectionConfig, root: str) -> None:
+        self.cfg = config
+        self.root = root
+        self.candidates = dict(candidates)
+        ids = list(part_tracks.ids)
+        common = part_tracks.frames[ids[0]]
+        for p in ids[1:]:
+            common = np.intersect1d(common, part_tracks.frames[p])
+        self.frames = common
+        self.poses = {}
+        for p in ids:
+            idx = np.searchsorted(part_tracks.frames[p], common)
+            self.poses[p] = part_tracks.poses[p][idx]
+        rng = np.random.default_rng(config.seed)
+        fold_of = rng.permutation(len(common)) % FOLDS
+        self.folds = [(np.flatnonzero(fold_of != f), np.flatnonzero(fold_of == f))
+                      for f in range(FOLDS)]
+        self.proto = make_model("rigid", 0, config)
+        self._fits: dict[tuple[frozenset, int], Edge | None] = {}
+        self.cache: dict[frozenset, GraphScore] = {}
+
+    @property
+    def usable(self) -> bool:
+        return len(self.frames) >= MIN_COMMON_FRAMES
+
+    def _edge(self, key: frozenset, fold: int) -> Edge | None:
+        if (key, fold) not in self._fits:
+            a, b, type_name, dof = self.candidates[key]
+            train = self.folds[fold][0]
+            T = relative(self.poses[a][train], self.poses[b][train])
+            try:
+                model, _ = fit_final(type_name, dof, T, self.cfg)
+                self._fits[key, fold] = Edge(a, b, model)
+            except Exception as exc:  # a failing refit rules the edge out
+                logger.info("edge %s-%s: refit failed (%s)", a, b, exc)
+                self._fits[key, fold] = None
+        return self._fits[key, fold]
+
+    def score(self, keys: frozenset) -> GraphScore:
+        """The whole-graph cost of the mechanism made of the edges ``keys``."""
+        if keys in self.cache:
+            return self.cache[keys]
+        costs, nlls, pens, dofs, errs = [], [], [], [], []
+        for f, (train, test) in enumerate(self.folds):
+            edges = [self._edge(k, f) for k in sorted(keys, key=sorted)]
+            if any(e is None for e in edges):
+                return GraphScore(math.inf, math.inf, math.inf, -1, math.inf)
+            test = test[np.unique(np.linspace(0, len(test) - 1,
+                                              min(len(test), MAX_TEST_FRAMES)).astype(int))]
+            mech = Mechanism(self.root, edges, sigma=(self.cfg.sigma_position,
+                                                      self.cfg.sigma_orientation),
+                             position_only=self.cfg.position_only)
+            poses = {p: self.poses[p][test] for p in mech.parts}
+            theta0 = mech.initial_configurations(poses)
+            rank = mech.constraint_rank(theta0) if mech.loops else 0
+            theta, root_T = mech.fit_configurations(poses, rank)
+            ll = mech.log_likelihood(theta, root_T, self.proto)
+            d = max(0, mech.n_latent - rank)
+            k = float(sum(e.model.effective_n_params() for e in edges))
+            pen = complexity_penalty(d, k, len(train), len(test))
+            nlls.append(-float(np.mean(ll)))
+            pens.append(pen)
+            costs.append(nlls[-1] + pen)
+            dofs.append(d)
+            pred = mech.part_poses(theta)
+            errs.append(float(np.mean([np.linalg.norm(pred[p][:, :3, 3] - root_T[p][:, :3, 3],
+                                                      axis=1).mean()
+                                       for p in mech.parts if p != self.root])))
+        out = GraphScore(float(np.mean(costs)), float(np.mean(nlls)), float(np.mean(pens)),
+                         int(np.median(dofs)), float(np.mean(errs)))
+        self.cache[keys] = out
+        return out
+
+
+def _connected(keys: frozenset, parts: list[str]) -> bool:
+    G = nx.Graph()
+    G.add_nodes_from(parts)
+    G.add_edges_from(tuple(k) for k in keys)
+    return nx.is_connected(G)
+
+
+def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str, str]],
+                     config: SelectionConfig, root: str) -> StructureResult:
+    """The mechanism of lowest whole-graph cost, searched greedily from the tree.
+
+    Parameters
+    ----------
+    part_tracks : PartTracks
+        The parts' poses.
+    G : nx.Graph
+        The pairs' graph (:func:`vision_artic.learning.kinematics.build_graph`): edge
+        attributes ``selection`` (SelectionResult) and ``fitted_as`` (the model explains
+        ``fitted_as[0]_T_fitted_as[1]``).
+    tree : list of (str, str)
+        The minimum spanning tree's (parent, child) pairs.
+    config : SelectionConfig
+        The selection's settings (noise, outlier ratio, seed).
+    root : str
+        The root part.
+
+    Returns
+    -------
+    StructureResult
+        Its edges carry the pairs' final models. Moves: add a non-tree pair whose best
+        model is parametric, or remove a link keeping the graph connected; the best
+        move is applied while it lowers the cost. With fewer than
+        :data:`MIN_COMMON_FRAMES` frames where every part is seen, the tree is kept.
+    """
+    def spec(a: str, b: str) -> tuple:
+        sel: SelectionResult = G.edges[a, b]["selection"]
+        fa, fb = G.edges[a, b]["fitted_as"]
+        return (fa, fb, sel.best.type, int(sel.best.dof))
+
+    def final_edges(keys: frozenset) -> list[Edge]:
+        out = []
+        for k in sorted(keys, key=sorted):
+            a, b = tuple(k)
+            fa, fb = G.edges[a, b]["fitted_as"]
+            out.append(Edge(fa, fb, G.edges[a, b]["selection"].model))
+        return out
+
+    tree_keys = frozenset(frozenset(e) for e in tree)
+    loop_candidates = {frozenset((a, b)) for a, b in G.edges
+                       if frozenset((a, b)) not in tree_keys
+                       and G.edges[a, b]["selection"].best is not None
+                       and not LINK_MODELS[G.edges[a, b]["selection"].best.type].nonparametric}
+    specs = {k: spec(*tuple(k)) for k in tree_keys | loop_candidates}
+    scorer = GraphScorer(part_tracks, specs, config, root)
+    if not scorer.usable or not loop_candidates:
+        why = ("no parametric non-tree pair" if scorer.usable else
+               f"only {len(scorer.frames)} frames with every part seen")
+        logger.info("structure: the tree is kept (%s)", why)
+        edges = final_edges(tree_keys)
+        return StructureResult(edges, sum(e.dof for e in edges), None, None)
+    current = tree_keys
+    best = tree_score = scorer.score(current)
+    steps = []
+    parts = list(part_tracks.ids)
+    while True:
+        moves = [(current | {k}, f"+{'-'.join(sorted(k))}")
+                 for k in loop_candidates | tree_keys if k not in current]
+        moves += [(current - {k}, f"-{'-'.join(sorted(k))}") for k in current
+                  if len(current) > len(parts) - 1 and _connected(current - {k}, parts)]
+        if not moves:
+            break
+        scored = [(scorer.score(keys), keys, name) for keys, name in moves]
+        s, keys, name = min(scored, key=lambda x: x[0].cost)
+        if not s.cost < best.cost:
+            break
+        logger.info("structure: %s lowers the cost %.3f -> %.3f (dof %d)", name, best.cost,
+                    s.cost, s.dof)
+        current, best = keys, s
+        steps.append(name)
+    edges = final_edges(current)
+    return StructureResult(edges, best.dof, best, tree_score, steps)

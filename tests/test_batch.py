@@ -8,7 +8,11 @@ import csv
 import json
 import os
 import shutil
+import signal
+import subprocess
+import sys
 import threading
+import time
 from pathlib import Path
 
 import dask
@@ -16,8 +20,9 @@ import pytest
 from distributed import Client, LocalCluster
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from vision_artic.batch import collect_jobs, read_list_file
+from vision_artic.batch import BatchJob, collect_jobs, read_list_file
 from vision_artic.batch.inputs import unique_names
+from vision_artic.batch.record import keep_earlier_folders
 from vision_artic.cli.main import main
 from vision_artic.errors import VisionArticError
 from vision_artic.io.model_file import read_model_dict
@@ -101,9 +106,42 @@ def test_second_run_skips_complete_videos(videos, tmp_path, capsys):
     assert rows[gd]["seconds"] == first[gd]["seconds"]  # the first run's row, kept
     assert (out / "garage_door_video" / "model.json").stat().st_mtime_ns == stamp
     assert (mw / "recording.rrd").is_file()
+    # alone, the microwave's stem is its name, but it keeps the folder it has
+    one = tmp_path / "one.txt"
+    one.write_text(listing.read_text().splitlines()[1] + "\n")
+    assert main(_batch([one], out, calib)) == 0
+    assert [r["status"] for r in _summary(out)] == ["done (cached)"]
+    assert "[microwave_video/](microwave_video/)" in (out / "summary.md").read_text()
+    # and a new video of that name does not take it
+    other = BatchJob("/elsewhere/video.mp4", "microwave_video")
+    assert keep_earlier_folders([other], out)[0].name == "microwave_video-2"
     # other settings are not the same outputs: processed again
     assert main(_batch([listing], out, calib, "--max-view-angle", "70")) == 0
     assert {r["status"] for r in _summary(out)} == {"done"}
+
+
+def test_ctrl_c_cancels_and_keeps_finished_videos(videos, tmp_path):
+    listing = _list_file(videos, tmp_path / "videos.txt")
+    out = tmp_path / "out"
+    calib = videos["microwave"] / "calib.yaml"
+    assert main(_batch([listing], out, calib)) == 0
+    shutil.rmtree(out / "garage_door_video")  # the microwave is done, the garage door not
+    # Ctrl-C at a terminal interrupts the whole process group: the command and its workers
+    proc = subprocess.Popen([sys.executable, "-m", "vision_artic", *_batch([listing], out,
+                                                                           calib)],
+                            start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "garage_door_video").is_dir():  # its process has started
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
+    rows = {r["video"]: r["status"] for r in _summary(out)}
+    assert rows[str(videos["microwave"] / "video.mp4")] == "done (cached)"
+    # cancelled, unless it finished in the instant before
+    assert rows[str(videos["garage_door"] / "video.mp4")] in ("cancelled", "done")
 
 
 class KillOnce(WorkerPlugin):

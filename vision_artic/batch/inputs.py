@@ -83,7 +83,7 @@ def collect_jobs(inputs: list[str]) -> list[BatchJob]:
 
 def _expand(item: str) -> list[BatchJob]:
     p = Path(item)
-    if p.is_file() and p.suffix.lower() in LIST_SUFFIXES:
+    if p.suffix.lower() in LIST_SUFFIXES:
         return read_list_file(p)
     if p.is_dir():
         return [BatchJob(v) for v in _folder_videos(p)]
@@ -128,7 +128,8 @@ def read_list_file(path: str | os.PathLike) -> list[BatchJob]:
         drawers/cab.mp4  calib=calib/gopro.yaml  marker-size=0.05
         "my videos/garage.mp4"  marker-sizes=0=0.08,1=0.08  dict=DICT_4X4_50
 
-    A line's video may be a folder of images, not a glob nor another list.
+    A line's video is anything ``process`` takes (a folder or a glob of images is one
+    image sequence), not another list.
     """
     from vision_artic.cli.track import parse_sizes
 

@@ -1,8 +1,10 @@
 """What makes a batch resumable: ``OUTDIR/<name>/batch.json``, written last (atomically)
 when a video is done, holds its summary row, the video and the settings it was processed
-with. A video is complete, and skipped by the next run, when its folder holds
-``tracks.csv``, ``model.json``, ``recording.rrd`` and a ``batch.json`` of the same video
-and settings (every file is written atomically, so one that exists is whole)."""
+with. A video keeps the folder an earlier run gave it (so adding videos to a batch
+renames none), and no new video takes a folder of an earlier one. A video is complete,
+and skipped by the next run, when its folder holds ``tracks.csv``, ``model.json``,
+``recording.rrd`` and a ``batch.json`` of the same video and settings (every file is
+written atomically, so one that exists is whole)."""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ import json
 import os
 from pathlib import Path
 
+from vision_artic.batch.inputs import BatchJob
 from vision_artic.batch.summary import SummaryRow
 from vision_artic.io.atomic import write_text_atomic
 from vision_artic.pipeline import ProcessConfig
@@ -56,5 +59,38 @@ def cached_row(folder: str | os.PathLike, video: str, settings: dict) -> Summary
         return None
     if not same or row.status != "done":
         return None
-    row.status = "done (cached)"
+    row.status, row.name = "done (cached)", folder.name
     return row
+
+
+def earlier_folders(outdir: str | os.PathLike) -> dict[str, str]:
+    """The folder name under ``outdir`` of each video an earlier run recorded there."""
+    out: dict[str, str] = {}
+    outdir = Path(outdir)
+    if not outdir.is_dir():
+        return out
+    for rec in sorted(outdir.glob(f"*/{RECORD}")):
+        try:
+            out.setdefault(str(json.loads(rec.read_text(encoding="utf-8"))["row"]["video"]),
+                           rec.parent.name)
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return out
+
+
+def keep_earlier_folders(jobs: list[BatchJob], outdir: str | os.PathLike) -> list[BatchJob]:
+    """``jobs`` with the folder names earlier runs into ``outdir`` gave their videos; a new
+    video whose name an earlier one holds gets ``-2``, ``-3``... instead."""
+    earlier = earlier_folders(outdir)
+    taken = set(earlier.values())
+    out = []
+    for job in jobs:
+        name = earlier.get(job.video)
+        if name is None:
+            name, k = job.name, 1
+            while name in taken:
+                k += 1
+                name = f"{job.name}-{k}"
+            taken.add(name)
+        out.append(dataclasses.replace(job, name=name))
+    return out

@@ -20,7 +20,7 @@ import uuid
 from pathlib import Path
 
 from vision_artic.batch.inputs import BatchJob
-from vision_artic.batch.record import cached_row, settings_of
+from vision_artic.batch.record import cached_row, keep_earlier_folders, settings_of
 from vision_artic.batch.summary import SummaryRow, write_summary
 from vision_artic.batch.task import job_config, process_job
 from vision_artic.errors import VisionArticError
@@ -33,7 +33,8 @@ def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessCo
               calib: str | os.PathLike, *, workers: int | None = None,
               scheduler: str | None = None, memory_limit: str | float = "auto",
               progress: bool | None = None) -> list[SummaryRow]:
-    """Process every job's video into ``outdir/<job.name>/`` and return the rows.
+    """Process every job's video into ``outdir/<job.name>/`` (or the folder an earlier
+    run into ``outdir`` gave it) and return the rows.
 
     Parameters
     ----------
@@ -62,7 +63,8 @@ def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessCo
     config.validate()
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    rows = [SummaryRow(j.video) for j in jobs]
+    jobs = keep_earlier_folders(jobs, outdir)
+    rows = [SummaryRow(j.video, name=j.name) for j in jobs]
     todo: list[tuple[int, BatchJob, ProcessConfig, str]] = []
     for i, job in enumerate(jobs):
         cfg = job_config(job, config)
@@ -122,7 +124,7 @@ def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessCo
                 done = cached_row(outdir / job.name, job.video, settings_of(cfg, cal))
                 if done is None:
                     rows[i] = SummaryRow(job.video, "cancelled",
-                                         error="interrupted before it finished")
+                                         error="interrupted before it finished", name=job.name)
                 else:
                     done.status = "done"
                     rows[i] = done
@@ -140,11 +142,12 @@ def _client(stack: contextlib.ExitStack, scheduler: str | None, workers: int,
     if scheduler:
         try:
             return stack.enter_context(Client(scheduler, timeout="10s"))
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:  # unreachable, malformed
             raise VisionArticError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     cluster = stack.enter_context(LocalCluster(
         n_workers=workers, threads_per_worker=1, processes=True, memory_limit=memory_limit,
-        dashboard_address=":0", silence_logs=logging.ERROR))
+        dashboard_address=":0", silence_logs=logging.ERROR,
+        preload=["vision_artic.batch.worker"]))
     client = stack.enter_context(Client(cluster))
     log.info("Dask dashboard at %s", client.dashboard_link)
     return client
@@ -172,8 +175,9 @@ def _row(fut, job: BatchJob) -> SummaryRow:
         return fut.result()
     except KilledWorker:
         return SummaryRow(job.video, "failed", error="its worker died every time it was "
-                          "run (killed, or over its memory limit)")
+                          "run (killed, or over its memory limit)", name=job.name)
     except Exception as exc:  # a bug on this video: reported, the others go on
         log.error("%s: internal error", job.video, exc_info=exc)
-        return SummaryRow(job.video, "failed", error=f"internal error: {type(exc).__name__}: "
-                          f"{str(exc).splitlines()[0] if str(exc) else ''}".rstrip(": "))
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        return SummaryRow(job.video, "failed", name=job.name,
+                          error=f"internal error: {type(exc).__name__}: {first}".rstrip(": "))

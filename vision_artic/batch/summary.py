@@ -45,6 +45,9 @@ class SummaryRow:
         Wall time spent on the video, seconds.
     error : str
         Why it is not done (one line), else empty.
+    name : str
+        The video's output folder under OUTDIR (not a column of summary.csv; summary.md
+        links it).
     """
 
     video: str
@@ -56,14 +59,15 @@ class SummaryRow:
     frames: int | None = None
     seconds: float | None = None
     error: str = ""
+    name: str = ""
 
     @classmethod
-    def from_model(cls, video: str, model: KinematicModel, frames: int | None,
+    def from_model(cls, video: str, name: str, model: KinematicModel, frames: int | None,
                    seconds: float) -> SummaryRow:
-        """The row of a video processed into ``model``."""
+        """The row of a video processed into ``model`` in folder ``name``."""
         return cls(video, "done", len(model.parts), len(model.links),
                    ";".join(lk.type for lk in model.links),
-                   sum(lk.dof for lk in model.links), frames, round(seconds, 2))
+                   sum(lk.dof for lk in model.links), frames, round(seconds, 2), name=name)
 
     @classmethod
     def from_dict(cls, d: dict) -> SummaryRow:
@@ -71,7 +75,7 @@ class SummaryRow:
         return cls(**{f.name: d[f.name] for f in fields(cls) if f.name in d})
 
     def to_dict(self) -> dict:
-        """The row as a JSON-ready dictionary of :data:`COLUMNS`."""
+        """The row as a JSON-ready dictionary (:data:`COLUMNS` and ``name``)."""
         return asdict(self)
 
 
@@ -92,25 +96,18 @@ def summary_csv(rows: list[SummaryRow]) -> str:
 
 
 def summary_markdown(rows: list[SummaryRow], outdir: str | os.PathLike) -> str:
-    """The text of summary.md: a count of the videos by status and the rows as a table
-    (videos relative to the current folder when inside it)."""
+    """The text of summary.md: a count of the videos by status and the rows as a table,
+    each with a link to its output folder (relative to ``outdir``)."""
     counts = {s: sum(r.status == s for r in rows) for s in STATUSES}
     head = ", ".join(f"{n} {s}" for s, n in counts.items() if n)
     lines = [f"# Batch {outdir}", "", f"{len(rows)} videos: {head}.", "",
-             "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+             "| " + " | ".join((*COLUMNS, "outputs")) + " |", "|" + "---|" * (len(COLUMNS) + 1)]
     for r in rows:
         d = r.to_dict()
-        d["video"] = _shown(r.video)
         cells = [_cell(d[c]).replace("|", "\\|") for c in COLUMNS]
+        cells.append(f"[{r.name}/]({r.name}/)" if r.name else "")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
-
-
-def _shown(video: str) -> str:
-    try:
-        return str(Path(video).relative_to(Path.cwd()))
-    except ValueError:
-        return video
 
 
 def write_summary(outdir: str | os.PathLike, rows: list[SummaryRow]) -> None:

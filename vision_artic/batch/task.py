@@ -51,7 +51,9 @@ def process_job(job: BatchJob, outdir: str, config: ProcessConfig, calib: str) -
         res = process_video(job.video, intrinsics, folder, config)
     except VisionArticError as exc:
         return SummaryRow(job.video, "error", seconds=round(time.perf_counter() - t0, 2),
-                          error=str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
-    row = SummaryRow.from_model(job.video, res.model, frames, time.perf_counter() - t0)
+                          error=str(exc).splitlines()[0] if str(exc) else type(exc).__name__,
+                          name=job.name)
+    row = SummaryRow.from_model(job.video, job.name, res.model, frames,
+                                time.perf_counter() - t0)
     write_record(folder, row, settings_of(config, calib))
     return row

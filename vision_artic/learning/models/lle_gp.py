@@ -145,8 +145,12 @@ class _LatentGp(GaussianProcessRegressor):
         # (kernel_ is not updated with theta: fit sets it to the optimum afterwards)
         amp, ls, noise = np.exp(theta[0]), np.exp(theta[1:-1]), np.exp(theta[-1])
         n = len(X)
-        d2 = ((X[:, None, :] - X[None, :, :]) / ls) ** 2  # (n, n, d)
-        K_f = amp * np.exp(-0.5 * np.sum(d2, axis=2))
+        cached = getattr(self, "_sq_diff", None)
+        if cached is None or cached[0] is not X:  # the optimiser's steps share X
+            cached = (X, (X[:, None, :] - X[None, :, :]) ** 2)  # (n, n, d)
+            self._sq_diff = cached
+        D = cached[1]
+        K_f = amp * np.exp(-0.5 * (D @ ls**-2))
         K = K_f.copy()
         K[np.diag_indices(n)] += noise + self.alpha
         try:
@@ -166,7 +170,7 @@ class _LatentGp(GaussianProcessRegressor):
         WK = W * K_f
         grad = np.empty(len(theta))
         grad[0] = 0.5 * np.sum(WK)
-        grad[1:-1] = 0.5 * np.einsum("ij,ijd->d", WK, d2)
+        grad[1:-1] = 0.5 * np.einsum("ij,ijd->d", WK, D) / ls**2
         grad[-1] = 0.5 * noise * np.trace(W)
         return ll, grad
 

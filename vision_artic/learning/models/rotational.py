@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -39,11 +40,15 @@ from vision_artic.learning.models.robust import (
     sample_tuples,
 )
 
-#: Relative decrease of the refinement's robust cost below which ``least_squares``
-#: stops (scipy's ``ftol``; its default 1e-8 took a third more evaluations and moved
-#: no cross-validation cost by more than 0.003 nats on the synthetic speed tracks and
-#: a sixth of the real logs, measured).
-REFINE_FTOL = 1e-5
+if TYPE_CHECKING:
+    from vision_artic.learning.models.selection import SelectionConfig
+
+#: ``refine_ftol`` of the models fitted in cross-validation folds: the relative decrease
+#: of the refinement's robust cost below which ``least_squares`` stops. scipy's default
+#: 1e-8 (kept by final models, whose parameters a model file reproduces by refitting)
+#: took a third more evaluations and moved no cross-validation cost by more than 0.003
+#: nats on the synthetic speed tracks and a sixth of the real logs, measured.
+CV_REFINE_FTOL = 1e-5
 #: Largest radius [m] a fit may return; a straight motion (a drawer) fits a circle of
 #: this radius instead of an unbounded one.
 MAX_RADIUS_M = 100.0
@@ -366,6 +371,9 @@ class RotationalLink(LinkModel):
         Inliers (evenly spaced) the least-squares refinement runs on.
     ransac_seed : int or None, default=RANSAC_SEED
         Seed of the RANSAC sampler.
+    refine_ftol : float, default=1e-8
+        ``least_squares``' ``ftol`` of the refinement (relative decrease of its cost at
+        which it stops).
 
     Attributes
     ----------
@@ -399,7 +407,8 @@ class RotationalLink(LinkModel):
                  position_only: bool = False, n_sigma: float = N_SIGMA,
                  ransac_trials: int = 512, ransac_hypotheses: int = 96,
                  ransac_triples: int = 32, ransac_score_samples: int = 150,
-                 refine_samples: int = 200, ransac_seed: int | None = RANSAC_SEED) -> None:
+                 refine_samples: int = 200, ransac_seed: int | None = RANSAC_SEED,
+                 refine_ftol: float = 1e-8) -> None:
         super().__init__(sigma_position=sigma_position, sigma_orientation=sigma_orientation,
                          outlier_ratio=outlier_ratio, position_only=position_only)
         self.n_sigma = n_sigma
@@ -409,6 +418,17 @@ class RotationalLink(LinkModel):
         self.ransac_score_samples = ransac_score_samples
         self.refine_samples = refine_samples
         self.ransac_seed = ransac_seed
+        self.refine_ftol = refine_ftol
+
+    @classmethod
+    def from_config(cls, dof: int, config: SelectionConfig, *, cv: bool = False
+                    ) -> RotationalLink:
+        """The base class's model; for a cross-validation fold (``cv``) refined to
+        :data:`CV_REFINE_FTOL`."""
+        model = super().from_config(dof, config, cv=cv)
+        if cv:
+            model.set_params(refine_ftol=CV_REFINE_FTOL)
+        return model
 
     @classmethod
     def validate_params(cls, params: Mapping) -> None:
@@ -649,7 +669,7 @@ class RotationalLink(LinkModel):
         x0 = np.zeros(prob.n_params)
         with np.errstate(all="ignore"):
             sol = least_squares(prob.residuals, x0, jac=prob.jacobian, loss="soft_l1",
-                                f_scale=2.0, x_scale="jac", max_nfev=60, ftol=REFINE_FTOL)
+                                f_scale=2.0, x_scale="jac", max_nfev=60, ftol=self.refine_ftol)
         x = sol.x if np.all(np.isfinite(sol.x)) else x0
         n, c, q0, Q0 = prob.unpack(x)
         c, q0 = _cap_hinge(n, c, q0, p.mean(axis=0))

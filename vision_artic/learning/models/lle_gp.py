@@ -538,6 +538,7 @@ class LleGpLink(LinkModel):
         if True in self.denoise:
             variants.append((True, _denoise(F, k0, d)[0]))
         best = None
+        neighbours: dict[tuple[bool, int], np.ndarray] = {}  # the methods share them
         for method in methods:
             for k in ks:
                 if method == "hessian" and k <= d * (d + 3) // 2:
@@ -551,8 +552,10 @@ class LleGpLink(LinkModel):
                         Q = lle.fit_transform(G)
                     except (ValueError, np.linalg.LinAlgError):
                         continue
-                    _, nbr = lle.nbrs_.kneighbors(G, n_neighbors=k + 1)
-                    Q = self._metric_rescale(Q, G, nbr[:, 1:])
+                    if (denoised, k) not in neighbours:
+                        neighbours[denoised, k] = lle.nbrs_.kneighbors(
+                            G, n_neighbors=k + 1)[1][:, 1:]
+                    Q = self._metric_rescale(Q, G, neighbours[denoised, k])
                     if not np.all(np.isfinite(Q)) or np.ptp(Q, axis=0).min() <= 0:
                         continue
                     err = _latent_neighbour_error(Q, F, d + 2)

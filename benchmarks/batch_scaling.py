@@ -26,6 +26,7 @@ from pathlib import Path
 from common import table
 
 from vision_artic.batch.inputs import unique_names
+from vision_artic.errors import VisionArticError
 from vision_artic.io.model_file import read_model
 from vision_artic.render.scene import RenderSettings, render_scene
 from vision_artic.sim.truth import compare_with_truth
@@ -61,7 +62,11 @@ def _sizes(folder: Path) -> str:
 def _truth_ok(folder: Path, outdir: Path) -> bool:
     gt = json.loads((folder / "ground_truth.json").read_text())
     model = outdir / "model.json"
-    return model.is_file() and not compare_with_truth(read_model(model), gt)
+    try:
+        return model.is_file() and not compare_with_truth(read_model(model), gt)
+    except VisionArticError as exc:  # counted as wrong, said why
+        print(f"cannot read back {model}: {exc}", flush=True)
+        return False
 
 
 def _run(argv: list[str]) -> None:

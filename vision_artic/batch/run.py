@@ -84,29 +84,26 @@ def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessCo
 
     with contextlib.ExitStack() as stack:
         stack.enter_context(_quiet_dask())
-        client = _client(stack, scheduler, workers or min(os.cpu_count() or 1, len(todo)),
-                         memory_limit)
-        run_id = uuid.uuid4().hex[:8]
-        waiting = collections.deque(todo)
-        index: dict = {}
-        running = as_completed()
-
-        def submit_next() -> None:
-            i, job, cfg, cal = waiting.popleft()
-            fut = client.submit(process_job, job, str(outdir), cfg, cal, pure=False,
-                                key=f"process-{job.name}-{run_id}")
-            index[fut] = i
-            running.add(fut)
-
-        def top_up() -> None:  # as many videos in flight as the workers have threads
-            while waiting and running.count() < max(1, sum(client.nthreads().values())):
-                submit_next()
-
         bar = stack.enter_context(tqdm(
             total=len(jobs), initial=len(jobs) - len(todo), unit="video", desc="batch",
             file=sys.stderr, disable=not (sys.stderr.isatty() if progress is None
                                           else progress)))
         try:
+            client = _client(stack, scheduler,
+                             workers or min(os.cpu_count() or 1, len(todo)), memory_limit)
+            run_id = uuid.uuid4().hex[:8]
+            waiting = collections.deque(todo)
+            index: dict = {}
+            running = as_completed()
+
+            def top_up() -> None:  # as many videos in flight as the workers have threads
+                while waiting and running.count() < max(1, sum(client.nthreads().values())):
+                    i, job, cfg, cal = waiting.popleft()
+                    fut = client.submit(process_job, job, str(outdir), cfg, cal, pure=False,
+                                        key=f"process-{job.name}-{run_id}")
+                    index[fut] = i
+                    running.add(fut)
+
             top_up()
             for fut in running:
                 i = index[fut]
@@ -115,22 +112,27 @@ def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessCo
                 bar.set_postfix_str(f"{jobs[i].name}: {rows[i].status}")
                 bar.update()
                 top_up()
-        except KeyboardInterrupt:
-            client.cancel(list(index))
-            for i, job, cfg, cal in todo:
-                if rows[i].status != "pending":
-                    continue
-                # a video may have finished while the news was on its way
-                done = cached_row(outdir / job.name, job.video, settings_of(cfg, cal))
-                if done is None:
-                    rows[i] = SummaryRow(job.video, "cancelled",
-                                         error="interrupted before it finished", name=job.name)
-                else:
-                    done.status = "done"
-                    rows[i] = done
+        except KeyboardInterrupt:  # closing the client and cluster cancels the rest
+            _interrupted(rows, todo, outdir)
             write_summary(outdir, rows)
             raise
     return rows
+
+
+def _interrupted(rows: list[SummaryRow], todo: list[tuple[int, BatchJob, ProcessConfig, str]],
+                 outdir: Path) -> None:
+    """Mark the unfinished rows ``cancelled``, but ``done`` those whose outputs were
+    completed while the news was on its way."""
+    for i, job, cfg, cal in todo:
+        if rows[i].status != "pending":
+            continue
+        done = cached_row(outdir / job.name, job.video, settings_of(cfg, cal))
+        if done is None:
+            rows[i] = SummaryRow(job.video, "cancelled", error="interrupted before it finished",
+                                 name=job.name)
+        else:
+            done.status = "done"
+            rows[i] = done
 
 
 def _client(stack: contextlib.ExitStack, scheduler: str | None, workers: int,

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -124,6 +125,7 @@ def main() -> int:
         for k in range(args.repeat):  # the order rotates so that load drifts spread out
             for m in order[k % len(order):] + order[:k % len(order)]:
                 out = work / f"run{k}" / f"mode{order.index(m)}"
+                shutil.rmtree(out, ignore_errors=True)  # a batch would skip earlier outputs
                 t0 = time.perf_counter()
                 outdirs = modes[m](out)
                 walls[m].append(time.perf_counter() - t0)

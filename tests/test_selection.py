@@ -147,3 +147,47 @@ def test_config_validate_names_the_bad_value(kw, match):
                     lle_gp_dofs=(1, 2, 3)).validate()
     with pytest.raises(VisionArticError, match=match):
         SelectionConfig(**kw).validate()
+
+
+def test_held_out_log_likelihoods_are_those_of_the_first_repeat():
+    """cross_validate records each observation's log-likelihood where the first repeat
+    of the folds held it out (the winner's paired comparison reads them, fitting
+    nothing again): the same as fitting those folds by hand."""
+    from sklearn.base import clone
+
+    from vision_artic.learning.models.selection import _fit_subset, cv_splits, make_model
+
+    T, _ = _first_link("microwave", n=80)
+    cfg = SelectionConfig()
+    res = cross_validate("rotational", 1, T, cfg)
+    ll, ll_pos = np.full(len(T), np.nan), np.full(len(T), np.nan)
+    positions = make_model("rotational", 1, SelectionConfig(position_only=True))
+    for train, test in cv_splits(len(T), cfg)[:cfg.folds]:
+        model = clone(make_model("rotational", 1, cfg, cv=True))
+        model.fit(T[_fit_subset("rotational", train, cfg, cv=True)])
+        e_p, e_r = model.residuals(T[test])
+        ll[test], ll_pos[test] = model.log_obs(e_p, e_r), positions.log_obs(e_p, e_r)
+    np.testing.assert_allclose(res.held_out, ll, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.held_out_position, ll_pos, rtol=0, atol=1e-12)
+    pruned = cross_validate("lle_gp", 1, T, cfg, stop_above=-1e9)
+    assert pruned.pruned and pruned.held_out is None
+
+
+def test_final_lle_gp_model_keeps_the_embedding_its_folds_shared():
+    from vision_artic.learning.models.selection import (
+        _fit_subset,
+        fit_final,
+        make_model,
+    )
+
+    T, _ = _first_link("garage_door", n=80)
+    cfg = SelectionConfig()
+    model, used = fit_final("lle_gp", 1, T, cfg)
+    folds = make_model("lle_gp", 1, cfg, cv=True).for_subsets_of(
+        T[_fit_subset("lle_gp", np.arange(len(T)), cfg, cv=True)])
+    assert model.method == folds.method != "auto"
+    assert model.method_ == folds.method
+    assert (model.neighbor_scales, model.denoise) == (folds.neighbor_scales, folds.denoise)
+    assert len(used) == len(T)
+    own = fit_final("lle_gp", 1, T, SelectionConfig(reuse_embedding=False))[0]
+    assert own.method == "auto"

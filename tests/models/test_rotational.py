@@ -194,3 +194,43 @@ def test_analytic_jacobian_matches_finite_differences(rng, pos_only):
     assert J.shape == J_fd.shape == (len(prob.residuals(x)), 7 if pos_only else 10)
     np.testing.assert_allclose(J, J_fd, atol=1e-5 * np.abs(J_fd).max())
 
+
+
+def test_closed_form_hypothesis_errors_match_the_predicted_poses(rng):
+    """RANSAC scores hypotheses from matrix products of the observations
+    (_hinge_terms): the same angles, position and orientation errors as turning each
+    hypothesis' pose and comparing it with every observation."""
+    from vision_artic.geometry import rotation_angle
+    from vision_artic.learning.models.rotational import (
+        _angles_from,
+        _errors_at,
+        _hinge_terms,
+        _predict,
+    )
+
+    k, m = 6, 40
+    axis = rng.normal(size=(k, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    center, p0 = rng.normal(size=(k, 3)), rng.normal(size=(k, 3))
+    R0 = Rotation.random(k, random_state=3).as_matrix()
+    p, R = rng.normal(size=(m, 3)), Rotation.random(m, random_state=4).as_matrix()
+    for wr in (0.0, 2.0):
+        terms = _hinge_terms(axis, center, p0, R0, p, R)
+        th = _angles_from(terms, 3.0, wr)
+        # the angle minimises wp |p_hat - p|^2 + wr ||R_hat - R||_F^2 (grid check)
+        grid = np.linspace(-np.pi, np.pi, 721)
+        pos_g, rot_g = _predict(axis, center, p0, R0, np.repeat(grid[None], k, 0))
+        for j in range(3):
+            f = (3.0 * np.sum((pos_g[:, :, None] - p[None, None]) ** 2, axis=-1)
+                 + wr * np.sum((rot_g[:, :, None] - R[None, None]) ** 2, axis=(-1, -2)))
+            f_best = f[:, :, j].min(axis=1)
+            pos_t, rot_t = _predict(axis, center, p0, R0, th[:, j:j + 1])
+            f_t = (3.0 * np.sum((pos_t[:, 0] - p[j]) ** 2, axis=-1)
+                   + wr * np.sum((rot_t[:, 0] - R[j]) ** 2, axis=(-1, -2)))
+            assert np.all(f_t <= f_best + 1e-9)
+        pos, rot = _predict(axis, center, p0, R0, th)
+        e_p, e_r = _errors_at(terms, th)
+        np.testing.assert_allclose(e_p, np.linalg.norm(pos - p[None], axis=-1), atol=1e-9)
+        np.testing.assert_allclose(e_r, rotation_angle(rot, R[None]), atol=1e-9)
+    e_p, e_r = _errors_at(_hinge_terms(axis, center, p0, None, p, None), th)
+    assert e_r is None and e_p.shape == (k, m)

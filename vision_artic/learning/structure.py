@@ -29,8 +29,9 @@ of each of 2 folds.
 
 Search (:func:`select_structure`): from the minimum spanning tree, greedily apply the
 move that lowers the cost most, until none does: add a loop link (a non-tree pair whose
-best model is parametric) or remove a link (keeping the graph connected). Each move
-costs one evaluation per candidate, so the search is polynomial in the number of parts.
+best model is parametric, if it lowers the DOF), remove a link (keeping the graph
+connected) or replace a non-parametric link by such a pair. Each round scores
+O(parts^2) graphs, so the search is polynomial in the number of parts.
 """
 
 from __future__ import annotations
@@ -73,6 +74,8 @@ MIN_COMMON_FRAMES = 20
 MAX_TEST_FRAMES = 100
 #: Folds of the whole-graph cross-validation.
 FOLDS = 2
+#: Frames at which a move's effect on the DOF is checked before it is scored.
+RANK_FRAMES = 30
 #: Finite-difference step of the closure Jacobian, relative to each latent's range.
 _FD_STEP = 1e-4
 
@@ -387,7 +390,8 @@ class StructureResult:
     tree_score : GraphScore or None
         The minimum spanning tree's score.
     steps : list of str
-        The moves applied, in order (``+a-b`` adds, ``-a-b`` removes a link).
+        The moves applied, in order (``+a-b`` adds, ``-a-b`` removes a link, ``+a-b/-c-d``
+        puts a-b in place of c-d).
     """
 
     edges: list[Edge]
@@ -431,6 +435,7 @@ class GraphScorer:
         self.folds = [(np.flatnonzero(fold_of != f), np.flatnonzero(fold_of == f))
                       for f in range(FOLDS)]
         self.proto = make_model("rigid", 0, config)
+        self.sigma = (config.sigma_position, config.sigma_orientation)
         self._fits: dict[tuple[frozenset, int], Edge | None] = {}
         self.cache: dict[frozenset, GraphScore] = {}
 
@@ -462,8 +467,7 @@ class GraphScorer:
                 return GraphScore(math.inf, math.inf, math.inf, -1, math.inf)
             test = test[np.unique(np.linspace(0, len(test) - 1,
                                               min(len(test), MAX_TEST_FRAMES)).astype(int))]
-            mech = Mechanism(self.root, edges, sigma=(self.cfg.sigma_position,
-                                                      self.cfg.sigma_orientation),
+            mech = Mechanism(self.root, edges, sigma=self.sigma,
                              position_only=self.cfg.position_only)
             poses = {p: self.poses[p][test] for p in mech.parts}
             theta0 = mech.initial_configurations(poses)
@@ -517,8 +521,11 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
     -------
     StructureResult
         Its edges carry the pairs' final models. Moves: add a non-tree pair whose best
-        model is parametric, or remove a link keeping the graph connected; the best
-        move is applied while it lowers the cost. With fewer than
+        model is parametric and which lowers the mechanism's DOF (checked first at
+        :data:`RANK_FRAMES` frames, without scoring), remove a link keeping the graph
+        connected, or put such a parametric pair in place of a non-parametric link
+        (keeping the graph connected and its DOF at most the same); the best move is
+        applied while it lowers the cost. With fewer than
         :data:`MIN_COMMON_FRAMES` frames where every part is seen, the tree is kept.
     """
     def spec(a: str, b: str) -> tuple:
@@ -534,11 +541,14 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
             out.append(Edge(fa, fb, G.edges[a, b]["selection"].model))
         return out
 
+    def nonparametric(key: frozenset) -> bool:
+        best = G.edges[tuple(key)]["selection"].best
+        return best is None or LINK_MODELS[best.type].nonparametric
+
     tree_keys = frozenset(frozenset(e) for e in tree)
     loop_candidates = {frozenset((a, b)) for a, b in G.edges
                        if frozenset((a, b)) not in tree_keys
-                       and G.edges[a, b]["selection"].best is not None
-                       and not LINK_MODELS[G.edges[a, b]["selection"].best.type].nonparametric}
+                       and not nonparametric(frozenset((a, b)))}
     specs = {k: spec(*tuple(k)) for k in tree_keys | loop_candidates}
     scorer = GraphScorer(part_tracks, specs, config, root)
     if not scorer.usable or not loop_candidates:
@@ -551,11 +561,31 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
     best = tree_score = scorer.score(current)
     steps = []
     parts = list(part_tracks.ids)
+    sample = {p: scorer.poses[p][np.unique(np.linspace(0, len(scorer.frames) - 1,
+                                                       RANK_FRAMES).astype(int))]
+              for p in parts}
+    dof_cache: dict[frozenset, int] = {}
+
+    def dof(keys: frozenset) -> int:
+        if keys not in dof_cache:
+            mech = Mechanism(root, final_edges(keys), sigma=scorer.sigma,
+                             position_only=config.position_only)
+            dof_cache[keys] = mech.dof_at(mech.initial_configurations(sample))
+        return dof_cache[keys]
+
     while True:
+        # a link that does not lower the mechanism's DOF only adds parameters
         moves = [(current | {k}, f"+{'-'.join(sorted(k))}")
-                 for k in loop_candidates | tree_keys if k not in current]
+                 for k in loop_candidates | tree_keys
+                 if k not in current and dof(current | {k}) < dof(current)]
         moves += [(current - {k}, f"-{'-'.join(sorted(k))}") for k in current
                   if len(current) > len(parts) - 1 and _connected(current - {k}, parts)]
+        # a parametric link in place of a non-parametric one of the loop it closes
+        moves += [((current | {k}) - {r}, f"+{'-'.join(sorted(k))}/-{'-'.join(sorted(r))}")
+                  for k in loop_candidates if k not in current
+                  for r in current if nonparametric(r)
+                  and _connected((current | {k}) - {r}, parts)
+                  and dof((current | {k}) - {r}) <= dof(current)]
         if not moves:
             break
         scored = [(scorer.score(keys), keys, name) for keys, name in moves]

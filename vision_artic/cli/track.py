@@ -69,8 +69,8 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
                         f"{track.max_view_angle_deg:g}: grazing views have ill-determined "
                         "depth)")
     g.add_argument("--smoothing", choices=SMOOTHING, default=track.smoothing,
-                   help=f"none (raw poses) or cv (constant-velocity filter); default "
-                        f"{track.smoothing}")
+                   help=f"none (raw poses) or cv (two-sided local quadratic smoother, window "
+                        f"cross-validated per track, no lag); default {track.smoothing}")
     g.add_argument("--fps", type=float, default=track.fps,
                    help="frame rate for image sequences (default 30)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,

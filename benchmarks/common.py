@@ -1,14 +1,30 @@
-"""Shared helpers of the learner benchmarks: seeded data, fast/full sizes, tables."""
+"""Shared helpers of the benchmarks: seeded data, fast/full sizes, tables, a baseline
+commit's code exported beside the working tree."""
 
 from __future__ import annotations
 
 import argparse
 import logging
+import subprocess
+import tempfile
 import warnings
+from pathlib import Path
 
 import numpy as np
 
 from vision_artic.core.tracks import Tracks
+
+#: The repository (the working tree whose ``vision_artic`` is installed editable).
+REPO = Path(__file__).resolve().parents[1]
+
+#: Prepended to a runner script: drops an editable install's import hook (it would win
+#: over ``PYTHONPATH``) and imports ``vision_artic`` from the folder in ``sys.argv[1]``.
+IMPORT_FROM_ARGV1 = r"""
+import sys
+sys.meta_path[:] = [f for f in sys.meta_path
+                    if not str(getattr(f, "__module__", "")).startswith("__editable__")]
+sys.path.insert(0, sys.argv[1])
+"""
 
 
 def parser(description: str) -> argparse.ArgumentParser:
@@ -45,3 +61,21 @@ def table(rows: list[list], header: list[str]) -> str:
         if k == 0:
             out.append("  ".join("-" * x for x in w))
     return "\n".join(out)
+
+
+def export_tree(ref: str) -> Path:
+    """The package ``vision_artic`` at commit ``ref``, exported once into the temporary
+    directory (``git archive``; the working tree and its git state are not touched).
+
+    Returns the folder holding ``vision_artic/``: put it first on ``PYTHONPATH`` (and
+    start the runner with :data:`IMPORT_FROM_ARGV1`) to run that commit's code.
+    """
+    sha = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", f"{ref}^{{commit}}"],
+                         check=True, capture_output=True, text=True).stdout.strip()
+    out = Path(tempfile.gettempdir()) / f"vision_artic_baseline_{sha[:12]}"
+    if not (out / "vision_artic" / "__init__.py").exists():
+        out.mkdir(parents=True, exist_ok=True)
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", sha, "vision_artic"],
+                                 check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(out)], input=archive, check=True)
+    return out

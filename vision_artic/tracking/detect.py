@@ -11,11 +11,13 @@ positive intensity gradient, fits a straight line to those edge points (in the
 undistorted image when the camera has distortion, pinhole or fisheye: there the sides
 are straight) and intersects adjacent lines.
 
-No marker OpenCV's default ``ArucoDetector`` finds is lost: markers the profile's pass
-misses are looked for again with OpenCV's defaults (then with windows of 5 and 25 px) in
-small crops around the pass's rejected candidates and around the previous frame's quads
-(the "hints"), and the "thorough" profile also runs OpenCV's defaults over the whole
-image.
+The first pass thresholds with a window of 3 px on the image and one of 11 px on the
+image at half resolution (:data:`COARSE_WINDOW_PX`, about the full image's 23 px window
+at a quarter of its cost). No marker OpenCV's default ``ArucoDetector`` finds is lost:
+markers the first pass misses are looked for again with OpenCV's defaults (then with
+windows of 5 and 25 px) in small crops around the pass's rejected candidates and around
+the previous frame's quads (the "hints"), and the "thorough" profile also runs OpenCV's
+defaults over the whole image.
 
 The detector is built from a :class:`~vision_artic.tracking.config.DetectorConfig` by
 :func:`make_detector`.
@@ -107,6 +109,9 @@ class MarkerDetector:
         Adaptive-threshold windows 5 and 25 px, tried in a crop where ``default`` finds
         nothing new: it reads markers OpenCV's windows do not (one seen at 60 degrees,
         35 degrees off a fisheye lens's axis, in the tests).
+    coarse : cv2.aruco.ArucoDetector or None
+        The first pass's large window (:data:`COARSE_WINDOW_PX`), run on the image at
+        half resolution; None when the caller passed its own ``parameters``.
     """
 
     dictionary_name: str
@@ -118,6 +123,7 @@ class MarkerDetector:
     second: cv2.aruco.ArucoDetector | None = None
     default: cv2.aruco.ArucoDetector | None = None
     wide: cv2.aruco.ArucoDetector | None = None
+    coarse: cv2.aruco.ArucoDetector | None = None
 
     @property
     def n_ids(self) -> int:
@@ -134,13 +140,17 @@ def aruco_parameters(config: DetectorConfig, profile: str = "fast",
                      ) -> cv2.aruco.DetectorParameters:
     """The ``DetectorParameters`` of ``config`` for one of the profiles "fast" or "thorough".
 
-    "fast" (video): two adaptive-threshold windows, 3 and 23 px, OpenCV's smallest and
-    largest (its defaults: 3, 13, 23), at about half the detection time of the three;
-    the 3 px window keeps markers that touch at their corners apart. No pair of windows
-    finds all that OpenCV's three do (5 and 25 px missed 60 of 347 markers of a rendered
-    chessboard layout, 42 of 869 markers of 10-16 px, 5 of 778 on a real sheet video):
-    what the pass misses :func:`detect_markers` looks for again with OpenCV's defaults
-    in small crops.
+    "fast" (video): one adaptive-threshold window of 3 px, OpenCV's smallest (its
+    defaults: 3, 13, 23), which keeps markers that touch at their corners apart;
+    :func:`make_detector` adds OpenCV's largest, 23 px, as a window of
+    :data:`COARSE_WINDOW_PX` on the image at half resolution. The two find what windows
+    3 and 23 px on the full image find (at 720p all but 1 of 435 markers of the rendered
+    and shipped videos, the one found again by the crops below) at 50-75% of their CPU
+    time (720p: 1.4-3.0 against 2.0-3.5 ms; 1080p: 5.7 against 10.2 ms). No pair of
+    windows finds all that OpenCV's three do (5 and 25 px missed 60 of 347 markers of a
+    rendered chessboard layout, 42 of 869 markers of 10-16 px, 5 of 778 on a real sheet
+    video): what the pass misses :func:`detect_markers` looks for again with OpenCV's
+    defaults in small crops.
 
     "thorough" (still images, where time does not matter): adaptive-threshold windows 3
     to 23 px in steps of 4, markers down to a perimeter of 0.5% of the image side, 8 px
@@ -152,8 +162,8 @@ def aruco_parameters(config: DetectorConfig, profile: str = "fast",
     p.cornerRefinementMethod = _CV_REFINEMENT[config.refinement]
     if profile == "fast":
         p.adaptiveThreshWinSizeMin = 3
-        p.adaptiveThreshWinSizeMax = 23
-        p.adaptiveThreshWinSizeStep = 20
+        p.adaptiveThreshWinSizeMax = 3
+        p.adaptiveThreshWinSizeStep = 10
         p.minMarkerPerimeterRate = float(config.min_marker_perimeter_rate)
     else:
         p.adaptiveThreshWinSizeMin = 3
@@ -194,7 +204,7 @@ def make_detector(dictionary: str = DEFAULT_DICTIONARY, config: DetectorConfig |
     config = DetectorConfig() if config is None else config
     config.validate()
     d = get_dictionary(dictionary)
-    second = default = wide = None
+    second = default = wide = coarse = None
     if parameters is None:
         parameters = aruco_parameters(config, "fast")
         if config.profile_for(kind) == "thorough":
@@ -204,11 +214,20 @@ def make_detector(dictionary: str = DEFAULT_DICTIONARY, config: DetectorConfig |
         p.errorCorrectionRate = parameters.errorCorrectionRate
         default = cv2.aruco.ArucoDetector(d, p)
         p = aruco_parameters(config, "fast")
-        p.adaptiveThreshWinSizeMin, p.adaptiveThreshWinSizeMax = 5, 25
+        p.adaptiveThreshWinSizeMin, p.adaptiveThreshWinSizeMax, p.adaptiveThreshWinSizeStep = (
+            5, 25, 20)
         wide = cv2.aruco.ArucoDetector(d, p)
+        p = aruco_parameters(config, "fast")
+        p.adaptiveThreshWinSizeMin = p.adaptiveThreshWinSizeMax = COARSE_WINDOW_PX
+        coarse = cv2.aruco.ArucoDetector(d, p)
     allowed = None if allowed_ids is None else frozenset(int(i) for i in allowed_ids)
     return MarkerDetector(dictionary, d, cv2.aruco.ArucoDetector(d, parameters), config,
-                          allowed, intrinsics, second, default, wide)
+                          allowed, intrinsics, second, default, wide, coarse)
+
+
+#: The first pass's large adaptive-threshold window, pixels of the image at half
+#: resolution (about OpenCV's 23 px on the full image).
+COARSE_WINDOW_PX = 11
 
 
 def _to_gray(image: np.ndarray) -> np.ndarray:
@@ -254,11 +273,16 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector,
     gray = _to_gray(image_bgr)
     corners, ids, conf, rejected = detector.aruco.detectMarkersWithConfidence(gray)
     found = _as_arrays(corners, ids, conf)
+    rejected = np.asarray(rejected, np.float64).reshape(-1, 4, 2)
+    if detector.coarse is not None:
+        more, more_rejected = _half_resolution_pass(gray, detector.coarse)
+        found = _union(found, more)
+        rejected = np.concatenate([rejected, more_rejected])
     if detector.default is not None:
         # the first pass's smallest marker side, pixels
         min_side = detector.aruco.getDetectorParameters().minMarkerPerimeterRate * max(
             gray.shape) / 4.0
-        seeds = np.asarray(rejected if search_rejected else [], np.float64).reshape(-1, 4, 2)
+        seeds = rejected if search_rejected else np.zeros((0, 4, 2))
         if hints is not None:
             seeds = np.concatenate([seeds, np.asarray(hints, np.float64).reshape(-1, 4, 2)])
         seeds = seeds[_sides(seeds) >= min_side]
@@ -301,6 +325,19 @@ def _as_arrays(corners, ids, conf) -> _Found:
     c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
     conf = np.asarray(conf if conf is not None else [], dtype=np.float64).reshape(-1)
     return c, ids, conf
+
+
+def _half_resolution_pass(gray: np.ndarray, detector: cv2.aruco.ArucoDetector,
+                          ) -> tuple[_Found, np.ndarray]:
+    """What ``detector`` finds on ``gray`` at half resolution (2x2 pixel means), and its
+    rejected candidates (k, 4, 2), in pixels of ``gray``."""
+    h, w = gray.shape[0] // 2, gray.shape[1] // 2
+    small = cv2.resize(gray[:2 * h, :2 * w], (w, h), interpolation=cv2.INTER_AREA)
+    corners, ids, conf, rejected = detector.detectMarkersWithConfidence(small)
+    c, ids, conf = _as_arrays(corners, ids, conf)
+    # the centre of pixel (i, j) of the small image is at (2i + 0.5, 2j + 0.5) in gray
+    rejected = 2.0 * np.asarray(rejected, np.float64).reshape(-1, 4, 2) + 0.5
+    return (2.0 * c + 0.5, ids, conf), rejected
 
 
 def _sides(quads: np.ndarray) -> np.ndarray:
@@ -440,29 +477,30 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
     tt = margin[..., None] + (1.0 - 2.0 * margin[..., None]) * t  # (n, 4, n_s)
     base = p0[:, :, None, :] + tt[..., None] * side[:, :, None, :]  # (n, 4, n_s, 2)
     offs = -w_in[:, None] + k[None, :]  # (n, n_off)
-    valid_off = offs <= w_out[:, None] + 1e-9
-    pts = base[:, :, :, None, :] + offs[:, None, None, :, None] * normal[:, :, None, None, :]
-    mapx = pts[..., 0].reshape(-1, n_off).astype(np.float32)
-    mapy = pts[..., 1].reshape(-1, n_off).astype(np.float32)
-    prof = cv2.remap(gray, mapx, mapy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    prof = prof.astype(np.float64).reshape(n, 4, n_s, n_off)
-    grad = np.diff(prof, axis=3)  # between offsets k and k+1
-    gmid = 0.5 * (offs[:, 1:] + offs[:, :-1])  # (n, n_off-1)
-    vm = valid_off[:, 1:]
-    g = np.where(vm[:, None, None, :], np.maximum(grad, 0.0), 0.0)
+    # the profiles in float32 (cv2.remap's map type; grey levels are exact in it)
+    pts = (base.astype(np.float32)[:, :, :, None, :]
+           + (offs[:, None, None, :, None] * normal[:, :, None, None, :]).astype(np.float32))
+    prof = cv2.remap(gray, pts.reshape(-1, n_off, 2), None, cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
+    prof = prof.reshape(n, 4, n_s, n_off).astype(np.float32)
+    gmid = (0.5 * (offs[:, 1:] + offs[:, :-1])).astype(np.float32)  # (n, n_off-1)
+    gmid_col = gmid[:, None, :, None]  # for centroids as matrix products over offsets
+    # the positive gradient between offsets k and k+1, within the window
+    valid = (offs[:, 1:] <= w_out[:, None] + 1e-9).astype(np.float32)
+    g = np.maximum(prof[..., 1:] - prof[..., :-1], 0.0) * valid[:, None, None, :]
     gsum = g.sum(axis=3)
-    d_edge = (g * gmid[:, None, None, :]).sum(axis=3) / np.maximum(gsum, 1e-9)
+    d_edge = (g @ gmid_col)[..., 0] / np.maximum(gsum, 1e-9)
     contrast = gsum  # white minus black along this normal
     # second pass: a window symmetric about the first estimate (a lopsided window
     # biases the centroid), with a small noise floor subtracted from the gradient
     # At most half a cell inwards: beyond the middle of the one-cell black border the
     # gradient of its inner edge (a white bit) would cut the tail and pull outwards.
-    hw = np.clip(half_window_cells * module, 0.75, 4.0)[:, None, None, None]
-    gmax = g.max(axis=3, keepdims=True)
-    g_floor = np.maximum(g - noise_floor * gmax, 0.0)
+    hw = np.clip(half_window_cells * module, 0.75, 4.0).astype(np.float32)[:, None, None, None]
+    g_floor = np.maximum(g - np.float32(noise_floor) * g.max(axis=3, keepdims=True), 0.0)
     for _ in range(2):
-        g2 = np.where(np.abs(gmid[:, None, None, :] - d_edge[..., None]) <= hw, g_floor, 0.0)
-        d_edge = (g2 * gmid[:, None, None, :]).sum(axis=3) / np.maximum(g2.sum(axis=3), 1e-9)
+        g2 = g_floor * (np.abs(gmid[:, None, None, :] - d_edge[..., None]) <= hw)
+        d_edge = (g2 @ gmid_col)[..., 0] / np.maximum(g2.sum(axis=3), 1e-9)
+    d_edge = d_edge.astype(np.float64)
     edge_pts = base + d_edge[..., None] * normal[:, :, None, :]
     out = corners.copy()
     und = intrinsics.undistort_points(edge_pts) if distorted else edge_pts
@@ -470,7 +508,8 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
     finite = np.all(np.isfinite(und), axis=-1)
     und = np.where(finite[..., None], und, 0.0)
     # per side: drop samples of low contrast (occluded or off the marker), fit a line
-    med_c = np.median(contrast, axis=2)  # (n, 4)
+    # the median over the n_s (even) samples of each side, (n, 4)
+    med_c = np.sort(contrast, axis=2)[..., n_s // 2 - 1:n_s // 2 + 1].mean(axis=2)
     good = (contrast > 0.25 * med_c[..., None]) & finite
     side_ok = (good.sum(axis=2) >= 4) & (med_c >= 8.0)
     lines = _fit_lines(und, good)  # (n, 4, 3)
@@ -505,27 +544,28 @@ def _fit_lines(points: np.ndarray, mask: np.ndarray, iterations: int = 2) -> np.
         ``(a, b, c)`` with ``a x + b y = c`` and ``(a, b)`` unit; NaN for sets of fewer
         than two points.
     """
+    x, y = points[..., 0], points[..., 1]
     w = mask.astype(np.float64)
     for it in range(iterations + 1):
         sw = w.sum(axis=-1)
-        m = (w[..., None] * points).sum(axis=-2) / np.maximum(sw, 1e-12)[..., None]
-        d = points - m[..., None, :]
-        cxx = (w * d[..., 0] ** 2).sum(axis=-1)
-        cyy = (w * d[..., 1] ** 2).sum(axis=-1)
-        cxy = (w * d[..., 0] * d[..., 1]).sum(axis=-1)
+        inv = 1.0 / np.maximum(sw, 1e-12)
+        mx, my = (w * x).sum(axis=-1) * inv, (w * y).sum(axis=-1) * inv
+        dx, dy = x - mx[..., None], y - my[..., None]
+        wdx = w * dx
         # normal: eigenvector of the smaller eigenvalue of [[cxx, cxy], [cxy, cyy]]
-        theta = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)  # direction of the line
-        nrm = np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
-        c = (nrm * m).sum(axis=-1)
+        theta = 0.5 * np.arctan2(2.0 * (wdx * dy).sum(axis=-1),
+                                 (wdx * dx).sum(axis=-1) - (w * dy * dy).sum(axis=-1))
+        nx, ny = -np.sin(theta), np.cos(theta)  # theta: the line's direction
+        c = nx * mx + ny * my
         if it == iterations:
             break
-        r = np.abs((points * nrm[..., None, :]).sum(axis=-1) - c[..., None])
-        med = _masked_median(r, w > 0)
-        thr = np.maximum(3.0 * 1.4826 * med, 0.1)
-        keep = (w > 0) & (r <= thr[..., None])
+        r = np.abs(dx * nx[..., None] + dy * ny[..., None])  # distances to the line
+        used = w > 0
+        thr = np.maximum(3.0 * 1.4826 * _masked_median(r, used), 0.1)
+        keep = used & (r <= thr[..., None])
         enough = keep.sum(axis=-1) >= 4
-        w = np.where(enough[..., None], keep, w > 0).astype(np.float64)
-    lines = np.concatenate([nrm, c[..., None]], axis=-1)
+        w = np.where(enough[..., None], keep, used).astype(np.float64)
+    lines = np.stack([nx, ny, c], axis=-1)
     return np.where((sw >= 2)[..., None], lines, np.nan)
 
 

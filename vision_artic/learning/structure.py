@@ -30,8 +30,10 @@ of each of 2 folds.
 Search (:func:`select_structure`): from the minimum spanning tree, greedily apply the
 move that lowers the cost most, until none does: add a loop link (a non-tree pair whose
 best model is parametric, if it lowers the DOF), remove a link (keeping the graph
-connected) or replace a non-parametric link by such a pair. Each round scores
-O(parts^2) graphs, so the search is polynomial in the number of parts.
+connected) or replace a non-parametric link by such a pair. Each round has O(parts^2)
+moves, each scored at most once a round (lazily: a move's gain in an earlier round
+bounds its gain now, and the moves are scored in the order of those bounds until none
+can beat the best found), so the search is polynomial in the number of parts.
 """
 
 from __future__ import annotations
@@ -565,6 +567,7 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
                                                        RANK_FRAMES).astype(int))]
               for p in parts}
     dof_cache: dict[frozenset, int] = {}
+    gains: dict[str, float] = {}
 
     def dof(keys: frozenset) -> int:
         if keys not in dof_cache:
@@ -586,12 +589,20 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
                   for r in current if nonparametric(r)
                   and _connected((current | {k}) - {r}, parts)
                   and dof((current | {k}) - {r}) <= dof(current)]
-        if not moves:
+        # lazy greedy (Minoux): a move's gain of an earlier round bounds its gain now;
+        # moves are scored in the order of those bounds until none can beat the best
+        moves.sort(key=lambda m: -gains.get(m[1], math.inf))
+        chosen = None
+        for keys, name in moves:
+            if chosen is not None and gains.get(name, math.inf) <= chosen[0]:
+                break
+            s = scorer.score(keys)
+            gains[name] = best.cost - s.cost
+            if chosen is None or gains[name] > chosen[0]:
+                chosen = (gains[name], keys, name, s)
+        if chosen is None or not chosen[0] > 0:
             break
-        scored = [(scorer.score(keys), keys, name) for keys, name in moves]
-        s, keys, name = min(scored, key=lambda x: x[0].cost)
-        if not s.cost < best.cost:
-            break
+        _, keys, name, s = chosen
         logger.info("structure: %s lowers the cost %.3f -> %.3f (dof %d)", name, best.cost,
                     s.cost, s.dof)
         current, best = keys, s

@@ -211,3 +211,22 @@ def test_other_dictionary():
     det = detect_markers(img, make_detector("DICT_6X6_250"))
     assert det.ids.tolist() == [7, 42]
     assert np.max(np.abs(corner_errors(det, cam, markers))) < 0.25
+
+
+def test_half_resolution_pass_in_image_pixels():
+    """The first pass's large window runs at half resolution; its quads come back in the
+    image's pixels (no shift: the signed mean error is small in x and y, though each
+    corner is 1-2 px off), and the edge-line fit takes them to the true corners."""
+    from vision_artic.tracking.detect import _half_resolution_pass, refine_corners_edge
+
+    cam = camera_720p()
+    markers = scene_grid(1.0, n=6, seed=3)
+    img = render_markers(cam, markers, noise=1.0)
+    detector = make_detector()
+    (c, ids, _), _ = _half_resolution_pass(img, detector.coarse)
+    assert set(ids.tolist()) == {m[0] for m in markers}
+    e = corner_errors(Detections(ids, c, np.ones(len(ids))), cam, markers)
+    assert np.all(np.abs(e.reshape(-1, 2).mean(axis=0)) < 0.2), e.reshape(-1, 2).mean(axis=0)
+    refined = refine_corners_edge(img, c, detector.modules)
+    e = corner_errors(Detections(ids, refined, np.ones(len(ids))), cam, markers)
+    assert np.median(np.linalg.norm(e, axis=2)) < 0.05

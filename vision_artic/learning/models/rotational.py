@@ -279,10 +279,10 @@ class _HingeProblem:
             B = B + wr * (wM @ n)
             dA = dA - wr * (dn @ (Mn + MTn).T)
             dB = dB + wr * (dn @ wM.T)
-            dM = -M[None] @ skew(om[7:10])[:, None]  # (3, m, 3, 3): only om moves M
-            dA[7:10] += wr * (np.trace(dM, axis1=2, axis2=3)
-                              - np.einsum("i,kmij,j->km", n, dM, n))
-            dB[7:10] += wr * (vee_antisym(dM) @ n)
+            # only om moves M: dM = -M [om]x, so tr dM = om . vee(M - M^T),
+            # n^T dM n = -om . (n x M^T n) and n . vee(dM - dM^T) = -om . vee([n]x M - ..)
+            dA[7:10] += wr * (om[7:10] @ (wM + np.cross(n, MTn)).T)
+            dB[7:10] -= wr * (om[7:10] @ vee_antisym(skew(n) @ M).T)
         dth = (A * dB - B * dA) / np.maximum(A * A + B * B, 1e-300)  # (k, m)
         # d Rot(n, th) = [psi]x Rot(n, th), psi = n dth + sin th dn + (1 - cos th) n x dn
         s, co = np.sin(th)[None, :, None], np.cos(th)[None, :, None]
@@ -293,13 +293,13 @@ class _HingeProblem:
         if self.R is None:
             return J
         # d(Rt Q0) = [Om]x G, G = Rt Q0, Om = psi + Rt om; d E = -[G^T Om]x E (E = G^T R):
-        # the residual's derivative is linear in a = G^T Om, with columns L[:, :, j]
+        # the residual's derivative is -vee([a]x E - ..) = -(tr(E) a - E a), a = G^T Om
         G = Rt @ Q0
         E = np.swapaxes(G, 1, 2) @ self.R
-        L = np.stack([vee_antisym(-skew(e) @ E) for e in np.eye(3)], axis=-1)  # (m, 3, 3)
-        Om = psi + (Rt[None] @ om[:, None, :, None])[..., 0]  # (k, m, 3)
+        Om = psi + (Rt @ om.T).transpose(2, 0, 1)  # (k, m, 3)
         a = np.einsum("mji,kmj->kmi", G, Om)
-        dres = (0.5 / self.sr) * np.einsum("mij,kmj->kmi", L, a)
+        dres = (0.5 / self.sr) * (np.einsum("mij,kmj->kmi", E, a)
+                                  - np.trace(E, axis1=1, axis2=2)[None, :, None] * a)
         Jr = np.moveaxis(dres, 0, -1).reshape(-1, k)
         return np.vstack([J, Jr])
 

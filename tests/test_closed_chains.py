@@ -123,7 +123,8 @@ def test_four_bar_predicts_every_part_from_one_latent(four_bar):
                         axis=1)
     start[:, [k for k in range(mech.n_latent) if k != indep[0]]] = theta_train[
         nearest][:, [k for k in range(mech.n_latent) if k != indep[0]]]
-    theta = mech.solve_closure(start, indep, rank)
+    theta, left = mech.solve_closure(start, indep, rank)
+    assert left.max() < 0.01  # noise units
     pred = mech.part_poses(theta)
     for pid in pt.ids[1:]:
         err = np.linalg.norm(pred[pid][:, :3, 3] - true[pid][:, :3, 3], axis=1)

@@ -45,13 +45,10 @@ from dataclasses import dataclass, field
 
 import networkx as nx
 import numpy as np
-import scipy.sparse as sp
 from scipy.linalg import qr
-from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
 from vision_artic.core.part_tracks import PartTracks
-from vision_artic.geometry import invert, relative, to_vec6
+from vision_artic.geometry import invert, relative, rotation_angle, vee_antisym
 from vision_artic.learning.models import LINK_MODELS
 from vision_artic.learning.models.base import LinkModel
 from vision_artic.learning.models.selection import (
@@ -73,13 +70,58 @@ CLOSURE_WEIGHT = 30.0
 #: Fewest frames with every part seen for the whole-graph search (else the tree stays).
 MIN_COMMON_FRAMES = 20
 #: Most held-out frames scored per fold (evenly spaced).
-MAX_TEST_FRAMES = 100
+MAX_TEST_FRAMES = 50
 #: Folds of the whole-graph cross-validation.
 FOLDS = 2
 #: Frames at which a move's effect on the DOF is checked before it is scored.
 RANK_FRAMES = 30
 #: Finite-difference step of the closure Jacobian, relative to each latent's range.
 _FD_STEP = 1e-4
+#: Iterations of :func:`batched_levenberg_marquardt` at most.
+MAX_ITERATIONS = 30
+
+
+def batched_levenberg_marquardt(fun, x0: np.ndarray, max_iter: int = MAX_ITERATIONS,
+                                step: float = 1e-6, tol: float = 1e-9) -> np.ndarray:
+    """Minimise ``sum(fun(x)[i] ** 2)`` for every row i of x independently.
+
+    The configurations of different frames do not interact, so each frame's small
+    problem (a few latents) is solved by its own Levenberg-Marquardt iteration, all
+    frames at once: ``fun`` maps x (n, D) to residuals (n, R); the Jacobian is taken by
+    forward differences of ``step`` (D + 1 calls a step); a row stops moving once its
+    cost falls by less than ``tol`` relatively. (``scipy.optimize.least_squares`` sees
+    one problem of n * D unknowns and solves its block-diagonal system by LSMR, about
+    5x slower here.)
+    """
+    x = np.array(x0, dtype=np.float64)
+    n, D = x.shape
+    r = fun(x)
+    cost = np.sum(r * r, axis=1)
+    lam = np.full(n, 1e-3)
+    active = np.ones(n, dtype=bool)
+    for _ in range(max_iter):
+        if not active.any():
+            break
+        J = np.empty(r.shape + (D,))
+        for k in range(D):
+            xk = x.copy()
+            xk[:, k] += step
+            J[:, :, k] = (fun(xk) - r) / step
+        A = np.einsum("nrd,nre->nde", J, J)
+        g = np.einsum("nrd,nr->nd", J, r)
+        damp = lam[:, None] * (np.diagonal(A, axis1=1, axis2=2) + 1e-12)
+        A[:, np.arange(D), np.arange(D)] += damp
+        dx = -np.linalg.solve(A, g[..., None])[..., 0]
+        dx[~active] = 0.0
+        r_new = fun(x + dx)
+        c_new = np.sum(r_new * r_new, axis=1)
+        better = c_new < cost
+        done = better & (cost - c_new <= tol * np.maximum(cost, 1e-30))
+        x[better] += dx[better]
+        r[better], cost[better] = r_new[better], c_new[better]
+        lam = np.where(better, lam * 0.3, lam * 10.0)
+        active &= ~done & (lam < 1e6) & (np.max(np.abs(dx), axis=1) > 1e-10)
+    return x
 
 
 @dataclass
@@ -109,8 +151,11 @@ class Edge:
     def pose(self, q: np.ndarray, parent: str) -> np.ndarray:
         """``parent_T_other`` (n, 4, 4) for latent values q (n, dof), ``parent`` one of
         the edge's parts."""
-        T = self.model.forward(q)
-        return T if parent == self.a else invert(T)
+        return self.oriented(self.model.forward(q), parent)
+
+    def oriented(self, a_T_b: np.ndarray, parent: str) -> np.ndarray:
+        """The edge's model pose ``a_T_b`` as ``parent_T_other``."""
+        return a_T_b if parent == self.a else invert(a_T_b)
 
 
 class Mechanism:
@@ -173,7 +218,19 @@ class Mechanism:
             scale += list(np.where(w > 1e-9, w, 1.0))
         #: (n_latent,) each latent's observed range (radians or metres; 1 if none)
         self.latent_scale = np.asarray(scale, dtype=np.float64)
-        self._basis: np.ndarray | None = None
+        # the last two (latents, poses) of each edge's forward: a finite-difference step
+        # changes one edge's latents, the others' poses are reused
+        self._forward_cache: dict[frozenset, list[tuple[np.ndarray, np.ndarray]]] = {}
+
+    def _forward(self, e: Edge, q: np.ndarray) -> np.ndarray:
+        slots = self._forward_cache.setdefault(e.key, [])
+        for q_seen, T in slots:
+            if q_seen.shape == q.shape and np.array_equal(q_seen, q):
+                return T
+        T = e.model.forward(q)
+        slots.insert(0, (q.copy(), T))
+        del slots[2:]
+        return T
 
     # -- kinematics ------------------------------------------------------------------
     def part_poses(self, theta: np.ndarray) -> dict[str, np.ndarray]:
@@ -183,16 +240,18 @@ class Mechanism:
         n = len(theta)
         out = {self.root: np.broadcast_to(np.eye(4), (n, 4, 4)).copy()}
         for parent, child, e in self.tree:
-            out[child] = out[parent] @ e.pose(theta[:, self.slices[e.key]], parent)
+            T = self._forward(e, theta[:, self.slices[e.key]])
+            out[child] = out[parent] @ e.oriented(T, parent)
         return out
 
     def _noise_vec(self, T: np.ndarray) -> np.ndarray:
-        v = to_vec6(T)
-        v[:, :3] /= self.sigma[0]
+        """(n, 6) pose errors of transforms T (n, 4, 4) in noise units: translation /
+        sigma_p, then sin(angle) * axis / sigma_r (the rotation vector for small angles,
+        far cheaper than its logarithm); (n, 3) with positions only."""
+        t = T[:, :3, 3] / self.sigma[0]
         if self.position_only:
-            return v[:, :3]
-        v[:, 3:] /= self.sigma[1]
-        return v
+            return t
+        return np.hstack([t, 0.5 * vee_antisym(T[:, :3, :3]) / self.sigma[1]])
 
     def closure(self, theta: np.ndarray, poses: dict[str, np.ndarray] | None = None
                 ) -> np.ndarray:
@@ -205,7 +264,7 @@ class Mechanism:
         out = []
         for e in self.loops:
             via_tree = relative(poses[e.a], poses[e.b])
-            via_link = e.model.forward(theta[:, self.slices[e.key]])
+            via_link = self._forward(e, theta[:, self.slices[e.key]])
             out.append(self._noise_vec(invert(via_link) @ via_tree))
         return np.hstack(out)
 
@@ -273,21 +332,17 @@ class Mechanism:
         obs_inv = {p: invert(root_T[p]) for p in movers}
 
         def residuals(x: np.ndarray) -> np.ndarray:
-            theta = x.reshape(n, D) * self.latent_scale
+            theta = x * self.latent_scale
             pred = self.part_poses(theta)
             res = [self._noise_vec(obs_inv[p] @ pred[p]) for p in movers]
             if basis is not None:
                 c = self.closure(theta, pred)
                 res.append(CLOSURE_WEIGHT * np.einsum("nrc,nc->nr", basis, c))
-            return np.hstack(res).ravel()
+            return np.hstack(res)
 
-        n_res = len(residuals(theta0.ravel() / np.tile(self.latent_scale, n))) // n
-        sparsity = sp.kron(sp.eye(n, format="csr"), np.ones((n_res, D)), format="csr")
         with np.errstate(all="ignore"):
-            sol = least_squares(residuals, (theta0 / self.latent_scale).ravel(),
-                                jac_sparsity=sparsity, method="trf", x_scale=1.0,
-                                max_nfev=30, xtol=1e-6, ftol=1e-6)
-        return sol.x.reshape(n, D) * self.latent_scale, root_T
+            x = batched_levenberg_marquardt(residuals, theta0 / self.latent_scale)
+        return x * self.latent_scale, root_T
 
     def log_likelihood(self, theta: np.ndarray, root_T_part: Mapping[str, np.ndarray],
                        proto: LinkModel) -> np.ndarray:
@@ -299,8 +354,7 @@ class Mechanism:
             if p == self.root:
                 continue
             e_p = np.linalg.norm(pred[p][:, :3, 3] - root_T_part[p][:, :3, 3], axis=1)
-            rel = np.einsum("nji,njk->nik", pred[p][:, :3, :3], root_T_part[p][:, :3, :3])
-            e_r = np.linalg.norm(Rotation.from_matrix(rel).as_rotvec(), axis=1)
+            e_r = rotation_angle(pred[p][:, :3, :3], root_T_part[p][:, :3, :3])
             if self.position_only:
                 e_r = np.zeros_like(e_r)
             ll += proto.log_obs(e_p, e_r)
@@ -322,31 +376,30 @@ class Mechanism:
         return np.sort(piv[:d])
 
     def solve_closure(self, theta_start: np.ndarray, independent: np.ndarray,
-                      rank: int) -> np.ndarray:
+                      rank: int) -> tuple[np.ndarray, np.ndarray]:
         """Configurations (n, n_latent): the ``independent`` latents as in theta_start,
         the others solved for the loop closure (least squares on its ``rank``
-        constrained directions) from theta_start."""
+        constrained directions) from theta_start; and the remaining closure error along
+        those directions (n,), noise units (0 where the loops close)."""
         theta_start = np.atleast_2d(np.asarray(theta_start, dtype=np.float64))
         n, D = theta_start.shape
         dep = np.setdiff1d(np.arange(D), independent)
-        if not self.loops or len(dep) == 0:
-            return theta_start.copy()
+        if not self.loops or len(dep) == 0 or rank == 0:
+            return theta_start.copy(), np.zeros(n)
         basis = self._bases(theta_start, rank)
         scale = self.latent_scale[dep]
 
         def residuals(x: np.ndarray) -> np.ndarray:
             theta = theta_start.copy()
-            theta[:, dep] = x.reshape(n, len(dep)) * scale
-            return np.einsum("nrc,nc->nr", basis, self.closure(theta)).ravel()
+            theta[:, dep] = x * scale
+            return np.einsum("nrc,nc->nr", basis, self.closure(theta))
 
-        sparsity = sp.kron(sp.eye(n, format="csr"), np.ones((rank, len(dep))), format="csr")
         with np.errstate(all="ignore"):
-            sol = least_squares(residuals, (theta_start[:, dep] / scale).ravel(),
-                                jac_sparsity=sparsity, method="trf", max_nfev=100,
-                                xtol=1e-10, ftol=1e-10)
+            x = batched_levenberg_marquardt(residuals, theta_start[:, dep] / scale,
+                                            max_iter=3 * MAX_ITERATIONS, tol=1e-14)
         out = theta_start.copy()
-        out[:, dep] = sol.x.reshape(n, len(dep)) * scale
-        return out
+        out[:, dep] = x * scale
+        return out, np.linalg.norm(residuals(x), axis=1)
 
 
 # ---------------------------------------------------------------------------------------

@@ -12,7 +12,9 @@ closures enforced), and its predicted part poses are compared with the simulator
 noiseless ones: mean and largest position error over parts and frames (mm). Columns: the
 mechanism's DOF found (truth in brackets), links (loops), whether its links are the
 truth's, the seconds of the pair selection and of the structure search, and the load
-average when the row started (2 cores, shared machine).
+average when the row started (2 cores, shared machine). In lazy tongs every pair of an
+``a`` and a ``b`` bar turns about a fixed (virtual) pivot, so a 1-DOF graph of other
+a-b links than the physical pins is as right: its links are not the truth's.
 
     python benchmarks/structure_selection.py [--fast] [--seed N] [--objects a,b,...]
 """

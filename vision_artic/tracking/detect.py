@@ -11,13 +11,14 @@ positive intensity gradient, fits a straight line to those edge points (in the
 undistorted image when the camera has distortion, pinhole or fisheye: there the sides
 are straight) and intersects adjacent lines.
 
-The first pass thresholds with a window of 3 px on the image and one of 11 px on the
-image at half resolution (:data:`COARSE_WINDOW_PX`, about the full image's 23 px window
-at a quarter of its cost). No marker OpenCV's default ``ArucoDetector`` finds is lost:
-markers the first pass misses are looked for again with OpenCV's defaults (then with
-windows of 5 and 25 px) in small crops around the pass's rejected candidates and around
-the previous frame's quads (the "hints"), and the "thorough" profile also runs OpenCV's
-defaults over the whole image.
+In a video the first pass thresholds with a window of 3 px on the image and one of 11 px
+on the image at half resolution (:data:`COARSE_WINDOW_PX`, about the full image's 23 px
+window at a quarter of its cost); still images get 3 and 23 px on the image, which read
+small blurred markers (about 20 px a side) that the half resolution cannot. No marker
+OpenCV's default ``ArucoDetector`` finds is lost: markers the first pass misses are
+looked for again with OpenCV's defaults (then with windows of 5 and 25 px) in small crops
+around the pass's rejected candidates and around the previous frame's quads (the
+"hints"), and the "thorough" profile also runs OpenCV's defaults over the whole image.
 
 The detector is built from a :class:`~vision_artic.tracking.config.DetectorConfig` by
 :func:`make_detector`.
@@ -110,8 +111,9 @@ class MarkerDetector:
         nothing new: it reads markers OpenCV's windows do not (one seen at 60 degrees,
         35 degrees off a fisheye lens's axis, in the tests).
     coarse : cv2.aruco.ArucoDetector or None
-        The first pass's large window (:data:`COARSE_WINDOW_PX`), run on the image at
-        half resolution; None when the caller passed its own ``parameters``.
+        For videos, the first pass's large window (:data:`COARSE_WINDOW_PX`), run on the
+        image at half resolution (``aruco`` then keeps only the 3 px window); None for
+        still images and when the caller passed its own ``parameters``.
     """
 
     dictionary_name: str
@@ -140,17 +142,15 @@ def aruco_parameters(config: DetectorConfig, profile: str = "fast",
                      ) -> cv2.aruco.DetectorParameters:
     """The ``DetectorParameters`` of ``config`` for one of the profiles "fast" or "thorough".
 
-    "fast" (video): one adaptive-threshold window of 3 px, OpenCV's smallest (its
-    defaults: 3, 13, 23), which keeps markers that touch at their corners apart;
-    :func:`make_detector` adds OpenCV's largest, 23 px, as a window of
-    :data:`COARSE_WINDOW_PX` on the image at half resolution. The two find what windows
-    3 and 23 px on the full image find (at 720p all but 1 of 435 markers of the rendered
-    and shipped videos, the one found again by the crops below) at 50-75% of their CPU
-    time (720p: 1.4-3.0 against 2.0-3.5 ms; 1080p: 5.7 against 10.2 ms). No pair of
-    windows finds all that OpenCV's three do (5 and 25 px missed 60 of 347 markers of a
-    rendered chessboard layout, 42 of 869 markers of 10-16 px, 5 of 778 on a real sheet
-    video): what the pass misses :func:`detect_markers` looks for again with OpenCV's
-    defaults in small crops.
+    "fast" (video): two adaptive-threshold windows, 3 and 23 px, OpenCV's smallest and
+    largest (its defaults: 3, 13, 23), at about half the detection time of the three;
+    the 3 px window keeps markers that touch at their corners apart. For a video,
+    :func:`make_detector` runs the 23 px window as one of :data:`COARSE_WINDOW_PX` on
+    the image at half resolution instead. No pair of windows finds all that OpenCV's
+    three do (5 and 25 px missed 60 of 347 markers of a rendered chessboard
+    layout, 42 of 869 markers of 10-16 px, 5 of 778 on a real sheet video): what the
+    pass misses :func:`detect_markers` looks for again with OpenCV's defaults in small
+    crops.
 
     "thorough" (still images, where time does not matter): adaptive-threshold windows 3
     to 23 px in steps of 4, markers down to a perimeter of 0.5% of the image side, 8 px
@@ -162,8 +162,8 @@ def aruco_parameters(config: DetectorConfig, profile: str = "fast",
     p.cornerRefinementMethod = _CV_REFINEMENT[config.refinement]
     if profile == "fast":
         p.adaptiveThreshWinSizeMin = 3
-        p.adaptiveThreshWinSizeMax = 3
-        p.adaptiveThreshWinSizeStep = 10
+        p.adaptiveThreshWinSizeMax = 23
+        p.adaptiveThreshWinSizeStep = 20
         p.minMarkerPerimeterRate = float(config.min_marker_perimeter_rate)
     else:
         p.adaptiveThreshWinSizeMin = 3
@@ -214,19 +214,25 @@ def make_detector(dictionary: str = DEFAULT_DICTIONARY, config: DetectorConfig |
         p.errorCorrectionRate = parameters.errorCorrectionRate
         default = cv2.aruco.ArucoDetector(d, p)
         p = aruco_parameters(config, "fast")
-        p.adaptiveThreshWinSizeMin, p.adaptiveThreshWinSizeMax, p.adaptiveThreshWinSizeStep = (
-            5, 25, 20)
+        p.adaptiveThreshWinSizeMin, p.adaptiveThreshWinSizeMax = 5, 25
         wide = cv2.aruco.ArucoDetector(d, p)
-        p = aruco_parameters(config, "fast")
-        p.adaptiveThreshWinSizeMin = p.adaptiveThreshWinSizeMax = COARSE_WINDOW_PX
-        coarse = cv2.aruco.ArucoDetector(d, p)
+        if kind == "video":
+            p = aruco_parameters(config, "fast")
+            p.adaptiveThreshWinSizeMin = p.adaptiveThreshWinSizeMax = COARSE_WINDOW_PX
+            coarse = cv2.aruco.ArucoDetector(d, p)
+            parameters.adaptiveThreshWinSizeMax = parameters.adaptiveThreshWinSizeMin
     allowed = None if allowed_ids is None else frozenset(int(i) for i in allowed_ids)
     return MarkerDetector(dictionary, d, cv2.aruco.ArucoDetector(d, parameters), config,
                           allowed, intrinsics, second, default, wide, coarse)
 
 
-#: The first pass's large adaptive-threshold window, pixels of the image at half
-#: resolution (about OpenCV's 23 px on the full image).
+#: The first pass's large adaptive-threshold window in a video, pixels of the image at
+#: half resolution (about OpenCV's 23 px on the full image). With the 3 px window on the
+#: full image it found all but 1 of 515 markers that 3 and 23 px on the full image find
+#: (every 3rd to 6th frame of the shipped videos and of 720p and 1080p renders of six
+#: markers), in 60-90% of their CPU time at 720p (1.4-3.0 against 2.0-3.5 ms) and 56% at
+#: 1080p (5.7 against 10.2 ms; one thread, OpenCV 5.1). It misses markers of about 20 px
+#: a side in blurred still photos (two of the real Duckietown image's five).
 COARSE_WINDOW_PX = 11
 
 

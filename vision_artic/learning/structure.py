@@ -613,7 +613,7 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
         edges = final_edges(tree_keys)
         return StructureResult(edges, sum(e.dof for e in edges), None, None)
     current = tree_keys
-    best = tree_score = scorer.score(current)
+    best = tree_score = None
     steps = []
     parts = list(part_tracks.ids)
     sample = {p: scorer.poses[p][np.unique(np.linspace(0, len(scorer.frames) - 1,
@@ -622,11 +622,25 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
     dof_cache: dict[frozenset, int] = {}
     gains: dict[str, float] = {}
 
+    def rank_dof(keys: frozenset, at: str) -> int:
+        mech = Mechanism(at, final_edges(keys), sigma=scorer.sigma,
+                         position_only=config.position_only)
+        return mech.dof_at(mech.initial_configurations(sample))
+
     def dof(keys: frozenset) -> int:
+        """The mechanism's DOF at the sample frames: a tree's is its links'; a graph with
+        one loop loses the rank of that loop's closure alone."""
         if keys not in dof_cache:
-            mech = Mechanism(root, final_edges(keys), sigma=scorer.sigma,
-                             position_only=config.position_only)
-            dof_cache[keys] = mech.dof_at(mech.initial_configurations(sample))
+            total = sum(G.edges[tuple(k)]["selection"].best.dof for k in keys)
+            if len(keys) == len(parts) - 1:
+                dof_cache[keys] = total
+            elif len(keys) == len(parts):
+                loop = frozenset(frozenset(e) for e in nx.find_cycle(nx.Graph(
+                    [tuple(k) for k in keys])))
+                own = sum(G.edges[tuple(k)]["selection"].best.dof for k in loop)
+                dof_cache[keys] = total - own + rank_dof(loop, next(iter(next(iter(loop)))))
+            else:
+                dof_cache[keys] = rank_dof(keys, root)
         return dof_cache[keys]
 
     while True:
@@ -645,6 +659,8 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
         # lazy greedy (Minoux): a move's gain of an earlier round bounds its gain now;
         # moves are scored in the order of those bounds until none can beat the best
         moves.sort(key=lambda m: -gains.get(m[1], math.inf))
+        if moves and best is None:
+            best = tree_score = scorer.score(current)
         chosen = None
         for keys, name in moves:
             if chosen is not None and gains.get(name, math.inf) <= chosen[0]:
@@ -661,4 +677,7 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
         current, best = keys, s
         steps.append(name)
     edges = final_edges(current)
+    if best is None:
+        logger.info("structure: the tree is kept (no link would lower the DOF)")
+        return StructureResult(edges, dof(current), None, None)
     return StructureResult(edges, best.dof, best, tree_score, steps)

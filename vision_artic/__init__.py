@@ -53,11 +53,15 @@ _API = {
     "ProcessConfig": "vision_artic.pipeline",
     "process_video": "vision_artic.pipeline",
     "build_learnable_parts": "vision_artic.pipeline",
-    # live and export
+    # live, batch and export
     "LiveConfig": "vision_artic.live",
     "LiveResult": "vision_artic.live",
     "run_live": "vision_artic.live",
     "SourceLost": "vision_artic.live",
+    "run_batch": "vision_artic.batch",
+    "collect_jobs": "vision_artic.batch",
+    "BatchJob": "vision_artic.batch",
+    "SummaryRow": "vision_artic.batch",
     "urdf_model": "vision_artic.export.urdf_model",
     "write_urdf": "vision_artic.io.urdf",
     "urdf_xml": "vision_artic.io.urdf",

@@ -387,3 +387,18 @@ def test_bad_input():
         simulate("microwave", n_frames=0)
     with pytest.raises(VisionArticError, match="noise"):
         simulate("microwave", noise=(-1.0, 0.0))
+
+
+def test_closed_chain_input_checks():
+    from vision_artic.sim.objects import lazy_tongs
+
+    with pytest.raises(VisionArticError, match="n_cells"):
+        lazy_tongs(0)
+    obj = make_object("four_bar")
+    with pytest.raises(VisionArticError, match="loop joints need a mechanism"):
+        ArticulatedObject("bad", obj.parts, obj.joints, obj.markers, obj.boxes,
+                          np.eye(4), loops=obj.loops)
+    # a closed chain's mid configuration closes its loop
+    q = obj.q_mid()
+    q_loops = obj.mechanism.joint_latents(obj.mechanism.limits.mean(axis=1)[None])[3:]
+    assert obj.loop_closure_error(q, q_loops)[0] < 1e-12

@@ -32,7 +32,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import parser, table  # noqa: E402
+from common import export_tree, parser, table  # noqa: E402
 
 from vision_artic.core.tracks import Tracks  # noqa: E402
 from vision_artic.geometry import make_transforms, to_pq  # noqa: E402
@@ -103,20 +103,6 @@ def synthetic_tracks(n_parts: int, n_frames: int, seed: int) -> Tracks:
     p = p + rng.normal(0, 0.002, p.shape)
     q = (Rotation.from_quat(q) * Rotation.from_rotvec(rng.normal(0, 0.01, p.shape))).as_quat()
     return Tracks(frame, frame / 30.0, marker, p, q, source="synthetic")
-
-
-def export_tree(ref: str) -> Path:
-    """The repository's files at commit ``ref``, exported once into the temporary
-    directory (``git archive``; the working tree and its git state are not touched)."""
-    sha = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", f"{ref}^{{commit}}"],
-                         check=True, capture_output=True, text=True).stdout.strip()
-    out = Path(tempfile.gettempdir()) / f"vision_artic_baseline_{sha[:12]}"
-    if not (out / "vision_artic" / "__init__.py").exists():
-        out.mkdir(parents=True, exist_ok=True)
-        archive = subprocess.run(["git", "-C", str(REPO), "archive", sha, "vision_artic"],
-                                 check=True, capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(out)], input=archive, check=True)
-    return out
 
 
 def run_learner(code: Path, npz: Path, likelihood: str, jobs: int | None) -> dict:

@@ -131,7 +131,7 @@ def read_list_file(path: str | os.PathLike) -> list[BatchJob]:
     A line's video is anything ``process`` takes (a folder or a glob of images is one
     image sequence), not another list.
     """
-    from vision_artic.cli.track import parse_sizes
+    from vision_artic.tracking.config import parse_marker_sizes
 
     path = Path(path)
     base = path.parent
@@ -165,7 +165,7 @@ def read_list_file(path: str | os.PathLike) -> list[BatchJob]:
         sizes = None
         if "marker-sizes" in settings:
             try:
-                sizes = parse_sizes(settings["marker-sizes"])
+                sizes = parse_marker_sizes(settings["marker-sizes"])
             except VisionArticError as exc:
                 raise VisionArticError(f"{where}: {exc}") from None
         calib = settings.get("calib")

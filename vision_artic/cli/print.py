@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import argparse
 
-from vision_artic.errors import VisionArticError
-
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     from vision_artic.core.dictionaries import DEFAULT_BOARD_DICTIONARY, DEFAULT_DICTIONARY
@@ -48,28 +46,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help=f"the board's marker dictionary (default {DEFAULT_BOARD_DICTIONARY})")
 
 
-def parse_ids(text: str) -> list[int]:
-    """``"0-3,7"`` -> ``[0, 1, 2, 3, 7]`` (order kept, duplicates dropped)."""
-    out: list[int] = []
-    try:
-        for part in text.split(","):
-            part = part.strip()
-            if "-" in part:
-                a, b = (int(v) for v in part.split("-"))
-                if b < a:
-                    raise ValueError
-                out.extend(range(a, b + 1))
-            else:
-                out.append(int(part))
-    except ValueError:
-        raise VisionArticError(f"--ids: cannot read {text!r}; write e.g. 0-7 or 0,3,10-12"
-                               ) from None
-    return list(dict.fromkeys(out))
-
-
 def run(args: argparse.Namespace) -> int:
     from vision_artic.cli.calibrate import parse_squares
     from vision_artic.printing import board_page, marker_pages, write_pages
+    from vision_artic.tracking.config import parse_ids
 
     if args.print_kind == "markers":
         pages = marker_pages(parse_ids(args.ids), args.dict, args.size, args.paper, args.dpi,

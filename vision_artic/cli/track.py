@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from vision_artic.errors import VisionArticError
-
 if TYPE_CHECKING:
     from vision_artic.tracking.config import TrackConfig
 
@@ -49,7 +47,8 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
                    help="side of the black square, metres")
     p.add_argument("--marker-sizes", metavar="ID=M,...",
                    help="per-marker sides overriding --marker-size, e.g. 3=0.05,7=0.1")
-    p.add_argument("--ids", metavar="ID,...", help="report only these marker ids")
+    p.add_argument("--ids", metavar="ID,...",
+                   help="report only these marker ids (e.g. 1,2,3 or 0-7)")
     g = p.add_argument_group("detection and pose")
     g.add_argument("--refinement", default=det.refinement, choices=REFINEMENTS,
                    help=f"corner refinement (default {det.refinement}: unbiased edge-line fit)")
@@ -79,49 +78,23 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace) -> TrackConfig:
     """TrackConfig from the options of :func:`add_track_options`, validated."""
-    from vision_artic.tracking.config import DetectorConfig, TrackConfig
+    from vision_artic.tracking.config import (
+        DetectorConfig,
+        TrackConfig,
+        parse_ids,
+        parse_marker_sizes,
+    )
 
     detector = DetectorConfig(refinement=args.refinement, min_confidence=args.min_confidence,
                               max_bit_error=args.max_bit_error, profile=args.detector_profile)
     config = TrackConfig(dictionary=args.dict, marker_size_m=args.marker_size,
-                         marker_sizes=parse_sizes(args.marker_sizes),
-                         allowed_ids=parse_ids(args.ids), detector=detector,
+                         marker_sizes=parse_marker_sizes(args.marker_sizes),
+                         allowed_ids=set(parse_ids(args.ids)) if args.ids else None,
+                         detector=detector,
                          max_view_angle_deg=args.max_view_angle, smoothing=args.smoothing,
                          fps=args.fps)
     config.validate()
     return config
-
-
-def parse_sizes(text: str | None) -> dict[int, float]:
-    """``"3=0.05,7=0.1"`` -> ``{3: 0.05, 7: 0.1}``; :class:`VisionArticError` if malformed."""
-    out: dict[int, float] = {}
-    if not text:
-        return out
-    for item in text.split(","):
-        item = item.strip()
-        if not item:
-            continue
-        try:
-            k, v = item.split("=")
-            out[int(k)] = float(v)
-        except ValueError:
-            raise VisionArticError(
-                f"--marker-sizes: cannot read {item!r}; write ID=METRES,... e.g. 3=0.05"
-            ) from None
-        if not out[int(k)] > 0:
-            raise VisionArticError(f"--marker-sizes: size of id {k} must be positive")
-    return out
-
-
-def parse_ids(text: str | None) -> set[int] | None:
-    """``"1,2,3"`` -> ``{1, 2, 3}``; None for no allow-list."""
-    if not text:
-        return None
-    try:
-        return {int(t) for t in text.split(",") if t.strip()}
-    except ValueError:
-        raise VisionArticError(f"--ids: cannot read {text!r}; write ID,ID,... e.g. 1,2,3"
-                               ) from None
 
 
 def run(args: argparse.Namespace) -> int:

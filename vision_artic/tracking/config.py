@@ -33,6 +33,50 @@ PROFILE_CHOICES = ("auto", *PROFILES)
 SMOOTHING = ("none", "cv")
 
 
+def parse_ids(text: str) -> list[int]:
+    """Marker ids from an option's text: ``"0-3,7"`` -> ``[0, 1, 2, 3, 7]`` (ranges
+    inclusive, order kept, duplicates dropped); :class:`VisionArticError` if malformed."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if not part:
+                continue
+            if "-" in part:
+                a, b = (int(v) for v in part.split("-"))
+                if b < a:
+                    raise ValueError
+                out.extend(range(a, b + 1))
+            else:
+                out.append(int(part))
+    except ValueError:
+        raise VisionArticError(f"--ids: cannot read {text!r}; write e.g. 0-7 or 0,3,10-12"
+                               ) from None
+    return list(dict.fromkeys(out))
+
+
+def parse_marker_sizes(text: str | None) -> dict[int, float]:
+    """Per-marker sides from an option's text: ``"3=0.05,7=0.1"`` -> ``{3: 0.05, 7: 0.1}``
+    (metres); :class:`VisionArticError` if malformed or not positive."""
+    out: dict[int, float] = {}
+    if not text:
+        return out
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        try:
+            k, v = item.split("=")
+            out[int(k)] = float(v)
+        except ValueError:
+            raise VisionArticError(
+                f"--marker-sizes: cannot read {item!r}; write ID=METRES,... e.g. 3=0.05"
+            ) from None
+        if not out[int(k)] > 0:
+            raise VisionArticError(f"--marker-sizes: size of id {k} must be positive")
+    return out
+
+
 def _one_of(what: str, value: str, choices: tuple[str, ...]) -> None:
     if value not in choices:
         raise VisionArticError(f"unknown {what} {value!r}; use one of {', '.join(choices)}")
@@ -117,8 +161,8 @@ class TrackConfig:
         ill-determined: on the rendered microwave door the median position error was
         0.4-0.8 mm up to 70 deg, 2 mm (p90 17 mm) at 70-80 deg and 55 mm beyond 80 deg.
     smoothing : str
-        One of :data:`SMOOTHING`: "none" (raw observations) or "cv" (constant-velocity
-        filter).
+        One of :data:`SMOOTHING`: "none" (raw observations) or "cv" (a two-sided local
+        quadratic smoother along each track, its window cross-validated per track).
     sigma_px : float
         Reprojection noise of the temporal ambiguity resolution, pixels.
     sigma_rot_rad : float

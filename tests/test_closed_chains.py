@@ -163,3 +163,104 @@ def test_mechanism_without_loops_has_the_links_dof(four_bar):
     mech = Mechanism(pt.ids[0], tree_only)
     theta = mech.initial_configurations({p: pt.poses[p] for p in pt.ids})
     assert not mech.loops and mech.dof_at(theta) == 3
+
+
+# --------------------------------------------------------------------------- the model
+
+
+@pytest.fixture(scope="module")
+def four_bar_model():
+    from vision_artic.learning.learn import LearnConfig, learn
+
+    sim = simulate("four_bar", n_frames=200, seed=1, noise=NOISE)
+    _, pt = build_parts(sim.tracks)
+    return sim, pt, learn(pt, LearnConfig(selection=PARAMETRIC, n_jobs=1))
+
+
+def test_learn_finds_the_loop(four_bar_model):
+    from vision_artic.sim.truth import compare_with_truth
+
+    sim, pt, model = four_bar_model
+    assert model.dof == 1
+    assert len(model.loop_links) == 1 and len(model.tree_links) == 3
+    assert compare_with_truth(model, sim.ground_truth()) == []
+    assert model.settings["structure"] == "graph"
+
+
+def test_sampled_configurations_close_the_loop(four_bar_model):
+    _, _, model = four_bar_model
+    q, root_T = model.sample_configurations(60, random_state=3)
+    assert set(root_T) == set(model.parts)
+    for lk in model.loop_links:  # 0.05 noise units: 0.5 mm, 0.14 deg
+        e_p, e_r = pose_errors(lk.model.forward(q[lk.name]),
+                               relative(root_T[lk.parent], root_T[lk.child]))
+        assert e_p.max() < 0.001 and e_r.max() < 0.005
+    for lk in model.links:  # inside the observed ranges (widened by 5%)
+        key = lk.name if lk.loop else lk.child
+        (lo, hi), = lk.latent_range
+        assert np.all(q[key] >= lo - 0.06 * (hi - lo)) and np.all(q[key] <= hi + 0.06 * (hi - lo))
+    # one latent value fixes the others: the crank's range is covered, the rest follows
+    crank = next(lk for lk in model.tree_links if {lk.parent, lk.child} == {"p0", "p1"})
+    assert np.ptp(q[crank.child]) > 0.8 * np.ptp(crank.latent_range)
+    # the tree's prediction of the sampled latents is the returned poses
+    tree_q = {lk.child: q[lk.child] for lk in model.tree_links}
+    again = model.predict_part_poses(tree_q)
+    assert all(np.allclose(again[p], root_T[p]) for p in model.parts)
+
+
+def test_projected_configurations_explain_the_observations(four_bar_model):
+    _, pt, model = four_bar_model
+    sim = four_bar_model[0]
+    frames = pt.frames["p0"][:50]
+    poses = {p: pt.poses[p][np.searchsorted(pt.frames[p], frames)] for p in pt.ids}
+    q = model.project_part_poses(poses)
+    pred = model.predict_part_poses({lk.child: q[lk.child] for lk in model.tree_links})
+    true = {p: sim.cam_T_marker[pt.markers[p][0]][frames] for p in pt.ids}
+    for p in pt.ids[1:]:  # against the noiseless poses: within the marker noise
+        e_p, _ = pose_errors(pred[p], relative(true["p0"], true[p]))
+        assert np.mean(e_p) < 0.003, (p, np.mean(e_p))
+
+
+def test_model_file_round_trip_keeps_loops_and_dof(four_bar_model, tmp_path):
+    from vision_artic.io.model_file import model_to_dict, read_model, write_model
+
+    _, _, model = four_bar_model
+    path = tmp_path / "model.json"
+    write_model(path, model)
+    d = model_to_dict(model)
+    assert d["dof"] == 1
+    assert [lk.get("loop", False) for lk in d["links"]] == [lk.loop for lk in model.links]
+    back = read_model(path)
+    assert back.dof == 1
+    assert [(lk.parent, lk.child, lk.loop) for lk in back.links] == [
+        (lk.parent, lk.child, lk.loop) for lk in model.links]
+    q, root_T = back.sample_configurations(10, random_state=0)
+    assert len(root_T["p3"]) == 10
+
+
+def test_model_file_refuses_a_loop_model_without_dof(four_bar_model):
+    from vision_artic.errors import VisionArticError
+    from vision_artic.io.model_file import model_to_dict, validate_model_dict
+
+    d = model_to_dict(four_bar_model[2])
+    del d["dof"]
+    with pytest.raises(VisionArticError, match="'dof'"):
+        validate_model_dict(d, "m.json")
+    d = model_to_dict(four_bar_model[2])
+    for lk in d["links"]:
+        lk.pop("loop", None)
+    with pytest.raises(VisionArticError, match="spanning tree"):
+        validate_model_dict(d, "m.json")
+
+
+def test_report_and_export_state_the_loop(four_bar_model):
+    from vision_artic.export.urdf_model import urdf_model
+    from vision_artic.report import links_table, model_markdown
+
+    model = four_bar_model[2]
+    assert "mechanism DOF 1" in model_markdown(model)
+    assert "(loop)" in links_table(model) and "mechanism DOF 1" in links_table(model)
+    urdf = urdf_model(model, "four_bar")
+    loop = model.loop_links[0]
+    assert any(n.startswith(f"{loop.parent}-{loop.child}") and "loop" in n for n in urdf.notes)
+    assert len([j for j in urdf.joints if j.type == "revolute"]) == 3

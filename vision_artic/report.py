@@ -61,6 +61,7 @@ class LinkRow:
     """What the reports show of one link (None: unknown)."""
 
     name: str
+    loop: bool  #: the link closes a loop
     parent: str
     child: str
     type: str
@@ -82,7 +83,8 @@ def link_row(link: Link) -> LinkRow:
               and (c.type, c.dof) != (link.type, link.dof)]
     params = link.model.params_dict()
     return LinkRow(
-        name=link.name, parent=link.parent, child=link.child, type=link.type, dof=link.dof,
+        name=link.name, loop=link.loop, parent=link.parent, child=link.child, type=link.type,
+        dof=link.dof,
         n=int(link.n), cost=_finite(link.cost),
         position_error_mm=_scaled(link.error.get("position"), MM_PER_M),
         orientation_error_deg=_scaled(link.error.get("orientation"), DEG_PER_RAD),
@@ -99,7 +101,8 @@ _FIXED_FRAME = "none (the fixed frame)"
 
 
 def links_table(model: KinematicModel) -> str:
-    """A short text table of the chosen links (one line each)."""
+    """A short text table of the chosen links (one line each; a loop link's type is
+    marked ``(loop)``), then the mechanism's DOF when the model has loops."""
     lines = [f"{'parent':<7} {'child':<7} {'type':<11} {'dof':>3} {'n':>6} {'cost':>9} "
              f"{'pos err [mm]':>12} {'rot err [deg]':>13}  runner-up"]
     for r in map(link_row, model.links):
@@ -108,18 +111,27 @@ def links_table(model: KinematicModel) -> str:
         cost = math.nan if r.cost is None else r.cost
         ep = math.nan if r.position_error_mm is None else r.position_error_mm
         eo = math.nan if r.orientation_error_deg is None else r.orientation_error_deg
-        lines.append(f"{r.parent:<7} {r.child:<7} {r.type:<11} {r.dof:>3} {r.n:>6} "
+        kind = f"{r.type} (loop)" if r.loop else r.type
+        lines.append(f"{r.parent:<7} {r.child:<7} {kind:<11} {r.dof:>3} {r.n:>6} "
                      f"{cost:>9.3f} {ep:>12.2f} {eo:>13.2f}  {ru_text}")
+    if model.loop_links:
+        lines.append(f"closed chain: {len(model.loop_links)} loop link(s), mechanism DOF "
+                     f"{model.dof}")
     return "\n".join(lines)
 
 
 def model_markdown(model: KinematicModel, *, title: str = "Kinematic model") -> str:
     """A markdown summary: parts (their names when any has one; a part without markers is
-    the fixed frame, e.g. a static camera), links, candidate costs and axes."""
+    the fixed frame, e.g. a static camera), links (loop links marked), the mechanism's
+    DOF, candidate costs and axes."""
     rows = [link_row(lk) for lk in model.links]
     named = bool(model.names)
+    n_loops = sum(r.loop for r in rows)
+    loops = (f" ({n_loops} closing {'a loop' if n_loops == 1 else 'loops'})"
+             if n_loops else "")
     lines = [f"# {title}", "",
-             f"**root** `{model.root}` · {len(model.parts)} parts · {len(rows)} links", "",
+             f"**root** `{model.root}` · {len(model.parts)} parts · {len(rows)} links{loops}"
+             f" · **mechanism DOF {model.dof}**", "",
              "| part | name | markers |" if named else "| part | markers |",
              "|---|---|---|" if named else "|---|---|"]
     for p in model.parts:
@@ -130,7 +142,8 @@ def model_markdown(model: KinematicModel, *, title: str = "Kinematic model") -> 
               "|---|---|---|---|---|---|---|"]
     for r in rows:
         rng = "; ".join(f"[{lo:.3g}, {hi:.3g}]" for lo, hi in r.range)
-        lines.append(f"| {r.name} | {r.type} | {r.dof} | {rng or '-'} | {_cost(r.cost)} "
+        kind = f"{r.type} (loop)" if r.loop else r.type
+        lines.append(f"| {r.name} | {kind} | {r.dof} | {rng or '-'} | {_cost(r.cost)} "
                      f"| {_fixed(r.position_error_mm)} | {_fixed(r.orientation_error_deg)} |")
     cand_lines = [f"- **{r.name}**: " + ", ".join(f"{c.type} {_cost(c.cost)}"
                                                   for c in r.candidates)
@@ -199,15 +212,17 @@ def recording_text(summary: dict) -> str:
     else:
         # the MODEL.json dict stored in the recording, shown as stored
         links = model.get("links") or []
+        dof = f", mechanism dof {model['dof']}" if model.get("dof") is not None else ""
         lines.append(f"model: root {model.get('root')}, {len(model.get('parts') or [])} parts, "
-                     f"{len(links)} links")
+                     f"{len(links)} links{dof}")
         for part in model.get("parts") or []:
             name = f" ({part['name']})" if part.get("name") else ""
             markers = ", ".join(map(str, part.get("markers") or [])) or _FIXED_FRAME
             lines.append(f"  part {part.get('id')}{name}: markers {markers}")
         for lk in links:
+            loop = ", loop" if lk.get("loop") else ""
             lines.append(f"  {lk['parent']} -> {lk['child']}: {lk.get('type')} "
-                         f"(dof {lk.get('dof')}, range {lk.get('range')})")
+                         f"(dof {lk.get('dof')}{loop}, range {lk.get('range')})")
     if summary.get("summary"):
         lines += ["summary:", *("  " + s for s in summary["summary"].rstrip().splitlines())]
     return "\n".join(lines)

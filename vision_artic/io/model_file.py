@@ -16,7 +16,12 @@ may carry a ``name`` (its bodies' names, see
 static camera) is the tracks' fixed frame. Top level:
 ``settings`` (the learner's configuration), ``source`` (the tracks file) and ``pairs``
 (every candidate pair: ``a``, ``b``, the best candidate's ``best`` type, ``dof`` and
-``cost``, ``tree_weight``, ``in_tree``, ``candidates``). Numbers of ``range``,
+``cost``, ``tree_weight``, ``in_tree``, ``candidates``). A closed chain (contract
+addition): ``links`` holds more than parts - 1 links; each link that closes a loop has
+``"loop": true`` (the others form the spanning tree rooted at ``root``, parents pointing
+away from it), and the top-level ``dof`` states the whole mechanism's degrees of freedom
+(written for every model; a file without it is read as a tree whose DOF is the sum of
+its links'). Numbers of ``range``,
 ``samples`` and ``fit`` are rounded to 9 significant digits; NaN and infinities are
 written as null.
 """
@@ -61,6 +66,7 @@ def model_to_dict(model: KinematicModel) -> dict:
         "parts": [part_to_dict(model, p) for p in model.parts],
         "root": model.root,
         "links": [link_to_dict(lk) for lk in model.links],
+        "dof": int(model.dof),
         "settings": _jsonable(model.settings),
         "source": model.source,
         "pairs": [pair_to_dict(p) for p in model.pairs],
@@ -90,8 +96,10 @@ def link_to_dict(link: Link) -> dict:
     """The MODEL.json entry of one link (contract keys plus ``samples``, ``fit``...)."""
     m = link.model
     q, poses = link.sample_grid()
+    loop = {"loop": True} if link.loop else {}
     return {
         "parent": link.parent, "child": link.child, "type": link.type, "dof": link.dof,
+        **loop,
         "params": _jsonable(m.params_dict()),
         "range": [[_r(lo), _r(hi)] for lo, hi in link.latent_range],
         "cost": _jsonable(link.cost),
@@ -202,7 +210,8 @@ def model_from_dict(d: Mapping, source: str = "<model>") -> KinematicModel:
                           root=d["root"], links=links, settings=dict(d.get("settings", {})),
                           source=str(d.get("source", "")),
                           pairs=[_pair_from_dict(p) for p in d.get("pairs", [])],
-                          names={p["id"]: p["name"] for p in d["parts"] if "name" in p})
+                          names={p["id"]: p["name"] for p in d["parts"] if "name" in p},
+                          dof=d.get("dof"))
 
 
 def _link_from_dict(ld: Mapping, i: int, seed: int, source: str) -> Link:
@@ -224,7 +233,8 @@ def _link_from_dict(ld: Mapping, i: int, seed: int, source: str) -> Link:
     return Link(parent=ld["parent"], child=ld["child"], model=model,
                 cost=_number(ld.get("cost")), error=dict(ld.get("error", {})),
                 candidates=[candidate_from_dict(c) for c in ld.get("candidates", [])],
-                n=int(ld.get("n", len(T))), fit_poses=T, likelihood=ld.get("likelihood", "max"))
+                n=int(ld.get("n", len(T))), fit_poses=T, likelihood=ld.get("likelihood", "max"),
+                loop=bool(ld.get("loop", False)))
 
 
 def candidate_from_dict(c: Mapping) -> CandidateResult:
@@ -266,6 +276,8 @@ def validate_model_dict(d: object, source: str = "<model>") -> None:
 
     Link types are those of :data:`vision_artic.learning.models.LINK_MODELS`; each
     family checks its ``dof`` (``cls.dofs``) and ``params`` (``cls.validate_params``).
+    The links without ``"loop": true`` must form a spanning tree pointing away from the
+    root; loop links join two parts by a pair no other link joins, and need ``dof``.
     """
     def bad(msg: str) -> VisionArticError:
         return VisionArticError(f"{source}: {msg}")
@@ -312,6 +324,8 @@ def validate_model_dict(d: object, source: str = "<model>") -> None:
         raise bad("'links' must be a list")
     G = nx.Graph()
     G.add_nodes_from(ids)
+    pairs_seen: set[frozenset] = set()
+    n_loops = 0
     for i, lk in enumerate(links):
         where = f"links[{i}]"
         if not isinstance(lk, Mapping):
@@ -351,13 +365,26 @@ def validate_model_dict(d: object, source: str = "<model>") -> None:
             if not isinstance(hp, Mapping) or not set(hp) <= allowed:
                 raise bad(f"{where}: 'hyper_params' must be an object with keys among "
                           f"{', '.join(sorted(allowed))}")
-        if G.has_edge(lk["parent"], lk["child"]) or lk["parent"] == lk["child"]:
+        loop = lk.get("loop", False)
+        if not isinstance(loop, bool):
+            raise bad(f"{where}: 'loop' must be true or false")
+        pair = frozenset((lk["parent"], lk["child"]))
+        if pair in pairs_seen or lk["parent"] == lk["child"]:
             raise bad(f"{where}: repeated or self link {lk['parent']}->{lk['child']}")
-        G.add_edge(lk["parent"], lk["child"])
-    if len(links) != len(ids) - 1 or not nx.is_tree(G):
-        raise bad("'links' do not form a spanning tree over 'parts'")
+        pairs_seen.add(pair)
+        if loop:
+            n_loops += 1
+        else:
+            G.add_edge(lk["parent"], lk["child"])
+    if len(links) - n_loops != len(ids) - 1 or not nx.is_tree(G):
+        raise bad("the links without 'loop': true do not form a spanning tree over 'parts'")
+    dof = d.get("dof")
+    if dof is None and n_loops:
+        raise bad("a model with loop links needs the mechanism's 'dof'")
+    if dof is not None and (not isinstance(dof, int) or isinstance(dof, bool) or dof < 0):
+        raise bad("'dof' must be a non-negative int")
     # parents point away from the root
     depth = nx.single_source_shortest_path_length(G, d["root"])
     for i, lk in enumerate(links):
-        if depth[lk["child"]] != depth[lk["parent"]] + 1:
+        if not lk.get("loop", False) and depth[lk["child"]] != depth[lk["parent"]] + 1:
             raise bad(f"links[{i}]: {lk['parent']}->{lk['child']} points towards the root")

@@ -1,4 +1,4 @@
-"""The kinematic tree: graph over parts, minimum spanning tree, generative model.
+"""The kinematic structure: graph over parts, spanning tree, loops, generative model.
 
 Structure (Sturm et al. 2009, III.C): an ``nx.Graph`` over part ids, one edge per pair
 with a selected link model, weighted by that model's cost (Eq. 8); the kinematic
@@ -7,10 +7,15 @@ lowest id (``p0``), or at ``camera`` when the tracks' fixed frame is a part (a s
 camera, a part without markers), links oriented parent -> child away from the root. Every link model
 explains ``parent_T_child``, its parameters in the parent part's frame.
 
+A closed chain adds loop links (``Link.loop``) to the tree: each joins two parts the
+tree already places and constrains the tree's latent values; the model's ``dof`` is then
+the mechanism's (:mod:`vision_artic.learning.structure`), not the sum of its links'.
+
 The :class:`KinematicModel` is generative: ``sample_configurations`` draws latent values
-inside each link's observed range and gives ``root_T_part`` of every part;
+inside each link's observed range (for a closed chain: ``dof`` independent ones, the
+others solved from the loop closure) and gives ``root_T_part`` of every part;
 ``predict_part_poses`` maps given latent values to part poses; ``project_part_poses``
-finds the latent values that best explain observed part poses.
+finds the latent values that best explain observed part poses (jointly, loops closed).
 
 These are the domain objects every stage passes on (learner, model file, evaluation,
 recording, reports); MODEL.json reading and writing is :mod:`vision_artic.io.model_file`.
@@ -29,10 +34,14 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import check_transforms, relative
 from vision_artic.learning.models.base import LinkModel
 from vision_artic.learning.models.selection import CandidateResult, SelectionResult
+from vision_artic.learning.structure import Edge, Mechanism
 
 #: Latent values per dimension of :func:`latent_grid` (25 for 1-DOF, a 7 x 7 grid for
 #: 2-DOF, 5 x 5 x 5 for 3-DOF).
 SAMPLES_PER_DOF = {1: 25, 2: 7, 3: 5}
+#: A sampled configuration of a closed chain closes its loops when its closure error
+#: along the constrained directions is below this, in noise units.
+CLOSED_TOLERANCE = 0.05
 
 
 def latent_grid(latent_range: np.ndarray) -> np.ndarray:
@@ -71,6 +80,9 @@ class Link:
         The observations ``parent_T_child`` the final model was fitted on.
     likelihood : {"max", "mc"}
         The likelihood the costs were computed with.
+    loop : bool
+        The link closes a loop: both its parts are placed by the tree's links, and its
+        model constrains their latent values.
     """
 
     parent: str
@@ -82,6 +94,7 @@ class Link:
     n: int
     fit_poses: np.ndarray
     likelihood: str = "max"
+    loop: bool = False
 
     @property
     def name(self) -> str:
@@ -149,7 +162,8 @@ class KinematicModel:
     root : str
         The root part (fixed; its frame is the frame of every ``root_T_part``).
     links : list of Link
-        Tree edges, parents before children (breadth-first from the root).
+        Tree edges, parents before children (breadth-first from the root), then the
+        loop links (``loop`` True) of a closed chain.
     settings : dict
         The learner's settings (JSON-ready).
     source : str
@@ -160,6 +174,9 @@ class KinematicModel:
     names : dict of str to str
         Names of the parts that have one (from the bodies' names: TUM file stems, ROS
         topics or tf frames), by part id.
+    dof : int or None
+        Degrees of freedom of the whole mechanism; None (default) for a tree means the
+        sum of its links' (a model with loop links must state it).
     """
 
     parts: list[str]
@@ -170,6 +187,39 @@ class KinematicModel:
     source: str = ""
     pairs: list[PairResult] = field(default_factory=list)
     names: dict[str, str] = field(default_factory=dict)
+    dof: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.dof is None:
+            if self.loop_links:
+                raise VisionArticError("a kinematic model with loop links needs its "
+                                       "mechanism's dof")
+            self.dof = sum(lk.dof for lk in self.links)
+
+    @property
+    def tree_links(self) -> list[Link]:
+        """The spanning tree's links (parents before children)."""
+        return [lk for lk in self.links if not lk.loop]
+
+    @property
+    def loop_links(self) -> list[Link]:
+        """The links that close loops."""
+        return [lk for lk in self.links if lk.loop]
+
+    def mechanism(self) -> Mechanism:
+        """The links as a :class:`~vision_artic.learning.structure.Mechanism` (its tree
+        is this model's tree; noise of the first link's model)."""
+        weights = {frozenset((lk.parent, lk.child)): float(lk.loop) for lk in self.links}
+        m0 = self.links[0].model if self.links else None
+        sigma = (m0.sigma_position, m0.sigma_orientation) if m0 is not None else (0.01, 0.05)
+        return Mechanism(self.root, [Edge(lk.parent, lk.child, lk.model) for lk in self.links],
+                         weights=weights, sigma=sigma,
+                         position_only=bool(m0 is not None and m0.position_only))
+
+    def _q_by_link(self, theta: np.ndarray) -> dict[str, np.ndarray]:
+        mech = self.mechanism()
+        return {(lk.name if lk.loop else lk.child):
+                theta[:, mech.slices[frozenset((lk.parent, lk.child))]] for lk in self.links}
 
     def predict_part_poses(self, q_by_link: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """``root_T_part`` (n, 4, 4) of every part for latent values of every link.
@@ -177,11 +227,13 @@ class KinematicModel:
         Parameters
         ----------
         q_by_link : dict of str to ndarray of shape (n, dof)
-            Latent action of each link, keyed by the link's child part id (each part but
-            the root has exactly one parent). Rigid links may be omitted.
+            Latent action of each tree link, keyed by the link's child part id (each part
+            but the root has exactly one parent in the tree). Rigid links and loop links
+            may be omitted (the tree places every part; the latent values should satisfy
+            the loops, see :meth:`sample_configurations`).
         """
         n = None
-        for lk in self.links:
+        for lk in self.tree_links:
             if lk.dof:
                 if lk.child not in q_by_link:
                     raise KeyError(f"latent values of link {lk.parent}->{lk.child} missing")
@@ -189,7 +241,7 @@ class KinematicModel:
                 break
         n = 1 if n is None else n
         out = {self.root: np.broadcast_to(np.eye(4), (n, 4, 4)).copy()}
-        for lk in self.links:
+        for lk in self.tree_links:
             q = (np.asarray(q_by_link[lk.child], dtype=np.float64).reshape(n, lk.dof)
                  if lk.dof else np.zeros((n, 0)))
             out[lk.child] = out[lk.parent] @ lk.model.forward(q)
@@ -199,26 +251,80 @@ class KinematicModel:
                               ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         """Draw n configurations: latent values uniform inside each link's observed range.
 
+        For a closed chain, ``dof`` independent latent values are drawn (chosen by
+        :meth:`Mechanism.independent_latents` at a closed configuration in the middle of
+        the ranges) and the others solved from the loop closure; a solution outside the
+        links' observed ranges (widened by 5%) or not closing the loops within
+        :data:`CLOSED_TOLERANCE` (another assembly branch) is drawn again.
+
         Returns
         -------
         q_by_link : dict of str to ndarray of shape (n, dof)
-            Keyed by child part id.
+            Keyed by child part id for tree links, by link name (``parent-child``) for
+            loop links.
         root_T_part : dict of str to ndarray of shape (n, 4, 4)
             Every part's pose in the root part's frame, metres.
         """
         rng = np.random.default_rng(random_state)
-        q_by_link = {}
+        if not self.loop_links:
+            q_by_link = {}
+            for lk in self.links:
+                lo, hi = lk.latent_range[:, 0], lk.latent_range[:, 1]
+                q_by_link[lk.child] = lo + rng.random((n, lk.dof)) * (hi - lo)
+            return q_by_link, self.predict_part_poses(q_by_link)
+        theta = self._sample_closed(n, rng)
+        return self._q_by_link(theta), self.mechanism().part_poses(theta)
+
+    def _ranges(self) -> np.ndarray:
+        mech = self.mechanism()
+        out = np.zeros((mech.n_latent, 2))
         for lk in self.links:
-            lo, hi = lk.latent_range[:, 0], lk.latent_range[:, 1]
-            q_by_link[lk.child] = lo + rng.random((n, lk.dof)) * (hi - lo)
-        return q_by_link, self.predict_part_poses(q_by_link)
+            out[mech.slices[frozenset((lk.parent, lk.child))]] = lk.latent_range
+        return out
+
+    def _sample_closed(self, n: int, rng: np.random.Generator, rounds: int = 20
+                       ) -> np.ndarray:
+        """(n, n_latent) closed configurations, see :meth:`sample_configurations`."""
+        mech = self.mechanism()
+        rank = mech.n_latent - int(self.dof)
+        ranges = self._ranges()
+        width = ranges[:, 1] - ranges[:, 0]
+        lo, hi = ranges[:, 0] - 0.05 * width - 1e-9, ranges[:, 1] + 0.05 * width + 1e-9
+        mid = ranges.mean(axis=1)[None]
+        indep = mech.independent_latents(mid)[: int(self.dof)]
+        starts, _ = mech.solve_closure(mid, indep, rank)
+        indep = mech.independent_latents(starts)[: int(self.dof)]
+        accepted: list[np.ndarray] = []
+        for _ in range(rounds):
+            k = 2 * (n - sum(len(a) for a in accepted)) + 4
+            draw = ranges[indep, 0] + rng.random((k, len(indep))) * width[indep]
+            pool = np.vstack([starts] + accepted)
+            d = (draw[:, None, :] - pool[None, :, indep]) / np.where(width[indep] > 0,
+                                                                     width[indep], 1.0)
+            start = pool[np.argmin(np.sum(d * d, axis=2), axis=1)].copy()
+            start[:, indep] = draw
+            theta, left = mech.solve_closure(start, indep, rank)
+            ok = (left < CLOSED_TOLERANCE) & np.all((theta >= lo) & (theta <= hi), axis=1)
+            accepted.append(theta[ok])
+            if sum(len(a) for a in accepted) >= n:
+                return np.vstack(accepted)[:n]
+        raise VisionArticError(f"{self.source}: could not draw {n} configurations that close "
+                               "the model's loops inside the links' observed ranges")
 
     def project_part_poses(self, poses: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Most likely latent value (n, dof) of each link for observed part poses.
 
         ``poses`` maps part ids to ``fixed_T_part`` (n, 4, 4) in one common fixed frame
-        and the same n frames (all parts seen).
+        and the same n frames (all parts seen). Keys as in :meth:`sample_configurations`.
+        A closed chain's configurations are found jointly, the loops closed
+        (:meth:`Mechanism.fit_configurations`); a tree's link by link.
         """
+        if self.loop_links:
+            mech = self.mechanism()
+            theta, _ = mech.fit_configurations(
+                {p: check_transforms(poses[p]) for p in mech.parts},
+                rank=mech.n_latent - int(self.dof))
+            return self._q_by_link(theta)
         out = {}
         for lk in self.links:
             if lk.dof:

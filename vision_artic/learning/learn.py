@@ -10,10 +10,15 @@ Three steps:
    the Occam term of Eq. 2); its minimum spanning tree rooted at ``p0`` (at ``camera``
    for a static camera, see :meth:`PartTracks.with_static_camera`) is the kinematic
    structure (:mod:`vision_artic.learning.kinematics`).
-3. :func:`orient_links`: where the tree runs j -> i against the direction a pair was
+3. :func:`vision_artic.learning.structure.select_structure` (``structure="graph"``,
+   the default): from that tree, loop-closing links are added, links removed or
+   replaced while the whole graph's cost (every part's pose predicted from the
+   mechanism's latent values on held-out frames, plus Eq. 8's penalty on the mechanism's
+   DOF) falls; a closed chain keeps its loop links and its DOF, an open one its tree.
+4. :func:`orient_links`: where the tree runs j -> i against the direction a pair was
    fitted in, the selected model type is fitted again on ``j_T_i`` (and cross-validated
    again for its held-out error), so every link's parameters are in its parent part's
-   frame.
+   frame; loop links keep the direction their pair was fitted in (:func:`loop_links`).
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ from vision_artic.learning.models.selection import (
     fit_final,
     select_model,
 )
+from vision_artic.learning.structure import Mechanism, select_structure
 
 logger = logging.getLogger(__name__)
 
@@ -70,12 +76,17 @@ class LearnConfig:
         picks :func:`auto_n_jobs`.
     progress : bool or None
         Show a tqdm bar over pairs on stderr; None: only when stderr is a terminal.
+    structure : {"graph", "tree"}
+        ``"graph"`` (default): the whole-graph search that finds closed chains
+        (:func:`vision_artic.learning.structure.select_structure`); ``"tree"``: the
+        minimum spanning tree alone.
     """
 
     selection: SelectionConfig = field(default_factory=SelectionConfig)
     min_common_frames: int = 0
     n_jobs: int | None = None
     progress: bool | None = None
+    structure: str = "graph"
 
     def validate(self) -> None:
         """Check every setting; VisionArticError with one line naming the first bad one."""
@@ -90,6 +101,9 @@ class LearnConfig:
             raise VisionArticError(
                 f"n_jobs must be None or a non-zero integer (joblib's: -1 = every CPU), "
                 f"got {self.n_jobs!r}")
+        if self.structure not in ("graph", "tree"):
+            raise VisionArticError(
+                f"structure must be 'graph' or 'tree', got {self.structure!r}")
 
     def needed_frames(self) -> int:
         """The effective ``min_common_frames``."""
@@ -194,9 +208,17 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
     except VisionArticError as exc:
         hint = "" if len(ids) == 2 else f" (at least {need} common frames per pair)"
         raise VisionArticError(f"{part_tracks.source}: {exc}{hint}") from None
-    links = orient_links(tree, G, part_tracks, cfg)
+    dof, loops = None, []
+    if config.structure == "graph":
+        found = select_structure(part_tracks, G, tree, cfg, root)
+        mech = Mechanism(root, found.edges,
+                         weights={frozenset(e): G.edges[e]["cost"] for e in G.edges})
+        tree = [(parent, child) for parent, child, _ in mech.tree]
+        loops = [(e.a, e.b) for e in mech.loops]
+        dof = found.dof
+    links = orient_links(tree, G, part_tracks, cfg) + loop_links(loops, G, cfg)
     settings = cfg.to_dict()
-    settings.update(min_common_frames=need)
+    settings.update(min_common_frames=need, structure=config.structure)
     in_tree = {frozenset(e) for e in tree}
     graph = [PairResult(a=a, b=b, best=r.best,
                         tree_weight=G.edges[a, b]["cost"] if G.has_edge(a, b) else None,
@@ -206,7 +228,8 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
                           markers={p: [int(m) for m in part_tracks.markers[p]] for p in ids},
                           root=root, links=links, settings=settings,
                           source=part_tracks.source, pairs=graph,
-                          names={p: n for p, n in part_tracks.names.items() if p in ids})
+                          names={p: n for p, n in part_tracks.names.items() if p in ids},
+                          dof=dof)
 
 
 def candidate_pairs(part_tracks: PartTracks, need: int
@@ -321,6 +344,22 @@ def orient_links(tree: list[tuple[str, str]], G: nx.Graph, part_tracks: PartTrac
                           candidates=list(sel.candidates), n=sel.n, fit_poses=used,
                           likelihood=cfg.likelihood))
     return links
+
+
+def loop_links(loops: list[tuple[str, str]], G: nx.Graph, cfg: SelectionConfig
+               ) -> list[Link]:
+    """Loop links (``loop`` True) of the pairs ``loops``, each (a, b) as its pair was
+    fitted (the model explains ``a_T_b``), with the pair's cost, error and candidates."""
+    out = []
+    for a, b in loops:
+        sel = G.edges[a, b]["selection"]
+        best = sel.best
+        out.append(Link(parent=a, child=b, model=sel.model, cost=best.cost,
+                        error={"position": best.error_position,
+                               "orientation": best.error_orientation},
+                        candidates=list(sel.candidates), n=sel.n, fit_poses=sel.fit_poses,
+                        likelihood=cfg.likelihood, loop=True))
+    return out
 
 
 def learn_tracks(tracks: Tracks, config: LearnConfig | None = None) -> KinematicModel:

@@ -1,6 +1,10 @@
 """The learned model in a recording: each link drawn in its parent part's frame, the
 candidate graph and the chosen tree, the candidates' costs over the models (growth steps)
-and the markdown summary (paths: see :mod:`vision_artic.recording.schema`)."""
+and the markdown summary (paths: see :mod:`vision_artic.recording.schema`).
+
+A loop link (closing a closed chain) is drawn in :data:`LOOP_COLOUR` instead of the
+tree's colours (its path, axis and label, the label saying ``loop``), and the chosen
+graph shows it as an undirected magenta edge."""
 
 from __future__ import annotations
 
@@ -21,6 +25,8 @@ from vision_artic.report import model_markdown
 
 #: Samples of a 1-DOF link's path (its child origin over the latent range).
 PATH_SAMPLES = 64
+#: Colour of a loop link's drawings (RGB).
+LOOP_COLOUR = [230, 40, 200]
 
 
 def link_drawings(link: Link, observed: np.ndarray | None = None) -> dict[str, Any]:
@@ -62,7 +68,8 @@ def link_drawings(link: Link, observed: np.ndarray | None = None) -> dict[str, A
     if link.dof == 1:
         (lo, hi), = link.latent_range
         path = link.model.forward(np.linspace(lo, hi, PATH_SAMPLES)[:, None])[:, :3, 3]
-        out["path"] = rr.LineStrips3D([path], colors=[255, 200, 0], radii=-2.0)
+        out["path"] = rr.LineStrips3D([path], colors=LOOP_COLOUR if link.loop else [255, 200, 0],
+                                      radii=-2.0)
         ref = path
     if ref is None and observed is not None and len(observed):
         ref = observed[:, :3, 3]
@@ -83,10 +90,13 @@ def link_drawings(link: Link, observed: np.ndarray | None = None) -> dict[str, A
             s = ref @ a
             origin = np.mean(ref - np.outer(s, a), axis=0) + float(s.min()) * a
             vector = 1.15 * max(float(np.ptp(s)), 0.05) * a
-        out["axis"] = rr.Arrows3D(origins=[origin], vectors=[vector], colors=[0, 160, 255],
+        out["axis"] = rr.Arrows3D(origins=[origin], vectors=[vector],
+                                  colors=LOOP_COLOUR if link.loop else [0, 160, 255],
                                   radii=-1.5)
-    out["label"] = rr.Points3D([anchor], labels=[f"{link.name}: {link.type}"],
-                               colors=[255, 255, 255], radii=-1.0)
+    kind = f"{link.type}, loop" if link.loop else link.type
+    out["label"] = rr.Points3D([anchor], labels=[f"{link.name}: {kind}"],
+                               colors=LOOP_COLOUR if link.loop else [255, 255, 255],
+                               radii=-1.0)
     return out
 
 
@@ -102,15 +112,17 @@ def _fmt_cost(c: float | None) -> str:
 
 
 def log_graph(rec: rr.RecordingStream, model: KinematicModel) -> None:
-    """Candidate-link graph and chosen tree (at the current time of ``rec``).
+    """Candidate-link graph and chosen tree (at the current time of ``rec``), with a
+    closed chain's loop links in the chosen graph (magenta midpoints, labelled ``loop``).
 
-    Without ``model.pairs`` the tree's links stand in for the candidate pairs.
+    Without ``model.pairs`` the chosen links stand in for the candidate pairs.
     """
     ids = list(model.parts)
     pos = _graph_positions(ids)
     labels = [part_label(pid, model.markers.get(pid), model.names) for pid in ids]
     colours = part_colours(ids, model.markers)
-    tree = [(lk.parent, lk.child, lk.type, lk.cost) for lk in model.links]
+    tree = [(lk.parent, lk.child, f"loop {lk.type}" if lk.loop else lk.type, lk.cost)
+            for lk in model.links]
     candidates = ([(p.a, p.b, p.best.type if p.best else None,
                     p.best.cost if p.best else None) for p in model.pairs]
                   if model.pairs else tree)
@@ -125,7 +137,9 @@ def log_graph(rec: rr.RecordingStream, model: KinematicModel) -> None:
             node_pos.append(0.5 * (pos[a] + pos[b]))
             node_lab.append(f"{best} ({_fmt_cost(cost)})")
             radii.append(3.0)
-            colors.append([128, 128, 128, 255])  # readable on dark and light themes
+            # grey reads on dark and light themes; a loop link's midpoint in its colour
+            colors.append([*LOOP_COLOUR, 255] if best and best.startswith("loop ")
+                          else [128, 128, 128, 255])
             edges += [(a, mid), (mid, b)]
         rec.log(path,
                 rr.GraphNodes(node_ids, positions=node_pos, labels=node_lab, radii=radii,

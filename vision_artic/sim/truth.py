@@ -14,7 +14,8 @@ def compare_with_truth(model: KinematicModel, gt: dict) -> list[str]:
     the learner should select (``gt["links"][i]["type"]``). A closed chain is compared as
     a graph: which of a loop's links the learner marks as closing it is its choice, so
     every link of the truth (tree or loop) must be a link of the model and no link of
-    the model may be missing from the truth.
+    the model may be missing from the truth; the model's ``dof`` must be the truth's
+    (the mechanism's for a closed chain).
     """
     part_markers = {p: frozenset(model.markers[p]) for p in model.parts if model.markers[p]}
     gt_parts = {p["name"]: frozenset(p["markers"]) for p in gt["parts"]}
@@ -41,4 +42,6 @@ def compare_with_truth(model: KinematicModel, gt: dict) -> list[str]:
             a, b = sorted(key, key=min)
             problems.append(f"link {name[a]}-{name[b]} (markers {sorted(a)}-{sorted(b)}) "
                             "is not in the truth")
+    if "dof" in gt and model.dof != gt["dof"]:
+        problems.append(f"mechanism dof {model.dof}, truth {gt['dof']}")
     return problems

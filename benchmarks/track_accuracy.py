@@ -1,8 +1,9 @@
 """Tracker accuracy against ground truth: ours beside plain OpenCV and AprilTag 3.
 
-Scenes (``vision_artic.sim.scenes_tracking``, 6 cm AprilTag 36h11 markers, the project's
-720p camera ``vision_artic.render.default_camera``): six markers spread over the view at
-0.5, 1, 2 and 3 m; one marker nearly head-on at 1.8 m (``frontal``); a body carrying two
+Scenes (``vision_artic.sim.scenes_tracking``, 6 cm AprilTag 36h11 markers unless named
+otherwise, the project's 720p camera ``vision_artic.render.default_camera``): six markers
+spread over the view at 0.5, 1, 2 and 3 m, and at 2 m with 8, 10 and 12 cm markers; one
+marker nearly head-on at 1.8 m (``frontal``); a body carrying two
 markers nearly head-on at 1.8 m with a drawer below (``cabinet``); a marker sliding across
 the view 60 degrees off frontal (``window``). Each clip is rendered with sensor noise,
 encoded to H.264 and decoded again, as a user's video is; every method sees the same
@@ -47,7 +48,7 @@ from vision_artic.parts.grouping import RigidPartGrouping, group_markers
 from vision_artic.pipeline import video_grouping_config
 from vision_artic.render import Rasterizer, default_camera, render_markers_image
 from vision_artic.render.video import VideoWriter, read_video_frames
-from vision_artic.sim.scenes_tracking import SCENES, SIZE
+from vision_artic.sim.scenes_tracking import SCENES
 from vision_artic.tracking.config import DetectorConfig, TrackConfig
 from vision_artic.tracking.detect import detect_markers, make_detector
 from vision_artic.tracking.poses import estimate_pose, resolve_ambiguity
@@ -82,18 +83,19 @@ def render_clip(cam, scene, n_frames: int, workdir: Path) -> tuple[list, Poses, 
     return read_video_frames(path), truth, in_view
 
 
-def run_opencv(frames: list, cam) -> Poses:
+def run_opencv(frames: list, cam, size: float) -> Poses:
     det = make_detector(config=DetectorConfig(refinement="none"),
                         parameters=cv2.aruco.DetectorParameters())
     out: Poses = {}
     for i, img in enumerate(frames):
         d = detect_markers(img, det)
         for m, c in zip(d.ids, d.corners, strict=True):
-            out[(i, int(m))] = estimate_pose(c, SIZE, cam.intrinsics).cam_T_marker[0]
+            out[(i, int(m))] = estimate_pose(c, size, cam.intrinsics).cam_T_marker[0]
     return out
 
 
-def _apriltag_worker(frames: list, cam, decimate: float, start: int, conn) -> None:
+def _apriltag_worker(frames: list, cam, decimate: float, size: float, start: int,
+                     conn) -> None:
     """Send ``(frame, [(tag id, cam_T_marker)])`` for ``frames[start:]``, then None."""
     from pupil_apriltags import Detector
 
@@ -107,7 +109,7 @@ def _apriltag_worker(frames: list, cam, decimate: float, start: int, conn) -> No
                          cv2.INTER_LINEAR)
         found = []
         for tag in det.detect(gray, estimate_tag_pose=True, camera_params=params,
-                              tag_size=SIZE):
+                              tag_size=size):
             T = np.eye(4)
             T[:3, :3] = tag.pose_R @ AT_T_MARKER
             T[:3, 3] = tag.pose_t.reshape(3)
@@ -116,7 +118,7 @@ def _apriltag_worker(frames: list, cam, decimate: float, start: int, conn) -> No
     conn.send(None)
 
 
-def run_apriltag(frames: list, cam, decimate: float) -> tuple[Poses, int]:
+def run_apriltag(frames: list, cam, decimate: float, size: float) -> tuple[Poses, int]:
     """AprilTag 3's poses, and the number of frames on which the library crashed.
 
     Its pose estimate now and then corrupts the heap and aborts the process (a known
@@ -128,7 +130,8 @@ def run_apriltag(frames: list, cam, decimate: float) -> tuple[Poses, int]:
     crashed, start = 0, 0
     while start < len(frames):
         recv, send = ctx.Pipe(duplex=False)
-        child = ctx.Process(target=_apriltag_worker, args=(frames, cam, decimate, start, send))
+        child = ctx.Process(target=_apriltag_worker, args=(frames, cam, decimate, size, start,
+                                                                 send))
         child.start()
         send.close()
         done = False
@@ -147,8 +150,8 @@ def run_apriltag(frames: list, cam, decimate: float) -> tuple[Poses, int]:
     return out, crashed
 
 
-def run_ours(frames: list, cam, smoothing: str = "none"):
-    tracker = MarkerTracker(cam.intrinsics, TrackConfig(marker_size_m=SIZE, smoothing=smoothing),
+def run_ours(frames: list, cam, size: float, smoothing: str = "none"):
+    tracker = MarkerTracker(cam.intrinsics, TrackConfig(marker_size_m=size, smoothing=smoothing),
                             kind="video")
     for i, img in enumerate(frames):
         tracker.add_frame(i, i / cam.fps, img)
@@ -176,14 +179,14 @@ def true_grouping(scene, truth: Poses, markers: list[int]) -> RigidPartGrouping:
     return g
 
 
-def run_parts(tracks, cam, smooth: bool = False,
+def run_parts(tracks, cam, size: float, smooth: bool = False,
               grouping: RigidPartGrouping | None = None) -> Poses:
     """Every marker at the pose its part's fused pose implies (``smooth``: the part poses
     smoothed by ``fuse_part_poses``). ``grouping``: given, else found from the tracks
     with ``process``'s video grouping."""
     if grouping is None:
         grouping = group_markers(tracks, video_grouping_config())
-    parts = fuse_part_poses(tracks, grouping, cam.intrinsics, SIZE, smooth=smooth)
+    parts = fuse_part_poses(tracks, grouping, cam.intrinsics, size, smooth=smooth)
     seen = set(tracks_to_poses(tracks))
     out: Poses = {}
     for pid, group in zip(parts.ids, grouping.groups_, strict=True):
@@ -194,12 +197,13 @@ def run_parts(tracks, cam, smooth: bool = False,
     return out
 
 
-def run_oracle(truth: Poses, in_view: set, cam, sigma_px: float, seed: int) -> Poses:
+def run_oracle(truth: Poses, in_view: set, cam, size: float, sigma_px: float,
+               seed: int) -> Poses:
     rng = np.random.default_rng(seed)
     by_marker: dict[int, list] = {}
     for (i, m) in sorted(in_view):
-        uv = cam.project(transform_points(truth[(i, m)], marker_corners(SIZE)))
-        cand = estimate_pose(uv + rng.normal(0, sigma_px, uv.shape), SIZE, cam.intrinsics)
+        uv = cam.project(transform_points(truth[(i, m)], marker_corners(size)))
+        cand = estimate_pose(uv + rng.normal(0, sigma_px, uv.shape), size, cam.intrinsics)
         by_marker.setdefault(m, []).append((i, cand))
     cfg = TrackConfig()
     out: Poses = {}
@@ -237,25 +241,27 @@ def main() -> None:
         for name in args.scenes.split(","):
             scene = SCENES[name]
             frames, truth, in_view = render_clip(cam, scene, args.frames, Path(tmp))
-            tracks = run_ours(frames, cam)
-            methods = {"opencv": run_opencv(frames, cam)}
+            size = scene.size
+            tracks = run_ours(frames, cam, size)
+            methods = {"opencv": run_opencv(frames, cam, size)}
             for decimate in (2, 1):
-                methods[f"at3-d{decimate}"], n_crashed = run_apriltag(frames, cam, decimate)
+                methods[f"at3-d{decimate}"], n_crashed = run_apriltag(frames, cam, decimate,
+                                                                      size)
                 if n_crashed:
                     notes.append(f"{name}: AprilTag 3 (decimate {decimate}) crashed on "
                                  f"{n_crashed} frame(s), counted as not detected")
             methods["ours"] = tracks_to_poses(tracks)
-            smoothed = run_ours(frames, cam, "cv")
+            smoothed = run_ours(frames, cam, size, "cv")
             methods["ours cv"] = tracks_to_poses(smoothed)
             if scene.bodies:
-                methods["parts"] = run_parts(tracks, cam)
-            methods["parts smooth"] = run_parts(tracks, cam, smooth=True)
+                methods["parts"] = run_parts(tracks, cam, size)
+            methods["parts smooth"] = run_parts(tracks, cam, size, smooth=True)
             if scene.bodies:
                 oracle_groups = true_grouping(scene, truth, tracks.markers)
-                methods["true parts"] = run_parts(tracks, cam, grouping=oracle_groups)
-                methods["true parts smooth"] = run_parts(tracks, cam, True, oracle_groups)
+                methods["true parts"] = run_parts(tracks, cam, size, grouping=oracle_groups)
+                methods["true parts smooth"] = run_parts(tracks, cam, size, True, oracle_groups)
             for sigma in (0.1, 0.05, 0.02):
-                methods[f"oracle {sigma:g}"] = run_oracle(truth, in_view, cam, sigma, 0)
+                methods[f"oracle {sigma:g}"] = run_oracle(truth, in_view, cam, size, sigma, 0)
             for method, est in methods.items():
                 rows.append([name, method] + score(est, truth, in_view))
     print(table(rows, ["scene", "method", "det%", "pos med", "p90", "rot med", "p90",

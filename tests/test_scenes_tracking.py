@@ -8,7 +8,7 @@ import pytest
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import invert, marker_corners, transform_points, view_angles
 from vision_artic.render import default_camera
-from vision_artic.sim.scenes_tracking import SCENES, SIZE, tracking_scene
+from vision_artic.sim.scenes_tracking import SCENES, tracking_scene
 
 N = 60
 
@@ -17,7 +17,7 @@ def _series(name: str) -> dict[int, np.ndarray]:
     out: dict[int, list] = {}
     for i in range(N):
         for m, size, T in tracking_scene(name).markers(i, N):
-            assert size == SIZE
+            assert size == tracking_scene(name).size
             out.setdefault(m, []).append(T)
     return {m: np.array(v) for m, v in out.items()}
 
@@ -28,7 +28,7 @@ def test_every_marker_in_view_and_facing_the_camera(name):
     for T in _series(name).values():
         assert np.all(view_angles(T) < np.deg2rad(80 if name.startswith("spread") else 75))
         for Ti in T:
-            uv = cam.project(transform_points(Ti, marker_corners(SIZE)))
+            uv = cam.project(transform_points(Ti, marker_corners(tracking_scene(name).size)))
             assert np.all((uv >= 0) & (uv < [cam.width, cam.height]))
 
 

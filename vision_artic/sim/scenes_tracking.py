@@ -45,18 +45,20 @@ def _pose(R: Rotation, t: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class TrackingScene:
-    """A scene: ``markers(i, n_frames)`` and the rigid bodies (tuples of marker ids)."""
+    """A scene: ``markers(i, n_frames)``, the rigid bodies (tuples of marker ids) and the
+    side of its markers (metres)."""
 
     name: str
     bodies: tuple[tuple[int, ...], ...]
     poses: Callable[[int, int], Markers]
+    size: float = SIZE
 
     def markers(self, i: int, n_frames: int) -> Markers:
         """The markers of frame ``i`` of ``n_frames``: (id, side m, cam_T_marker (4, 4))."""
         return self.poses(i, n_frames)
 
 
-def _spread(distance: float) -> Callable[[int, int], Markers]:
+def _spread(distance: float, size: float = SIZE) -> Callable[[int, int], Markers]:
     def poses(i: int, n: int) -> Markers:
         rng = np.random.default_rng(int(distance * 10))
         out = []
@@ -66,7 +68,7 @@ def _spread(distance: float) -> Callable[[int, int], Markers]:
             R = _FACING * Rotation.from_euler("xyz", [base[0] + a, base[1] - a, 30 * k + i],
                                               degrees=True)
             t = [((k % 3) - 1) * 0.4 * distance, ((k // 3) - 0.5) * 0.3 * distance, distance]
-            out.append((k + 1, SIZE, _pose(R, np.array(t))))
+            out.append((k + 1, size, _pose(R, np.array(t))))
         return out
     return poses
 
@@ -102,6 +104,10 @@ def _window(i: int, n: int) -> Markers:
 SCENES: dict[str, TrackingScene] = {
     **{f"spread_{d:g}": TrackingScene(f"spread_{d:g}", (), _spread(d))
        for d in (0.5, 1.0, 2.0, 3.0)},
+    # the same spread at 2 m with larger markers: the size a given accuracy needs
+    **{f"spread_2_{round(s * 100)}cm": TrackingScene(f"spread_2_{round(s * 100)}cm", (),
+                                                     _spread(2.0, s), s)
+       for s in (0.08, 0.10, 0.12)},
     "frontal": TrackingScene("frontal", (), _frontal),
     "cabinet": TrackingScene("cabinet", ((1, 2),), _cabinet),
     "window": TrackingScene("window", (), _window),

@@ -38,7 +38,8 @@ class SummaryRow:
     types : str
         The links' types in the model's order, joined by ``;``.
     dof : int or None
-        Sum of the links' latent dimensions.
+        The mechanism's number of independent degrees of freedom (:attr:`KinematicModel.dof`:
+        the sum of the links' latent dimensions for a tree, fewer when loops close).
     frames : int or None
         Frames of the video (as its header announces).
     seconds : float or None
@@ -67,7 +68,7 @@ class SummaryRow:
         """The row of a video processed into ``model`` in folder ``name``."""
         return cls(video, "done", len(model.parts), len(model.links),
                    ";".join(lk.type for lk in model.links),
-                   sum(lk.dof for lk in model.links), frames, round(seconds, 2), name=name)
+                   int(model.dof), frames, round(seconds, 2), name=name)
 
     @classmethod
     def from_dict(cls, d: dict) -> SummaryRow:

@@ -54,7 +54,7 @@ from vision_artic.learning.models.selection import (
     fit_final,
     select_model,
 )
-from vision_artic.learning.structure import Mechanism, select_structure
+from vision_artic.learning.structure import select_structure
 
 logger = logging.getLogger(__name__)
 
@@ -211,11 +211,13 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
     dof, loops = None, []
     if config.structure == "graph":
         found = select_structure(part_tracks, G, tree, cfg, root)
-        mech = Mechanism(root, found.edges,
-                         weights={frozenset(e): G.edges[e]["cost"] for e in G.edges})
-        tree = [(parent, child) for parent, child, _ in mech.tree]
-        loops = [(e.a, e.b) for e in mech.loops]
         dof = found.dof
+        keys = {e.key for e in found.edges}
+        if keys != {frozenset(e) for e in tree}:
+            # the found graph's own minimum spanning tree; the other links close loops
+            tree = spanning_tree(G.edge_subgraph(tuple(k) for k in keys), root)
+            in_tree = {frozenset(e) for e in tree}
+            loops = sorted(G.edges[tuple(k)]["fitted_as"] for k in keys - in_tree)
     links = orient_links(tree, G, part_tracks, cfg) + loop_links(loops, G, cfg)
     settings = cfg.to_dict()
     settings.update(min_common_frames=need, structure=config.structure)

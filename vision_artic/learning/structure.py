@@ -7,7 +7,7 @@ freedom are
 
     d = sum of the links' latent dimensions - rank of the loop-closure Jacobian
 
-(Sturm, Stachniss and Burgard, JAIR 2011, section 5.3): the closure error of every loop
+(the approach of Sturm, Stachniss and Burgard, JAIR 2011): the closure error of every loop
 link (the pose its model gives against the pose the tree gives, a 6-vector in noise
 units) is differentiated numerically with respect to all links' latent values at the
 observed configurations, each latent scaled by its observed range, and the singular
@@ -25,7 +25,8 @@ directions, a generalisation of the most likely latent value of Eq. 5), and
 
 with the links' observation noise and outlier term, d the mechanism's DOF and k the
 sum of the links' parameter counts. The links are fitted again on the training frames
-of each of 2 folds.
+of each of 2 folds; at most :data:`MAX_TEST_FRAMES` held-out frames (where every part is
+seen) are scored per fold.
 
 Search (:func:`select_structure`): from the minimum spanning tree, greedily apply the
 move that lowers the cost most, until none does: add a loop link (a non-tree pair whose

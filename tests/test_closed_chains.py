@@ -264,3 +264,31 @@ def test_report_and_export_state_the_loop(four_bar_model):
     loop = model.loop_links[0]
     assert any(n.startswith(f"{loop.parent}-{loop.child}") and "loop" in n for n in urdf.notes)
     assert len([j for j in urdf.joints if j.type == "revolute"]) == 3
+
+
+def test_evaluate_takes_the_mechanism_configuration(four_bar_model):
+    """evaluate judges a closed chain at its jointly fitted configuration: on a new
+    recording of the four-bar every link, the loop link too, is within 1.5x its own
+    held-out error from learning (the constrained configuration costs a little: 4.4 ->
+    5.5 mm on the loop link against each link alone), and each link's error is the one at
+    the configuration the whole mechanism implies."""
+    from vision_artic.learning.evaluate import evaluate, evaluate_tracks, model_part_tracks
+
+    model = four_bar_model[2]
+    other = simulate("four_bar", n_frames=120, seed=7, noise=NOISE)
+    rows = evaluate_tracks(model, other.tracks)
+    assert [r["loop"] for r in rows] == [lk.loop for lk in model.links]
+    for r, lk in zip(rows, model.links, strict=True):
+        assert r["n"] > 50 and r["position_error"] < 1.5 * lk.error["position"], r
+    pt = model_part_tracks(model, other.tracks)
+    frames = pt.frames["p0"]
+    for p in model.parts:
+        frames = np.intersect1d(frames, pt.frames[p])
+    poses = {p: pt.poses[p][np.searchsorted(pt.frames[p], frames)] for p in model.parts}
+    q = model.project_part_poses(poses)
+    loop = model.loop_links[0]
+    _, T = pt.pair(loop.parent, loop.child)
+    assert len(frames) == len(T) == 120  # every part seen in every frame
+    e_p, _ = pose_errors(loop.model.forward(q[loop.name]), T)
+    row = next(r for r in evaluate(model, pt) if r["loop"])
+    assert row["position_error"] == pytest.approx(float(np.mean(e_p)))

@@ -64,24 +64,54 @@ def model_part_tracks(model: KinematicModel, tracks: Tracks) -> PartTracks:
     return out
 
 
+def _joint_configurations(model: KinematicModel, part_tracks: PartTracks
+                          ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A closed chain's configurations where every part is seen: the frames (k,) and each
+    link's latent values there (keys as :meth:`KinematicModel.project_part_poses`), found
+    jointly with the loops closed. No frames for a tree (each link is projected alone)."""
+    if not model.loop_links:
+        return np.zeros(0, np.int64), {}
+    frames = part_tracks.frames[model.parts[0]]
+    for p in model.parts[1:]:
+        frames = np.intersect1d(frames, part_tracks.frames[p], assume_unique=True)
+    if len(frames) == 0:
+        return frames, {}
+    poses = {p: part_tracks.poses[p][np.searchsorted(part_tracks.frames[p], frames)]
+             for p in model.parts}
+    return frames, model.project_part_poses(poses)
+
+
 def evaluate(model: KinematicModel, part_tracks: PartTracks) -> list[dict]:
     """Per-link errors of ``model`` on ``part_tracks``.
+
+    Each observation is taken at its most likely latent value: for a tree, each link's
+    own projection; for a closed chain, in frames where every part is seen, the
+    mechanism's configuration fitted jointly with the loops closed (so a loop link is
+    judged at the configuration the rest of the mechanism implies), elsewhere each link's
+    own projection.
 
     Returns
     -------
     list of dict
-        One per link: ``parent``, ``child``, ``type``, ``n`` (frames with both parts),
-        ``position_error`` (mean, metres), ``orientation_error`` (mean, radians),
-        ``position_error_max`` and ``orientation_error_max``; errors are None when n = 0.
+        One per link: ``parent``, ``child``, ``type``, ``loop`` (closes a loop), ``n``
+        (frames with both parts), ``position_error`` (mean, metres), ``orientation_error``
+        (mean, radians), ``position_error_max`` and ``orientation_error_max``; errors are
+        None when n = 0.
     """
+    joint_frames, joint_q = _joint_configurations(model, part_tracks)
     out = []
     for lk in model.links:
-        _, T = part_tracks.pair(lk.parent, lk.child)
-        row = {"parent": lk.parent, "child": lk.child, "type": lk.type, "n": int(len(T)),
-               "position_error": None, "orientation_error": None,
+        frames, T = part_tracks.pair(lk.parent, lk.child)
+        row = {"parent": lk.parent, "child": lk.child, "type": lk.type, "loop": lk.loop,
+               "n": int(len(T)), "position_error": None, "orientation_error": None,
                "position_error_max": None, "orientation_error_max": None}
         if len(T):
             q = lk.model.project(T) if lk.dof else np.zeros((len(T), 0))
+            if lk.dof and len(joint_frames):
+                key = lk.name if lk.loop else lk.child
+                _, at, jt = np.intersect1d(frames, joint_frames, assume_unique=True,
+                                           return_indices=True)
+                q[at] = joint_q[key][jt]
             e_p, e_r = pose_errors(lk.model.forward(q), T)
             if part_tracks.position_only or lk.model.position_only:
                 e_r = np.zeros_like(e_r)

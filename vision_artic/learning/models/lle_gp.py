@@ -165,7 +165,11 @@ class _LatentGp(GaussianProcessRegressor):
         K_inv, info = lapack.dpotri(L, lower=1)  # from the factor: half cho_solve's cost
         if info != 0:
             return -np.inf, np.zeros_like(theta)
-        K_inv = np.tril(K_inv) + np.tril(K_inv, -1).T
+        # dpotri fills the lower triangle only (L's upper one is zero): K⁻¹ = Kl + Klᵀ -
+        # diag(Kl), so against the symmetric K_f and D every sum equals one over 2 Kl with
+        # Kl's own diagonal (no symmetrised copy of K⁻¹, a fifth of this function's time)
+        K_inv *= 2.0
+        K_inv[np.diag_indices(n)] *= 0.5
         W = a @ a.T - m * K_inv
         WK = W * K_f
         grad = np.empty(len(theta))

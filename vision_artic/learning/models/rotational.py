@@ -55,6 +55,15 @@ MAX_RADIUS_M = 100.0
 _TWO_PI = 2.0 * math.pi
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` (..., 3) of broadcast vectors (..., 3), the same products and rounding
+    as ``np.cross``, without its axis handling: the hinge refinement takes thousands of
+    small cross products, where that handling was a fifth of the fit's time (measured)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _hinge_terms(axis: np.ndarray, center: np.ndarray, p0: np.ndarray,
                  R0: np.ndarray | None, p: np.ndarray, R: np.ndarray | None
                  ) -> dict[str, np.ndarray]:
@@ -77,7 +86,7 @@ def _hinge_terms(axis: np.ndarray, center: np.ndarray, p0: np.ndarray,
     nv = np.sum(axis * v, axis=-1)
     nw = p @ axis.T - np.sum(axis * center, axis=-1)  # (m, k)
     wv = p @ v.T - np.sum(center * v, axis=-1)
-    nxv = np.cross(axis, v)
+    nxv = _cross(axis, v)
     bp = p @ nxv.T - np.sum(center * nxv, axis=-1)
     ww = (np.sum(p * p, axis=-1)[:, None] - 2.0 * p @ center.T
           + np.sum(center * center, axis=-1))
@@ -265,12 +274,12 @@ class _HingeProblem:
         dv0 = dq0 - dc
         nv0, nv = np.dot(n, v0), v @ n
         A = wp * (v @ v0 - nv0 * nv)
-        B = wp * (np.cross(v0, v) @ n)
+        B = wp * (_cross(v0, v) @ n)
         dnv = dn @ v.T - (dc @ n)[:, None]  # (k, m)
         dA = wp * (dv0 @ v.T - (dc @ v0)[:, None] - (dn @ v0 + dv0 @ n)[:, None] * nv
                    - nv0 * dnv)
-        dB = wp * (dn @ np.cross(v0, v).T + (np.cross(v, n) @ dv0.T).T
-                   - (np.cross(v0, dc) @ n)[:, None])
+        dB = wp * (dn @ _cross(v0, v).T + (_cross(v, n) @ dv0.T).T
+                   - (_cross(v0, dc) @ n)[:, None])
         if self.R is not None:
             M = self.R @ Q0.T  # (m, 3, 3)
             Mn, MTn = M @ n, np.swapaxes(M, 1, 2) @ n
@@ -281,27 +290,27 @@ class _HingeProblem:
             dB = dB + wr * (dn @ wM.T)
             # only om moves M: dM = -M [om]x, so tr dM = om . vee(M - M^T),
             # n^T dM n = -om . (n x M^T n) and n . vee(dM - dM^T) = -om . vee([n]x M - ..)
-            dA[7:10] += wr * (om[7:10] @ (wM + np.cross(n, MTn)).T)
+            dA[7:10] += wr * (om[7:10] @ (wM + _cross(n, MTn)).T)
             dB[7:10] -= wr * (om[7:10] @ vee_antisym(skew(n) @ M).T)
         dth = (A * dB - B * dA) / np.maximum(A * A + B * B, 1e-300)  # (k, m)
-        # d Rot(n, th) = [psi]x Rot(n, th), psi = n dth + sin th dn + (1 - cos th) n x dn
-        s, co = np.sin(th)[None, :, None], np.cos(th)[None, :, None]
-        psi = (n * dth[..., None] + s * dn[:, None] + (1.0 - co) * np.cross(n, dn)[:, None])
+        # d Rot(n, th) = [psi]x Rot(n, th), psi = n dth + sin th dn + (1 - cos th) n x dn;
+        # tangents stacked (m, 3, k): observation, component, parameter (the residuals'
+        # row order), so each step is one batched 3 x 3 product per observation
+        s, co = np.sin(th)[:, None, None], np.cos(th)[:, None, None]
+        psi = n[:, None] * dth.T[:, None, :] + s * dn.T + (1.0 - co) * _cross(n, dn).T
         w = Rt @ v0  # (m, 3)
-        dpos = dc[:, None] + np.cross(psi, w[None]) + (Rt[None] @ dv0[:, None, :, None])[..., 0]
-        J = np.moveaxis(dpos / self.sp, 0, -1).reshape(-1, k)  # rows as residuals
+        dpos = dc.T - skew(w) @ psi + Rt @ dv0.T  # psi x w = -[w]x psi
+        J = (dpos / self.sp).reshape(-1, k)
         if self.R is None:
             return J
         # d(Rt Q0) = [Om]x G, G = Rt Q0, Om = psi + Rt om; d E = -[G^T Om]x E (E = G^T R):
         # the residual's derivative is -vee([a]x E - ..) = -(tr(E) a - E a), a = G^T Om
         G = Rt @ Q0
-        E = np.swapaxes(G, 1, 2) @ self.R
-        Om = psi + (Rt @ om.T).transpose(2, 0, 1)  # (k, m, 3)
-        a = np.einsum("mji,kmj->kmi", G, Om)
-        dres = (0.5 / self.sr) * (np.einsum("mij,kmj->kmi", E, a)
-                                  - np.trace(E, axis1=1, axis2=2)[None, :, None] * a)
-        Jr = np.moveaxis(dres, 0, -1).reshape(-1, k)
-        return np.vstack([J, Jr])
+        Gt = np.swapaxes(G, 1, 2)
+        E = Gt @ self.R
+        a = Gt @ (psi + Rt @ om.T)  # (m, 3, k)
+        dres = (0.5 / self.sr) * (E @ a - np.trace(E, axis1=1, axis2=2)[:, None, None] * a)
+        return np.vstack([J, dres.reshape(-1, k)])
 
 
 class RotationalLink(LinkModel):
@@ -544,13 +553,13 @@ class RotationalLink(LinkModel):
         if len(triples):
             pa, pb, pc = p[triples[:, 0]], p[triples[:, 1]], p[triples[:, 2]]
             u, v = pb - pa, pc - pa
-            w = np.cross(u, v)
+            w = _cross(u, v)
             w2 = np.sum(w * w, axis=1)
             ok = w2 > 1e-24
             if ok.any():
                 u, v, w, w2, pa = u[ok], v[ok], w[ok], w2[ok], pa[ok]
-                c = pa + (np.sum(u * u, axis=1)[:, None] * np.cross(v, w)
-                          + np.sum(v * v, axis=1)[:, None] * np.cross(w, u)) / (2 * w2[:, None])
+                c = pa + (np.sum(u * u, axis=1)[:, None] * _cross(v, w)
+                          + np.sum(v * v, axis=1)[:, None] * _cross(w, u)) / (2 * w2[:, None])
                 ax = w / np.sqrt(w2)[:, None]
                 c = _cap_center(ax, c, pa)
                 ia = triples[ok, 0]
@@ -568,7 +577,7 @@ class RotationalLink(LinkModel):
             d = vt[0]
             ax = vt[2] if len(vt) == 3 else perpendicular_basis(d)[0]
             i = int(np.argmin(np.linalg.norm(p - mean, axis=1)))
-            c = p[i] + MAX_RADIUS_M * np.cross(ax, d)
+            c = p[i] + MAX_RADIUS_M * _cross(ax, d)
             for s in ((1.0, -1.0) if R is not None else (1.0,)):
                 axes.append(s * ax[None])
                 centers.append(c[None])
@@ -701,7 +710,7 @@ class RotationalLink(LinkModel):
         d_in = d - np.dot(d, self.axis_) * self.axis_
         self.radius_ = float(np.linalg.norm(d_in))
         x = d_in / self.radius_ if self.radius_ > 1e-12 else perpendicular_basis(self.axis_)[0]
-        hinge = make_transforms(np.column_stack([x, np.cross(self.axis_, x), self.axis_]),
+        hinge = make_transforms(np.column_stack([x, _cross(self.axis_, x), self.axis_]),
                                 center)[0]
         self.parent_T_hinge_ = hinge
         self.hinge_T_child_ = np.linalg.inv(hinge) @ self.parent_T_zero_

@@ -292,3 +292,27 @@ def test_evaluate_takes_the_mechanism_configuration(four_bar_model):
     e_p, _ = pose_errors(loop.model.forward(q[loop.name]), T)
     row = next(r for r in evaluate(model, pt) if r["loop"])
     assert row["position_error"] == pytest.approx(float(np.mean(e_p)))
+
+
+def test_cli_learn_structure_option(tmp_path):
+    """`learn` closes the four-bar's loop by default; --structure tree keeps the MST."""
+    import json
+
+    from vision_artic.cli.main import main
+    from vision_artic.io.tracks import write_tracks
+
+    sim = simulate("four_bar", n_frames=120, seed=1, noise=NOISE)
+    tracks = tmp_path / "tracks.csv"
+    write_tracks(tracks, sim.tracks)
+    out = {}
+    for structure in ("graph", "tree"):
+        path = tmp_path / f"{structure}.json"
+        assert main(["learn", str(tracks), "-o", str(path), "--structure", structure,
+                     "--no-progress"]) == 0
+        out[structure] = json.loads(path.read_text())
+    assert out["graph"]["dof"] == 1 and sum(lk.get("loop", False)
+                                            for lk in out["graph"]["links"]) == 1
+    assert out["tree"]["dof"] == 3 and not any(lk.get("loop") for lk in out["tree"]["links"])
+    assert out["tree"]["settings"]["structure"] == "tree"
+    assert main(["learn", str(tracks), "-o", str(tmp_path / "x.json"),
+                 "--structure", "loops"]) == 2

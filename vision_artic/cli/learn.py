@@ -44,8 +44,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "a tracks CSV, or TUM trajectory files and ROS 1 / ROS 2 bags (one "
                     "body per file or topic, matched by timestamp). Markers that move "
                     "rigidly together become one part (a super-marker), every pair of "
-                    "parts is scored by cross-validation, and the minimum spanning tree is "
-                    "rooted at the lowest marker's part (at 'camera' with --static-camera).")
+                    "parts is scored by cross-validation, the minimum spanning tree (rooted at "
+                    "the lowest marker's part, or 'camera' with --static-camera) is the "
+                    "start of a search for loop-closing links (--structure).")
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="one tracks CSV, or TUM files and ROS bags")
     p.add_argument("-o", "--output", metavar="MODEL.json", required=True,
@@ -94,6 +95,11 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
     s.add_argument(OPTION_OF["max_dof"], type=int,
                    help="largest latent dimension of a candidate (up to the largest a "
                         "link-model family offers: 3 adds a 3-DOF LLE/GP)")
+    s.add_argument("--structure", choices=("graph", "tree"), default="graph",
+                   help="graph: the minimum spanning tree, then loop-closing links added "
+                        "while the whole graph's held-out cost falls (closed chains, the "
+                        "mechanism's DOF); tree: the minimum spanning tree alone "
+                        "(default graph)")
     s.add_argument(OPTION_OF["n_jobs"], type=int, dest="n_jobs", metavar="N",
                    help="processes for the pairs (default: 2 when there are enough pairs "
                         "and poses for it to pay, else 1)")
@@ -117,7 +123,8 @@ def learn_config_from_args(args: argparse.Namespace) -> LearnConfig:
         given["lle_gp_dofs"] = tuple(d for d in LINK_MODELS["lle_gp"].dofs
                                      if d <= given["max_dof"])
     config = LearnConfig(selection=SelectionConfig(**given), n_jobs=args.n_jobs,
-                         progress=getattr(args, "progress", None))
+                         progress=getattr(args, "progress", None),
+                         structure=getattr(args, "structure", "graph"))
     try:
         config.validate()
     except VisionArticError as exc:

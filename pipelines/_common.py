@@ -57,8 +57,9 @@ def main(scene: str, argv: list[str] | None = None, growth: bool = False) -> int
         print(f"  part {pid}: markers {res.parts.markers[pid]}")
     for lk in res.model.links:
         rng = ", ".join(f"[{lo:.3f}, {hi:.3f}]" for lo, hi in lk.latent_range)
-        print(f"  link {lk.parent} -> {lk.child}: {lk.type} (dof {lk.dof}) "
-              f"range {rng or '-'} cost {lk.cost:.2f}")
+        print(f"  link {lk.parent} -> {lk.child}: {lk.type} (dof {lk.dof}"
+              f"{', closes a loop' if lk.loop else ''}) range {rng or '-'} cost {lk.cost:.2f}")
+    print(f"  mechanism DOF {res.model.dof}")
     for step, m in res.growth:
         kinds = ", ".join(f"{lk.type}/{lk.dof}" for lk in m.links)
         print(f"  up to frame {step}: {kinds}")

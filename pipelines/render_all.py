@@ -27,7 +27,7 @@ from vision_artic.render.video import read_video_frames  # noqa: E402
 
 #: (scene, seconds) of the shipped videos; 720p, 30 fps, seed 0.
 SCENES = [("table_on_floor", 18.0), ("cabinet", 12.0), ("microwave", 12.0),
-          ("garage_door", 12.0), ("yard_stick", 12.0)]
+          ("garage_door", 12.0), ("yard_stick", 12.0), ("four_bar", 12.0)]
 #: Frame of the table demo shown in the README.
 README_FRAME = 300
 

@@ -16,7 +16,7 @@ from vision_artic.recording.reader import read_recording_summary
 from vision_artic.sim.truth import compare_with_truth
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick"]
+SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick", "four_bar"]
 
 
 @pytest.fixture(scope="module", params=SCENES)
@@ -56,8 +56,16 @@ def test_rotational_axes_near_the_truth(processed):
     for lk in model["links"]:
         if lk["type"] != "rotational":
             continue
-        truth = next(t for t in gt["links"] if t["parent_marker"] == by_markers[lk["parent"]]
-                     and t["child_marker"] == by_markers[lk["child"]])
+        pair = (by_markers[lk["parent"]], by_markers[lk["child"]])
+        truth = next((t for t in gt["links"]
+                      if (t["parent_marker"], t["child_marker"]) == pair), None)
+        if truth is None:
+            # a closed chain may take the loop's other side as the tree link, reversed:
+            # the truth's axis is in the other part's frame (the structure is checked
+            # by compare_with_truth)
+            assert scene == "four_bar" and any(
+                (t["child_marker"], t["parent_marker"]) == pair for t in gt["links"])
+            continue
         cos = abs(np.dot(lk["params"]["axis"], truth["axis"]))
         assert np.degrees(np.arccos(min(cos, 1.0))) < 3.0, (scene, lk["params"]["axis"])
         # the learned centre lies on the true axis (within 1.5 cm)

@@ -214,8 +214,8 @@ def test_unexplained_lle_gp_is_fixed_with_a_comment_and_a_warning(tmp_path):
 
 def test_a_loop_closing_link_is_left_out(yard_stick):
     _, model = yard_stick
-    extra = dataclasses.replace(model.links[1], parent="p0")  # a second parent of p2
-    loop = dataclasses.replace(model, links=[*model.links, extra])
+    extra = dataclasses.replace(model.links[1], parent="p0", loop=True)  # p0-p1-p2 closed
+    loop = dataclasses.replace(model, links=[*model.links, extra], dof=model.dof - 1)
     urdf = urdf_model(loop, "loop")
     assert urdf.notes == ["p0-p2: rotational link closes a loop; a URDF is a tree: left out"]
     assert [j.name for j in urdf.joints] == [j.name for j in urdf_model(model, "x").joints]

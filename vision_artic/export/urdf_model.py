@@ -16,9 +16,8 @@
   ``<child>_hinge__<child>`` carries the part (``hinge_T_child``). A revolute or
   prismatic joint exported as such takes the MODEL.json latent value (radians, metres),
   its limits the observed range.
-- A link that closes a loop (``Link.loop``, or a link to a part an earlier link of
-  ``model.links`` already placed) has no place in URDF's tree: it is left out, with a
-  note (the URDF then moves the loop's parts independently).
+- A link that closes a loop (``Link.loop``) has no place in URDF's tree: it is left out,
+  with a note (the URDF then moves the loop's parts independently).
 
 The forward kinematics of the result reproduce the model's ``root_T_part`` for every
 configuration of its revolute, prismatic and fixed links.
@@ -129,16 +128,14 @@ def urdf_model(model: KinematicModel, name: str) -> UrdfModel:
 
 
 def _tree_links(model: KinematicModel) -> tuple[list[Link], list[str]]:
-    """The links of the tree, breadth-first from the root, and a note per link left out:
-    a loop link, or a link to a part that an earlier link (or the root) already placed,
-    closes a loop."""
-    placed, children, notes = {model.root}, defaultdict(list), []
+    """The links of the tree, breadth-first from the root, and a note per loop link left
+    out."""
+    children, notes = defaultdict(list), []
     for lk in model.links:
-        if lk.loop or lk.child in placed:
+        if lk.loop:
             notes.append(f"{lk.parent}-{lk.child}: {lk.type} link closes a loop; a URDF is "
                          "a tree: left out")
         else:
-            placed.add(lk.child)
             children[lk.parent].append(lk)
     order, queue = [], [model.root]
     while queue:

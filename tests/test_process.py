@@ -86,3 +86,41 @@ def test_tracks_and_recording_written_and_readable(processed):
     assert any("graph" in p for p in paths)
     assert s["model"]["links"] == read_model_dict(out / "model.json")["links"]
     assert s["video"], "the video is referenced as a video asset"
+
+
+#: The URDF joints each shipped video's model exports to (docs/formats.md, "URDF"): an
+#: LLE/GP link becomes the joint explaining its observations within twice its own error
+#: (the table's floor: planar) or fixed (the garage door's panel); a loop link is left out.
+URDF_JOINTS = {"table_on_floor": ["planar"], "cabinet": ["prismatic", "prismatic"],
+               "microwave": ["revolute"], "garage_door": ["fixed"],
+               "yard_stick": ["revolute"] * 3, "four_bar": ["revolute"] * 3}
+
+
+def test_model_exports_to_a_urdf_with_the_models_kinematics(processed, tmp_path):
+    """Every shipped video's model as URDF (read with yourdfpy): the expected joints, and
+    where they are revolute or prismatic, the URDF's forward kinematics at sampled
+    configurations are the model's part poses (0.1 mm, 0.01 deg)."""
+    import yourdfpy
+
+    from vision_artic.export.urdf_model import urdf_model
+    from vision_artic.geometry import pose_errors
+    from vision_artic.io.urdf import write_urdf
+
+    scene, _, out = processed
+    model = read_model(out / "model.json")
+    path = tmp_path / f"{scene}.urdf"
+    write_urdf(path, urdf_model(model, scene))
+    robot = yourdfpy.URDF.load(str(path), load_meshes=False)
+    assert robot.validate()
+    names = {f"{lk.parent}__{lk.child}" for lk in model.tree_links}
+    kinds = sorted(j.type for j in robot.robot.joints if j.name in names)
+    assert kinds == sorted(URDF_JOINTS[scene])
+    if set(kinds) <= {"revolute", "prismatic"}:
+        q, poses = model.sample_configurations(10, random_state=1)
+        for i in range(10):
+            robot.update_cfg({f"{lk.parent}__{lk.child}": float(q[lk.child][i, 0])
+                              for lk in model.tree_links})
+            for part in model.parts:
+                T = robot.get_transform(frame_to=part, frame_from=model.root)
+                e_p, e_r = pose_errors(T[None], poses[part][i:i + 1])
+                assert e_p[0] < 1e-4 and e_r[0] < np.radians(0.01), (scene, part)

@@ -242,6 +242,14 @@ class LinkModel(BaseEstimator):
         changed. Here a plain clone; :class:`LleGpLink` fixes its embedding."""
         return clone(self)
 
+    def for_other_folds(self, fitted: LinkModel) -> LinkModel:
+        """An unfitted clone for the further cross-validation folds of one pair, given
+        ``fitted``, this model fitted on the first: a choice among alternatives that
+        ``fitted`` made and the other folds of the same data may keep is fixed in its
+        parameters. ``self`` is not changed. Here a plain clone; :class:`RotationalLink`
+        keeps the start its fit kept."""
+        return clone(self)
+
     def effective_n_params(self) -> float:
         """k_M of Eq. 8's complexity penalty for the fitted model: ``n_params_``."""
         self._check_fitted()

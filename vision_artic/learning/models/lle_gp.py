@@ -691,19 +691,24 @@ class LleGpLink(LinkModel):
         mean, J = self._gp_mean(q, jacobian=True)
         r = Y - mean
         cost = np.sum(r**2, axis=1)
+        # an observation whose step did not lower its residual would take the same step
+        # again: only those that improved go on
+        act = np.arange(len(q))
         for _ in range(_GN_ITERATIONS):
-            JtJ = np.einsum("nmi,nmj->nij", J, J) + 1e-9 * np.eye(d)
-            Jtr = np.einsum("nmi,nm->ni", J, r)
+            J_a = J[act]
+            JtJ = np.einsum("nmi,nmj->nij", J_a, J_a) + 1e-9 * np.eye(d)
+            Jtr = np.einsum("nmi,nm->ni", J_a, r[act])
             dq = np.linalg.solve(JtJ, Jtr[:, :, None])[:, :, 0]
             dq = np.clip(dq, -step_max, step_max)
-            q_new = np.clip(q + dq, lo, hi)
+            q_new = np.clip(q[act] + dq, lo, hi)
             mean_n, J_n = self._gp_mean(q_new, jacobian=True)
-            r_n = Y - mean_n
+            r_n = Y[act] - mean_n
             cost_n = np.sum(r_n**2, axis=1)
-            better = cost_n < cost
-            q[better], r[better], J[better], cost[better] = (
+            better = cost_n < cost[act]
+            act = act[better]
+            q[act], r[act], J[act], cost[act] = (
                 q_new[better], r_n[better], J_n[better], cost_n[better])
-            if not better.any():
+            if not len(act):
                 break
         return q
 

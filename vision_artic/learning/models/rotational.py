@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
+from sklearn.base import clone
 
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import (
@@ -349,7 +350,9 @@ class RotationalLink(LinkModel):
       an object tracker whose orientation disagrees with the positions: lagging the
       motion, drifting over it, turning about another axis). The one whose training
       observations are more likely (the selection's likelihood, at the observations'
-      most likely angles) is kept.
+      most likely angles) is kept (``starts`` limits them to one: the folds of a
+      cross-validation after the first refine only the start the first one kept,
+      :meth:`for_other_folds`).
     - Latent value of an observation: the angle minimising
       ``|p_hat - p|^2 / sigma_position^2 + ||R_hat - R||_F^2 / (2 sigma_orientation^2)``,
       closed form (``atan2``); positions alone with ``position_only``.
@@ -383,6 +386,9 @@ class RotationalLink(LinkModel):
     refine_ftol : float, default=1e-8
         ``least_squares``' ``ftol`` of the refinement (relative decrease of its cost at
         which it stops).
+    starts : tuple of str, default=("joint", "positions")
+        The starts refined with orientations: ``"joint"`` (the best RANSAC hypothesis)
+        and ``"positions"`` (the position-led hinge); ignored with ``position_only``.
 
     Attributes
     ----------
@@ -404,6 +410,9 @@ class RotationalLink(LinkModel):
         Lower end [rad] of the 2 pi window latent values are reported in.
     inlier_mask_ : ndarray of shape (n_train,), bool
         Observations the final fit used.
+    start_ : str
+        The start the fit kept (``"joint"`` or ``"positions"``; ``"joint"`` with
+        ``position_only`` or without motion).
     """
 
     type_name = "rotational"
@@ -417,7 +426,8 @@ class RotationalLink(LinkModel):
                  ransac_trials: int = 512, ransac_hypotheses: int = 96,
                  ransac_triples: int = 32, ransac_score_samples: int = 150,
                  refine_samples: int = 200, ransac_seed: int | None = RANSAC_SEED,
-                 refine_ftol: float = 1e-8) -> None:
+                 refine_ftol: float = 1e-8,
+                 starts: tuple[str, ...] = ("joint", "positions")) -> None:
         super().__init__(sigma_position=sigma_position, sigma_orientation=sigma_orientation,
                          outlier_ratio=outlier_ratio, position_only=position_only)
         self.n_sigma = n_sigma
@@ -428,6 +438,7 @@ class RotationalLink(LinkModel):
         self.refine_samples = refine_samples
         self.ransac_seed = ransac_seed
         self.refine_ftol = refine_ftol
+        self.starts = starts
 
     @classmethod
     def from_config(cls, dof: int, config: SelectionConfig, *, cv: bool = False
@@ -438,6 +449,15 @@ class RotationalLink(LinkModel):
         if cv:
             model.set_params(refine_ftol=CV_REFINE_FTOL)
         return model
+
+    def for_other_folds(self, fitted: RotationalLink) -> RotationalLink:
+        """An unfitted clone refining only the start ``fitted`` (this fold's fit) kept.
+
+        The folds of one pair are random halves of the same motion, so the start that
+        explains one best (the joint fit, or the position-led one where the orientations
+        disagree with the positions) explains the others best: the second start costs
+        about a third of every further fold's fit."""
+        return clone(self).set_params(starts=(fitted.start_,))
 
     @classmethod
     def validate_params(cls, params: Mapping) -> None:
@@ -461,24 +481,29 @@ class RotationalLink(LinkModel):
         T = parent_T_child
         p = T[:, :3, 3]
         R = None if self.position_only else T[:, :3, :3]
+        if not self.starts or not set(self.starts) <= {"joint", "positions"}:
+            raise VisionArticError("RotationalLink: starts must name 'joint' and/or "
+                                   f"'positions', got {self.starts!r}")
         hyp = self._hypotheses(p, R)
         if hyp is None:  # no motion to learn from: a degenerate hinge, q = 0 everywhere
             axis, center = np.array([0.0, 0.0, 1.0]), p.mean(axis=0)
             p0, R0 = p[0], (np.eye(3) if R is None else R[0])
             mask = np.ones(len(T), dtype=bool)
+            self.start_ = "joint"
         else:
             wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
             best, best_ll = None, -np.inf
-            for fit in self._candidates(hyp, p, R):
+            for start, fit in self._candidates(hyp, p, R):
                 ll = float(np.mean(self.log_obs(*self._errors(*fit[:4], p, R, wp, wr))))
                 if ll > best_ll:  # the fit the likelihood of the selection prefers
-                    best, best_ll = fit, ll
+                    best, best_ll, self.start_ = fit, ll, start
             axis, center, p0, R0, mask = best
         self._finalise(axis, center, p0, R0, p, R, mask)
         self.n_params_ = 10
 
     def _candidates(self, hyp, p, R):
-        """The refined fits (axis, centre, p0, R0, inlier mask) to choose from.
+        """The refined fits ``(start, (axis, centre, p0, R0, inlier mask))`` to choose
+        from (of ``starts`` with orientations).
 
         The refinement of the best RANSAC hypothesis; with orientations also the
         position-led hinge (:meth:`_position_led`), whose geometry the positions alone
@@ -487,12 +512,15 @@ class RotationalLink(LinkModel):
         varying over it), where a joint fit trades centimetres of position error for
         degrees of orientation error.
         """
+        if R is not None and "joint" not in self.starts:
+            yield "positions", self._position_led(hyp, p, R)
+            return
         axis, center, p0, R0, mask = self._ransac(hyp, p, R)
         if R is None:
             axis, center, p0 = self._kasa_init(p[mask], axis, center, p0, R0)
-        yield self._refine_loop(axis, center, p0, R0, p, R, mask)
-        if R is not None:
-            yield self._position_led(hyp, p, R)
+        yield "joint", self._refine_loop(axis, center, p0, R0, p, R, mask)
+        if R is not None and "positions" in self.starts:
+            yield "positions", self._position_led(hyp, p, R)
 
     def _position_led(self, hyp, p, R):
         """The hinge fitted to the positions alone (RANSAC over the circles, the Kasa

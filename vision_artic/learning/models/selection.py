@@ -21,7 +21,10 @@ Decisions (Sturm et al. 2009, III.B-C):
   :meth:`LinkModel.for_subsets_of`): an LLE/GP candidate with ``method="auto"`` picks
   its embedding (LLE method, neighbourhood size, raw or denoised features) so, and the
   final model keeps it (the model delivered is the one cross-validated, and its fit
-  embeds once instead of twelve times).
+  embeds once instead of twelve times). A choice a candidate makes among alternatives
+  in its fit is made on the first fold and kept by the pair's other folds
+  (``reuse_fold_choices``; :meth:`LinkModel.for_other_folds`): a rotational candidate
+  refines in them only the start (joint or position-led) the first fold kept.
 - Likelihood: the model's ``log_likelihood(method="max")`` (Eq. 5, default) or
   ``method="mc"`` (Eq. 2, Monte Carlo over the latent range), selectable; both include
   the outlier term of :mod:`vision_artic.learning.models.base`.
@@ -138,6 +141,9 @@ class SelectionConfig:
     reuse_embedding : bool
         Choose an LLE/GP candidate's embedding once per pair, reused by every fold and
         by the final model.
+    reuse_fold_choices : bool
+        Let the cross-validation folds after the first keep the choices the first fold's
+        fit made (:meth:`LinkModel.for_other_folds`: a rotational candidate's start).
     cv_gp_restarts : int or None
         GP optimiser restarts of the LLE/GP candidates in cross-validation (None: the
         model's default, 1); the final model keeps the default. 0 (default) changed no
@@ -168,6 +174,7 @@ class SelectionConfig:
     max_cv_gp_samples: int = 120
     max_cv_fit_samples: int = 250
     reuse_embedding: bool = True
+    reuse_fold_choices: bool = True
     cv_gp_restarts: int | None = 0
     prune: bool = True
     one_se_rule: bool = True
@@ -441,6 +448,8 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
             res.failed = "non-finite log-likelihood"
             logger.info("candidate %s (d=%d) skipped: %s", type_name, dof, res.failed)
             return res
+        if f == 0 and config.reuse_fold_choices:
+            proto = proto.for_other_folds(model)
         if f < config.folds:  # the first repeat holds every observation out once
             held[test], held_pos[test] = ll, positions.log_obs(e_p, e_r)
         n_params = model.effective_n_params()

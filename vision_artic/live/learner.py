@@ -100,13 +100,17 @@ class BackgroundLearner:
     Parameters
     ----------
     job : LearnJob
-        The settings of every learn (``learn.progress`` off, one pair process: the
-        worker shares the machine with the tracker).
+        The settings of every learn, with ``learn.progress`` off, one pair process (the
+        worker shares the machine with the tracker) and one cross-validation repeat
+        (these models are previews; the run's final model is learned in full).
     """
 
     def __init__(self, job: LearnJob) -> None:
-        self.job = dataclasses.replace(
-            job, learn=dataclasses.replace(job.learn, progress=False, n_jobs=1))
+        # a preview while the user watches: one cross-validation repeat (half the
+        # selection's work; the final model.json is learned with the full settings)
+        preview = dataclasses.replace(job.learn.selection, repeats=1)
+        self.job = dataclasses.replace(job, learn=dataclasses.replace(
+            job.learn, selection=preview, progress=False, n_jobs=1))
         from vision_artic.learning.learn import fork_workers
 
         method = "fork" if fork_workers() else "spawn"

@@ -48,6 +48,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-frames", type=int, default=MAX_VIDEO_FRAMES, metavar="N",
                    help="examine at most N evenly spaced frames of a video for the board "
                         f"(default {MAX_VIDEO_FRAMES}; image folders and globs: every image)")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar on stderr (default: only on a terminal)")
 
 
 def parse_squares(text: str) -> tuple[int, int]:
@@ -71,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
                                max_rms_px=args.max_rms, fisheye=args.fisheye)
     if args.max_frames < 1:
         raise VisionArticError(f"--max-frames must be at least 1, got {args.max_frames}")
-    res = calibrate_charuco(args.input, config, max_frames=args.max_frames)
+    res = calibrate_charuco(args.input, config, max_frames=args.max_frames,
+                            progress=args.progress)
     write_calibration(args.output, res.intrinsics)
     k = res.intrinsics
     print(f"calibrated a {k.model} camera from {res.n_views} views ({res.n_candidates} with "

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 from dataclasses import dataclass
 
 import cv2
@@ -184,7 +185,8 @@ def _view_feature(obj_pts: np.ndarray, img_pts: np.ndarray, width: int,
 
 
 def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | None = None,
-                      *, max_frames: int = MAX_VIDEO_FRAMES) -> CalibrationResult:
+                      *, max_frames: int = MAX_VIDEO_FRAMES,
+                      progress: bool | None = None) -> CalibrationResult:
     """Calibrate a camera from ChArUco board views.
 
     Parameters
@@ -226,7 +228,16 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
     detectors = [cv2.aruco.CharucoDetector(b) for b in boards]
     views: list[list[tuple[int, np.ndarray, np.ndarray]]] = [[] for _ in boards]
     size = None
+    if progress is None:
+        progress = sys.stderr.isatty()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=frames.n_frames, unit="frame", desc="calibrate", file=sys.stderr,
+                   dynamic_ncols=True)
     for i, _, image in frames:
+        if bar is not None:
+            bar.update(1)
         if i % step:
             continue
         gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
@@ -244,6 +255,8 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
                 continue
             views[b].append((i, obj.reshape(-1, 3).astype(np.float32),
                              img.reshape(-1, 2).astype(np.float32)))
+    if bar is not None:
+        bar.close()
     best = int(np.argmax([sum(len(v[1]) for v in vs) for vs in views]))
     cands = views[best]
     if len(cands) < min_views:

@@ -10,8 +10,11 @@ the learner before it was made faster) exported by ``git archive`` into a direct
 under the temporary directory and run with ``PYTHONPATH`` pointing at it (nothing
 installed; ``none`` skips it). Each row gives the 1-minute load average when it started
 (the machine is shared), wall-clock seconds of both, the speed-up, CPU seconds of the
-new code (its worker processes included), and whether the two selected the same links
-(parent, child, type, dof), with a digest of the new code's links.
+new code (its worker processes included), the wall-clock seconds of the new code's two
+stages (the pairs' model selection, ``score_pairs``, and the search for loops over the
+graph of pairs, ``select_structure``, "-" where the code has none), and whether the two
+selected the same links (parent, child, type, dof), with a digest of the new code's
+links.
 Targets (2 cores): 4 parts x 1000 frames under 2 s, 16 parts x 1000 frames under 40 s.
 
     python benchmarks/learn_speed.py [--fast] [--sizes PxF,...] [--jobs N]
@@ -56,11 +59,24 @@ sys.meta_path[:] = [f for f in sys.meta_path
 sys.path.insert(0, code)
 import vision_artic
 extra = {} if jobs == "default" else {"n_jobs": int(jobs)}
+stages = {}
 try:
     from vision_artic.core.tracks import Tracks
+    from vision_artic.learning import learn as learn_module
     from vision_artic.learning.learn import LearnConfig, learn_tracks
     from vision_artic.learning.models.selection import SelectionConfig
     config = LearnConfig(selection=SelectionConfig(likelihood=lik), progress=False, **extra)
+    # wall-clock seconds of the stages this code has: the pairs' model selection and,
+    # where there is one, the search for loops over the graph of pairs
+    for stage in ("score_pairs", "select_structure"):
+        if hasattr(learn_module, stage):
+            def timed(*a, _f=getattr(learn_module, stage), _s=stage, **k):
+                t = time.perf_counter()
+                try:
+                    return _f(*a, **k)
+                finally:
+                    stages[_s] = stages.get(_s, 0.0) + time.perf_counter() - t
+            setattr(learn_module, stage, timed)
 except ImportError:
     from vision_artic.io.tracks import Tracks
     from vision_artic.learn import LearnConfig, learn_tracks
@@ -72,7 +88,7 @@ model = learn_tracks(tracks, config)
 wall, c1 = time.perf_counter() - t0, os.times()
 cpu = sum(c1[:4]) - sum(c0[:4])
 links = sorted([lk.parent, lk.child, lk.type, lk.dof] for lk in model.links)
-print(json.dumps({"wall": wall, "cpu": cpu, "links": links,
+print(json.dumps({"wall": wall, "cpu": cpu, "links": links, "stages": stages,
                   "package": os.path.dirname(vision_artic.__file__)}))
 """
 
@@ -160,7 +176,11 @@ def main() -> int:
                             f"{old['wall'] / new['wall']:.1f}x"]
                 else:
                     row += ["-", f"{new['wall']:.1f}", "-"]
-                row += [f"{new['cpu']:.1f}", f"{new['wall'] / n_pairs:.2f}",
+                st = new.get("stages", {})
+                row += [f"{new['cpu']:.1f}",
+                        *(f"{st[k]:.1f}" if k in st else "-"
+                          for k in ("score_pairs", "select_structure")),
+                        f"{new['wall'] / n_pairs:.2f}",
                         ("yes" if old['links'] == new['links'] else "NO") if old else "-",
                         hashlib.sha1(repr(new["links"]).encode()).hexdigest()[:8]]
                 rows.append(row)
@@ -168,7 +188,8 @@ def main() -> int:
                       flush=True)
     ref = args.baseline_ref if base else "none"
     head = ["parts x frames", "likelihood", "pairs", "load", f"baseline {ref} [s]", "new [s]",
-            "speed-up", "new cpu [s]", "new s/pair", "same selection", "links (new)"]
+            "speed-up", "new cpu [s]", "new pairs [s]", "new structure [s]", "new s/pair",
+            "same selection", "links (new)"]
     print(table(rows, head))
     return 0
 

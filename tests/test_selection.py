@@ -191,3 +191,30 @@ def test_final_lle_gp_model_keeps_the_embedding_its_folds_shared():
     assert len(used) == len(T)
     own = fit_final("lle_gp", 1, T, SelectionConfig(reuse_embedding=False))[0]
     assert own.method == "auto"
+
+
+def test_later_repeats_keep_the_start_the_first_repeat_agreed_on(monkeypatch):
+    """Where both folds of the first repeat kept the same hinge start, the second repeat
+    refines only that one; the first repeat's held-out log-likelihoods are those of
+    fitting every start, and so here is the cost (the second repeat's folds keep it too)."""
+    import dataclasses
+
+    from vision_artic.learning.models.rotational import RotationalLink
+
+    T, _ = _first_link("microwave", n=80)
+    cfg = SelectionConfig()
+    calls = []
+    led = RotationalLink._position_led
+
+    def counted(self, *args):
+        calls.append(1)
+        return led(self, *args)
+
+    monkeypatch.setattr(RotationalLink, "_position_led", counted)
+    off = cross_validate("rotational", 1, T, dataclasses.replace(cfg, reuse_fold_choices=False))
+    assert len(calls) == cfg.folds * cfg.repeats
+    calls.clear()
+    on = cross_validate("rotational", 1, T, cfg)
+    assert len(calls) == cfg.folds
+    np.testing.assert_array_equal(on.held_out, off.held_out)
+    assert on.cost == off.cost

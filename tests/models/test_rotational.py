@@ -234,3 +234,27 @@ def test_closed_form_hypothesis_errors_match_the_predicted_poses(rng):
         np.testing.assert_allclose(e_r, rotation_angle(rot, R[None]), atol=1e-9)
     e_p, e_r = _errors_at(_hinge_terms(axis, center, p0, None, p, None), th)
     assert e_r is None and e_p.shape == (k, m)
+
+
+def test_one_start_refits_the_start_the_default_kept():
+    """``starts`` limits the fit to one start: the one the default fit kept gives the same
+    hinge; ``for_other_folds`` keeps a start only where every given fit kept it."""
+    from sklearn.base import clone
+
+    from vision_artic.errors import VisionArticError
+
+    _, Ttr, *_ = _data(7, 0.002, 0.01, False, False)
+    proto = RotationalLink(sigma_position=0.002, sigma_orientation=0.01)
+    full = clone(proto).fit(Ttr)
+    one = proto.for_other_folds([full])
+    assert one.starts == (full.start_,) and proto.starts == ("joint", "positions")
+    assert not hasattr(one, "axis_")
+    one.fit(Ttr)
+    np.testing.assert_array_equal(one.axis_, full.axis_)
+    np.testing.assert_array_equal(one.parent_T_zero_, full.parent_T_zero_)
+    other = "positions" if full.start_ == "joint" else "joint"
+    mixed = clone(proto).set_params(starts=(other,)).fit(Ttr)
+    assert mixed.start_ == other
+    assert proto.for_other_folds([full, mixed]).starts == ("joint", "positions")
+    with pytest.raises(VisionArticError, match="starts"):
+        RotationalLink(starts=("both",)).fit(Ttr)

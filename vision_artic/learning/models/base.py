@@ -242,12 +242,12 @@ class LinkModel(BaseEstimator):
         changed. Here a plain clone; :class:`LleGpLink` fixes its embedding."""
         return clone(self)
 
-    def for_other_folds(self, fitted: LinkModel) -> LinkModel:
-        """An unfitted clone for the further cross-validation folds of one pair, given
-        ``fitted``, this model fitted on the first: a choice among alternatives that
-        ``fitted`` made and the other folds of the same data may keep is fixed in its
-        parameters. ``self`` is not changed. Here a plain clone; :class:`RotationalLink`
-        keeps the start its fit kept."""
+    def for_other_folds(self, fitted: list[LinkModel]) -> LinkModel:
+        """An unfitted clone for the further repeats of a cross-validation of one pair,
+        given ``fitted``, this model fitted on each fold of the first repeat: a choice
+        among alternatives that all of them made alike is fixed in its parameters (the
+        other repeats split the same data again). ``self`` is not changed. Here a plain
+        clone; :class:`RotationalLink` keeps the start its fits kept."""
         return clone(self)
 
     def effective_n_params(self) -> float:

@@ -350,9 +350,9 @@ class RotationalLink(LinkModel):
       an object tracker whose orientation disagrees with the positions: lagging the
       motion, drifting over it, turning about another axis). The one whose training
       observations are more likely (the selection's likelihood, at the observations'
-      most likely angles) is kept (``starts`` limits them to one: the folds of a
-      cross-validation after the first refine only the start the first one kept,
-      :meth:`for_other_folds`).
+      most likely angles) is kept (``starts`` limits them to one: the repeats of a
+      cross-validation after the first refine only the start all folds of the first
+      kept, if they agree, :meth:`for_other_folds`).
     - Latent value of an observation: the angle minimising
       ``|p_hat - p|^2 / sigma_position^2 + ||R_hat - R||_F^2 / (2 sigma_orientation^2)``,
       closed form (``atan2``); positions alone with ``position_only``.
@@ -450,14 +450,19 @@ class RotationalLink(LinkModel):
             model.set_params(refine_ftol=CV_REFINE_FTOL)
         return model
 
-    def for_other_folds(self, fitted: RotationalLink) -> RotationalLink:
-        """An unfitted clone refining only the start ``fitted`` (this fold's fit) kept.
+    def for_other_folds(self, fitted: list[RotationalLink]) -> RotationalLink:
+        """An unfitted clone refining only the start that every fit of ``fitted`` (the
+        folds of the first repeat) kept; a plain clone if they kept different ones.
 
-        The folds of one pair are random halves of the same motion, so the start that
-        explains one best (the joint fit, or the position-led one where the orientations
-        disagree with the positions) explains the others best: the second start costs
-        about a third of every further fold's fit."""
-        return clone(self).set_params(starts=(fitted.start_,))
+        A repeat splits the same motion again, so where all folds of the first repeat
+        preferred one start (the joint fit, or the position-led one where the
+        orientations disagree with the positions) the others do: the second start costs
+        about a third of every further fold's fit. (Where they disagree, the two starts
+        are close and the choice moves the held-out cost: measured up to 0.27 nats on
+        one fold of a simulated object-tracker log.)"""
+        starts = {m.start_ for m in fitted}
+        model = clone(self)
+        return model.set_params(starts=(starts.pop(),)) if len(starts) == 1 else model
 
     @classmethod
     def validate_params(cls, params: Mapping) -> None:

@@ -21,10 +21,11 @@ Decisions (Sturm et al. 2009, III.B-C):
   :meth:`LinkModel.for_subsets_of`): an LLE/GP candidate with ``method="auto"`` picks
   its embedding (LLE method, neighbourhood size, raw or denoised features) so, and the
   final model keeps it (the model delivered is the one cross-validated, and its fit
-  embeds once instead of twelve times). A choice a candidate makes among alternatives
-  in its fit is made on the first fold and kept by the pair's other folds
+  embeds once instead of twelve times). A choice among alternatives that a candidate's
+  fits made alike on every fold of the first repeat is kept by the other repeats
   (``reuse_fold_choices``; :meth:`LinkModel.for_other_folds`): a rotational candidate
-  refines in them only the start (joint or position-led) the first fold kept.
+  then refines only that start (joint or position-led). The first repeat, whose
+  held-out log-likelihoods the paired comparisons read, always makes its own choices.
 - Likelihood: the model's ``log_likelihood(method="max")`` (Eq. 5, default) or
   ``method="mc"`` (Eq. 2, Monte Carlo over the latent range), selectable; both include
   the outlier term of :mod:`vision_artic.learning.models.base`.
@@ -142,8 +143,9 @@ class SelectionConfig:
         Choose an LLE/GP candidate's embedding once per pair, reused by every fold and
         by the final model.
     reuse_fold_choices : bool
-        Let the cross-validation folds after the first keep the choices the first fold's
-        fit made (:meth:`LinkModel.for_other_folds`: a rotational candidate's start).
+        Let the repeats of the cross-validation after the first keep the choices all
+        folds of the first made alike (:meth:`LinkModel.for_other_folds`: a rotational
+        candidate's start).
     cv_gp_restarts : int or None
         GP optimiser restarts of the LLE/GP candidates in cross-validation (None: the
         model's default, 1); the final model keeps the default. 0 (default) changed no
@@ -419,6 +421,7 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
     positions = make_model(type_name, dof, dataclasses.replace(config, position_only=True))
     held, held_pos = np.full(n, np.nan), np.full(n, np.nan)
     nll, pen, ep, er, k = [], [], [], [], []
+    first_repeat = []
     for f, (train, test) in enumerate(splits):
         train = _fit_subset(type_name, train, config, cv=True)
         model = clone(proto)
@@ -448,8 +451,10 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
             res.failed = "non-finite log-likelihood"
             logger.info("candidate %s (d=%d) skipped: %s", type_name, dof, res.failed)
             return res
-        if f == 0 and config.reuse_fold_choices:
-            proto = proto.for_other_folds(model)
+        if f < config.folds and config.reuse_fold_choices:
+            first_repeat.append(model)
+            if f == config.folds - 1:
+                proto = proto.for_other_folds(first_repeat)
         if f < config.folds:  # the first repeat holds every observation out once
             held[test], held_pos[test] = ll, positions.log_obs(e_p, e_r)
         n_params = model.effective_n_params()

@@ -262,3 +262,28 @@ def test_copy_numbering_keeps_each_copy_on_its_track():
     assert n.numbers(6, 7, _quads((60, 98), (300, 300), (600, 400))) == [257, 507, 7]
     # other ids are numbered on their own
     assert n.numbers(6, 8, _quads((100, 100))) == [8]
+
+
+def test_snapshot_resolves_to_the_same_tracks_while_tracking_goes_on():
+    """A MarkerTracker's snapshot (what live hands its learning process) finishes into the
+    tracks finish() gives at that moment, pickled or not, and later frames do not leak in."""
+    import pickle
+
+    from vision_artic.render import default_camera, render_markers_image
+    from vision_artic.tracking.config import TrackConfig
+    from vision_artic.tracking.track import MarkerTracker
+
+    cam = default_camera()
+    tracker = MarkerTracker(cam.intrinsics, TrackConfig(marker_size_m=0.06), kind="video")
+    for i in range(12):
+        T = pose((0.05 * np.sin(i / 3), 0.0, 1.0), (15 + i, 10, 5 * i))
+        image = render_markers_image(cam, [(1, 0.06, T)], supersample=2, seed=i)
+        tracker.add_frame(i, i / 30, image)
+        if i == 7:
+            snap, at_7 = tracker.snapshot(), tracker.finish()
+    assert snap.last_frame == 7 and len(at_7) == 8
+    for tracks in (snap.finish(), pickle.loads(pickle.dumps(snap)).finish()):
+        assert np.array_equal(tracks.frame, at_7.frame)
+        assert np.allclose(tracks.position, at_7.position)
+        assert np.allclose(tracks.quat_xyzw, at_7.quat_xyzw)
+    assert len(tracker.finish()) == 12

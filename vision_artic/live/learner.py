@@ -28,6 +28,7 @@ from vision_artic.learning.kinematics import KinematicModel
 from vision_artic.learning.learn import LearnConfig
 from vision_artic.parts import GroupingConfig, RigidPartGrouping
 from vision_artic.tracking.config import TrackConfig
+from vision_artic.tracking.track import TrackSnapshot
 
 log = logging.getLogger(__name__)
 
@@ -87,9 +88,10 @@ def _init_worker() -> None:
     import vision_artic.parts  # noqa: F401
 
 
-def _learn_in_worker(tracks: Tracks, job: LearnJob) -> tuple[KinematicModel | None, str | None]:
+def _learn_in_worker(snapshot: TrackSnapshot, job: LearnJob
+                     ) -> tuple[KinematicModel | None, str | None]:
     try:
-        return learn_from_tracks(tracks, job), None
+        return learn_from_tracks(snapshot.finish(), job), None
     except VisionArticError as exc:  # too few frames or parts yet: not a failure
         return None, str(exc)
 
@@ -125,14 +127,15 @@ class BackgroundLearner:
         """A learn is running."""
         return self._pending is not None and not self._pending.ready()
 
-    def submit(self, tracks: Tracks, frame: int) -> bool:
-        """Start learning on ``tracks`` (the poses up to ``frame``); False (and counted in
-        :attr:`skipped`) when the previous learn still runs or its result was not taken."""
+    def submit(self, snapshot: TrackSnapshot) -> bool:
+        """Start learning on the tracker's observations so far (resolved into tracks in
+        the worker); False (and counted in :attr:`skipped`) when the previous learn still
+        runs or its result was not taken."""
         if self._pending is not None:
             self.skipped += 1
             return False
-        self._frame = frame
-        self._pending = self._pool.apply_async(_learn_in_worker, (tracks, self.job))
+        self._frame = snapshot.last_frame
+        self._pending = self._pool.apply_async(_learn_in_worker, (snapshot, self.job))
         return True
 
     def poll(self) -> tuple[int, KinematicModel | None, str | None] | None:

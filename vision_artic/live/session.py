@@ -244,8 +244,7 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
             if now >= next_learn and stats.frames_tracked:
                 next_learn = now + config.update_every_s
                 if not learner.busy and len(tracker):
-                    tracks = tracker.finish()
-                    learner.submit(tracks, int(tracks.frame.max()))
+                    learner.submit(tracker.snapshot())
                 else:
                     learner.skipped += 1
     except KeyboardInterrupt:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import sys
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +57,13 @@ class _Collector:
         self.err: list[np.ndarray] = []
         self.corners: list[np.ndarray] = []
         self.ambiguity: list[float] = []
+
+    def copy(self) -> _Collector:
+        """The observations so far (the lists copied; their arrays are never changed)."""
+        other = _Collector()
+        for name, value in vars(self).items():
+            setattr(other, name, list(value))
+        return other
 
     def add(self, frame: int, t: float, marker: int, cand, corners: np.ndarray) -> None:
         self.frame.append(frame)
@@ -153,6 +161,22 @@ class _CopyNumbering:
         return [marker + int(k) * self.n_ids for k in copy]
 
 
+@dataclass
+class TrackSnapshot:
+    """A :class:`MarkerTracker`'s observations at one moment, picklable, to be resolved
+    into tracks elsewhere (``live`` resolves them in its learning process, so the
+    tracking thread does not pay the ambiguity resolution, which grows with the run)."""
+
+    observations: _Collector
+    config: TrackConfig
+    source: str
+    last_frame: int
+
+    def finish(self) -> Tracks:
+        """The tracks of these observations (as :meth:`MarkerTracker.finish`)."""
+        return self.observations.finish(self.config, self.source)
+
+
 class MarkerTracker:
     """Frame-by-frame tracking state: feed images with :meth:`add_frame`, then :meth:`finish`.
 
@@ -244,6 +268,13 @@ class MarkerTracker:
     def finish(self) -> Tracks:
         """All observations so far with the ambiguity resolved along each track."""
         return self._collector.finish(self.config, self.source)
+
+    def snapshot(self) -> TrackSnapshot:
+        """The observations so far, to :meth:`TrackSnapshot.finish` later or elsewhere
+        (a copy of the lists: microseconds; the tracker goes on)."""
+        frames = self._collector.frame
+        return TrackSnapshot(self._collector.copy(), self.config, self.source,
+                             int(frames[-1]) if frames else -1)
 
 
 def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackConfig,

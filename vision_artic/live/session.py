@@ -36,6 +36,7 @@ from vision_artic.live.learner import BackgroundLearner, LearnJob, parts_from_tr
 from vision_artic.live.source import LiveSource, SourceLost
 from vision_artic.parts import GroupingConfig
 from vision_artic.pipeline import video_grouping_config
+from vision_artic.progress import frame_bar
 from vision_artic.recording.live import VIEWER_MODES
 from vision_artic.tracking.config import TrackConfig
 
@@ -200,7 +201,7 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
     growth: list[tuple[int, KinematicModel]] = []
     times: list[float] = []
     stopped, lost = "end", None
-    bar = _progress_bar(config.progress, src.n_frames if not src.drops else None)
+    bar = frame_bar("live", src.n_frames if not src.drops else None, config.progress)
     t_start = time.perf_counter()
     next_learn = t_start + config.update_every_s
     last_model: KinematicModel | None = None
@@ -272,16 +273,6 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
     if lost is not None:
         raise SourceLost(f"{lost}; wrote what was recorded to {outdir}")
     return result
-
-
-def _progress_bar(progress: bool | None, total: int | None):
-    if progress is None:
-        progress = sys.stderr.isatty()
-    if not progress:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, unit="frame", desc="live", file=sys.stderr, dynamic_ncols=True)
 
 
 def _write_outputs(source: str, intrinsics: CameraIntrinsics, outdir: Path, tracks: Tracks,

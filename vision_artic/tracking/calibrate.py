@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import logging
 import os
-import sys
 from dataclasses import dataclass
 
 import cv2
@@ -27,6 +26,7 @@ from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.dictionaries import get_dictionary
 from vision_artic.errors import VisionArticError
 from vision_artic.io.video import open_frames
+from vision_artic.progress import frame_bar
 from vision_artic.tracking.config import CalibrationConfig
 
 log = logging.getLogger(__name__)
@@ -228,13 +228,7 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
     detectors = [cv2.aruco.CharucoDetector(b) for b in boards]
     views: list[list[tuple[int, np.ndarray, np.ndarray]]] = [[] for _ in boards]
     size = None
-    if progress is None:
-        progress = sys.stderr.isatty()
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=frames.n_frames, unit="frame", desc="calibrate", file=sys.stderr,
-                   dynamic_ncols=True)
+    bar = frame_bar("calibrate", frames.n_frames, progress)
     for i, _, image in frames:
         if bar is not None:
             bar.update(1)

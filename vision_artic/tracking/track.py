@@ -15,7 +15,6 @@ their image positions from frame to frame.
 from __future__ import annotations
 
 import logging
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +29,7 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import view_angles
 from vision_artic.io.tracks import write_tracks
 from vision_artic.io.video import open_frames
+from vision_artic.progress import frame_bar
 from vision_artic.tracking.config import TrackConfig
 from vision_artic.tracking.detect import Detections, detect_markers, make_detector
 from vision_artic.tracking.poses import (
@@ -316,13 +316,7 @@ def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackC
             f"{source}: frames are {frames.width}x{frames.height} but the calibration is for "
             f"{intrinsics.width}x{intrinsics.height}; use the calibration of this camera mode")
     tracker = MarkerTracker(intrinsics, config, kind=frames.kind, source=str(source))
-    if progress is None:
-        progress = sys.stderr.isatty()
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=frames.n_frames, unit="frame", desc="track", file=sys.stderr,
-                   dynamic_ncols=True)
+    bar = frame_bar("track", frames.n_frames, progress)
     try:
         for i, t, image in frames:
             det, _ = tracker.add_frame(i, t, image)

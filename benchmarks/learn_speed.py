@@ -12,9 +12,11 @@ installed; ``none`` skips it). Each row gives the 1-minute load average when it 
 (the machine is shared), wall-clock seconds of both, the speed-up, CPU seconds of the
 new code (its worker processes included), the wall-clock seconds of the new code's two
 stages (the pairs' model selection, ``score_pairs``, and the search for loops over the
-graph of pairs, ``select_structure``, "-" where the code has none), and whether the two
-selected the same links (parent, child, type, dof), with a digest of the new code's
-links.
+graph of pairs, ``select_structure``, "-" where the code has none), whether the two
+selected the same tree links (parent, child, type, dof), with a digest of the new code's,
+and how many links the new code added to close loops (its loop search: every part of
+these tracks follows the same motion u(t), so the parts are coupled and a loop through
+two moving parts can lower the mechanism's DOF).
 Targets (2 cores): 4 parts x 1000 frames under 2 s, 16 parts x 1000 frames under 40 s.
 
     python benchmarks/learn_speed.py [--fast] [--sizes PxF,...] [--jobs N]
@@ -87,8 +89,14 @@ t0, c0 = time.perf_counter(), os.times()
 model = learn_tracks(tracks, config)
 wall, c1 = time.perf_counter() - t0, os.times()
 cpu = sum(c1[:4]) - sum(c0[:4])
-links = sorted([lk.parent, lk.child, lk.type, lk.dof] for lk in model.links)
-print(json.dumps({"wall": wall, "cpu": cpu, "links": links, "stages": stages,
+# the tree's links (what both versions choose) and the links closing loops (the loop
+# search of newer code; the benchmark's parts all follow one motion, so its tree links
+# are coupled and it may close loops between them)
+links = sorted([lk.parent, lk.child, lk.type, lk.dof] for lk in model.links
+               if not getattr(lk, "loop", False))
+loops = sorted([lk.parent, lk.child, lk.type, lk.dof] for lk in model.links
+               if getattr(lk, "loop", False))
+print(json.dumps({"wall": wall, "cpu": cpu, "links": links, "loops": loops, "stages": stages,
                   "package": os.path.dirname(vision_artic.__file__)}))
 """
 
@@ -168,8 +176,8 @@ def main() -> int:
                 if args.links:
                     for name, r in (("baseline", old), ("new", new)):
                         if r:
-                            print(f"{n_parts}x{n_frames} {lik} {name}: {r['links']}",
-                                  file=sys.stderr)
+                            print(f"{n_parts}x{n_frames} {lik} {name}: {r['links']}, loops "
+                                  f"{r.get('loops', [])}", file=sys.stderr)
                 row = [f"{n_parts} x {n_frames}", lik, n_pairs, f"{load:.1f}"]
                 if old:
                     row += [f"{old['wall']:.1f}", f"{new['wall']:.1f}",
@@ -182,14 +190,15 @@ def main() -> int:
                           for k in ("score_pairs", "select_structure")),
                         f"{new['wall'] / n_pairs:.2f}",
                         ("yes" if old['links'] == new['links'] else "NO") if old else "-",
-                        hashlib.sha1(repr(new["links"]).encode()).hexdigest()[:8]]
+                        hashlib.sha1(repr(new["links"]).encode()).hexdigest()[:8],
+                        len(new.get("loops", []))]
                 rows.append(row)
                 print(f"{n_parts} parts x {n_frames} frames ({lik}) done", file=sys.stderr,
                       flush=True)
     ref = args.baseline_ref if base else "none"
     head = ["parts x frames", "likelihood", "pairs", "load", f"baseline {ref} [s]", "new [s]",
             "speed-up", "new cpu [s]", "new pairs [s]", "new structure [s]", "new s/pair",
-            "same selection", "links (new)"]
+            "same tree links", "links (new)", "loop links (new)"]
     print(table(rows, head))
     return 0
 

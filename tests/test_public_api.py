@@ -53,3 +53,7 @@ def test_readme_example_through_one_import(tmp_path, rng):
     assert [lk.type for lk in model.links] == ["rotational"]
     q, root_T_part = model.sample_configurations(5, random_state=0)
     assert root_T_part[model.links[0].child].shape == (5, 4, 4)
+    assert model.dof == 1 and not model.links[0].loop
+    urdf = tmp_path / "object.urdf"
+    vision_artic.write_urdf(urdf, vision_artic.urdf_model(model, "object"))
+    assert 'type="revolute"' in urdf.read_text()

@@ -18,6 +18,7 @@ import logging
 import multiprocessing as mp
 import os
 import signal
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from vision_artic.core.camera import CameraIntrinsics
@@ -127,13 +128,14 @@ class BackgroundLearner:
         """A learn is running."""
         return self._pending is not None and not self._pending.ready()
 
-    def submit(self, snapshot: TrackSnapshot) -> bool:
-        """Start learning on the tracker's observations so far (resolved into tracks in
-        the worker); False (and counted in :attr:`skipped`) when the previous learn still
-        runs or its result was not taken."""
+    def submit(self, snapshot: Callable[[], TrackSnapshot]) -> bool:
+        """Start learning on the tracker's observations so far (``snapshot()``, taken only
+        when the learn starts; resolved into tracks in the worker); False (and counted in
+        :attr:`skipped`) when the previous learn still runs or its result was not taken."""
         if self._pending is not None:
             self.skipped += 1
             return False
+        snapshot = snapshot()
         self._frame = snapshot.last_frame
         self._pending = self._pool.apply_async(_learn_in_worker, (snapshot, self.job))
         return True

@@ -244,10 +244,8 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
                         stream.log_model(f, times[f], model)
             if now >= next_learn and stats.frames_tracked:
                 next_learn = now + config.update_every_s
-                if not learner.busy and len(tracker):
-                    learner.submit(tracker.snapshot())
-                else:
-                    learner.skipped += 1
+                if len(tracker):
+                    learner.submit(tracker.snapshot)
     except KeyboardInterrupt:
         stopped = "interrupted"
     except SourceLost as exc:

@@ -23,7 +23,7 @@ from vision_artic.batch.inputs import BatchJob
 from vision_artic.batch.record import cached_row, keep_earlier_folders, settings_of
 from vision_artic.batch.summary import SummaryRow, write_summary
 from vision_artic.batch.task import job_config, process_job
-from vision_artic.errors import VisionArticError
+from vision_artic.errors import VisionArticError, first_line
 from vision_artic.pipeline import ProcessConfig
 
 log = logging.getLogger(__name__)
@@ -180,6 +180,6 @@ def _row(fut, job: BatchJob) -> SummaryRow:
                           "run (killed, or over its memory limit)", name=job.name)
     except Exception as exc:  # a bug on this video: reported, the others go on
         log.error("%s: internal error", job.video, exc_info=exc)
-        first = str(exc).splitlines()[0] if str(exc) else ""
+        first = first_line(exc, "")
         return SummaryRow(job.video, "failed", name=job.name,
                           error=f"internal error: {type(exc).__name__}: {first}".rstrip(": "))

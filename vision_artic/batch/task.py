@@ -9,7 +9,7 @@ from pathlib import Path
 from vision_artic.batch.inputs import BatchJob
 from vision_artic.batch.record import settings_of, write_record
 from vision_artic.batch.summary import SummaryRow
-from vision_artic.errors import VisionArticError
+from vision_artic.errors import VisionArticError, first_line
 from vision_artic.pipeline import ProcessConfig
 
 
@@ -51,7 +51,7 @@ def process_job(job: BatchJob, outdir: str, config: ProcessConfig, calib: str) -
         res = process_video(job.video, intrinsics, folder, config)
     except VisionArticError as exc:
         return SummaryRow(job.video, "error", seconds=round(time.perf_counter() - t0, 2),
-                          error=str(exc).splitlines()[0] if str(exc) else type(exc).__name__,
+                          error=first_line(exc),
                           name=job.name)
     row = SummaryRow.from_model(job.video, job.name, res.model, frames,
                                 time.perf_counter() - t0)

@@ -20,7 +20,7 @@ import numpy as np
 import pyarrow as pa
 
 from vision_artic.core.tracks import Tracks
-from vision_artic.errors import VisionArticError
+from vision_artic.errors import VisionArticError, first_line
 from vision_artic.io.tracks import BASE_COLUMNS, QUAT_COLUMNS, write_tracks
 from vision_artic.recording import schema
 from vision_artic.recording.schema import (
@@ -65,7 +65,7 @@ def _open(path: str | os.PathLike) -> tuple[Any, Any, Any]:
             reader = RrdReader(path)
             recordings = reader.recordings()
         except (RuntimeError, ValueError, OSError) as exc:
-            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            msg = first_line(exc)
             msg = msg.removeprefix(f"Failed to read RRD file at {path}: ")
             what = ("the recording is truncated" if "exceeds file size" in msg
                     else "not a readable rerun recording (.rrd), or truncated")

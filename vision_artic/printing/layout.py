@@ -16,13 +16,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 from PIL import Image
 
-from vision_artic.core.dictionaries import get_dictionary
 from vision_artic.errors import VisionArticError
 from vision_artic.printing.page import Page
+from vision_artic.render.markers import dictionary_size, marker_texture, modules_per_side
 
 #: Paper sizes (width, height) in metres, portrait.
 PAPER_SIZES_M = {"a4": (0.210, 0.297), "letter": (0.2159, 0.2794)}
@@ -84,10 +83,9 @@ def _check_dpi(dpi: float) -> None:
         raise VisionArticError(f"--dpi must be between 72 and 2400, got {dpi:g}")
 
 
-def _marker_bits(dictionary: cv2.aruco.Dictionary, marker_id: int) -> np.ndarray:
+def _marker_bits(dictionary: str, marker_id: int) -> np.ndarray:
     """(n, n) uint8 modules of a marker, its one-module black border included."""
-    n = int(dictionary.markerSize) + 2
-    return cv2.aruco.generateImageMarker(dictionary, int(marker_id), n, borderBits=1)
+    return marker_texture(dictionary, marker_id, 0)[..., 0]
 
 
 def _frame(page: Page, lines: list[str]) -> None:
@@ -130,10 +128,9 @@ def marker_pages(ids: list[int], dictionary: str, size_m: float, paper: str = "a
         under one module, or a marker that does not fit the paper (the message says the
         largest size that fits).
     """
-    d = get_dictionary(dictionary)
     paper_m = paper_size(paper)
     _check_dpi(dpi)
-    n_dict = int(d.bytesList.shape[0])
+    n_dict = dictionary_size(dictionary)
     if not ids:
         raise VisionArticError("print markers: no marker ids given (--ids, e.g. 0-7)")
     bad = [i for i in ids if not 0 <= i < n_dict]
@@ -144,7 +141,7 @@ def marker_pages(ids: list[int], dictionary: str, size_m: float, paper: str = "a
         raise VisionArticError(f"--quiet-zone must be at least 1 module, got {quiet_modules}")
     if not size_m > 0:
         raise VisionArticError(f"--size must be positive, got {size_m:g} m")
-    n_mod = int(d.markerSize) + 2
+    n_mod = modules_per_side(dictionary)
     quiet = quiet_modules * size_m / n_mod
     cell = size_m + 2 * quiet
     label_m = float(np.clip(cell / 14, LABEL_MIN_M, LABEL_MAX_M))
@@ -179,7 +176,7 @@ def marker_pages(ids: list[int], dictionary: str, size_m: float, paper: str = "a
             r, c = divmod(k, cols)
             x = x_start + c * (cell_w + GAP_M) + (cell_w - cell) / 2 + quiet
             y = y_start + r * (cell_h + GAP_M) + quiet
-            page.modules(_marker_bits(d, marker_id), x, y, size_m)
+            page.modules(_marker_bits(dictionary, marker_id), x, y, size_m)
             cx = x + size_m / 2
             page.text(cx, y + size_m + quiet + 0.3 * label_m,
                       f"id {marker_id}  {size_m * 1000:g} mm", label_m, "ma")
@@ -213,8 +210,7 @@ def board_page(squares: tuple[int, int], square_m: float, marker_m: float, dicti
     paper_m = paper_size(paper)
     _check_dpi(dpi)
     cols, rows = config.squares
-    d = board.getDictionary()
-    n_mod = int(d.markerSize) + 2
+    n_mod = modules_per_side(dictionary)
     rim = max(marker_m / n_mod, 0.003)          # white border around the board
     bw, bh = cols * square_m + 2 * rim, rows * square_m + 2 * rim
     caption_m = 1.4 * TEXT_M
@@ -239,7 +235,8 @@ def board_page(squares: tuple[int, int], square_m: float, marker_m: float, dicti
     for corners, marker_id in zip(obj, ids, strict=True):
         tl = np.asarray(corners, dtype=np.float64).reshape(4, 3)[0]
         with_marker.add((int(tl[0] // square_m), int(tl[1] // square_m)))
-        page.modules(_marker_bits(d, int(marker_id)), x0 + tl[0], y0 + tl[1], marker_m)
+        page.modules(_marker_bits(dictionary, int(marker_id)), x0 + tl[0], y0 + tl[1],
+                     marker_m)
     for r in range(rows):
         for c in range(cols):
             if (c, r) not in with_marker:

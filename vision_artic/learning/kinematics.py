@@ -216,8 +216,7 @@ class KinematicModel:
                          weights=weights, sigma=sigma,
                          position_only=bool(m0 is not None and m0.position_only))
 
-    def _q_by_link(self, theta: np.ndarray) -> dict[str, np.ndarray]:
-        mech = self.mechanism()
+    def _q_by_link(self, theta: np.ndarray, mech: Mechanism) -> dict[str, np.ndarray]:
         return {(lk.name if lk.loop else lk.child):
                 theta[:, mech.slices[frozenset((lk.parent, lk.child))]] for lk in self.links}
 
@@ -272,22 +271,22 @@ class KinematicModel:
                 lo, hi = lk.latent_range[:, 0], lk.latent_range[:, 1]
                 q_by_link[lk.child] = lo + rng.random((n, lk.dof)) * (hi - lo)
             return q_by_link, self.predict_part_poses(q_by_link)
-        theta = self._sample_closed(n, rng)
-        return self._q_by_link(theta), self.mechanism().part_poses(theta)
-
-    def _ranges(self) -> np.ndarray:
         mech = self.mechanism()
+        theta = self._sample_closed(n, rng, mech)
+        return self._q_by_link(theta, mech), mech.part_poses(theta)
+
+    def _ranges(self, mech: Mechanism) -> np.ndarray:
         out = np.zeros((mech.n_latent, 2))
         for lk in self.links:
             out[mech.slices[frozenset((lk.parent, lk.child))]] = lk.latent_range
         return out
 
-    def _sample_closed(self, n: int, rng: np.random.Generator, rounds: int = 20
-                       ) -> np.ndarray:
-        """(n, n_latent) closed configurations, see :meth:`sample_configurations`."""
-        mech = self.mechanism()
+    def _sample_closed(self, n: int, rng: np.random.Generator, mech: Mechanism,
+                       rounds: int = 20) -> np.ndarray:
+        """(n, n_latent) closed configurations of ``mech`` (this model's
+        :meth:`mechanism`), see :meth:`sample_configurations`."""
         rank = mech.n_latent - int(self.dof)
-        ranges = self._ranges()
+        ranges = self._ranges(mech)
         width = ranges[:, 1] - ranges[:, 0]
         lo, hi = ranges[:, 0] - 0.05 * width - 1e-9, ranges[:, 1] + 0.05 * width + 1e-9
         mid = ranges.mean(axis=1)[None]
@@ -324,7 +323,7 @@ class KinematicModel:
             theta, _ = mech.fit_configurations(
                 {p: check_transforms(poses[p]) for p in mech.parts},
                 rank=mech.n_latent - int(self.dof))
-            return self._q_by_link(theta)
+            return self._q_by_link(theta, mech)
         out = {}
         for lk in self.links:
             if lk.dof:

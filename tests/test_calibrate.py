@@ -177,3 +177,31 @@ def test_video_examined_at_most_max_frames(tmp_path):
                             max_frames=6)
     assert res.n_candidates == 6 and all(f % 3 == 0 for f in res.frames)
     assert abs(res.intrinsics.fx / 900 - 1) < 0.02
+
+
+def test_frame_step_yields_every_kth_frame_unchanged(tmp_path):
+    """FrameSource.step (calibrate's frame spacing on a long video): the frames yielded
+    are the same as when reading every frame, for a video and for an image folder."""
+    import cv2
+    import numpy as np
+
+    from vision_artic.io.video import open_frames
+    from vision_artic.render.video import VideoWriter
+
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(10)]
+    writer = VideoWriter(tmp_path / "v.mp4", 64, 48, 30.0)
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for k, img in enumerate(images):
+        writer.write(img)
+        cv2.imwrite(str(folder / f"{k:03d}.png"), img)
+    writer.close()
+    for src in (tmp_path / "v.mp4", folder):
+        every = {i: img for i, _, img in open_frames(src)}
+        frames = open_frames(src)
+        frames.step = 3
+        got = list(frames)
+        assert [i for i, _, _ in got] == [0, 3, 6, 9]
+        for i, t, img in got:
+            assert np.array_equal(img, every[i]) and t == i / frames.fps

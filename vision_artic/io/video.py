@@ -56,6 +56,9 @@ class FrameSource:
         The image files, in order (empty for a video).
     prefetch : int
         Frames decoded ahead in a background thread (0: decode in the caller's thread).
+    step : int
+        Yield every ``step``-th frame only (indices 0, step, 2 step, ...); the frames
+        between are grabbed without being converted (a video) or not read (images).
     """
 
     path: str
@@ -66,6 +69,7 @@ class FrameSource:
     height: int | None = None
     files: list[str] = field(default_factory=list)
     prefetch: int = 2
+    step: int = 1
 
     def __len__(self) -> int:
         return int(self.n_frames or 0)
@@ -78,9 +82,8 @@ class FrameSource:
             yield from make()
 
     def _iter_images(self) -> Iterator[tuple[int, float, np.ndarray]]:
-        for i, f in enumerate(self.files):
-            img = _read_image(f)
-            yield i, i / self.fps, img
+        for i in range(0, len(self.files), max(int(self.step), 1)):
+            yield i, i / self.fps, _read_image(self.files[i])
 
     def _iter_video(self) -> Iterator[tuple[int, float, np.ndarray]]:
         cap = cv2.VideoCapture(self.path)
@@ -88,7 +91,13 @@ class FrameSource:
             raise VisionArticError(f"{self.path}: cannot open the video")
         i = 0
         try:
+            step = max(int(self.step), 1)
             while True:
+                if i % step:
+                    if not cap.grab():
+                        break
+                    i += 1
+                    continue
                 ok, frame = cap.read()
                 if not ok or frame is None:
                     break

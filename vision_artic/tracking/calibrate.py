@@ -220,9 +220,8 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
     if max_frames < 1:
         raise VisionArticError(f"max_frames must be at least 1, got {max_frames}")
     frames = open_frames(source)
-    step = 1
     if frames.kind == "video" and frames.n_frames:
-        step = -(-int(frames.n_frames) // int(max_frames))
+        frames.step = -(-int(frames.n_frames) // int(max_frames))
     legacies = [False, True] if config.legacy is None else [bool(config.legacy)]
     boards = [make_board(config, lg) for lg in legacies]
     detectors = [cv2.aruco.CharucoDetector(b) for b in boards]
@@ -231,9 +230,7 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
     bar = frame_bar("calibrate", frames.n_frames, progress)
     for i, _, image in frames:
         if bar is not None:
-            bar.update(1)
-        if i % step:
-            continue
+            bar.update(i + 1 - bar.n)  # frames read so far, those skipped included
         gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
         if size is None:
             size = (gray.shape[1], gray.shape[0])

@@ -1,4 +1,4 @@
-"""Progress bars of the long loops (tracking, calibration, live): tqdm on stderr."""
+"""Progress bars of the long loops (tracking, calibration, live, batch): tqdm on stderr."""
 
 from __future__ import annotations
 
@@ -6,8 +6,9 @@ import sys
 from typing import Any
 
 
-def frame_bar(desc: str, total: int | None, enabled: bool | None = None) -> Any | None:
-    """A tqdm bar over frames on stderr, or None when off.
+def frame_bar(desc: str, total: int | None, enabled: bool | None = None, *,
+              unit: str = "frame", initial: int = 0) -> Any | None:
+    """A tqdm bar over frames (or other ``unit``) on stderr, or None when off.
 
     Parameters
     ----------
@@ -17,6 +18,10 @@ def frame_bar(desc: str, total: int | None, enabled: bool | None = None) -> Any 
         Frames expected (None: unknown, e.g. a camera).
     enabled : bool or None
         On or off; None: on only when stderr is a terminal.
+    unit : str
+        What is counted.
+    initial : int
+        Counted already (e.g. videos a resumed batch skips).
     """
     if enabled is None:
         enabled = sys.stderr.isatty()
@@ -24,4 +29,5 @@ def frame_bar(desc: str, total: int | None, enabled: bool | None = None) -> Any 
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="frame", desc=desc, file=sys.stderr, dynamic_ncols=True)
+    return tqdm(total=total, initial=initial, unit=unit, desc=desc, file=sys.stderr,
+                dynamic_ncols=True)

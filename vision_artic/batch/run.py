@@ -15,7 +15,6 @@ import collections
 import contextlib
 import logging
 import os
-import sys
 import uuid
 from pathlib import Path
 
@@ -25,6 +24,7 @@ from vision_artic.batch.summary import SummaryRow, write_summary
 from vision_artic.batch.task import job_config, process_job
 from vision_artic.errors import VisionArticError, first_line
 from vision_artic.pipeline import ProcessConfig
+from vision_artic.progress import frame_bar
 
 log = logging.getLogger(__name__)
 
@@ -80,14 +80,13 @@ def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessCo
         return rows
 
     from distributed import as_completed
-    from tqdm import tqdm
 
     with contextlib.ExitStack() as stack:
         stack.enter_context(_quiet_dask())
-        bar = stack.enter_context(tqdm(
-            total=len(jobs), initial=len(jobs) - len(todo), unit="video", desc="batch",
-            file=sys.stderr, disable=not (sys.stderr.isatty() if progress is None
-                                          else progress)))
+        bar = frame_bar("batch", len(jobs), progress, unit="video",
+                        initial=len(jobs) - len(todo))
+        if bar is not None:
+            stack.callback(bar.close)
         try:
             client = _client(stack, scheduler,
                              workers or min(os.cpu_count() or 1, len(todo)), memory_limit)
@@ -109,8 +108,9 @@ def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessCo
                 i = index[fut]
                 rows[i] = _row(fut, jobs[i])
                 write_summary(outdir, rows)
-                bar.set_postfix_str(f"{jobs[i].name}: {rows[i].status}")
-                bar.update()
+                if bar is not None:
+                    bar.set_postfix_str(f"{jobs[i].name}: {rows[i].status}")
+                    bar.update()
                 top_up()
         except KeyboardInterrupt:  # closing the client and cluster cancels the rest
             _interrupted(rows, todo, outdir)

@@ -66,11 +66,10 @@ def urdf_xml(urdf: UrdfModel) -> str:
 def write_urdf(path: str | os.PathLike, urdf: UrdfModel) -> None:
     """Write ``urdf`` as a URDF file, atomically; VisionArticError naming ``path`` when it
     cannot be written."""
-    text = urdf_xml(urdf)
     if Path(path).is_dir():
         raise VisionArticError(f"{path}: is a directory; give the URDF file to write")
     try:
-        write_text_atomic(path, text)
+        write_text_atomic(path, urdf_xml(urdf))
     except OSError as exc:
         raise VisionArticError(f"{path}: cannot write the URDF ({exc.strerror})") from None
 

@@ -6,7 +6,9 @@ How a frame is made (exact for planes):
    texture to a *supersampled undistorted* canvas by its exact homography
    ``K_ss [r1 r2 t] A`` (``A`` maps texels to metres on the plane, ``K_ss`` is the
    camera's K scaled by the supersampling factor and shifted to the canvas), with
-   ``cv2.warpPerspective`` (nearest texel, restricted to the quad's bounding box).
+   ``cv2.warpPerspective`` (restricted to the quad's bounding box): bilinear from the
+   texture magnified to about two samples a texel, so that edges inside the texture
+   land at their true sub-sample position; the quad's outline is nearest-sample.
    Occlusion is a per-pixel depth test on inverse depth, which is affine in the
    pixel coordinates for a plane; markers carry a small depth bias so that they win
    over the face they are printed on. Back-facing quads are not drawn.
@@ -167,6 +169,9 @@ class Rasterizer:
                          interpolation=cv2.INTER_LINEAR)[s:s + h * s, s:s + w * s]
         self.map1, self.map2 = cv2.convertMaps(np.ascontiguousarray(big), None,
                                                cv2.CV_16SC2)
+        # magnified textures by (id of the texture, factor); the texture is kept too, so
+        # that its id cannot be reused while cached
+        self._texture_cache: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
     @property
     def supersampled_size(self) -> tuple[int, int]:
@@ -209,6 +214,26 @@ class Rasterizer:
             return None
         return x0, y0, x1, y1
 
+    def _magnified(self, q: Quad, bounds: tuple[int, int, int, int]) -> np.ndarray:
+        """``q.texture`` with each texel repeated k x k times (nearest), k such that a
+        texel covers at most about two canvas samples (so the bilinear ramp at an edge
+        is at most two samples wide), at most 4096 texels a side."""
+        tex = q.texture
+        th, tw = tex.shape[:2]
+        x0, y0, x1, y1 = bounds
+        footprint = max((x1 - x0) / tw, (y1 - y0) / th)  # canvas samples per texel, about
+        k = int(np.clip(np.ceil(footprint / 2.0), 1, max(1, 4096 // max(th, tw))))
+        if k == 1:
+            return tex
+        key = (id(tex), k)
+        hit = self._texture_cache.get(key)
+        if hit is None or hit[0] is not tex:
+            if len(self._texture_cache) > 256:
+                self._texture_cache.clear()
+            hit = (tex, np.repeat(np.repeat(tex, k, axis=0), k, axis=1))
+            self._texture_cache[key] = hit
+        return hit[1]
+
     def _draw_quad(self, canvas: Canvas, q: Quad) -> None:
         bounds = self.quad_bounds(q)
         if bounds is None:
@@ -224,7 +249,7 @@ class Rasterizer:
         n = R[:, 2]
         d = float(n @ t)                       # plane: n . X = d in the camera frame
         hw, hh = q.width_m / 2.0, q.height_m / 2.0
-        tex = q.texture
+        tex = self._magnified(q, bounds)
         th, tw = tex.shape[:2]
         # texel (a, b) -> plane (x, y): texel centres at integers, edges at -0.5 and tw-0.5
         A = np.array([[q.width_m / tw, 0.0, q.width_m / tw * 0.5 - hw],
@@ -234,9 +259,20 @@ class Rasterizer:
         H = np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1.0]]) @ H
         H_inv = np.linalg.inv(H)               # ROI pixel -> texel, in double precision
         w, h = x1 - x0, y1 - y0
-        warped = cv2.warpPerspective(tex, H_inv, (w, h),
+        # Colours bilinear from the magnified texture: an edge between texels becomes a
+        # ramp centred on its true position, so the box filter of the resolve step puts
+        # it there at any sub-sample phase. Nearest texels would snap every edge to the
+        # sample grid (half a sample off at worst, the same along a whole axis-aligned
+        # edge: 0.2 px median corner error at supersample 2). The quad's own outline
+        # (alpha, nearest) stays on the sample grid; markers' edges lie inside their
+        # quiet zone.
+        flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+        warped = cv2.warpPerspective(tex, H_inv, (w, h), flags=flags,
+                                     borderMode=cv2.BORDER_REPLICATE)
+        inside = cv2.warpPerspective(tex[..., 3], H_inv, (w, h),
                                      flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                                     borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0, 0))
+                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        warped[..., 3] = inside
         # inverse depth of the (biased) plane at each sample: affine in the pixel coords
         g = n @ self.K_ss_inv / (d + q.depth_bias_m)
         inv_z = np.add.outer((g[1] * np.arange(y0, y1) + g[2]).astype(np.float32),

@@ -50,7 +50,7 @@ from scipy.linalg import qr
 
 from vision_artic.core.part_tracks import PartTracks
 from vision_artic.geometry import invert, relative, rotation_angle, vee_antisym
-from vision_artic.learning.models import LINK_MODELS
+from vision_artic.learning.models import LINK_MODELS, single_blas_thread
 from vision_artic.learning.models.base import LinkModel
 from vision_artic.learning.models.selection import (
     SelectionConfig,
@@ -80,48 +80,72 @@ RANK_FRAMES = 30
 _FD_STEP = 1e-4
 #: Iterations of :func:`batched_levenberg_marquardt` at most.
 MAX_ITERATIONS = 30
+#: Most rows (frames times finite-difference steps) one call of a residual function
+#: evaluates (bounds the memory of the stacked poses to a few tens of MB).
+MAX_ROWS = 8192
+
+
+def _rows_in_chunks(fun, x: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``fun(x, rows)`` evaluated at most :data:`MAX_ROWS` rows at a time."""
+    if len(x) <= MAX_ROWS:
+        return fun(x, rows)
+    return np.vstack([fun(x[s:s + MAX_ROWS], rows[s:s + MAX_ROWS])
+                      for s in range(0, len(x), MAX_ROWS)])
+
+
+def forward_differences(fun, x: np.ndarray, rows: np.ndarray, r: np.ndarray,
+                        step: np.ndarray | float) -> np.ndarray:
+    """Jacobians (m, R, D) of ``fun`` at the rows x (m, D) of the problems ``rows`` (m,),
+    whose residuals are r (m, R): forward differences of ``step`` (scalar or (D,)) per
+    column, the D steps of every row evaluated in one call of ``fun``."""
+    m, D = x.shape
+    if D == 0 or m == 0:
+        return np.zeros((m, r.shape[1], D))
+    h = np.broadcast_to(np.asarray(step, dtype=np.float64), (D,))
+    X = x[None, :, :] + h[:, None, None] * np.eye(D)[:, None, :]  # (D, m, D)
+    F = _rows_in_chunks(fun, X.reshape(D * m, D), np.tile(rows, D)).reshape(D, m, -1)
+    return np.moveaxis((F - r[None]) / h[:, None, None], 0, -1)
 
 
 def batched_levenberg_marquardt(fun, x0: np.ndarray, max_iter: int = MAX_ITERATIONS,
                                 step: float = 1e-6, tol: float = 1e-9) -> np.ndarray:
-    """Minimise ``sum(fun(x)[i] ** 2)`` for every row i of x independently.
+    """Minimise ``sum(r[i] ** 2)`` for every row i of x independently.
 
     The configurations of different frames do not interact, so each frame's small
     problem (a few latents) is solved by its own Levenberg-Marquardt iteration, all
-    frames at once: ``fun`` maps x (n, D) to residuals (n, R); the Jacobian is taken by
-    forward differences of ``step`` (D + 1 calls a step); a row stops moving once its
-    cost falls by less than ``tol`` relatively. (``scipy.optimize.least_squares`` sees
-    one problem of n * D unknowns and solves its block-diagonal system by LSMR, about
-    5x slower here.)
+    frames at once: ``fun(x, rows)`` maps the rows x (m, D) of the problems ``rows``
+    (m,), indices into the n rows of x0, to their residuals r (m, R); the Jacobian is
+    taken by forward differences of ``step`` (:func:`forward_differences`: the D steps
+    of all rows still moving in one call); a row stops moving once its cost falls by
+    less than ``tol`` relatively. (``scipy.optimize.least_squares`` sees one problem of
+    n * D unknowns and solves its block-diagonal system by LSMR, about 5x slower here.)
     """
     x = np.array(x0, dtype=np.float64)
     n, D = x.shape
-    r = fun(x)
+    r = _rows_in_chunks(fun, x, np.arange(n))
     cost = np.sum(r * r, axis=1)
     lam = np.full(n, 1e-3)
     active = np.ones(n, dtype=bool)
     for _ in range(max_iter):
-        if not active.any():
+        act = np.flatnonzero(active)
+        if not len(act):
             break
-        J = np.empty(r.shape + (D,))
-        for k in range(D):
-            xk = x.copy()
-            xk[:, k] += step
-            J[:, :, k] = (fun(xk) - r) / step
+        J = forward_differences(fun, x[act], act, r[act], step)
         A = np.einsum("nrd,nre->nde", J, J)
-        g = np.einsum("nrd,nr->nd", J, r)
-        damp = lam[:, None] * (np.diagonal(A, axis1=1, axis2=2) + 1e-12)
+        g = np.einsum("nrd,nr->nd", J, r[act])
+        damp = lam[act, None] * (np.diagonal(A, axis1=1, axis2=2) + 1e-12)
         A[:, np.arange(D), np.arange(D)] += damp
         dx = -np.linalg.solve(A, g[..., None])[..., 0]
-        dx[~active] = 0.0
-        r_new = fun(x + dx)
+        r_new = _rows_in_chunks(fun, x[act] + dx, act)
         c_new = np.sum(r_new * r_new, axis=1)
-        better = c_new < cost
-        done = better & (cost - c_new <= tol * np.maximum(cost, 1e-30))
-        x[better] += dx[better]
-        r[better], cost[better] = r_new[better], c_new[better]
-        lam = np.where(better, lam * 0.3, lam * 10.0)
-        active &= ~done & (lam < 1e6) & (np.max(np.abs(dx), axis=1) > 1e-10)
+        c_old = cost[act]
+        better = c_new < c_old
+        done = better & (c_old - c_new <= tol * np.maximum(c_old, 1e-30))
+        moved = act[better]
+        x[moved] += dx[better]
+        r[moved], cost[moved] = r_new[better], c_new[better]
+        lam[act] = np.where(better, lam[act] * 0.3, lam[act] * 10.0)
+        active[act] = ~done & (lam[act] < 1e6) & (np.max(np.abs(dx), axis=1) > 1e-10)
     return x
 
 
@@ -219,19 +243,6 @@ class Mechanism:
             scale += list(np.where(w > 1e-9, w, 1.0))
         #: (n_latent,) each latent's observed range (radians or metres; 1 if none)
         self.latent_scale = np.asarray(scale, dtype=np.float64)
-        # the last two (latents, poses) of each edge's forward: a finite-difference step
-        # changes one edge's latents, the others' poses are reused
-        self._forward_cache: dict[frozenset, list[tuple[np.ndarray, np.ndarray]]] = {}
-
-    def _forward(self, e: Edge, q: np.ndarray) -> np.ndarray:
-        slots = self._forward_cache.setdefault(e.key, [])
-        for q_seen, T in slots:
-            if q_seen.shape == q.shape and np.array_equal(q_seen, q):
-                return T
-        T = e.model.forward(q)
-        slots.insert(0, (q.copy(), T))
-        del slots[2:]
-        return T
 
     # -- kinematics ------------------------------------------------------------------
     def part_poses(self, theta: np.ndarray) -> dict[str, np.ndarray]:
@@ -241,7 +252,7 @@ class Mechanism:
         n = len(theta)
         out = {self.root: np.broadcast_to(np.eye(4), (n, 4, 4)).copy()}
         for parent, child, e in self.tree:
-            T = self._forward(e, theta[:, self.slices[e.key]])
+            T = e.model.forward(theta[:, self.slices[e.key]])
             out[child] = out[parent] @ e.oriented(T, parent)
         return out
 
@@ -265,7 +276,7 @@ class Mechanism:
         out = []
         for e in self.loops:
             via_tree = relative(poses[e.a], poses[e.b])
-            via_link = self._forward(e, theta[:, self.slices[e.key]])
+            via_link = e.model.forward(theta[:, self.slices[e.key]])
             out.append(self._noise_vec(invert(via_link) @ via_tree))
         return np.hstack(out)
 
@@ -273,14 +284,10 @@ class Mechanism:
         """(n, n_closure, n_latent) derivative of :meth:`closure` with respect to the
         range-scaled latents (noise units per whole observed range)."""
         theta = np.atleast_2d(theta)
-        c0 = self.closure(theta)
-        J = np.empty((len(theta), c0.shape[1], self.n_latent))
-        for k in range(self.n_latent):
-            h = _FD_STEP * self.latent_scale[k]
-            th = theta.copy()
-            th[:, k] += h
-            J[:, :, k] = (self.closure(th) - c0) / _FD_STEP
-        return J
+        rows = np.arange(len(theta))
+        J = forward_differences(lambda th, _: self.closure(th), theta, rows,
+                                self.closure(theta), _FD_STEP * self.latent_scale)
+        return J * self.latent_scale
 
     def constraint_rank(self, theta: np.ndarray) -> int:
         """Rank of the loop closure at configurations theta (n, n_latent): the median
@@ -332,13 +339,13 @@ class Mechanism:
         movers = [p for p in self.parts if p != self.root]
         obs_inv = {p: invert(root_T[p]) for p in movers}
 
-        def residuals(x: np.ndarray) -> np.ndarray:
+        def residuals(x: np.ndarray, rows: np.ndarray) -> np.ndarray:
             theta = x * self.latent_scale
             pred = self.part_poses(theta)
-            res = [self._noise_vec(obs_inv[p] @ pred[p]) for p in movers]
+            res = [self._noise_vec(obs_inv[p][rows] @ pred[p]) for p in movers]
             if basis is not None:
                 c = self.closure(theta, pred)
-                res.append(CLOSURE_WEIGHT * np.einsum("nrc,nc->nr", basis, c))
+                res.append(CLOSURE_WEIGHT * np.einsum("nrc,nc->nr", basis[rows], c))
             return np.hstack(res)
 
         with np.errstate(all="ignore"):
@@ -390,17 +397,17 @@ class Mechanism:
         basis = self._bases(theta_start, rank)
         scale = self.latent_scale[dep]
 
-        def residuals(x: np.ndarray) -> np.ndarray:
-            theta = theta_start.copy()
+        def residuals(x: np.ndarray, rows: np.ndarray) -> np.ndarray:
+            theta = theta_start[rows]
             theta[:, dep] = x * scale
-            return np.einsum("nrc,nc->nr", basis, self.closure(theta))
+            return np.einsum("nrc,nc->nr", basis[rows], self.closure(theta))
 
         with np.errstate(all="ignore"):
             x = batched_levenberg_marquardt(residuals, theta_start[:, dep] / scale,
                                             max_iter=3 * MAX_ITERATIONS, tol=1e-14)
         out = theta_start.copy()
         out[:, dep] = x * scale
-        return out, np.linalg.norm(residuals(x), axis=1)
+        return out, np.linalg.norm(residuals(x, np.arange(n)), axis=1)
 
 
 # ---------------------------------------------------------------------------------------
@@ -554,6 +561,7 @@ def _connected(keys: frozenset, parts: list[str]) -> bool:
     return nx.is_connected(G)
 
 
+@single_blas_thread()
 def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str, str]],
                      config: SelectionConfig, root: str) -> StructureResult:
     """The mechanism of lowest whole-graph cost, searched greedily from the tree.

@@ -357,20 +357,32 @@ class LleGpLink(LinkModel):
 
     def effective_n_params(self) -> float:
         """k_M of Eq. 8's penalty: the larger of ``n_params_`` and the GP's effective
-        degrees of freedom m tr(K_f (K_f + (s^2 + alpha) I)^-1), m = number of outputs
-        (``n_params_`` alone if the eigenvalues cannot be computed)."""
+        degrees of freedom m tr(K_f (K_f + s I)^-1), m = number of outputs, s the GP's
+        noise level plus its ``alpha`` (``n_params_`` alone if it cannot be computed).
+
+        The trace is ``n - s tr(K^-1)`` with K = K_f + s I the matrix the GP factored
+        (its Cholesky factor ``L_``, so ``tr(K^-1) = ||L^-1||_F^2``): a triangular inverse
+        instead of an eigendecomposition of K_f, the same value to rounding. Cached per
+        fit (the whole-graph search asks again for every mechanism a link is part of).
+        """
         self._check_fitted_gp()
-        k = float(self.n_params_)
         gp = self.gp_
+        cached = getattr(self, "_k_eff_cache", None)
+        if cached is not None and cached[0] is gp:
+            return cached[1]
+        k = float(self.n_params_)
         try:
-            kern = gp.kernel_
-            X = gp.X_train_
-            noise = float(kern.k2.noise_level) + float(np.mean(np.atleast_1d(gp.alpha)))
-            lam = np.clip(np.linalg.eigvalsh(kern.k1(X)), 0.0, None)
+            s = float(gp.kernel_.k2.noise_level) + float(np.mean(np.atleast_1d(gp.alpha)))
+            L_inv, info = lapack.dtrtri(gp.L_, lower=1)
+            if info != 0:
+                raise np.linalg.LinAlgError("singular GP Cholesky factor")
             m = gp.y_train_.shape[1] if gp.y_train_.ndim == 2 else 1
-            return max(k, float(m * np.sum(lam / (lam + noise))))
-        except (ValueError, np.linalg.LinAlgError):
-            return k
+            trace = len(gp.L_) - s * float(np.sum(np.tril(L_inv) ** 2))
+            value = max(k, float(m * trace))
+        except (ValueError, AttributeError, np.linalg.LinAlgError):
+            value = k
+        self._k_eff_cache = (gp, value)
+        return value
 
     def _prepare(self, parent_T_child: np.ndarray) -> tuple[np.ndarray, int, int]:
         """Features of the inliers, centred (n_in, m); d; the base neighbourhood size."""

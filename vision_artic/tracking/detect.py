@@ -292,7 +292,8 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector,
         if hints is not None:
             seeds = np.concatenate([seeds, np.asarray(hints, np.float64).reshape(-1, 4, 2)])
         seeds = seeds[_sides(seeds) >= min_side]
-        found = _rescue_in_crops(gray, (detector.default, detector.wide), seeds, found,
+        found = _rescue_in_crops(gray, ((detector.default, 1), (detector.wide, 1),
+                                        (detector.default, CROP_UPSCALE)), seeds, found,
                                  min_side)
     if detector.second is not None:
         if detector.default is not None:
@@ -320,6 +321,13 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector,
 #: real sheet video of the test data); the smallest real tag OpenCV's defaults read in the
 #: test data has 1.34 px per cell.
 MIN_CELL_PX = 1.25
+
+#: The factor a crop around a seed quad is enlarged by (bilinear) for OpenCV's defaults
+#: once they and the wide windows read nothing in it as it is. OpenCV does not decode
+#: markers of about 1.2-2 px per cell (10-18 px sides: a 6 cm tag at 3 m, or at 1.5 m
+#: seen 65-73 degrees off its line of sight) that AprilTag 3 reads; in the enlarged crop
+#: it reads 13 of 15 such markers of the rendered tracking scenes (x3: 11 of 15).
+CROP_UPSCALE = 2
 
 #: Corners (n, 4, 2) float64 pixels, ids (n,) int64, confidences (n,) float64.
 _Found = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -365,7 +373,8 @@ def _union(found: _Found, more: _Found) -> _Found:
     return tuple(np.concatenate([a, b[new]]) for a, b in zip(found, more, strict=True))
 
 
-def _rescue_in_crops(gray: np.ndarray, detectors: tuple[cv2.aruco.ArucoDetector | None, ...],
+def _rescue_in_crops(gray: np.ndarray,
+                     detectors: tuple[tuple[cv2.aruco.ArucoDetector | None, int], ...],
                      seeds: np.ndarray, found: _Found, min_side: float,
                      pad_px: float = 12.0) -> _Found:
     """``found`` plus what ``detectors`` find in a crop around each seed quad not found yet.
@@ -373,8 +382,9 @@ def _rescue_in_crops(gray: np.ndarray, detectors: tuple[cv2.aruco.ArucoDetector 
     Parameters
     ----------
     gray : ndarray of shape (h, w), uint8
-    detectors : tuple of cv2.aruco.ArucoDetector or None
-        Tried in turn in each crop until one finds a new marker (None: skipped).
+    detectors : tuple of (cv2.aruco.ArucoDetector or None, int)
+        Each detector with the factor the crop is enlarged by for it (bicubic; 1: as
+        is), tried in turn in each crop until one finds a new marker (None: skipped).
     seeds : ndarray of shape (k, 4, 2)
         Quads (pixels) that may hold a marker.
     found : _Found
@@ -397,11 +407,14 @@ def _rescue_in_crops(gray: np.ndarray, detectors: tuple[cv2.aruco.ArucoDetector 
         if x1 - x0 < 8 or y1 - y0 < 8:
             continue
         crop = np.ascontiguousarray(gray[y0:y1, x0:x1])
-        for detector in detectors:
+        for detector, scale in detectors:
             if detector is None:
                 continue
-            c, ids, conf = _as_arrays(*detector.detectMarkersWithConfidence(crop)[:3])
-            c = c + np.array([x0, y0], np.float64)
+            image = crop if scale == 1 else cv2.resize(crop, None, fx=scale, fy=scale,
+                                                       interpolation=cv2.INTER_CUBIC)
+            c, ids, conf = _as_arrays(*detector.detectMarkersWithConfidence(image)[:3])
+            # the centre of pixel j of the enlarged crop is at (j + 0.5) / scale - 0.5
+            c = (c + 0.5) / scale - 0.5 + np.array([x0, y0], np.float64)
             big = _sides(c) >= min_side
             n = len(found[1])
             found = _union(found, (c[big], ids[big], conf[big]))

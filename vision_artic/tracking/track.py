@@ -194,8 +194,9 @@ class MarkerTracker:
     config : TrackConfig
         Validated here (:class:`VisionArticError` when inconsistent).
     kind : str
-        ``"video"`` (consecutive frames: the last frame's quads are detection hints and
-        rejected candidates are searched only while there are none) or ``"images"``.
+        ``"video"`` (consecutive frames: rejected candidates are searched only while the
+        last frame gave no quads) or ``"images"``. Either way the last quad of every
+        track seen within ``config.max_gap_frames`` frames is a detection hint.
     source : str
         The input's name, for messages and the tracks' ``source``.
     """
@@ -211,7 +212,9 @@ class MarkerTracker:
                                       allowed_ids=config.tracked_ids(), intrinsics=intrinsics)
         self._collector = _Collector()
         self._copies = _CopyNumbering(self.detector.n_ids, config.max_gap_frames)
-        self._previous = None  # the last frame's quads: hints for the detector
+        self._previous = None  # the last frame's quads
+        # reported marker number -> (frame last seen, its quad (4, 2)): hints for the detector
+        self._last_quads: dict[int, tuple[int, np.ndarray]] = {}
 
     def __len__(self) -> int:
         """Observations kept so far."""
@@ -244,16 +247,24 @@ class MarkerTracker:
                 f"{self.source}: frame {i} is {image.shape[1]}x{image.shape[0]} but the "
                 f"calibration is for {intr.width}x{intr.height}")
         previous = self._previous
+        # a track lost for a few frames is looked for where it was last seen: a marker at
+        # the edge of readability (a grazing view, 2 px a cell) comes and goes, and is
+        # read in a crop when the whole image's pass misses it
+        self._last_quads = {k: (f, q) for k, (f, q) in self._last_quads.items()
+                            if i - f <= self.config.max_gap_frames}
+        hints = np.array([q for _, q in self._last_quads.values()]).reshape(-1, 4, 2)
         # around the first pass's rejected candidates: in every image of a folder; in
         # a video only while the last frame gave no quads to look around (the cost of
         # every frame, 15% of the detection time, is more than the speed budget)
-        det = detect_markers(image, self.detector, hints=previous, search_rejected=(
+        det = detect_markers(image, self.detector, hints=hints, search_rejected=(
             self.kind != "video" or previous is None or len(previous) == 0))
         self._previous = det.corners
         numbers = det.ids.copy()
         for m in np.unique(det.ids):
             idx = np.flatnonzero(det.ids == m)
             numbers[idx] = self._copies.numbers(i, int(m), det.corners[idx])
+        self._last_quads.update((int(k), (i, q)) for k, q in zip(numbers, det.corners,
+                                                                 strict=True))
         poses: dict[int, np.ndarray] = {}
         for mid, number, corners in zip(det.ids, numbers, det.corners, strict=True):
             size = self.config.size_of(int(mid))

@@ -27,8 +27,13 @@ decoded frames.
 
 Per method: detection rate (of the markers in view, facing the camera within 75 deg),
 median and 90th percentile position (mm) and orientation (deg) error, flips (> 10 deg).
+Every clip is encoded at x264 crf 26 (the shipped videos' setting, about 1-2 Mbit/s at
+720p here, less than a phone records); a second table encodes ``--codec-scenes`` at
+``--codec-crfs`` as well, with each clip's bit rate: near head-on, where a degree is a few
+hundredths of a pixel on the corners, the codec's corner bias sets the accuracy.
 
     python benchmarks/track_accuracy.py [--frames 60] [--scenes frontal,cabinet]
+        [--codec-scenes frontal,cabinet] [--codec-crfs 14,20]
 """
 
 from __future__ import annotations
@@ -47,6 +52,7 @@ from vision_artic.parts.fusion import fuse_part_poses
 from vision_artic.parts.grouping import RigidPartGrouping, group_markers
 from vision_artic.pipeline import video_grouping_config
 from vision_artic.render import Rasterizer, default_camera, render_markers_image
+from vision_artic.render.settings import DEFAULT_CRF
 from vision_artic.render.video import VideoWriter, read_video_frames
 from vision_artic.sim.scenes_tracking import SCENES
 from vision_artic.tracking.config import DetectorConfig, TrackConfig
@@ -58,17 +64,21 @@ from vision_artic.tracking.track import MarkerTracker
 #: reversed (measured on frontal renders).
 AT_T_MARKER = np.diag([-1.0, 1.0, -1.0])
 FLIP_DEG = 10.0
+#: Bit rate (Mbit/s) of each rendered clip, by (scene, crf).
+BITRATES: dict[tuple[str, int], float] = {}
 
 Poses = dict[tuple[int, int], np.ndarray]  # (frame, marker) -> cam_T_marker
 
 
-def render_clip(cam, scene, n_frames: int, workdir: Path) -> tuple[list, Poses, set]:
-    """Decoded H.264 frames, the true poses, and the (frame, marker) keys in view."""
+def render_clip(cam, scene, n_frames: int, workdir: Path, crf: int = DEFAULT_CRF
+                ) -> tuple[list, Poses, set]:
+    """Decoded H.264 frames (x264 at ``crf``), the true poses, and the (frame, marker)
+    keys in view."""
     rast = Rasterizer(cam, 2)
     truth: Poses = {}
     in_view = set()
-    path = workdir / f"{scene.name}.mp4"
-    writer = VideoWriter(path, cam.width, cam.height, cam.fps)
+    path = workdir / f"{scene.name}_crf{crf}.mp4"
+    writer = VideoWriter(path, cam.width, cam.height, cam.fps, crf=crf)
     for i in range(n_frames):
         markers = scene.markers(i, n_frames)
         writer.write(render_markers_image(cam, markers, supersample=2, noise=1.5, seed=i,
@@ -80,6 +90,7 @@ def render_clip(cam, scene, n_frames: int, workdir: Path) -> tuple[list, Poses, 
             if inside and view_angles(T[None])[0] < np.deg2rad(75):
                 in_view.add((i, m))
     writer.close()
+    BITRATES[(scene.name, crf)] = path.stat().st_size * 8 / (n_frames / cam.fps) / 1e6
     return read_video_frames(path), truth, in_view
 
 
@@ -229,11 +240,45 @@ def score(est: Poses, truth: Poses, in_view: set) -> list:
             f"{np.median(dr):.3f}", f"{np.percentile(dr, 90):.2f}", int(np.sum(dr > FLIP_DEG))]
 
 
+def codec_quality(cam, args, workdir: Path) -> list:
+    """Rows of ours, ours cv, (true) parts smooth and AprilTag 3's better setting for the
+    ``--codec-scenes`` at each ``--codec-crfs``: how much the codec sets the accuracy."""
+    names = [n for n in args.codec_scenes.split(",") if n]
+    rows = []
+    for name in names:
+        scene = SCENES[name]
+        for crf in [int(c) for c in args.codec_crfs.split(",") if c]:
+            frames, truth, in_view = render_clip(cam, scene, args.frames, workdir, crf)
+            size = scene.size
+            tracks = run_ours(frames, cam, size)
+            at3 = {d: run_apriltag(frames, cam, d, size)[0] for d in (2, 1)}
+            scored = {f"at3-d{d}": score(est, truth, in_view) for d, est in at3.items()}
+            best = min(scored, key=lambda k: float(scored[k][3]) if scored[k][3] != "-"
+                       else np.inf)
+            methods = {best: scored[best],
+                       "ours": score(tracks_to_poses(tracks), truth, in_view),
+                       "ours cv": score(tracks_to_poses(run_ours(frames, cam, size, "cv")),
+                                        truth, in_view),
+                       "parts smooth": score(run_parts(tracks, cam, size, smooth=True),
+                                             truth, in_view)}
+            if scene.bodies:
+                groups = true_grouping(scene, truth, tracks.markers)
+                methods["true parts smooth"] = score(
+                    run_parts(tracks, cam, size, True, groups), truth, in_view)
+            for method, sc in methods.items():
+                rows.append([name, crf, f"{BITRATES[(name, crf)]:.1f}", method] + sc)
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--scenes", default=",".join(SCENES),
                     help=f"comma-separated, of {', '.join(SCENES)}")
+    ap.add_argument("--codec-scenes", default="frontal,cabinet",
+                    help="scenes also encoded at each --codec-crfs ('' for none)")
+    ap.add_argument("--codec-crfs", default="14,20",
+                    help=f"x264 crf values for --codec-scenes (the main table: {DEFAULT_CRF})")
     args = ap.parse_args()
     cam = default_camera()
     rows, notes = [], []
@@ -264,10 +309,19 @@ def main() -> None:
                 methods[f"oracle {sigma:g}"] = run_oracle(truth, in_view, cam, size, sigma, 0)
             for method, est in methods.items():
                 rows.append([name, method] + score(est, truth, in_view))
+        codec_rows = codec_quality(cam, args, Path(tmp))
     print(table(rows, ["scene", "method", "det%", "pos med", "p90", "rot med", "p90",
                        "flips"]))
     print("(position mm, orientation deg; flips: orientation off by more than "
-          f"{FLIP_DEG:g} deg)")
+          f"{FLIP_DEG:g} deg; every clip x264 crf {DEFAULT_CRF}, "
+          + ", ".join(f"{n} {BITRATES[(n, DEFAULT_CRF)]:.1f}"
+                      for n in args.scenes.split(",")) + " Mbit/s)")
+    if codec_rows:
+        print()
+        print(table(codec_rows, ["scene", "crf", "Mbit/s", "method", "det%", "pos med", "p90",
+                                 "rot med", "p90", "flips"]))
+        print("(the same clips encoded at other x264 qualities: lower crf, more bits, "
+              "corners nearer the truth)")
     for note in notes:
         print(note)
 

@@ -125,10 +125,10 @@ def test_not_a_recording_exits_2(tmp_path, capsys):
     assert "not found" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("keep", [0.3, 0.97, -1])
+@pytest.mark.parametrize("keep", [0.3, 0.97])
 def test_truncated_recording_exits_2(process_rrd, tmp_path, capsys, keep):
     data = process_rrd.read_bytes()
-    n = len(data) - 1 if keep == -1 else int(len(data) * keep)
+    n = int(len(data) * keep)
     cut = tmp_path / "cut.rrd"
     cut.write_bytes(data[:n])
     assert main(["inspect", str(cut), "--tracks", str(tmp_path / "t.csv")]) == 2
@@ -136,6 +136,20 @@ def test_truncated_recording_exits_2(process_rrd, tmp_path, capsys, keep):
     assert "cut.rrd" in err and "truncated" in err
     assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "t.csv").exists()
+
+
+def test_recording_without_footer_is_read_whole(process_rrd, tmp_path, capsys, caplog):
+    """A recording whose writer stopped after its last whole message (``rerun --save``
+    interrupted; here the footer's last byte cut off) is read as a stream, with a
+    warning: the same tracks as the intact file."""
+    whole, cut = tmp_path / "whole.csv", tmp_path / "cut.csv"
+    assert main(["inspect", str(process_rrd), "--tracks", str(whole)]) == 0
+    data = process_rrd.read_bytes()
+    footerless = tmp_path / "stopped.rrd"
+    footerless.write_bytes(data[:-1])
+    assert main(["inspect", str(footerless), "--tracks", str(cut)]) == 0
+    assert "no footer" in caplog.text
+    assert cut.read_text() == whole.read_text()
 
 
 def test_recording_without_tracks(tmp_path):

@@ -11,6 +11,7 @@ contract's tracks CSV. Paths and archetype names: :mod:`vision_artic.recording.s
 from __future__ import annotations
 
 import json
+import logging
 import os
 import warnings
 from pathlib import Path
@@ -36,6 +37,10 @@ MARKERS_PATH = stored(schema.MARKERS)
 MODEL_PATH = stored(schema.MODEL)
 SUMMARY_PATH = stored(schema.SUMMARY)
 FRAME = schema.FRAME_TIMELINE
+
+log = logging.getLogger(__name__)
+#: Footer-less recordings already warned about in this process (each is opened often).
+_WARNED_NO_FOOTER: set[Path] = set()
 
 
 def _info(name: str) -> str:
@@ -70,14 +75,20 @@ def _open(path: str | os.PathLike) -> tuple[Any, Any, Any]:
             what = ("the recording is truncated" if "exceeds file size" in msg
                     else "not a readable rerun recording (.rrd), or truncated")
             raise VisionArticError(f"{path}: {what} ({msg})") from None
-    if any("no footer" in str(w.message) for w in caught):
-        raise VisionArticError(
-            f"{path}: the recording has no footer: it is truncated (or was written by an "
-            "interrupted process); record it again")
     if not recordings:
         raise VisionArticError(f"{path}: the .rrd file holds no recording (only a blueprint?)")
     try:
-        store = reader.store(store=recordings[0])
+        if any("no footer" in str(w.message) for w in caught):
+            # what `rerun --save` leaves when it is stopped, or a writer that was
+            # interrupted after its last whole message: no index, but every message
+            # there (a message cut short fails above); read it all eagerly
+            if path not in _WARNED_NO_FOOTER:
+                _WARNED_NO_FOOTER.add(path)
+                log.warning("%s: the recording has no footer (its writer was stopped); "
+                            "read as a stream", path)
+            store = reader.stream(store=recordings[0]).collect()
+        else:
+            store = reader.store(store=recordings[0])
     except (RuntimeError, ValueError) as exc:
         raise VisionArticError(f"{path}: cannot open the recording ({exc})") from None
     return reader, recordings[0], store

@@ -37,7 +37,7 @@ from vision_artic.live.source import LiveSource, SourceLost
 from vision_artic.parts import GroupingConfig
 from vision_artic.pipeline import video_grouping_config
 from vision_artic.progress import frame_bar
-from vision_artic.recording.live import VIEWER_MODES
+from vision_artic.recording.live import check_viewer
 from vision_artic.tracking.config import TrackConfig
 
 log = logging.getLogger(__name__)
@@ -84,11 +84,7 @@ class LiveConfig:
         if not (np.isfinite(self.update_every_s) and self.update_every_s > 0):
             raise VisionArticError(f"update_every_s must be a positive number of seconds, "
                                    f"got {self.update_every_s!r}")
-        if self.viewer not in VIEWER_MODES:
-            raise VisionArticError(f"viewer must be one of {', '.join(VIEWER_MODES)}, "
-                                   f"got {self.viewer!r}")
-        if self.viewer == "connect" and not self.connect_url:
-            raise VisionArticError("viewer 'connect' needs connect_url (a gRPC URL)")
+        check_viewer(self.viewer, self.connect_url)
 
 
 @dataclass

@@ -49,11 +49,20 @@ def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+def check_viewer(mode: str, url: str | None = None) -> None:
+    """VisionArticError (one line) unless ``mode`` is one of :data:`VIEWER_MODES` and
+    ``connect`` comes with a gRPC ``url``."""
+    if mode not in VIEWER_MODES:
+        raise VisionArticError(f"viewer must be one of {', '.join(VIEWER_MODES)}, got {mode!r}")
+    if mode == "connect" and not url:
+        raise VisionArticError("--connect needs a viewer's gRPC URL, e.g. "
+                               "rerun+http://127.0.0.1:9876/proxy")
+
+
 def open_viewer_stream(mode: str, url: str | None = None) -> rr.RecordingStream | None:
     """A recording stream sending to the viewer of ``mode`` (see :data:`VIEWER_MODES`);
     None when the stream goes nowhere (no display with ``auto``, or ``none``)."""
-    if mode not in VIEWER_MODES:
-        raise VisionArticError(f"viewer must be one of {', '.join(VIEWER_MODES)}, got {mode!r}")
+    check_viewer(mode, url)
     if mode == "auto":
         mode = "spawn" if has_display() else "none"
     if mode == "none":
@@ -63,9 +72,6 @@ def open_viewer_stream(mode: str, url: str | None = None) -> rr.RecordingStream 
     rec.set_log_tick_enabled(False)
     bp = blueprint(has_camera=True, has_model=True)
     if mode == "connect":
-        if not url:
-            raise VisionArticError("--connect needs a viewer's gRPC URL, e.g. "
-                                   "rerun+http://127.0.0.1:9876/proxy")
         rec.set_sinks(rr.GrpcSink(url), default_blueprint=bp)
     elif mode == "spawn":
         rec.spawn(default_blueprint=bp)

@@ -28,7 +28,7 @@ import logging
 import multiprocessing as mp
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from numbers import Integral
 
@@ -48,10 +48,13 @@ from vision_artic.learning.kinematics import (
 )
 from vision_artic.learning.models import single_blas_thread
 from vision_artic.learning.models.selection import (
+    CandidateResult,
     SelectionConfig,
     SelectionResult,
     cross_validate,
+    finish_selection,
     fit_final,
+    score_candidates,
     select_model,
 )
 from vision_artic.learning.structure import select_structure
@@ -146,21 +149,49 @@ def _select_pair(T: np.ndarray, cfg: SelectionConfig) -> SelectionResult:
         return select_model(T, cfg)
 
 
+def _parametric_stage(T: np.ndarray, cfg: SelectionConfig) -> list[CandidateResult | None]:
+    """A pair's parametric candidates (:func:`score_candidates`), in a worker."""
+    with single_blas_thread():
+        return score_candidates(T, cfg, nonparametric=False)
+
+
+def _final_stage(T: np.ndarray, cfg: SelectionConfig, results: list[CandidateResult | None]
+                 ) -> SelectionResult:
+    """A pair's non-parametric candidates and its winner, given its parametric ones."""
+    with single_blas_thread():
+        return finish_selection(T, cfg, score_candidates(T, cfg, nonparametric=True,
+                                                         results=results))
+
+
 def _select_in_workers(Ts: list[np.ndarray], cfg: SelectionConfig, n_jobs: int,
                        bar: dict) -> list[SelectionResult]:
     """:func:`_select_pair` of every array of ``Ts`` in ``n_jobs`` worker processes
     (joblib's meaning: -1 = every CPU), results in the order of ``Ts``.
 
-    Forked workers where :func:`fork_workers`; else loky's, each with one BLAS thread.
+    Forked workers where :func:`fork_workers`, each pair in two tasks (its parametric
+    candidates, then the non-parametric ones and the winner, queued behind the first
+    tasks of the others as they finish): a pair's selection is mostly its LLE/GP
+    candidate, so whole pairs left one worker with a pair more than the other (4 parts:
+    five pairs of about 0.6 s and a rigid one, three against two); else loky's, each
+    pair one task, each worker with one BLAS thread.
     """
     from joblib import effective_n_jobs
     n_workers = max(1, min(len(Ts), effective_n_jobs(n_jobs)))
     if fork_workers():
-        with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork")) as pool:
-            futures = {pool.submit(_select_pair, T, cfg): i for i, T in enumerate(Ts)}
-            out: list[SelectionResult | None] = [None] * len(Ts)
-            for fut in tqdm(as_completed(futures), total=len(Ts), **bar):
-                out[futures[fut]] = fut.result()
+        out: list[SelectionResult | None] = [None] * len(Ts)
+        with (ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork")) as pool,
+              tqdm(total=len(Ts), **bar) as progress):
+            pending = {pool.submit(_parametric_stage, T, cfg): (i, False)
+                       for i, T in enumerate(Ts)}
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    i, final = pending.pop(fut)
+                    if final:
+                        out[i] = fut.result()
+                        progress.update()
+                    else:
+                        pending[pool.submit(_final_stage, Ts[i], cfg, fut.result())] = (i, True)
         return out
     from joblib import Parallel, delayed, parallel_config
     with parallel_config(backend="loky", inner_max_num_threads=1):

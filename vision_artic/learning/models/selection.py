@@ -638,39 +638,53 @@ def _simplest_within_one_se(T: np.ndarray, config: SelectionConfig,
         i_best = min(ok, key=lambda j: (results[j].cost, j))
 
 
-def select_model(parent_T_child: np.ndarray, config: SelectionConfig | None = None
-                 ) -> SelectionResult:
-    """Score every candidate on the relative poses of one pair, refit the best on all data.
+def _candidate_order(specs: list[tuple[str, int]]) -> list[int]:
+    """Indices of ``specs`` in scoring order: parametric first, then the non-parametric
+    ones, each by rising d, so each can be bounded by the best so far."""
+    return sorted(range(len(specs)),
+                  key=lambda i: (_family(specs[i][0]).nonparametric, specs[i][1], i))
 
-    Parameters
-    ----------
-    parent_T_child : ndarray of shape (n, 4, 4)
-        Relative poses Δ of the pair (child in the parent's frame), metres, in time order.
-    config : SelectionConfig, optional
 
-    Returns
-    -------
-    SelectionResult
-        ``best`` is None (and ``model`` None) when every candidate failed.
+def _best_cost(results: list[CandidateResult | None], exclude: set[int] = frozenset()
+               ) -> float:
+    ok = [r.cost for i, r in enumerate(results) if r is not None and r.ok and i not in exclude]
+    return min(ok, default=math.inf)
+
+
+def score_candidates(parent_T_child: np.ndarray, config: SelectionConfig,
+                     nonparametric: bool,
+                     results: list[CandidateResult | None] | None = None
+                     ) -> list[CandidateResult | None]:
+    """Cross-validate the parametric (or the non-parametric) candidates of
+    :func:`candidate_specs` on one pair, in :func:`select_model`'s order, each bounded by
+    the best cost so far (``prune``).
+
+    ``results`` (one entry per spec, None where not scored yet) holds the candidates
+    scored before, the parametric ones when scoring the non-parametric; a new list is
+    returned. :func:`select_model` is ``finish_selection`` of both stages in turn; the
+    learner runs the stages as separate tasks so its workers share the pairs' work
+    evenly.
     """
-    config = config or SelectionConfig()
     T = check_transforms(parent_T_child, "parent_T_child")
     specs = candidate_specs(config)
-    # parametric first, then the non-parametric ones, each by rising d, so each can be
-    # bounded by the best so far
-    order = sorted(range(len(specs)),
-                   key=lambda i: (_family(specs[i][0]).nonparametric, specs[i][1], i))
-    results: list[CandidateResult | None] = [None] * len(specs)
-
-    def best_cost(exclude: set[int] = frozenset()) -> float:
-        ok = [r.cost for i, r in enumerate(results) if r is not None and r.ok
-              and i not in exclude]
-        return min(ok, default=math.inf)
-
-    for i in order:
+    results = [None] * len(specs) if results is None else list(results)
+    for i in _candidate_order(specs):
         t, d = specs[i]
-        results[i] = cross_validate(t, d, T, config,
-                                    stop_above=best_cost() if config.prune else math.inf)
+        if _family(t).nonparametric == nonparametric:
+            results[i] = cross_validate(t, d, T, config, stop_above=_best_cost(results)
+                                        if config.prune else math.inf)
+    return results
+
+
+def finish_selection(parent_T_child: np.ndarray, config: SelectionConfig,
+                     results: list[CandidateResult]) -> SelectionResult:
+    """The winner among the scored candidates ``results`` of one pair (every spec of
+    :func:`candidate_specs` scored by :func:`score_candidates`), refitted on all data;
+    candidates pruned against a winner that does not stay are scored after all."""
+    T = check_transforms(parent_T_child, "parent_T_child")
+    specs = candidate_specs(config)
+    order = _candidate_order(specs)
+    results = list(results)
     dropped: set[int] = set()
     while True:
         ok = [i for i, r in enumerate(results) if r.ok and i not in dropped]
@@ -678,7 +692,7 @@ def select_model(parent_T_child: np.ndarray, config: SelectionConfig | None = No
             return SelectionResult(results, None, None, len(T), None)
         # a pruned candidate could only be skipped against a winner that stays: if one
         # was pruned against a cost that is no longer the best, score it after all
-        floor = best_cost(dropped)
+        floor = _best_cost(results, dropped)
         redo = [i for i, r in enumerate(results)
                 if r.pruned and r.bound < floor and r.failed is None]
         if redo:
@@ -697,3 +711,25 @@ def select_model(parent_T_child: np.ndarray, config: SelectionConfig | None = No
             dropped.add(i_best)
             continue
         return SelectionResult(results, best, model, len(T), used)
+
+
+def select_model(parent_T_child: np.ndarray, config: SelectionConfig | None = None
+                 ) -> SelectionResult:
+    """Score every candidate on the relative poses of one pair, refit the best on all data.
+
+    Parameters
+    ----------
+    parent_T_child : ndarray of shape (n, 4, 4)
+        Relative poses Δ of the pair (child in the parent's frame), metres, in time order.
+    config : SelectionConfig, optional
+
+    Returns
+    -------
+    SelectionResult
+        ``best`` is None (and ``model`` None) when every candidate failed.
+    """
+    config = config or SelectionConfig()
+    T = check_transforms(parent_T_child, "parent_T_child")
+    results = score_candidates(T, config, nonparametric=False)
+    results = score_candidates(T, config, nonparametric=True, results=results)
+    return finish_selection(T, config, results)

@@ -32,13 +32,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import cho_solve, cholesky, lapack
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning, NotFittedError
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Product, Sum, WhiteKernel
 from sklearn.manifold import LocallyLinearEmbedding
-from sklearn.neighbors import NearestNeighbors
 
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import check_transforms, make_transforms
@@ -102,7 +102,7 @@ def _denoise(F: np.ndarray, k: int, d: int) -> tuple[np.ndarray, np.ndarray]:
     """Local-PCA denoising: each point projected onto the d-dimensional affine plane
     fitted to itself and its k nearest neighbours. Returns the denoised features (n, m)
     and the neighbour indices (n, k) (without the point itself)."""
-    _, idx = NearestNeighbors(n_neighbors=k + 1).fit(F).kneighbors(F)
+    _, idx = cKDTree(F).query(F, k + 1)
     P = F[idx]  # (n, k + 1, m)
     mu = P.mean(axis=1)
     _, _, Vt = np.linalg.svd(P - mu[:, None, :], full_matrices=False)
@@ -115,7 +115,7 @@ def _latent_neighbour_error(Q: np.ndarray, F: np.ndarray, k: int) -> float:
     """Mean distance (metres) between each feature row and the mean of the features of
     its k nearest neighbours in the latent Q (itself excluded)."""
     k = min(k, len(Q) - 1)
-    _, idx = NearestNeighbors(n_neighbors=k + 1).fit(Q).kneighbors(Q)
+    _, idx = cKDTree(Q).query(Q, k + 1)
     pred = F[idx[:, 1:]].mean(axis=1)
     return float(np.mean(np.linalg.norm(F - pred, axis=1)))
 
@@ -522,7 +522,7 @@ class LleGpLink(LinkModel):
         ``max(3 median(r), median(r) + 8 · 1.4826 · MAD(r))``.
         """
         k = min(d + 2, len(F) - 1)
-        dist, _ = NearestNeighbors(n_neighbors=k + 1).fit(F).kneighbors(F)
+        dist, _ = cKDTree(F).query(F, k + 1)
         r = dist[:, k]
         med = float(np.median(r))
         mad = 1.4826 * float(np.median(np.abs(r - med)))

@@ -10,6 +10,7 @@ from test_detect import camera_720p, marker_corners_3d, pose, project
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import marker_corners, pose_errors, rotation_angle
 from vision_artic.tracking.poses import (
+    corner_noise,
     estimate_pose,
     is_valid_pose,
     resolve_ambiguity,
@@ -78,6 +79,45 @@ def test_resolution_follows_clear_evidence():
     choice = resolve_ambiguity(frames, cands, errs)
     assert np.all(choice == 0)
     assert resolve_ambiguity(frames[:0], cands[:0], errs[:0]).shape == (0,)
+
+
+def test_near_frontal_track_follows_the_better_fit():
+    """A marker swinging through nearly head-on (1.4-7.7 degrees off its line of sight),
+    sharp corners (0.03 px noise): the two solutions are within a few degrees of each
+    other near head-on, so continuity cannot tell the branches apart there; the
+    reprojection errors can, once weighed by the true corner noise."""
+    rng = np.random.default_rng(0)
+    cam = camera_720p()
+    frames = np.arange(60)
+    gt, cands, errs = [], [], []
+    for i in frames:
+        a = 6 * np.sin(2 * np.pi * i / 30)
+        T = pose((0.0, 0.0, 2.0), (a + 1.0, 0.7 * a - 1.0, i))
+        cand = estimate_pose(project(cam, T, marker_corners_3d(0.06))
+                             + rng.normal(0, 0.03, (4, 2)), 0.06, cam)
+        gt.append(T)
+        cands.append(cand.cam_T_marker)
+        errs.append(cand.reproj_err)
+    gt, cands, errs = np.array(gt), np.array(cands), np.array(errs)
+    chosen = cands[frames, resolve_ambiguity(frames, cands, errs)]
+    assert _flips(chosen, gt, thr_deg=10.0) == 0
+    # weighed as 0.5 px noise, the errors hardly count and the mirrored branch is taken
+    chosen = cands[frames, resolve_ambiguity(frames, cands, errs, sigma_px=0.5)]
+    assert _flips(chosen, gt, thr_deg=10.0) > 0
+
+
+def test_corner_noise_grows_with_image_speed():
+    frames = np.array([0, 1, 2, 10, 50])
+    quad = np.array([[0, 0], [20, 0], [20, 20], [0, 20]], np.float64)
+    shift = np.array([0.0, 0.0, 10.0, 26.0, 26.0])  # pixels along x
+    corners = quad[None] + shift[:, None, None] * np.array([1.0, 0.0])
+    sigma = corner_noise(frames, corners, sigma_px=0.1, sigma_blur=0.1, max_gap_frames=30)
+    # still to frame 1, 10 px a frame to frame 2, 2 px a frame over 8 frames to frame 10;
+    # frame 50 is too far from 10 to measure its speed
+    speed = np.array([0.0, 10.0, 10.0, 2.0, 0.0])
+    assert np.allclose(sigma, np.sqrt(0.1 ** 2 + (0.1 * speed) ** 2))
+    assert np.allclose(corner_noise(frames, corners, 0.2, 0.0), 0.2)
+    assert corner_noise(frames[:1], corners[:1], 0.1, 0.1).tolist() == [0.1]
 
 
 def test_invalid_candidates_never_chosen():

@@ -219,6 +219,8 @@ def test_prefetched_frames_match_and_stop_cleanly():
      "min_confidence"),
     (TrackConfig(marker_size_m=SIZE, dictionary="DICT_NOPE"), "unknown marker dictionary"),
     (TrackConfig(marker_size_m=SIZE, smoothing="kalman"), "unknown smoothing"),
+    (TrackConfig(marker_size_m=SIZE, sigma_px=0.0), "sigma_px"),
+    (TrackConfig(marker_size_m=SIZE, sigma_blur=-1.0), "sigma_blur"),
     (TrackConfig(), "no marker size"),
 ])
 def test_library_validates_config(sequence, config, message):

@@ -164,7 +164,19 @@ class TrackConfig:
         One of :data:`SMOOTHING`: "none" (raw observations) or "cv" (a two-sided local
         quadratic smoother along each track, its window cross-validated per track).
     sigma_px : float
-        Reprojection noise of the temporal ambiguity resolution, pixels.
+        Corner noise of a still marker in the temporal ambiguity resolution, pixels
+        (:func:`vision_artic.tracking.poses.corner_noise`). The edge-fitted corners of
+        the rendered tracking scenes are about 0.05 px off: at 0.5 px the reprojection
+        errors hardly counted, and a marker passing within a few degrees of head-on
+        followed the mirrored solution (12-16 degrees off) for 10 frames of 60, though
+        the true one fitted better in each (spread_2: 12 flips; 0 at 0.05 and 0.1 px, 2 at
+        0.2 px).
+    sigma_blur : float
+        Corner noise added per pixel per frame of the marker's image speed (motion blur).
+        0.05-0.2 kept every rendered tracking scene, the shipped videos and the real
+        sheet video free of flips; with ``sigma_px`` 0.1 and no blur term the shipped
+        yard stick had 57 (a fast segment's mirrored solution fits its blurred corners
+        better).
     sigma_rot_rad : float
         Frame-to-frame rotation scale of the ambiguity resolution, radians.
     max_gap_frames : int
@@ -183,7 +195,8 @@ class TrackConfig:
     max_reproj_err_px: float = 3.0
     max_view_angle_deg: float = 75.0
     smoothing: str = "none"
-    sigma_px: float = 0.5
+    sigma_px: float = 0.1
+    sigma_blur: float = 0.1
     sigma_rot_rad: float = 0.1
     max_gap_frames: int = 30
     fps: float | None = None
@@ -199,6 +212,11 @@ class TrackConfig:
             if not v > 0:
                 raise VisionArticError(f"marker size of id {k} must be positive, got {v}")
         _one_of("smoothing", self.smoothing, SMOOTHING)
+        if not (self.sigma_px > 0 and self.sigma_blur >= 0 and self.sigma_rot_rad > 0):
+            raise VisionArticError(
+                "ambiguity resolution noise must be positive (sigma_px, sigma_rot_rad) and "
+                f"not negative (sigma_blur), got {self.sigma_px}, {self.sigma_rot_rad} and "
+                f"{self.sigma_blur}")
         self.detector.validate()
 
     def size_of(self, marker_id: int) -> float | None:

@@ -4,9 +4,11 @@ A planar square seen by one camera has two poses that fit its corners almost equ
 well (the second is mirrored about the line of sight). :func:`estimate_pose` keeps
 both with their reprojection errors; :func:`resolve_ambiguity` picks one per
 observation along a marker's track by dynamic programming (Viterbi over the two
-choices): each choice costs its reprojection error, each step between consecutive
-observations costs the rotation change. Where the reprojection errors clearly differ
-the unary term decides; where they are ambiguous the track's continuity does.
+choices): each choice costs its reprojection error, weighed by the corner noise of
+the observation (:func:`corner_noise`: larger while the marker moves in the image,
+as motion blur biases corners), each step between consecutive observations costs the
+rotation change. Where the reprojection errors clearly differ the unary term decides;
+where they are ambiguous the track's continuity does.
 :func:`smooth_track` is an optional two-sided smoother on SE(3) (a local quadratic fit
 over a window of frames: no lag) that restarts at gaps and jumps, so it never smooths
 across a flip.
@@ -115,8 +117,48 @@ def is_valid_pose(T: np.ndarray, tol: float = 1e-6) -> np.ndarray:
     return finite & det_ok & orth & (T[..., 2, 3] > tol)
 
 
+def corner_noise(frames: np.ndarray, corners: np.ndarray, sigma_px: float = 0.1,
+                 sigma_blur: float = 0.1, max_gap_frames: int = 30) -> np.ndarray:
+    """The corner noise of each observation of one marker track, pixels.
+
+    ``sqrt(sigma_px^2 + (sigma_blur * v)^2)``, with ``v`` the marker's image speed at the
+    observation (pixels per frame): the mean displacement of its corners to the previous
+    or the next observation within ``max_gap_frames`` frames, per frame between them,
+    whichever is faster. Motion blur moves corners off the projection of any square: on
+    the rendered yard stick, a marker moving 15-20 px a frame had corners up to 2 px off,
+    and there the mirrored solution fitted them better (reprojection error 0.1-0.3
+    against 0.3-0.6 px) for 40 frames in a row.
+
+    Parameters
+    ----------
+    frames : ndarray of shape (k,), int
+        Frame indices, increasing.
+    corners : ndarray of shape (k, 4, 2)
+        Image corners of each observation, pixels.
+    sigma_px : float
+        Noise of a still marker's corners, pixels.
+    sigma_blur : float
+        Noise added per pixel per frame of image speed.
+    max_gap_frames : int
+        Observations further apart do not measure each other's speed.
+
+    Returns
+    -------
+    ndarray of shape (k,)
+    """
+    frames = np.asarray(frames)
+    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+    speed = np.zeros(len(frames))
+    if len(frames) > 1:
+        gap = np.diff(frames)
+        step = np.linalg.norm(np.diff(corners, axis=0), axis=2).mean(axis=1) / np.maximum(gap, 1)
+        step = np.where((gap > 0) & (gap <= max_gap_frames), step, 0.0)
+        speed = np.maximum(np.r_[0.0, step], np.r_[step, 0.0])
+    return np.sqrt(sigma_px ** 2 + (sigma_blur * speed) ** 2)
+
+
 def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np.ndarray,
-                      sigma_px: float = 0.5, sigma_rot_rad: float = 0.1,
+                      sigma_px: float | np.ndarray = 0.1, sigma_rot_rad: float = 0.1,
                       max_gap_frames: int = 30) -> np.ndarray:
     """Choose one of the two IPPE solutions per observation of one marker track.
 
@@ -128,8 +170,9 @@ def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np
         Both ``cam_T_marker`` solutions per observation.
     reproj_err : ndarray of shape (k, 2)
         Their RMS reprojection errors, pixels.
-    sigma_px : float
-        Corner noise, pixels: weighs the reprojection errors.
+    sigma_px : float or ndarray of shape (k,)
+        Corner noise, pixels, of every observation or of each (:func:`corner_noise`):
+        weighs the reprojection errors.
     sigma_rot_rad : float
         Expected rotation change per frame, radians: weighs continuity.
     max_gap_frames : int
@@ -143,7 +186,8 @@ def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np
     Notes
     -----
     Minimises ``sum_k u_k(s_k) + sum_k p_k(s_{k-1}, s_k)`` exactly (Viterbi), with
-    ``u = 4 e^2 / sigma_px^2`` (four corners' squared residuals) and
+    ``u = 4 e^2 / sigma_px^2`` (the eight coordinates' squared residuals over twice the
+    variance) and
     ``p = angle^2 / (sigma_rot^2 gap)`` (a random walk of the rotation).
     """
     frames = np.asarray(frames)
@@ -153,7 +197,8 @@ def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np
     e = np.asarray(reproj_err, dtype=np.float64)
     e = np.where(np.isfinite(e), e, 1e3)
     valid = is_valid_pose(candidates)  # (k, 2)
-    unary = 4.0 * e ** 2 / sigma_px ** 2
+    sigma = np.broadcast_to(np.asarray(sigma_px, dtype=np.float64), (k,))
+    unary = 4.0 * e ** 2 / sigma[:, None] ** 2
     unary = np.where(valid, unary, 1e12)
     R = np.where(valid[..., None, None], candidates[:, :, :3, :3], np.eye(3))
     cost = unary[0].copy()

@@ -33,6 +33,7 @@ from vision_artic.progress import frame_bar
 from vision_artic.tracking.config import TrackConfig
 from vision_artic.tracking.detect import Detections, detect_markers, make_detector
 from vision_artic.tracking.poses import (
+    corner_noise,
     estimate_pose,
     is_valid_pose,
     resolve_ambiguity,
@@ -83,12 +84,15 @@ class _Collector:
         marker = np.asarray(self.marker, np.int64)
         cand = np.asarray(self.cand)
         err = np.asarray(self.err)
+        corners = np.asarray(self.corners).reshape(-1, 4, 2)
         T = np.empty((len(frame), 4, 4))
         chosen_err = np.empty(len(frame))
         for m in np.unique(marker):
             idx = np.flatnonzero(marker == m)
             idx = idx[np.argsort(frame[idx], kind="stable")]
-            choice = resolve_ambiguity(frame[idx], cand[idx], err[idx], config.sigma_px,
+            sigma = corner_noise(frame[idx], corners[idx], config.sigma_px, config.sigma_blur,
+                                 config.max_gap_frames)
+            choice = resolve_ambiguity(frame[idx], cand[idx], err[idx], sigma,
                                        config.sigma_rot_rad, config.max_gap_frames)
             Tm = cand[idx, choice]
             if config.smoothing == "cv":
@@ -103,7 +107,7 @@ class _Collector:
             log.info("%d observations seen more obliquely than %.0f deg dropped",
                      int(grazing.sum()), config.max_view_angle_deg)
             ok &= ~grazing
-        corners = np.asarray(self.corners).reshape(-1, 8)
+        corners = corners.reshape(-1, 8)
         extra = {name: corners[:, j] for j, name in enumerate(CORNER_COLUMNS)}
         extra["reproj_err"] = chosen_err
         extra["ambiguity"] = np.asarray(self.ambiguity)

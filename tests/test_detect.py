@@ -230,3 +230,23 @@ def test_half_resolution_pass_in_image_pixels():
     refined = refine_corners_edge(img, c, detector.modules)
     e = corner_errors(Detections(ids, refined, np.ones(len(ids))), cam, markers)
     assert np.median(np.linalg.norm(e, axis=2)) < 0.05
+
+
+@pytest.mark.parametrize("seed, distance", [(1, 3.0), (2, 3.4)])
+def test_small_marker_read_in_an_enlarged_crop(monkeypatch, seed, distance):
+    """A 6 cm tag at 3-3.4 m seen 60 degrees off its line of sight (about 1.5 px a cell
+    across its short sides): OpenCV reads it neither in the whole image nor in a crop
+    around its last quad, but does in that crop enlarged."""
+    import vision_artic.tracking.detect as detect
+
+    cam = camera_720p()
+    T = pose((0.1, 0.05, distance), (60, 10, 20 + 7 * seed))
+    img = render_markers(cam, [(3, 0.06, T)], noise=1.5, blur=0.5, seed=seed)
+    truth = true_corners(cam, 0.06, T)
+    det = make_detector(kind="video")
+    assert 3 not in detect_markers(img, det, search_rejected=False).ids
+    found = detect_markers(img, det, hints=truth[None], search_rejected=False)
+    assert found.ids.tolist() == [3]
+    assert np.abs(found.corners[0] - truth).max() < 0.3
+    monkeypatch.setattr(detect, "CROP_UPSCALE", 1)
+    assert 3 not in detect_markers(img, det, hints=truth[None], search_rejected=False).ids

@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from test_detect import pose
+from test_detect import camera_720p, pose, render_markers
 
 from vision_artic.cli.main import main
 from vision_artic.errors import VisionArticError
@@ -15,7 +15,8 @@ from vision_artic.io.tracks import read_tracks
 from vision_artic.io.video import open_frames
 from vision_artic.render import Rasterizer, default_camera, render_markers_image
 from vision_artic.tracking.config import DetectorConfig
-from vision_artic.tracking.track import TrackConfig, _CopyNumbering, track_video
+from vision_artic.tracking.detect import detect_markers
+from vision_artic.tracking.track import MarkerTracker, TrackConfig, _CopyNumbering, track_video
 
 N_FRAMES = 16
 SIZE = 0.06
@@ -289,3 +290,21 @@ def test_snapshot_resolves_to_the_same_tracks_while_tracking_goes_on():
         assert np.allclose(tracks.position, at_7.position)
         assert np.allclose(tracks.quat_xyzw, at_7.quat_xyzw)
     assert len(tracker.finish()) == 12
+
+
+def test_lost_track_looked_for_where_it_was_last_seen():
+    """A small marker seen in frame 0, hidden in frame 1 (another marker stays in view),
+    too small for the whole image's pass in frame 2: read there around its frame-0 quad."""
+    cam = camera_720p()
+    big = (1, SIZE, pose((-0.3, 0.0, 1.0), (5, 5, 0)))
+    small = [(3, SIZE, pose((0.1, 0.05, 3.0), (60, 10, 20 + 7 * k))) for k in (0, 1)]
+    images = [render_markers(cam, [big, small[0]], noise=1.5, blur=0.5, seed=0),
+              render_markers(cam, [big], noise=1.5, blur=0.5, seed=0),
+              render_markers(cam, [big, small[1]], noise=1.5, blur=0.5, seed=1)]
+    tracker = MarkerTracker(cam, TrackConfig(marker_size_m=SIZE), kind="video")
+    seen = [tracker.add_frame(i, i / 30, img)[0].ids.tolist() for i, img in enumerate(images)]
+    assert seen == [[1, 3], [1], [1, 3]]
+    # around the last frame's quads alone it is missed
+    frame1 = detect_markers(images[1], tracker.detector)
+    assert 3 not in detect_markers(images[2], tracker.detector, hints=frame1.corners,
+                                   search_rejected=False).ids

@@ -16,8 +16,9 @@ on the image at half resolution (:data:`COARSE_WINDOW_PX`, about the full image'
 window at a quarter of its cost); still images get 3 and 23 px on the image, which read
 small blurred markers (about 20 px a side) that the half resolution cannot. No marker
 OpenCV's default ``ArucoDetector`` finds is lost: markers the first pass misses are
-looked for again with OpenCV's defaults (then with windows of 5 and 25 px) in small crops
-around the pass's rejected candidates and around the previous frame's quads (the
+looked for again with OpenCV's defaults (then with windows of 5 and 25 px, then OpenCV's
+defaults on the crop enlarged :data:`CROP_UPSCALE` times) in small crops around the
+pass's rejected candidates and around the quads where markers were seen last (the
 "hints"), and the "thorough" profile also runs OpenCV's defaults over the whole image.
 
 The detector is built from a :class:`~vision_artic.tracking.config.DetectorConfig` by
@@ -261,8 +262,8 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector,
     detector : MarkerDetector
         From :func:`make_detector`.
     hints : ndarray of shape (k, 4, 2) or None
-        Quads (pixels) where markers are expected, e.g. the previous frame's: where the
-        first pass finds none, OpenCV's defaults look again in a crop.
+        Quads (pixels) where markers are expected, e.g. where each track was last seen:
+        where the first pass finds none, OpenCV's defaults look again in a crop.
     search_rejected : bool
         Also look again around the first pass's rejected candidates (about 0.8 ms per
         720p frame of the shipped videos, 15% of the detection time: video frames with
@@ -322,11 +323,12 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector,
 #: test data has 1.34 px per cell.
 MIN_CELL_PX = 1.25
 
-#: The factor a crop around a seed quad is enlarged by (bilinear) for OpenCV's defaults
+#: The factor a crop around a seed quad is enlarged by (bicubic) for OpenCV's defaults
 #: once they and the wide windows read nothing in it as it is. OpenCV does not decode
 #: markers of about 1.2-2 px per cell (10-18 px sides: a 6 cm tag at 3 m, or at 1.5 m
 #: seen 65-73 degrees off its line of sight) that AprilTag 3 reads; in the enlarged crop
-#: it reads 13 of 15 such markers of the rendered tracking scenes (x3: 11 of 15).
+#: it reads all 20 such markers missed in the rendered tracking scenes (bilinear: 13 of
+#: 15 tried, x3 bilinear: 11 of 15).
 CROP_UPSCALE = 2
 
 #: Corners (n, 4, 2) float64 pixels, ids (n,) int64, confidences (n,) float64.

@@ -172,11 +172,12 @@ class TrackConfig:
         the true one fitted better in each (spread_2: 12 flips; 0 at 0.05 and 0.1 px, 2 at
         0.2 px).
     sigma_blur : float
-        Corner noise added per pixel per frame of the marker's image speed (motion blur).
-        0.05-0.2 kept every rendered tracking scene, the shipped videos and the real
-        sheet video free of flips; with ``sigma_px`` 0.1 and no blur term the shipped
-        yard stick had 57 (a fast segment's mirrored solution fits its blurred corners
-        better).
+        Corner noise added per pixel per frame of the marker's image speed (motion blur),
+        in videos only. 0.05-0.2 kept every rendered tracking scene, the shipped videos
+        and the real sheet video free of flips; with ``sigma_px`` 0.1 and no blur term the
+        shipped yard stick had 57 (a fast segment's mirrored solution fits its blurred
+        corners better). In folders of still images it would count a jump between two
+        sharp images as blur: a rendered board sweep had 119 flips with it, 0 without.
     sigma_rot_rad : float
         Frame-to-frame rotation scale of the ambiguity resolution, radians.
     max_gap_frames : int

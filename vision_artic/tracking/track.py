@@ -77,7 +77,10 @@ class _Collector:
         self.corners.append(corners)
         self.ambiguity.append(cand.ambiguity)
 
-    def finish(self, config: TrackConfig, source: str) -> Tracks:
+    def finish(self, config: TrackConfig, source: str, kind: str) -> Tracks:
+        """The tracks, the ambiguity resolved per marker; motion blur is inferred from the
+        image speed only in a ``kind`` "video" (still images are not exposures of one
+        motion: consecutive ones may be far apart and sharp)."""
         if len(self.frame) == 0:
             return empty_tracks(source=source, extra_columns=EXTRA_COLUMNS)
         frame = np.asarray(self.frame, np.int64)
@@ -90,7 +93,8 @@ class _Collector:
         for m in np.unique(marker):
             idx = np.flatnonzero(marker == m)
             idx = idx[np.argsort(frame[idx], kind="stable")]
-            sigma = corner_noise(frame[idx], corners[idx], config.sigma_px, config.sigma_blur,
+            sigma = corner_noise(frame[idx], corners[idx], config.sigma_px,
+                                 config.sigma_blur if kind == "video" else 0.0,
                                  config.max_gap_frames)
             choice = resolve_ambiguity(frame[idx], cand[idx], err[idx], sigma,
                                        config.sigma_rot_rad, config.max_gap_frames)
@@ -177,10 +181,11 @@ class TrackSnapshot:
     config: TrackConfig
     source: str
     last_frame: int
+    kind: str = "video"
 
     def finish(self) -> Tracks:
         """The tracks of these observations (as :meth:`MarkerTracker.finish`)."""
-        return self.observations.finish(self.config, self.source)
+        return self.observations.finish(self.config, self.source, self.kind)
 
 
 class MarkerTracker:
@@ -284,7 +289,7 @@ class MarkerTracker:
 
     def finish(self) -> Tracks:
         """All observations so far with the ambiguity resolved along each track."""
-        return self._collector.finish(self.config, self.source)
+        return self._collector.finish(self.config, self.source, self.kind)
 
     def snapshot(self) -> TrackSnapshot:
         """The observations so far, to :meth:`TrackSnapshot.finish` later or elsewhere
@@ -292,7 +297,7 @@ class MarkerTracker:
         goes on)."""
         frames = self._collector.frame
         return TrackSnapshot(self._collector.packed(), self.config, self.source,
-                             int(frames[-1]) if frames else -1)
+                             int(frames[-1]) if frames else -1, self.kind)
 
 
 def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackConfig,

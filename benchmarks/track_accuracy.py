@@ -25,7 +25,9 @@ decoded frames.
 - ``oracle 0.1`` / ``0.05`` / ``0.02``: the true corners plus Gaussian noise of that many px,
   IPPE and our ambiguity resolution: what four corners of that quality can give.
 
-Per method: detection rate (of the markers in view, facing the camera within 75 deg),
+Per method: detection rate (of the markers in view, facing the camera within
+:data:`IN_VIEW_DEG`: 1 deg inside the tracker's 75 deg grazing cut, which it applies to its
+own estimate, a few tenths of a degree off the truth there),
 median and 90th percentile position (mm) and orientation (deg) error, flips (> 10 deg).
 Every clip is encoded at x264 crf 26 (the shipped videos' setting, about 1-2 Mbit/s at
 720p here, less than a phone records); a second table encodes ``--codec-scenes`` at
@@ -64,6 +66,8 @@ from vision_artic.tracking.track import MarkerTracker
 #: reversed (measured on frontal renders).
 AT_T_MARKER = np.diag([-1.0, 1.0, -1.0])
 FLIP_DEG = 10.0
+#: Views counted for detection: within this angle of the line of sight (deg).
+IN_VIEW_DEG = 74.0
 #: Bit rate (Mbit/s) of each rendered clip, by (scene, crf).
 BITRATES: dict[tuple[str, int], float] = {}
 
@@ -87,7 +91,7 @@ def render_clip(cam, scene, n_frames: int, workdir: Path, crf: int = DEFAULT_CRF
             truth[(i, m)] = T
             uv = cam.project(transform_points(T, marker_corners(size)))
             inside = np.all((uv >= 0) & (uv < [cam.width, cam.height]))
-            if inside and view_angles(T[None])[0] < np.deg2rad(75):
+            if inside and view_angles(T[None])[0] < np.deg2rad(IN_VIEW_DEG):
                 in_view.add((i, m))
     writer.close()
     BITRATES[(scene.name, crf)] = path.stat().st_size * 8 / (n_frames / cam.fps) / 1e6

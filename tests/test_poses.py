@@ -192,3 +192,17 @@ def test_smoothing_keeps_segments_apart():
     sm = smooth_track(frames, T)
     dp, dr = pose_errors(sm, T)
     assert dp.max() < 1e-9 and dr.max() < 1e-9
+
+
+def test_corner_noise_of_a_noisy_track_comes_from_its_reprojection_errors():
+    """A track whose corners fit their poses to 0.3 px RMS is weighed as 0.6 px noise (twice
+    the median residual of 8 coordinates after 6 fitted parameters), a clean one keeps the
+    floor, and a non-finite error does not count."""
+    frames = np.arange(5)
+    corners = np.zeros((5, 4, 2))
+    noisy = corner_noise(frames, corners, 0.1, 0.0, reproj_err=np.full(5, 0.3))
+    assert np.allclose(noisy, 0.6)
+    clean = corner_noise(frames, corners, 0.1, 0.0, reproj_err=np.full(5, 0.01))
+    assert np.allclose(clean, 0.1)
+    err = np.array([0.3, 0.3, np.inf, 0.3, 0.3])
+    assert np.allclose(corner_noise(frames, corners, 0.1, 0.0, reproj_err=err), 0.6)

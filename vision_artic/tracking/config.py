@@ -164,8 +164,9 @@ class TrackConfig:
         One of :data:`SMOOTHING`: "none" (raw observations) or "cv" (a two-sided local
         quadratic smoother along each track, its window cross-validated per track).
     sigma_px : float
-        Corner noise of a still marker in the temporal ambiguity resolution, pixels
-        (:func:`vision_artic.tracking.poses.corner_noise`). The edge-fitted corners of
+        Least corner noise of a still marker in the temporal ambiguity resolution,
+        pixels (:func:`vision_artic.tracking.poses.corner_noise`: each track's own is
+        twice its median reprojection error, if larger). The edge-fitted corners of
         the rendered tracking scenes are about 0.05 px off: at 0.5 px the reprojection
         errors hardly counted, and a marker passing within a few degrees of head-on
         followed the mirrored solution (12-16 degrees off) for 10 frames of 60, though

@@ -118,10 +118,18 @@ def is_valid_pose(T: np.ndarray, tol: float = 1e-6) -> np.ndarray:
 
 
 def corner_noise(frames: np.ndarray, corners: np.ndarray, sigma_px: float = 0.1,
-                 sigma_blur: float = 0.1, max_gap_frames: int = 30) -> np.ndarray:
+                 sigma_blur: float = 0.1, max_gap_frames: int = 30,
+                 reproj_err: np.ndarray | None = None) -> np.ndarray:
     """The corner noise of each observation of one marker track, pixels.
 
-    ``sqrt(sigma_px^2 + (sigma_blur * v)^2)``, with ``v`` the marker's image speed at the
+    ``sqrt(s^2 + (sigma_blur * v)^2)``. ``s``, the still marker's noise, is the track's
+    own when its reprojection errors are given: twice their median (the RMS residual of
+    eight coordinates after fitting a pose of six parameters is about half the noise),
+    at least ``sigma_px``: real footage is noisier than our renders (the real hand-held
+    sheet video's markers: median reprojection errors 0.17-0.57 px; the shipped renders'
+    0.01-0.06 px), and weighing its errors as 0.1 px noise would let the noise, not the
+    track's continuity, choose between two near-equal solutions. ``v`` is the marker's
+    image speed at the
     observation (pixels per frame): the mean displacement of its corners to the previous
     or the next observation within ``max_gap_frames`` frames, per frame between them,
     whichever is faster. Motion blur moves corners off the projection of any square: on
@@ -141,11 +149,16 @@ def corner_noise(frames: np.ndarray, corners: np.ndarray, sigma_px: float = 0.1,
         Noise added per pixel per frame of image speed.
     max_gap_frames : int
         Observations further apart do not measure each other's speed.
+    reproj_err : ndarray of shape (k,), optional
+        RMS reprojection error of each observation's better solution, pixels.
 
     Returns
     -------
     ndarray of shape (k,)
     """
+    if reproj_err is not None and np.isfinite(reproj_err).any():
+        sigma_px = max(sigma_px, 2.0 * float(np.nanmedian(
+            np.where(np.isfinite(reproj_err), reproj_err, np.nan))))
     frames = np.asarray(frames)
     corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
     speed = np.zeros(len(frames))

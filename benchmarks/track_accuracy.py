@@ -29,8 +29,8 @@ Per method: detection rate (of the markers in view, facing the camera within
 :data:`IN_VIEW_DEG`: 1 deg inside the tracker's 75 deg grazing cut, which it applies to its
 own estimate, a few tenths of a degree off the truth there),
 median and 90th percentile position (mm) and orientation (deg) error, flips (> 10 deg).
-Every clip is encoded at x264 crf 26 (the shipped videos' setting, about 1-2 Mbit/s at
-720p here, less than a phone records); a second table encodes ``--codec-scenes`` at
+Every clip is encoded at x264 crf 26 (the shipped videos' setting, 2.2-2.8 Mbit/s at
+720p here, less than a camera records); a second table encodes ``--codec-scenes`` at
 ``--codec-crfs`` as well, with each clip's bit rate: near head-on, where a degree is a few
 hundredths of a pixel on the corners, the codec's corner bias sets the accuracy.
 

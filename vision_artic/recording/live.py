@@ -55,7 +55,7 @@ def check_viewer(mode: str, url: str | None = None) -> None:
     if mode not in VIEWER_MODES:
         raise VisionArticError(f"viewer must be one of {', '.join(VIEWER_MODES)}, got {mode!r}")
     if mode == "connect" and not url:
-        raise VisionArticError("--connect needs a viewer's gRPC URL, e.g. "
+        raise VisionArticError("viewer 'connect' (--connect) needs a viewer's gRPC URL, e.g. "
                                "rerun+http://127.0.0.1:9876/proxy")
 
 

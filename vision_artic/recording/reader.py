@@ -58,7 +58,8 @@ def _marker_names(rb: pa.RecordBatch) -> dict[int, str]:
 
 
 def _open(path: str | os.PathLike) -> tuple[Any, Any, Any]:
-    """(reader, recording StoreEntry, LazyStore) of ``path``; VisionArticError if unreadable."""
+    """(reader, recording StoreEntry, store) of ``path``: the store a ``LazyStore``, or a
+    ``ChunkStore`` read whole when the file has no footer; VisionArticError if unreadable."""
     from rerun.chunk import RrdReader
 
     path = Path(path)
@@ -82,8 +83,8 @@ def _open(path: str | os.PathLike) -> tuple[Any, Any, Any]:
             # what `rerun --save` leaves when it is stopped, or a writer that was
             # interrupted after its last whole message: no index, but every message
             # there (a message cut short fails above); read it all eagerly
-            if path not in _WARNED_NO_FOOTER:
-                _WARNED_NO_FOOTER.add(path)
+            if path.resolve() not in _WARNED_NO_FOOTER:
+                _WARNED_NO_FOOTER.add(path.resolve())
                 log.warning("%s: the recording has no footer (its writer was stopped); "
                             "read as a stream", path)
             store = reader.stream(store=recordings[0]).collect()

@@ -217,18 +217,18 @@ class Rasterizer:
     def _magnified(self, q: Quad, bounds: tuple[int, int, int, int]) -> np.ndarray:
         """``q.texture`` with each texel repeated k x k times (nearest), k such that a
         texel covers at most about two canvas samples (so the bilinear ramp at an edge
-        is at most two samples wide), at most 4096 texels a side."""
+        is at most two samples wide), at most 4096 texels a side; cached (up to 64 MB)."""
         tex = q.texture
         th, tw = tex.shape[:2]
         x0, y0, x1, y1 = bounds
         footprint = max((x1 - x0) / tw, (y1 - y0) / th)  # canvas samples per texel, about
         k = int(np.clip(np.ceil(footprint / 2.0), 1, max(1, 4096 // max(th, tw))))
-        if k == 1:
+        if k == 1 or th * tw == 1:  # a one-texel face has no edge inside to place
             return tex
         key = (id(tex), k)
         hit = self._texture_cache.get(key)
-        if hit is None or hit[0] is not tex:
-            if len(self._texture_cache) > 256:
+        if hit is None:
+            if sum(big.nbytes for _, big in self._texture_cache.values()) > 64 << 20:
                 self._texture_cache.clear()
             hit = (tex, np.repeat(np.repeat(tex, k, axis=0), k, axis=1))
             self._texture_cache[key] = hit

@@ -295,7 +295,7 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector,
         seeds = seeds[_sides(seeds) >= min_side]
         found = _rescue_in_crops(gray, ((detector.default, 1), (detector.wide, 1),
                                         (detector.default, CROP_UPSCALE)), seeds, found,
-                                 min_side)
+                                 min_side, UPSCALE_MAX_CELL_PX * detector.modules)
     if detector.second is not None:
         if detector.default is not None:
             found = _union(found, _as_arrays(
@@ -330,6 +330,10 @@ MIN_CELL_PX = 1.25
 #: it reads all 20 such markers missed in the rendered tracking scenes (bilinear: 13 of
 #: 15 tried, x3 bilinear: 11 of 15).
 CROP_UPSCALE = 2
+#: The enlarged crop is tried only for quads whose shortest side has at most this many
+#: pixels a cell (the markers it reads had 1.2-2 across their foreshortened side; a larger
+#: lost marker, hidden or out of view, would pay for it in every frame it stays a hint).
+UPSCALE_MAX_CELL_PX = 2.5
 
 #: Corners (n, 4, 2) float64 pixels, ids (n,) int64, confidences (n,) float64.
 _Found = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -378,7 +382,7 @@ def _union(found: _Found, more: _Found) -> _Found:
 def _rescue_in_crops(gray: np.ndarray,
                      detectors: tuple[tuple[cv2.aruco.ArucoDetector | None, int], ...],
                      seeds: np.ndarray, found: _Found, min_side: float,
-                     pad_px: float = 12.0) -> _Found:
+                     upscale_max_side: float = np.inf, pad_px: float = 12.0) -> _Found:
     """``found`` plus what ``detectors`` find in a crop around each seed quad not found yet.
 
     Parameters
@@ -394,13 +398,18 @@ def _rescue_in_crops(gray: np.ndarray,
     min_side : float
         Markers found in a crop with a smaller mean side (pixels) are dropped: the
         crop's own minimum perimeter is relative to its size, not the image's.
+    upscale_max_side : float
+        Enlarged crops (factor above 1) only around seeds whose shortest side is at most
+        this, pixels.
     pad_px : float
         The crop reaches half a side plus this (half OpenCV's largest adaptive-threshold
         window, pixels) beyond the quad, so that the thresholds inside it are those of
         the whole image. A crop costs about 0.1-0.5 ms per detector.
     """
     h, w = gray.shape
-    for quad, side in zip(seeds, _sides(seeds), strict=True):
+    shortest = np.linalg.norm(np.roll(seeds, -1, axis=1) - seeds, axis=2).min(axis=1,
+                                                                          initial=np.inf)
+    for quad, side, short in zip(seeds, _sides(seeds), shortest, strict=True):
         if not _new(quad[None], found[0])[0]:  # found already, maybe in an earlier crop
             continue
         m = 0.5 * side + pad_px
@@ -410,7 +419,7 @@ def _rescue_in_crops(gray: np.ndarray,
             continue
         crop = np.ascontiguousarray(gray[y0:y1, x0:x1])
         for detector, scale in detectors:
-            if detector is None:
+            if detector is None or (scale > 1 and short > upscale_max_side):
                 continue
             image = crop if scale == 1 else cv2.resize(crop, None, fx=scale, fy=scale,
                                                        interpolation=cv2.INTER_CUBIC)

@@ -95,7 +95,7 @@ class _Collector:
             idx = idx[np.argsort(frame[idx], kind="stable")]
             sigma = corner_noise(frame[idx], corners[idx], config.sigma_px,
                                  config.sigma_blur if kind == "video" else 0.0,
-                                 config.max_gap_frames, reproj_err=err[idx].min(axis=1))
+                                 config.max_gap_frames, reproj_err=err[idx, 0])
             choice = resolve_ambiguity(frame[idx], cand[idx], err[idx], sigma,
                                        config.sigma_rot_rad, config.max_gap_frames)
             Tm = cand[idx, choice]

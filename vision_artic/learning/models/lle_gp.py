@@ -379,7 +379,7 @@ class LleGpLink(LinkModel):
             m = gp.y_train_.shape[1] if gp.y_train_.ndim == 2 else 1
             trace = len(gp.L_) - s * float(np.sum(np.tril(L_inv) ** 2))
             value = max(k, float(m * trace))
-        except (ValueError, AttributeError, np.linalg.LinAlgError):
+        except (ValueError, np.linalg.LinAlgError):
             value = k
         self._k_eff_cache = (gp, value)
         return value

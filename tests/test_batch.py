@@ -46,6 +46,13 @@ def _sizes(d: Path) -> str:
     return ",".join(f"{k}={v}" for k, v in gt["marker_sizes"].items())
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT at its default, so that Ctrl-C reaches the command
+    even when this test run was started in the background (a non-interactive shell starts
+    background jobs with SIGINT ignored, and children inherit that)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _list_file(videos: dict[str, Path], path: Path, extra: tuple[str, ...] = ()) -> Path:
     lines = [f"{d / 'video.mp4'} marker-sizes={_sizes(d)}" for d in videos.values()]
     path.write_text("# two scenes\n" + "\n".join([*lines, *extra]) + "\n")
@@ -130,7 +137,7 @@ def test_ctrl_c_cancels_and_keeps_finished_videos(videos, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "vision_artic", *_batch([listing], out,
                                                                            calib)],
                             start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
     deadline = time.monotonic() + 120
     while not (out / "garage_door_video").is_dir():  # its process has started
         assert proc.poll() is None and time.monotonic() < deadline

@@ -46,6 +46,13 @@ def _args(paths, gt, out: Path) -> list[str]:
             "-o", str(out), "--repeats", "1", "--no-progress"]
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT at its default, so that Ctrl-C reaches the command
+    even when this test run was started in the background (a non-interactive shell starts
+    background jobs with SIGINT ignored, and children inherit that)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -61,7 +68,7 @@ def live_run(video, tmp_path_factory):
     port = _free_port()
     server = subprocess.Popen([str(RERUN), "--port", str(port), "--save", str(received)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              start_new_session=True)
+                              start_new_session=True, preexec_fn=_default_sigint)
     try:
         for _ in range(100):  # until the server listens
             with socket.socket() as s:
@@ -110,7 +117,8 @@ def test_ctrl_c_stops_cleanly_and_writes_the_outputs(video, tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "vision_artic", "live", str(paths["video"]),
                              "--realtime", "--no-viewer", *_args(paths, gt, out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
     deadline = time.monotonic() + 30
     while not (out / "video.mp4").parent.is_dir() and time.monotonic() < deadline:
         time.sleep(0.1)  # the output folder appears when tracking starts

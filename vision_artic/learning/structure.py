@@ -81,7 +81,8 @@ _FD_STEP = 1e-4
 #: Iterations of :func:`batched_levenberg_marquardt` at most.
 MAX_ITERATIONS = 30
 #: Most rows (frames times finite-difference steps) one call of a residual function
-#: evaluates (bounds the memory of the stacked poses to a few tens of MB).
+#: evaluates: bounds the stacked arrays (an LLE/GP link's GP mean over 1000 training
+#: frames builds one of rows x 1000 x d floats, about 65 MB per latent dimension).
 MAX_ROWS = 8192
 
 

@@ -129,13 +129,12 @@ def corner_noise(frames: np.ndarray, corners: np.ndarray, sigma_px: float = 0.1,
     sheet video's markers: median reprojection errors 0.17-0.57 px; the shipped renders'
     0.01-0.06 px), and weighing its errors as 0.1 px noise would let the noise, not the
     track's continuity, choose between two near-equal solutions. ``v`` is the marker's
-    image speed at the
-    observation (pixels per frame): the mean displacement of its corners to the previous
-    or the next observation within ``max_gap_frames`` frames, per frame between them,
-    whichever is faster. Motion blur moves corners off the projection of any square: on
-    the rendered yard stick, a marker moving 15-20 px a frame had corners up to 2 px off,
-    and there the mirrored solution fitted them better (reprojection error 0.1-0.3
-    against 0.3-0.6 px) for 40 frames in a row.
+    image speed at the observation (pixels per frame): the mean displacement of its
+    corners to the previous or the next observation within ``max_gap_frames`` frames, per
+    frame between them, whichever is faster. Motion blur moves corners off the
+    projection of any square: on the rendered yard stick, a marker moving 15-20 px a
+    frame had corners up to 2 px off, and there the mirrored solution fitted them better
+    (reprojection error 0.1-0.3 against 0.3-0.6 px) for 40 frames in a row.
 
     Parameters
     ----------

@@ -1,6 +1,7 @@
 """The non-parametric LLE/GP link model (Sturm et al. 2009, Sec. III.D.4).
 
-Locally linear embedding (:class:`sklearn.manifold.LocallyLinearEmbedding`) finds a
+Locally linear embedding (scikit-learn's :class:`sklearn.manifold.LocallyLinearEmbedding`,
+computed for all points at once by :mod:`vision_artic.learning.models.lle`) finds a
 ``d``-dimensional latent action of the observations ``parent_T_child``; a Gaussian
 process (:class:`sklearn.gaussian_process.GaussianProcessRegressor`) maps latent values
 back to poses.
@@ -39,9 +40,11 @@ from sklearn.exceptions import ConvergenceWarning, NotFittedError
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Product, Sum, WhiteKernel
 from sklearn.manifold import LocallyLinearEmbedding
+from sklearn.neighbors import NearestNeighbors
 
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import check_transforms, make_transforms
+from vision_artic.learning.models import lle
 from vision_artic.learning.models.base import (
     DEFAULT_OUTLIER_RATIO,
     DEFAULT_SIGMA_ORIENTATION,
@@ -70,6 +73,8 @@ _CHUNK = 512
 #: dropped first beyond this many.
 _EMBEDDING_CHOICES: dict[tuple, dict] = {}
 _EMBEDDING_CHOICES_KEPT = 8
+#: Most observations embedded by the dense eigensolver (ARPACK's sparse one above).
+_DENSE_LLE_MAX = 2000
 
 
 def default_n_neighbors(n: int, n_components: int, method: str) -> int:
@@ -554,24 +559,23 @@ class LleGpLink(LinkModel):
         if True in self.denoise:
             variants.append((True, _denoise(F, k0, d)[0]))
         best = None
-        neighbours: dict[tuple[bool, int], np.ndarray] = {}  # the methods share them
+        # one neighbour query of the largest k per feature variant, shared by every
+        # method and k (nearest first: a smaller k's neighbours are its first columns)
+        k_max = max(ks)
+        neighbours = {denoised: NearestNeighbors(n_neighbors=k_max).fit(G).kneighbors(
+            G, n_neighbors=k_max + 1, return_distance=False)[:, 1:]
+            for denoised, G in variants}
         for method in methods:
             for k in ks:
                 if method == "hessian" and k <= d * (d + 3) // 2:
                     continue
                 for denoised, G in variants:
-                    lle = LocallyLinearEmbedding(
-                        n_neighbors=k, n_components=d, method=method, reg=1e-3,
-                        eigen_solver="dense" if n <= 2000 else "arpack",
-                        random_state=self.random_state)
+                    nbr = neighbours[denoised][:, :k]
                     try:
-                        Q = lle.fit_transform(G)
+                        Q = self._lle(G, nbr, d, method)
                     except (ValueError, np.linalg.LinAlgError):
                         continue
-                    if (denoised, k) not in neighbours:
-                        neighbours[denoised, k] = lle.nbrs_.kneighbors(
-                            G, n_neighbors=k + 1)[1][:, 1:]
-                    Q = self._metric_rescale(Q, G, neighbours[denoised, k])
+                    Q = self._metric_rescale(Q, G, nbr)
                     if not np.all(np.isfinite(Q)) or np.ptp(Q, axis=0).min() <= 0:
                         continue
                     err = _latent_neighbour_error(Q, F, d + 2)
@@ -583,6 +587,19 @@ class LleGpLink(LinkModel):
             raise VisionArticError("LleGpLink: LLE failed on every candidate embedding "
                                    "(too few or degenerate observations)")
         return best
+
+    def _lle(self, G: np.ndarray, nbr: np.ndarray, d: int, method: str) -> np.ndarray:
+        """LLE coordinates (n, d) of features G (n, m) with neighbours ``nbr`` (n, k):
+        :func:`vision_artic.learning.models.lle.embed` (scikit-learn's dense solver, all
+        points at once) for its methods up to :data:`_DENSE_LLE_MAX` points, else
+        :class:`sklearn.manifold.LocallyLinearEmbedding` (ARPACK above that size)."""
+        n, k = nbr.shape
+        if method in lle.METHODS and n <= _DENSE_LLE_MAX:
+            return lle.embed(G, nbr, d, method, reg=1e-3)
+        return LocallyLinearEmbedding(
+            n_neighbors=k, n_components=d, method=method, reg=1e-3,
+            eigen_solver="dense" if n <= _DENSE_LLE_MAX else "arpack",
+            random_state=self.random_state).fit_transform(G)
 
     @staticmethod
     def _metric_rescale(Q: np.ndarray, F: np.ndarray, nbr: np.ndarray) -> np.ndarray:

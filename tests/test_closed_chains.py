@@ -148,6 +148,35 @@ def test_scissor_closes_its_loop():
     assert {e.key for e in res.edges} == _true_links(sim, pt)
 
 
+def test_search_over_forked_workers_takes_the_same_steps(monkeypatch):
+    """The search's rounds scored over two forked workers choose the same moves, costs
+    and DOF as in one process."""
+    from vision_artic.learning import forking, structure
+
+    if not forking.fork_workers():
+        pytest.skip("workers are not forked on this platform")
+    sim = simulate("scissor", n_frames=200, seed=1, noise=NOISE)
+    _, pt = build_parts(sim.tracks)
+    results = score_pairs(candidate_pairs(pt, 4), PARAMETRIC, n_jobs=1)
+    G, tree = choose_tree(list(pt.ids), results, PARAMETRIC, root=pt.ids[0])
+    serial = select_structure(pt, G, tree, PARAMETRIC, pt.ids[0], n_jobs=1)
+    spread = []
+    real_map = structure.ForkedPool.map
+
+    def map_(self, fn, items):
+        if self.n > 1 and len(items) > 1:
+            spread.append((fn.__name__, len(items)))
+        return real_map(self, fn, items)
+
+    monkeypatch.setattr(structure.ForkedPool, "map", map_)
+    forked = select_structure(pt, G, tree, PARAMETRIC, pt.ids[0], n_jobs=2)
+    assert any(name == "_score_task" for name, _ in spread)  # scored in the workers
+    assert forked.steps == serial.steps and serial.steps
+    assert forked.dof == serial.dof == 1
+    assert forked.score.cost == pytest.approx(serial.score.cost, abs=1e-9)
+    assert {e.key for e in forked.edges} == {e.key for e in serial.edges}
+
+
 @pytest.mark.parametrize("name", ["yard_stick", "cabinet"])
 def test_open_chains_stay_open(name):
     sim, pt, res = _search(name, PARAMETRIC)

@@ -39,6 +39,7 @@ from tqdm import tqdm
 from vision_artic.core.part_tracks import CAMERA_PART, PartTracks
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
+from vision_artic.learning.forking import fork_workers
 from vision_artic.learning.kinematics import (
     KinematicModel,
     Link,
@@ -124,13 +125,6 @@ PARALLEL_MIN_PAIRS = 5
 PARALLEL_MIN_POSES = 1200
 FORK_MIN_PAIRS = 2
 FORK_MIN_POSES = 600
-
-
-def fork_workers() -> bool:
-    """Whether pair workers are forked from this process (Linux, where ``fork`` is safe
-    for this library: no rerun or GUI state is used by a worker) rather than started by
-    loky (macOS, Windows)."""
-    return sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods()
 
 
 def auto_n_jobs(n_pairs: int, n_poses: int) -> int:
@@ -241,7 +235,7 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
         raise VisionArticError(f"{part_tracks.source}: {exc}{hint}") from None
     dof, loops = None, []
     if config.structure == "graph":
-        found = select_structure(part_tracks, G, tree, cfg, root)
+        found = select_structure(part_tracks, G, tree, cfg, root, n_jobs=config.n_jobs)
         dof = found.dof
         keys = {e.key for e in found.edges}
         if keys != {frozenset(e) for e in tree}:

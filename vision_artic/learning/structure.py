@@ -34,14 +34,16 @@ best model is parametric, if it lowers the DOF), remove a link (keeping the grap
 connected) or replace a non-parametric link by such a pair. Each round has O(parts^2)
 moves, each scored at most once a round (lazily: a move's gain in an earlier round
 bounds its gain now, and the moves are scored in the order of those bounds until none
-can beat the best found), so the search is polynomial in the number of parts.
+can beat the best found), so the search is polynomial in the number of parts. A round's
+DOF checks and scores are spread over forked worker processes (the moves never scored
+before at once, the others a few at a time), taking the same steps as one process.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import networkx as nx
@@ -50,6 +52,7 @@ from scipy.linalg import qr
 
 from vision_artic.core.part_tracks import PartTracks
 from vision_artic.geometry import invert, relative, rotation_angle, vee_antisym
+from vision_artic.learning.forking import ForkedPool, forked_processes
 from vision_artic.learning.models import LINK_MODELS, single_blas_thread
 from vision_artic.learning.models.base import LinkModel
 from vision_artic.learning.models.selection import (
@@ -246,16 +249,37 @@ class Mechanism:
         self.latent_scale = np.asarray(scale, dtype=np.float64)
 
     # -- kinematics ------------------------------------------------------------------
-    def part_poses(self, theta: np.ndarray) -> dict[str, np.ndarray]:
-        """``root_T_part`` (n, 4, 4) of every part for configurations theta (n, n_latent)
-        (through the tree; loop links' latents unused)."""
+    def part_poses(self, theta: np.ndarray, parts: set[str] | None = None
+                   ) -> dict[str, np.ndarray]:
+        """``root_T_part`` (n, 4, 4) of every part (or of ``parts``, which must hold
+        each of its parts' parents) for configurations theta (n, n_latent) (through the
+        tree; loop links' latents unused)."""
         theta = np.atleast_2d(theta)
         n = len(theta)
         out = {self.root: np.broadcast_to(np.eye(4), (n, 4, 4)).copy()}
         for parent, child, e in self.tree:
-            T = e.model.forward(theta[:, self.slices[e.key]])
-            out[child] = out[parent] @ e.oriented(T, parent)
+            if parts is None or child in parts:
+                T = e.model.forward(theta[:, self.slices[e.key]])
+                out[child] = out[parent] @ e.oriented(T, parent)
         return out
+
+    def _closure_support(self) -> tuple[set[str], np.ndarray]:
+        """The parts whose poses the loop closures read (the loop links' parts and
+        their ancestors) and the latents (indices) they depend on: those of the tree
+        links to these parts and of the loop links; the others leave the closure
+        unchanged, bit for bit."""
+        if getattr(self, "_support", None) is None:
+            parent_of = {c: (p, e) for p, c, e in self.tree}
+            parts, cols = {self.root}, []
+            for e in self.loops:
+                cols += range(self.n_latent)[self.slices[e.key]]
+                for q in (e.a, e.b):
+                    while q != self.root and q not in parts:
+                        parts.add(q)
+                        cols += range(self.n_latent)[self.slices[parent_of[q][1].key]]
+                        q = parent_of[q][0]
+            self._support = (parts, np.array(sorted(set(cols)), dtype=np.intp))
+        return self._support
 
     def _noise_vec(self, T: np.ndarray) -> np.ndarray:
         """(n, 6) pose errors of transforms T (n, 4, 4) in noise units: translation /
@@ -273,7 +297,7 @@ class Mechanism:
         theta = np.atleast_2d(theta)
         if not self.loops:
             return np.zeros((len(theta), 0))
-        poses = self.part_poses(theta) if poses is None else poses
+        poses = self.part_poses(theta, self._closure_support()[0]) if poses is None else poses
         out = []
         for e in self.loops:
             via_tree = relative(poses[e.a], poses[e.b])
@@ -286,8 +310,17 @@ class Mechanism:
         range-scaled latents (noise units per whole observed range)."""
         theta = np.atleast_2d(theta)
         rows = np.arange(len(theta))
-        J = forward_differences(lambda th, _: self.closure(th), theta, rows,
-                                self.closure(theta), _FD_STEP * self.latent_scale)
+        cols = self._closure_support()[1]  # the other columns are zero
+
+        def closure_at(x: np.ndarray, r: np.ndarray) -> np.ndarray:
+            th = theta[r]
+            th[:, cols] = x
+            return self.closure(th)
+
+        c = self.closure(theta)
+        J = np.zeros((len(theta), c.shape[1], self.n_latent))
+        J[:, :, cols] = forward_differences(closure_at, theta[:, cols], rows, c,
+                                            _FD_STEP * self.latent_scale[cols])
         return J * self.latent_scale
 
     def constraint_rank(self, theta: np.ndarray) -> int:
@@ -309,14 +342,23 @@ class Mechanism:
         return np.transpose(U[:, :, :rank], (0, 2, 1))
 
     # -- configurations ----------------------------------------------------------------
-    def initial_configurations(self, poses: Mapping[str, np.ndarray]) -> np.ndarray:
+    def initial_configurations(self, poses: Mapping[str, np.ndarray],
+                               cache: dict[frozenset, np.ndarray] | None = None
+                               ) -> np.ndarray:
         """(n, n_latent) each link's most likely latent value for observed part poses
-        (``fixed_T_part`` (n, 4, 4) in one fixed frame), independently."""
+        (``fixed_T_part`` (n, 4, 4) in one fixed frame), independently; ``cache`` keeps
+        each link's values by its key, for other mechanisms with that link at the same
+        poses."""
         n = len(poses[self.root])
         theta = np.zeros((n, self.n_latent))
         for e in self.edges:
             if e.dof:
-                theta[:, self.slices[e.key]] = e.model.project(relative(poses[e.a], poses[e.b]))
+                q = None if cache is None else cache.get(e.key)
+                if q is None:
+                    q = e.model.project(relative(poses[e.a], poses[e.b]))
+                    if cache is not None:
+                        cache[e.key] = q
+                theta[:, self.slices[e.key]] = q
         return theta
 
     def fit_configurations(self, poses: Mapping[str, np.ndarray], rank: int | None = None
@@ -562,9 +604,30 @@ def _connected(keys: frozenset, parts: list[str]) -> bool:
     return nx.is_connected(G)
 
 
+#: The running search's scorer and DOF function, for the forked workers' tasks.
+_SEARCH: tuple[GraphScorer, Callable[[frozenset], int]] | None = None
+#: Fewest DOF checks spread over forked workers (each takes a few milliseconds).
+MIN_FORKED_TASKS = 8
+
+
+def _score_task(keys: frozenset) -> tuple[GraphScore, dict]:
+    """A forked worker's score of the mechanism ``keys``, with the edge refits it made
+    (for the parent's cache)."""
+    scorer = _SEARCH[0]
+    before = set(scorer._fits)
+    sc = scorer.score(keys)
+    return sc, {f: e for f, e in scorer._fits.items() if f not in before}
+
+
+def _dof_task(keys: frozenset) -> int:
+    """A forked worker's DOF of the mechanism ``keys``."""
+    return _SEARCH[1](keys)
+
+
 @single_blas_thread()
 def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str, str]],
-                     config: SelectionConfig, root: str) -> StructureResult:
+                     config: SelectionConfig, root: str, n_jobs: int | None = None
+                     ) -> StructureResult:
     """The mechanism of lowest whole-graph cost, searched greedily from the tree.
 
     Parameters
@@ -581,6 +644,14 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
         The selection's settings (noise, outlier ratio, seed).
     root : str
         The root part.
+    n_jobs : int or None
+        Forked worker processes scoring the mechanisms of a round (joblib's meaning,
+        -1 = every CPU; None: min(2, CPUs); 1, or where workers are not forked
+        (:func:`vision_artic.learning.forking.fork_workers`): in this process). The
+        moves never scored before (all of the first round's) are scored over the
+        workers at once, the others a few at a time in the order of their bounds; the
+        search takes the same steps as in one process (a move's bound is the gain it
+        was scored at when the search reached it, as there).
 
     Returns
     -------
@@ -632,10 +703,14 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
     dof_cache: dict[frozenset, int] = {}
     gains: dict[str, float] = {}
 
+    # each candidate link's latents at the sample, for every DOF check (and worker)
+    projected = {e.key: e.model.project(relative(sample[e.a], sample[e.b]))
+                 for e in final_edges(frozenset(specs)) if e.dof}
+
     def rank_dof(keys: frozenset, at: str) -> int:
         mech = Mechanism(at, final_edges(keys), sigma=scorer.sigma,
                          position_only=config.position_only)
-        return mech.dof_at(mech.initial_configurations(sample))
+        return mech.dof_at(mech.initial_configurations(sample, projected))
 
     def dof(keys: frozenset) -> int:
         """The mechanism's DOF at the sample frames: a tree's is its links'; a graph with
@@ -653,39 +728,77 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
                 dof_cache[keys] = rank_dof(keys, root)
         return dof_cache[keys]
 
-    while True:
-        # a link that does not lower the mechanism's DOF only adds parameters
-        moves = [(current | {k}, f"+{'-'.join(sorted(k))}")
-                 for k in loop_candidates | tree_keys
-                 if k not in current and dof(current | {k}) < dof(current)]
-        moves += [(current - {k}, f"-{'-'.join(sorted(k))}") for k in current
-                  if len(current) > len(parts) - 1 and _connected(current - {k}, parts)]
-        # a parametric link in place of a non-parametric one of the loop it closes
-        moves += [((current | {k}) - {r}, f"+{'-'.join(sorted(k))}/-{'-'.join(sorted(r))}")
-                  for k in loop_candidates if k not in current
-                  for r in current if nonparametric(r)
-                  and _connected((current | {k}) - {r}, parts)
-                  and dof((current | {k}) - {r}) <= dof(current)]
-        # lazy greedy (Minoux): a move's gain of an earlier round bounds its gain now;
-        # moves are scored in the order of those bounds until none can beat the best
-        moves.sort(key=lambda m: -gains.get(m[1], math.inf))
-        if moves and best is None:
-            best = tree_score = scorer.score(current)
-        chosen = None
-        for keys, name in moves:
-            if chosen is not None and gains.get(name, math.inf) <= chosen[0]:
+    def dofs(pool: ForkedPool, keys: list[frozenset]) -> None:
+        """:func:`dof` of every key set, the new ones over the pool's workers."""
+        todo = list(dict.fromkeys(k for k in keys if k not in dof_cache))
+        if len(todo) < MIN_FORKED_TASKS:
+            pool = ForkedPool(1)
+        dof_cache.update(zip(todo, pool.map(_dof_task, todo), strict=True))
+
+    def prefetch(pool: ForkedPool, keys: list[frozenset]) -> None:
+        """Score the new mechanisms ``keys`` over the pool's workers into the scorer's
+        cache, with their edges' refits."""
+        todo = [k for k in dict.fromkeys(keys) if k not in scorer.cache]
+        if len(todo) < 2 or pool.n <= 1:
+            return
+        for k, (sc, fits) in zip(todo, pool.map(_score_task, todo), strict=True):
+            scorer.cache[k] = sc
+            for f, e in fits.items():
+                scorer._fits.setdefault(f, e)
+
+    global _SEARCH
+    _SEARCH = (scorer, dof)
+    pool = ForkedPool(forked_processes(n_jobs))
+    try:
+        while True:
+            # a link that does not lower the mechanism's DOF only adds parameters
+            adds = [(current | {k}, f"+{'-'.join(sorted(k))}")
+                    for k in loop_candidates | tree_keys if k not in current]
+            # a parametric link in place of a non-parametric one of the loop it closes
+            swaps = [((current | {k}) - {r}, f"+{'-'.join(sorted(k))}/-{'-'.join(sorted(r))}")
+                     for k in loop_candidates if k not in current
+                     for r in current if nonparametric(r)
+                     and _connected((current | {k}) - {r}, parts)]
+            dofs(pool, [current] + [m[0] for m in adds + swaps])
+            pool.restart()  # the workers' copies lack these DOFs and the scores to come
+            moves = [m for m in adds if dof(m[0]) < dof(current)]
+            moves += [(current - {k}, f"-{'-'.join(sorted(k))}") for k in current
+                      if len(current) > len(parts) - 1 and _connected(current - {k}, parts)]
+            moves += [m for m in swaps if dof(m[0]) <= dof(current)]
+            # lazy greedy (Minoux): a move's gain of an earlier round bounds its gain
+            # now; moves are scored in the order of those bounds until none can beat the
+            # best
+            moves.sort(key=lambda m: -gains.get(m[1], math.inf))
+            if moves and best is None:
+                best = tree_score = scorer.score(current)
+            chosen = None
+            for i, (keys, name) in enumerate(moves):
+                bound = gains.get(name, math.inf)
+                if chosen is not None and bound <= chosen[0]:
+                    break
+                if keys not in scorer.cache:
+                    # the moves scored in any case (never scored: no bound) over the
+                    # workers at once; else the next ones the search may reach
+                    ahead = [m[0] for m in moves[i:] if m[1] not in gains]
+                    if math.isfinite(bound) or len(ahead) < 2:
+                        ahead = [m[0] for m in moves[i:i + pool.n]
+                                 if chosen is None or gains.get(m[1], math.inf) > chosen[0]]
+                    prefetch(pool, ahead)
+                sc = scorer.score(keys)
+                gains[name] = best.cost - sc.cost
+                if chosen is None or gains[name] > chosen[0]:
+                    chosen = (gains[name], keys, name, sc)
+            pool.restart()
+            if chosen is None or not chosen[0] > 0:
                 break
-            s = scorer.score(keys)
-            gains[name] = best.cost - s.cost
-            if chosen is None or gains[name] > chosen[0]:
-                chosen = (gains[name], keys, name, s)
-        if chosen is None or not chosen[0] > 0:
-            break
-        _, keys, name, s = chosen
-        logger.info("structure: %s lowers the cost %.3f -> %.3f (dof %d)", name, best.cost,
-                    s.cost, s.dof)
-        current, best = keys, s
-        steps.append(name)
+            _, keys, name, sc = chosen
+            logger.info("structure: %s lowers the cost %.3f -> %.3f (dof %d)", name,
+                        best.cost, sc.cost, sc.dof)
+            current, best = keys, sc
+            steps.append(name)
+    finally:
+        pool.restart()
+        _SEARCH = None
     edges = final_edges(current)
     if best is None:
         logger.info("structure: the tree is kept (no link would lower the DOF)")

@@ -22,6 +22,9 @@ decoded frames.
   its marker. ``parts`` is shown only where a body carries several markers (elsewhere it
   is ``ours``). ``true parts`` / ``true parts smooth``: the same fusion with the scene's
   true grouping and marker offsets (what fusion gives once the grouping is right).
+- ``pattern``, ``pattern cv``, ``pattern parts smooth``: ``ours``, ``ours cv`` and
+  ``parts smooth`` with ``DetectorConfig(refinement="pattern")`` (the quad's shape from
+  the marker's whole pattern, :mod:`vision_artic.tracking.align`; opt-in).
 - ``oracle 0.1`` / ``0.05`` / ``0.02``: the true corners plus Gaussian noise of that many px,
   IPPE and our ambiguity resolution: what four corners of that quality can give.
 
@@ -165,9 +168,11 @@ def run_apriltag(frames: list, cam, decimate: float, size: float) -> tuple[Poses
     return out, crashed
 
 
-def run_ours(frames: list, cam, size: float, smoothing: str = "none"):
-    tracker = MarkerTracker(cam.intrinsics, TrackConfig(marker_size_m=size, smoothing=smoothing),
-                            kind="video")
+def run_ours(frames: list, cam, size: float, smoothing: str = "none",
+             refinement: str = "edge"):
+    config = TrackConfig(marker_size_m=size, smoothing=smoothing,
+                         detector=DetectorConfig(refinement=refinement))
+    tracker = MarkerTracker(cam.intrinsics, config, kind="video")
     for i, img in enumerate(frames):
         tracker.add_frame(i, i / cam.fps, img)
     return tracker.finish()
@@ -305,6 +310,10 @@ def main() -> None:
             if scene.bodies:
                 methods["parts"] = run_parts(tracks, cam, size)
             methods["parts smooth"] = run_parts(tracks, cam, size, smooth=True)
+            pattern = run_ours(frames, cam, size, refinement="pattern")
+            methods["pattern"] = tracks_to_poses(pattern)
+            methods["pattern cv"] = tracks_to_poses(run_ours(frames, cam, size, "cv", "pattern"))
+            methods["pattern parts smooth"] = run_parts(pattern, cam, size, smooth=True)
             if scene.bodies:
                 oracle_groups = true_grouping(scene, truth, tracks.markers)
                 methods["true parts"] = run_parts(tracks, cam, size, grouping=oracle_groups)

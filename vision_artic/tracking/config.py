@@ -23,8 +23,9 @@ from vision_artic.core.dictionaries import (
 )
 from vision_artic.errors import VisionArticError
 
-#: Corner refinements: ours ("edge", unbiased) or OpenCV's own.
-REFINEMENTS = ("edge", "none", "subpix", "contour", "apriltag")
+#: Corner refinements: ours ("edge": the outline's edge lines, unbiased; "pattern": then
+#: the quad's shape from the whole pattern aligned to the image) or OpenCV's own.
+REFINEMENTS = ("edge", "pattern", "none", "subpix", "contour", "apriltag")
 #: Detector profiles: "fast" for video (real time), "thorough" for still images.
 PROFILES = ("fast", "thorough")
 #: Values of :attr:`DetectorConfig.profile`: a profile, or "auto" to choose by source.
@@ -90,8 +91,11 @@ class DetectorConfig:
     ----------
     refinement : str
         Corner refinement, one of :data:`REFINEMENTS`: "edge" (ours: OpenCV without
-        refinement, then an edge-line fit) or OpenCV's "none", "subpix", "contour",
-        "apriltag".
+        refinement, then an edge-line fit of the outline), "pattern" (the same, then
+        for markers of 3-6 px a cell the quad's shape from the marker's whole pattern
+        aligned to the image, :func:`~vision_artic.tracking.align.refine_corners_dense`:
+        better near head-on, biased by a few tenths of a degree on some views) or
+        OpenCV's "none", "subpix", "contour", "apriltag".
     min_confidence : float
         Drop detections whose OpenCV confidence (fraction of cleanly read bit cells,
         0..1) is lower.

@@ -5,11 +5,15 @@ edge of the black square, so a marker's distance reads about 1% too far at 1 m a
 2.5% at 2 m; APRILTAG refinement is offset by +0.5 px in x and y and about 5x slower
 (53 against 10 ms per 720p frame), all measured with OpenCV 5.1.
 :func:`detect_markers` therefore refines every detected quad with an edge-line fit
-(``refinement="edge"``, the default): along each side it samples the image on short
-normals (bilinear, ``cv2.remap``), locates the black-to-white step as the centroid of the
-positive intensity gradient, fits a straight line to those edge points (in the
-undistorted image when the camera has distortion, pinhole or fisheye: there the sides
-are straight) and intersects adjacent lines.
+(``refinement="edge"``, the default, and the first step of ``"pattern"``): along each side
+it samples the image on short normals (bilinear, ``cv2.remap``), locates the
+black-to-white step as the centroid of the positive intensity gradient, fits a straight
+line to those edge points (in the undistorted image when the camera has distortion,
+pinhole or fisheye: there the sides are straight) and intersects adjacent lines. With
+``"pattern"``, quads of 3-6 px a cell then take their shape (which carries a head-on
+marker's tilt) from the marker's whole pattern aligned to the image
+(:func:`~vision_artic.tracking.align.refine_corners_dense`), keeping the outline's
+centroid and size.
 
 In a video the first pass thresholds with a window of 3 px on the image and one of 11 px
 on the image at half resolution (:data:`COARSE_WINDOW_PX`, about the full image's 23 px
@@ -38,13 +42,15 @@ import numpy as np
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.dictionaries import DEFAULT_DICTIONARY, get_dictionary
 from vision_artic.errors import VisionArticError
+from vision_artic.tracking.align import refine_corners_dense
 from vision_artic.tracking.config import DetectorConfig
 
 log = logging.getLogger(__name__)
 
 #: OpenCV's refinement method for each of :data:`~vision_artic.tracking.config.REFINEMENTS`
-#: ("edge" runs OpenCV without refinement, then ours).
+#: ("pattern" and "edge" run OpenCV without refinement, then ours).
 _CV_REFINEMENT = {
+    "pattern": cv2.aruco.CORNER_REFINE_NONE,
     "edge": cv2.aruco.CORNER_REFINE_NONE,
     "none": cv2.aruco.CORNER_REFINE_NONE,
     "subpix": cv2.aruco.CORNER_REFINE_SUBPIX,
@@ -312,8 +318,10 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector,
     # the same id may appear several times (several printed copies): all are reported
     order = np.lexsort((c[:, 0, 1], c[:, 0, 0], ids))
     ids, c, conf = ids[order], c[order], conf[order]
-    if detector.config.refinement == "edge" and len(ids):
+    if detector.config.refinement in ("pattern", "edge") and len(ids):
         c = refine_corners_edge(gray, c, detector.modules, detector.intrinsics)
+    if detector.config.refinement == "pattern" and len(ids):
+        c = refine_corners_dense(gray, c, ids, detector.dictionary_name, detector.intrinsics)[0]
     return Detections(ids, c, conf)
 
 

@@ -606,7 +606,8 @@ def _connected(keys: frozenset, parts: list[str]) -> bool:
 
 #: The running search's scorer and DOF function, for the forked workers' tasks.
 _SEARCH: tuple[GraphScorer, Callable[[frozenset], int]] | None = None
-#: Fewest DOF checks spread over forked workers (each takes a few milliseconds).
+#: Fewest DOF checks or link refits spread over forked workers (each takes a few
+#: milliseconds).
 MIN_FORKED_TASKS = 8
 
 
@@ -617,6 +618,11 @@ def _score_task(keys: frozenset) -> tuple[GraphScore, dict]:
     before = set(scorer._fits)
     sc = scorer.score(keys)
     return sc, {f: e for f, e in scorer._fits.items() if f not in before}
+
+
+def _fit_task(key_fold: tuple[frozenset, int]) -> Edge | None:
+    """A forked worker's refit of one candidate link on one fold's training frames."""
+    return _SEARCH[0]._edge(*key_fold)
 
 
 def _dof_task(keys: frozenset) -> int:
@@ -770,6 +776,12 @@ def select_structure(part_tracks: PartTracks, G: nx.Graph, tree: list[tuple[str,
             # best
             moves.sort(key=lambda m: -gains.get(m[1], math.inf))
             if moves and best is None:
+                # the tree's links refitted on each fold's training frames over the
+                # workers, then scored here
+                todo = [(k, f) for k in sorted(current, key=sorted) for f in range(FOLDS)]
+                if len(todo) >= MIN_FORKED_TASKS:
+                    scorer._fits.update(zip(todo, pool.map(_fit_task, todo), strict=True))
+                    pool.restart()
                 best = tree_score = scorer.score(current)
             chosen = None
             for i, (keys, name) in enumerate(moves):

@@ -24,8 +24,9 @@ def fork_workers() -> bool:
 
 def forked_processes(n_jobs: int | None) -> int:
     """Processes a forked pool of ``n_jobs`` (joblib's meaning, -1 = every CPU; None:
-    min(2, CPUs)) has: 1 (work in this process) where workers are not forked."""
-    if not fork_workers():
+    min(2, CPUs)) has: 1 (work in this process) where workers are not forked or this
+    process may not have children (a daemonic worker of a multiprocessing pool)."""
+    if not fork_workers() or mp.current_process().daemon:
         return 1
     cpus = os.cpu_count() or 1
     if n_jobs is None:

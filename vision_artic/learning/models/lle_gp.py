@@ -134,7 +134,59 @@ class _LatentGp(GaussianProcessRegressor):
     per optimiser step on 120 samples. For theta = log [C, length scales, noise level],
     with K_f = C exp(-r²/2), W = α αᵀ - m K⁻¹ (m outputs) and dK/dθ_l the kernel's
     derivative, the gradient is ½ Σ_ij W_ij dK_ij/dθ_l (Rasmussen & Williams, Eq. 5.9).
+    :meth:`fit` takes scikit-learn's steps without its input validation and kernel
+    bookkeeping (a sixth of a fit of 120 samples, measured).
     """
+
+    def _closed_form(self, kern) -> bool:
+        """``kern`` is this module's ``C * RBF + White``."""
+        return (isinstance(kern, Sum) and isinstance(kern.k2, WhiteKernel)
+                and isinstance(kern.k1, Product) and isinstance(kern.k1.k1, ConstantKernel)
+                and isinstance(kern.k1.k2, RBF))
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> _LatentGp:
+        """:meth:`GaussianProcessRegressor.fit` on latent values X (n, d) and outputs y
+        (n, m): the same steps (the optimiser from the kernel's theta, then
+        ``n_restarts_optimizer`` from log-uniform draws of ``random_state``, the best
+        kept; the Cholesky factor ``L_`` and ``alpha_`` of the kernel at the optimum),
+        without the input validation, for this module's kernel and settings (no
+        normalisation of y, L-BFGS-B, a scalar ``alpha``); else scikit-learn's."""
+        if (self.normalize_y or self.optimizer != "fmin_l_bfgs_b" or np.iterable(self.alpha)
+                or self.n_targets is not None or not self._closed_form(self.kernel)):
+            return super().fit(X, y)
+        self.kernel_ = clone(self.kernel)
+        self._rng = np.random.RandomState(self.random_state) if (
+            self.random_state is None or isinstance(self.random_state, int)) else None
+        if self._rng is None:
+            return super().fit(X, y)
+        X = np.asarray(X, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        if X.ndim != 2 or y.ndim != 2 or len(X) != len(y):
+            return super().fit(X, y)
+        self.n_features_in_ = X.shape[1]
+        self._y_train_mean = np.zeros(y.shape[1])
+        self._y_train_std = np.ones(y.shape[1])
+        self.X_train_ = np.copy(X) if self.copy_X_train else X
+        self.y_train_ = np.copy(y) if self.copy_X_train else y
+
+        def obj_func(theta, eval_gradient=True):
+            lml, grad = self.log_marginal_likelihood(theta, eval_gradient=True,
+                                                     clone_kernel=False)
+            return -lml, -grad
+
+        bounds = self.kernel_.bounds
+        optima = [self._constrained_optimization(obj_func, self.kernel_.theta, bounds)]
+        for _ in range(self.n_restarts_optimizer):
+            optima.append(self._constrained_optimization(
+                obj_func, self._rng.uniform(bounds[:, 0], bounds[:, 1]), bounds))
+        lml_values = [f for _, f in optima]
+        self.kernel_.theta = optima[int(np.argmin(lml_values))][0]
+        self.log_marginal_likelihood_value_ = -float(np.min(lml_values))
+        K = self.kernel_(self.X_train_)
+        K[np.diag_indices_from(K)] += self.alpha
+        self.L_ = cholesky(K, lower=True, check_finite=False)
+        self.alpha_ = cho_solve((self.L_, True), self.y_train_, check_finite=False)
+        return self
 
     def log_marginal_likelihood(self, theta: np.ndarray | None = None,
                                 eval_gradient: bool = False, clone_kernel: bool = True):
@@ -142,29 +194,33 @@ class _LatentGp(GaussianProcessRegressor):
         kern = self.kernel_
         X = self.X_train_
         if (theta is None or not eval_gradient or len(theta) != X.shape[1] + 2
-                or not (isinstance(kern, Sum) and isinstance(kern.k2, WhiteKernel)
-                        and isinstance(kern.k1, Product)
-                        and isinstance(kern.k1.k1, ConstantKernel)
-                        and isinstance(kern.k1.k2, RBF))):
+                or not self._closed_form(kern)):
             return super().log_marginal_likelihood(theta, eval_gradient, clone_kernel)
         # (kernel_ is not updated with theta: fit sets it to the optimum afterwards)
         amp, ls, noise = np.exp(theta[0]), np.exp(theta[1:-1]), np.exp(theta[-1])
-        n = len(X)
+        n, d = X.shape
         cached = getattr(self, "_sq_diff", None)
         if cached is None or cached[0] is not X:  # the optimiser's steps share X
-            cached = (X, (X[:, None, :] - X[None, :, :]) ** 2)  # (n, n, d)
+            # squared differences per latent dimension, (d, n, n)
+            cached = (X, np.ascontiguousarray(np.moveaxis(
+                (X[:, None, :] - X[None, :, :]) ** 2, 2, 0)))
             self._sq_diff = cached
         D = cached[1]
-        K_f = amp * np.exp(-0.5 * (D @ ls**-2))
+        inv_ls2 = ls**-2
+        r2 = D[0] * inv_ls2[0]
+        for j in range(1, d):
+            r2 = r2 + D[j] * inv_ls2[j]
+        K_f = amp * np.exp(-0.5 * r2)
         K = K_f.copy()
         K[np.diag_indices(n)] += noise + self.alpha
-        try:
-            L = cholesky(K, lower=True, check_finite=False)
-        except np.linalg.LinAlgError:
+        L, info = lapack.dpotrf(K, lower=1, clean=1, overwrite_a=1)
+        if info != 0:
             return -np.inf, np.zeros_like(theta)
         Y = self.y_train_ if self.y_train_.ndim == 2 else self.y_train_[:, None]
         m = Y.shape[1]
-        a = cho_solve((L, True), Y, check_finite=False)
+        a, info = lapack.dpotrs(L, Y, lower=1)
+        if info != 0:
+            return -np.inf, np.zeros_like(theta)
         ll = (-0.5 * float(np.sum(Y * a)) - m * float(np.sum(np.log(np.diag(L))))
               - m * n / 2 * np.log(2 * np.pi))
         K_inv, info = lapack.dpotri(L, lower=1)  # from the factor: half cho_solve's cost
@@ -179,7 +235,7 @@ class _LatentGp(GaussianProcessRegressor):
         WK = W * K_f
         grad = np.empty(len(theta))
         grad[0] = 0.5 * np.sum(WK)
-        grad[1:-1] = 0.5 * np.einsum("ij,ijd->d", WK, D) / ls**2
+        grad[1:-1] = 0.5 * (D.reshape(d, -1) @ WK.ravel()) * inv_ls2
         grad[-1] = 0.5 * noise * np.trace(W)
         return ll, grad
 

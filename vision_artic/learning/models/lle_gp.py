@@ -745,14 +745,21 @@ class LleGpLink(LinkModel):
 
     def _gp_mean(self, q: np.ndarray, jacobian: bool = False
                  ) -> tuple[np.ndarray, np.ndarray | None]:
-        """GP mean (n, m) in scaled units and optionally its Jacobian (n, m, d)."""
-        diff = (q[:, None, :] - self._x_train[None, :, :]) / self._ls  # (n, N, d)
-        K = self._amp * np.exp(-0.5 * np.sum(diff**2, axis=2))  # (n, N)
+        """GP mean (n, m) in scaled units and optionally its Jacobian (n, m, d).
+
+        Per latent dimension on (n, N) arrays (N training latents): no (n, N, d) stack
+        to sum over, and each Jacobian column one matrix product."""
+        x, ls = self._x_train, self._ls
+        diffs = [(q[:, j, None] - x[None, :, j]) / ls[j] for j in range(q.shape[1])]
+        r2 = diffs[0] ** 2
+        for dj in diffs[1:]:
+            r2 = r2 + dj**2
+        K = self._amp * np.exp(-0.5 * r2)  # (n, N)
         mean = K @ self._alpha
         if not jacobian:
             return mean, None
-        dK = -K[:, :, None] * diff / self._ls  # (n, N, d)
-        return mean, np.einsum("nNd,Nm->nmd", dK, self._alpha)
+        return mean, np.stack([((K * dj) @ self._alpha) * (-1.0 / ls[j])
+                               for j, dj in enumerate(diffs)], axis=2)
 
     def _grid(self) -> tuple[np.ndarray, np.ndarray]:
         if self._grid_cache is None:

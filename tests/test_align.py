@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import tempfile
 from pathlib import Path
 
@@ -10,21 +11,24 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.geometry import make_transforms, marker_corners, pose_errors, transform_points
+from vision_artic.io.calibration import read_calibration
 from vision_artic.render import default_camera, render_markers_image
 from vision_artic.render.camera import fisheye_camera
 from vision_artic.render.raster import Rasterizer
 from vision_artic.render.video import VideoWriter, read_video_frames
 from vision_artic.tracking.align import (
-    MAX_CELL_PX,
     MIN_CELL_PX,
     QUIET_MODULES,
+    _crop,
     marker_template,
     refine_corners_dense,
 )
 from vision_artic.tracking.config import DetectorConfig, TrackConfig
 from vision_artic.tracking.detect import detect_markers, make_detector
-from vision_artic.tracking.track import MarkerTracker
+from vision_artic.tracking.poses import estimate_pose
+from vision_artic.tracking.track import MarkerTracker, track_video
 
 DICT = "DICT_APRILTAG_36h11"
 SIZE = 0.06
@@ -97,14 +101,13 @@ def test_not_kept_for_the_wrong_pattern_or_size():
     # another id's pattern does not correlate: the quad is returned as given
     out, refined = refine_corners_dense(gray, quad, np.array([6]), DICT, cam.intrinsics)
     assert not refined[0] and np.array_equal(out, quad)
-    # cells outside [MIN_CELL_PX, MAX_CELL_PX] are left to the outline fit
+    # cells below MIN_CELL_PX are left to the outline fit
     modules = 8
-    for factor in (0.9 * MIN_CELL_PX, 1.1 * MAX_CELL_PX):
-        centre = quad[0].mean(axis=0)
-        r = np.linalg.norm(quad[0] - centre, axis=1).mean() / np.sqrt(2)
-        scaled = centre + (quad - centre) * (factor * modules / 2) / r
-        _, refined = refine_corners_dense(gray, scaled, np.array([5]), DICT, cam.intrinsics)
-        assert not refined[0]
+    centre = quad[0].mean(axis=0)
+    r = np.linalg.norm(quad[0] - centre, axis=1).mean() / np.sqrt(2)
+    scaled = centre + (quad - centre) * (0.9 * MIN_CELL_PX * modules / 2) / r
+    _, refined = refine_corners_dense(gray, scaled, np.array([5]), DICT, cam.intrinsics)
+    assert not refined[0]
     # nothing in, nothing out
     out, refined = refine_corners_dense(gray, np.zeros((0, 4, 2)), np.zeros(0), DICT)
     assert out.shape == (0, 4, 2) and refined.shape == (0,)
@@ -119,8 +122,7 @@ def test_detector_refinement_pattern_is_opt_in():
                                           intrinsics=cam.intrinsics))
     b = detect_markers(img, make_detector(DICT, intrinsics=cam.intrinsics))
     assert a.ids.tolist() == b.ids.tolist() == [5]
-    # the outline's centroid is kept, the shape moves by hundredths of a pixel
-    assert np.allclose(a.corners[0].mean(axis=0), b.corners[0].mean(axis=0), atol=1e-9)
+    # the pattern moves the outline's corners by hundredths of a pixel
     assert 0 < np.abs(a.corners - b.corners).max() < 0.3
 
 
@@ -154,3 +156,105 @@ def test_head_on_orientation_through_the_codec():
     assert np.all(err["pattern"] < 10.0)
     assert np.median(err["pattern"]) < 0.9 * np.median(err["edge"]), (
         np.median(err["edge"]), np.median(err["pattern"]))
+
+
+@pytest.mark.parametrize("camera", ["pinhole", "fisheye"])
+def test_undistorted_crop_matches_per_pixel_resampling(camera):
+    """The crop resampled through the distortion computed on a coarse grid equals the
+    crop resampled through every pixel's own distortion (a texture of sharp detail, so a
+    hundredth of a pixel shows): within 2 grey levels."""
+    cam = default_camera() if camera == "pinhole" else fisheye_camera()
+    intr = cam.intrinsics
+    rng = np.random.default_rng(0)
+    g = cv2.GaussianBlur((rng.random((720, 1280)) * 255).astype(np.uint8), (0, 0), 1.0)
+    for lo in ([300.0, 200.0], [20.0, 30.0], [1100.0, 600.0]):
+        q = np.array(lo) + np.array([[10, 10], [60, 12], [58, 50], [9, 48.0]])
+        crop, o = _crop(g, q, intr, 8.0)
+        h, w = crop.shape
+        grid = np.stack(np.meshgrid(np.arange(w) + o[0], np.arange(h) + o[1]), -1)
+        src = intr.distort_points(grid).astype(np.float32)
+        exact = cv2.remap(g, src[..., 0], src[..., 1], cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)
+        assert np.abs(exact.astype(float) - crop).max() <= 2.0
+
+
+@pytest.mark.parametrize("tilt_deg", [20.0, 50.0])
+def test_still_oblique_views_unbiased(tilt_deg):
+    """A still, clean render seen 20 and 50 degrees off its line of sight at 1.3 m (5 px
+    cells): the pattern's orientation is within 0.1 degree of the truth (a sharp
+    template against the blurred image, or the crop resampled through a coarse map,
+    biased such views by 0.2-0.8 degrees)."""
+    cam = default_camera()
+    R = FACING * Rotation.from_euler("xy", [tilt_deg, 8.0], degrees=True)
+    T = make_transforms(R, [[0.25, 0.1, 1.3]])[0]
+    img = render_markers_image(cam, [(5, SIZE, T)], supersample=2, noise=0.0, seed=0)
+    d = detect_markers(img, make_detector(DICT, intrinsics=cam.intrinsics))
+    assert d.ids.tolist() == [5]
+    quad, refined = refine_corners_dense(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), d.corners,
+                                         d.ids, DICT, cam.intrinsics)
+    assert refined[0]
+    cand = estimate_pose(quad[0], SIZE, cam.intrinsics)
+    errs = pose_errors(cand.cam_T_marker, np.broadcast_to(T, (2, 4, 4)))[1]
+    assert np.degrees(errs.min()) < 0.1, np.degrees(errs)
+
+
+def _sheet_spread(tracks) -> tuple[float, float]:
+    """Median spread (mm, degrees) of the relative poses of the sheet's marker pairs
+    about each pair's own mean, over the frames that see both."""
+    T = tracks.matrices()
+    by: dict[int, dict[int, np.ndarray]] = {}
+    for k, (f, m) in enumerate(zip(tracks.frame, tracks.marker, strict=True)):
+        by.setdefault(int(f), {})[int(m)] = T[k]
+    markers = sorted(set(tracks.marker.tolist()))
+    dp, dr = [], []
+    for i, a in enumerate(markers):
+        for b in markers[i + 1:]:
+            rel = np.array([np.linalg.inv(d[a]) @ d[b] for d in by.values()
+                            if a in d and b in d])
+            if len(rel) < 5:
+                continue
+            p, R = rel[:, :3, 3], Rotation.from_matrix(rel[:, :3, :3])
+            dp.append(np.linalg.norm(p - np.median(p, axis=0), axis=1))
+            dr.append((R * R.mean().inv()).magnitude())
+    return (1e3 * float(np.median(np.concatenate(dp))),
+            float(np.degrees(np.median(np.concatenate(dr)))))
+
+
+def test_real_sheet_video_relative_poses_steadier(data_dir):
+    """The real hand-held sheet of six markers (tests/data/aruco_video; the paper bends
+    a little): with the pattern, the markers' relative poses spread less than with the
+    outline fit alone (measured: 4.44 -> 3.91 mm, 2.03 -> 1.94 degrees median), and no
+    pose is lost."""
+    folder = data_dir / "aruco_video"
+    cam = read_calibration(folder / "intrinsics.yml")
+    out = {}
+    for ref in ("edge", "pattern"):
+        config = TrackConfig(dictionary="DICT_ARUCO_ORIGINAL", marker_size_m=0.05,
+                             detector=DetectorConfig(refinement=ref))
+        tracks = track_video(folder / "sheet.avi", cam, config, progress=False)
+        out[ref] = (len(tracks), *_sheet_spread(tracks))
+    assert out["pattern"][0] == out["edge"][0]
+    assert out["pattern"][1] < 0.95 * out["edge"][1], out
+    assert out["pattern"][2] < out["edge"][2], out
+
+
+def test_real_duckietown_yaw(data_dir):
+    """The real Duckietown turntable images (a tag turned by known angles): the relative
+    yaw's median error is lower with the pattern (measured 1.69 -> 1.24 degrees)."""
+    folder = data_dir / "duckietown"
+    K = np.array([329.8729619143081, 0.0, 528.0, 0.0, 332.94611303946357, 396.0,
+                  0.0, 0.0, 1.0]).reshape(3, 3)
+    cam = CameraIntrinsics(K, np.zeros(5), 1056, 792)
+    med = {}
+    for ref in ("edge", "pattern"):
+        det = make_detector(DICT, DetectorConfig(refinement=ref))
+        R = {}
+        for f in folder.glob("test_image_rotation_*.png"):
+            angle = int(re.findall(r"rotation_(-?\d+)", f.name)[0])
+            d = detect_markers(cv2.imread(str(f)), det)
+            if len(d):
+                R[angle] = estimate_pose(d.corners[0], 0.065, cam).cam_T_marker[0, :3, :3]
+        assert 0 in R and len(R) >= 13
+        med[ref] = np.median([abs(np.degrees(Rotation.from_matrix(Ra @ R[0].T).magnitude())
+                                  - abs(a)) for a, Ra in R.items() if a])
+    assert med["pattern"] < 0.85 * med["edge"], med

@@ -53,7 +53,7 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--refinement", default=det.refinement, choices=REFINEMENTS,
                    help=f"corner refinement (default {det.refinement}: unbiased edge-line fit of "
                    "the outline; pattern: then the quad's shape from the whole pattern for "
-                   "markers of 3-6 px a cell, better near head-on)")
+                   "markers of 3 px a cell and more: better near head-on, slower)")
     g.add_argument("--min-confidence", type=float, default=det.min_confidence, metavar="C",
                    help="drop detections of lower OpenCV confidence, 0..1 "
                         f"(default {det.min_confidence:g})")

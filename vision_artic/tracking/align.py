@@ -1,36 +1,40 @@
 """Dense refinement of marker quads: the marker's whole pattern aligned to the image.
 
 Seen nearly head-on, a marker's orientation rests on the perspective shape of its quad,
-a few hundredths of a pixel at 1.8 m for a 6 cm marker at 720p; four corners from the outline
-(:func:`~vision_artic.tracking.detect.refine_corners_edge`) carry the noise of the
+a few hundredths of a pixel at 1.8 m for a 6 cm marker at 720p; four corners from the
+outline (:func:`~vision_artic.tracking.detect.refine_corners_edge`) carry the noise of the
 outline's four edges alone. The marker's bit pattern is known from its dictionary, so a
 homography that aligns a template of the whole marker (border, bits and the inner
 edges between them) to the image measures that shape with many more edges: OpenCV's
 ECC alignment (``cv2.findTransformECCWithMask``, which maximises the correlation
-coefficient, so it does not mind the print's contrast or the lighting's brightness).
+coefficient, so it does not mind the print's contrast or the lighting's brightness),
+started from the outline fit's quad.
 
-From the alignment only the quad's shape is kept: its centroid and size (which set the
-marker's position and distance) stay those of the outline fit, since under blur the
-alignment's scale is biased (a few parts per thousand smaller on clean renders of a
-marker of about 4 px a module, ``cv2.findTransformECCWithMask`` with a 3 px Gaussian;
-the outline fit's scale is right to 3e-5 there).
+The template is blurred as the image is: a sharp template against a blurred image,
+compared over a window that is not symmetric about every edge, shrinks the fitted square
+by parts per thousand and tilts it on oblique views. The blur is an isotropic Gaussian
+in the image, shaped for the template through the homography's local stretch, its width
+the one of :data:`BLUR_SIGMAS_PX` that correlates best with the aligned crop (one more
+alignment with it when it is not the first guess).
 
-Only markers of :data:`MIN_CELL_PX` to :data:`MAX_CELL_PX` pixels a cell are aligned:
-small ones, where the outline has few pixels an edge and the four corners decide
-least. Measured on the tracking scenes of ``benchmarks/track_accuracy.py`` (renders
-through x264 at crf 26, where the codec's corner error of about 0.065 px limits head-on
-views; these are our renders): median orientation error of a marker head-on at 1.8 m
-1.72 -> 1.55 degrees (tracks smoothed, ``smoothing="cv"``: 1.55 -> 0.87), of the
-cabinet's two head-on markers 1.33 -> 0.96 (fused into their part and smoothed: 0.73 ->
-0.42), 0.5 ms a marker. On real footage (the test data's sheet video, 6-17 px cells;
-the Duckietown turntable images, 12 px) aligning every marker was about even or better,
-see :data:`MIN_CELL_PX`. But the alignment has biases of its own, view by view: on the
-shipped videos (renders, 4-6 px cells) it halves the error of some markers and doubles
-that of others, most of all still ones (the yard stick's fixed segment 0.24 -> 0.85
-degrees median, the microwave's body 0.07 -> 0.23, the cabinet's 0.14 -> 0.43), where
-no frame-to-frame noise averages out and a bias is all there is. So it is opt-in
-(``DetectorConfig(refinement="pattern")``, ``track --refinement pattern``), not the
-default.
+Markers of at least :data:`MIN_CELL_PX` pixels a cell are aligned. Measured on the
+tracking scenes of ``benchmarks/track_accuracy.py`` (renders through x264 at crf 26,
+where the codec's corner error of about 0.065 px limits head-on views; these are our
+renders), median orientation error / position error: a marker head-on at 1.8 m 1.72 ->
+1.49 degrees, 1.97 -> 1.20 mm (tracks smoothed, ``smoothing="cv"``: 1.55 -> 1.07
+degrees); the cabinet's two head-on markers 1.33 -> 1.04 degrees (fused into their part
+and smoothed: 0.73 -> 0.37 degrees, 1.57 -> 0.45 mm); six markers at 2 m with 8 cm
+markers 0.25 -> 0.20 degrees. But six 6 cm markers at 2 m get 3 flips at a track's end
+where the outline fit has none, and a marker sliding fast 60 degrees off frontal,
+smoothed, 0.58 -> 1.50 mm (its motion blur is not isotropic). On the shipped videos re-
+rendered with today's renderer every marker's median orientation error is lower or the
+same (the yard stick's fixed segment 0.28 -> 0.12 degrees, the cabinet's 0.18 -> 0.10
+and 0.11 -> 0.06); the shipped files themselves predate the renderer's texture fix,
+whose misplaced module edges cost one cabinet marker 0.14 -> 0.33. On the real footage
+of the test data it helps (see :data:`WORK_CELL_PX`). It costs about 3 ms a marker (two
+alignments and the blur search), several times the detection's share of a frame, and the
+flips above are a regression. Hence it is opt-in
+(``DetectorConfig(refinement="pattern")``, ``track --refinement pattern``).
 
 The alignment is done in the undistorted image when the camera has distortion (pinhole
 or fisheye), where the marker's image is a homography of its face: the crop around the
@@ -49,32 +53,33 @@ import numpy as np
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.dictionaries import get_dictionary
 
-#: Markers are aligned when their cells measure MIN_CELL_PX to MAX_CELL_PX pixels
-#: (shortest side / mean side over the modules across). Below 3 px the alignment made
-#: 2.25 px cells worse (6 cm at 3 m: 0.745 -> 0.784 degrees median); above 6 px the
-#: outline fit has edges enough (6 cm at 0.5 m, 13 px cells: 0.069 -> 0.087 degrees) and
-#: the alignment costs more (its template grows with the square of the cell): on the
-#: real sheet video of the test data (6-17 px cells) aligning every marker changed the
-#: spread of the markers' relative orientations from 2.03 to 1.95 degrees, on the real
-#: Duckietown turntable images (12 px cells) the median yaw error from 1.69 to 1.35, at
-#: 1.3 ms a marker.
+#: Markers of fewer pixels a cell than this (shortest side over the modules across) are
+#: left to the outline fit: at 2.25 px (6 cm at 3 m, renders) the alignment gave
+#: 0.745 -> 0.694 degrees median but 7.1 -> 7.7 mm.
 MIN_CELL_PX = 3.0
-MAX_CELL_PX = 6.0
-#: Smallest template pixels per module (the template is drawn at the marker's cell size
-#: in the image, at least this): 3 px gave 1.59 degrees head-on at 1.8 m, 4-8 px
-#: 1.42-1.48 (renders).
-MODULE_PX = 4
+#: Larger markers are aligned in their crop shrunk to this many pixels a cell (area
+#: averaging), which bounds the cost (it grows with the crop's pixels): 6 cm markers at
+#: 0.5 m (13 px cells, renders) 0.069 -> 0.043 degrees, 0.14 -> 0.07 mm; the real sheet
+#: video of the test data (6-17 px cells): the spread of its markers' relative poses
+#: 4.44 -> 3.91 mm and 2.03 -> 1.94 degrees median; the real Duckietown turntable
+#: images (12 px cells): median yaw error 1.69 -> 1.24 degrees (8 px: 4.00 mm, 1.95
+#: degrees; 1.29 degrees).
+WORK_CELL_PX = 6.0
+#: Template pixels per module (finer than the image's cells, so the template's blur
+#: can be shaped as the image's).
+TEMPLATE_MODULE_PX = 6
+#: The image blurs (Gaussian sigma, image pixels) the template is tried with: the one
+#: that correlates best with the aligned crop is kept (renders: 0.8 px; defocus, motion
+#: and the codec all add to it).
+BLUR_SIGMAS_PX = (0.45, 0.65, 0.9, 1.25, 1.75)
 #: White modules around the black square in the template (printed markers have at
 #: least one, the usual quiet zone) ...
 QUIET_MODULES = 1
 #: ... of which this many modules next to the black square are compared: prints trim
-#: the quiet zone, and beyond it lies whatever the marker is stuck on (comparing all of
-#: it made the Duckietown yaw error worse, 2.50 degrees median, half of it 1.39; none of
-#: it, or half a module less than the square, made the shipped videos' worse).
+#: the quiet zone, and beyond it lies whatever the marker is stuck on (with a sharp
+#: template, comparing all of it made the Duckietown yaw error worse, 2.50 degrees
+#: median against 1.39 for half of it; none of it made the shipped videos' worse).
 QUIET_COMPARED = 0.5
-#: Side of the Gaussian ``cv2.findTransformECCWithMask`` smooths both images with,
-#: template pixels (1: none; 1 gave 1.56 degrees head-on, 3 gave 1.42, 5 gave 1.46).
-GAUSS_KSIZE = 3
 #: ECC's iterations and its stopping increment of the correlation coefficient (from the
 #: outline fit's corners it converges in two or three; 3, 10 and 50 gave the same quads).
 CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 10, 1e-4)
@@ -85,14 +90,17 @@ MIN_CORRELATION = 0.85
 #: ... and it moves no corner further than this fraction of a cell from the outline
 #: fit's (they agree to about 0.1 px where both are right).
 MAX_SHIFT_CELLS = 0.25
-#: Image pixels kept around the quad in the crop.
-CROP_PAD_PX = 6
+#: Image pixels kept around the quad in the crop beyond the template's quiet zone (and
+#: the cells' spread of sizes). The crop must hold all the template covers: ECC reads
+#: what lies outside its input as black, and a crop of 6 px around a quad of 6 px cells
+#: biased a view of the shipped yard stick by 0.6 degrees.
+CROP_PAD_PX = 4
 #: Spacing of the grid the lens distortion is computed on for a crop, pixels.
 _MAP_STEP_PX = 6
 
 
 @lru_cache(maxsize=2048)
-def marker_template(dictionary: str, marker_id: int, module_px: int = MODULE_PX,
+def marker_template(dictionary: str, marker_id: int, module_px: int = TEMPLATE_MODULE_PX,
                     quiet_modules: int = QUIET_MODULES
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The template ECC aligns to the image for one marker.
@@ -135,12 +143,13 @@ def marker_template(dictionary: str, marker_id: int, module_px: int = MODULE_PX,
     return img.astype(np.float32), mask, corners
 
 
-def _crop(gray: np.ndarray, quad: np.ndarray, intrinsics: CameraIntrinsics | None
-          ) -> tuple[np.ndarray, np.ndarray]:
+def _crop(gray: np.ndarray, quad: np.ndarray, intrinsics: CameraIntrinsics | None,
+          pad: float) -> tuple[np.ndarray, np.ndarray]:
     """The image around ``quad`` (4, 2) (undistorted pixels when the camera has
-    distortion) as float32, and its top-left pixel's position in those pixels."""
-    lo = np.floor(quad.min(axis=0) - CROP_PAD_PX)
-    hi = np.ceil(quad.max(axis=0) + CROP_PAD_PX)
+    distortion) as float32, ``pad`` pixels on every side, and its top-left pixel's
+    position in those pixels."""
+    lo = np.floor(quad.min(axis=0) - pad)
+    hi = np.ceil(quad.max(axis=0) + pad)
     if intrinsics is None or not intrinsics.has_distortion:
         lo = np.maximum(lo, 0)
         hi = np.minimum(hi, [gray.shape[1] - 1, gray.shape[0] - 1])
@@ -148,24 +157,104 @@ def _crop(gray: np.ndarray, quad: np.ndarray, intrinsics: CameraIntrinsics | Non
         return gray[y0:y1 + 1, x0:x1 + 1].astype(np.float32), lo
     w, h = (int(v) for v in hi - lo + 1)
     # the distortion on a coarse grid, bilinearly interpolated to every pixel: a smooth
-    # map over a few pixels (interpolation errors far below a hundredth of a pixel),
-    # at a twentieth of distorting every pixel
+    # map over a few pixels (interpolation errors below a thousandth of a pixel), at a
+    # twentieth of distorting every pixel. Interpolated as matrix products, exactly:
+    # cv2.remap rounds positions to 1/32 px, 0.08 px on a map of 6 px a step.
     nx, ny = max(2, -(-w // _MAP_STEP_PX) + 1), max(2, -(-h // _MAP_STEP_PX) + 1)
     gx, gy = np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny)
     coarse = intrinsics.distort_points(np.stack(np.meshgrid(gx, gy), axis=-1))
-    # each crop pixel's fractional position on the coarse grid
-    fx = np.interp(np.arange(w), np.linspace(0, w - 1, nx), np.arange(nx))
-    fy = np.interp(np.arange(h), np.linspace(0, h - 1, ny), np.arange(ny))
-    src = cv2.remap(coarse.astype(np.float32),
-                    *np.meshgrid(fx.astype(np.float32), fy.astype(np.float32)),
-                    cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    wx, wy = _linear_weights(w, nx), _linear_weights(h, ny)
+    src = np.stack([wy @ coarse[..., c] @ wx.T for c in (0, 1)], axis=-1).astype(np.float32)
     crop = cv2.remap(gray, src[..., 0], src[..., 1], cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE)
     return crop.astype(np.float32), lo
 
 
-def _mean_radius(quad: np.ndarray) -> float:
-    return float(np.mean(np.linalg.norm(quad - quad.mean(axis=0), axis=1)))
+def _linear_weights(n: int, m: int) -> np.ndarray:
+    """(n, m) weights interpolating n evenly spaced samples linearly from m evenly
+    spaced ones over the same span (first and last coinciding)."""
+    t = np.arange(n) * (m - 1) / max(n - 1, 1)
+    i = np.minimum(t.astype(int), m - 2)
+    f = t - i
+    W = np.zeros((n, m))
+    W[np.arange(n), i] = 1.0 - f
+    W[np.arange(n), i + 1] = f
+    return W
+
+
+def _blur_kernels(H: np.ndarray, at: np.ndarray, sigmas: tuple[float, ...]
+                  ) -> list[np.ndarray]:
+    """Gaussian kernels that blur the template as an isotropic blur of each of
+    ``sigmas`` image pixels does, mapped through the homography ``H`` (template ->
+    image pixels) at template point ``at``: covariance sigma^2 J^-1 J^-T, J the
+    homography's Jacobian there."""
+    u = H @ np.array([at[0], at[1], 1.0])
+    J = (H[:2, :2] - np.outer(u[:2] / u[2], H[2, :2])) / u[2]
+    Ji = np.linalg.inv(J)
+    cov = Ji @ Ji.T  # per unit sigma
+    rad = int(np.ceil(3.0 * max(sigmas) * np.sqrt(np.linalg.eigvalsh(cov).max())))
+    y, x = np.mgrid[-rad:rad + 1, -rad:rad + 1]
+    P = np.linalg.inv(cov)
+    q = P[0, 0] * x * x + 2.0 * P[0, 1] * x * y + P[1, 1] * y * y
+    out = []
+    for sigma in sigmas:
+        r = int(np.ceil(3.0 * sigma * np.sqrt(np.linalg.eigvalsh(cov).max())))
+        k = np.exp(-0.5 / sigma**2 * q[rad - r:rad + r + 1, rad - r:rad + r + 1])
+        out.append((k / k.sum()).astype(np.float32))
+    return out
+
+
+def _correlation(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
+    """ECC's criterion: the correlation coefficient of ``a`` and ``b`` over ``mask``."""
+    x, y = a[mask].astype(np.float64), b[mask].astype(np.float64)
+    x, y = x - x.mean(), y - y.mean()
+    return float(x @ y / max(np.sqrt((x @ x) * (y @ y)), 1e-12))
+
+
+def _align(tpl: np.ndarray, mask: np.ndarray, tc: np.ndarray, crop: np.ndarray,
+           quad: np.ndarray) -> np.ndarray | None:
+    """The black square's corners (4, 2) in crop pixels after aligning the template to
+    the crop from ``quad`` (4, 2, crop pixels), or None where the alignment fails.
+
+    The template is blurred as the image is (:data:`BLUR_SIGMAS_PX`, the one that
+    correlates best, through the homography's local stretch, so that it is isotropic
+    in the image): a sharp template against a blurred image, compared over a window
+    that is not symmetric about every edge, shrank the fitted square by parts per
+    thousand and, on oblique views, tilted it (0.15 degrees on a still render of the
+    microwave's body at 51 degrees, against 0.03 with the matched blur).
+    """
+    H = cv2.getPerspectiveTransform(tc.astype(np.float32), quad.astype(np.float32))
+    valid = np.full(crop.shape, 255, np.uint8)
+    at = tc.mean(axis=0)
+    pick = len(BLUR_SIGMAS_PX) // 2  # first guess: the middle blur
+    rho = -1.0
+    for step in range(2):
+        kernels = _blur_kernels(H, at, BLUR_SIGMAS_PX)
+        blurred = cv2.filter2D(tpl, -1, kernels[pick], borderType=cv2.BORDER_REPLICATE)
+        try:
+            # the crop's own mask: where the template reaches past the crop (at the image
+            # border) nothing is compared, instead of black
+            rho, H = cv2.findTransformECCWithMask(blurred, crop, mask, valid,
+                                                  H.astype(np.float32),
+                                                  cv2.MOTION_HOMOGRAPHY, CRITERIA, 1)
+        except cv2.error:  # ECC did not converge (flat or lost crop)
+            return None
+        if step == 1:
+            break
+        # the blur that correlates best with the aligned crop
+        size = tpl.shape[::-1]
+        warped = cv2.warpPerspective(crop, H, size,
+                                     flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+        seen = (mask > 0) & (cv2.warpPerspective(
+            valid, H, size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP) > 0)
+        scores = [_correlation(cv2.filter2D(tpl, -1, k, borderType=cv2.BORDER_REPLICATE),
+                               warped, seen) for k in kernels]
+        if int(np.argmax(scores)) == pick:
+            break
+        pick = int(np.argmax(scores))
+    if not rho >= MIN_CORRELATION:
+        return None
+    return cv2.perspectiveTransform(tc[None], H.astype(np.float64))[0]
 
 
 def refine_corners_dense(gray: np.ndarray, corners: np.ndarray, ids: np.ndarray,
@@ -208,28 +297,26 @@ def refine_corners_dense(gray: np.ndarray, corners: np.ndarray, ids: np.ndarray,
     cell = sides / modules
     for k, (quad, marker_id) in enumerate(zip(quads, np.asarray(ids).reshape(-1),
                                               strict=True)):
-        if (not np.all(np.isfinite(quad)) or cell[k].min() < MIN_CELL_PX
-                or cell[k].mean() > MAX_CELL_PX):
+        if not np.all(np.isfinite(quad)) or cell[k].min() < MIN_CELL_PX:
             continue
-        # the template at about the marker's scale in the image
-        px = int(np.clip(np.rint(cell[k].mean()), MODULE_PX, MAX_CELL_PX))
-        tpl, mask, tc = marker_template(dictionary, int(marker_id), px)
-        crop, origin = _crop(gray, quad, intrinsics)
-        local = quad - origin
-        H0 = cv2.getPerspectiveTransform(tc.astype(np.float32), local.astype(np.float32))
-        try:
-            rho, H = cv2.findTransformECCWithMask(tpl, crop, mask, None,
-                                                  H0.astype(np.float32),
-                                                  cv2.MOTION_HOMOGRAPHY, CRITERIA,
-                                                  GAUSS_KSIZE)
-        except cv2.error:  # ECC did not converge (flat or lost crop)
+        tpl, mask, tc = marker_template(dictionary, int(marker_id), TEMPLATE_MODULE_PX)
+        crop, origin = _crop(gray, quad, intrinsics,
+                             QUIET_MODULES * 1.5 * cell[k].max() + CROP_PAD_PX)
+        # a large marker's crop is shrunk to WORK_CELL_PX a cell (area averaging: no
+        # aliasing; the blur search absorbs the averaging), bounding the cost, which
+        # grows with the crop's pixels
+        scale = np.ones(2)
+        if cell[k].mean() > WORK_CELL_PX:
+            h, w = crop.shape
+            size = (max(8, round(w * WORK_CELL_PX / cell[k].mean())),
+                    max(8, round(h * WORK_CELL_PX / cell[k].mean())))
+            crop = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
+            scale = np.array([size[0] / w, size[1] / h])
+        # pixel centres: crop pixel i + 0.5 is image pixel (i + 0.5) / scale
+        shape = _align(tpl, mask, tc, crop, (quad - origin + 0.5) * scale - 0.5)
+        if shape is None:
             continue
-        if not rho >= MIN_CORRELATION:
-            continue
-        shape = cv2.perspectiveTransform(tc[None], H.astype(np.float64))[0] + origin
-        # the alignment's shape at the outline's centroid and size
-        new = quad.mean(axis=0) + (shape - shape.mean(axis=0)) * (
-            _mean_radius(quad) / _mean_radius(shape))
+        new = (shape + 0.5) / scale - 0.5 + origin
         if np.max(np.linalg.norm(new - quad, axis=1)) > MAX_SHIFT_CELLS * cell[k].mean():
             continue
         out[k] = intrinsics.distort_points(new) if distorted else new

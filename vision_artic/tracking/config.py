@@ -92,7 +92,7 @@ class DetectorConfig:
     refinement : str
         Corner refinement, one of :data:`REFINEMENTS`: "edge" (ours: OpenCV without
         refinement, then an edge-line fit of the outline), "pattern" (the same, then
-        for markers of 3-6 px a cell the quad's shape from the marker's whole pattern
+        for markers of 3 px a cell and more the quad's shape from the marker's whole pattern
         aligned to the image, :func:`~vision_artic.tracking.align.refine_corners_dense`:
         better near head-on, biased by a few tenths of a degree on some views) or
         OpenCV's "none", "subpix", "contour", "apriltag".

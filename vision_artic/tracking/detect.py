@@ -10,7 +10,7 @@ it samples the image on short normals (bilinear, ``cv2.remap``), locates the
 black-to-white step as the centroid of the positive intensity gradient, fits a straight
 line to those edge points (in the undistorted image when the camera has distortion,
 pinhole or fisheye: there the sides are straight) and intersects adjacent lines. With
-``"pattern"``, quads of 3-6 px a cell then take their shape (which carries a head-on
+``"pattern"``, quads of 3 px a cell and more then take their shape (which carries a head-on
 marker's tilt) from the marker's whole pattern aligned to the image
 (:func:`~vision_artic.tracking.align.refine_corners_dense`), keeping the outline's
 centroid and size.

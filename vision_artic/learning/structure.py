@@ -112,7 +112,8 @@ def forward_differences(fun, x: np.ndarray, rows: np.ndarray, r: np.ndarray,
 
 
 def batched_levenberg_marquardt(fun, x0: np.ndarray, max_iter: int = MAX_ITERATIONS,
-                                step: float = 1e-6, tol: float = 1e-9) -> np.ndarray:
+                                step: float = 1e-6, tol: float = 1e-9, jac=None
+                                ) -> np.ndarray:
     """Minimise ``sum(r[i] ** 2)`` for every row i of x independently.
 
     The configurations of different frames do not interact, so each frame's small
@@ -123,6 +124,8 @@ def batched_levenberg_marquardt(fun, x0: np.ndarray, max_iter: int = MAX_ITERATI
     of all rows still moving in one call); a row stops moving once its cost falls by
     less than ``tol`` relatively. (``scipy.optimize.least_squares`` sees one problem of
     n * D unknowns and solves its block-diagonal system by LSMR, about 5x slower here.)
+    ``jac(x, rows, r, step)``, if given, returns those forward differences (m, R, D)
+    itself (a caller that knows which residuals each column moves).
     """
     x = np.array(x0, dtype=np.float64)
     n, D = x.shape
@@ -134,7 +137,8 @@ def batched_levenberg_marquardt(fun, x0: np.ndarray, max_iter: int = MAX_ITERATI
         act = np.flatnonzero(active)
         if not len(act):
             break
-        J = forward_differences(fun, x[act], act, r[act], step)
+        J = (forward_differences(fun, x[act], act, r[act], step) if jac is None
+             else jac(x[act], act, r[act], step))
         A = np.einsum("nrd,nre->nde", J, J)
         g = np.einsum("nrd,nr->nd", J, r[act])
         damp = lam[act, None] * (np.diagonal(A, axis1=1, axis2=2) + 1e-12)
@@ -391,8 +395,73 @@ class Mechanism:
                 res.append(CLOSURE_WEIGHT * np.einsum("nrc,nc->nr", basis[rows], c))
             return np.hstack(res)
 
+        width = 3 if self.position_only else 6
+        blocks = {p: slice(width * i, width * (i + 1)) for i, p in enumerate(movers)}
+        n_part_cols = width * len(movers)
+        closure_cols = list(self._closure_support()[1])
+        loop_parts = sorted({q for e in self.loops for q in (e.a, e.b)})
+        chunk = max(1, MAX_ROWS // max(D, 1))
+
+        def jacobian(x: np.ndarray, rows: np.ndarray, r: np.ndarray, step: float
+                     ) -> np.ndarray:
+            """:func:`forward_differences` of ``residuals`` (the same steps and
+            differences), each part's pose stepped only along the latents that move it
+            (those of the links from the root to it: the other columns of its residuals
+            are zero, bit for bit), each link's model evaluated at its own steps only,
+            and the closure along the latents it depends on; at most
+            :data:`MAX_ROWS` stacked rows at a time."""
+            m = len(x)
+            if m > chunk:
+                return np.concatenate([jacobian(x[s:s + chunk], rows[s:s + chunk],
+                                                r[s:s + chunk], step)
+                                       for s in range(0, m, chunk)])
+            J = np.zeros((m, r.shape[1], D))
+            steps = step * np.eye(D)
+            theta = x * self.latent_scale
+            pred = {self.root: np.broadcast_to(np.eye(4), (m, 4, 4)).copy()}
+            # cols[p]: the latents moving p's pose; moved[p]: its poses stepped along
+            # each of them (len(cols[p]) * m, 4, 4), one block of m rows per latent
+            cols: dict[str, list[int]] = {self.root: []}
+            moved: dict[str, np.ndarray] = {}
+            for parent, child, e in self.tree:
+                sl = self.slices[e.key]
+                local = e.oriented(e.model.forward(theta[:, sl]), parent)
+                pred[child] = pred[parent] @ local
+                own = list(range(D)[sl])
+                stacks = []
+                if cols[parent]:
+                    stacks.append(moved[parent] @ np.tile(local, (len(cols[parent]), 1, 1)))
+                if own:
+                    X = (x[None] + steps[own][:, None, :]).reshape(-1, D) * self.latent_scale
+                    stacks.append(np.tile(pred[parent], (len(own), 1, 1))
+                                  @ e.oriented(e.model.forward(X[:, sl]), parent))
+                cols[child] = cols[parent] + own
+                if not stacks:
+                    continue
+                moved[child] = np.concatenate(stacks)
+                k = len(cols[child])
+                F = self._noise_vec(np.tile(obs_inv[child][rows], (k, 1, 1)) @ moved[child])
+                b = blocks[child]
+                J[:, b, cols[child]] = np.moveaxis(
+                    (F.reshape(k, m, -1) - r[None, :, b]) / step, 0, -1)
+            if basis is not None and closure_cols:
+                k = len(closure_cols)
+                X = (x[None] + steps[closure_cols][:, None, :]).reshape(-1, D)
+                poses = {}
+                for q in loop_parts:
+                    at = {j: i for i, j in enumerate(cols[q])}
+                    poses[q] = np.concatenate([moved[q][at[j] * m:(at[j] + 1) * m]
+                                               if j in at else pred[q]
+                                               for j in closure_cols])
+                c = self.closure(X * self.latent_scale, poses)
+                cl = CLOSURE_WEIGHT * np.einsum("nrc,nc->nr", np.tile(basis[rows], (k, 1, 1)), c)
+                J[:, n_part_cols:, closure_cols] = np.moveaxis(
+                    (cl.reshape(k, m, -1) - r[None, :, n_part_cols:]) / step, 0, -1)
+            return J
+
         with np.errstate(all="ignore"):
-            x = batched_levenberg_marquardt(residuals, theta0 / self.latent_scale)
+            x = batched_levenberg_marquardt(residuals, theta0 / self.latent_scale,
+                                            jac=jacobian)
         return x * self.latent_scale, root_T
 
     def log_likelihood(self, theta: np.ndarray, root_T_part: Mapping[str, np.ndarray],

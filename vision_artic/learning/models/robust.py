@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -24,6 +25,14 @@ RANSAC_SEED = 0
 N_SIGMA = 3.5
 
 
+@functools.cache
+def _median_chi(dim: int) -> float:
+    """``sqrt(chi2.ppf(0.5, dim))``: the median norm of a ``dim``-D standard Gaussian
+    (cached: scipy's ``ppf`` costs a fifth of a millisecond, and the parametric fits ask
+    for it hundreds of times per pair)."""
+    return math.sqrt(chi2.ppf(0.5, dim))
+
+
 def robust_scale(residual: np.ndarray, dim: int) -> float:
     """Standard deviation per axis of residual norms (n,) from their median.
 
@@ -33,7 +42,7 @@ def robust_scale(residual: np.ndarray, dim: int) -> float:
     r = np.abs(np.asarray(residual, dtype=np.float64))
     if r.size == 0:
         return 0.0
-    return float(np.median(r) / math.sqrt(chi2.ppf(0.5, dim)))
+    return float(np.median(r) / _median_chi(int(dim)))
 
 
 def inlier_mask(residual: np.ndarray, dim: int, n_sigma: float = N_SIGMA,

@@ -489,10 +489,22 @@ class LleGpLink(LinkModel):
         self._fit_gp(Q_new, F, restarts=0, previous=(Q, self.kernel_))
         Q = Q_new
         self.latent_train_ = Q
-        K_f = self.kernel_.k1(Q)
-        self.effective_dof_ = float(np.trace(np.linalg.solve(K_f + self.kernel_.k2(Q), K_f)))
         m = F.shape[1]
         self.n_params_ = int(m + len(self.kernel_.theta) + m * d)
+
+    @property
+    def effective_dof_(self) -> float:
+        """Effective degrees of freedom of the GP smoother, trace(K_f (K_f + σ² I)⁻¹), per
+        output (see the class doc); computed when first asked for (the selection does not
+        need it: an n x n solve per fit)."""
+        self._check_fitted_gp()
+        cached = getattr(self, "_effective_dof", None)
+        if cached is None or cached[0] is not self.gp_:
+            Q = self.latent_train_
+            K_f = self.kernel_.k1(Q)
+            cached = (self.gp_, float(np.trace(np.linalg.solve(K_f + self.kernel_.k2(Q), K_f))))
+            self._effective_dof = cached
+        return cached[1]
 
     def project(self, parent_T_child: np.ndarray) -> np.ndarray:
         """Most likely latent value (n, d) of each observation (n, 4, 4).

@@ -66,8 +66,6 @@ _GRID_SIZE = {1: 1024, 2: 96, 3: 32}
 _GRID_PAD = 0.1
 #: Gauss-Newton iterations after the grid search.
 _GN_ITERATIONS = 6
-#: Observations processed at once in ``project`` (bounds memory to a few tens of MB).
-_CHUNK = 512
 #: :meth:`LleGpLink.for_subsets_of`'s latest embedding choices by settings and data (the
 #: selection asks again for the same pair's data when it compares candidates), oldest
 #: dropped first beyond this many.
@@ -522,13 +520,10 @@ class LleGpLink(LinkModel):
 
     def _project_features(self, Y: np.ndarray) -> np.ndarray:
         """Latent values (n, d) of centred features divided by ``output_scale_`` (n, m)."""
-        grid, g_mean = self._grid()
-        g_sq = np.sum(g_mean**2, axis=1)
-        q = np.empty((len(Y), self.n_dof))
-        for s in range(0, len(Y), _CHUNK):
-            y = Y[s:s + _CHUNK]
-            d2 = g_sq[None, :] - 2.0 * y @ g_mean.T
-            q[s:s + _CHUNK] = grid[np.argmin(d2, axis=1)]
+        grid, _, tree = self._grid()
+        # the grid point whose GP mean is nearest: a k-d tree over the grid's means (a
+        # tenth of the dense distance matrix's time)
+        q = grid[tree.query(Y)[1]]
         return self._gauss_newton(q, Y)
 
     def forward(self, q: np.ndarray) -> np.ndarray:
@@ -773,13 +768,16 @@ class LleGpLink(LinkModel):
         return mean, np.stack([((K * dj) @ self._alpha) * (-1.0 / ls[j])
                                for j, dj in enumerate(diffs)], axis=2)
 
-    def _grid(self) -> tuple[np.ndarray, np.ndarray]:
+    def _grid(self) -> tuple[np.ndarray, np.ndarray, cKDTree]:
+        """The projection grid over the padded latent range (n_g^d, d), the GP mean at
+        its points (n_g^d, m) and a k-d tree over those means; cached per GP."""
         if self._grid_cache is None:
             lo, hi = self._padded_range()
             n_g = _GRID_SIZE[self.n_dof]
             axes = [np.linspace(a, b, n_g) for a, b in zip(lo, hi, strict=True)]
             grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, self.n_dof)
-            self._grid_cache = (grid, self._gp_mean(grid)[0])
+            g_mean = self._gp_mean(grid)[0]
+            self._grid_cache = (grid, g_mean, cKDTree(g_mean))
             self._grid_step = (hi - lo) / (n_g - 1)
         return self._grid_cache
 

@@ -205,10 +205,12 @@ class _LatentGp(GaussianProcessRegressor):
             self._sq_diff = cached
         D = cached[1]
         inv_ls2 = ls**-2
-        r2 = D[0] * inv_ls2[0]
+        K_f = D[0] * inv_ls2[0]  # amp exp(-0.5 r^2), in place
         for j in range(1, d):
-            r2 = r2 + D[j] * inv_ls2[j]
-        K_f = amp * np.exp(-0.5 * r2)
+            K_f += D[j] * inv_ls2[j]
+        K_f *= -0.5
+        np.exp(K_f, out=K_f)
+        K_f *= amp
         K = K_f.copy()
         K[np.diag_indices(n)] += noise + self.alpha
         L, info = lapack.dpotrf(K, lower=1, clean=1, overwrite_a=1)
@@ -757,11 +759,18 @@ class LleGpLink(LinkModel):
         Per latent dimension on (n, N) arrays (N training latents): no (n, N, d) stack
         to sum over, and each Jacobian column one matrix product."""
         x, ls = self._x_train, self._ls
-        diffs = [(q[:, j, None] - x[None, :, j]) / ls[j] for j in range(q.shape[1])]
-        r2 = diffs[0] ** 2
+        diffs = []
+        for j in range(q.shape[1]):
+            dj = q[:, j, None] - x[None, :, j]
+            dj /= ls[j]
+            diffs.append(dj)
+        # K = amp exp(-0.5 sum_j dj^2), the same operations in place (fewer large arrays)
+        K = diffs[0] * diffs[0]
         for dj in diffs[1:]:
-            r2 = r2 + dj**2
-        K = self._amp * np.exp(-0.5 * r2)  # (n, N)
+            K += dj * dj
+        K *= -0.5
+        np.exp(K, out=K)
+        K *= self._amp  # (n, N)
         mean = K @ self._alpha
         if not jacobian:
             return mean, None

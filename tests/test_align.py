@@ -12,10 +12,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.errors import VisionArticError
 from vision_artic.geometry import make_transforms, marker_corners, pose_errors, transform_points
 from vision_artic.io.calibration import read_calibration
 from vision_artic.render import default_camera, render_markers_image
-from vision_artic.render.camera import fisheye_camera
+from vision_artic.render.camera import Camera, fisheye_camera
 from vision_artic.render.raster import Rasterizer
 from vision_artic.render.video import VideoWriter, read_video_frames
 from vision_artic.tracking.align import (
@@ -48,7 +49,7 @@ def true_quad(cam, T: np.ndarray) -> np.ndarray:
 
 def shape_noise(quad: np.ndarray, sigma: float, rng) -> np.ndarray:
     """``quad`` with Gaussian corner noise that keeps its centroid and mean radius (the
-    part the alignment replaces)."""
+    shape's noise alone)."""
     q = quad + rng.normal(0, sigma, quad.shape)
     c0, r0 = quad.mean(axis=0), np.linalg.norm(quad - quad.mean(axis=0), axis=1).mean()
     r = np.linalg.norm(q - q.mean(axis=0), axis=1).mean()
@@ -129,7 +130,7 @@ def test_detector_refinement_pattern_is_opt_in():
 def test_head_on_orientation_through_the_codec():
     """A marker nearly head-on at 1.8 m through H.264 (crf 26), tracks smoothed: the
     pattern's median orientation error is well below the outline fit's (here about 6
-    against 0.8 degrees; 1.55 against 0.87 on the benchmark's 60-frame scene), no flips."""
+    against 0.7 degrees; 1.55 against 1.07 on the benchmark's 60-frame scene), no flips."""
     cam = default_camera()
     rast = Rasterizer(cam, 2)
     n = 24
@@ -169,7 +170,8 @@ def test_undistorted_crop_matches_per_pixel_resampling(camera):
     g = cv2.GaussianBlur((rng.random((720, 1280)) * 255).astype(np.uint8), (0, 0), 1.0)
     for lo in ([300.0, 200.0], [20.0, 30.0], [1100.0, 600.0]):
         q = np.array(lo) + np.array([[10, 10], [60, 12], [58, 50], [9, 48.0]])
-        crop, o = _crop(g, q, intr, 8.0)
+        crop, valid, o = _crop(g, q, intr, 8.0)
+        assert valid.shape == crop.shape and np.all(valid == 255)  # inside the image
         h, w = crop.shape
         grid = np.stack(np.meshgrid(np.arange(w) + o[0], np.arange(h) + o[1]), -1)
         src = intr.distort_points(grid).astype(np.float32)
@@ -258,3 +260,81 @@ def test_real_duckietown_yaw(data_dir):
         med[ref] = np.median([abs(np.degrees(Rotation.from_matrix(Ra @ R[0].T).magnitude())
                                   - abs(a)) for a, Ra in R.items() if a])
     assert med["pattern"] < 0.85 * med["edge"], med
+
+
+def test_template_is_read_only_and_ids_checked():
+    tpl, mask, corners = marker_template(DICT, 3)
+    for arr in (tpl, mask, corners):
+        assert not arr.flags.writeable
+    with pytest.raises(VisionArticError, match="not in"):
+        marker_template(DICT, 10_000)
+    # refine_corners_dense leaves an id outside the dictionary alone
+    quad = np.array([[[100.0, 100], [140, 100], [140, 140], [100, 140]]])
+    gray = np.full((300, 300), 200, np.uint8)
+    out, refined = refine_corners_dense(gray, quad, np.array([10_000]), DICT)
+    assert not refined[0] and np.array_equal(out, quad)
+
+
+def test_degenerate_and_grazing_quads_left_alone():
+    """A collinear quad, a thin rhombus and a quad stretched 4 times more one way than
+    the other are returned as given, without raising."""
+    gray = np.full((720, 1280), 128, np.uint8)
+    quads = np.array([
+        [[400, 400], [500, 400], [600, 400], [500, 400.5]],
+        [[400, 400], [500, 405], [600, 410], [500, 405.5]],
+        [[400, 400], [560, 400], [560, 440], [400, 440]],
+    ], dtype=float)
+    for cam in (None, default_camera().intrinsics):
+        out, refined = refine_corners_dense(gray, quads, np.array([1, 2, 3]), DICT, cam)
+        assert not refined.any() and np.array_equal(out, quads)
+
+
+@pytest.mark.parametrize("distorted", [False, True])
+def test_quad_at_the_image_border(distorted):
+    """A marker running 1-2 px past the image's left border: the part past it is not
+    compared (ECC would read black there, or the lens's resampling the border's copies),
+    so the quad still comes out about as accurate as inside the image."""
+    cam = default_camera()
+    intr = cam.intrinsics if distorted else cam.intrinsics.ideal()
+    cam = Camera(intr, cam.fps, cam.world_T_cam)
+    rng = np.random.default_rng(5)
+    errs = []
+    for i in range(4):
+        R = FACING * Rotation.from_euler("xyz", [5 * i, -4, 7 * i], degrees=True)
+        T = make_transforms(R, [[0.0, 0.0, 1.6]])[0]
+        # slide the marker so that its black square's left edge is 1-2 px outside
+        for _ in range(6):
+            truth = true_quad(cam, T)
+            T[0, 3] += (-1.0 - 0.3 * i - truth[:, 0].min()) * 1.6 / intr.fx
+        truth = true_quad(cam, T)
+        assert -2.5 < truth[:, 0].min() < -0.5
+        img = render_markers_image(cam, [(5, SIZE, T)], supersample=2, noise=0.5, seed=i)
+        noisy = shape_noise(truth, 0.15, rng)
+        out, refined = refine_corners_dense(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY),
+                                            noisy[None], np.array([5]), DICT, intr)
+        assert refined[0]
+        errs.append(np.linalg.norm(out[0] - truth, axis=1).mean())
+    assert np.median(errs) < 0.03, errs
+
+
+def test_position_and_size_unbiased():
+    """Starting from corners with 0.15 px of noise in every direction (centroid and size
+    included), the aligned quad's centroid and size are right: distance bias within
+    1e-3 of the truth over a few head-on views."""
+    cam = default_camera()
+    rast = Rasterizer(cam, 2)
+    rng = np.random.default_rng(11)
+    scale = []
+    for i in range(6):
+        T = frontal_pose(i, distance=1.5)
+        img = render_markers_image(cam, [(5, SIZE, T)], supersample=2, noise=1.0, seed=i,
+                                   rasterizer=rast)
+        truth = true_quad(cam, T)
+        noisy = truth + rng.normal(0, 0.15, truth.shape)
+        out, refined = refine_corners_dense(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY),
+                                            noisy[None], np.array([5]), DICT, cam.intrinsics)
+        assert refined[0]
+        assert np.linalg.norm(out[0].mean(axis=0) - truth.mean(axis=0)) < 0.03
+        r = lambda q: np.linalg.norm(q - q.mean(axis=0), axis=1).mean()  # noqa: E731
+        scale.append(r(out[0]) / r(truth) - 1.0)
+    assert abs(np.median(scale)) < 1e-3, scale

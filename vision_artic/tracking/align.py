@@ -52,6 +52,7 @@ import numpy as np
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.dictionaries import get_dictionary
+from vision_artic.errors import VisionArticError
 
 #: Markers of fewer pixels a cell than this (shortest side over the modules across) are
 #: left to the outline fit: at 2.25 px (6 cm at 3 m, renders) the alignment gave
@@ -68,7 +69,8 @@ WORK_CELL_PX = 6.0
 #: Template pixels per module (finer than the image's cells, so the template's blur
 #: can be shaped as the image's).
 TEMPLATE_MODULE_PX = 6
-#: The image blurs (Gaussian sigma, image pixels) the template is tried with: the one
+#: The image blurs (Gaussian sigma, pixels of the crop: undistorted and, for large
+#: markers, shrunk) the template is tried with: the one
 #: that correlates best with the aligned crop is kept (renders: 0.8 px; defocus, motion
 #: and the codec all add to it).
 BLUR_SIGMAS_PX = (0.45, 0.65, 0.9, 1.25, 1.75)
@@ -90,6 +92,12 @@ MIN_CORRELATION = 0.85
 #: ... and it moves no corner further than this fraction of a cell from the outline
 #: fit's (they agree to about 0.1 px where both are right).
 MAX_SHIFT_CELLS = 0.25
+#: Markers seen so obliquely that the homography stretches the template more than this
+#: many times more along one direction than the other (its Jacobian's condition number
+#: at the centre) are left to the outline fit: one blur kernel cannot stand for the
+#: template there (at 0.35 m and 75 degrees, sides of 34 to 168 px, the alignment made
+#: the corners worse).
+MAX_STRETCH_RATIO = 3.0
 #: Image pixels kept around the quad in the crop beyond the template's quiet zone (and
 #: the cells' spread of sizes). The crop must hold all the template covers: ECC reads
 #: what lies outside its input as black, and a crop of 6 px around a quad of 6 px cells
@@ -120,76 +128,93 @@ def marker_template(dictionary: str, marker_id: int, module_px: int = TEMPLATE_M
         image's top-left, top-right, bottom-right, bottom-left).
     """
     d = get_dictionary(dictionary)
+    if not 0 <= int(marker_id) < len(d.bytesList):
+        raise VisionArticError(f"marker id {marker_id} is not in {dictionary} "
+                               f"(0..{len(d.bytesList) - 1})")
+    if not 0 <= QUIET_COMPARED <= quiet_modules:
+        raise VisionArticError(f"QUIET_COMPARED must be in [0, {quiet_modules}], "
+                               f"got {QUIET_COMPARED}")
     modules = int(d.markerSize) + 2
     img = cv2.aruco.generateImageMarker(d, int(marker_id), modules * module_px, borderBits=1)
     q = quiet_modules * module_px
     img = cv2.copyMakeBorder(img, q, q, q, q, cv2.BORDER_CONSTANT, value=255)
     s = img.shape[0]
-    # compared: the black square grown by QUIET_COMPARED modules (inset when negative),
-    # without the quiet zone's corner squares
-    e = int(round(q + QUIET_COMPARED * module_px))
+    # compared: the black square grown by QUIET_COMPARED modules, without the quiet
+    # zone's corner squares
+    grow = int(round(QUIET_COMPARED * module_px))
     mask = np.zeros((s, s), np.uint8)
-    mask[q - e + q:s - q + e - q, :] = 0
-    a, b = q - (e - q), s - q + (e - q)
+    a, b = q - grow, s - q + grow
     mask[a:b, a:b] = 255
-    if e > q:
-        for r in (slice(a, q), slice(s - q, b)):
-            for c in (slice(a, q), slice(s - q, b)):
-                mask[r, c] = 0
+    for r in (slice(a, q), slice(s - q, b)):
+        for c in (slice(a, q), slice(s - q, b)):
+            mask[r, c] = 0
     lo, hi = q - 0.5, s - q - 0.5  # pixel edges of the black square
     corners = np.array([[lo, lo], [hi, lo], [hi, hi], [lo, hi]])
-    for arr in (img, mask, corners):
+    tpl = img.astype(np.float32)
+    for arr in (tpl, mask, corners):  # shared by every caller (cached)
         arr.setflags(write=False)
-    return img.astype(np.float32), mask, corners
+    return tpl, mask, corners
 
 
 def _crop(gray: np.ndarray, quad: np.ndarray, intrinsics: CameraIntrinsics | None,
-          pad: float) -> tuple[np.ndarray, np.ndarray]:
+          pad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The image around ``quad`` (4, 2) (undistorted pixels when the camera has
-    distortion) as float32, ``pad`` pixels on every side, and its top-left pixel's
-    position in those pixels."""
+    distortion), ``pad`` pixels on every side.
+
+    Returns
+    -------
+    crop : ndarray of shape (h, w), float32
+    valid : ndarray of shape (h, w), uint8
+        255 where the crop holds the image (0 past the image's border).
+    origin : ndarray of shape (2,)
+        The crop's top-left pixel in the (undistorted) image's pixels.
+    """
     lo = np.floor(quad.min(axis=0) - pad)
     hi = np.ceil(quad.max(axis=0) + pad)
     if intrinsics is None or not intrinsics.has_distortion:
         lo = np.maximum(lo, 0)
         hi = np.minimum(hi, [gray.shape[1] - 1, gray.shape[0] - 1])
         x0, y0, x1, y1 = (int(v) for v in (*lo, *hi))
-        return gray[y0:y1 + 1, x0:x1 + 1].astype(np.float32), lo
+        crop = gray[y0:y1 + 1, x0:x1 + 1].astype(np.float32)
+        return crop, np.full(crop.shape, 255, np.uint8), lo
     w, h = (int(v) for v in hi - lo + 1)
-    # the distortion on a coarse grid, bilinearly interpolated to every pixel: a smooth
+    # the distortion on a coarse grid, linearly interpolated to every pixel: a smooth
     # map over a few pixels (interpolation errors below a thousandth of a pixel), at a
-    # twentieth of distorting every pixel. Interpolated as matrix products, exactly:
-    # cv2.remap rounds positions to 1/32 px, 0.08 px on a map of 6 px a step.
+    # twentieth of distorting every pixel. Interpolated here, exactly: cv2.remap rounds
+    # positions to 1/32 px, 0.08 px on a map of 6 px a step.
     nx, ny = max(2, -(-w // _MAP_STEP_PX) + 1), max(2, -(-h // _MAP_STEP_PX) + 1)
     gx, gy = np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny)
     coarse = intrinsics.distort_points(np.stack(np.meshgrid(gx, gy), axis=-1))
-    wx, wy = _linear_weights(w, nx), _linear_weights(h, ny)
-    src = np.stack([wy @ coarse[..., c] @ wx.T for c in (0, 1)], axis=-1).astype(np.float32)
+    src = _interpolate_rows(_interpolate_rows(coarse, h), w, axis=1).astype(np.float32)
     crop = cv2.remap(gray, src[..., 0], src[..., 1], cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE)
-    return crop.astype(np.float32), lo
+    inside = ((src[..., 0] >= 0) & (src[..., 0] <= gray.shape[1] - 1)
+              & (src[..., 1] >= 0) & (src[..., 1] <= gray.shape[0] - 1))
+    return crop.astype(np.float32), np.where(inside, 255, 0).astype(np.uint8), lo
 
 
-def _linear_weights(n: int, m: int) -> np.ndarray:
-    """(n, m) weights interpolating n evenly spaced samples linearly from m evenly
-    spaced ones over the same span (first and last coinciding)."""
+def _interpolate_rows(a: np.ndarray, n: int, axis: int = 0) -> np.ndarray:
+    """``a`` resampled to ``n`` evenly spaced positions along ``axis`` (linear; the
+    first and last positions coincide with ``a``'s)."""
+    a = np.moveaxis(a, axis, 0)
+    m = len(a)
     t = np.arange(n) * (m - 1) / max(n - 1, 1)
     i = np.minimum(t.astype(int), m - 2)
-    f = t - i
-    W = np.zeros((n, m))
-    W[np.arange(n), i] = 1.0 - f
-    W[np.arange(n), i + 1] = f
-    return W
+    f = (t - i).reshape((-1,) + (1,) * (a.ndim - 1))
+    return np.moveaxis(a[i] * (1.0 - f) + a[i + 1] * f, 0, axis)
 
 
 def _blur_kernels(H: np.ndarray, at: np.ndarray, sigmas: tuple[float, ...]
-                  ) -> list[np.ndarray]:
+                  ) -> list[np.ndarray] | None:
     """Gaussian kernels that blur the template as an isotropic blur of each of
     ``sigmas`` image pixels does, mapped through the homography ``H`` (template ->
     image pixels) at template point ``at``: covariance sigma^2 J^-1 J^-T, J the
-    homography's Jacobian there."""
+    homography's Jacobian there. None where that stretch is degenerate or more uneven
+    than :data:`MAX_STRETCH_RATIO` (one kernel cannot stand for the whole template)."""
     u = H @ np.array([at[0], at[1], 1.0])
     J = (H[:2, :2] - np.outer(u[:2] / u[2], H[2, :2])) / u[2]
+    if not np.all(np.isfinite(J)) or np.linalg.cond(J) > MAX_STRETCH_RATIO:
+        return None
     Ji = np.linalg.inv(J)
     cov = Ji @ Ji.T  # per unit sigma
     rad = int(np.ceil(3.0 * max(sigmas) * np.sqrt(np.linalg.eigvalsh(cov).max())))
@@ -212,9 +237,10 @@ def _correlation(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
 
 
 def _align(tpl: np.ndarray, mask: np.ndarray, tc: np.ndarray, crop: np.ndarray,
-           quad: np.ndarray) -> np.ndarray | None:
+           valid: np.ndarray, quad: np.ndarray) -> np.ndarray | None:
     """The black square's corners (4, 2) in crop pixels after aligning the template to
-    the crop from ``quad`` (4, 2, crop pixels), or None where the alignment fails.
+    the crop (``valid``: 255 where it holds the image) from ``quad`` (4, 2, crop
+    pixels), or None where the alignment fails.
 
     The template is blurred as the image is (:data:`BLUR_SIGMAS_PX`, the one that
     correlates best, through the homography's local stretch, so that it is isotropic
@@ -224,16 +250,17 @@ def _align(tpl: np.ndarray, mask: np.ndarray, tc: np.ndarray, crop: np.ndarray,
     microwave's body at 51 degrees, against 0.03 with the matched blur).
     """
     H = cv2.getPerspectiveTransform(tc.astype(np.float32), quad.astype(np.float32))
-    valid = np.full(crop.shape, 255, np.uint8)
     at = tc.mean(axis=0)
     pick = len(BLUR_SIGMAS_PX) // 2  # first guess: the middle blur
     rho = -1.0
     for step in range(2):
         kernels = _blur_kernels(H, at, BLUR_SIGMAS_PX)
+        if kernels is None:
+            return None
         blurred = cv2.filter2D(tpl, -1, kernels[pick], borderType=cv2.BORDER_REPLICATE)
         try:
-            # the crop's own mask: where the template reaches past the crop (at the image
-            # border) nothing is compared, instead of black
+            # where the template reaches past the image (or the crop), nothing is
+            # compared (ECC would read black there)
             rho, H = cv2.findTransformECCWithMask(blurred, crop, mask, valid,
                                                   H.astype(np.float32),
                                                   cv2.MOTION_HOMOGRAPHY, CRITERIA, 1)
@@ -267,8 +294,8 @@ def refine_corners_dense(gray: np.ndarray, corners: np.ndarray, ids: np.ndarray,
     gray : ndarray of shape (h, w), uint8
         Grey image.
     corners : ndarray of shape (n, 4, 2)
-        Quads in pixels, OpenCV's order, from the outline fit (their centroid and size
-        are kept).
+        Quads in pixels, OpenCV's order, from the outline fit (where the alignment
+        starts).
     ids : ndarray of shape (n,), int
         Marker ids (which pattern each quad holds).
     dictionary : str
@@ -280,8 +307,8 @@ def refine_corners_dense(gray: np.ndarray, corners: np.ndarray, ids: np.ndarray,
     -------
     corners : ndarray of shape (n, 4, 2), float64
         Refined quads; a quad whose alignment fails or is not kept (see
-        :data:`MIN_CORRELATION`, :data:`MAX_SHIFT_CELLS`, :data:`MIN_CELL_PX`) is
-        returned as given.
+        :data:`MIN_CORRELATION`, :data:`MAX_SHIFT_CELLS`, :data:`MIN_CELL_PX`,
+        :data:`MAX_STRETCH_RATIO`; an id not in the dictionary) is returned as given.
     refined : ndarray of shape (n,), bool
         Which quads were refined.
     """
@@ -290,18 +317,20 @@ def refine_corners_dense(gray: np.ndarray, corners: np.ndarray, ids: np.ndarray,
     refined = np.zeros(len(corners), dtype=bool)
     if len(corners) == 0:
         return out, refined
-    modules = int(get_dictionary(dictionary).markerSize) + 2
+    d = get_dictionary(dictionary)
+    modules, n_ids = int(d.markerSize) + 2, len(d.bytesList)
     distorted = intrinsics is not None and intrinsics.has_distortion
     quads = intrinsics.undistort_points(corners) if distorted else corners
     sides = np.linalg.norm(quads - np.roll(quads, -1, axis=1), axis=2)
     cell = sides / modules
     for k, (quad, marker_id) in enumerate(zip(quads, np.asarray(ids).reshape(-1),
                                               strict=True)):
-        if not np.all(np.isfinite(quad)) or cell[k].min() < MIN_CELL_PX:
+        if (not np.all(np.isfinite(quad)) or cell[k].min() < MIN_CELL_PX
+                or not 0 <= int(marker_id) < n_ids):
             continue
         tpl, mask, tc = marker_template(dictionary, int(marker_id), TEMPLATE_MODULE_PX)
-        crop, origin = _crop(gray, quad, intrinsics,
-                             QUIET_MODULES * 1.5 * cell[k].max() + CROP_PAD_PX)
+        crop, valid, origin = _crop(gray, quad, intrinsics,
+                                    QUIET_MODULES * 1.5 * cell[k].max() + CROP_PAD_PX)
         # a large marker's crop is shrunk to WORK_CELL_PX a cell (area averaging: no
         # aliasing; the blur search absorbs the averaging), bounding the cost, which
         # grows with the crop's pixels
@@ -311,9 +340,10 @@ def refine_corners_dense(gray: np.ndarray, corners: np.ndarray, ids: np.ndarray,
             size = (max(8, round(w * WORK_CELL_PX / cell[k].mean())),
                     max(8, round(h * WORK_CELL_PX / cell[k].mean())))
             crop = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
+            valid = cv2.resize(valid, size, interpolation=cv2.INTER_NEAREST)
             scale = np.array([size[0] / w, size[1] / h])
         # pixel centres: crop pixel i + 0.5 is image pixel (i + 0.5) / scale
-        shape = _align(tpl, mask, tc, crop, (quad - origin + 0.5) * scale - 0.5)
+        shape = _align(tpl, mask, tc, crop, valid, (quad - origin + 0.5) * scale - 0.5)
         if shape is None:
             continue
         new = (shape + 0.5) / scale - 0.5 + origin

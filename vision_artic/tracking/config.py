@@ -92,10 +92,11 @@ class DetectorConfig:
     refinement : str
         Corner refinement, one of :data:`REFINEMENTS`: "edge" (ours: OpenCV without
         refinement, then an edge-line fit of the outline), "pattern" (the same, then
-        for markers of 3 px a cell and more the quad's shape from the marker's whole pattern
+        for markers of 3 px a cell and more the quad from the marker's whole pattern
         aligned to the image, :func:`~vision_artic.tracking.align.refine_corners_dense`:
-        better near head-on, biased by a few tenths of a degree on some views) or
-        OpenCV's "none", "subpix", "contour", "apriltag".
+        more accurate, most of all near head-on, but about 3 ms a marker, and a few
+        flips at track ends in one of the benchmark's scenes) or OpenCV's "none",
+        "subpix", "contour", "apriltag".
     min_confidence : float
         Drop detections whose OpenCV confidence (fraction of cleanly read bit cells,
         0..1) is lower.

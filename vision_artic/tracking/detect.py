@@ -10,10 +10,10 @@ it samples the image on short normals (bilinear, ``cv2.remap``), locates the
 black-to-white step as the centroid of the positive intensity gradient, fits a straight
 line to those edge points (in the undistorted image when the camera has distortion,
 pinhole or fisheye: there the sides are straight) and intersects adjacent lines. With
-``"pattern"``, quads of 3 px a cell and more then take their shape (which carries a head-on
-marker's tilt) from the marker's whole pattern aligned to the image
-(:func:`~vision_artic.tracking.align.refine_corners_dense`), keeping the outline's
-centroid and size.
+``"pattern"``, quads of 3 px a cell and more are then refined by aligning the marker's
+whole pattern to the image from there
+(:func:`~vision_artic.tracking.align.refine_corners_dense`): its many inner edges fix
+the quad's shape, which carries a head-on marker's tilt, better than four corners.
 
 In a video the first pass thresholds with a window of 3 px on the image and one of 11 px
 on the image at half resolution (:data:`COARSE_WINDOW_PX`, about the full image's 23 px

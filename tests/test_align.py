@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 import tempfile
 from pathlib import Path
 
@@ -11,7 +10,6 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import make_transforms, marker_corners, pose_errors, transform_points
 from vision_artic.io.calibration import read_calibration
@@ -238,28 +236,6 @@ def test_real_sheet_video_relative_poses_steadier(data_dir):
     assert out["pattern"][0] == out["edge"][0]
     assert out["pattern"][1] < 0.95 * out["edge"][1], out
     assert out["pattern"][2] < out["edge"][2], out
-
-
-def test_real_duckietown_yaw(data_dir):
-    """The real Duckietown turntable images (a tag turned by known angles): the relative
-    yaw's median error is lower with the pattern (measured 1.69 -> 1.24 degrees)."""
-    folder = data_dir / "duckietown"
-    K = np.array([329.8729619143081, 0.0, 528.0, 0.0, 332.94611303946357, 396.0,
-                  0.0, 0.0, 1.0]).reshape(3, 3)
-    cam = CameraIntrinsics(K, np.zeros(5), 1056, 792)
-    med = {}
-    for ref in ("edge", "pattern"):
-        det = make_detector(DICT, DetectorConfig(refinement=ref))
-        R = {}
-        for f in folder.glob("test_image_rotation_*.png"):
-            angle = int(re.findall(r"rotation_(-?\d+)", f.name)[0])
-            d = detect_markers(cv2.imread(str(f)), det)
-            if len(d):
-                R[angle] = estimate_pose(d.corners[0], 0.065, cam).cam_T_marker[0, :3, :3]
-        assert 0 in R and len(R) >= 13
-        med[ref] = np.median([abs(np.degrees(Rotation.from_matrix(Ra @ R[0].T).magnitude())
-                                  - abs(a)) for a, Ra in R.items() if a])
-    assert med["pattern"] < 0.85 * med["edge"], med
 
 
 def test_template_is_read_only_and_ids_checked():

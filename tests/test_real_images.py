@@ -82,13 +82,14 @@ def test_apriltag_photos(data_dir, profile, rate):
     assert np.percentile(errs[sides >= 20], 90) < 1.5
 
 
-def test_duckietown_relative_yaw(data_dir):
-    """Relative yaw to the 0-degree image within 2 deg (median), worst no worse than 6.2."""
+def duckietown_yaw_errors(data_dir, refinement: str = "edge") -> np.ndarray:
+    """|relative yaw to the 0-degree image - the image's angle| (degrees) of the real
+    Duckietown turntable images, with the given corner refinement."""
     folder = data_dir / "duckietown"
     K = np.array([329.8729619143081, 0.0, 528.0, 0.0, 332.94611303946357, 396.0,
                   0.0, 0.0, 1.0]).reshape(3, 3)
     cam = CameraIntrinsics(K, np.zeros(5), 1056, 792)
-    det = make_detector("DICT_APRILTAG_36h11")
+    det = make_detector("DICT_APRILTAG_36h11", DetectorConfig(refinement=refinement))
     R = {}
     for f in folder.glob("test_image_rotation_*.png"):
         angle = int(re.findall(r"rotation_(-?\d+)", f.name)[0])
@@ -96,11 +97,21 @@ def test_duckietown_relative_yaw(data_dir):
         if len(d):
             R[angle] = estimate_pose(d.corners[0], 0.065, cam).cam_T_marker[0, :3, :3]
     assert 0 in R and len(R) >= 13
-    errs = []
-    for angle, Ra in R.items():
-        if angle == 0:
-            continue
-        yaw = np.degrees(Rotation.from_matrix(Ra @ R[0].T).magnitude())
-        errs.append(abs(yaw - abs(angle)))
+    return np.array([abs(np.degrees(Rotation.from_matrix(Ra @ R[0].T).magnitude()) - abs(a))
+                     for a, Ra in R.items() if a != 0])
+
+
+def test_duckietown_relative_yaw(data_dir):
+    """Relative yaw to the 0-degree image within 2 deg (median), worst no worse than 6.2."""
+    errs = duckietown_yaw_errors(data_dir)
     assert np.median(errs) < 2.0, np.median(errs)
     assert np.max(errs) <= 6.2, np.max(errs)
+
+
+def test_duckietown_yaw_pattern_refinement(data_dir):
+    """The opt-in pattern refinement lowers the median yaw error (measured 1.69 -> 1.24
+    degrees) and keeps the worst no worse than 6.2."""
+    edge = duckietown_yaw_errors(data_dir, "edge")
+    pattern = duckietown_yaw_errors(data_dir, "pattern")
+    assert np.median(pattern) < 0.85 * np.median(edge), (np.median(edge), np.median(pattern))
+    assert np.max(pattern) <= 6.2

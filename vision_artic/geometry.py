@@ -78,6 +78,12 @@ def marker_corners(side_m: float) -> np.ndarray:
     return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
 
 
+def quad_side_lengths(quads: np.ndarray) -> np.ndarray:
+    """Side lengths (..., 4) of image quads (..., 4, 2), pixels; side k runs from corner
+    k to corner k + 1."""
+    return np.linalg.norm(np.roll(quads, -1, axis=-2) - quads, axis=-1)
+
+
 def view_angles(cam_T_marker: np.ndarray) -> np.ndarray:
     """Angle (n,) [rad] between each marker's normal (its z axis) and its line of sight to
     the camera: 0 seen head-on, pi/2 edge-on, more when it faces away."""

@@ -34,7 +34,13 @@ from tqdm import tqdm
 
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import invert, marker_corners, to_pq, transform_points
+from vision_artic.geometry import (
+    invert,
+    marker_corners,
+    quad_side_lengths,
+    to_pq,
+    transform_points,
+)
 from vision_artic.io.atomic import write_text_atomic
 from vision_artic.io.calibration import write_calibration
 from vision_artic.io.tracks import write_tracks
@@ -257,7 +263,7 @@ class SceneRenderer:
             corners.append(np.where(in_front[:, None, None], uv, np.nan).reshape(n, 8))
             vis.append((inside & facing & (fr >= MIN_VISIBLE_FRACTION)).astype(np.int64))
             frac.append(fr)
-            side_px.append(np.mean(np.linalg.norm(uv - np.roll(uv, -1, axis=1), axis=2), axis=1))
+            side_px.append(quad_side_lengths(uv).mean(axis=1))
         P = np.concatenate(poses)
         pos, quat = to_pq(P)
         C = np.concatenate(corners)

@@ -53,6 +53,7 @@ import numpy as np
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.dictionaries import get_dictionary
 from vision_artic.errors import VisionArticError
+from vision_artic.geometry import quad_side_lengths
 
 #: Markers of fewer pixels a cell than this (shortest side over the modules across) are
 #: left to the outline fit: at 2.25 px (6 cm at 3 m, renders) the alignment gave
@@ -217,23 +218,17 @@ def _blur_kernels(H: np.ndarray, at: np.ndarray, sigmas: tuple[float, ...]
         return None
     Ji = np.linalg.inv(J)
     cov = Ji @ Ji.T  # per unit sigma
-    rad = int(np.ceil(3.0 * max(sigmas) * np.sqrt(np.linalg.eigvalsh(cov).max())))
+    spread = np.sqrt(np.linalg.eigvalsh(cov).max())  # template px per unit sigma, at most
+    rad = int(np.ceil(3.0 * max(sigmas) * spread))
     y, x = np.mgrid[-rad:rad + 1, -rad:rad + 1]
     P = np.linalg.inv(cov)
     q = P[0, 0] * x * x + 2.0 * P[0, 1] * x * y + P[1, 1] * y * y
     out = []
     for sigma in sigmas:
-        r = int(np.ceil(3.0 * sigma * np.sqrt(np.linalg.eigvalsh(cov).max())))
+        r = int(np.ceil(3.0 * sigma * spread))
         k = np.exp(-0.5 / sigma**2 * q[rad - r:rad + r + 1, rad - r:rad + r + 1])
         out.append((k / k.sum()).astype(np.float32))
     return out
-
-
-def _correlation(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
-    """ECC's criterion: the correlation coefficient of ``a`` and ``b`` over ``mask``."""
-    x, y = a[mask].astype(np.float64), b[mask].astype(np.float64)
-    x, y = x - x.mean(), y - y.mean()
-    return float(x @ y / max(np.sqrt((x @ x) * (y @ y)), 1e-12))
 
 
 def _align(tpl: np.ndarray, mask: np.ndarray, tc: np.ndarray, crop: np.ndarray,
@@ -272,10 +267,11 @@ def _align(tpl: np.ndarray, mask: np.ndarray, tc: np.ndarray, crop: np.ndarray,
         size = tpl.shape[::-1]
         warped = cv2.warpPerspective(crop, H, size,
                                      flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
-        seen = (mask > 0) & (cv2.warpPerspective(
-            valid, H, size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP) > 0)
-        scores = [_correlation(cv2.filter2D(tpl, -1, k, borderType=cv2.BORDER_REPLICATE),
-                               warped, seen) for k in kernels]
+        seen = np.where((mask > 0) & (cv2.warpPerspective(
+            valid, H, size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP) > 0),
+            255, 0).astype(np.uint8)
+        scores = [cv2.computeECC(cv2.filter2D(tpl, -1, k, borderType=cv2.BORDER_REPLICATE),
+                                 warped, seen) for k in kernels]
         if int(np.argmax(scores)) == pick:
             break
         pick = int(np.argmax(scores))
@@ -321,8 +317,7 @@ def refine_corners_dense(gray: np.ndarray, corners: np.ndarray, ids: np.ndarray,
     modules, n_ids = int(d.markerSize) + 2, len(d.bytesList)
     distorted = intrinsics is not None and intrinsics.has_distortion
     quads = intrinsics.undistort_points(corners) if distorted else corners
-    sides = np.linalg.norm(quads - np.roll(quads, -1, axis=1), axis=2)
-    cell = sides / modules
+    cell = quad_side_lengths(quads) / modules
     for k, (quad, marker_id) in enumerate(zip(quads, np.asarray(ids).reshape(-1),
                                               strict=True)):
         if (not np.all(np.isfinite(quad)) or cell[k].min() < MIN_CELL_PX

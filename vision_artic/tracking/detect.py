@@ -42,6 +42,7 @@ import numpy as np
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.dictionaries import DEFAULT_DICTIONARY, get_dictionary
 from vision_artic.errors import VisionArticError
+from vision_artic.geometry import quad_side_lengths
 from vision_artic.tracking.align import refine_corners_dense
 from vision_artic.tracking.config import DetectorConfig
 
@@ -368,14 +369,9 @@ def _half_resolution_pass(gray: np.ndarray, detector: cv2.aruco.ArucoDetector,
     return (2.0 * c + 0.5, ids, conf), rejected
 
 
-def _side_lengths(quads: np.ndarray) -> np.ndarray:
-    """Side lengths (n, 4) of quads (n, 4, 2), pixels; side k runs from corner k to k+1."""
-    return np.linalg.norm(np.roll(quads, -1, axis=1) - quads, axis=2)
-
-
 def _sides(quads: np.ndarray) -> np.ndarray:
     """Mean side length (n,) of quads (n, 4, 2), pixels."""
-    return _side_lengths(quads).mean(axis=1)
+    return quad_side_lengths(quads).mean(axis=1)
 
 
 def _new(quads: np.ndarray, found: np.ndarray) -> np.ndarray:
@@ -420,7 +416,7 @@ def _rescue_in_crops(gray: np.ndarray,
         the whole image. A crop costs about 0.1-0.5 ms per detector.
     """
     h, w = gray.shape
-    lengths = _side_lengths(seeds)
+    lengths = quad_side_lengths(seeds)
     for quad, side, short in zip(seeds, lengths.mean(axis=1),
                                  lengths.min(axis=1, initial=np.inf), strict=True):
         if not _new(quad[None], found[0])[0]:  # found already, maybe in an earlier crop

@@ -26,7 +26,7 @@ from scipy.spatial.transform import Rotation
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.tracks import CORNER_COLUMNS, Tracks, empty_tracks
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import view_angles
+from vision_artic.geometry import quad_side_lengths, view_angles
 from vision_artic.io.tracks import write_tracks
 from vision_artic.io.video import open_frames
 from vision_artic.progress import frame_bar
@@ -150,7 +150,7 @@ class _CopyNumbering:
         for k in [k for k, (f, _, _) in slots.items() if frame - f > self.max_gap]:
             del slots[k]
         centre = corners.mean(axis=1)
-        side = np.linalg.norm(np.roll(corners, -1, axis=1) - corners, axis=2).mean(axis=1)
+        side = quad_side_lengths(corners).mean(axis=1)
         if len(corners) == 1 and marker not in self.repeated:
             slots[0] = (frame, centre[0], float(side[0]))
             return [marker]

@@ -10,6 +10,7 @@ from test_detect import camera_720p, marker_corners_3d, pose, project
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import marker_corners, pose_errors, rotation_angle
 from vision_artic.tracking.poses import (
+    NOISE_PRIOR_OBS,
     corner_noise,
     estimate_pose,
     is_valid_pose,
@@ -202,7 +203,65 @@ def test_corner_noise_of_a_noisy_track_comes_from_its_reprojection_errors():
     corners = np.zeros((5, 4, 2))
     noisy = corner_noise(frames, corners, 0.1, 0.0, reproj_err=np.full(5, 0.3))
     assert np.allclose(noisy, 0.6)
+    # a clean one is pooled with the floor: sigma_px counts as prior_obs observations
     clean = corner_noise(frames, corners, 0.1, 0.0, reproj_err=np.full(5, 0.01))
-    assert np.allclose(clean, 0.1)
+    assert np.allclose(clean, np.sqrt((10 * 0.1 ** 2 + 5 * 0.02 ** 2) / 15))
+    assert np.allclose(corner_noise(frames, corners, 0.1, 0.0, reproj_err=np.full(5, 0.01),
+                                    prior_obs=np.inf), 0.1)
+    assert np.allclose(corner_noise(frames, corners, 0.1, 0.0, reproj_err=np.full(5, 0.01),
+                                    prior_obs=0.0), 0.02)
     err = np.array([0.3, 0.3, np.inf, 0.3, 0.3])
     assert np.allclose(corner_noise(frames, corners, 0.1, 0.0, reproj_err=err), 0.6)
+
+
+def _crossing_track(seed: int, noise_px: float = 0.03, speed_deg: float = 2.5,
+                    miss_deg: float = 0.5, n_before: int = 25, n_after: int = 5):
+    """A 6 cm marker at 1.8 m whose tilt off its line of sight passes linearly within
+    ``miss_deg`` of head-on at ``speed_deg`` a frame (in a random direction), the track
+    ending ``n_after`` frames after the crossing; it drifts 1 mm a frame sideways and
+    rolls. Returns frames, true poses, both IPPE solutions of the noisy corners, their
+    reprojection errors and the corners."""
+    rng = np.random.default_rng(seed)
+    cam = camera_720p()
+    p = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.3, 0.3), 1.8])
+    z = -p / np.linalg.norm(p)  # the marker's normal at zero tilt: towards the camera
+    x = np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    facing = np.c_[x, np.cross(z, x), z]
+    a = rng.uniform(0, 2 * np.pi)
+    u, w = np.array([np.cos(a), np.sin(a)]), np.array([-np.sin(a), np.cos(a)])
+    k0 = n_before + rng.uniform(0, 1)
+    frames = np.arange(n_before + n_after)
+    gt, cands, errs, corners = [], [], [], []
+    for k in frames:
+        tilt = speed_deg * (k - k0) * u + miss_deg * w
+        T = np.eye(4)
+        T[:3, :3] = (facing @ Rotation.from_rotvec(np.radians(np.r_[tilt, 0.0])).as_matrix()
+                     @ Rotation.from_euler("z", 30 + 0.5 * k, degrees=True).as_matrix())
+        T[:3, 3] = p + [0.001 * k, 0.0, 0.0]
+        c = project(cam, T, marker_corners_3d(0.06)) + rng.normal(0, noise_px, (4, 2))
+        cand = estimate_pose(c, 0.06, cam)
+        gt.append(T)
+        cands.append(cand.cam_T_marker)
+        errs.append(cand.reproj_err)
+        corners.append(c)
+    return frames, np.array(gt), np.array(cands), np.array(errs), np.array(corners)
+
+
+def test_head_on_crossing_passes_through_with_sharp_corners():
+    """Tracks whose tilt passes through head-on, ending 5 frames after, with sharp
+    corners (0.03 px): the two solutions swap at the crossing, and a bounce onto the
+    mirrored one costs the rotation's random walk little. Weighed by the tracks' own
+    noise (pooled with the 0.1 px floor) the reprojection errors keep every track on the
+    true branch; with the floor held at 0.1 px one of these tracks bounces."""
+    flipped = {}
+    for prior in (NOISE_PRIOR_OBS, np.inf):
+        flipped[prior] = []
+        for seed in range(12):
+            frames, gt, cands, errs, corners = _crossing_track(seed)
+            sigma = corner_noise(frames, corners, 0.1, 0.1, 30, reproj_err=errs[:, 0],
+                                 prior_obs=prior)
+            chosen = cands[frames, resolve_ambiguity(frames, cands, errs, sigma)]
+            flipped[prior].append(_flips(chosen, gt, thr_deg=10.0))
+    assert sum(flipped[NOISE_PRIOR_OBS]) == 0, flipped
+    assert sum(flipped[np.inf]) > 0, flipped

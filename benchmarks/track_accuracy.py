@@ -13,7 +13,8 @@ decoded frames.
 - ``at3-d2``, ``at3-d1``: AprilTag 3 (``pupil_apriltags``, quad_decimate 2 and 1) on the
   image undistorted by ``cv2.remap``, with its own pose estimate.
 - ``ours``: ``MarkerTracker`` with its defaults (the tracks ``vision-artic track``
-  writes).
+  writes; corner refinement ``"auto"``: the outline's edge-line fit, and the marker's
+  whole pattern aligned to the image for small markers near head-on).
 - ``ours cv``: the same with ``TrackConfig(smoothing="cv")`` (``smooth_track``: a
   two-sided local quadratic fit, its window chosen per track by cross-validation).
 - ``parts``, ``parts smooth``: every marker at the pose its part's fused pose implies
@@ -22,16 +23,19 @@ decoded frames.
   its marker. ``parts`` is shown only where a body carries several markers (elsewhere it
   is ``ours``). ``true parts`` / ``true parts smooth``: the same fusion with the scene's
   true grouping and marker offsets (what fusion gives once the grouping is right).
-- ``pattern``, ``pattern cv``, ``pattern parts smooth``: ``ours``, ``ours cv`` and
-  ``parts smooth`` with ``DetectorConfig(refinement="pattern")`` (the quad's shape from
-  the marker's whole pattern, :mod:`vision_artic.tracking.align`; opt-in).
+- ``edge``, ``edge cv``, ``edge parts smooth`` and ``pattern``, ``pattern cv``,
+  ``pattern parts smooth``: ``ours``, ``ours cv`` and ``parts smooth`` with
+  ``DetectorConfig(refinement="edge")`` (the outline's fit alone, the default before
+  ``"auto"``) and ``refinement="pattern"`` (the quad's shape from the marker's whole
+  pattern for every marker, :mod:`vision_artic.tracking.align`).
 - ``oracle 0.1`` / ``0.05`` / ``0.02``: the true corners plus Gaussian noise of that many px,
   IPPE and our ambiguity resolution: what four corners of that quality can give.
 
 Per method: detection rate (of the markers in view, facing the camera within
 :data:`IN_VIEW_DEG`: 1 deg inside the tracker's 75 deg grazing cut, which it applies to its
 own estimate, a few tenths of a degree off the truth there),
-median and 90th percentile position (mm) and orientation (deg) error, flips (> 10 deg).
+median and 90th percentile position (mm) and orientation (deg) error, flips (> 10 deg),
+lag (frames the positions trail the truth by, :func:`lag_frames`: 0 without lag).
 Every clip is encoded at x264 crf 26 (the shipped videos' setting, 2.2-2.8 Mbit/s at
 720p here, less than a camera records); a second table encodes ``--codec-scenes`` at
 ``--codec-crfs`` as well, with each clip's bit rate: near head-on, where a degree is a few
@@ -169,7 +173,7 @@ def run_apriltag(frames: list, cam, decimate: float, size: float) -> tuple[Poses
 
 
 def run_ours(frames: list, cam, size: float, smoothing: str = "none",
-             refinement: str = "edge"):
+             refinement: str = "auto"):
     config = TrackConfig(marker_size_m=size, smoothing=smoothing,
                          detector=DetectorConfig(refinement=refinement))
     tracker = MarkerTracker(cam.intrinsics, config, kind="video")
@@ -238,15 +242,30 @@ def run_oracle(truth: Poses, in_view: set, cam, size: float, sigma_px: float,
     return out
 
 
+def lag_frames(est: Poses, truth: Poses, keys: list) -> float:
+    """The estimate's lag behind the truth, frames: the time shift that best explains its
+    position errors as the true motion's, ``-sum(e . v) / sum(v . v)`` over ``keys``
+    (``e`` the position error, ``v`` the true velocity, central differences, per frame).
+    A causal filter lags by about its window's mean age; 0 for estimates without lag."""
+    num = den = 0.0
+    for i, m in keys:
+        if (i - 1, m) in truth and (i + 1, m) in truth:
+            v = (truth[(i + 1, m)][:3, 3] - truth[(i - 1, m)][:3, 3]) / 2.0
+            e = est[(i, m)][:3, 3] - truth[(i, m)][:3, 3]
+            num, den = num - float(e @ v), den + float(v @ v)
+    return num / den if den > 0 else float("nan")
+
+
 def score(est: Poses, truth: Poses, in_view: set) -> list:
     keys = [k for k in est if k in truth]
     if not keys:
-        return [0.0] + ["-"] * 5
+        return [0.0] + ["-"] * 6
     dp, dr = pose_errors(np.array([est[k] for k in keys]), np.array([truth[k] for k in keys]))
     dp, dr = dp * 1e3, np.degrees(dr)
     rate = 100.0 * len(set(keys) & in_view) / max(len(in_view), 1)
     return [f"{rate:.1f}", f"{np.median(dp):.2f}", f"{np.percentile(dp, 90):.2f}",
-            f"{np.median(dr):.3f}", f"{np.percentile(dr, 90):.2f}", int(np.sum(dr > FLIP_DEG))]
+            f"{np.median(dr):.3f}", f"{np.percentile(dr, 90):.2f}", int(np.sum(dr > FLIP_DEG)),
+            f"{lag_frames(est, truth, keys):+.2f}"]
 
 
 def codec_quality(cam, args, workdir: Path) -> list:
@@ -310,10 +329,11 @@ def main() -> None:
             if scene.bodies:
                 methods["parts"] = run_parts(tracks, cam, size)
             methods["parts smooth"] = run_parts(tracks, cam, size, smooth=True)
-            pattern = run_ours(frames, cam, size, refinement="pattern")
-            methods["pattern"] = tracks_to_poses(pattern)
-            methods["pattern cv"] = tracks_to_poses(run_ours(frames, cam, size, "cv", "pattern"))
-            methods["pattern parts smooth"] = run_parts(pattern, cam, size, smooth=True)
+            for ref in ("edge", "pattern"):
+                other = run_ours(frames, cam, size, refinement=ref)
+                methods[ref] = tracks_to_poses(other)
+                methods[f"{ref} cv"] = tracks_to_poses(run_ours(frames, cam, size, "cv", ref))
+                methods[f"{ref} parts smooth"] = run_parts(other, cam, size, smooth=True)
             if scene.bodies:
                 oracle_groups = true_grouping(scene, truth, tracks.markers)
                 methods["true parts"] = run_parts(tracks, cam, size, grouping=oracle_groups)
@@ -324,15 +344,16 @@ def main() -> None:
                 rows.append([name, method] + score(est, truth, in_view))
         codec_rows = codec_quality(cam, args, Path(tmp))
     print(table(rows, ["scene", "method", "det%", "pos med", "p90", "rot med", "p90",
-                       "flips"]))
+                       "flips", "lag"]))
     print("(position mm, orientation deg; flips: orientation off by more than "
-          f"{FLIP_DEG:g} deg; every clip x264 crf {DEFAULT_CRF}, "
+          f"{FLIP_DEG:g} deg; lag: frames the positions trail the truth by, "
+          "benchmarks.track_accuracy.lag_frames; every clip x264 crf {DEFAULT_CRF}, "
           + ", ".join(f"{n} {BITRATES[(n, DEFAULT_CRF)]:.1f}"
                       for n in args.scenes.split(",")) + " Mbit/s)")
     if codec_rows:
         print()
         print(table(codec_rows, ["scene", "crf", "Mbit/s", "method", "det%", "pos med", "p90",
-                                 "rot med", "p90", "flips"]))
+                                 "rot med", "p90", "flips", "lag"]))
         print("(the same clips encoded at other x264 qualities: lower crf, more bits, "
               "corners nearer the truth)")
     for note in notes:

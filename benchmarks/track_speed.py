@@ -17,9 +17,13 @@ in a background thread), so every method pays the same decoding:
   its own pose estimate (tag size 1, translation scaled by the marker's size);
 - ``baseline``: ``track_video`` of commit ``--baseline-ref`` (default
   :data:`BASELINE_REF`), exported by ``git archive`` (``common.export_tree``);
-- ``ours``: ``track_video`` of the working tree;
-- ``pattern``: the same with ``--refinement pattern`` (opt-in; the quad from the
-  marker's whole pattern, ``vision_artic.tracking.align``).
+- ``ours``: ``track_video`` of the working tree (its default refinement, ``auto``: the
+  outline's edge-line fit, and the marker's whole pattern aligned to the image only for
+  small markers near head-on);
+- ``edge``: the same with ``--refinement edge`` (the outline's fit alone, the default
+  before ``auto``);
+- ``pattern``: the same with ``--refinement pattern`` (the quad from the marker's whole
+  pattern for every marker, ``vision_artic.tracking.align``).
 
 Each figure is the best of ``--repeat`` runs; the runs are interleaved (every method on
 every video, then again), so that load from other processes hits all alike. The load
@@ -48,7 +52,7 @@ from common import IMPORT_FROM_ARGV1, REPO, export_tree, table  # noqa: E402
 
 #: The tracker before the detection-recall work (windows 5 and 25 px, no crops).
 BASELINE_REF = "0874a99"
-METHODS = ("decode", "opencv", "at3-d2", "at3-d1", "baseline", "ours", "pattern")
+METHODS = ("decode", "opencv", "at3-d2", "at3-d1", "baseline", "ours", "edge", "pattern")
 SCENES = ("cabinet", "garage_door", "microwave", "table_on_floor", "yard_stick")
 
 #: A worker: ``python -c RUNNER CODE METHOD``; reads one JSON job a line on stdin (video,
@@ -86,11 +90,11 @@ def run(job):
     K, D = cam.camera_matrix, cam.dist_coeffs
     sizes = {int(k): float(v) for k, v in job["sizes"].items()}
     found = 0
-    if method in ("baseline", "ours", "pattern"):
+    if method in ("baseline", "ours", "edge", "pattern"):
         config = TrackConfig(dictionary=job["dictionary"], marker_sizes=sizes)
-        if method == "pattern":
+        if method in ("edge", "pattern"):
             from vision_artic.tracking.config import DetectorConfig
-            config.detector = DetectorConfig(refinement="pattern")
+            config.detector = DetectorConfig(refinement=method)
         t = time.perf_counter()
         found = len(track_video(job["video"], cam, config, progress=False))
         return time.perf_counter() - t, found
@@ -294,7 +298,7 @@ def main() -> int:
           "load than the frame rate)")
     print(table(rows_cpu, ["video", "frames", *methods]))
     print("\nfound: marker poses (opencv, at3) and tracked observations (baseline, ours, "
-          "pattern)")
+          "edge, pattern)")
     print(table(rows_found, ["video", "frames", *methods[1:]]))
     crashes = {m: w.crashes for m, w in workers.items() if w.crashes}
     if crashes:

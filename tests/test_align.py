@@ -11,7 +11,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import make_transforms, marker_corners, pose_errors, transform_points
+from vision_artic.geometry import (
+    make_transforms,
+    marker_corners,
+    pose_errors,
+    quad_side_lengths,
+    transform_points,
+    view_angles,
+)
 from vision_artic.io.calibration import read_calibration
 from vision_artic.render import default_camera, render_markers_image
 from vision_artic.render.camera import Camera, fisheye_camera
@@ -20,12 +27,14 @@ from vision_artic.render.video import VideoWriter, read_video_frames
 from vision_artic.tracking.align import (
     MIN_CELL_PX,
     QUIET_MODULES,
+    WEAK_SENSITIVITY_PX,
     _crop,
     marker_template,
+    orientation_sensitivity,
     refine_corners_dense,
 )
 from vision_artic.tracking.config import DetectorConfig, TrackConfig
-from vision_artic.tracking.detect import detect_markers, make_detector
+from vision_artic.tracking.detect import detect_markers, make_detector, weak_orientation
 from vision_artic.tracking.poses import estimate_pose
 from vision_artic.tracking.track import MarkerTracker, track_video
 
@@ -112,17 +121,72 @@ def test_not_kept_for_the_wrong_pattern_or_size():
     assert out.shape == (0, 4, 2) and refined.shape == (0,)
 
 
-def test_detector_refinement_pattern_is_opt_in():
+@pytest.mark.parametrize("tilt_deg,distance", [(0.0, 1.8), (3.0, 1.8), (8.0, 1.0),
+                                               (35.0, 1.5), (60.0, 0.8)])
+def test_orientation_sensitivity_against_the_geometry(tilt_deg, distance):
+    """The sensitivity from the quad alone equals ``s/2 hypot(sin(theta), s/(2f))`` with
+    the true view angle theta (within 2% or 0.05 px/rad)."""
     cam = default_camera()
-    T = frontal_pose(2)
-    img = render_markers_image(cam, [(5, SIZE, T)], supersample=2, noise=1.0, seed=2)
-    assert DetectorConfig().refinement == "edge"
-    a = detect_markers(img, make_detector(DICT, DetectorConfig(refinement="pattern"),
-                                          intrinsics=cam.intrinsics))
-    b = detect_markers(img, make_detector(DICT, intrinsics=cam.intrinsics))
-    assert a.ids.tolist() == b.ids.tolist() == [5]
-    # the pattern moves the outline's corners by hundredths of a pixel
-    assert 0 < np.abs(a.corners - b.corners).max() < 0.3
+    R = FACING * Rotation.from_euler("xy", [tilt_deg, 0.5 * tilt_deg], degrees=True)
+    T = make_transforms(R, [[0.08, -0.04, distance]])[0]
+    quad = cam.intrinsics.undistort_points(true_quad(cam, T))
+    side = quad_side_lengths(quad).mean()
+    theta = view_angles(T[None])[0]
+    f = cam.intrinsics.camera_matrix[0, 0]
+    want = side / 2 * np.hypot(np.sin(theta), side / (2 * f))
+    got = orientation_sensitivity(quad[None], cam.intrinsics.camera_matrix)[0]
+    assert got == pytest.approx(want, rel=0.02, abs=0.05)
+    # degenerate and non-finite quads: 0, never an error
+    bad = np.array([np.zeros((4, 2)), np.full((4, 2), np.nan)])
+    assert orientation_sensitivity(bad, cam.intrinsics.camera_matrix).tolist() == [0.0, 0.0]
+
+
+def test_auto_refinement_aligns_only_the_weak_quads():
+    """``refinement="auto"`` (the default): the small marker near head-on at 1.8 m gets
+    the pattern's corners, the large one at 0.6 m and the oblique one keep the outline's
+    (identical to ``"edge"``)."""
+    cam = default_camera()
+    weak_T = frontal_pose(2)
+    near = make_transforms(FACING * Rotation.from_euler("xy", [5, 3], degrees=True),
+                           [[-0.2, 0.05, 0.6]])[0]
+    oblique = make_transforms(FACING * Rotation.from_euler("y", 55, degrees=True),
+                              [[0.35, 0.2, 1.8]])[0]
+    img = render_markers_image(cam, [(5, SIZE, weak_T), (6, SIZE, near), (7, SIZE, oblique)],
+                               supersample=2, noise=1.0, seed=2)
+    assert DetectorConfig().refinement == "auto"
+    found = {ref: detect_markers(img, make_detector(DICT, DetectorConfig(refinement=ref),
+                                                    intrinsics=cam.intrinsics))
+             for ref in ("auto", "edge", "pattern")}
+    for d in found.values():
+        assert d.ids.tolist() == [5, 6, 7]
+    weak = weak_orientation(found["edge"].corners, cam.intrinsics)
+    assert weak.tolist() == [True, False, False]
+    auto, edge, pattern = (found[r].corners for r in ("auto", "edge", "pattern"))
+    np.testing.assert_array_equal(auto[0], pattern[0])
+    np.testing.assert_array_equal(auto[1:], edge[1:])
+    assert 0 < np.abs(auto[0] - edge[0]).max() < 0.3  # hundredths of a pixel
+    assert np.abs(pattern[1:] - edge[1:]).max() > 0  # the pattern would have moved them
+    # without the camera there is no sensitivity to judge by: auto is edge
+    plain = {ref: detect_markers(img, make_detector(DICT, DetectorConfig(refinement=ref)))
+             for ref in ("auto", "edge")}
+    np.testing.assert_array_equal(plain["auto"].corners, plain["edge"].corners)
+
+
+def test_weak_sensitivity_covers_the_head_on_markers_of_the_benchmark():
+    """The threshold puts a 6 cm marker at 1.8 m within 5 degrees of head-on below it, and
+    at 0.6 m exactly head-on too (only perspective carries its tilt there: 2.25 px/rad),
+    but the same marker 40 degrees off at 1.8 m, or 20 degrees off at 0.6 m, above it."""
+    cam = default_camera()
+    K = cam.intrinsics.camera_matrix
+
+    def g(tilt, distance):
+        T = make_transforms(FACING * Rotation.from_euler("y", tilt, degrees=True),
+                            [[0.0, 0.0, distance]])[0]
+        quad = cam.intrinsics.undistort_points(true_quad(cam, T))
+        return orientation_sensitivity(quad[None], K)[0]
+
+    assert g(0, 1.8) < g(5, 1.8) < WEAK_SENSITIVITY_PX < g(40, 1.8)
+    assert g(0, 0.6) < WEAK_SENSITIVITY_PX < g(20, 0.6)
 
 
 def test_head_on_orientation_through_the_codec():
@@ -142,7 +206,7 @@ def test_head_on_orientation_through_the_codec():
         w.close()
         frames = read_video_frames(path)
     err = {}
-    for ref in ("edge", "pattern"):
+    for ref in ("edge", "pattern", "auto"):
         tracker = MarkerTracker(cam.intrinsics, TrackConfig(
             marker_size_m=SIZE, smoothing="cv", detector=DetectorConfig(refinement=ref)),
             kind="video")
@@ -155,6 +219,8 @@ def test_head_on_orientation_through_the_codec():
     assert np.all(err["pattern"] < 10.0)
     assert np.median(err["pattern"]) < 0.9 * np.median(err["edge"]), (
         np.median(err["edge"]), np.median(err["pattern"]))
+    # the default refines this marker as "pattern" does: it is small and head-on
+    np.testing.assert_array_equal(err["auto"], err["pattern"])
 
 
 @pytest.mark.parametrize("camera", ["pinhole", "fisheye"])

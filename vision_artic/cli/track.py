@@ -51,9 +51,11 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
                    help="report only these marker ids (e.g. 1,2,3 or 0-7)")
     g = p.add_argument_group("detection and pose")
     g.add_argument("--refinement", default=det.refinement, choices=REFINEMENTS,
-                   help=f"corner refinement (default {det.refinement}: unbiased edge-line fit of "
-                   "the outline; pattern: then the quad's shape from the whole pattern for "
-                   "markers of 3 px a cell and more: better near head-on, slower)")
+                   help=f"corner refinement (default {det.refinement}: edge, then pattern for "
+                   "small markers near head-on, whose orientation the outline leaves weak; "
+                   "edge: unbiased edge-line fit of the outline; pattern: then the quad's "
+                   "shape from the whole pattern for every marker of 3 px a cell and more: "
+                   "better near head-on, about 2.5 ms a marker)")
     g.add_argument("--min-confidence", type=float, default=det.min_confidence, metavar="C",
                    help="drop detections of lower OpenCV confidence, 0..1 "
                         f"(default {det.min_confidence:g})")

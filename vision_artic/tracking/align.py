@@ -53,7 +53,7 @@ import numpy as np
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.dictionaries import get_dictionary
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import quad_side_lengths
+from vision_artic.geometry import cross, quad_side_lengths
 
 #: Markers of fewer pixels a cell than this (shortest side over the modules across) are
 #: left to the outline fit: at 2.25 px (6 cm at 3 m, renders) the alignment gave
@@ -106,6 +106,60 @@ MAX_STRETCH_RATIO = 3.0
 CROP_PAD_PX = 4
 #: Spacing of the grid the lens distortion is computed on for a crop, pixels.
 _MAP_STEP_PX = 6
+
+
+#: Under ``refinement="auto"`` (the default) a quad is aligned only where the outline's
+#: four corners leave its orientation weak: where its :func:`orientation_sensitivity`
+#: (corner displacement per radian of tilt) is below this many pixels. The outline
+#: fit's median orientation error per frame is about 1.8 degrees over the sensitivity in
+#: px/rad on the tracking renders at crf 26 (1.67 degrees at 0-2 px/rad, 0.15 at 10-15,
+#: 0.047 at 30-50: renders, a guess for real footage), so below 3.5 it is more than
+#: half a degree, the accuracy the near-head-on views need. No marker of the shipped
+#: videos is below it (their lowest median is 3.8); a 6 cm marker at 1.8 m within about
+#: 10 degrees of head-on is (0.5-3 px/rad).
+WEAK_SENSITIVITY_PX = 3.5
+
+
+def orientation_sensitivity(quads: np.ndarray, camera_matrix: np.ndarray) -> np.ndarray:
+    """How well four corners fix each marker's tilt: pixels of corner displacement per
+    radian of tilt, ``s/2 * hypot(sin(theta), s / (2 f))``.
+
+    ``s`` is the quad's mean side (pixels), ``theta`` the angle between the marker's
+    normal and its line of sight and ``f`` the focal length (pixels). Tilting a marker
+    moves its corners by foreshortening, ``s/2 sin(theta)`` per radian, and, seen
+    head-on where that vanishes, by perspective: ``s/2`` times the marker's half side
+    over its distance, ``s / (2 f)``. The orientation's noise is about the corners'
+    noise over this. The normal is the quad's vanishing line (through the vanishing
+    points of its two pairs of opposite sides, in normalised coordinates), the line of
+    sight the ray through its diagonals' crossing: no pose is solved.
+
+    Parameters
+    ----------
+    quads : ndarray of shape (n, 4, 2)
+        Quads in ideal (undistorted) pixels.
+    camera_matrix : ndarray of shape (3, 3)
+        The pinhole matrix K those pixels are of.
+
+    Returns
+    -------
+    ndarray of shape (n,), pixels per radian (0 for a degenerate quad).
+    """
+    quads = np.asarray(quads, dtype=np.float64).reshape(-1, 4, 2)
+    K = np.asarray(camera_matrix, dtype=np.float64)
+    side = quad_side_lengths(quads).mean(axis=1)
+    r = np.concatenate([quads, np.ones((*quads.shape[:2], 1))], axis=2) @ np.linalg.inv(K).T
+    # homogeneous lines: the sides 01, 32, 12, 03 and the diagonals 02, 13; then their
+    # crossings: the two vanishing points and the centre (normalised coordinates, of
+    # order 1, so the products need no rescaling)
+    lines = cross(r[:, [0, 3, 1, 0, 0, 1]], r[:, [1, 2, 2, 3, 2, 3]])
+    points = cross(lines[:, [0, 2, 4]], lines[:, [1, 3, 5]])
+    normal, centre = cross(points[:, 0], points[:, 1]), points[:, 2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.abs((normal * centre).sum(axis=1)) / (
+            np.linalg.norm(normal, axis=1) * np.linalg.norm(centre, axis=1))
+        sin = np.sqrt(np.clip(1.0 - cos ** 2, 0.0, 1.0))
+        out = side / 2.0 * np.hypot(sin, side / (2.0 * K[0, 0]))
+    return np.where(np.isfinite(out) & (side > 0), out, 0.0)
 
 
 @lru_cache(maxsize=2048)

@@ -24,8 +24,9 @@ from vision_artic.core.dictionaries import (
 from vision_artic.errors import VisionArticError
 
 #: Corner refinements: ours ("edge": the outline's edge lines, unbiased; "pattern": then
-#: the quad's shape from the whole pattern aligned to the image) or OpenCV's own.
-REFINEMENTS = ("edge", "pattern", "none", "subpix", "contour", "apriltag")
+#: the quad's shape from the whole pattern aligned to the image; "auto": "pattern" where
+#: the outline leaves the orientation weak, "edge" elsewhere) or OpenCV's own.
+REFINEMENTS = ("auto", "edge", "pattern", "none", "subpix", "contour", "apriltag")
 #: Detector profiles: "fast" for video (real time), "thorough" for still images.
 PROFILES = ("fast", "thorough")
 #: Values of :attr:`DetectorConfig.profile`: a profile, or "auto" to choose by source.
@@ -94,9 +95,12 @@ class DetectorConfig:
         refinement, then an edge-line fit of the outline), "pattern" (the same, then
         for markers of 3 px a cell and more the quad from the marker's whole pattern
         aligned to the image, :func:`~vision_artic.tracking.align.refine_corners_dense`:
-        more accurate, most of all near head-on, but about 3 ms a marker, and a few
-        flips at track ends in one of the benchmark's scenes) or OpenCV's "none",
-        "subpix", "contour", "apriltag".
+        more accurate, most of all near head-on, but about 2.5 ms a marker), "auto"
+        (the default: "edge", then the pattern's alignment only for the quads whose
+        orientation the outline leaves weak,
+        :func:`~vision_artic.tracking.detect.weak_orientation`: small markers near
+        head-on; needs the camera, so without intrinsics it is "edge") or OpenCV's
+        "none", "subpix", "contour", "apriltag".
     min_confidence : float
         Drop detections whose OpenCV confidence (fraction of cleanly read bit cells,
         0..1) is lower.
@@ -114,7 +118,7 @@ class DetectorConfig:
         ~1.5 px per cell that decoding needs for any dictionary).
     """
 
-    refinement: str = "edge"
+    refinement: str = "auto"
     min_confidence: float = 0.0
     max_bit_error: float | None = None
     profile: str = "auto"

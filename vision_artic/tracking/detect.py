@@ -43,7 +43,11 @@ from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.dictionaries import DEFAULT_DICTIONARY, get_dictionary
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import quad_side_lengths
-from vision_artic.tracking.align import refine_corners_dense
+from vision_artic.tracking.align import (
+    WEAK_SENSITIVITY_PX,
+    orientation_sensitivity,
+    refine_corners_dense,
+)
 from vision_artic.tracking.config import DetectorConfig
 
 log = logging.getLogger(__name__)
@@ -51,6 +55,7 @@ log = logging.getLogger(__name__)
 #: OpenCV's refinement method for each of :data:`~vision_artic.tracking.config.REFINEMENTS`
 #: ("pattern" and "edge" run OpenCV without refinement, then ours).
 _CV_REFINEMENT = {
+    "auto": cv2.aruco.CORNER_REFINE_NONE,
     "pattern": cv2.aruco.CORNER_REFINE_NONE,
     "edge": cv2.aruco.CORNER_REFINE_NONE,
     "none": cv2.aruco.CORNER_REFINE_NONE,
@@ -319,11 +324,45 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector,
     # the same id may appear several times (several printed copies): all are reported
     order = np.lexsort((c[:, 0, 1], c[:, 0, 0], ids))
     ids, c, conf = ids[order], c[order], conf[order]
-    if detector.config.refinement in ("pattern", "edge") and len(ids):
+    if detector.config.refinement in ("auto", "pattern", "edge") and len(ids):
         c = refine_corners_edge(gray, c, detector.modules, detector.intrinsics)
     if detector.config.refinement == "pattern" and len(ids):
         c = refine_corners_dense(gray, c, ids, detector.dictionary_name, detector.intrinsics)[0]
+    if detector.config.refinement == "auto" and len(ids) and detector.intrinsics is not None:
+        weak = weak_orientation(c, detector.intrinsics)
+        if hints is not None and len(hints):
+            # near head-on a noisy outline now and then reads as tilted, and so as well
+            # determined, exactly when it is worst: a quad is also aligned where the
+            # quad its track had last (aligned then) was weak
+            weak |= _near_weak_hint(c, np.asarray(hints, np.float64).reshape(-1, 4, 2),
+                                    detector.intrinsics)
+        if weak.any():
+            c = c.copy()
+            c[weak] = refine_corners_dense(gray, c[weak], ids[weak], detector.dictionary_name,
+                                           detector.intrinsics)[0]
     return Detections(ids, c, conf)
+
+
+def _near_weak_hint(corners: np.ndarray, hints: np.ndarray, intrinsics: CameraIntrinsics
+                    ) -> np.ndarray:
+    """Which quads (n, 4, 2) have a weak (:func:`weak_orientation`) hint quad (k, 4, 2)
+    whose centre lies within half their mean side of theirs. Returns (n,) bool."""
+    hint_weak = hints[weak_orientation(hints, intrinsics)]
+    if len(hint_weak) == 0:
+        return np.zeros(len(corners), dtype=bool)
+    d = np.linalg.norm(corners.mean(axis=1)[:, None] - hint_weak.mean(axis=1)[None], axis=2)
+    return d.min(axis=1) < 0.5 * quad_side_lengths(corners).mean(axis=1)
+
+
+def weak_orientation(corners: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
+    """Which quads (n, 4, 2; image pixels) leave their marker's orientation weak: an
+    :func:`~vision_artic.tracking.align.orientation_sensitivity` below
+    :data:`~vision_artic.tracking.align.WEAK_SENSITIVITY_PX` (near head-on and small,
+    e.g. a 6 cm marker at 1.8 m within about 10 degrees of head-on). Returns (n,) bool."""
+    quads = np.asarray(corners, np.float64).reshape(-1, 4, 2)
+    if intrinsics.has_distortion:
+        quads = intrinsics.undistort_points(quads)
+    return orientation_sensitivity(quads, intrinsics.camera_matrix) < WEAK_SENSITIVITY_PX
 
 
 #: Smallest marker reported, pixels per cell along its mean side (border included). The

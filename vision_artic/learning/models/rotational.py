@@ -15,6 +15,7 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import (
     canonical_sign,
     check_transforms,
+    cross,
     make_transforms,
     perpendicular_basis,
     rot_about,
@@ -56,15 +57,6 @@ MAX_RADIUS_M = 100.0
 _TWO_PI = 2.0 * math.pi
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` (..., 3) of broadcast vectors (..., 3), the same products and rounding
-    as ``np.cross``, without its axis handling: the hinge refinement takes thousands of
-    small cross products, where that handling was a fifth of the fit's time (measured)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
 def _hinge_terms(axis: np.ndarray, center: np.ndarray, p0: np.ndarray,
                  R0: np.ndarray | None, p: np.ndarray, R: np.ndarray | None
                  ) -> dict[str, np.ndarray]:
@@ -87,7 +79,7 @@ def _hinge_terms(axis: np.ndarray, center: np.ndarray, p0: np.ndarray,
     nv = np.sum(axis * v, axis=-1)
     nw = p @ axis.T - np.sum(axis * center, axis=-1)  # (m, k)
     wv = p @ v.T - np.sum(center * v, axis=-1)
-    nxv = _cross(axis, v)
+    nxv = cross(axis, v)
     bp = p @ nxv.T - np.sum(center * nxv, axis=-1)
     ww = (np.sum(p * p, axis=-1)[:, None] - 2.0 * p @ center.T
           + np.sum(center * center, axis=-1))
@@ -335,12 +327,12 @@ class _HingeProblem:
         v = p - c
         dv0 = dq0 - dc
         nv0, nv = st["nv0"], v @ n
-        v0xv = _cross(v0, v)
+        v0xv = cross(v0, v)
         dnv = dn @ v.T - (dc @ n)[:, None]  # (k, m)
         dA = wp * (dv0 @ v.T - (dc @ v0)[:, None] - (dn @ v0 + dv0 @ n)[:, None] * nv
                    - nv0 * dnv)
-        dB = wp * (dn @ v0xv.T + (_cross(v, n) @ dv0.T).T
-                   - (_cross(v0, dc) @ n)[:, None])
+        dB = wp * (dn @ v0xv.T + (cross(v, n) @ dv0.T).T
+                   - (cross(v0, dc) @ n)[:, None])
         if self.R is not None:
             R = self.R
             m = len(R)
@@ -352,7 +344,7 @@ class _HingeProblem:
             dB = dB + wr * (dn @ wM.T)
             # only om moves M: dM = -M [om]x, so tr dM = om . vee(M - M^T),
             # n^T dM n = -om . (n x M^T n) and n . vee(dM - dM^T) = -om . vee([n]x M - ..)
-            dA[7:10] += wr * (om[7:10] @ (wM + _cross(n, MTn)).T)
+            dA[7:10] += wr * (om[7:10] @ (wM + cross(n, MTn)).T)
             dB[7:10] -= wr * (om[7:10] @ vee_antisym(skew(n) @ M).T)
         dth = ((A * dB - B * dA) / np.maximum(A * A + B * B, 1e-300)).T  # (m, k)
         # d Rot(n, th) = [psi]x Rot(n, th), psi = n dth + sin th dn + (1 - cos th) n x dn
@@ -361,9 +353,9 @@ class _HingeProblem:
         # component, parameter (the residuals' row order)
         w = st["pos"] - c
         z = (s[:, None, None] * dn[None, 0:2] + (1.0 - co)[:, None, None]
-             * _cross(n, dn[0:2])[None])  # psi's axis part (m, 2, 3)
-        Jp = _cross(n, w)[:, :, None] * dth[:, None, :]
-        Jp[:, :, 0:2] += np.swapaxes(_cross(z, w[:, None, :]), 1, 2)
+             * cross(n, dn[0:2])[None])  # psi's axis part (m, 2, 3)
+        Jp = cross(n, w)[:, :, None] * dth[:, None, :]
+        Jp[:, :, 0:2] += np.swapaxes(cross(z, w[:, None, :]), 1, 2)
         # Rot(n, th) y = cos th y + sin th n x y + (1 - cos th) (n . y) n, for y = u1, u2
         # (dv0 = -dc) and the unit vectors (dv0 = dq0)
         co_, s_ = co[:, None, None], s[:, None, None]
@@ -659,13 +651,13 @@ class RotationalLink(LinkModel):
         if len(triples):
             pa, pb, pc = p[triples[:, 0]], p[triples[:, 1]], p[triples[:, 2]]
             u, v = pb - pa, pc - pa
-            w = _cross(u, v)
+            w = cross(u, v)
             w2 = np.sum(w * w, axis=1)
             ok = w2 > 1e-24
             if ok.any():
                 u, v, w, w2, pa = u[ok], v[ok], w[ok], w2[ok], pa[ok]
-                c = pa + (np.sum(u * u, axis=1)[:, None] * _cross(v, w)
-                          + np.sum(v * v, axis=1)[:, None] * _cross(w, u)) / (2 * w2[:, None])
+                c = pa + (np.sum(u * u, axis=1)[:, None] * cross(v, w)
+                          + np.sum(v * v, axis=1)[:, None] * cross(w, u)) / (2 * w2[:, None])
                 ax = w / np.sqrt(w2)[:, None]
                 c = _cap_center(ax, c, pa)
                 ia = triples[ok, 0]
@@ -683,7 +675,7 @@ class RotationalLink(LinkModel):
             d = vt[0]
             ax = vt[2] if len(vt) == 3 else perpendicular_basis(d)[0]
             i = int(np.argmin(np.linalg.norm(p - mean, axis=1)))
-            c = p[i] + MAX_RADIUS_M * _cross(ax, d)
+            c = p[i] + MAX_RADIUS_M * cross(ax, d)
             for s in ((1.0, -1.0) if R is not None else (1.0,)):
                 axes.append(s * ax[None])
                 centers.append(c[None])
@@ -816,7 +808,7 @@ class RotationalLink(LinkModel):
         d_in = d - np.dot(d, self.axis_) * self.axis_
         self.radius_ = float(np.linalg.norm(d_in))
         x = d_in / self.radius_ if self.radius_ > 1e-12 else perpendicular_basis(self.axis_)[0]
-        hinge = make_transforms(np.column_stack([x, _cross(self.axis_, x), self.axis_]),
+        hinge = make_transforms(np.column_stack([x, cross(self.axis_, x), self.axis_]),
                                 center)[0]
         self.parent_T_hinge_ = hinge
         self.hinge_T_child_ = np.linalg.inv(hinge) @ self.parent_T_zero_

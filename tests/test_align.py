@@ -172,6 +172,33 @@ def test_auto_refinement_aligns_only_the_weak_quads():
     np.testing.assert_array_equal(plain["auto"].corners, plain["edge"].corners)
 
 
+def test_auto_refinement_follows_the_tracks_last_weak_quad():
+    """A quad that reads as well determined is still aligned where the hint of its track
+    (the quad it had last) was weak: near head-on a noisy outline now and then reads as
+    tilted exactly when it is worst (2 of 24 frames of the codec test below)."""
+    cam = default_camera()
+    T = make_transforms(FACING * Rotation.from_euler("xy", [20, 5], degrees=True),
+                        [[-0.2, 0.05, 0.6]])[0]
+    img = render_markers_image(cam, [(6, SIZE, T)], supersample=2, noise=1.0, seed=3)
+    found = {}
+    for ref in ("auto", "edge", "pattern"):
+        found[ref] = detect_markers(img, make_detector(DICT, DetectorConfig(refinement=ref),
+                                                       intrinsics=cam.intrinsics)).corners
+    assert not weak_orientation(found["edge"], cam.intrinsics)[0]
+    np.testing.assert_array_equal(found["auto"], found["edge"])
+    # a weak hint (a small square, as if seen head-on from far) where the marker is
+    centre = found["edge"][0].mean(axis=0)
+    hint = centre + np.array([[-8.0, -8.0], [8, -8], [8, 8], [-8, 8]])
+    assert weak_orientation(hint[None], cam.intrinsics)[0]
+    auto = detect_markers(img, make_detector(DICT, DetectorConfig(refinement="auto"),
+                                             intrinsics=cam.intrinsics), hints=hint[None])
+    np.testing.assert_array_equal(auto.corners, found["pattern"])
+    # a weak hint elsewhere does not count
+    far = detect_markers(img, make_detector(DICT, DetectorConfig(refinement="auto"),
+                                            intrinsics=cam.intrinsics), hints=hint[None] + 200)
+    np.testing.assert_array_equal(far.corners, found["edge"])
+
+
 def test_weak_sensitivity_covers_the_head_on_markers_of_the_benchmark():
     """The threshold puts a 6 cm marker at 1.8 m within 5 degrees of head-on below it, and
     at 0.6 m exactly head-on too (only perspective carries its tilt there: 2.25 px/rad),
@@ -219,7 +246,8 @@ def test_head_on_orientation_through_the_codec():
     assert np.all(err["pattern"] < 10.0)
     assert np.median(err["pattern"]) < 0.9 * np.median(err["edge"]), (
         np.median(err["edge"]), np.median(err["pattern"]))
-    # the default refines this marker as "pattern" does: it is small and head-on
+    # the default refines this marker as "pattern" does: it is small and head-on (in 2
+    # of the 24 frames only because its track's last quad was weak)
     np.testing.assert_array_equal(err["auto"], err["pattern"])
 
 

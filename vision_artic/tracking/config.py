@@ -173,14 +173,16 @@ class TrackConfig:
         One of :data:`SMOOTHING`: "none" (raw observations) or "cv" (a two-sided local
         quadratic smoother along each track, its window cross-validated per track).
     sigma_px : float
-        Least corner noise of a still marker in the temporal ambiguity resolution,
+        Prior corner noise of a still marker in the temporal ambiguity resolution,
         pixels (:func:`vision_artic.tracking.poses.corner_noise`: each track's own is
-        twice its median reprojection error, if larger). The edge-fitted corners of
-        the rendered tracking scenes are about 0.05 px off: at 0.5 px the reprojection
-        errors hardly counted, and a marker passing within a few degrees of head-on
-        followed the mirrored solution (12-16 degrees off) for 10 frames of 60, though
-        the true one fitted better in each (spread_2: 12 flips; 0 at 0.05 and 0.1 px, 2 at
-        0.2 px).
+        twice its median reprojection error; a track noisier than this is weighed by
+        its own, a sharper one by its own pooled with this, which counts as
+        :data:`~vision_artic.tracking.poses.NOISE_PRIOR_OBS` observations). The
+        edge-fitted corners of the rendered tracking scenes are about 0.05 px off: at
+        0.5 px the reprojection errors hardly counted, and a marker passing within a few
+        degrees of head-on followed the mirrored solution (12-16 degrees off) for 10
+        frames of 60, though the true one fitted better in each (spread_2: 12 flips; 0
+        at 0.05 and 0.1 px, 2 at 0.2 px).
     sigma_blur : float
         Corner noise added per pixel per frame of the marker's image speed (motion blur),
         in videos only. 0.05-0.2 kept every rendered tracking scene, the shipped videos

@@ -18,6 +18,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 from common import IMPORT_FROM_ARGV1, REPO, export_tree, table
 from track_speed import BASELINE_REF
 
@@ -30,8 +31,10 @@ from pathlib import Path
 from scipy.spatial.transform import Rotation
 from vision_artic.geometry import pose_errors
 from vision_artic.io.calibration import read_calibration
-from vision_artic.tracking.config import TrackConfig
-from vision_artic.tracking.track import track_video
+try:
+    from vision_artic.tracking.track import TrackConfig, track_video
+except ImportError:  # the layout before tracking/
+    from vision_artic.track import TrackConfig, track_video
 
 for name in sys.argv[3].split(","):
     folder = Path(sys.argv[2]) / "videos" / name
@@ -53,19 +56,33 @@ for name in sys.argv[3].split(","):
     dp, dr = pose_errors(tracks.matrices()[have],
                          np.array([truth[k] for k in keys if k in truth]))
     dp, dr = dp * 1e3, np.degrees(dr)
-    print(json.dumps({"video": name, "n": int(have.sum()),
-                      "pos": float(np.median(dp)), "pos90": float(np.percentile(dp, 90)),
-                      "rot": float(np.median(dr)), "rot90": float(np.percentile(dr, 90)),
-                      "flips": int((dr > 10).sum())}), flush=True)
+    print(json.dumps({"video": name, "keys": [k for k in keys if k in truth],
+                      "pos": dp.tolist(), "rot": dr.tolist()}), flush=True)
 """
 
 
 def run(code: str, videos: list[str]) -> dict[str, dict]:
-    """Each video's scores with the package at ``code`` (a folder holding vision_artic/)."""
-    out = subprocess.run([sys.executable, "-c", RUNNER, code, str(REPO), ",".join(videos)],
-                         check=True, capture_output=True, text=True).stdout
-    rows = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
-    return {r["video"]: r for r in rows}
+    """Each video's errors with the package at ``code`` (a folder holding vision_artic/):
+    ``{video: {(frame, marker): (position mm, orientation deg)}}``."""
+    done = subprocess.run([sys.executable, "-c", RUNNER, code, str(REPO), ",".join(videos)],
+                          capture_output=True, text=True)
+    if done.returncode:
+        raise SystemExit(f"the runner for {code} failed:\n{done.stderr[-2000:]}")
+    out = {}
+    for line in done.stdout.splitlines():
+        if line.startswith("{"):
+            r = json.loads(line)
+            out[r["video"]] = {tuple(k): (p, a) for k, p, a in zip(r["keys"], r["pos"], r["rot"],
+                                                                   strict=True)}
+    return out
+
+
+def stats(errors: dict, keys) -> list[str]:
+    """Median and p90 position (mm) and orientation (deg) and flips over ``keys``."""
+    e = np.array([errors[k] for k in keys]).reshape(-1, 2)
+    return [f"{np.median(e[:, 0]):.3f}", f"{np.percentile(e[:, 0], 90):.2f}",
+            f"{np.median(e[:, 1]):.3f}", f"{np.percentile(e[:, 1], 90):.3f}",
+            str(int((e[:, 1] > 10).sum()))]
 
 
 def main() -> None:
@@ -79,15 +96,14 @@ def main() -> None:
     rows = []
     for v in videos:
         b, n = base[v], new[v]
-        rows.append([v, b["n"], n["n"], f"{b['pos']:.3f}", f"{n['pos']:.3f}",
-                     f"{b['pos90']:.2f}", f"{n['pos90']:.2f}", f"{b['rot']:.3f}",
-                     f"{n['rot']:.3f}", f"{b['rot90']:.3f}", f"{n['rot90']:.3f}",
-                     f"{b['flips']}/{n['flips']}"])
-    print(table(rows, ["video", "n base", "n ours", "pos base", "pos ours", "p90 base",
-                       "p90 ours", "rot base", "rot ours", "p90 base", "p90 ours",
-                       "flips base/ours"]))
+        common = sorted(set(b) & set(n))
+        rows.append([v, "all", len(b), len(n)] + stats(b, b) + stats(n, n))
+        rows.append([v, "common", len(common), len(common)]
+                    + stats(b, common) + stats(n, common))
+    print(table(rows, ["video", "obs", "n base", "n ours", "pos base", "p90", "rot base",
+                       "p90", "flips", "pos ours", "p90", "rot ours", "p90", "flips"]))
     print(f"(baseline {args.baseline_ref}; position mm, orientation deg, against "
-          "tracks_gt.csv; n: observations matched to the truth)")
+          "tracks_gt.csv; all: every observation each found, common: those both found)")
 
 
 if __name__ == "__main__":

@@ -246,7 +246,8 @@ def lag_frames(est: Poses, truth: Poses, keys: list) -> float:
     """The estimate's lag behind the truth, frames: the time shift that best explains its
     position errors as the true motion's, ``-sum(e . v) / sum(v . v)`` over ``keys``
     (``e`` the position error, ``v`` the true velocity, central differences, per frame).
-    A causal filter lags by about its window's mean age; 0 for estimates without lag."""
+    A causal filter lags by about its window's mean age; 0 for estimates without lag; NaN
+    where the markers do not move (their positions)."""
     num = den = 0.0
     for i, m in keys:
         if (i - 1, m) in truth and (i + 1, m) in truth:
@@ -265,7 +266,11 @@ def score(est: Poses, truth: Poses, in_view: set) -> list:
     rate = 100.0 * len(set(keys) & in_view) / max(len(in_view), 1)
     return [f"{rate:.1f}", f"{np.median(dp):.2f}", f"{np.percentile(dp, 90):.2f}",
             f"{np.median(dr):.3f}", f"{np.percentile(dr, 90):.2f}", int(np.sum(dr > FLIP_DEG)),
-            f"{lag_frames(est, truth, keys):+.2f}"]
+            _lag_text(lag_frames(est, truth, keys))]
+
+
+def _lag_text(lag: float) -> str:
+    return "-" if not np.isfinite(lag) else f"{lag:+.2f}"
 
 
 def codec_quality(cam, args, workdir: Path) -> list:

@@ -9,6 +9,7 @@ the one ``track_speed.py`` compares with), each in its own process
 nothing here gets worse by more than 5%.
 
     python benchmarks/shipped_accuracy.py [--baseline-ref REF] [--only cabinet,...]
+        [--root DIR]
 """
 
 from __future__ import annotations
@@ -61,10 +62,10 @@ for name in sys.argv[3].split(","):
 """
 
 
-def run(code: str, videos: list[str]) -> dict[str, dict]:
+def run(code: str, videos: list[str], root: str = str(REPO)) -> dict[str, dict]:
     """Each video's errors with the package at ``code`` (a folder holding vision_artic/):
     ``{video: {(frame, marker): (position mm, orientation deg)}}``."""
-    done = subprocess.run([sys.executable, "-c", RUNNER, code, str(REPO), ",".join(videos)],
+    done = subprocess.run([sys.executable, "-c", RUNNER, code, root, ",".join(videos)],
                           capture_output=True, text=True)
     if done.returncode:
         raise SystemExit(f"the runner for {code} failed:\n{done.stderr[-2000:]}")
@@ -89,10 +90,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline-ref", default=BASELINE_REF)
     ap.add_argument("--only", default=",".join(VIDEOS), help="comma-separated videos")
+    ap.add_argument("--root", default=str(REPO),
+                    help="the folder holding videos/ (default the repository's; e.g. a "
+                         "re-render: python pipelines/render_all.py --root DIR --only ...)")
     args = ap.parse_args()
     videos = args.only.split(",")
-    new = run(str(REPO), videos)
-    base = run(str(export_tree(args.baseline_ref)), videos)
+    new = run(str(REPO), videos, args.root)
+    base = run(str(export_tree(args.baseline_ref)), videos, args.root)
     rows = []
     for v in videos:
         b, n = base[v], new[v]

@@ -144,10 +144,12 @@ def run_apriltag(frames: list, cam, decimate: float, size: float) -> tuple[Poses
     """AprilTag 3's poses, and the number of frames on which the library crashed.
 
     Its pose estimate now and then corrupts the heap and aborts the process (a known
-    fault of ``estimate_tag_pose``), so it runs in a forked child that is restarted after
-    the frame it died on; such a frame counts as not detected.
+    fault of ``estimate_tag_pose``), so it runs in a child process that is restarted after
+    the frame it died on; such a frame counts as not detected. The child is spawned, not
+    forked: a child forked while OpenCV's worker threads held a lock deadlocked in its
+    first OpenCV call.
     """
-    ctx = multiprocessing.get_context("fork")
+    ctx = multiprocessing.get_context("spawn")
     out: Poses = {}
     crashed, start = 0, 0
     while start < len(frames):

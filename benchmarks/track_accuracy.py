@@ -354,7 +354,7 @@ def main() -> None:
                        "flips", "lag"]))
     print("(position mm, orientation deg; flips: orientation off by more than "
           f"{FLIP_DEG:g} deg; lag: frames the positions trail the truth by, "
-          "benchmarks.track_accuracy.lag_frames; every clip x264 crf {DEFAULT_CRF}, "
+          f"benchmarks.track_accuracy.lag_frames; every clip x264 crf {DEFAULT_CRF}, "
           + ", ".join(f"{n} {BITRATES[(n, DEFAULT_CRF)]:.1f}"
                       for n in args.scenes.split(",")) + " Mbit/s)")
     if codec_rows:

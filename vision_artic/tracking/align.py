@@ -12,38 +12,33 @@ started from the outline fit's quad.
 
 The template is blurred as the image is: a sharp template against a blurred image,
 compared over a window that is not symmetric about every edge, shrinks the fitted square
-by parts per thousand and tilts it on oblique views. The blur is a pixel's footprint (a
-box of one pixel) convolved with an isotropic Gaussian in the image, shaped for the
-template through the homography's local stretch; the Gaussian's width is searched
-where the correlation with the aligned crop peaks and located between the steps of the
-search (:data:`BLUR_STEP`), then the template is aligned again with it. The fitted
-square's size follows that width: the best of a few fixed widths read head-on markers
-0.6-0.7 mm too close at 1.8 m on noise-free renders, the located peak 0.1-0.2.
+by parts per thousand and tilts it on oblique views. The blur is an isotropic Gaussian
+in the image, shaped for the template through the homography's local stretch, its width
+the one of :data:`BLUR_SIGMAS_PX` that correlates best with the aligned crop (one more
+alignment with it when it is not the first guess).
 
 Markers of at least :data:`MIN_CELL_PX` pixels a cell are aligned. Measured on the
 tracking scenes of ``benchmarks/track_accuracy.py`` (renders through x264 at crf 26,
 where the codec's corner error of about 0.065 px limits head-on views; these are our
-renders), median orientation error / position error against the outline fit's, every
-quad aligned (``refinement="pattern"``): a marker head-on at 1.8 m 1.72 -> 1.49
-degrees, 1.97 -> 1.33 mm (tracks smoothed, ``smoothing="cv"``: 1.55 -> 0.93 degrees,
-1.57 -> 0.74 mm); the cabinet's two head-on markers and its drawer's 1.33 -> 0.98
-degrees (smoothed: 0.82 -> 0.44 degrees, 1.67 -> 1.05 mm); six 8 cm markers at 2 m
-0.25 -> 0.20 degrees (smoothed 0.19 -> 0.14), no flips in any of them. But a marker
-sliding fast 60 degrees off frontal, smoothed, 0.58 -> 1.54 mm (its motion blur is
-not isotropic). On the shipped videos re-rendered with an earlier version of the
-alignment every marker's median orientation error was lower or the same (the yard
-stick's fixed segment 0.28 -> 0.12 degrees, the cabinet's 0.18 -> 0.10 and 0.11 ->
-0.06); the shipped files themselves predate the renderer's texture fix, whose
-misplaced module edges cost one cabinet marker 0.14 -> 0.33. On the real footage of
-the test data it helps (see :data:`WORK_CELL_PX`). It costs about 2.5 ms a marker (one
-or two alignments and the blur search), several times the detection's share of a
-frame: the default refinement, "auto", aligns only the quads whose orientation the
-outline leaves weak (:data:`WEAK_SENSITIVITY_PX`), ``refinement="pattern"`` every quad.
+renders), median orientation error / position error: a marker head-on at 1.8 m 1.72 ->
+1.49 degrees, 1.97 -> 1.20 mm (tracks smoothed, ``smoothing="cv"``: 1.55 -> 1.07
+degrees); the cabinet's two head-on markers 1.33 -> 1.04 degrees (fused into their part
+and smoothed: 0.73 -> 0.37 degrees, 1.57 -> 0.45 mm); six markers at 2 m with 8 cm
+markers 0.25 -> 0.20 degrees. But six 6 cm markers at 2 m get 3 flips at a track's end
+where the outline fit has none, and a marker sliding fast 60 degrees off frontal,
+smoothed, 0.58 -> 1.50 mm (its motion blur is not isotropic). On the shipped videos re-
+rendered with today's renderer every marker's median orientation error is lower or the
+same (the yard stick's fixed segment 0.28 -> 0.12 degrees, the cabinet's 0.18 -> 0.10
+and 0.11 -> 0.06); the shipped files themselves predate the renderer's texture fix,
+whose misplaced module edges cost one cabinet marker 0.14 -> 0.33. On the real footage
+of the test data it helps (see :data:`WORK_CELL_PX`). It costs about 3 ms a marker (two
+alignments and the blur search), several times the detection's share of a frame, and the
+flips above are a regression. Hence it is opt-in
+(``DetectorConfig(refinement="pattern")``, ``track --refinement pattern``).
 
 The alignment is done in the undistorted image when the camera has distortion (pinhole
 or fisheye), where the marker's image is a homography of its face: the crop around the
-marker is resampled there with ``cv2.remap``, on a grid that reads the image's pixels
-nearly where they are (see :func:`_crop`).
+marker is resampled there with ``cv2.remap``.
 
 Pixel convention: OpenCV's, the centre of pixel (0, 0) is at (0, 0).
 """
@@ -54,7 +49,6 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
-from scipy.special import erf
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.dictionaries import get_dictionary
@@ -69,32 +63,18 @@ MIN_CELL_PX = 3.0
 #: averaging), which bounds the cost (it grows with the crop's pixels): 6 cm markers at
 #: 0.5 m (13 px cells, renders) 0.069 -> 0.043 degrees, 0.14 -> 0.07 mm; the real sheet
 #: video of the test data (6-17 px cells): the spread of its markers' relative poses
-#: 4.44 -> 3.98 mm and 2.03 -> 1.94 degrees median; the real Duckietown turntable
-#: images (12 px cells): median yaw error 1.69 -> 1.34 degrees (measured with 6 px a
-#: module in the template, 8 px a cell here: 4.00 mm, 1.95 degrees; 1.29 degrees).
+#: 4.44 -> 3.91 mm and 2.03 -> 1.94 degrees median; the real Duckietown turntable
+#: images (12 px cells): median yaw error 1.69 -> 1.24 degrees (8 px: 4.00 mm, 1.95
+#: degrees; 1.29 degrees).
 WORK_CELL_PX = 6.0
 #: Template pixels per module (finer than the image's cells, so the template's blur
-#: can be shaped as the image's). ECC resamples the crop onto the template's grid
-#: (bilinear); noise-free renders (supersampled 6 times) of the cabinet's head-on 6 cm
-#: markers at 1.8 m (3.75 px cells): median orientation error 0.40 degrees at 6 px a
-#: module, 0.22 at 8 (0.21 at 12, at twice the cost).
-TEMPLATE_MODULE_PX = 8
-#: The image's blur beyond a pixel's own footprint (Gaussian sigma, pixels of the crop:
-#: undistorted and, for large markers, shrunk) is searched from this first guess
-#: (renders through the codec 0.45-0.6, noise-free 0.44: ECC's bilinear resampling of
-#: the crop adds about 0.4) ...
-BLUR_FIRST_GUESS_PX = 0.5
-#: ... in steps of this factor to the peak of the correlation, located between the
-#: steps (a parabola in log sigma), within :data:`BLUR_RANGE_PX`. The fitted square's
-#: size follows the blur (a blur 0.1 px too wide reads a 6 cm marker at 1.8 m about
-#: 0.8 mm too close): with the best of five fixed widths (0.45-1.75 px, 1.4 times
-#: apart), noise-free renders of head-on markers at 1.8 m read 0.6-0.7 mm too close,
-#: with the located peak 0.1-0.2.
-BLUR_STEP = 1.4
-BLUR_RANGE_PX = (0.1, 2.0)
-#: The alignment is repeated with the located blur unless it is within this fraction
-#: of the one it was aligned with.
-BLUR_TOLERANCE = 0.02
+#: can be shaped as the image's).
+TEMPLATE_MODULE_PX = 6
+#: The image blurs (Gaussian sigma, pixels of the crop: undistorted and, for large
+#: markers, shrunk) the template is tried with: the one
+#: that correlates best with the aligned crop is kept (renders: 0.8 px; defocus, motion
+#: and the codec all add to it).
+BLUR_SIGMAS_PX = (0.45, 0.65, 0.9, 1.25, 1.75)
 #: White modules around the black square in the template (printed markers have at
 #: least one, the usual quiet zone) ...
 QUIET_MODULES = 1
@@ -233,61 +213,39 @@ def marker_template(dictionary: str, marker_id: int, module_px: int = TEMPLATE_M
 
 def _crop(gray: np.ndarray, quad: np.ndarray, intrinsics: CameraIntrinsics | None,
           pad: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The image around ``quad`` (4, 2), ``pad`` pixels on every side, on a grid where
-    the marker's image is a homography of its face.
-
-    Without distortion that is the image's own pixels. With distortion it is an affine
-    image of the undistorted pixels: the one whose map into the image is the identity
-    and an integer shift at the quad's centre (the distortion's local stretch undone),
-    so that the resampling (``cv2.remap``, bilinear) reads the image's pixels nearly
-    where they are and hardly blurs them; bilinear resampling at a sub-pixel shift that
-    varies across the crop (as the undistorted pixels' grid does) blurs the crop by
-    amounts that vary with the shift's phase, which the template's one blur cannot
-    follow (renders at 2 m, noise-free: the orientation error of weak quads 0.41 ->
-    0.15 degrees median).
+    """The image around ``quad`` (4, 2) (undistorted pixels when the camera has
+    distortion), ``pad`` pixels on every side.
 
     Returns
     -------
     crop : ndarray of shape (h, w), float32
     valid : ndarray of shape (h, w), uint8
         255 where the crop holds the image (0 past the image's border).
-    crop_to_ideal : ndarray of shape (2, 3)
-        The affine map from crop pixels to (undistorted) image pixels.
+    origin : ndarray of shape (2,)
+        The crop's top-left pixel in the (undistorted) image's pixels.
     """
+    lo = np.floor(quad.min(axis=0) - pad)
+    hi = np.ceil(quad.max(axis=0) + pad)
     if intrinsics is None or not intrinsics.has_distortion:
-        lo = np.maximum(np.floor(quad.min(axis=0) - pad), 0)
-        hi = np.minimum(np.ceil(quad.max(axis=0) + pad),
-                        [gray.shape[1] - 1, gray.shape[0] - 1])
+        lo = np.maximum(lo, 0)
+        hi = np.minimum(hi, [gray.shape[1] - 1, gray.shape[0] - 1])
         x0, y0, x1, y1 = (int(v) for v in (*lo, *hi))
         crop = gray[y0:y1 + 1, x0:x1 + 1].astype(np.float32)
-        return (crop, np.full(crop.shape, 255, np.uint8),
-                np.array([[1.0, 0.0, lo[0]], [0.0, 1.0, lo[1]]]))
-    # the distortion's value and Jacobian at the quad's centre (central differences
-    # over a pixel: the distortion is smooth over that)
-    c = quad.mean(axis=0)
-    d = intrinsics.distort_points(c + np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]]))
-    J = np.stack([d[1] - d[2], d[3] - d[4]], axis=1) / 2.0
-    Ji = np.linalg.inv(J)
-    q = (quad - c) @ J.T
-    lo, hi = np.floor(q.min(axis=0) - pad), np.ceil(q.max(axis=0) + pad)
-    # crop pixel i is the ideal pixel c + Ji (i + shift - d0), distorted to about
-    # i + shift, an integer
-    shift = np.round(d[0]) + lo
-    crop_to_ideal = np.concatenate([Ji, (c + Ji @ (shift - d[0]))[:, None]], axis=1)
+        return crop, np.full(crop.shape, 255, np.uint8), lo
     w, h = (int(v) for v in hi - lo + 1)
     # the distortion on a coarse grid, linearly interpolated to every pixel: a smooth
     # map over a few pixels (interpolation errors below a thousandth of a pixel), at a
     # twentieth of distorting every pixel. Interpolated here, exactly: cv2.remap rounds
     # positions to 1/32 px, 0.08 px on a map of 6 px a step.
     nx, ny = max(2, -(-w // _MAP_STEP_PX) + 1), max(2, -(-h // _MAP_STEP_PX) + 1)
-    grid = np.stack(np.meshgrid(np.linspace(0, w - 1, nx), np.linspace(0, h - 1, ny)), axis=-1)
-    coarse = intrinsics.distort_points(grid @ crop_to_ideal[:, :2].T + crop_to_ideal[:, 2])
+    gx, gy = np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny)
+    coarse = intrinsics.distort_points(np.stack(np.meshgrid(gx, gy), axis=-1))
     src = _interpolate_rows(_interpolate_rows(coarse, h), w, axis=1).astype(np.float32)
     crop = cv2.remap(gray, src[..., 0], src[..., 1], cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE)
     inside = ((src[..., 0] >= 0) & (src[..., 0] <= gray.shape[1] - 1)
               & (src[..., 1] >= 0) & (src[..., 1] <= gray.shape[0] - 1))
-    return crop.astype(np.float32), np.where(inside, 255, 0).astype(np.uint8), crop_to_ideal
+    return crop.astype(np.float32), np.where(inside, 255, 0).astype(np.uint8), lo
 
 
 def _interpolate_rows(a: np.ndarray, n: int, axis: int = 0) -> np.ndarray:
@@ -303,33 +261,27 @@ def _interpolate_rows(a: np.ndarray, n: int, axis: int = 0) -> np.ndarray:
 
 def _blur_kernels(H: np.ndarray, at: np.ndarray, sigmas: tuple[float, ...]
                   ) -> list[np.ndarray] | None:
-    """Kernels that blur the template as the image is blurred, for each of ``sigmas``
-    (image pixels): a pixel's footprint (a box of one pixel along the image's axes)
-    convolved with an isotropic Gaussian of that sigma, mapped through the homography
-    ``H`` (template -> image pixels) at template point ``at`` (its Jacobian J there:
-    the kernel's value at template offset t is the image's at J t). None where that
-    stretch is degenerate or more uneven than :data:`MAX_STRETCH_RATIO` (one kernel
-    cannot stand for the whole template)."""
+    """Gaussian kernels that blur the template as an isotropic blur of each of
+    ``sigmas`` image pixels does, mapped through the homography ``H`` (template ->
+    image pixels) at template point ``at``: covariance sigma^2 J^-1 J^-T, J the
+    homography's Jacobian there. None where that stretch is degenerate or more uneven
+    than :data:`MAX_STRETCH_RATIO` (one kernel cannot stand for the whole template)."""
     u = H @ np.array([at[0], at[1], 1.0])
     J = (H[:2, :2] - np.outer(u[:2] / u[2], H[2, :2])) / u[2]
     if not np.all(np.isfinite(J)) or np.linalg.cond(J) > MAX_STRETCH_RATIO:
         return None
-    # template px per image px, at most
-    spread = 1.0 / np.linalg.svd(J, compute_uv=False).min()
-    rad = [int(np.ceil((3.0 * s + 0.71) * spread)) for s in sigmas]
-    r = max(rad)
-    y, x = np.mgrid[-r:r + 1, -r:r + 1]
-    a = 1.0 / (np.sqrt(2.0) * np.asarray(sigmas, np.float64))[:, None, None]
+    Ji = np.linalg.inv(J)
+    cov = Ji @ Ji.T  # per unit sigma
+    spread = np.sqrt(np.linalg.eigvalsh(cov).max())  # template px per unit sigma, at most
+    rad = int(np.ceil(3.0 * max(sigmas) * spread))
+    y, x = np.mgrid[-rad:rad + 1, -rad:rad + 1]
+    P = np.linalg.inv(cov)
+    q = P[0, 0] * x * x + 2.0 * P[0, 1] * x * y + P[1, 1] * y * y
     out = []
-    # the box's edges at +-0.5 image px along each image axis, blurred: differences
-    # of erf along x and along y
-    k = np.ones((len(sigmas), 2 * r + 1, 2 * r + 1))
-    for row in J:
-        v = row[0] * x + row[1] * y
-        k *= erf((v + 0.5) * a) - erf((v - 0.5) * a)
-    for kk, ri in zip(k, rad, strict=True):
-        kk = kk[r - ri:r + ri + 1, r - ri:r + ri + 1]
-        out.append((kk / kk.sum()).astype(np.float32))
+    for sigma in sigmas:
+        r = int(np.ceil(3.0 * sigma * spread))
+        k = np.exp(-0.5 / sigma**2 * q[rad - r:rad + r + 1, rad - r:rad + r + 1])
+        out.append((k / k.sum()).astype(np.float32))
     return out
 
 
@@ -339,21 +291,22 @@ def _align(tpl: np.ndarray, mask: np.ndarray, tc: np.ndarray, crop: np.ndarray,
     the crop (``valid``: 255 where it holds the image) from ``quad`` (4, 2, crop
     pixels), or None where the alignment fails.
 
-    The template is blurred as the image is (see :func:`_blur_kernels`; the blur that
-    correlates best with the crop aligned with the first guess, then aligned again
-    with it): a sharp template against a blurred image, compared over a window that is
-    not symmetric about every edge, shrank the fitted square by parts per thousand
-    and, on oblique views, tilted it (0.15 degrees on a still render of the microwave's
-    body at 51 degrees, against 0.03 with the matched blur).
+    The template is blurred as the image is (:data:`BLUR_SIGMAS_PX`, the one that
+    correlates best, through the homography's local stretch, so that it is isotropic
+    in the image): a sharp template against a blurred image, compared over a window
+    that is not symmetric about every edge, shrank the fitted square by parts per
+    thousand and, on oblique views, tilted it (0.15 degrees on a still render of the
+    microwave's body at 51 degrees, against 0.03 with the matched blur).
     """
     H = cv2.getPerspectiveTransform(tc.astype(np.float32), quad.astype(np.float32))
     at = tc.mean(axis=0)
-    sigma = BLUR_FIRST_GUESS_PX
-    kernel = _blur_kernels(H, at, (sigma,))
-    if kernel is None:
-        return None
-    blurred = cv2.filter2D(tpl, -1, kernel[0], borderType=cv2.BORDER_REPLICATE)
+    pick = len(BLUR_SIGMAS_PX) // 2  # first guess: the middle blur
+    rho = -1.0
     for step in range(2):
+        kernels = _blur_kernels(H, at, BLUR_SIGMAS_PX)
+        if kernels is None:
+            return None
+        blurred = cv2.filter2D(tpl, -1, kernels[pick], borderType=cv2.BORDER_REPLICATE)
         try:
             # where the template reaches past the image (or the crop), nothing is
             # compared (ECC would read black there)
@@ -364,72 +317,21 @@ def _align(tpl: np.ndarray, mask: np.ndarray, tc: np.ndarray, crop: np.ndarray,
             return None
         if step == 1:
             break
-        best = _best_blur(tpl, mask, crop, valid, H, at, sigma, blurred)
-        if best is None:
-            return None
-        if abs(best / sigma - 1.0) <= BLUR_TOLERANCE:
+        # the blur that correlates best with the aligned crop
+        size = tpl.shape[::-1]
+        warped = cv2.warpPerspective(crop, H, size,
+                                     flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+        seen = np.where((mask > 0) & (cv2.warpPerspective(
+            valid, H, size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP) > 0),
+            255, 0).astype(np.uint8)
+        scores = [cv2.computeECC(cv2.filter2D(tpl, -1, k, borderType=cv2.BORDER_REPLICATE),
+                                 warped, seen) for k in kernels]
+        if int(np.argmax(scores)) == pick:
             break
-        sigma = best
-        kernel = _blur_kernels(H, at, (sigma,))
-        if kernel is None:
-            return None
-        blurred = cv2.filter2D(tpl, -1, kernel[0], borderType=cv2.BORDER_REPLICATE)
+        pick = int(np.argmax(scores))
     if not rho >= MIN_CORRELATION:
         return None
     return cv2.perspectiveTransform(tc[None], H.astype(np.float64))[0]
-
-
-def _best_blur(tpl: np.ndarray, mask: np.ndarray, crop: np.ndarray, valid: np.ndarray,
-               H: np.ndarray, at: np.ndarray, sigma: float, blurred: np.ndarray
-               ) -> float | None:
-    """The blur (image pixels, see :func:`_blur_kernels`) whose template correlates best
-    with the crop aligned by ``H`` (template -> crop pixels): from ``sigma`` (whose
-    blurred template is ``blurred``) in steps of :data:`BLUR_STEP` uphill, the peak
-    between the last three (:func:`_peak_sigma`). None where the kernels cannot be
-    made."""
-    size = tpl.shape[::-1]
-    warped = cv2.warpPerspective(crop, H, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
-    seen = np.where((mask > 0) & (cv2.warpPerspective(
-        valid, H, size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP) > 0),
-        255, 0).astype(np.uint8)
-    lo, hi = BLUR_RANGE_PX
-    scores: dict[float, float] = {sigma: cv2.computeECC(blurred, warped, seen)}
-
-    def score(sigmas: list[float]) -> bool:
-        new = [s for s in sigmas if s not in scores and lo <= s <= hi]
-        kernels = _blur_kernels(H, at, tuple(new)) if new else []
-        if kernels is None:
-            return False
-        for s, k in zip(new, kernels, strict=True):
-            scores[s] = cv2.computeECC(
-                cv2.filter2D(tpl, -1, k, borderType=cv2.BORDER_REPLICATE), warped, seen)
-        return True
-
-    if not score([sigma / BLUR_STEP, sigma * BLUR_STEP]):
-        return None
-    while True:  # uphill, one step at a time, within the range
-        s = sorted(scores)
-        j = int(np.argmax([scores[v] for v in s]))
-        if 0 < j < len(s) - 1:
-            break
-        nxt = s[j] / BLUR_STEP if j == 0 else s[j] * BLUR_STEP
-        if not lo <= nxt <= hi:
-            return float(s[j])
-        if not score([nxt]):
-            return None
-    return _peak_sigma(np.array(s[j - 1:j + 2]), np.array([scores[v] for v in s[j - 1:j + 2]]))
-
-
-def _peak_sigma(sigmas: np.ndarray, scores: np.ndarray) -> float:
-    """The blur (pixels) where the correlation peaks, from ``scores`` at three
-    increasing ``sigmas`` whose middle one scores best: the vertex of the parabola in
-    ``log(sigma)`` through them, kept between the outer two (the middle one where they
-    do not curve down)."""
-    x = np.log(sigmas)
-    a, b, _ = np.polyfit(x, scores, 2)
-    if not a < 0:
-        return float(sigmas[1])
-    return float(np.exp(np.clip(-b / (2.0 * a), x[0], x[2])))
 
 
 def refine_corners_dense(gray: np.ndarray, corners: np.ndarray, ids: np.ndarray,
@@ -476,9 +378,8 @@ def refine_corners_dense(gray: np.ndarray, corners: np.ndarray, ids: np.ndarray,
                 or not 0 <= int(marker_id) < n_ids):
             continue
         tpl, mask, tc = marker_template(dictionary, int(marker_id), TEMPLATE_MODULE_PX)
-        crop, valid, crop_to_ideal = _crop(gray, quad, intrinsics,
-                                           QUIET_MODULES * 1.5 * cell[k].max() + CROP_PAD_PX)
-        A, b = crop_to_ideal[:, :2], crop_to_ideal[:, 2]
+        crop, valid, origin = _crop(gray, quad, intrinsics,
+                                    QUIET_MODULES * 1.5 * cell[k].max() + CROP_PAD_PX)
         # a large marker's crop is shrunk to WORK_CELL_PX a cell (area averaging: no
         # aliasing; the blur search absorbs the averaging), bounding the cost, which
         # grows with the crop's pixels
@@ -490,13 +391,11 @@ def refine_corners_dense(gray: np.ndarray, corners: np.ndarray, ids: np.ndarray,
             crop = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
             valid = cv2.resize(valid, size, interpolation=cv2.INTER_NEAREST)
             scale = np.array([size[0] / w, size[1] / h])
-        # pixel centres: shrunk pixel i + 0.5 is crop pixel (i + 0.5) / scale; crop
-        # pixel j is (undistorted) image pixel A j + b
-        shape = _align(tpl, mask, tc, crop, valid,
-                       ((quad - b) @ np.linalg.inv(A).T + 0.5) * scale - 0.5)
+        # pixel centres: crop pixel i + 0.5 is image pixel (i + 0.5) / scale
+        shape = _align(tpl, mask, tc, crop, valid, (quad - origin + 0.5) * scale - 0.5)
         if shape is None:
             continue
-        new = ((shape + 0.5) / scale - 0.5) @ A.T + b
+        new = (shape + 0.5) / scale - 0.5 + origin
         if np.max(np.linalg.norm(new - quad, axis=1)) > MAX_SHIFT_CELLS * cell[k].mean():
             continue
         out[k] = intrinsics.distort_points(new) if distorted else new

@@ -21,20 +21,21 @@ Markers of at least :data:`MIN_CELL_PX` pixels a cell are aligned. Measured on t
 tracking scenes of ``benchmarks/track_accuracy.py`` (renders through x264 at crf 26,
 where the codec's corner error of about 0.065 px limits head-on views; these are our
 renders), median orientation error / position error: a marker head-on at 1.8 m 1.72 ->
-1.49 degrees, 1.97 -> 1.20 mm (tracks smoothed, ``smoothing="cv"``: 1.55 -> 1.07
+1.49 degrees, 1.97 -> 1.20 mm (tracks smoothed, ``smoothing="cv"``: 1.55 -> 0.90
 degrees); the cabinet's two head-on markers 1.33 -> 1.04 degrees (fused into their part
-and smoothed: 0.73 -> 0.37 degrees, 1.57 -> 0.45 mm); six markers at 2 m with 8 cm
-markers 0.25 -> 0.20 degrees. But six 6 cm markers at 2 m get 3 flips at a track's end
-where the outline fit has none, and a marker sliding fast 60 degrees off frontal,
-smoothed, 0.58 -> 1.50 mm (its motion blur is not isotropic). On the shipped videos re-
-rendered with today's renderer every marker's median orientation error is lower or the
-same (the yard stick's fixed segment 0.28 -> 0.12 degrees, the cabinet's 0.18 -> 0.10
-and 0.11 -> 0.06); the shipped files themselves predate the renderer's texture fix,
-whose misplaced module edges cost one cabinet marker 0.14 -> 0.33. On the real footage
-of the test data it helps (see :data:`WORK_CELL_PX`). It costs about 3 ms a marker (two
-alignments and the blur search), several times the detection's share of a frame, and the
-flips above are a regression. Hence it is opt-in
-(``DetectorConfig(refinement="pattern")``, ``track --refinement pattern``).
+and smoothed: 0.75 -> 0.37 degrees, 1.72 -> 0.52 mm); six markers at 2 m with 8 cm
+markers 0.25 -> 0.20 degrees. A marker sliding fast 60 degrees off frontal, smoothed,
+loses position, 0.58 -> 1.50 mm (its motion blur is not isotropic). On the shipped
+videos re-rendered with today's renderer every marker's median orientation error is
+lower or the same (the yard stick's fixed segment 0.28 -> 0.12 degrees, the cabinet's
+0.18 -> 0.10 and 0.11 -> 0.06); the shipped files themselves predate the renderer's
+texture fix, whose misplaced module edges cost one cabinet marker 0.14 -> 0.33. On the
+real footage of the test data it helps (see :data:`WORK_CELL_PX`). It costs about 2.5 ms
+a marker (two alignments and the blur search), several times the detection's share of a
+frame. So by default (``refinement="auto"``) only the quads whose orientation the
+outline leaves weak are aligned (:func:`orientation_sensitivity` below
+:data:`WEAK_SENSITIVITY_PX`: small markers near head-on, where it matters most);
+``refinement="pattern"`` aligns every quad.
 
 The alignment is done in the undistorted image when the camera has distortion (pinhole
 or fisheye), where the marker's image is a homography of its face: the crop around the

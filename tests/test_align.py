@@ -200,9 +200,10 @@ def test_auto_refinement_follows_the_tracks_last_weak_quad():
 
 
 def test_weak_sensitivity_covers_the_head_on_markers_of_the_benchmark():
-    """The threshold puts a 6 cm marker at 1.8 m within 5 degrees of head-on below it, and
-    at 0.6 m exactly head-on too (only perspective carries its tilt there: 2.25 px/rad),
-    but the same marker 40 degrees off at 1.8 m, or 20 degrees off at 0.6 m, above it."""
+    """The threshold puts a 6 cm marker at 1.8 m within about 13 degrees of head-on below
+    it (12 below, 15 above), and at 0.6 m exactly head-on too (only perspective carries
+    its tilt there: 2.25 px/rad), but the same marker 40 degrees off at 1.8 m, or 20
+    degrees off at 0.6 m, above it."""
     cam = default_camera()
     K = cam.intrinsics.camera_matrix
 
@@ -213,6 +214,8 @@ def test_weak_sensitivity_covers_the_head_on_markers_of_the_benchmark():
         return orientation_sensitivity(quad[None], K)[0]
 
     assert g(0, 1.8) < g(5, 1.8) < WEAK_SENSITIVITY_PX < g(40, 1.8)
+    # the boundary the docstrings quote: about 13 degrees at 1.8 m
+    assert g(12, 1.8) < WEAK_SENSITIVITY_PX < g(15, 1.8)
     assert g(0, 0.6) < WEAK_SENSITIVITY_PX < g(20, 0.6)
 
 

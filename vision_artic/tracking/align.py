@@ -116,8 +116,8 @@ _MAP_STEP_PX = 6
 #: px/rad on the tracking renders at crf 26 (1.67 degrees at 0-2 px/rad, 0.15 at 10-15,
 #: 0.047 at 30-50: renders, a guess for real footage), so below 3.5 it is more than
 #: half a degree, the accuracy the near-head-on views need. No marker of the shipped
-#: videos is below it (their lowest median is 3.8); a 6 cm marker at 1.8 m within about
-#: 10 degrees of head-on is (0.5-3 px/rad).
+#: videos is below it (their lowest median is 3.8); a 6 cm marker at 1.8 m (720p, 900 px
+#: focal length) within about 13 degrees of head-on is (0.25 px/rad head-on, 2.6 at 10).
 WEAK_SENSITIVITY_PX = 3.5
 
 

@@ -5,15 +5,17 @@ edge of the black square, so a marker's distance reads about 1% too far at 1 m a
 2.5% at 2 m; APRILTAG refinement is offset by +0.5 px in x and y and about 5x slower
 (53 against 10 ms per 720p frame), all measured with OpenCV 5.1.
 :func:`detect_markers` therefore refines every detected quad with an edge-line fit
-(``refinement="edge"``, the default, and the first step of ``"pattern"``): along each side
-it samples the image on short normals (bilinear, ``cv2.remap``), locates the
-black-to-white step as the centroid of the positive intensity gradient, fits a straight
-line to those edge points (in the undistorted image when the camera has distortion,
-pinhole or fisheye: there the sides are straight) and intersects adjacent lines. With
-``"pattern"``, quads of 3 px a cell and more are then refined by aligning the marker's
-whole pattern to the image from there
+(``refinement="edge"``, and the first step of ``"auto"``, the default, and of
+``"pattern"``): along each side it samples the image on short normals (bilinear,
+``cv2.remap``), locates the black-to-white step as the centroid of the positive
+intensity gradient, fits a straight line to those edge points (in the undistorted image
+when the camera has distortion, pinhole or fisheye: there the sides are straight) and
+intersects adjacent lines. With ``"pattern"``, quads of 3 px a cell and more are then
+refined by aligning the marker's whole pattern to the image from there
 (:func:`~vision_artic.tracking.align.refine_corners_dense`): its many inner edges fix
-the quad's shape, which carries a head-on marker's tilt, better than four corners.
+the quad's shape, which carries a head-on marker's tilt, better than four corners. With
+``"auto"`` only the quads whose orientation the outline leaves weak
+(:func:`weak_orientation`, or whose hint was weak) are aligned.
 
 In a video the first pass thresholds with a window of 3 px on the image and one of 11 px
 on the image at half resolution (:data:`COARSE_WINDOW_PX`, about the full image's 23 px
@@ -53,7 +55,7 @@ from vision_artic.tracking.config import DetectorConfig
 log = logging.getLogger(__name__)
 
 #: OpenCV's refinement method for each of :data:`~vision_artic.tracking.config.REFINEMENTS`
-#: ("pattern" and "edge" run OpenCV without refinement, then ours).
+#: ("auto", "pattern" and "edge" run OpenCV without refinement, then ours).
 _CV_REFINEMENT = {
     "auto": cv2.aruco.CORNER_REFINE_NONE,
     "pattern": cv2.aruco.CORNER_REFINE_NONE,
@@ -275,7 +277,9 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector,
         From :func:`make_detector`.
     hints : ndarray of shape (k, 4, 2) or None
         Quads (pixels) where markers are expected, e.g. where each track was last seen:
-        where the first pass finds none, OpenCV's defaults look again in a crop.
+        where the first pass finds none, OpenCV's defaults look again in a crop. Under
+        ``refinement="auto"`` a quad whose centre is within half its mean side of a
+        weak hint's (:func:`weak_orientation`) is aligned as well.
     search_rejected : bool
         Also look again around the first pass's rejected candidates (about 0.8 ms per
         720p frame of the shipped videos, 15% of the detection time: video frames with
@@ -358,7 +362,8 @@ def weak_orientation(corners: np.ndarray, intrinsics: CameraIntrinsics) -> np.nd
     """Which quads (n, 4, 2; image pixels) leave their marker's orientation weak: an
     :func:`~vision_artic.tracking.align.orientation_sensitivity` below
     :data:`~vision_artic.tracking.align.WEAK_SENSITIVITY_PX` (near head-on and small,
-    e.g. a 6 cm marker at 1.8 m within about 10 degrees of head-on). Returns (n,) bool."""
+    e.g. a 6 cm marker at 1.8 m within about 13 degrees of head-on at 720p). Returns (n,)
+    bool."""
     quads = np.asarray(corners, np.float64).reshape(-1, 4, 2)
     if intrinsics.has_distortion:
         quads = intrinsics.undistort_points(quads)

@@ -81,6 +81,8 @@ def run(code: str, videos: list[str], root: str = str(REPO)) -> dict[str, dict]:
 def stats(errors: dict, keys) -> list[str]:
     """Median and p90 position (mm) and orientation (deg) and flips over ``keys``."""
     e = np.array([errors[k] for k in keys]).reshape(-1, 2)
+    if len(e) == 0:
+        return ["-"] * 5
     return [f"{np.median(e[:, 0]):.3f}", f"{np.percentile(e[:, 0], 90):.2f}",
             f"{np.median(e[:, 1]):.3f}", f"{np.percentile(e[:, 1], 90):.3f}",
             str(int((e[:, 1] > 10).sum()))]
@@ -99,7 +101,7 @@ def main() -> None:
     base = run(str(export_tree(args.baseline_ref)), videos, args.root)
     rows = []
     for v in videos:
-        b, n = base[v], new[v]
+        b, n = base.get(v, {}), new.get(v, {})
         common = sorted(set(b) & set(n))
         rows.append([v, "all", len(b), len(n)] + stats(b, b) + stats(n, n))
         rows.append([v, "common", len(common), len(common)]

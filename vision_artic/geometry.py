@@ -91,7 +91,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def quad_side_lengths(quads: np.ndarray) -> np.ndarray:
     """Side lengths (..., 4) of image quads (..., 4, 2), pixels; side k runs from corner
     k to corner k + 1."""
-    return np.linalg.norm(np.roll(quads, -1, axis=-2) - quads, axis=-1)
+    return np.linalg.norm(quads[..., [1, 2, 3, 0], :] - quads, axis=-1)  # np.roll: 3x slower
 
 
 def view_angles(cam_T_marker: np.ndarray) -> np.ndarray:

@@ -148,7 +148,10 @@ def orientation_sensitivity(quads: np.ndarray, camera_matrix: np.ndarray) -> np.
     quads = np.asarray(quads, dtype=np.float64).reshape(-1, 4, 2)
     K = np.asarray(camera_matrix, dtype=np.float64)
     side = quad_side_lengths(quads).mean(axis=1)
-    r = np.concatenate([quads, np.ones((*quads.shape[:2], 1))], axis=2) @ np.linalg.inv(K).T
+    # normalised coordinates (K is upper triangular: no inverse needed), homogeneous
+    r = np.ones((len(quads), 4, 3))
+    r[..., 1] = (quads[..., 1] - K[1, 2]) / K[1, 1]
+    r[..., 0] = (quads[..., 0] - K[0, 2] - K[0, 1] * r[..., 1]) / K[0, 0]
     # homogeneous lines: the sides 01, 32, 12, 03 and the diagonals 02, 13; then their
     # crossings: the two vanishing points and the centre (normalised coordinates, of
     # order 1, so the products need no rescaling)
@@ -156,10 +159,10 @@ def orientation_sensitivity(quads: np.ndarray, camera_matrix: np.ndarray) -> np.
     points = cross(lines[:, [0, 2, 4]], lines[:, [1, 3, 5]])
     normal, centre = cross(points[:, 0], points[:, 1]), points[:, 2]
     with np.errstate(invalid="ignore", divide="ignore"):
-        cos = np.abs((normal * centre).sum(axis=1)) / (
-            np.linalg.norm(normal, axis=1) * np.linalg.norm(centre, axis=1))
-        sin = np.sqrt(np.clip(1.0 - cos ** 2, 0.0, 1.0))
-        out = side / 2.0 * np.hypot(sin, side / (2.0 * K[0, 0]))
+        cos2 = np.square((normal * centre).sum(axis=1)) / (
+            np.square(normal).sum(axis=1) * np.square(centre).sum(axis=1))
+        out = side / 2.0 * np.sqrt(np.clip(1.0 - cos2, 0.0, 1.0)
+                                   + np.square(side / (2.0 * K[0, 0])))
     return np.where(np.isfinite(out) & (side > 0), out, 0.0)
 
 

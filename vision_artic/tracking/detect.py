@@ -333,13 +333,7 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector,
     if detector.config.refinement == "pattern" and len(ids):
         c = refine_corners_dense(gray, c, ids, detector.dictionary_name, detector.intrinsics)[0]
     if detector.config.refinement == "auto" and len(ids) and detector.intrinsics is not None:
-        weak = weak_orientation(c, detector.intrinsics)
-        if hints is not None and len(hints):
-            # near head-on a noisy outline now and then reads as tilted, and so as well
-            # determined, exactly when it is worst: a quad is also aligned where the
-            # quad its track had last (aligned then) was weak
-            weak |= _near_weak_hint(c, np.asarray(hints, np.float64).reshape(-1, 4, 2),
-                                    detector.intrinsics)
+        weak = _weak_or_near_weak_hint(c, hints, detector.intrinsics)
         if weak.any():
             c = c.copy()
             c[weak] = refine_corners_dense(gray, c[weak], ids[weak], detector.dictionary_name,
@@ -347,15 +341,22 @@ def detect_markers(image_bgr: np.ndarray, detector: MarkerDetector,
     return Detections(ids, c, conf)
 
 
-def _near_weak_hint(corners: np.ndarray, hints: np.ndarray, intrinsics: CameraIntrinsics
-                    ) -> np.ndarray:
-    """Which quads (n, 4, 2) have a weak (:func:`weak_orientation`) hint quad (k, 4, 2)
-    whose centre lies within half their mean side of theirs. Returns (n,) bool."""
-    hint_weak = hints[weak_orientation(hints, intrinsics)]
-    if len(hint_weak) == 0:
-        return np.zeros(len(corners), dtype=bool)
-    d = np.linalg.norm(corners.mean(axis=1)[:, None] - hint_weak.mean(axis=1)[None], axis=2)
-    return d.min(axis=1) < 0.5 * quad_side_lengths(corners).mean(axis=1)
+def _weak_or_near_weak_hint(corners: np.ndarray, hints: np.ndarray | None,
+                            intrinsics: CameraIntrinsics) -> np.ndarray:
+    """Which quads (n, 4, 2) are weak (:func:`weak_orientation`) or have a weak hint quad
+    (k, 4, 2) whose centre lies within half their mean side of theirs: near head-on a
+    noisy outline now and then reads as tilted, and so as well determined, exactly when
+    it is worst, so a quad is also aligned where the quad its track had last (aligned
+    then) was weak. Quads and hints are judged in one call (its cost is mostly fixed).
+    Returns (n,) bool."""
+    n = len(corners)
+    hints = np.zeros((0, 4, 2)) if hints is None else np.asarray(hints, np.float64)
+    weak = weak_orientation(np.concatenate([corners, hints.reshape(-1, 4, 2)]), intrinsics)
+    out, hint_weak = weak[:n], hints.reshape(-1, 4, 2)[weak[n:]]
+    if len(hint_weak):
+        d = np.linalg.norm(corners.mean(axis=1)[:, None] - hint_weak.mean(axis=1)[None], axis=2)
+        out = out | (d.min(axis=1) < 0.5 * quad_side_lengths(corners).mean(axis=1))
+    return out
 
 
 def weak_orientation(corners: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
@@ -367,7 +368,9 @@ def weak_orientation(corners: np.ndarray, intrinsics: CameraIntrinsics) -> np.nd
     quads = np.asarray(corners, np.float64).reshape(-1, 4, 2)
     if intrinsics.has_distortion:
         quads = intrinsics.undistort_points(quads)
-    return orientation_sensitivity(quads, intrinsics.camera_matrix) < WEAK_SENSITIVITY_PX
+    g = orientation_sensitivity(quads, intrinsics.camera_matrix)
+    # 0: degenerate, or no undistorted pixel (a fisheye ray 90 degrees off): not judged
+    return (g > 0) & (g < WEAK_SENSITIVITY_PX)
 
 
 #: Smallest marker reported, pixels per cell along its mean side (border included). The

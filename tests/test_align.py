@@ -161,6 +161,9 @@ def test_auto_refinement_aligns_only_the_weak_quads():
         assert d.ids.tolist() == [5, 6, 7]
     weak = weak_orientation(found["edge"].corners, cam.intrinsics)
     assert weak.tolist() == [True, False, False]
+    # a quad without a sensitivity (degenerate, or no undistorted pixel) is not judged weak
+    assert weak_orientation(np.array([np.full((4, 2), np.nan), np.zeros((4, 2))]),
+                            cam.intrinsics).tolist() == [False, False]
     auto, edge, pattern = (found[r].corners for r in ("auto", "edge", "pattern"))
     np.testing.assert_array_equal(auto[0], pattern[0])
     np.testing.assert_array_equal(auto[1:], edge[1:])

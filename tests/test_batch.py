@@ -152,8 +152,9 @@ def test_ctrl_c_cancels_and_keeps_finished_videos(videos, tmp_path):
 
 
 class KillOnce(WorkerPlugin):
-    """Kills its worker process one second into the first task it runs, once per marker
-    file (created when it strikes)."""
+    """Kills its worker process a tenth of a second into the first task it runs, once per
+    marker file (created when it strikes). A whole second let a 2-second video's task
+    finish first now and then (the worker then died idle and no video failed)."""
 
     def __init__(self, marker: str):
         self.marker = marker
@@ -165,7 +166,7 @@ class KillOnce(WorkerPlugin):
             os.close(os.open(self.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
         except FileExistsError:
             return
-        threading.Timer(1.0, os._exit, (1,)).start()
+        threading.Timer(0.1, os._exit, (1,)).start()
 
 
 @pytest.mark.parametrize("allowed_failures", [3, 0])

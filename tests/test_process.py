@@ -124,3 +124,40 @@ def test_model_exports_to_a_urdf_with_the_models_kinematics(processed, tmp_path)
                 T = robot.get_transform(frame_to=part, frame_from=model.root)
                 e_p, e_r = pose_errors(T[None], poses[part][i:i + 1])
                 assert e_p[0] < 1e-4 and e_r[0] < np.radians(0.01), (scene, part)
+
+
+def test_smoothing_groups_on_raw_tracks_and_smooths_parts_and_tracks(tmp_path):
+    """``process --smoothing cv`` on the shipped cabinet: the markers are grouped on the raw
+    tracks (on smoothed ones the rigidity test misjudges their noise: the rendered cabinet
+    of benchmarks/track_accuracy.py lost its body's pair), the learner gets the fused part
+    poses smoothed, and the written tracks are the smoothed raw ones, nearer the truth."""
+    from vision_artic.geometry import pose_errors
+    from vision_artic.io.calibration import read_calibration
+    from vision_artic.pipeline import ProcessConfig, build_learnable_parts, process_video
+    from vision_artic.tracking.config import TrackConfig
+    from vision_artic.tracking.track import smooth_tracks, track_video
+
+    d = ROOT / "videos" / "cabinet"
+    gt = json.loads((d / "ground_truth.json").read_text())
+    sizes = {int(k): float(v) for k, v in gt["marker_sizes"].items()}
+    cam = read_calibration(d / "calib.yaml")
+    config = ProcessConfig(track=TrackConfig(marker_sizes=sizes, smoothing="cv"))
+    config.learn.selection.repeats = 1
+    res = process_video(d / "video.mp4", cam, tmp_path, config, write_recording=False)
+    raw = track_video(d / "video.mp4", cam, TrackConfig(marker_sizes=sizes), progress=False)
+    grouping, want = build_learnable_parts(raw, cam, config.track, config.grouping,
+                                           source=str(d / "video.mp4"), smooth=True)
+    assert sorted(sorted(g) for g in grouping.groups_) == [[0, 1], [2], [3]]
+    _, unsmoothed = build_learnable_parts(raw, cam, config.track, config.grouping)
+    for pid in want.ids:
+        np.testing.assert_allclose(res.parts.poses[pid], want.poses[pid], atol=1e-9)
+        assert np.abs(res.parts.poses[pid] - unsmoothed.poses[pid]).max() > 1e-4
+    written = read_tracks(tmp_path / "tracks.csv")
+    np.testing.assert_allclose(written.matrices(), smooth_tracks(raw).matrices(), atol=1e-6)
+    truth = read_tracks(d / "tracks_gt.csv")
+    key = {(f, m): k for k, (f, m) in enumerate(zip(truth.frame, truth.marker, strict=True))}
+    T_true = truth.matrices()[[key[(f, m)] for f, m in zip(raw.frame, raw.marker,
+                                                             strict=True)]]
+    raw_rot = np.median(pose_errors(raw.matrices(), T_true)[1])
+    smooth_rot = np.median(pose_errors(written.matrices(), T_true)[1])
+    assert smooth_rot < 0.9 * raw_rot, (np.degrees(raw_rot), np.degrees(smooth_rot))

@@ -124,8 +124,8 @@ def learn_growth(parts: PartTracks, learn_config: LearnConfig,
 
 def build_learnable_parts(tracks: Tracks, intrinsics: CameraIntrinsics,
                           track_config: TrackConfig, grouping_config: GroupingConfig, *,
-                          static_camera: bool = False, source: str | None = None
-                          ) -> tuple[RigidPartGrouping, PartTracks]:
+                          static_camera: bool = False, source: str | None = None,
+                          smooth: bool = False) -> tuple[RigidPartGrouping, PartTracks]:
     """The parts (super-markers) of video tracks, checked to be learnable.
 
     Parameters
@@ -142,6 +142,10 @@ def build_learnable_parts(tracks: Tracks, intrinsics: CameraIntrinsics,
         The camera stood still: it becomes the part ``camera``, the model's root.
     source : str or None
         The parts' ``source`` (default: the tracks').
+    smooth : bool
+        Smooth each part's fused poses along its track (``fuse_part_poses(...,
+        smooth=True)``); the grouping is found on ``tracks`` as they are, which should
+        be the raw ones (the rigidity test measures their noise).
 
     Raises
     ------
@@ -151,7 +155,7 @@ def build_learnable_parts(tracks: Tracks, intrinsics: CameraIntrinsics,
     grouping, parts = build_parts(
         tracks, intrinsics=intrinsics,
         marker_sizes={m: track_config.size_of(m) for m in tracks.markers},
-        config=grouping_config)
+        config=grouping_config, smooth=smooth)
     parts.source = str(tracks.source) if source is None else source
     if static_camera:
         parts = parts.with_static_camera()
@@ -178,7 +182,8 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
         Write the rerun recording (default ``outdir/recording.rrd``, or ``rrd_path``).
     """
     from vision_artic.io.model_file import write_model
-    from vision_artic.tracking.track import track_video
+    from vision_artic.io.tracks import write_tracks
+    from vision_artic.tracking.track import smooth_tracks, track_video
 
     config.validate()
     learn_config = dataclasses.replace(config.learn, progress=config.progress)
@@ -186,8 +191,14 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     outdir.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
 
+    # with smoothing, the markers are grouped on the raw tracks (the rigidity test
+    # measures their noise: on smoothed tracks the rendered cabinet's two body markers
+    # were no longer grouped), then the fused part poses and the written tracks smoothed
+    smooth = config.track.smoothing == "cv"
     t0 = time.perf_counter()
-    tracks = track_video(video, intrinsics, config.track, progress=config.progress,
+    tracks = track_video(video, intrinsics,
+                         dataclasses.replace(config.track, smoothing="none") if smooth
+                         else config.track, progress=config.progress,
                          out_path=outdir / "tracks.csv")
     timings["track"] = time.perf_counter() - t0
     if len(tracks) == 0:
@@ -197,7 +208,10 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     t0 = time.perf_counter()
     grouping, parts = build_learnable_parts(tracks, intrinsics, config.track, config.grouping,
                                             static_camera=config.static_camera,
-                                            source=str(video))
+                                            source=str(video), smooth=smooth)
+    if smooth:
+        tracks = smooth_tracks(tracks)
+        write_tracks(outdir / "tracks.csv", tracks)
     timings["group"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -73,7 +73,9 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
                         "depth)")
     g.add_argument("--smoothing", choices=SMOOTHING, default=track.smoothing,
                    help=f"none (raw poses) or cv (two-sided local quadratic smoother, window "
-                        f"cross-validated per track, no lag); default {track.smoothing}")
+                        "cross-validated per track, no lag; in process the markers are "
+                        "grouped on the raw tracks, then the parts and the written tracks "
+                        f"smoothed); default {track.smoothing}")
     g.add_argument("--fps", type=float, default=track.fps,
                    help="frame rate for image sequences (default 30)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,

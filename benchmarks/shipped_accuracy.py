@@ -18,19 +18,22 @@ import argparse
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 from common import IMPORT_FROM_ARGV1, REPO, export_tree, table
 from track_speed import BASELINE_REF
 
+from vision_artic.geometry import pose_errors
+from vision_artic.io.tracks import read_tracks
+
 VIDEOS = ("cabinet", "garage_door", "microwave", "table_on_floor", "yard_stick", "four_bar")
 
+#: ``python -c RUNNER CODE ROOT VIDEOS``: one JSON line per video, the tracks that
+#: ``track_video`` of the package at CODE finds (frame, marker, cam_T_marker).
 RUNNER = IMPORT_FROM_ARGV1 + r"""
 import json
-import numpy as np
 from pathlib import Path
-from scipy.spatial.transform import Rotation
-from vision_artic.geometry import pose_errors
 from vision_artic.io.calibration import read_calibration
 try:
     from vision_artic.tracking.track import TrackConfig, track_video
@@ -40,30 +43,19 @@ except ImportError:  # the layout before tracking/
 for name in sys.argv[3].split(","):
     folder = Path(sys.argv[2]) / "videos" / name
     gt = json.loads((folder / "ground_truth.json").read_text())
-    cam = read_calibration(folder / "calib.yaml")
     sizes = {int(k): float(v) for k, v in gt["marker_sizes"].items()}
-    tracks = track_video(folder / "video.mp4", cam,
+    tracks = track_video(folder / "video.mp4", read_calibration(folder / "calib.yaml"),
                          TrackConfig(dictionary=gt["dictionary"], marker_sizes=sizes),
                          progress=False)
-    d = np.genfromtxt(folder / "tracks_gt.csv", delimiter=",", names=True)
-    truth = {}
-    for r in d:
-        T = np.eye(4)
-        T[:3, :3] = Rotation.from_quat([r["qx"], r["qy"], r["qz"], r["qw"]]).as_matrix()
-        T[:3, 3] = [r["tx"], r["ty"], r["tz"]]
-        truth[(int(r["frame"]), int(r["marker"]))] = T
-    keys = [(int(f), int(m)) for f, m in zip(tracks.frame, tracks.marker)]
-    have = np.array([k in truth for k in keys])
-    dp, dr = pose_errors(tracks.matrices()[have],
-                         np.array([truth[k] for k in keys if k in truth]))
-    dp, dr = dp * 1e3, np.degrees(dr)
-    print(json.dumps({"video": name, "keys": [k for k in keys if k in truth],
-                      "pos": dp.tolist(), "rot": dr.tolist()}), flush=True)
+    print(json.dumps({"video": name, "frame": tracks.frame.tolist(),
+                      "marker": tracks.marker.tolist(),
+                      "T": tracks.matrices().tolist()}), flush=True)
 """
 
 
 def run(code: str, videos: list[str], root: str = str(REPO)) -> dict[str, dict]:
-    """Each video's errors with the package at ``code`` (a folder holding vision_artic/):
+    """Each video's errors with the package at ``code`` (a folder holding vision_artic/)
+    against ``ROOT/videos/<video>/tracks_gt.csv`` (read and scored by the working tree):
     ``{video: {(frame, marker): (position mm, orientation deg)}}``."""
     done = subprocess.run([sys.executable, "-c", RUNNER, code, root, ",".join(videos)],
                           capture_output=True, text=True)
@@ -71,10 +63,18 @@ def run(code: str, videos: list[str], root: str = str(REPO)) -> dict[str, dict]:
         raise SystemExit(f"the runner for {code} failed:\n{done.stderr[-2000:]}")
     out = {}
     for line in done.stdout.splitlines():
-        if line.startswith("{"):
-            r = json.loads(line)
-            out[r["video"]] = {tuple(k): (p, a) for k, p, a in zip(r["keys"], r["pos"], r["rot"],
-                                                                   strict=True)}
+        if not line.startswith("{"):
+            continue
+        r = json.loads(line)
+        truth = read_tracks(Path(root) / "videos" / r["video"] / "tracks_gt.csv")
+        row = {(f, m): k for k, (f, m) in enumerate(zip(truth.frame.tolist(),
+                                                         truth.marker.tolist(), strict=True))}
+        keys = [k for k in zip(r["frame"], r["marker"], strict=True) if k in row]
+        have = [k in row for k in zip(r["frame"], r["marker"], strict=True)]
+        dp, dr = pose_errors(np.asarray(r["T"]).reshape(-1, 4, 4)[have],
+                             truth.matrices()[[row[k] for k in keys]])
+        out[r["video"]] = {k: (1e3 * p, float(np.degrees(a)))
+                           for k, p, a in zip(keys, dp, dr, strict=True)}
     return out
 
 

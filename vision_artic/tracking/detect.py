@@ -351,8 +351,9 @@ def _weak_or_near_weak_hint(corners: np.ndarray, hints: np.ndarray | None,
     Returns (n,) bool."""
     n = len(corners)
     hints = np.zeros((0, 4, 2)) if hints is None else np.asarray(hints, np.float64)
-    weak = weak_orientation(np.concatenate([corners, hints.reshape(-1, 4, 2)]), intrinsics)
-    out, hint_weak = weak[:n], hints.reshape(-1, 4, 2)[weak[n:]]
+    hints = hints.reshape(-1, 4, 2)
+    weak = weak_orientation(np.concatenate([corners, hints]), intrinsics)
+    out, hint_weak = weak[:n], hints[weak[n:]]
     if len(hint_weak):
         d = np.linalg.norm(corners.mean(axis=1)[:, None] - hint_weak.mean(axis=1)[None], axis=2)
         out = out | (d.min(axis=1) < 0.5 * quad_side_lengths(corners).mean(axis=1))

@@ -211,6 +211,31 @@ def test_prefetched_frames_match_and_stop_cleanly():
     assert not any(t.name == "frame-reader" and t.is_alive() for t in threading.enumerate())
 
 
+def test_grey_frames_from_the_reader(sequence):
+    """``FrameSource.gray`` yields OpenCV's grey conversion of each frame (videos and
+    images), and track_video's tracks (grey frames from the reader) equal those of the
+    BGR frames it hands ``on_frame``."""
+    from pathlib import Path
+
+    cam, folder, _, frames = sequence
+    video = Path(__file__).resolve().parents[1] / "videos" / "cabinet" / "video.mp4"
+    for source in (folder, video):
+        bgr, grey = open_frames(source), open_frames(source)
+        grey.gray = True
+        for (i, _, a), (j, _, b) in zip(bgr, grey, strict=False):
+            assert i == j and b.shape == a.shape[:2] and b.dtype == np.uint8
+            assert np.array_equal(b, cv2.cvtColor(a, cv2.COLOR_BGR2GRAY))
+            if i == 3:
+                break
+    seen = []
+    config = TrackConfig(marker_size_m=SIZE)
+    fast = track_video(folder, cam.intrinsics, config, progress=False)
+    slow = track_video(folder, cam.intrinsics, config, progress=False,
+                       on_frame=lambda i, image, det: seen.append(image.shape))
+    assert len(seen) == len(frames) and all(len(shape) == 3 for shape in seen)
+    assert np.array_equal(fast.matrices(), slow.matrices()) and len(fast) > 0
+
+
 @pytest.mark.parametrize("config, message", [
     (TrackConfig(marker_size_m=SIZE, detector=DetectorConfig(refinement="magic")),
      "unknown corner refinement 'magic'"),

@@ -89,3 +89,45 @@ def test_median_errors_small(tracked):
         assert np.median(dp) < 2.5e-3, f"{scene} marker {m}: {1e3 * np.median(dp):.2f} mm"
         assert np.degrees(np.median(dr)) < 0.6, f"{scene} marker {m}"
         assert np.percentile(dp, 90) < 0.015, f"{scene} marker {m}"
+
+
+def test_edge_fit_refits_quads_that_started_far():
+    """Motion-blurred quads the detector hands over 1-5 px off (the shipped table's
+    moving top at about 10 px a frame, frames 326-426) are fitted again from the first
+    fit's corners: each corner ends within 0.35 px of the truth (0.2 px median), where a
+    single fit leaves some about a pixel off."""
+    import cv2
+
+    from vision_artic.geometry import marker_corners, transform_points
+    from vision_artic.tracking.config import DetectorConfig
+    from vision_artic.tracking.detect import detect_markers, make_detector, refine_corners_edge
+
+    d = VIDEOS / "table_on_floor"
+    info = json.loads((d / "ground_truth.json").read_text())
+    cam = read_calibration(d / "calib.yaml")
+    gt = read_tracks(d / "tracks_gt.csv").of_marker(1)
+    truth = dict(zip(gt.frame.tolist(), gt.matrices(), strict=True))
+    plain = make_detector(info["dictionary"], DetectorConfig(refinement="none"))
+    size = float(info["marker_sizes"]["1"])
+    once, twice, start = [], [], []
+    video = cv2.VideoCapture(str(d / "video.mp4"))
+    for i in range(427):
+        ok, frame = video.read()
+        assert ok
+        if i < 326 or i % 3 or i not in truth:
+            continue
+        found = detect_markers(frame, plain)
+        k = np.flatnonzero(found.ids == 1)
+        if len(k) == 0:
+            continue
+        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        c0 = found.corners[k[:1]]
+        true = cam.project_points(transform_points(truth[i], marker_corners(size)))
+        start.append(np.linalg.norm(c0[0] - true, axis=1).max())
+        for out, refit in ((once, np.inf), (twice, 1.0)):
+            c = refine_corners_edge(gray, c0, 8, cam, refit_px=refit)[0]
+            out.append(np.linalg.norm(c - true, axis=1))
+    once, twice = np.array(once), np.array(twice)
+    assert len(twice) >= 25 and np.median(start) > 1.0
+    assert twice.max() < 0.35 and np.median(twice) < 0.2, (twice.max(), np.median(twice))
+    assert once.max() > 0.8  # what the refit is for

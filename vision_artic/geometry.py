@@ -91,7 +91,8 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def quad_side_lengths(quads: np.ndarray) -> np.ndarray:
     """Side lengths (..., 4) of image quads (..., 4, 2), pixels; side k runs from corner
     k to corner k + 1."""
-    return np.linalg.norm(quads[..., [1, 2, 3, 0], :] - quads, axis=-1)  # np.roll: 3x slower
+    d = quads[..., [1, 2, 3, 0], :] - quads  # np.roll: 3x slower
+    return np.sqrt((d * d).sum(axis=-1))  # np.linalg.norm's arithmetic, less overhead
 
 
 def view_angles(cam_T_marker: np.ndarray) -> np.ndarray:

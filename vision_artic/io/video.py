@@ -56,6 +56,10 @@ class FrameSource:
         The image files, in order (empty for a video).
     prefetch : int
         Frames decoded ahead in a background thread (0: decode in the caller's thread).
+    gray : bool
+        Yield grey (h, w) uint8 frames instead of BGR (h, w, 3): converted in the reading
+        thread while the decoded frame is in cache (``track_video`` needs no colour;
+        converted later in the tracker's thread a 720p frame cost 0.9 ms against 0.25).
     step : int
         Yield every ``step``-th frame only (indices 0, step, 2 step, ...); the frames
         between are grabbed without being converted (a video) or not read (images).
@@ -70,6 +74,7 @@ class FrameSource:
     files: list[str] = field(default_factory=list)
     prefetch: int = 2
     step: int = 1
+    gray: bool = False
 
     def __len__(self) -> int:
         return int(self.n_frames or 0)
@@ -83,7 +88,10 @@ class FrameSource:
 
     def _iter_images(self) -> Iterator[tuple[int, float, np.ndarray]]:
         for i in range(0, len(self.files), max(int(self.step), 1)):
-            yield i, i / self.fps, _read_image(self.files[i])
+            yield i, i / self.fps, self._converted(_read_image(self.files[i]))
+
+    def _converted(self, frame: np.ndarray) -> np.ndarray:
+        return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if self.gray else frame
 
     def _iter_video(self) -> Iterator[tuple[int, float, np.ndarray]]:
         cap = cv2.VideoCapture(self.path)
@@ -101,7 +109,7 @@ class FrameSource:
                 ok, frame = cap.read()
                 if not ok or frame is None:
                     break
-                yield i, i / self.fps, frame
+                yield i, i / self.fps, self._converted(frame)
                 i += 1
         finally:
             cap.release()

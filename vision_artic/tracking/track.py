@@ -351,6 +351,7 @@ def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackC
     """
     config.validate()
     frames = open_frames(source, fps=config.fps)
+    frames.gray = on_frame is None  # the tracker needs no colour; on_frame gets BGR
     if frames.width is not None and (frames.width, frames.height) != (intrinsics.width,
                                                                         intrinsics.height):
         raise VisionArticError(

@@ -323,7 +323,7 @@ def _sheet_spread(tracks) -> tuple[float, float]:
 def test_real_sheet_video_relative_poses_steadier(data_dir):
     """The real hand-held sheet of six markers (tests/data/aruco_video; the paper bends
     a little): with the pattern, the markers' relative poses spread less than with the
-    outline fit alone (measured: 4.44 -> 3.91 mm, 2.03 -> 1.94 degrees median), and no
+    outline fit alone (measured: 4.39 -> 3.93 mm, 2.01 -> 1.95 degrees median), and no
     pose is lost."""
     folder = data_dir / "aruco_video"
     cam = read_calibration(folder / "intrinsics.yml")

@@ -109,7 +109,7 @@ def test_duckietown_relative_yaw(data_dir):
 
 
 def test_duckietown_yaw_pattern_refinement(data_dir):
-    """The opt-in pattern refinement lowers the median yaw error (measured 1.69 -> 1.24
+    """The opt-in pattern refinement lowers the median yaw error (measured 1.70 -> 1.28
     degrees) and keeps the worst no worse than 6.2."""
     edge = duckietown_yaw_errors(data_dir, "edge")
     pattern = duckietown_yaw_errors(data_dir, "pattern")

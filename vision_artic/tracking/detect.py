@@ -10,7 +10,10 @@ edge of the black square, so a marker's distance reads about 1% too far at 1 m a
 ``cv2.remap``), locates the black-to-white step as the centroid of the positive
 intensity gradient, fits a straight line to those edge points (in the undistorted image
 when the camera has distortion, pinhole or fisheye: there the sides are straight) and
-intersects adjacent lines. With ``"pattern"``, quads of 3 px a cell and more are then
+intersects adjacent lines; a quad whose corners moved more than a pixel is fitted
+once more from where they went (the normals' window is placed about the start: the
+half-resolution pass's quads and motion-blurred ones start 1-5 px off). With
+``"pattern"``, quads of 3 px a cell and more are then
 refined by aligning the marker's whole pattern to the image from there
 (:func:`~vision_artic.tracking.align.refine_corners_dense`): its many inner edges fix
 the quad's shape, which carries a head-on marker's tilt, better than four corners. With

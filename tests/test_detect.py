@@ -250,3 +250,24 @@ def test_small_marker_read_in_an_enlarged_crop(monkeypatch, seed, distance):
     assert np.abs(found.corners[0] - truth).max() < 0.3
     monkeypatch.setattr(detect, "CROP_UPSCALE", 1)
     assert 3 not in detect_markers(img, det, hints=truth[None], search_rejected=False).ids
+
+
+def test_refit_setting_kept_with_a_tiny_quad_in_the_batch():
+    """A quad with a side under 3 px is left as it is, and the others are refined as if
+    it were not there, with the caller's ``refit_px``: a batch holding it gives the same
+    corners, and starts 1.5 px off give different corners with and without the refit."""
+    from vision_artic.tracking.detect import refine_corners_edge
+
+    cam = camera_720p()
+    markers = scene_grid(1.0, n=4, seed=3)
+    gray = render_markers(cam, markers, noise=1.0, blur=1.2)
+    start = np.array([true_corners(cam, size, T) for _, size, T in markers])
+    start = start + np.random.default_rng(0).normal(0, 1.5, start.shape)
+    tiny = np.array([[[100, 100], [101, 100], [101, 101], [100, 101]]], np.float64)
+    batch = np.concatenate([start, tiny])
+    for refit in (np.inf, 1.0):
+        alone = refine_corners_edge(gray, start, 8, refit_px=refit)
+        together = refine_corners_edge(gray, batch, 8, refit_px=refit)
+        assert np.array_equal(together[:-1], alone) and np.array_equal(together[-1], tiny[0])
+    assert not np.array_equal(refine_corners_edge(gray, start, 8, refit_px=np.inf),
+                              refine_corners_edge(gray, start, 8, refit_px=1.0))

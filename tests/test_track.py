@@ -227,9 +227,20 @@ def test_grey_frames_from_the_reader(sequence):
             assert np.array_equal(b, cv2.cvtColor(a, cv2.COLOR_BGR2GRAY))
             if i == 3:
                 break
-    seen = []
+    seen, given = [], []
     config = TrackConfig(marker_size_m=SIZE)
-    fast = track_video(folder, cam.intrinsics, config, progress=False)
+    add_frame = MarkerTracker.add_frame
+
+    def spy(self, i, t, image):
+        given.append(image.ndim)
+        return add_frame(self, i, t, image)
+
+    MarkerTracker.add_frame = spy
+    try:
+        fast = track_video(folder, cam.intrinsics, config, progress=False)
+    finally:
+        MarkerTracker.add_frame = add_frame
+    assert given == [2] * len(frames)  # the tracker is handed grey frames
     slow = track_video(folder, cam.intrinsics, config, progress=False,
                        on_frame=lambda i, image, det: seen.append(image.shape))
     assert len(seen) == len(frames) and all(len(shape) == 3 for shape in seen)

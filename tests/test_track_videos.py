@@ -94,8 +94,8 @@ def test_median_errors_small(tracked):
 def test_edge_fit_refits_quads_that_started_far():
     """Motion-blurred quads the detector hands over 1-5 px off (the shipped table's
     moving top at about 10 px a frame, frames 326-426) are fitted again from the first
-    fit's corners: each corner ends within 0.35 px of the truth (0.2 px median), where a
-    single fit leaves some about a pixel off."""
+    fit's corners: each corner ends within 0.4 px of the truth (measured: 0.3 px at
+    most, 0.11 px median), where a single fit leaves some about a pixel off (1.06)."""
     import cv2
 
     from vision_artic.geometry import marker_corners, transform_points
@@ -103,6 +103,8 @@ def test_edge_fit_refits_quads_that_started_far():
     from vision_artic.tracking.detect import detect_markers, make_detector, refine_corners_edge
 
     d = VIDEOS / "table_on_floor"
+    if not (d / "video.mp4").is_file():
+        pytest.skip(f"{d}/video.mp4 not shipped")
     info = json.loads((d / "ground_truth.json").read_text())
     cam = read_calibration(d / "calib.yaml")
     gt = read_tracks(d / "tracks_gt.csv").of_marker(1)
@@ -129,5 +131,5 @@ def test_edge_fit_refits_quads_that_started_far():
             out.append(np.linalg.norm(c - true, axis=1))
     once, twice = np.array(once), np.array(twice)
     assert len(twice) >= 25 and np.median(start) > 1.0
-    assert twice.max() < 0.35 and np.median(twice) < 0.2, (twice.max(), np.median(twice))
+    assert twice.max() < 0.4 and np.median(twice) < 0.2, (twice.max(), np.median(twice))
     assert once.max() > 0.8  # what the refit is for

@@ -529,10 +529,11 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
         A quad whose fit moved a corner further than this (pixels) is fitted again from
         the corners found (once; ``inf``: never): the profiles' first window is placed
         about the start. On the shipped table's motion-blurred top (about 10 px a frame),
-        whose quads start 1-5 px off, one fit leaves corners up to 1.4 px off, two
-        0.2 px. In a 1-D model of the profile (a step blurred by 1-1.5 px, cells of
-        4.5 px) the centroid's bias grows past a pixel of start error (0.04-0.06 px at
-        1 px for 1.5 px of blur). Half the shipped videos' quads start more than 1 px off.
+        whose quads start 1-5 px off, one fit leaves corners up to 1.4 px off, two at
+        most 0.3 px (0.1 px median). In a 1-D model of the profile (a step blurred by
+        1-1.5 px, cells of 4.5 px) the centroid's bias grows past a pixel of start error
+        (0.04-0.06 px at 1 px for 1.5 px of blur). Half the shipped videos' quads start
+        more than 1 px off.
 
     Returns
     -------
@@ -555,7 +556,7 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
         if np.any(~bad):
             out[~bad] = refine_corners_edge(gray, corners[~bad], modules, intrinsics, step_px,
                                             margin_cells, margin_px, noise_floor,
-                                            half_window_cells)
+                                            half_window_cells, refit_px)
         return out
     u = side / length[..., None]
     normal = np.stack([u[..., 1], -u[..., 0]], axis=-1)
@@ -691,7 +692,7 @@ def _fit_lines(points: np.ndarray, mask: np.ndarray, iterations: int = 2) -> np.
 def _masked_median(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Median along the last axis of the masked entries (0 where none)."""
     k = mask.sum(axis=-1).reshape(-1)
-    xs = np.sort(np.where(mask, x, np.inf), axis=-1).reshape(len(k), -1)
+    xs = np.sort(np.where(mask, x, np.inf), axis=-1).reshape(len(k), mask.shape[-1])
     rows = np.arange(len(k))
     lo, hi = np.maximum((k - 1) // 2, 0), np.minimum(k // 2, xs.shape[1] - 1)
     med = 0.5 * (xs[rows, lo] + xs[rows, hi])  # (fancy indexing: take_along_axis is slower)

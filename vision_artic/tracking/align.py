@@ -20,12 +20,12 @@ alignment with it when it is not the first guess).
 Markers of at least :data:`MIN_CELL_PX` pixels a cell are aligned. Measured on the
 tracking scenes of ``benchmarks/track_accuracy.py`` (renders through x264 at crf 26,
 where the codec's corner error of about 0.065 px limits head-on views; these are our
-renders), median orientation error / position error: a marker head-on at 1.8 m 1.72 ->
-1.49 degrees, 1.97 -> 1.20 mm (tracks smoothed, ``smoothing="cv"``: 1.55 -> 0.90
-degrees); the cabinet's two head-on markers 1.33 -> 1.04 degrees (fused into their part
-and smoothed: 0.75 -> 0.37 degrees, 1.72 -> 0.52 mm); six markers at 2 m with 8 cm
+renders), median orientation error / position error: a marker head-on at 1.8 m 1.70 ->
+1.49 degrees, 1.85 -> 1.20 mm (tracks smoothed, ``smoothing="cv"``: 1.39 -> 0.90
+degrees); the cabinet's two head-on markers 1.30 -> 1.04 degrees (fused into their part
+and smoothed: 0.72 -> 0.37 degrees, 1.76 -> 0.52 mm); six markers at 2 m with 8 cm
 markers 0.25 -> 0.20 degrees. A marker sliding fast 60 degrees off frontal, smoothed,
-loses position, 0.58 -> 1.50 mm (its motion blur is not isotropic). On the shipped
+loses position, 1.16 -> 1.39 mm (its motion blur is not isotropic). On the shipped
 videos re-rendered with today's renderer every marker's median orientation error is
 lower or the same (the yard stick's fixed segment 0.28 -> 0.12 degrees, the cabinet's
 0.18 -> 0.10 and 0.11 -> 0.06); the shipped files themselves predate the renderer's

@@ -356,11 +356,8 @@ def _weak_or_near_weak_hint(corners: np.ndarray, hints: np.ndarray | None,
     hints = np.zeros((0, 4, 2)) if hints is None else np.asarray(hints, np.float64)
     hints = hints.reshape(-1, 4, 2)
     weak = weak_orientation(np.concatenate([corners, hints]), intrinsics)
-    out, hint_weak = weak[:n], hints[weak[n:]]
-    if len(hint_weak):
-        d = np.linalg.norm(corners.mean(axis=1)[:, None] - hint_weak.mean(axis=1)[None], axis=2)
-        out = out | (d.min(axis=1) < 0.5 * quad_side_lengths(corners).mean(axis=1))
-    return out
+    # near a weak hint: not new to it (the test the detection passes' union uses)
+    return weak[:n] | ~_new(corners, hints[weak[n:]])
 
 
 def weak_orientation(corners: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
@@ -624,7 +621,8 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
     shift = np.linalg.norm(np.where(ok[:, None, None], new, corners) - corners, axis=2)
     # motion-blurred quads start up to ~0.8 cell off (measured on the shipped videos);
     # a move beyond a cell means the fit locked onto another edge
-    ok &= np.max(shift, axis=1) <= np.maximum(2.0, 0.9 * module)
+    max_shift = np.maximum(2.0, 0.9 * module)
+    ok &= np.max(shift, axis=1) <= max_shift
     out[ok] = new[ok]
     # the profiles' first window is placed about the start: a start more than about a
     # pixel off the edge (motion blur, the half-resolution pass's quads) biases the
@@ -634,7 +632,7 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
         again = refine_corners_edge(gray, out[far], modules, intrinsics, step_px, margin_cells,
                                     margin_px, noise_floor, half_window_cells, np.inf)
         moved = np.max(np.linalg.norm(again - corners[far], axis=2), axis=1)
-        keep = moved <= np.maximum(2.0, 0.9 * module[far])
+        keep = moved <= max_shift[far]
         idx = np.flatnonzero(far)[keep]
         out[idx] = again[keep]
     return out

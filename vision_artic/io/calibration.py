@@ -14,7 +14,9 @@ The kind of file is found from its content, whatever its extension:
   distortion describe the image as recorded).
 
 Both are read with ``cv2.FileStorage`` (its map API for the ROS layout, whose matrices
-have no ``dt`` and make ``FileNode.mat()`` fail).
+have no ``dt`` and make ``FileNode.mat()`` fail), after
+:func:`~vision_artic.io.calibration_text.check_calibration_text` has checked the text
+(FileStorage raises ``cv2.error`` or crashes on some damaged files).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.errors import VisionArticError
 from vision_artic.io.atomic import atomic_path
+from vision_artic.io.calibration_text import check_calibration_text
 
 #: ``distortion_model`` values (ROS's names, and OpenCV's ``fisheye``) to lens models.
 DISTORTION_MODELS = {"plumb_bob": "pinhole", "rational_polynomial": "pinhole",
@@ -58,6 +61,7 @@ def read_calibration(path: str | os.PathLike) -> CameraIntrinsics:
     is_xml = text.lstrip("\ufeff \t\r\n").startswith("<")
     kind = "OpenCV XML" if is_xml else "YAML"
     fmt = cv2.FILE_STORAGE_FORMAT_XML if is_xml else cv2.FILE_STORAGE_FORMAT_YAML
+    check_calibration_text(text, path, is_xml)
     try:
         fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY | fmt)
     except (cv2.error, SystemError) as exc:  # OpenCV 5.1 raises SystemError on a parse error
@@ -81,6 +85,9 @@ def read_calibration(path: str | os.PathLike) -> CameraIntrinsics:
         model = _lens_model(fs, path)
         rms_node = fs.getNode("rms")
         rms = None if rms_node.empty() else float(rms_node.real())
+    except cv2.error as exc:  # what the text check let through
+        raise VisionArticError(f"{path}: not a readable {kind} calibration "
+                               f"({_cv_message(exc)})") from None
     finally:
         fs.release()
     if K.size != 9:
@@ -115,6 +122,12 @@ def write_calibration(path: str | os.PathLike, cam: CameraIntrinsics) -> None:
         for k, v in cam.extra.items():
             fs.write(k, float(v))
         fs.release()
+
+
+def _cv_message(exc: cv2.error) -> str:
+    """OpenCV's own words from a ``cv2.error`` (``(-215) ... in function ...``), short."""
+    text = str(exc).strip().splitlines()
+    return (text[-1] if text else "OpenCV error")[:200]
 
 
 def _read_text(path: Path) -> str:

@@ -189,6 +189,9 @@ def read_model_dict(path: str | os.PathLike) -> dict:
         d = json.loads(text)
     except json.JSONDecodeError as exc:
         raise VisionArticError(f"{p}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    from vision_artic.io.model_schema import check_model_schema
+
+    check_model_schema(d, str(p))  # types, shapes, finite numbers: before anything is built
     validate_model_dict(d, str(p))
     return d
 

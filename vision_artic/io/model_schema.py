@@ -1,0 +1,281 @@
+"""The shape of a MODEL.json checked before anything is built from it.
+
+:func:`check_model_schema` walks the parsed JSON once: every key the reader uses has the
+right JSON type, every number is finite (``null`` only where the writer writes it for an
+unknown value), arrays have their shapes (``range``: ``dof`` pairs; ``samples.q``: rows of
+``dof`` values; ``samples.poses`` and ``fit.poses``: rows of 7 values, ``[tx, ty, tz,
+qx, qy, qz, qw]`` with a unit quaternion), link types are known and each family's
+``params`` hold its keys (CONTRACT.md, "Model file"). The structure (the tree, the parts'
+markers, each family's allowed ``dof``) is
+:func:`vision_artic.io.model_file.validate_model_dict`'s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from vision_artic.errors import VisionArticError
+
+#: Link types this file may name: the contract's, whatever families are installed.
+KNOWN_TYPES = ("rigid", "prismatic", "rotational", "helical", "spherical", "lle_gp")
+#: Per type, the ``params`` keys the contract requires: "unit3" (a unit 3-vector),
+#: "vec3" (a 3-vector, metres) or "number".
+REQUIRED_PARAMS: dict[str, dict[str, str]] = {
+    "rigid": {},
+    "prismatic": {"axis": "unit3"},
+    "rotational": {"axis": "unit3", "center": "vec3"},
+    "helical": {"axis": "unit3", "center": "vec3", "pitch": "number"},
+    "spherical": {"center": "vec3"},
+    "lle_gp": {},
+}
+#: Largest deviation from 1 of a stored unit vector's or quaternion's norm (the writer
+#: rounds to 9 significant digits).
+UNIT_TOLERANCE = 1e-5
+
+
+class ModelSchemaError(VisionArticError):
+    """A MODEL.json whose content does not have the shape of the format."""
+
+
+def check_model_schema(d: object, source: str = "<model>") -> None:
+    """Check the types, shapes and numbers of a parsed MODEL.json.
+
+    Parameters
+    ----------
+    d : object
+        What ``json.loads`` gave (NaN and infinities included, as Python's reader lets
+        them through).
+    source : str
+        The file, named first in the message.
+
+    Raises
+    ------
+    ModelSchemaError
+        One line: the file, the JSON path of the first bad value (``links[0].fit.poses[3]``)
+        and what it must be.
+    """
+    _Checker(source).model(d)
+
+
+def _is_int(x: object) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_number(x: object) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+class _Checker:
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def bad(self, where: str, what: str) -> ModelSchemaError:
+        return ModelSchemaError(f"{self.source}: {where}: {what}")
+
+    # ---- leaves --------------------------------------------------------------------
+    def mapping(self, x: object, where: str) -> Mapping:
+        if not isinstance(x, Mapping):
+            raise self.bad(where, f"must be an object, got {_kind(x)}")
+        return x
+
+    def seq(self, x: object, where: str, n: int | None = None) -> list:
+        if not isinstance(x, list):
+            raise self.bad(where, f"must be a list, got {_kind(x)}")
+        if n is not None and len(x) != n:
+            raise self.bad(where, f"must hold {n} values, got {len(x)}")
+        return x
+
+    def string(self, x: object, where: str) -> str:
+        if not isinstance(x, str):
+            raise self.bad(where, f"must be a string, got {_kind(x)}")
+        return x
+
+    def integer(self, x: object, where: str, lo: int = 0) -> int:
+        if not _is_int(x) or x < lo:
+            raise self.bad(where, f"must be a whole number >= {lo}, got {_short(x)}")
+        return x
+
+    def number(self, x: object, where: str, null: bool = False) -> None:
+        if null and x is None:
+            return
+        if not _is_number(x):
+            what = "a finite number" + (" or null" if null else "")
+            raise self.bad(where, f"must be {what}, got {_short(x)}")
+
+    def vector(self, x: object, where: str, n: int, unit: bool = False) -> None:
+        v = self.seq(x, where, n)
+        for i, e in enumerate(v):
+            self.number(e, f"{where}[{i}]")
+        if unit and abs(math.sqrt(sum(e * e for e in v)) - 1.0) > UNIT_TOLERANCE:
+            raise self.bad(where, f"must have norm 1, got {math.sqrt(sum(e * e for e in v)):.6g}")
+
+    def finite_tree(self, x: object, where: str, depth: int = 0) -> None:
+        """Any JSON value whose numbers are finite (nulls allowed), nested at most 8 deep."""
+        if depth > 8:
+            raise self.bad(where, "nested too deep")
+        if isinstance(x, float) and not math.isfinite(x):
+            raise self.bad(where, f"must be finite, got {x}")
+        if isinstance(x, list):
+            for i, e in enumerate(x):
+                self.finite_tree(e, f"{where}[{i}]", depth + 1)
+        elif isinstance(x, Mapping):
+            for k, e in x.items():
+                self.finite_tree(e, f"{where}.{k}", depth + 1)
+
+    def boolean(self, x: object, where: str) -> None:
+        if not isinstance(x, bool):
+            raise self.bad(where, f"must be true or false, got {_short(x)}")
+
+    def poses(self, x: object, where: str, n: int | None = None) -> None:
+        rows = self.seq(x, where, n)
+        for i, row in enumerate(rows):
+            w = f"{where}[{i}]"
+            self.vector(row, w, 7)
+            q = row[3:]
+            norm = math.sqrt(sum(e * e for e in q))
+            if abs(norm - 1.0) > UNIT_TOLERANCE:
+                raise self.bad(w, f"quaternion (qx, qy, qz, qw) must have norm 1, got {norm:.6g}")
+
+    # ---- the file ------------------------------------------------------------------
+    def model(self, d: object) -> None:
+        d = self.mapping(d, "top level")
+        for key in ("parts", "links"):
+            if key not in d:
+                raise self.bad("top level", f"missing key {key!r}")
+        for i, p in enumerate(self.seq(d["parts"], "parts")):
+            w = f"parts[{i}]"
+            p = self.mapping(p, w)
+            self.string(p.get("id"), f"{w}.id")
+            for j, m in enumerate(self.seq(p.get("markers"), f"{w}.markers")):
+                self.integer(m, f"{w}.markers[{j}]")
+            if "name" in p:
+                self.string(p["name"], f"{w}.name")
+        if "root" in d:
+            self.string(d["root"], "root")
+        if d.get("dof") is not None:
+            self.integer(d["dof"], "dof")
+        if "settings" in d:
+            s = self.mapping(d["settings"], "settings")
+            self.finite_tree(s, "settings")
+            if "seed" in s:
+                self.integer(s["seed"], "settings.seed")
+        if d.get("source") is not None:
+            self.string(d["source"], "source")
+        for i, lk in enumerate(self.seq(d["links"], "links")):
+            self.link(lk, f"links[{i}]")
+        for i, p in enumerate(self.seq(d.get("pairs", []), "pairs")):
+            self.pair(p, f"pairs[{i}]")
+
+    def link(self, lk: object, w: str) -> None:
+        lk = self.mapping(lk, w)
+        for key in ("parent", "child", "type", "dof", "params", "range"):
+            if key not in lk:
+                raise self.bad(w, f"missing key {key!r}")
+        self.string(lk["parent"], f"{w}.parent")
+        self.string(lk["child"], f"{w}.child")
+        kind = self.string(lk["type"], f"{w}.type")
+        if kind not in KNOWN_TYPES:
+            raise self.bad(f"{w}.type", f"unknown type {kind!r} (one of {', '.join(KNOWN_TYPES)})")
+        dof = self.integer(lk["dof"], f"{w}.dof")
+        if dof > 16:
+            raise self.bad(f"{w}.dof", f"{dof} latent dimensions is not a link")
+        params = self.mapping(lk["params"], f"{w}.params")
+        self.finite_tree(params, f"{w}.params")
+        for key, shape in REQUIRED_PARAMS[kind].items():
+            if key not in params:
+                raise self.bad(f"{w}.params", f"a {kind} link needs {key!r}")
+            if shape == "number":
+                self.number(params[key], f"{w}.params.{key}")
+            else:
+                self.vector(params[key], f"{w}.params.{key}", 3, unit=shape == "unit3")
+        if "quat_xyzw" in params:
+            self.vector(params["quat_xyzw"], f"{w}.params.quat_xyzw", 4, unit=True)
+        for j, r in enumerate(self.seq(lk["range"], f"{w}.range", dof)):
+            self.vector(r, f"{w}.range[{j}]", 2)
+            if r[0] > r[1]:
+                raise self.bad(f"{w}.range[{j}]", f"min {r[0]} above max {r[1]}")
+        self.number(lk.get("cost"), f"{w}.cost", null=True)
+        if lk.get("error") is not None:
+            self.error(lk["error"], f"{w}.error")
+        for j, c in enumerate(self.seq(lk.get("candidates", []), f"{w}.candidates")):
+            self.candidate(c, f"{w}.candidates[{j}]")
+        if "n" in lk:
+            self.integer(lk["n"], f"{w}.n")
+        for key in ("sigma_position", "sigma_orientation"):
+            if key in lk:
+                self.number(lk[key], f"{w}.{key}")
+                if lk[key] <= 0:
+                    raise self.bad(f"{w}.{key}", f"must be positive, got {lk[key]}")
+        if "outlier_ratio" in lk:
+            self.number(lk["outlier_ratio"], f"{w}.outlier_ratio")
+            if not 0 <= lk["outlier_ratio"] < 1:
+                raise self.bad(f"{w}.outlier_ratio", f"must be in [0, 1), got "
+                                                     f"{lk['outlier_ratio']}")
+        for key in ("position_only", "loop"):
+            if key in lk:
+                self.boolean(lk[key], f"{w}.{key}")
+        if "likelihood" in lk:
+            self.string(lk["likelihood"], f"{w}.likelihood")
+        if "samples" in lk:
+            s = self.mapping(lk["samples"], f"{w}.samples")
+            q = self.seq(s.get("q"), f"{w}.samples.q")
+            for j, row in enumerate(q):
+                self.vector(row, f"{w}.samples.q[{j}]", dof)
+            self.poses(s.get("poses"), f"{w}.samples.poses", len(q))
+        if "fit" in lk:
+            f = self.mapping(lk["fit"], f"{w}.fit")
+            if "poses" in f:
+                self.poses(f["poses"], f"{w}.fit.poses")
+        if "hyper_params" in lk:
+            hp = self.mapping(lk["hyper_params"], f"{w}.hyper_params")
+            self.finite_tree(hp, f"{w}.hyper_params")
+        for key in ("uncertainty",):
+            if lk.get(key) is not None:
+                u = self.mapping(lk[key], f"{w}.{key}")
+                self.finite_tree(u, f"{w}.{key}")
+        self.number(lk.get("margin_se"), f"{w}.margin_se", null=True)
+
+    def error(self, e: object, w: str) -> None:
+        e = self.mapping(e, w)
+        for key in ("position", "orientation"):
+            self.number(e.get(key), f"{w}.{key}", null=True)
+
+    def candidate(self, c: object, w: str) -> None:
+        c = self.mapping(c, w)
+        self.string(c.get("type"), f"{w}.type")
+        self.integer(c.get("dof"), f"{w}.dof")
+        for key in ("cost", "nll", "penalty", "cost_se", "bound", "n_params"):
+            self.number(c.get(key), f"{w}.{key}", null=True)
+        if c.get("error") is not None:
+            self.error(c["error"], f"{w}.error")
+        if c.get("failed") is not None:
+            self.string(c["failed"], f"{w}.failed")
+        if "pruned" in c:
+            self.boolean(c["pruned"], f"{w}.pruned")
+
+    def pair(self, p: object, w: str) -> None:
+        p = self.mapping(p, w)
+        self.string(p.get("a"), f"{w}.a")
+        self.string(p.get("b"), f"{w}.b")
+        if p.get("best") is not None:
+            self.string(p["best"], f"{w}.best")
+        if p.get("dof") is not None:
+            self.integer(p["dof"], f"{w}.dof")
+        for key in ("cost", "tree_weight"):
+            self.number(p.get(key), f"{w}.{key}", null=True)
+        if "in_tree" in p:
+            self.boolean(p["in_tree"], f"{w}.in_tree")
+        for j, c in enumerate(self.seq(p.get("candidates", []), f"{w}.candidates")):
+            self.candidate(c, f"{w}.candidates[{j}]")
+
+
+def _kind(x: object) -> str:
+    names = {dict: "an object", list: "a list", str: "a string", bool: "true/false",
+             int: "a number", float: "a number", type(None): "null"}
+    return names.get(type(x), type(x).__name__)
+
+
+def _short(x: object) -> str:
+    text = repr(x)
+    return text if len(text) <= 40 else text[:37] + "..."

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import logging
 import os
+import sqlite3
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,7 +34,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from vision_artic.core.tracks import BodySeries, Tracks, default_tolerance, match_bodies
-from vision_artic.errors import VisionArticError
+from vision_artic.errors import VisionArticError, first_line
 from vision_artic.geometry import from_pq, to_pq
 from vision_artic.io.tracks import clean_poses
 
@@ -178,9 +180,30 @@ def _read_edges(paths: list[Path], topics: list[str] | None, src: str) -> list[_
                     e.receive.append(1e-9 * receive_ns)
                     e.values.append(values)
                     e.labels.append(label if child == topic else f"{label} ({child})")
+    except VisionArticError:
+        raise
     except (AnyReaderError, Reader1Error, Reader2Error, OSError) as exc:
-        raise VisionArticError(f"{src}: not a readable ROS bag ({exc})") from None
+        raise VisionArticError(f"{src}: not a readable ROS bag ({_short(exc)})") from None
+    # damaged bytes met by the deserialisers
+    except (ValueError, KeyError, IndexError, TypeError, AttributeError, AssertionError,
+            struct.error, sqlite3.Error, RecursionError, *_database_errors()) as exc:
+        raise VisionArticError(f"{src}: not a readable ROS bag (damaged: "
+                               f"{type(exc).__name__}: {_short(exc)})") from None
     return list(edges.values())
+
+
+def _database_errors() -> tuple[type[BaseException], ...]:
+    """The error type of ``apsw`` (the SQLite binding rosbags may use), when installed."""
+    try:
+        import apsw
+    except ImportError:
+        return ()
+    return (apsw.Error,)
+
+
+def _short(exc: BaseException) -> str:
+    """The first line of a library's message, at most 160 characters."""
+    return first_line(exc)[:160]
 
 
 def _clean(edges: list[_Edge], src: str, strict: bool) -> list[_Edge]:

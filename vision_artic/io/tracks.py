@@ -42,6 +42,10 @@ POSE_COLUMNS = ["tx", "ty", "tz", *QUAT_COLUMNS]
 QUAT_NORM_TOLERANCE = 1e-3
 #: Quaternions with a norm below this are "zero": no orientation, a missing observation.
 ZERO_QUAT_NORM = 1e-6
+#: Largest magnitude of a position value, metres: beyond it a value is a broken export.
+MAX_ABS_POSITION_M = 1e6
+#: Largest magnitude of a frame index or marker id (integers exact in float64).
+MAX_ABS_INDEX = 2 ** 53
 #: The comment line that names the bodies.
 NAMES_PREFIX = "# names:"
 
@@ -89,12 +93,21 @@ def clean_poses(position: np.ndarray, quat_xyzw: np.ndarray | None, labels: Sequ
             raise VisionArticError(
                 f"{source}: {labels[bad[0]]}, column {columns[c]}: {what} "
                 f"({len(bad)} such rows); drop those rows or fill them")
+    with np.errstate(invalid="ignore"):
+        huge = np.flatnonzero((np.abs(position) > MAX_ABS_POSITION_M).any(axis=1))
+    if len(huge):
+        r = huge[0]
+        c = int(np.argmax(np.abs(np.nan_to_num(position[r]))))
+        raise VisionArticError(
+            f"{source}: {labels[r]}, column {columns[c]}: {position[r, c]:.6g} m is not a "
+            f"position (more than {MAX_ABS_POSITION_M:g} m; {len(huge)} such rows)")
     keep = ~np.isnan(values).any(axis=1)
     _report(source, labels, np.flatnonzero(~keep), "skipped {n} row(s) with empty or NaN "
             "pose values")
     if quat_xyzw is None:
         return keep, None
-    norms = np.linalg.norm(np.nan_to_num(quat_xyzw), axis=1)
+    q0 = np.nan_to_num(quat_xyzw)  # hypot: no overflow for huge components
+    norms = np.hypot(np.hypot(q0[:, 0], q0[:, 1]), np.hypot(q0[:, 2], q0[:, 3]))
     zero = keep & (norms < ZERO_QUAT_NORM)
     off = keep & ~zero & (np.abs(norms - 1.0) > QUAT_NORM_TOLERANCE)
     if strict and (zero.any() or off.any()):
@@ -235,9 +248,10 @@ def read_tracks(path: str | os.PathLike, position_only: bool = False, *,
                 f"({len(bad)} such rows); drop those rows or fill them")
     for name in ("frame", "marker"):
         v = values[:, col[name]]
-        bad = np.flatnonzero(v != np.round(v))
+        bad = np.flatnonzero((v != np.round(v)) | (np.abs(v) > MAX_ABS_INDEX))
         if len(bad):
-            raise VisionArticError(f"{src}: {labels[bad[0]]}, column {name}: not an integer")
+            raise VisionArticError(f"{src}: {labels[bad[0]]}, column {name}: not an integer "
+                                   f"(or beyond {MAX_ABS_INDEX})")
     frame = values[:, col["frame"]].astype(np.int64)
     marker = values[:, col["marker"]].astype(np.int64)
     if n:

@@ -22,6 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+import vision_artic.io  # noqa: F401 - quiets FFmpeg before the first capture
 from vision_artic.errors import VisionArticError
 
 log = logging.getLogger(__name__)

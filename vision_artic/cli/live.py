@@ -10,6 +10,7 @@ end of the input write ``OUTDIR/tracks.csv``, ``model.json``, ``video.mp4`` and
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from vision_artic.errors import VisionArticError
@@ -49,6 +50,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "is too slow for are dropped)")
     p.add_argument("--update-every", type=float, default=2.0, metavar="S",
                    help="seconds between re-learns on the poses so far (default 2)")
+    p.add_argument("--stall-timeout", type=float, default=5.0, metavar="S",
+                   help="a source that delivers no frame for S seconds is lost: the outputs "
+                        "are written and the run exits 2 (default 5)")
     v = p.add_mutually_exclusive_group()
     v.add_argument("--connect", metavar="URL",
                    help="stream to a running viewer's gRPC URL, e.g. "
@@ -73,10 +77,13 @@ def run(args: argparse.Namespace) -> int:
     if not args.update_every > 0:
         raise VisionArticError(f"--update-every must be a positive number of seconds, "
                                f"got {args.update_every:g}")
+    if not (math.isfinite(args.stall_timeout) and args.stall_timeout > 0):
+        raise VisionArticError(f"--stall-timeout must be a positive number of seconds, "
+                               f"got {args.stall_timeout:g}")
     config = LiveConfig(track=config_from_args(args), learn=learn_config_from_args(args),
                         static_camera=args.static_camera, update_every_s=args.update_every,
                         realtime=args.realtime, viewer=viewer, connect_url=args.connect,
-                        progress=args.progress)
+                        progress=args.progress, stall_timeout_s=args.stall_timeout)
     intrinsics = read_calibration(args.calib)
     res = run_live(args.input, intrinsics, args.outdir, config)
     print(links_table(res.model))

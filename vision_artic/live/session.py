@@ -33,7 +33,7 @@ from vision_artic.learning.kinematics import KinematicModel
 from vision_artic.learning.learn import LearnConfig
 from vision_artic.live.changes import model_changes
 from vision_artic.live.learner import BackgroundLearner, LearnJob, parts_from_tracks
-from vision_artic.live.source import LiveSource, SourceLost
+from vision_artic.live.source import STALL_TIMEOUT_S, LiveSource, SourceLost
 from vision_artic.parts import GroupingConfig
 from vision_artic.pipeline import video_grouping_config
 from vision_artic.progress import frame_bar
@@ -64,6 +64,9 @@ class LiveConfig:
         The viewer's gRPC URL with ``viewer="connect"``.
     progress : bool or None
         Progress bar on stderr; None: only on a terminal.
+    stall_timeout_s : float
+        Seconds without a frame after which the source counts as lost: the outputs are
+        written and :class:`~vision_artic.live.source.SourceLost` raised.
     """
 
     track: TrackConfig = field(default_factory=TrackConfig)
@@ -75,6 +78,7 @@ class LiveConfig:
     viewer: str = "auto"
     connect_url: str | None = None
     progress: bool | None = None
+    stall_timeout_s: float = STALL_TIMEOUT_S
 
     def validate(self) -> None:
         """Check every setting; VisionArticError with one line naming the first bad one."""
@@ -84,6 +88,9 @@ class LiveConfig:
         if not (np.isfinite(self.update_every_s) and self.update_every_s > 0):
             raise VisionArticError(f"update_every_s must be a positive number of seconds, "
                                    f"got {self.update_every_s!r}")
+        if not (np.isfinite(self.stall_timeout_s) and self.stall_timeout_s > 0):
+            raise VisionArticError(f"stall_timeout_s must be a positive number of seconds, "
+                                   f"got {self.stall_timeout_s!r}")
         check_viewer(self.viewer, self.connect_url)
 
 
@@ -174,7 +181,7 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
 
     config.validate()
     outdir = Path(outdir)
-    src = LiveSource(source, realtime=config.realtime)
+    src = LiveSource(source, realtime=config.realtime, stall_timeout_s=config.stall_timeout_s)
     if (src.width, src.height) != (intrinsics.width, intrinsics.height):
         src.stop()
         raise VisionArticError(

@@ -8,7 +8,9 @@ every frame (the reader waits for the consumer), as ``process`` reads it.
 
 The end of a file is the end of the run; a camera or stream that stops delivering, or a
 file that ends before the frame count of its header, is *lost*: :class:`SourceLost`
-after the frames read before it.
+after the frames read before it. So is any source that delivers no frame for
+``stall_timeout_s`` seconds (a read from an unplugged device or a dead connection may
+block rather than fail); one that delivers again sooner goes on.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ log = logging.getLogger(__name__)
 
 #: Frame rate assumed when a camera or stream announces none, frames per second.
 DEFAULT_FPS = 30.0
-#: Seconds without a new frame after which a camera or stream counts as lost (a read
+#: Default seconds without a new frame after which a source counts as lost (a read
 #: from an unplugged device or a dead connection may block rather than fail).
 STALL_TIMEOUT_S = 5.0
 #: Kinds of source (see :func:`source_kind`).
@@ -85,14 +87,23 @@ class LiveSource:
     realtime : bool
         Pace a file at its frame rate, dropping frames the consumer is too slow for, as
         a camera does (cameras and streams are paced by themselves).
+    stall_timeout_s : float
+        Seconds without a frame handed over after which :meth:`get` raises
+        :class:`SourceLost`.
 
     Raises
     ------
     VisionArticError
-        The file does not exist, or OpenCV cannot open the source.
+        The file does not exist, OpenCV cannot open the source, or ``stall_timeout_s``
+        is not a positive number.
     """
 
-    def __init__(self, spec: str, *, realtime: bool = False) -> None:
+    def __init__(self, spec: str, *, realtime: bool = False,
+                 stall_timeout_s: float = STALL_TIMEOUT_S) -> None:
+        if not (np.isfinite(stall_timeout_s) and stall_timeout_s > 0):
+            raise VisionArticError(f"stall timeout must be a positive number of seconds, "
+                                   f"got {stall_timeout_s!r}")
+        self.stall_timeout_s = float(stall_timeout_s)
         self.spec = spec
         self.kind = source_kind(spec)
         if self.kind == "file" and not Path(spec).is_file():
@@ -176,6 +187,7 @@ class LiveSource:
                     while self._slot is not None and not self._stop.is_set():
                         self._cond.wait(0.1)
             self._slot = frame
+            self._last_arrival = time.perf_counter()  # handed over: the source delivers
             self._cond.notify_all()
 
     def get(self, timeout: float = 0.1) -> LiveFrame | None:
@@ -186,8 +198,8 @@ class LiveSource:
         Raises
         ------
         SourceLost
-            Once the frames read before the loss are taken; for a camera or stream also
-            when no frame came for :data:`STALL_TIMEOUT_S` seconds.
+            Once the frames read before the loss are taken; also when no frame came for
+            ``stall_timeout_s`` seconds.
         """
         with self._cond:
             if self._slot is None and not self._done:
@@ -197,9 +209,10 @@ class LiveSource:
             if frame is None and self._done and self._error is not None:
                 raise self._error
             stalled = time.perf_counter() - self._last_arrival
-            if frame is None and self.kind != "file" and stalled > STALL_TIMEOUT_S:
+            if frame is None and not self._done and stalled > self.stall_timeout_s:
                 raise SourceLost(f"{self.spec}: the {self.kind} delivered no frame for "
-                                 f"{stalled:.0f} s (after {self.frames_read})")
+                                 f"{stalled:.1f} s, more than --stall-timeout "
+                                 f"{self.stall_timeout_s:g} (after {self.frames_read} frames)")
             return frame
 
     @property

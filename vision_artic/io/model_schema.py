@@ -32,6 +32,8 @@ REQUIRED_PARAMS: dict[str, dict[str, str]] = {
 #: Largest deviation from 1 of a stored unit vector's or quaternion's norm (the writer
 #: rounds to 9 significant digits).
 UNIT_TOLERANCE = 1e-5
+#: Largest whole-number hyper-parameter (RANSAC trials, seeds...) a file may set.
+MAX_HYPER_INT = 1_000_000
 
 
 class ModelSchemaError(VisionArticError):
@@ -228,13 +230,44 @@ class _Checker:
             if "poses" in f:
                 self.poses(f["poses"], f"{w}.fit.poses")
         if "hyper_params" in lk:
-            hp = self.mapping(lk["hyper_params"], f"{w}.hyper_params")
-            self.finite_tree(hp, f"{w}.hyper_params")
+            self.hyper_params(kind, lk["hyper_params"], f"{w}.hyper_params")
         for key in ("uncertainty",):
             if lk.get(key) is not None:
                 u = self.mapping(lk[key], f"{w}.{key}")
                 self.finite_tree(u, f"{w}.{key}")
         self.number(lk.get("margin_se"), f"{w}.margin_se", null=True)
+
+    def hyper_params(self, kind: str, hp: object, w: str) -> None:
+        """Each value of the JSON type of the family's default (an int a whole number in
+        ``[0, MAX_HYPER_INT]``, a float positive); keys the family lacks are
+        validate_model_dict's."""
+        hp = self.mapping(hp, w)
+        self.finite_tree(hp, w)
+        from vision_artic.learning.models import LINK_MODELS
+
+        cls = LINK_MODELS.get(kind)
+        if cls is None:
+            return
+        defaults = cls().get_params(deep=False)
+        for key, v in hp.items():
+            if key not in defaults:
+                continue
+            d, where = defaults[key], f"{w}.{key}"
+            if isinstance(d, bool):
+                self.boolean(v, where)
+            elif d is None or isinstance(d, int):
+                if not (d is None and v is None):
+                    self.integer(v, where)
+                    if v > MAX_HYPER_INT:
+                        raise self.bad(where, f"{v} is beyond {MAX_HYPER_INT}")
+            elif isinstance(d, float):  # n_sigma, tolerances: scales, positive
+                self.number(v, where)
+                if v <= 0:
+                    raise self.bad(where, f"must be positive, got {v}")
+            elif isinstance(d, tuple | list):
+                self.seq(v, where)
+            elif isinstance(d, str):
+                self.string(v, where)
 
     def error(self, e: object, w: str) -> None:
         e = self.mapping(e, w)

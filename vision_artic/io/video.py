@@ -28,8 +28,10 @@ import cv2
 import numpy as np
 
 from vision_artic.errors import VisionArticError
+from vision_artic.io import quiet_opencv
 
 log = logging.getLogger(__name__)
+quiet_opencv()  # a damaged video is our one line, not OpenCV's or FFmpeg's
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
 #: Frame rate assumed for image sequences, frames per second.

@@ -24,10 +24,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-import vision_artic.io  # noqa: F401 - quiets FFmpeg before the first capture
 from vision_artic.errors import VisionArticError
+from vision_artic.io import quiet_opencv
 
 log = logging.getLogger(__name__)
+quiet_opencv()  # a damaged video is our one line, not OpenCV's or FFmpeg's
 
 #: Frame rate assumed when a camera or stream announces none, frames per second.
 DEFAULT_FPS = 30.0

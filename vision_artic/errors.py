@@ -16,3 +16,13 @@ def first_line(exc: BaseException, default: str | None = None) -> str:
     if text:
         return text.splitlines()[0]
     return type(exc).__name__ if default is None else default
+
+
+def suggest(word: str, choices: list[str]) -> str | None:
+    """The choice closest to ``word`` for a "did you mean" (case-insensitive, difflib's
+    ratio of at least 0.6), None when none is close."""
+    import difflib
+
+    upper = {c.upper(): c for c in choices}
+    close = difflib.get_close_matches(word.upper(), list(upper), n=1, cutoff=0.6)
+    return upper[close[0]] if close else None

@@ -16,7 +16,7 @@ import os
 import sys
 
 from vision_artic import __version__
-from vision_artic.errors import VisionArticError
+from vision_artic.errors import VisionArticError, suggest
 
 #: Subcommands in the order of the pipeline; each is vision_artic.cli.<name>.
 SUBCOMMANDS = ["calibrate", "track", "convert", "learn", "process", "evaluate", "inspect",
@@ -34,11 +34,39 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
         importlib.import_module(f"vision_artic.cli.{name}").add_parser(sub)
+    for p in sub.choices.values():
+        mark_required(p)
     return parser
+
+
+def mark_required(parser: argparse.ArgumentParser) -> None:
+    """End the help of each required option with ``(required)`` (argparse lists required
+    options under "options" like the optional ones)."""
+    for action in parser._actions:
+        if action.required and action.option_strings and action.help \
+                and "(required" not in action.help:
+            action.help = f"{action.help} (required)"
+
+
+def unknown_command(argv: list[str]) -> str | None:
+    """One error line when the first word of ``argv`` that is not an option is not a
+    subcommand (with the closest one), else None."""
+    word = next((a for a in argv if not a.startswith("-")), None)
+    if word is None or word in SUBCOMMANDS:
+        return None
+    close = suggest(word, SUBCOMMANDS)
+    hint = f"did you mean '{close}'? " if close else ""
+    return (f"vision-artic: error: unknown command '{word}'; {hint}commands: "
+            f"{', '.join(SUBCOMMANDS)}")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (0 ok, 2 bad input, 1 internal error)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    bad = unknown_command(argv)
+    if bad is not None:
+        print(bad, file=sys.stderr)
+        return 2
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

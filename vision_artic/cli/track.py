@@ -44,7 +44,8 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dict", default=track.dictionary, metavar="NAME",
                    help=f"OpenCV marker dictionary (default {track.dictionary})")
     p.add_argument("--marker-size", type=float, default=track.marker_size_m, metavar="METRES",
-                   help="side of the black square, metres")
+                   help="side of the black square, metres, e.g. 0.141 for 14.1 cm "
+                        "(required unless --marker-sizes gives every marker's)")
     p.add_argument("--marker-sizes", metavar="ID=M,...",
                    help="per-marker sides overriding --marker-size, e.g. 3=0.05,7=0.1")
     p.add_argument("--ids", metavar="ID,...",

@@ -96,6 +96,8 @@ class ViewReport:
     yaw_deg, pitch_deg : float
         The board turned left/right (about the camera's y axis) and up/down (about its x
         axis), degrees; 0 when it faces the camera.
+    file : str
+        The image file's name for an image folder or glob ("" for a video).
     """
 
     frame: int
@@ -104,6 +106,12 @@ class ViewReport:
     tilt_deg: float
     yaw_deg: float
     pitch_deg: float
+    file: str = ""
+
+    @property
+    def label(self) -> str:
+        """How reports name the view: its file's name, else ``frame N``."""
+        return self.file or f"frame {self.frame}"
 
 
 @dataclass
@@ -141,7 +149,7 @@ class CoverageReport:
         out.append(f"tilts: left/right {min(yaw):+.0f} to {max(yaw):+.0f} deg, up/down "
                    f"{min(pitch):+.0f} to {max(pitch):+.0f} deg, median tilt "
                    f"{np.median(tilt):.0f} deg")
-        out.append("per-view RMS (px): " + ", ".join(f"frame {v.frame} {v.rms_px:.2f}"
+        out.append("per-view RMS (px): " + ", ".join(f"{v.label} {v.rms_px:.2f}"
                                                       for v in self.views))
         return out
 
@@ -235,7 +243,8 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
         if size is None:
             size = (gray.shape[1], gray.shape[0])
         elif size != (gray.shape[1], gray.shape[0]):
-            raise VisionArticError(f"{source}: frame {i} is {gray.shape[1]}x{gray.shape[0]}, "
+            view = os.path.basename(frames.files[i]) if frames.files else f"frame {i}"
+            raise VisionArticError(f"{source}: {view} is {gray.shape[1]}x{gray.shape[0]}, "
                                    f"the first was {size[0]}x{size[1]}")
         for b, (board, det) in enumerate(zip(boards, detectors, strict=True)):
             ch_corners, ch_ids, _, _ = det.detectBoard(gray)
@@ -273,7 +282,8 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
     intr = CameraIntrinsics(K, D.reshape(-1), size[0], size[1], rms,
                             model="fisheye" if config.fisheye else "pinhole")
     used = [cands[k][0] for k in chosen]
-    report = coverage_report(intr, obj, img, rvecs, tvecs, used)
+    files = [os.path.basename(frames.files[i]) for i in used] if frames.files else None
+    report = coverage_report(intr, obj, img, rvecs, tvecs, used, files)
     return CalibrationResult(intr, rms, len(chosen), len(cands), used, report)
 
 
@@ -286,7 +296,8 @@ def _project(intr: CameraIntrinsics, obj: np.ndarray, rvec: np.ndarray,
 
 
 def coverage_report(intr: CameraIntrinsics, obj: list[np.ndarray], img: list[np.ndarray],
-                    rvecs, tvecs, frames: list[int]) -> CoverageReport:
+                    rvecs, tvecs, frames: list[int], files: list[str] | None = None
+                    ) -> CoverageReport:
     """What calibration views cover, with warnings naming what to film more of.
 
     Parameters
@@ -301,11 +312,14 @@ def coverage_report(intr: CameraIntrinsics, obj: list[np.ndarray], img: list[np.
         vector, radians, and a translation, metres), as the calibration found it.
     frames : list of int
         Per view, its frame index.
+    files : list of str or None
+        Per view, its image file's name (None for a video's frames).
     """
     cols, rows = COVERAGE_GRID
     grid = np.zeros((rows, cols), int)
     views = []
-    for o, p, rv, tv, f in zip(obj, img, rvecs, tvecs, frames, strict=True):
+    names = files if files is not None else [""] * len(frames)
+    for o, p, rv, tv, f, name in zip(obj, img, rvecs, tvecs, frames, names, strict=True):
         p = p.reshape(-1, 2)
         gx = np.clip((p[:, 0] / intr.width * cols).astype(int), 0, cols - 1)
         gy = np.clip((p[:, 1] / intr.height * rows).astype(int), 0, rows - 1)
@@ -316,7 +330,7 @@ def coverage_report(intr: CameraIntrinsics, obj: list[np.ndarray], img: list[np.
         views.append(ViewReport(int(f), float(np.sqrt(np.mean(err ** 2))), len(p),
                                 float(np.degrees(np.arccos(np.clip(n[2], -1.0, 1.0)))),
                                 float(np.degrees(np.arctan2(n[0], n[2]))),
-                                float(np.degrees(np.arctan2(n[1], n[2])))))
+                                float(np.degrees(np.arctan2(n[1], n[2]))), name))
     views.sort(key=lambda v: v.frame)
     return CoverageReport(grid, views, _coverage_warnings(grid, views))
 
@@ -347,7 +361,7 @@ def _coverage_warnings(grid: np.ndarray, views: list[ViewReport]) -> list[str]:
     bad = [v for v in views if v.rms_px > max(BAD_VIEW_FACTOR * med, BAD_VIEW_MIN_PX)]
     if bad:
         out.append("views fitting worse than the rest (blurred, or a bent board?): "
-                   + ", ".join(f"frame {v.frame} {v.rms_px:.2f} px" for v in bad)
+                   + ", ".join(f"{v.label} {v.rms_px:.2f} px" for v in bad)
                    + f" against a median {med:.2f} px; film those positions again, slower")
     return out
 

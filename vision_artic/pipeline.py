@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vision_artic.checks import distance_problem, marker_size_problem, moving_camera_problem
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.part_tracks import PartTracks
 from vision_artic.core.tracks import Tracks
@@ -159,6 +160,9 @@ def build_learnable_parts(tracks: Tracks, intrinsics: CameraIntrinsics,
     parts.source = str(tracks.source) if source is None else source
     if static_camera:
         parts = parts.with_static_camera()
+        problem = moving_camera_problem(parts)
+        if problem:
+            log.warning("%s: %s", parts.source, problem)
     parts.check_learnable()
     return grouping, parts
 
@@ -204,6 +208,13 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     if len(tracks) == 0:
         raise VisionArticError(f"{video}: no markers of {config.track.dictionary} were found "
                                "in any frame; check --dict and the video")
+    far = distance_problem(tracks)
+    if far:
+        sizes = marker_size_problem([config.track.size_of(m) for m in tracks.markers])
+        if sizes:  # the marker size is in the wrong unit: no model in metres can come out
+            raise VisionArticError(f"{video}: {far}; {sizes}; {outdir / 'tracks.csv'} is "
+                                   "written, nothing was learned")
+        log.warning("%s: %s", video, far)
 
     t0 = time.perf_counter()
     grouping, parts = build_learnable_parts(tracks, intrinsics, config.track, config.grouping,

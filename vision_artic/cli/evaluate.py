@@ -6,6 +6,7 @@ import argparse
 import json
 
 from vision_artic.cli.convert import add_source_options, read_sources_from_args
+from vision_artic.errors import VisionArticError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -33,6 +34,10 @@ def run(args: argparse.Namespace) -> int:
 
     model = read_model(args.model)
     tracks = read_sources_from_args(args, args.inputs, position_only=args.position_only)
+    from vision_artic.checks import millimetre_problem
+
+    if problem := millimetre_problem(tracks):
+        raise VisionArticError(problem)
     rows = evaluate_tracks(model, tracks)
     if args.json:
         print(json.dumps({"links": rows}, indent=1))

@@ -4,6 +4,7 @@ model (a tracks CSV, TUM files or ROS bags)."""
 from __future__ import annotations
 
 import argparse
+import logging
 from typing import TYPE_CHECKING
 
 from vision_artic.cli.convert import add_source_options, read_sources_from_args
@@ -143,6 +144,10 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.report import links_table
 
     tracks = read_sources_from_args(args, args.inputs, position_only=args.position_only)
+    from vision_artic.checks import millimetre_problem
+
+    if problem := millimetre_problem(tracks):
+        raise VisionArticError(problem)
     if len(tracks) == 0:
         raise VisionArticError(f"{tracks.source}: no observations (only a header)")
     if len(tracks.markers) < 2 and not args.static_camera:
@@ -158,7 +163,11 @@ def run(args: argparse.Namespace) -> int:
         parts = build_parts(tracks)[1].with_names(tracks.names)
         parts.source = tracks.source
     if args.static_camera:
+        from vision_artic.checks import moving_camera_problem
+
         parts = parts.with_static_camera()
+        if problem := moving_camera_problem(parts):
+            logging.getLogger("vision_artic.checks").warning("%s: %s", tracks.source, problem)
     parts.check_learnable()
     model = learn(parts, config)
     write_model(args.output, model)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -101,6 +102,13 @@ def config_from_args(args: argparse.Namespace) -> TrackConfig:
                          max_view_angle_deg=args.max_view_angle, smoothing=args.smoothing,
                          fps=args.fps)
     config.validate()
+    from vision_artic.checks import marker_size_problem
+
+    for sizes, option in ((config.marker_size_m, "--marker-size"),
+                          (config.marker_sizes, "--marker-sizes")):
+        problem = marker_size_problem(sizes, option)
+        if problem:
+            logging.getLogger("vision_artic.checks").warning("%s", problem)
     return config
 
 
@@ -114,6 +122,11 @@ def run(args: argparse.Namespace) -> int:
     intrinsics = read_calibration(args.calib)
     out = Path(args.output)
     tracks = track_video(args.input, intrinsics, config, progress=args.progress, out_path=out)
+    from vision_artic.checks import distance_problem
+
+    problem = distance_problem(tracks)
+    if problem:
+        logging.getLogger("vision_artic.checks").warning("%s: %s", out, problem)
     if args.rrd:
         from vision_artic.recording.writer import write_track_recording
 

@@ -306,9 +306,9 @@ def test_evaluate_takes_the_mechanism_configuration(four_bar_model):
     model = four_bar_model[2]
     other = simulate("four_bar", n_frames=120, seed=7, noise=NOISE)
     rows = evaluate_tracks(model, other.tracks)
-    assert [r["loop"] for r in rows] == [lk.loop for lk in model.links]
+    assert [r.loop for r in rows] == [lk.loop for lk in model.links]
     for r, lk in zip(rows, model.links, strict=True):
-        assert r["n"] > 50 and r["position_error"] < 1.5 * lk.error["position"], r
+        assert r.n > 50 and r.position_error < 1.5 * lk.error["position"], r
     pt = model_part_tracks(model, other.tracks)
     frames = pt.frames["p0"]
     for p in model.parts:
@@ -319,8 +319,8 @@ def test_evaluate_takes_the_mechanism_configuration(four_bar_model):
     _, T = pt.pair(loop.parent, loop.child)
     assert len(frames) == len(T) == 120  # every part seen in every frame
     e_p, _ = pose_errors(loop.model.forward(q[loop.name]), T)
-    row = next(r for r in evaluate(model, pt) if r["loop"])
-    assert row["position_error"] == pytest.approx(float(np.mean(e_p)))
+    row = next(r for r in evaluate(model, pt) if r.loop)
+    assert row.position_error == pytest.approx(float(np.mean(e_p)))
 
 
 def test_cli_learn_structure_option(tmp_path):

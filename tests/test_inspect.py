@@ -107,7 +107,8 @@ def test_cli_text_and_json(process_rrd, capsys):
     assert main(["inspect", str(process_rrd)]) == 0
     text = capsys.readouterr().out
     assert "frame (sequence): 0 .. 39" in text
-    assert "/camera/markers/3" in text and "p0 -> p1: rotational" in text
+    assert "/camera/markers/3" in text and "p0-p1 rotational: turns 0.0° to 55.9°" in text
+    assert "p0  markers 1, 2 (2)" in text
     assert main(["inspect", str(process_rrd), "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["timelines"]["frame"]["max"] == N_FRAMES - 1

@@ -378,7 +378,7 @@ def test_markdown_summary_and_blueprint(scene):
     _, media = scene.rec.rows("/summary", "TextDocument:media_type")
     assert all("markdown" in m[0] for m in media)
     text = scene.rec.at("/summary", "TextDocument:text", 39)[0]
-    for word in ("rotational", "prismatic", "lle_gp", "| p0 | 1, 2 |", "0.975"):
+    for word in ("rotational", "prismatic", "lle_gp", "| p0 | 1, 2 |", "turns 0.0° to 55.9°"):
         assert word in text
     assert "rigid" in scene.rec.at("/summary", "TextDocument:text", 9)[0]
     bps = scene.rec.reader.blueprints()
@@ -462,8 +462,9 @@ def test_failed_candidates_and_two_lle_gp_dofs_are_kept_apart():
     text = model_markdown(KinematicModel(parts=["p0", "p3"], markers={"p0": [0], "p3": [1]},
                                          root="p0", links=[lk]))
     cands = text.split("Candidate costs")[1]
-    # cheapest first, the failed candidate last
-    assert cands.index("lle_gp -3") < cands.index("rigid 9") < cands.index("lle_gp ?")
+    # cheapest first, the failed candidate last, saying why
+    assert cands.index("lle_gp/2 -3") < cands.index("rigid 9") < cands.index(
+        "lle_gp/1 failed (ValueError: too few samples)")
 
 
 # ----------------------------------------------------------------------- static camera, names
@@ -544,7 +545,7 @@ def test_inspect_shows_the_camera_part_and_the_names(camera_scene, capsys):
     assert main(["inspect", str(camera_scene.path)]) == 0
     out = capsys.readouterr().out
     assert "model: root camera, 3 parts" in out
-    assert "  part camera: markers none (the fixed frame)" in out
-    assert "  part p0 (door): markers 3" in out and "  part p1: markers 5" in out
+    assert "    camera     no markers (the fixed frame)" in out
+    assert "    p0 (door)  marker 3" in out and "    p1         marker 5" in out
     assert "rows of markers 3 (door), 5" in out
     assert read_recording_summary(camera_scene.path)["marker_names"] == {"3": "door"}

@@ -88,8 +88,8 @@ def test_single_door_marker_gives_the_hinge(microwave, tmp_path):
     assert back.markers[CAMERA_PART] == [] and back.root == CAMERA_PART
     s2 = sim.simulate("microwave", n_frames=40, seed=8, noise=(0.002, 0.01))
     (row,) = evaluate_tracks(back, s2.tracks.select(s2.tracks.marker == DOOR))
-    assert row["n"] == 40 and row["position_error"] < 0.004
-    assert row["orientation_error"] < np.radians(1.5)
+    assert row.n == 40 and row.position_error < 0.004
+    assert row.orientation_error < np.radians(1.5)
 
 
 def test_static_camera_with_several_markers(microwave):
@@ -104,7 +104,7 @@ def test_static_camera_with_several_markers(microwave):
     assert "p1" in edge and kind == "rotational"
     # the tracks hold no camera marker: evaluate puts the camera at the identity
     rows = evaluate_tracks(model, s.tracks)
-    assert all(r["n"] == 80 and r["position_error"] < 0.005 for r in rows)
+    assert all(r.n == 80 and r.position_error < 0.005 for r in rows)
 
 
 def _door_csv(s, path: Path) -> Path:

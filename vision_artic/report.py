@@ -1,11 +1,15 @@
 """Text reports of models, evaluations and recordings: the one module that formats them.
 
-- :func:`links_table`: the chosen links of a KinematicModel, one line each (``learn``,
-  ``process``);
+- :func:`model_text`: a KinematicModel in a person's units (``learn``, ``process``,
+  ``live``, ``inspect``): each part's markers, the links' table, what each link moves
+  (:func:`motion_text`: degrees and millimetres/centimetres from the family's
+  ``latent_units``; a family without units, LLE/GP, through its forward poses) and its
+  candidates (:func:`candidate_text`; a pruned one says what it could not beat);
+- :func:`links_table`: the chosen links of a KinematicModel, one line each;
 - :func:`model_markdown`: a markdown summary of a KinematicModel (the recording's
   ``summary`` document);
 - :func:`evaluation_table`: the rows of :func:`vision_artic.learning.evaluate.evaluate`
-  (``evaluate``);
+  (``evaluate``), with what each link was seen to move in that recording;
 - :func:`recording_text`: the dict of
   :func:`vision_artic.recording.reader.read_recording_summary` (``inspect``).
 
@@ -20,7 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision_artic.learning.kinematics import KinematicModel, Link
+from vision_artic.learning.evaluate import LinkEvaluation
+from vision_artic.learning.kinematics import KinematicModel, Link, latent_grid
+from vision_artic.learning.models import LINK_MODELS
+from vision_artic.learning.models.base import LinkModel
 from vision_artic.learning.models.selection import CandidateResult
 
 #: Millimetres per metre and degrees per radian.
@@ -94,6 +101,149 @@ def link_row(link: Link) -> LinkRow:
                 if k in ("axis", "center")})
 
 
+# --------------------------------------------------------------------------- a person's units
+
+#: Lengths of at least this are shown in centimetres, shorter ones in millimetres.
+CM_FROM_M = 0.1
+#: A principal direction of an LLE/GP link's motion shorter than this fraction of the
+#: longest is not shown.
+MINOR_EXTENT = 0.1
+
+
+def length_text(x_m: float, like: float | None = None) -> str:
+    """A length in metres as ``4.1 mm``, ``41 mm`` or ``41.2 cm`` (centimetres from
+    ``CM_FROM_M``); the unit and decimals chosen by ``like`` (default ``x_m``)."""
+    ref = abs(x_m if like is None else like)
+    if ref >= CM_FROM_M:
+        return f"{x_m * 100:.0f} cm" if ref >= 1 else f"{x_m * 100:.1f} cm"
+    return f"{x_m * MM_PER_M:.1f} mm" if ref < 0.01 else f"{x_m * MM_PER_M:.0f} mm"
+
+
+def angle_text(x_rad: float) -> str:
+    """An angle in radians as degrees, ``69.8°``."""
+    return f"{x_rad * DEG_PER_RAD:.1f}°"
+
+
+def _span(lo: float, hi: float, unit: str) -> str:
+    """``0.0° to 69.8°``, ``0.0 to 41.2 cm``."""
+    if unit == "rad":
+        return f"{angle_text(lo)} to {angle_text(hi)}"
+    like = max(abs(lo), abs(hi))
+    return f"{length_text(lo, like).split()[0]} to {length_text(hi, like)}"
+
+
+def latent_unit(model: LinkModel, i: int) -> str:
+    """The unit of latent dimension ``i`` of ``model`` (its family's ``latent_units``;
+    one entry holds for every dimension; none: ``""``)."""
+    units = type(model).latent_units
+    return units[min(i, len(units) - 1)] if units else ""
+
+
+def forward_motion_text(model: LinkModel, latent_range: np.ndarray) -> str:
+    """What the child does over ``latent_range`` (dof, 2) by ``model.forward``: the
+    extents of its origin's path along their principal directions (``slides 80 cm x
+    110 cm``) and its largest turn from the mean orientation (``turns ±5.0°``)."""
+    from scipy.spatial.transform import Rotation
+
+    T = model.forward(latent_grid(latent_range))
+    pos = T[:, :3, 3] - T[:, :3, 3].mean(axis=0)
+    axes = np.linalg.svd(pos, full_matrices=False)[2]
+    along = pos @ axes.T
+    ext = along.max(axis=0) - along.min(axis=0)
+    ext = [e for e in ext if e >= MINOR_EXTENT * ext.max()] if ext.max() > 0 else []
+    out = []
+    if ext and max(ext) >= 1e-3:
+        out.append("slides " + " x ".join(length_text(e) for e in sorted(ext)))
+    if not getattr(model, "position_only", False):
+        R = Rotation.from_matrix(T[:, :3, :3])
+        turn = float(np.max((R * R.mean().inv()).magnitude()))
+        if turn >= np.deg2rad(0.5):
+            out.append(f"turns ±{angle_text(turn)}")
+    return ", ".join(out) or "barely moves"
+
+
+def motion_text(model: LinkModel, latent_range: np.ndarray | None = None) -> str:
+    """What a link moves over a latent range (dof, 2) (default: its observed range), in
+    a person's units: ``turns 0.0° to 69.8°``, ``slides 0 to 41.2 cm``, for several
+    dimensions joined by ``x``; a family whose latent has no unit (``""`` in its
+    ``latent_units``, LLE/GP) through its forward poses (:func:`forward_motion_text`)."""
+    rng = np.asarray(model.latent_range_ if latent_range is None else latent_range,
+                     dtype=np.float64).reshape(-1, 2)
+    if len(rng) == 0:
+        return "fixed"
+    units = [latent_unit(model, i) for i in range(len(rng))]
+    if "" in units:
+        return forward_motion_text(model, rng)
+    verbs = {"rad": "turns", "m": "slides"}
+    out = []
+    for unit in dict.fromkeys(units):
+        spans = [_span(lo, hi, unit) for (lo, hi), u in zip(rng, units, strict=True)
+                 if u == unit]
+        out.append(f"{verbs.get(unit, 'moves')} {' x '.join(spans)}")
+    return ", ".join(out)
+
+
+def markers_text(model: KinematicModel, part: str) -> str:
+    """``markers 0, 4, 8 (3)`` of a part (all of them), ``no markers (the fixed frame)``
+    for a part without any."""
+    ms = model.markers.get(part) or []
+    if not ms:
+        return "no markers (the fixed frame)"
+    return f"marker {ms[0]}" if len(ms) == 1 else \
+        f"markers {', '.join(map(str, ms))} ({len(ms)})"
+
+
+def candidate_name(c: CandidateResult) -> str:
+    """``rotational``, or ``lle_gp/2`` for a family offering several latent dimensions."""
+    family = LINK_MODELS.get(c.type)
+    return c.type if family is not None and len(family.dofs) == 1 else f"{c.type}/{c.dof}"
+
+
+def candidate_text(c: CandidateResult, link: Link | None = None) -> str:
+    """One candidate for a report: ``prismatic 4.5``; a pruned one ``lle_gp/2 not fitted:
+    cannot beat rotational -8.6`` (the link's chosen model); a failed one with why."""
+    name = candidate_name(c)
+    if c.pruned:
+        if link is not None and _finite(link.cost) is not None:
+            return f"{name} not fitted: cannot beat {link.type} {link.cost:.3g}"
+        return f"{name} not fitted: its cost is at least {c.bound:.3g}"
+    if c.failed:
+        return f"{name} failed ({c.failed})"
+    return f"{name} {_cost(c.cost)}"
+
+
+def model_text(model: KinematicModel) -> str:
+    """A KinematicModel for a person: each part's markers, the links' table
+    (:func:`links_table`), what each link moves (:func:`motion_text`) and its candidates
+    (:func:`candidate_text`), cheapest first."""
+    labels = {p: f"{p} ({model.names[p]})" if model.names.get(p) else p for p in model.parts}
+    width = max(map(len, labels.values()), default=2)
+    lines = ["parts:"]
+    for p in model.parts:
+        lines.append(f"  {labels[p]:<{width}}  {markers_text(model, p)}")
+    lines.append(links_table(model))
+    for lk in model.links:
+        lines.append(f"{lk.name} {lk.type}: {motion_text(lk.model)}")
+        if lk.candidates:
+            lines.append("  candidates: " + candidates_text(lk))
+    return "\n".join(lines)
+
+
+def candidates_text(link: Link) -> str:
+    """A link's candidates on one line, cheapest first: the scored ones with their cost,
+    and the failed ones, then the pruned ones together (``not fitted (cannot beat rigid
+    -16.3): prismatic, rotational``)."""
+    ranked = ranked_candidates(link.candidates)
+    groups = [", ".join(candidate_text(c, link) for c in ranked if not c.pruned)]
+    pruned = [c for c in ranked if c.pruned]
+    if pruned and _finite(link.cost) is not None:
+        groups.append(f"not fitted (cannot beat {link.type} {link.cost:.3g}): "
+                      + ", ".join(candidate_name(c) for c in pruned))
+    elif pruned:
+        groups.append(", ".join(candidate_text(c, link) for c in pruned))
+    return "; ".join(g for g in groups if g)
+
+
 # --------------------------------------------------------------------------- models
 
 #: What the reports show for the markers of a part without any (the fixed frame).
@@ -121,9 +271,10 @@ def links_table(model: KinematicModel) -> str:
 
 
 def model_markdown(model: KinematicModel, *, title: str = "Kinematic model") -> str:
-    """A markdown summary: parts (their names when any has one; a part without markers is
-    the fixed frame, e.g. a static camera), links (loop links marked), the mechanism's
-    DOF, candidate costs and axes."""
+    """A markdown summary: parts with all their markers (their names when any has one; a
+    part without markers is the fixed frame, e.g. a static camera), links (loop links
+    marked) with what each moves (:func:`motion_text`), the mechanism's DOF, candidate
+    costs (:func:`candidates_text`) and axes."""
     rows = [link_row(lk) for lk in model.links]
     named = bool(model.names)
     n_loops = sum(r.loop for r in rows)
@@ -138,16 +289,15 @@ def model_markdown(model: KinematicModel, *, title: str = "Kinematic model") -> 
         markers = ", ".join(str(m) for m in model.markers[p]) or _FIXED_FRAME
         name = f" {model.names.get(p, '-')} |" if named else ""
         lines.append(f"| {p} |{name} {markers} |")
-    lines += ["", "| link | type | dof | range | cost | pos. err (mm) | orient. err (deg) |",
+    lines += ["", "| link | type | dof | moves | cost | pos. err (mm) | orient. err (deg) |",
               "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        rng = "; ".join(f"[{lo:.3g}, {hi:.3g}]" for lo, hi in r.range)
+    for r, lk in zip(rows, model.links, strict=True):
         kind = f"{r.type} (loop)" if r.loop else r.type
-        lines.append(f"| {r.name} | {kind} | {r.dof} | {rng or '-'} | {_cost(r.cost)} "
-                     f"| {_fixed(r.position_error_mm)} | {_fixed(r.orientation_error_deg)} |")
-    cand_lines = [f"- **{r.name}**: " + ", ".join(f"{c.type} {_cost(c.cost)}"
-                                                  for c in r.candidates)
-                  for r in rows if r.candidates]
+        lines.append(f"| {r.name} | {kind} | {r.dof} | {motion_text(lk.model)} "
+                     f"| {_cost(r.cost)} | {_fixed(r.position_error_mm)} "
+                     f"| {_fixed(r.orientation_error_deg)} |")
+    cand_lines = [f"- **{lk.name}**: {candidates_text(lk)}"
+                  for lk in model.links if lk.candidates]
     if cand_lines:
         lines += ["", "## Candidate costs (lower is better)", "", *cand_lines]
     for r in rows:
@@ -161,22 +311,51 @@ def model_markdown(model: KinematicModel, *, title: str = "Kinematic model") -> 
 # --------------------------------------------------------------------------- evaluation
 
 
-def evaluation_table(rows: list[dict]) -> str:
+def evaluation_table(rows: list[LinkEvaluation], model: KinematicModel | None = None
+                     ) -> str:
     """Text table of :func:`vision_artic.learning.evaluate.evaluate` rows (millimetres
-    and degrees)."""
+    and degrees); with the ``model``, then what each link was seen to move in the
+    recording (:func:`motion_text` over the latent values the observations took)."""
     lines = [f"{'parent':<7} {'child':<7} {'type':<11} {'n':>6} {'pos err [mm]':>12} "
              f"{'rot err [deg]':>13} {'pos max [mm]':>12} {'rot max [deg]':>13}"]
     for r in rows:
-        pe, pm = (_fixed(_scaled(r[k], MM_PER_M)) for k in ("position_error",
-                                                            "position_error_max"))
-        oe, om = (_fixed(_scaled(r[k], DEG_PER_RAD)) for k in ("orientation_error",
-                                                               "orientation_error_max"))
-        lines.append(f"{r['parent']:<7} {r['child']:<7} {r['type']:<11} {r['n']:>6} "
+        pe, pm = (_fixed(_scaled(x, MM_PER_M)) for x in (r.position_error,
+                                                         r.position_error_max))
+        oe, om = (_fixed(_scaled(x, DEG_PER_RAD)) for x in (r.orientation_error,
+                                                            r.orientation_error_max))
+        lines.append(f"{r.parent:<7} {r.child:<7} {r.type:<11} {r.n:>6} "
                      f"{pe:>12} {oe:>13} {pm:>12} {om:>13}")
+    if model is not None:
+        for r, lk in zip(rows, model.links, strict=True):
+            if lk.dof == 0:
+                continue
+            seen = "not seen" if r.latent_range is None else \
+                motion_text(lk.model, r.latent_range)
+            lines.append(f"{lk.name} {lk.type}: seen here {seen} (learned: "
+                         f"{motion_text(lk.model)})")
     return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------- recordings
+
+
+def _stored_model_text(d: dict) -> str:
+    """:func:`model_text` of a MODEL.json dict (a recording's copy); its parts and links
+    as stored when it cannot be read back as a model."""
+    from vision_artic.errors import VisionArticError
+    from vision_artic.io.model_file import model_from_dict
+
+    try:
+        return model_text(model_from_dict(d, source="the recording's model"))
+    except VisionArticError as exc:
+        lines = [f"(read as stored: {exc})"]
+        for part in d.get("parts") or []:
+            markers = ", ".join(map(str, part.get("markers") or [])) or _FIXED_FRAME
+            lines.append(f"part {part.get('id')}: markers {markers}")
+        for lk in d.get("links") or []:
+            lines.append(f"{lk.get('parent')} -> {lk.get('child')}: {lk.get('type')} "
+                         f"(dof {lk.get('dof')}, range {lk.get('range')})")
+        return "\n".join(lines)
 
 
 def recording_text(summary: dict) -> str:
@@ -210,19 +389,12 @@ def recording_text(summary: dict) -> str:
     if model is None:
         lines.append("model: none")
     else:
-        # the MODEL.json dict stored in the recording, shown as stored
+        # the MODEL.json dict stored in the recording, in a person's units
         links = model.get("links") or []
         dof = f", mechanism dof {model['dof']}" if model.get("dof") is not None else ""
         lines.append(f"model: root {model.get('root')}, {len(model.get('parts') or [])} parts, "
                      f"{len(links)} links{dof}")
-        for part in model.get("parts") or []:
-            name = f" ({part['name']})" if part.get("name") else ""
-            markers = ", ".join(map(str, part.get("markers") or [])) or _FIXED_FRAME
-            lines.append(f"  part {part.get('id')}{name}: markers {markers}")
-        for lk in links:
-            loop = ", loop" if lk.get("loop") else ""
-            lines.append(f"  {lk['parent']} -> {lk['child']}: {lk.get('type')} "
-                         f"(dof {lk.get('dof')}{loop}, range {lk.get('range')})")
+        lines += ["  " + s for s in _stored_model_text(model).splitlines()]
     if summary.get("summary"):
         lines += ["summary:", *("  " + s for s in summary["summary"].rstrip().splitlines())]
     return "\n".join(lines)

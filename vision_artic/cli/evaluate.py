@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
         raise VisionArticError(problem)
     rows = evaluate_tracks(model, tracks)
     if args.json:
-        print(json.dumps({"links": rows}, indent=1))
+        print(json.dumps({"links": [r.to_dict() for r in rows]}, indent=1))
     else:
-        print(evaluation_table(rows))
+        print(evaluation_table(rows, model))
     return 0

@@ -141,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.core.part_tracks import PartTracks
     from vision_artic.io.model_file import write_model
     from vision_artic.learning.learn import learn
-    from vision_artic.report import links_table
+    from vision_artic.report import model_text
 
     tracks = read_sources_from_args(args, args.inputs, position_only=args.position_only)
     from vision_artic.checks import millimetre_problem
@@ -175,6 +175,6 @@ def run(args: argparse.Namespace) -> int:
         from vision_artic.recording.writer import write_learn_recording
 
         write_learn_recording(args.rrd, tracks, model, part_tracks=parts)
-    print(links_table(model))
+    print(model_text(model))
     print(f"wrote {args.output}")
     return 0

@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.cli.track import config_from_args
     from vision_artic.io.calibration import read_calibration
     from vision_artic.live import LiveConfig, run_live
-    from vision_artic.report import links_table
+    from vision_artic.report import model_text
 
     viewer = ("connect" if args.connect else "serve-web" if args.serve_web
               else "none" if args.no_viewer else "auto")
@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
                         progress=args.progress)
     intrinsics = read_calibration(args.calib)
     res = run_live(args.input, intrinsics, args.outdir, config)
-    print(links_table(res.model))
+    print(model_text(res.model))
     st = res.stats
     print(f"live: {st.frames_tracked} frames tracked, {st.frames_dropped} dropped, "
           f"{len(res.growth)} live models ({res.stopped}); wrote {res.outdir / 'tracks.csv'}, "

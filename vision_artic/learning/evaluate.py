@@ -13,6 +13,8 @@ orientation error is 0.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from vision_artic.core.part_tracks import PartTracks
@@ -81,30 +83,63 @@ def _joint_configurations(model: KinematicModel, part_tracks: PartTracks
     return frames, model.project_part_poses(poses)
 
 
-def evaluate(model: KinematicModel, part_tracks: PartTracks) -> list[dict]:
-    """Per-link errors of ``model`` on ``part_tracks``.
+@dataclass
+class LinkEvaluation:
+    """How well one link of a model explains a recording.
+
+    Attributes
+    ----------
+    parent, child, type : str
+        The link (part ids, the family's ``type_name``).
+    loop : bool
+        The link closes a loop.
+    n : int
+        Frames of the recording in which both parts are seen.
+    position_error, orientation_error : float or None
+        Mean error of each observation at its most likely latent value, metres and
+        radians (None when n = 0).
+    position_error_max, orientation_error_max : float or None
+        Their largest values, metres and radians.
+    latent_range : ndarray of shape (dof, 2) or None
+        The smallest and largest latent value the recording's observations were taken
+        at (the model's latent units), None when n = 0.
+    """
+
+    parent: str
+    child: str
+    type: str
+    loop: bool
+    n: int
+    position_error: float | None = None
+    orientation_error: float | None = None
+    position_error_max: float | None = None
+    orientation_error_max: float | None = None
+    latent_range: np.ndarray | None = None
+
+    def to_dict(self) -> dict:
+        """The row of ``evaluate --json`` (docs/formats.md): metres and radians."""
+        return {"parent": self.parent, "child": self.child, "type": self.type,
+                "loop": self.loop, "n": self.n, "position_error": self.position_error,
+                "orientation_error": self.orientation_error,
+                "position_error_max": self.position_error_max,
+                "orientation_error_max": self.orientation_error_max}
+
+
+def evaluate(model: KinematicModel, part_tracks: PartTracks) -> list[LinkEvaluation]:
+    """Per-link errors of ``model`` on ``part_tracks``, one :class:`LinkEvaluation` per
+    link of ``model.links``.
 
     Each observation is taken at its most likely latent value: for a tree, each link's
     own projection; for a closed chain, in frames where every part is seen, the
     mechanism's configuration fitted jointly with the loops closed (so a loop link is
     judged at the configuration the rest of the mechanism implies), elsewhere each link's
     own projection.
-
-    Returns
-    -------
-    list of dict
-        One per link: ``parent``, ``child``, ``type``, ``loop`` (closes a loop), ``n``
-        (frames with both parts), ``position_error`` (mean, metres), ``orientation_error``
-        (mean, radians), ``position_error_max`` and ``orientation_error_max``; errors are
-        None when n = 0.
     """
     joint_frames, joint_q = _joint_configurations(model, part_tracks)
     out = []
     for lk in model.links:
         frames, T = part_tracks.pair(lk.parent, lk.child)
-        row = {"parent": lk.parent, "child": lk.child, "type": lk.type, "loop": lk.loop,
-               "n": int(len(T)), "position_error": None, "orientation_error": None,
-               "position_error_max": None, "orientation_error_max": None}
+        row = LinkEvaluation(lk.parent, lk.child, lk.type, lk.loop, int(len(T)))
         if len(T):
             q = lk.model.project(T) if lk.dof else np.zeros((len(T), 0))
             if lk.dof and len(joint_frames):
@@ -115,14 +150,15 @@ def evaluate(model: KinematicModel, part_tracks: PartTracks) -> list[dict]:
             e_p, e_r = pose_errors(lk.model.forward(q), T)
             if part_tracks.position_only or lk.model.position_only:
                 e_r = np.zeros_like(e_r)
-            row.update(position_error=float(np.mean(e_p)),
-                       orientation_error=float(np.mean(e_r)),
-                       position_error_max=float(np.max(e_p)),
-                       orientation_error_max=float(np.max(e_r)))
+            row.position_error, row.orientation_error = float(np.mean(e_p)), float(
+                np.mean(e_r))
+            row.position_error_max, row.orientation_error_max = float(np.max(e_p)), float(
+                np.max(e_r))
+            row.latent_range = np.stack([q.min(axis=0), q.max(axis=0)], axis=1)
         out.append(row)
     return out
 
 
-def evaluate_tracks(model: KinematicModel, tracks: Tracks) -> list[dict]:
+def evaluate_tracks(model: KinematicModel, tracks: Tracks) -> list[LinkEvaluation]:
     """:func:`evaluate` on a Tracks recording (parts found by their frame markers)."""
     return evaluate(model, model_part_tracks(model, tracks))

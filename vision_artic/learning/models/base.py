@@ -148,6 +148,10 @@ class LinkModel(BaseEstimator):
     #: smaller samples of :class:`SelectionConfig` (``max_gp_samples``,
     #: ``max_cv_gp_samples``) and scored after the parametric families.
     nonparametric: ClassVar[bool] = False
+    #: Unit of each latent dimension, for reports: ``"rad"`` (an angle), ``"m"`` (a
+    #: length) or ``""`` (no physical unit: described through :meth:`forward`'s poses). A
+    #: family whose dimensions share a unit may give one entry for all of them.
+    latent_units: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
                  sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,

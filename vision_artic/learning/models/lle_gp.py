@@ -312,6 +312,7 @@ class LleGpLink(LinkModel):
 
     type_name = "lle_gp"
     dofs = (1, 2, 3)
+    latent_units = ("",)
     nonparametric = True
 
     def __init__(self, n_components: int = 1, *, n_neighbors: int | None = None,

@@ -86,6 +86,7 @@ class PrismaticLink(LinkModel):
     type_name = "prismatic"
     n_dof = 1
     dofs = (1,)
+    latent_units = ("m",)
 
     def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
                  sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,

@@ -43,6 +43,7 @@ class RigidLink(LinkModel):
     type_name = "rigid"
     n_dof = 0
     dofs = (0,)
+    latent_units = ()
 
     def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
                  sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,

@@ -483,6 +483,7 @@ class RotationalLink(LinkModel):
     type_name = "rotational"
     n_dof = 1
     dofs = (1,)
+    latent_units = ("rad",)
 
     def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
                  sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,

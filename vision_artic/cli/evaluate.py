@@ -6,6 +6,7 @@ import argparse
 import json
 
 from vision_artic.cli.convert import add_source_options, read_sources_from_args
+from vision_artic.errors import VisionArticError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -33,9 +34,13 @@ def run(args: argparse.Namespace) -> int:
 
     model = read_model(args.model)
     tracks = read_sources_from_args(args, args.inputs, position_only=args.position_only)
+    from vision_artic.checks import millimetre_problem
+
+    if problem := millimetre_problem(tracks):
+        raise VisionArticError(problem)
     rows = evaluate_tracks(model, tracks)
     if args.json:
-        print(json.dumps({"links": rows}, indent=1))
+        print(json.dumps({"links": [r.to_dict() for r in rows]}, indent=1))
     else:
-        print(evaluation_table(rows))
+        print(evaluation_table(rows, model))
     return 0

@@ -4,6 +4,7 @@ model (a tracks CSV, TUM files or ROS bags)."""
 from __future__ import annotations
 
 import argparse
+import logging
 from typing import TYPE_CHECKING
 
 from vision_artic.cli.convert import add_source_options, read_sources_from_args
@@ -140,9 +141,13 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.core.part_tracks import PartTracks
     from vision_artic.io.model_file import write_model
     from vision_artic.learning.learn import learn
-    from vision_artic.report import links_table
+    from vision_artic.report import model_text
 
     tracks = read_sources_from_args(args, args.inputs, position_only=args.position_only)
+    from vision_artic.checks import millimetre_problem
+
+    if problem := millimetre_problem(tracks):
+        raise VisionArticError(problem)
     if len(tracks) == 0:
         raise VisionArticError(f"{tracks.source}: no observations (only a header)")
     if len(tracks.markers) < 2 and not args.static_camera:
@@ -158,7 +163,11 @@ def run(args: argparse.Namespace) -> int:
         parts = build_parts(tracks)[1].with_names(tracks.names)
         parts.source = tracks.source
     if args.static_camera:
+        from vision_artic.checks import moving_camera_problem
+
         parts = parts.with_static_camera()
+        if problem := moving_camera_problem(parts):
+            logging.getLogger("vision_artic.checks").warning("%s: %s", tracks.source, problem)
     parts.check_learnable()
     model = learn(parts, config)
     write_model(args.output, model)
@@ -166,6 +175,6 @@ def run(args: argparse.Namespace) -> int:
         from vision_artic.recording.writer import write_learn_recording
 
         write_learn_recording(args.rrd, tracks, model, part_tracks=parts)
-    print(links_table(model))
+    print(model_text(model))
     print(f"wrote {args.output}")
     return 0

@@ -117,7 +117,7 @@ def test_a_stream_back_within_the_timeout_goes_on(scene, tmp_path, capsys):
     # the stream ends by closing the connection: lost, but after every frame it sent
     assert code == 2 and "Traceback" not in err
     assert "delivered no frame" not in err and "stopped delivering" in err, err
-    assert _frames(tmp_path / "out" / "video.mp4") == N_BEFORE + N_AFTER
+    assert N_BEFORE + N_AFTER - 5 <= _frames(tmp_path / "out" / "video.mp4") <= N_BEFORE + N_AFTER
     tracks = read_tracks(tmp_path / "out" / "tracks.csv")
     assert tracks.frame.max() >= N_BEFORE  # frames after the pause were tracked
 

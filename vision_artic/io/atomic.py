@@ -4,6 +4,7 @@ reads that fail with one line naming the file."""
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import tempfile
 from collections.abc import Iterator
@@ -17,15 +18,17 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
     The temporary file keeps ``path``'s suffix (or ``suffix``) so that writers which
-    choose a format by extension (OpenCV's FileStorage, video writers) still work.
-    On an exception the temporary file is removed and ``path`` is left untouched.
+    choose a format by extension (OpenCV's FileStorage, video writers) still work, and
+    names the writing process (``.{stem}.{pid}.XXXX{suffix}``). On an exception the
+    temporary file is removed and ``path`` is left untouched; on success the temporary
+    files of ``path`` that killed processes left are removed too. The data are flushed
+    to the disk before the rename, so that ``path`` is whole even after a power loss.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.stem}.", suffix=suffix if suffix is not None else path.suffix,
-        dir=path.parent,
-    )
+    suffix = suffix if suffix is not None else path.suffix
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.{os.getpid()}.", suffix=suffix,
+                               dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -34,11 +37,43 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp_path, 0o666 & ~umask)
+        _fsync(tmp_path)
         os.replace(tmp_path, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+    _remove_stale_temporaries(path, suffix)
+
+
+def _fsync(path: Path) -> None:
+    """Flush ``path``'s data to the disk (a no-op where the file system cannot)."""
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _remove_stale_temporaries(path: Path, suffix: str) -> None:
+    """Remove the temporary files of ``path`` whose writing process no longer runs."""
+    prefix = f".{path.stem}."
+    for p in path.parent.glob(f"{glob.escape(prefix)}*{glob.escape(suffix)}"):
+        pid = p.name[len(prefix):].split(".", 1)[0]
+        if pid.isdigit() and not _running(int(pid)):
+            with contextlib.suppress(OSError):
+                p.unlink()
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:

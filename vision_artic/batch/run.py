@@ -6,7 +6,9 @@ running), rewrites the summary as each one finishes and turns every way a video 
 into its row: done, bad input (``error``), an internal error or a worker lost too often
 (``failed``; the scheduler re-runs a video whose worker died, up to Dask's
 ``distributed.scheduler.allowed-failures`` times), or ``cancelled`` by Ctrl-C, which
-cancels the rest and keeps what finished.
+cancels the rest and keeps what finished. A lost scheduler (``--scheduler`` pointing to
+a process that died) ends the batch the same way, with :class:`SchedulerLost`: the
+unfinished videos are ``cancelled`` in the summary and a rerun resumes.
 """
 
 from __future__ import annotations
@@ -20,13 +22,21 @@ from pathlib import Path
 
 from vision_artic.batch.inputs import BatchJob
 from vision_artic.batch.record import cached_row, keep_earlier_folders, settings_of
-from vision_artic.batch.summary import SummaryRow, write_summary
+from vision_artic.batch.summary import DONE, SummaryRow, write_summary
 from vision_artic.batch.task import job_config, process_job
 from vision_artic.errors import VisionArticError, first_line
 from vision_artic.pipeline import ProcessConfig
 from vision_artic.progress import frame_bar
 
 log = logging.getLogger(__name__)
+
+
+class SchedulerLost(VisionArticError):
+    """The Dask scheduler went away mid-batch; the summary says what finished."""
+
+
+class _Lost(Exception):
+    """A future cancelled because the client lost its scheduler."""
 
 
 def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessConfig,
@@ -81,55 +91,71 @@ def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessCo
 
     from distributed import as_completed
 
-    with contextlib.ExitStack() as stack:
-        stack.enter_context(_quiet_dask())
-        bar = frame_bar("batch", len(jobs), progress, unit="video",
-                        initial=len(jobs) - len(todo))
-        if bar is not None:
-            stack.callback(bar.close)
-        try:
-            client = _client(stack, scheduler,
-                             workers or min(os.cpu_count() or 1, len(todo)), memory_limit)
-            run_id = uuid.uuid4().hex[:8]
-            waiting = collections.deque(todo)
-            index: dict = {}
-            running = as_completed()
+    lost: BaseException | None = None
+    try:
+        with contextlib.ExitStack() as stack:
+            stack.enter_context(_quiet_dask())
+            bar = frame_bar("batch", len(jobs), progress, unit="video",
+                            initial=len(jobs) - len(todo))
+            if bar is not None:
+                stack.callback(bar.close)
+            try:
+                client = _client(stack, scheduler,
+                                 workers or min(os.cpu_count() or 1, len(todo)), memory_limit)
+                run_id = uuid.uuid4().hex[:8]
+                waiting = collections.deque(todo)
+                index: dict = {}
+                running = as_completed()
 
-            def top_up() -> None:  # as many videos in flight as the workers have threads
-                while waiting and running.count() < max(1, sum(client.nthreads().values())):
-                    i, job, cfg, cal = waiting.popleft()
-                    fut = client.submit(process_job, job, str(outdir), cfg, cal, pure=False,
-                                        key=f"process-{job.name}-{run_id}")
-                    index[fut] = i
-                    running.add(fut)
+                def top_up() -> None:  # as many videos in flight as the workers have threads
+                    while waiting and running.count() < max(1, sum(client.nthreads().values())):
+                        i, job, cfg, cal = waiting.popleft()
+                        fut = client.submit(process_job, job, str(outdir), cfg, cal,
+                                            pure=False, key=f"process-{job.name}-{run_id}")
+                        index[fut] = i
+                        running.add(fut)
 
-            top_up()
-            for fut in running:
-                i = index[fut]
-                rows[i] = _row(fut, jobs[i])
-                write_summary(outdir, rows)
-                if bar is not None:
-                    bar.set_postfix_str(f"{jobs[i].name}: {rows[i].status}")
-                    bar.update()
                 top_up()
-        except KeyboardInterrupt:  # closing the client and cluster cancels the rest
-            _interrupted(rows, todo, outdir)
-            write_summary(outdir, rows)
-            raise
+                for fut in running:
+                    i = index[fut]
+                    rows[i] = _row(fut, jobs[i])
+                    write_summary(outdir, rows)
+                    if bar is not None:
+                        bar.set_postfix_str(f"{jobs[i].name}: {rows[i].status}")
+                        bar.update()
+                    top_up()
+            except KeyboardInterrupt:  # closing the client and cluster cancels the rest
+                _interrupted(rows, todo, outdir)
+                write_summary(outdir, rows)
+                raise
+            except (_Lost, OSError, TimeoutError) as exc:  # OSError: distributed's comm errors
+                lost = exc
+    except (OSError, TimeoutError) as exc:  # closing a client whose scheduler is gone
+        lost = lost or exc
+    if lost is not None:
+        if not logging.getLogger().isEnabledFor(logging.INFO):  # the client's last words,
+            _silence_dask()  # logged after this, for good
+        _interrupted(rows, todo, outdir, why="the Dask scheduler was lost before it finished")
+        write_summary(outdir, rows)
+        n_done = sum(r.status in DONE for r in rows)
+        where = f"--scheduler {scheduler}" if scheduler else "the local Dask cluster"
+        raise SchedulerLost(
+            f"{where}: lost the scheduler ({first_line(lost)}); {n_done} of {len(rows)} "
+            f"videos done, the others marked cancelled in {outdir / 'summary.csv'}; run the "
+            "same command again to resume")
     return rows
 
 
 def _interrupted(rows: list[SummaryRow], todo: list[tuple[int, BatchJob, ProcessConfig, str]],
-                 outdir: Path) -> None:
-    """Mark the unfinished rows ``cancelled``, but ``done`` those whose outputs were
-    completed while the news was on its way."""
+                 outdir: Path, why: str = "interrupted before it finished") -> None:
+    """Mark the unfinished rows ``cancelled`` (``why`` their error), but ``done`` those
+    whose outputs were completed while the news was on its way."""
     for i, job, cfg, cal in todo:
         if rows[i].status != "pending":
             continue
         done = cached_row(outdir / job.name, job.video, settings_of(cfg, cal))
         if done is None:
-            rows[i] = SummaryRow(job.video, "cancelled", error="interrupted before it finished",
-                                 name=job.name)
+            rows[i] = SummaryRow(job.video, "cancelled", error=why, name=job.name)
         else:
             done.status = "done"
             rows[i] = done
@@ -157,24 +183,40 @@ def _client(stack: contextlib.ExitStack, scheduler: str | None, workers: int,
 
 @contextlib.contextmanager
 def _quiet_dask():
-    """Dask's own log records (cluster start, worker restarts) only with ``-v`` (when the
-    root logger lets INFO records through); its errors always."""
-    dask_log = logging.getLogger("distributed")
-    level = dask_log.level
+    """Dask's own log records (cluster start, worker restarts, its tracebacks of a lost
+    scheduler) only with ``-v`` (when the root logger lets INFO records through): what
+    happened to each video is in its row, a lost scheduler in one line."""
+    saved = {}
     if not logging.getLogger().isEnabledFor(logging.INFO):
-        dask_log.setLevel(logging.ERROR)
+        saved = _silence_dask()
     try:
         yield
     finally:
-        dask_log.setLevel(level)
+        for name, level in saved.items():
+            logging.getLogger(name).setLevel(level)
+
+
+def _silence_dask() -> dict[str, int]:
+    """Dask's loggers (``distributed`` and its children with levels of their own, e.g.
+    ``distributed.client``) at CRITICAL; returns their levels before."""
+    names = ["distributed", *(n for n in logging.root.manager.loggerDict
+                              if n.startswith("distributed."))]
+    saved = {n: logging.getLogger(n).level for n in names}
+    for n in names:
+        logging.getLogger(n).setLevel(logging.CRITICAL)
+    return saved
 
 
 def _row(fut, job: BatchJob) -> SummaryRow:
     """The row of a finished future: its result, or why there is none."""
+    from concurrent.futures import CancelledError
+
     from distributed import KilledWorker
 
     try:
         return fut.result()
+    except CancelledError as exc:  # nobody else cancels: the scheduler went away
+        raise _Lost(first_line(exc)) from None
     except KilledWorker:
         return SummaryRow(job.video, "failed", error="its worker died every time it was "
                           "run (killed, or over its memory limit)", name=job.name)

@@ -4,6 +4,7 @@ reads that fail with one line naming the file."""
 from __future__ import annotations
 
 import contextlib
+import errno
 import glob
 import os
 import tempfile
@@ -11,6 +12,16 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from vision_artic.errors import VisionArticError
+
+#: errno values of a write the environment refuses (disk full, quota, read-only, rights,
+#: I/O error): reported as :class:`OutputWriteError`, one line, not as a bug.
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES,
+                          errno.EPERM, errno.EIO})
+
+
+class OutputWriteError(VisionArticError):
+    """An output could not be written (disk full, read-only, no permission); the file it
+    would have replaced is untouched."""
 
 
 @contextlib.contextmanager
@@ -23,13 +34,22 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     temporary file is removed and ``path`` is left untouched; on success the temporary
     files of ``path`` that killed processes left are removed too. The data are flushed
     to the disk before the rename, so that ``path`` is whole even after a power loss.
+
+    Raises
+    ------
+    OutputWriteError
+        An :class:`OSError` of :data:`WRITE_ERRNOS` while creating, writing (in the
+        ``with`` body) or renaming: one line naming ``path`` and the reason.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     suffix = suffix if suffix is not None else path.suffix
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.{os.getpid()}.", suffix=suffix,
-                               dir=path.parent)
-    os.close(fd)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.{os.getpid()}.", suffix=suffix,
+                                   dir=path.parent)
+        os.close(fd)
+    except OSError as exc:
+        raise _write_error(path, exc) from None
     tmp_path = Path(tmp)
     try:
         yield tmp_path
@@ -39,21 +59,34 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
         os.chmod(tmp_path, 0o666 & ~umask)
         _fsync(tmp_path)
         os.replace(tmp_path, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
             tmp_path.unlink()
+        if isinstance(exc, OSError) and exc.errno in WRITE_ERRNOS:
+            raise _write_error(path, exc) from None
         raise
     _remove_stale_temporaries(path, suffix)
 
 
+def _write_error(path: Path, exc: OSError) -> BaseException:
+    """``exc`` as an OutputWriteError when the environment refused the write, else as is."""
+    if exc.errno not in WRITE_ERRNOS:
+        return exc
+    return OutputWriteError(f"{path}: cannot write it: {exc.strerror or exc} "
+                            "(an earlier version of it, if any, is kept)")
+
+
 def _fsync(path: Path) -> None:
-    """Flush ``path``'s data to the disk (a no-op where the file system cannot)."""
-    with contextlib.suppress(OSError):
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+    """Flush ``path``'s data to the disk (skipped where the file system cannot; a disk
+    full or I/O error raises)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    except OSError as exc:
+        if exc.errno in WRITE_ERRNOS:
+            raise
+    finally:
+        os.close(fd)
 
 
 def _remove_stale_temporaries(path: Path, suffix: str) -> None:

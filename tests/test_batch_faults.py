@@ -4,8 +4,10 @@ scheduler is killed mid-batch (one line, summary.csv intact, a rerun resumes).""
 
 from __future__ import annotations
 
+import builtins
 import csv
 import errno
+import io
 import json
 import os
 import shutil
@@ -71,17 +73,37 @@ def _check_outputs(folder: Path) -> None:
     read_recording_summary(folder / "recording.rrd")
 
 
+class _FullDisk:
+    """A file open for writing on a full disk: every write fails with ENOSPC."""
+
+    def __init__(self, fh) -> None:
+        self._fh = fh
+
+    def write(self, data) -> int:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    def __getattr__(self, name: str):
+        return getattr(self._fh, name)
+
+    def __enter__(self) -> _FullDisk:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._fh.close()
+
+
 def test_disk_full_while_writing_one_video(videos, tmp_path, capsys, monkeypatch):
-    """The writes of garage_door's outputs fail as on a full disk (at the flush, where a
-    full disk shows with delayed allocation and network file systems)."""
-    real_fsync = os.fsync
+    """Every file written into garage_door's output folder fails as on a full disk."""
+    real_open = io.open
 
-    def full_for_garage(fd: int) -> None:
-        if "garage_door" in os.readlink(f"/proc/self/fd/{fd}"):
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        real_fsync(fd)
+    def full_for_garage(file, mode="r", *args, **kwargs):
+        fh = real_open(file, mode, *args, **kwargs)
+        if "garage_door_video" in str(file) and any(c in mode for c in "wax+"):
+            return _FullDisk(fh)
+        return fh
 
-    monkeypatch.setattr(os, "fsync", full_for_garage)
+    monkeypatch.setattr(builtins, "open", full_for_garage)
+    monkeypatch.setattr(io, "open", full_for_garage)
     out = tmp_path / "out"
     listing = _list_file([videos[s] for s in SCENES], tmp_path / "videos.txt")
     # workers as threads of this process, so that they see the patched os.fsync

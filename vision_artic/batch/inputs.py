@@ -16,6 +16,7 @@ Every video gets a unique output name, its stem (:func:`unique_names`).
 from __future__ import annotations
 
 import glob
+import math
 import os
 import shlex
 from dataclasses import dataclass
@@ -159,7 +160,7 @@ def read_list_file(path: str | os.PathLike) -> list[BatchJob]:
                 size = float(settings["marker-size"])
             except ValueError:
                 size = float("nan")
-            if not size > 0:
+            if not (math.isfinite(size) and size > 0):
                 raise VisionArticError(f"{where}: marker-size must be a positive number of "
                                        f"metres, got {settings['marker-size']!r}")
         sizes = None

@@ -2,8 +2,9 @@
 
 Serves the recording with ``rerun --serve-web`` on loopback, opens rerun's web viewer in
 headless Chromium (Debian's ``chromium`` driven by PyPI's ``playwright``, software
-rendering), waits for the viewer to load and play, and saves a PNG (optimised with PIL or
-OpenCV to keep it small).
+rendering), waits for the viewer to load and play, and saves a PNG, losslessly compressed (every
+pixel's colour as the viewer drew it: a palette reduction greyed small legend patches).
+Each step is reported on stderr as it starts, the waits with a countdown.
 
 Usage::
 
@@ -104,16 +105,28 @@ def _seek(page, width: int, height: int, frame: int) -> None:
     page.keyboard.press("Enter")
 
 
+def _progress(text: str) -> None:
+    """One progress line on stderr, at once."""
+    print(f"screenshot_recording: {text}", file=sys.stderr, flush=True)
+
+
+def _wait(page, seconds: float, what: str) -> None:
+    """Wait ``seconds`` in the page, saying so every 5 s."""
+    end = time.monotonic() + seconds
+    while (left := end - time.monotonic()) > 0:
+        _progress(f"{what}: {left:.0f} s left")
+        page.wait_for_timeout(min(5.0, left) * 1000.0)
+
+
 def _optimise_png(src: Path, dst: Path) -> None:
+    """Re-save ``src`` as ``dst`` with the best lossless PNG compression; the colours
+    stay exact (no palette)."""
     try:
         from PIL import Image
     except ImportError:
         Image = None
     if Image is not None:
-        img = Image.open(src).convert("RGB")
-        # an adaptive 256-colour palette keeps UI text sharp and the file small
-        img.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
-                     ).save(dst, optimize=True)
+        Image.open(src).convert("RGB").save(dst, optimize=True)
         return
     import cv2
     img = cv2.imread(str(src), cv2.IMREAD_COLOR)
@@ -158,6 +171,7 @@ def screenshot(rrd: str | os.PathLike, png: str | os.PathLike, *, seconds_to_wai
     cmd = [rerun_exe, "--serve-web", "--web-viewer-port", str(web_port), "--port",
            str(grpc_port), str(rrd)]
     # its own process group (session), ended as a whole below
+    _progress(f"serving {rrd.name} with rerun --serve-web (ports {web_port}, {grpc_port})")
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     try:
@@ -169,16 +183,20 @@ def screenshot(rrd: str | os.PathLike, png: str | os.PathLike, *, seconds_to_wai
         png.parent.mkdir(parents=True, exist_ok=True)
         raw = png.with_name(png.stem + ".raw.png") if optimise else png
         with sync_playwright() as pw:
+            _progress(f"starting {chrome} (headless)")
             browser = pw.chromium.launch(executable_path=chrome, headless=True,
                                          args=CHROMIUM_FLAGS)
             try:
                 page = browser.new_page(viewport={"width": width, "height": height},
                                         color_scheme=theme)
+                _progress("opening the web viewer")
                 page.goto(url, wait_until="load", timeout=60_000)
-                page.wait_for_timeout(seconds_to_wait * 1000.0)
+                _wait(page, seconds_to_wait, "loading the viewer and the recording")
                 if timeline_frame is not None:
+                    _progress(f"moving the time cursor to frame {int(timeline_frame)}")
                     _seek(page, width, height, int(timeline_frame))
-                    page.wait_for_timeout(SEEK_SETTLE_S * 1000.0)
+                    _wait(page, SEEK_SETTLE_S, "decoding the video frame")
+                _progress("taking the screenshot")
                 page.screenshot(path=str(raw))
             finally:
                 browser.close()
@@ -210,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--chromium", default=None, help="chromium executable (/usr/bin/chromium)")
     p.add_argument("--theme", choices=["dark", "light"], default="dark",
                    help="the browser's colour scheme, which the viewer follows (default dark)")
-    p.add_argument("--no-optimise", action="store_true", help="keep chromium's raw PNG")
+    p.add_argument("--no-optimise", action="store_true",
+                   help="keep chromium's PNG as written (else re-compressed, losslessly)")
     args = p.parse_args(argv)
     try:
         out = screenshot(args.rrd, args.output, seconds_to_wait=args.seconds_to_wait,

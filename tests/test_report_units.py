@@ -32,6 +32,7 @@ from vision_artic.report import (
     length_text,
     model_markdown,
     model_text,
+    motion_extents,
     motion_text,
 )
 
@@ -103,11 +104,27 @@ def test_lle_gp_range_in_what_it_moves():
     T[:, :3, 3] += rng.normal(0, 0.002, (n, 3))
     with np.errstate(all="ignore"):
         model = LleGpLink(n_components=2).fit(T)
-    text = motion_text(model)
+    text = motion_text(model, latents=model.project(T))
     slides, turns = text.split(", ")
     a, b = (float(v.split()[0]) for v in slides.removeprefix("slides ").split(" x "))
-    assert 76 < a < 90 and 104 < b < 120, text       # cm, the latent box's corners included
-    assert 4.0 < float(turns.removeprefix("turns ±").rstrip("°")) < 6.5, text
+    assert 77 < a < 83 and 106 < b < 114, text       # cm
+    assert 4.0 < float(turns.removeprefix("turns ±").rstrip("°")) < 6.0, text
+    # over the latent range's grid, whose corners the observations never reached: larger
+    grid = motion_text(model).split(", ")[0].removeprefix("slides ").split(" x ")
+    assert float(grid[1].split()[0]) > b
+
+
+def test_motion_extents_of_a_turned_rectangle():
+    """The smallest box: a rectangle 80 cm x 60 cm covered unevenly and turned by 30
+    degrees in its plane gives its sides, not its principal directions' extents."""
+    rng = np.random.default_rng(1)
+    u = np.r_[rng.uniform(0, 0.8, 300), rng.uniform(0, 0.1, 300)]
+    v = np.r_[rng.uniform(0, 0.6, 300), rng.uniform(0, 0.6, 300)]
+    c, s = np.cos(np.radians(30)), np.sin(np.radians(30))
+    pts = np.c_[c * u - s * v, s * u + c * v, 0.001 * rng.standard_normal(600)]
+    w, h, d = motion_extents(pts)
+    assert w == pytest.approx(0.8, abs=0.01) and h == pytest.approx(0.6, abs=0.01)
+    assert d < 0.01
 
 
 def _door() -> RotationalLink:

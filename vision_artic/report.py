@@ -139,18 +139,43 @@ def latent_unit(model: LinkModel, i: int) -> str:
     return units[min(i, len(units) - 1)] if units else ""
 
 
-def forward_motion_text(model: LinkModel, latent_range: np.ndarray) -> str:
-    """What the child does over ``latent_range`` (dof, 2) by ``model.forward``: the
-    extents of its origin's path along their principal directions (``slides 80 cm x
-    110 cm``) and its largest turn from the mean orientation (``turns ±5.0°``)."""
+def motion_extents(points: np.ndarray) -> list[float]:
+    """The sides (metres, longest first) of the smallest box around ``points`` (n, 3)
+    that lies along their principal directions, its first two sides turned in their
+    plane to the smallest area (rotating calipers over the convex hull): a table slid
+    over a rectangle 80 cm x 60 cm gives 80 and 60 whichever way it went."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    p = p - p.mean(axis=0)
+    axes = np.linalg.svd(p, full_matrices=False)[2]
+    along = p @ axes.T
+    ext = list(along.max(axis=0) - along.min(axis=0))
+    flat = along[:, :2]
+    try:
+        hull = flat[ConvexHull(flat).vertices]
+    except (QhullError, ValueError):  # collinear or too few points: the box as it is
+        return sorted(ext, reverse=True)
+    edges = np.roll(hull, -1, axis=0) - hull
+    best = None
+    for e in edges / np.maximum(np.linalg.norm(edges, axis=1, keepdims=True), 1e-12):
+        u = hull @ e
+        v = hull @ np.array([-e[1], e[0]])
+        w, h = float(np.ptp(u)), float(np.ptp(v))
+        if best is None or w * h < best[0] * best[1]:
+            best = (w, h)
+    return sorted([*best, ext[2]], reverse=True)
+
+
+def forward_motion_text(model: LinkModel, q: np.ndarray) -> str:
+    """What the child does at latent values ``q`` (m, dof) by ``model.forward``: the
+    extents of its origin's positions along their principal directions (``slides 80 cm
+    x 110 cm``) and its largest turn from the mean orientation (``turns ±5.0°``)."""
     from scipy.spatial.transform import Rotation
 
-    T = model.forward(latent_grid(latent_range))
-    pos = T[:, :3, 3] - T[:, :3, 3].mean(axis=0)
-    axes = np.linalg.svd(pos, full_matrices=False)[2]
-    along = pos @ axes.T
-    ext = along.max(axis=0) - along.min(axis=0)
-    ext = [e for e in ext if e >= MINOR_EXTENT * ext.max()] if ext.max() > 0 else []
+    T = model.forward(np.asarray(q, dtype=np.float64))
+    ext = motion_extents(T[:, :3, 3])
+    ext = [e for e in ext if e >= MINOR_EXTENT * max(ext)] if max(ext) > 0 else []
     out = []
     if ext and max(ext) >= 1e-3:
         out.append("slides " + " x ".join(length_text(e) for e in sorted(ext)))
@@ -162,18 +187,23 @@ def forward_motion_text(model: LinkModel, latent_range: np.ndarray) -> str:
     return ", ".join(out) or "barely moves"
 
 
-def motion_text(model: LinkModel, latent_range: np.ndarray | None = None) -> str:
+def motion_text(model: LinkModel, latent_range: np.ndarray | None = None, *,
+                latents: np.ndarray | None = None) -> str:
     """What a link moves over a latent range (dof, 2) (default: its observed range), in
     a person's units: ``turns 0.0° to 69.8°``, ``slides 0 to 41.2 cm``, for several
-    dimensions joined by ``x``; a family whose latent has no unit (``""`` in its
-    ``latent_units``, LLE/GP) through its forward poses (:func:`forward_motion_text`)."""
+    dimensions joined by ``x``. A family whose latent has no unit (``""`` in its
+    ``latent_units``, LLE/GP) is described through its forward poses
+    (:func:`forward_motion_text`) at ``latents`` (m, dof), the latent values of the
+    observations, else over a grid of the range (whose corners the observations may
+    never have reached)."""
     rng = np.asarray(model.latent_range_ if latent_range is None else latent_range,
                      dtype=np.float64).reshape(-1, 2)
     if len(rng) == 0:
         return "fixed"
     units = [latent_unit(model, i) for i in range(len(rng))]
     if "" in units:
-        return forward_motion_text(model, rng)
+        q = latent_grid(rng) if latents is None or len(latents) == 0 else latents
+        return forward_motion_text(model, q)
     verbs = {"rad": "turns", "m": "slides"}
     out = []
     for unit in dict.fromkeys(units):
@@ -181,6 +211,16 @@ def motion_text(model: LinkModel, latent_range: np.ndarray | None = None) -> str
                  if u == unit]
         out.append(f"{verbs.get(unit, 'moves')} {' x '.join(spans)}")
     return ", ".join(out)
+
+
+def link_motion_text(link: Link) -> str:
+    """:func:`motion_text` of a link over its observed range; a family without latent
+    units at the latent values of the observations it was fitted on."""
+    model = link.model
+    latents = None
+    if link.dof and "" in type(model).latent_units and len(link.fit_poses):
+        latents = model.project(link.fit_poses)
+    return motion_text(model, latents=latents)
 
 
 def markers_text(model: KinematicModel, part: str) -> str:
@@ -223,7 +263,7 @@ def model_text(model: KinematicModel) -> str:
         lines.append(f"  {labels[p]:<{width}}  {markers_text(model, p)}")
     lines.append(links_table(model))
     for lk in model.links:
-        lines.append(f"{lk.name} {lk.type}: {motion_text(lk.model)}")
+        lines.append(f"{lk.name} {lk.type}: {link_motion_text(lk)}")
         if lk.candidates:
             lines.append("  candidates: " + candidates_text(lk))
     return "\n".join(lines)
@@ -293,7 +333,7 @@ def model_markdown(model: KinematicModel, *, title: str = "Kinematic model") -> 
               "|---|---|---|---|---|---|---|"]
     for r, lk in zip(rows, model.links, strict=True):
         kind = f"{r.type} (loop)" if r.loop else r.type
-        lines.append(f"| {r.name} | {kind} | {r.dof} | {motion_text(lk.model)} "
+        lines.append(f"| {r.name} | {kind} | {r.dof} | {link_motion_text(lk)} "
                      f"| {_cost(r.cost)} | {_fixed(r.position_error_mm)} "
                      f"| {_fixed(r.orientation_error_deg)} |")
     cand_lines = [f"- **{lk.name}**: {candidates_text(lk)}"
@@ -330,9 +370,9 @@ def evaluation_table(rows: list[LinkEvaluation], model: KinematicModel | None = 
             if lk.dof == 0:
                 continue
             seen = "not seen" if r.latent_range is None else \
-                motion_text(lk.model, r.latent_range)
+                motion_text(lk.model, r.latent_range, latents=r.latents)
             lines.append(f"{lk.name} {lk.type}: seen here {seen} (learned: "
-                         f"{motion_text(lk.model)})")
+                         f"{link_motion_text(lk)})")
     return "\n".join(lines)
 
 

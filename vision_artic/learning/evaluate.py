@@ -103,6 +103,8 @@ class LinkEvaluation:
     latent_range : ndarray of shape (dof, 2) or None
         The smallest and largest latent value the recording's observations were taken
         at (the model's latent units), None when n = 0.
+    latents : ndarray of shape (n, dof) or None
+        Those latent values, one per observation.
     """
 
     parent: str
@@ -115,6 +117,7 @@ class LinkEvaluation:
     position_error_max: float | None = None
     orientation_error_max: float | None = None
     latent_range: np.ndarray | None = None
+    latents: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         """The row of ``evaluate --json`` (docs/formats.md): metres and radians."""
@@ -154,6 +157,7 @@ def evaluate(model: KinematicModel, part_tracks: PartTracks) -> list[LinkEvaluat
                 np.mean(e_r))
             row.position_error_max, row.orientation_error_max = float(np.max(e_p)), float(
                 np.max(e_r))
+            row.latents = q
             row.latent_range = np.stack([q.min(axis=0), q.max(axis=0)], axis=1)
         out.append(row)
     return out

@@ -20,7 +20,12 @@ from vision_artic.learning.kinematics import KinematicModel, Link
 from vision_artic.learning.models import LINK_MODELS
 from vision_artic.recording import schema
 from vision_artic.recording.stream import Clock
-from vision_artic.recording.style import COST_COLOURS, GHOST_AXIS_M, part_colours, part_label
+from vision_artic.recording.style import (
+    COST_COLOURS,
+    ghost_axis_length,
+    part_colours,
+    part_label,
+)
 from vision_artic.report import model_markdown
 
 #: Samples of a 1-DOF link's path (its child origin over the latent range).
@@ -57,14 +62,15 @@ def link_drawings(link: Link, observed: np.ndarray | None = None) -> dict[str, A
         order = np.argsort(q[:, 0]) if q.shape[1] else np.arange(len(S))
         S = S[order]
         ref = S[:, :3, 3]
+        length = ghost_axis_length(ref)  # scaled to the link, so a door's fan reads
         axes = []
         for T in S:
             o = T[:3, 3]
-            axes += [np.stack([o, o + GHOST_AXIS_M * T[:3, j]]) for j in range(3)]
-        rgb = np.tile(np.array([[230, 60, 60, 110], [60, 200, 60, 110], [70, 110, 240, 110]],
+            axes += [np.stack([o, o + length * T[:3, j]]) for j in range(3)]
+        rgb = np.tile(np.array([[255, 80, 80, 170], [80, 230, 80, 170], [90, 150, 255, 170]],
                                dtype=np.uint8), (len(S), 1))
-        out["ghosts"] = rr.LineStrips3D(axes, colors=rgb, radii=-1.0)
-        out["ghost_origins"] = rr.Points3D(ref, colors=[200, 200, 200, 150], radii=-2.0)
+        out["ghosts"] = rr.LineStrips3D(axes, colors=rgb, radii=-1.5)
+        out["ghost_origins"] = rr.Points3D(ref, colors=[220, 220, 220, 200], radii=-2.5)
     if link.dof == 1:
         (lo, hi), = link.latent_range
         path = link.model.forward(np.linspace(lo, hi, PATH_SAMPLES)[:, None])[:, :3, 3]
@@ -83,7 +89,7 @@ def link_drawings(link: Link, observed: np.ndarray | None = None) -> dict[str, A
             d = ref - c
             c = c + float(np.mean(d @ a)) * a
             radial = d - np.outer(d @ a, a)
-            half = 1.2 * max(float(np.mean(np.linalg.norm(radial, axis=1))), 0.05)
+            half = 0.7 * max(float(np.mean(np.linalg.norm(radial, axis=1))), 0.05)
             origin, vector = c - half * a, 2.0 * half * a
             anchor = c
         else:  # a direction: along the path, from its lowest point

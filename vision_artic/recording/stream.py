@@ -22,20 +22,22 @@ from vision_artic.recording.schema import APP_ID, FRAME_TIMELINE, TIME_TIMELINE
 @contextlib.contextmanager
 def open_recording(path: str | os.PathLike, *, recording_id: str | None = None,
                    has_camera: bool = True, has_model: bool = True,
-                   scene_points: np.ndarray | None = None
+                   scene_points: np.ndarray | None = None, cost_timeline: bool = True
                    ) -> Iterator[rr.RecordingStream]:
     """A recording stream saving to ``path`` atomically, blueprint included.
 
     Data goes to a temporary file beside ``path`` which replaces ``path`` only once the
     stream was flushed and closed without an exception. ``scene_points`` ((n, 3), camera
-    frame, metres) aim the 3D view's eye (see :func:`vision_artic.recording.blueprint.scene_eye`).
+    frame, metres) aim the 3D view's eye (see :func:`vision_artic.recording.blueprint.scene_eye`);
+    ``cost_timeline``: the blueprint plots the candidates' costs over time.
     """
     with atomic_path(path, suffix=".rrd") as tmp:
         rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
         rec.set_log_time_enabled(False)
         rec.set_log_tick_enabled(False)
         rec.save(tmp, default_blueprint=blueprint(has_camera=has_camera, has_model=has_model,
-                                                  scene_points=scene_points))
+                                                  scene_points=scene_points,
+                                                  cost_timeline=cost_timeline))
         try:
             yield rec
         finally:

@@ -10,11 +10,18 @@ import numpy as np
 MARKER_AXIS_M = 0.03
 PART_AXIS_M = 0.06
 GHOST_AXIS_M = 0.025
+#: A ghost pose's axes are this fraction of the link's size (the extent of its child's
+#: poses and their distance from the parent), between GHOST_AXIS_M and MAX_GHOST_AXIS_M.
+GHOST_AXIS_PER_SIZE = 0.07
+MAX_GHOST_AXIS_M = 0.25
+#: A part label lists its markers when it has at most this many, else counts them.
+LABEL_MARKERS = 3
 
-# tab10, as RGB
+# tab10 brightened: each colour reads on the 3D view's dark background and over a grey
+# or dark video frame (tab10's dark blue vanished on a grey floor); as RGB
 PALETTE = np.array([
-    [31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189],
-    [140, 86, 75], [227, 119, 194], [127, 127, 127], [188, 189, 34], [23, 190, 207],
+    [70, 170, 255], [255, 140, 30], [70, 220, 70], [255, 70, 70], [190, 140, 255],
+    [255, 230, 40], [255, 120, 210], [0, 230, 230], [200, 240, 80], [255, 255, 255],
 ], dtype=np.uint8)
 
 #: Colour of a part without markers (the static camera, the tracks' fixed frame).
@@ -55,7 +62,27 @@ def marker_label(marker: int, names: Mapping[int, str]) -> str:
 
 
 def part_label(part: str, markers: Sequence[int] | None, names: Mapping[str, str]) -> str:
-    """``"p0 [1, 2]"``, ``"p0 door [1, 2]"`` with a name, ``"camera"`` without markers."""
+    """A short label: ``"p0 [1, 2]"``, ``"p0 door [1, 2]"`` with a name, ``"p0 (18
+    markers)"`` beyond :data:`LABEL_MARKERS` markers (the summary lists them all),
+    ``"camera"`` without markers."""
     name = names.get(part)
     head = f"{part} {name}" if name else part
-    return f"{head} {list(markers)}" if markers else head
+    if not markers:
+        return head
+    if len(markers) > LABEL_MARKERS:
+        return f"{head} ({len(markers)} markers)"
+    return f"{head} {list(markers)}"
+
+
+def ghost_axis_length(child_positions: np.ndarray) -> float:
+    """Axis length (metres) of a link's ghost poses, scaled to the link: the extent of
+    its child's positions (n, 3) in the parent frame and their distance from the parent's
+    origin, times :data:`GHOST_AXIS_PER_SIZE`, kept within GHOST_AXIS_M ..
+    MAX_GHOST_AXIS_M."""
+    p = np.asarray(child_positions, dtype=np.float64).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if len(p) == 0:
+        return GHOST_AXIS_M
+    size = max(float(np.linalg.norm(np.ptp(p, axis=0))),
+               float(np.median(np.linalg.norm(p, axis=1))))
+    return float(np.clip(GHOST_AXIS_PER_SIZE * size, GHOST_AXIS_M, MAX_GHOST_AXIS_M))

@@ -146,7 +146,7 @@ def _log_detections(rec: rr.RecordingStream, tracks: Tracks, colour: dict[int, i
     idx = clock.indexes(frames)
     rec.send_columns(schema.DETECTIONS, indexes=idx,
                      columns=rr.LineStrips2D.columns(strips=quads, colors=rgba, labels=labels,
-                                                     radii=np.full(len(quads), -1.5)
+                                                     radii=np.full(len(quads), -2.5)
                                                      ).partition(lengths))
     radii = np.tile([-5.0, -2.5, -2.5, -2.5], len(t))
     rec.send_columns(schema.DETECTION_CORNERS, indexes=idx,

@@ -90,8 +90,11 @@ def _write(path: str | os.PathLike, *, video_path: Any, intrinsics: CameraIntrin
     if not isinstance(tracks, Tracks):
         raise VisionArticError(f"tracks must be a Tracks, got {type(tracks).__name__}")
     has_camera = intrinsics is not None or video_path is not None
+    # the costs have a timeline to show only with models at two or more frames
+    cost_timeline = len({int(f) for f, _ in growth or []}) > 1
     with open_recording(path, recording_id=recording_id, has_camera=has_camera,
-                        has_model=model is not None, scene_points=tracks.position) as rec:
+                        has_model=model is not None, scene_points=tracks.position,
+                        cost_timeline=cost_timeline) as rec:
         clock = Clock({int(f): float(t) for f, t in zip(tracks.frame, tracks.time,
                                                           strict=True)})
         n_frames = tracks.n_frames

@@ -27,6 +27,7 @@ def main(scene: str, argv: list[str] | None = None, growth: bool = False) -> int
     from vision_artic.errors import VisionArticError
     from vision_artic.io.calibration import read_calibration
     from vision_artic.pipeline import DEFAULT_GROWTH, ProcessConfig, process_video
+    from vision_artic.report import growth_text, link_motion_text
     from vision_artic.sim.truth import compare_with_truth
     from vision_artic.tracking.config import TrackConfig
 
@@ -56,13 +57,14 @@ def main(scene: str, argv: list[str] | None = None, growth: bool = False) -> int
     for pid in res.parts.ids:
         print(f"  part {pid}: markers {res.parts.markers[pid]}")
     for lk in res.model.links:
-        rng = ", ".join(f"[{lo:.3f}, {hi:.3f}]" for lo, hi in lk.latent_range)
         print(f"  link {lk.parent} -> {lk.child}: {lk.type} (dof {lk.dof}"
-              f"{', closes a loop' if lk.loop else ''}) range {rng or '-'} cost {lk.cost:.2f}")
+              f"{', closes a loop' if lk.loop else ''}) {link_motion_text(lk)}, "
+              f"cost {lk.cost:.2f}")
     print(f"  mechanism DOF {res.model.dof}")
     for step, m in res.growth:
-        kinds = ", ".join(f"{lk.type}/{lk.dof}" for lk in m.links)
-        print(f"  up to frame {step}: {kinds}")
+        print(f"  up to frame {step}: {growth_text([(step, m)])}")
+    if res.growth:
+        print(f"  growth: {growth_text(res.growth)}")
     print("  time per stage: " + ", ".join(f"{k} {v:.1f} s" for k, v in res.timings.items()))
     print(f"  wrote {res.outdir}/tracks.csv, model.json"
           + ("" if args.no_recording else ", recording.rrd"))

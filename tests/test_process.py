@@ -161,3 +161,31 @@ def test_smoothing_groups_on_raw_tracks_and_smooths_parts_and_tracks(tmp_path):
     raw_rot = np.median(pose_errors(raw.matrices(), T_true)[1])
     smooth_rot = np.median(pose_errors(written.matrices(), T_true)[1])
     assert smooth_rot < 0.9 * raw_rot, (np.degrees(raw_rot), np.degrees(smooth_rot))
+
+
+def test_demo_growth_is_what_the_readme_shows(processed):
+    """The table demo's growth sequence (pipelines/table_on_floor.py: DEFAULT_GROWTH on
+    the video's tracks, the default learner) is the one the README's first run shows."""
+    scene, gt, out = processed
+    if scene != "table_on_floor":
+        pytest.skip("the demo is the table on the floor")
+    from vision_artic.io.calibration import read_calibration
+    from vision_artic.learning.learn import LearnConfig
+    from vision_artic.pipeline import (
+        DEFAULT_GROWTH,
+        build_learnable_parts,
+        learn_growth,
+        video_grouping_config,
+    )
+    from vision_artic.report import growth_text
+    from vision_artic.tracking.config import TrackConfig
+
+    sizes = {int(k): float(v) for k, v in gt["marker_sizes"].items()}
+    track = TrackConfig(dictionary=gt["dictionary"], marker_size_m=next(iter(sizes.values())),
+                        marker_sizes=sizes)
+    _, parts = build_learnable_parts(read_tracks(out / "tracks.csv"),
+                                     read_calibration(ROOT / "calib" / "camera_720p.yaml"),
+                                     track, video_grouping_config())
+    text = growth_text(learn_growth(parts, LearnConfig(progress=False), DEFAULT_GROWTH))
+    readme = (ROOT / "README.md").read_text()
+    assert f"    growth: {text}\n" in readme, text

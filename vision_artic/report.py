@@ -233,10 +233,30 @@ def markers_text(model: KinematicModel, part: str) -> str:
         f"markers {', '.join(map(str, ms))} ({len(ms)})"
 
 
-def candidate_name(c: CandidateResult) -> str:
+def kind_name(type_name: str, dof: int) -> str:
     """``rotational``, or ``lle_gp/2`` for a family offering several latent dimensions."""
-    family = LINK_MODELS.get(c.type)
-    return c.type if family is not None and len(family.dofs) == 1 else f"{c.type}/{c.dof}"
+    family = LINK_MODELS.get(type_name)
+    return type_name if family is not None and len(family.dofs) == 1 else \
+        f"{type_name}/{int(dof)}"
+
+
+def candidate_name(c: CandidateResult) -> str:
+    """:func:`kind_name` of a candidate."""
+    return kind_name(c.type, c.dof)
+
+
+def growth_text(steps: list[tuple[int, KinematicModel]]) -> str:
+    """The models of growth steps (last frame, model) as one line, repeats counted:
+    ``rigid, prismatic x3, lle_gp/2`` (a model of several links: its links' kinds
+    joined by ``+``)."""
+    kinds = ["+".join(kind_name(lk.type, lk.dof) for lk in m.links) or "-" for _, m in steps]
+    out: list[list] = []
+    for k in kinds:
+        if out and out[-1][0] == k:
+            out[-1][1] += 1
+        else:
+            out.append([k, 1])
+    return ", ".join(k if n == 1 else f"{k} x{n}" for k, n in out)
 
 
 def candidate_text(c: CandidateResult, link: Link | None = None) -> str:
@@ -263,7 +283,8 @@ def model_text(model: KinematicModel) -> str:
         lines.append(f"  {labels[p]:<{width}}  {markers_text(model, p)}")
     lines.append(links_table(model))
     for lk in model.links:
-        lines.append(f"{lk.name} {lk.type}: {link_motion_text(lk)}")
+        kind = f"{lk.type} (loop)" if lk.loop else lk.type
+        lines.append(f"{lk.name} {kind}: {link_motion_text(lk)}")
         if lk.candidates:
             lines.append("  candidates: " + candidates_text(lk))
     return "\n".join(lines)
@@ -293,16 +314,18 @@ _FIXED_FRAME = "none (the fixed frame)"
 def links_table(model: KinematicModel) -> str:
     """A short text table of the chosen links (one line each; a loop link's type is
     marked ``(loop)``), then the mechanism's DOF when the model has loops."""
-    lines = [f"{'parent':<7} {'child':<7} {'type':<11} {'dof':>3} {'n':>6} {'cost':>9} "
+    rows = [link_row(lk) for lk in model.links]
+    tw = max([11] + [len(r.type) + (7 if r.loop else 0) for r in rows])
+    lines = [f"{'parent':<7} {'child':<7} {'type':<{tw}} {'dof':>3} {'n':>6} {'cost':>9} "
              f"{'pos err [mm]':>12} {'rot err [deg]':>13}  runner-up"]
-    for r in map(link_row, model.links):
+    for r in rows:
         ru = r.runner_up
         ru_text = f"{ru.type}/{ru.dof} ({ru.cost:.2f})" if ru is not None else ""
         cost = math.nan if r.cost is None else r.cost
         ep = math.nan if r.position_error_mm is None else r.position_error_mm
         eo = math.nan if r.orientation_error_deg is None else r.orientation_error_deg
         kind = f"{r.type} (loop)" if r.loop else r.type
-        lines.append(f"{r.parent:<7} {r.child:<7} {kind:<11} {r.dof:>3} {r.n:>6} "
+        lines.append(f"{r.parent:<7} {r.child:<7} {kind:<{tw}} {r.dof:>3} {r.n:>6} "
                      f"{cost:>9.3f} {ep:>12.2f} {eo:>13.2f}  {ru_text}")
     if model.loop_links:
         lines.append(f"closed chain: {len(model.loop_links)} loop link(s), mechanism DOF "

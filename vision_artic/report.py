@@ -105,7 +105,7 @@ def link_row(link: Link) -> LinkRow:
 
 #: Lengths of at least this are shown in centimetres, shorter ones in millimetres.
 CM_FROM_M = 0.1
-#: A principal direction of an LLE/GP link's motion shorter than this fraction of the
+#: A side of the box around an LLE/GP link's motion shorter than this fraction of the
 #: longest is not shown.
 MINOR_EXTENT = 0.1
 
@@ -169,8 +169,9 @@ def motion_extents(points: np.ndarray) -> list[float]:
 
 def forward_motion_text(model: LinkModel, q: np.ndarray) -> str:
     """What the child does at latent values ``q`` (m, dof) by ``model.forward``: the
-    extents of its origin's positions along their principal directions (``slides 80 cm
-    x 110 cm``) and its largest turn from the mean orientation (``turns ±5.0°``)."""
+    sides of the smallest box around its origin's positions (:func:`motion_extents`,
+    ``slides 80 cm x 110 cm``; sides under ``MINOR_EXTENT`` of the longest left out) and
+    its largest turn from the mean orientation (``turns ±5.0°``)."""
     from scipy.spatial.transform import Rotation
 
     T = model.forward(np.asarray(q, dtype=np.float64))
@@ -320,7 +321,7 @@ def links_table(model: KinematicModel) -> str:
              f"{'pos err [mm]':>12} {'rot err [deg]':>13}  runner-up"]
     for r in rows:
         ru = r.runner_up
-        ru_text = f"{ru.type}/{ru.dof} ({ru.cost:.2f})" if ru is not None else ""
+        ru_text = f"{kind_name(ru.type, ru.dof)} ({ru.cost:.2f})" if ru is not None else ""
         cost = math.nan if r.cost is None else r.cost
         ep = math.nan if r.position_error_mm is None else r.position_error_mm
         eo = math.nan if r.orientation_error_deg is None else r.orientation_error_deg

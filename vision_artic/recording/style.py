@@ -20,7 +20,7 @@ LABEL_MARKERS = 3
 # tab10 brightened: each colour reads on the 3D view's dark background and over a grey
 # or dark video frame (tab10's dark blue vanished on a grey floor); as RGB
 PALETTE = np.array([
-    [70, 170, 255], [255, 140, 30], [70, 220, 70], [255, 70, 70], [190, 140, 255],
+    [70, 170, 255], [255, 140, 30], [70, 220, 70], [255, 95, 95], [190, 140, 255],
     [255, 230, 40], [255, 120, 210], [0, 230, 230], [200, 240, 80], [255, 255, 255],
 ], dtype=np.uint8)
 

@@ -116,9 +116,33 @@ def run_opencv(frames: list, cam, size: float) -> Poses:
     return out
 
 
-def _apriltag_worker(frames: list, cam, decimate: float, size: float, start: int,
+def _frames_from(frames, start: int):
+    """``(index, BGR image)`` of ``frames[start:]``: a list, or a video file's path."""
+    if isinstance(frames, (str, Path)):
+        cap = cv2.VideoCapture(str(frames))
+        i = 0
+        while True:
+            ok, img = cap.read()
+            if not ok:
+                break
+            if i >= start:
+                yield i, img
+            i += 1
+        cap.release()
+        return
+    yield from ((i, frames[i]) for i in range(start, len(frames)))
+
+
+def _n_frames(frames) -> int:
+    if isinstance(frames, (str, Path)):
+        return sum(1 for _ in _frames_from(frames, 0))
+    return len(frames)
+
+
+def _apriltag_worker(frames, cam, decimate: float, size: float, start: int,
                      conn) -> None:
-    """Send ``(frame, [(tag id, cam_T_marker)])`` for ``frames[start:]``, then None."""
+    """Send ``(frame, [(tag id, cam_T_marker)])`` for ``frames[start:]`` (a list of
+    images or a video file's path), then None."""
     from pupil_apriltags import Detector
 
     K, D = cam.intrinsics.camera_matrix, cam.intrinsics.dist_coeffs
@@ -126,8 +150,8 @@ def _apriltag_worker(frames: list, cam, decimate: float, size: float, start: int
                                          cv2.CV_32FC1)
     det = Detector(families="tag36h11", quad_decimate=decimate)
     params = (K[0, 0], K[1, 1], K[0, 2], K[1, 2])
-    for i in range(start, len(frames)):
-        gray = cv2.remap(cv2.cvtColor(frames[i], cv2.COLOR_BGR2GRAY), mx, my,
+    for i, img in _frames_from(frames, start):
+        gray = cv2.remap(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), mx, my,
                          cv2.INTER_LINEAR)
         found = []
         for tag in det.detect(gray, estimate_tag_pose=True, camera_params=params,
@@ -140,8 +164,9 @@ def _apriltag_worker(frames: list, cam, decimate: float, size: float, start: int
     conn.send(None)
 
 
-def run_apriltag(frames: list, cam, decimate: float, size: float) -> tuple[Poses, int]:
-    """AprilTag 3's poses, and the number of frames on which the library crashed.
+def run_apriltag(frames, cam, decimate: float, size: float) -> tuple[Poses, int]:
+    """AprilTag 3's poses, and the number of frames on which the library crashed, on
+    ``frames`` (a list of BGR images, or a video file's path).
 
     Its pose estimate now and then corrupts the heap and aborts the process (a known
     fault of ``estimate_tag_pose``), so it runs in a child process that is restarted after
@@ -151,8 +176,8 @@ def run_apriltag(frames: list, cam, decimate: float, size: float) -> tuple[Poses
     """
     ctx = multiprocessing.get_context("spawn")
     out: Poses = {}
-    crashed, start = 0, 0
-    while start < len(frames):
+    crashed, start, n_frames = 0, 0, _n_frames(frames)
+    while start < n_frames:
         recv, send = ctx.Pipe(duplex=False)
         child = ctx.Process(target=_apriltag_worker, args=(frames, cam, decimate, size, start,
                                                                  send))

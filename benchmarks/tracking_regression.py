@@ -80,8 +80,12 @@ except ImportError:  # the layout before tracking/
 
 for job in json.loads(open(sys.argv[2]).read()):
     sizes = {int(k): float(v) for k, v in job.get("sizes", {}).items()}
+    extra = dict(json.loads(sys.argv[3]) if len(sys.argv) > 3 else {})
+    if "refinement" in extra:
+        from vision_artic.tracking.config import DetectorConfig
+        extra["detector"] = DetectorConfig(refinement=extra.pop("refinement"))
     config = TrackConfig(dictionary=job["dictionary"], marker_sizes=sizes,
-                         marker_size_m=job.get("size"))
+                         marker_size_m=job.get("size"), **extra)
     t0 = time.perf_counter()
     tracks = track_video(job["source"], read_calibration(job["calib"]), config,
                          progress=False)
@@ -289,12 +293,15 @@ def real_inputs(tmp: Path) -> list[Input]:
     return out
 
 
-def run_tree(code: Path, inputs: list[Input], tmp: Path) -> dict[str, dict]:
-    """Track every input with the package at ``code``: ``{name: runner's record}``."""
+def run_tree(code: Path, inputs: list[Input], tmp: Path, settings: dict | None = None
+             ) -> dict[str, dict]:
+    """Track every input with the package at ``code`` (``settings``: ``TrackConfig``
+    fields other than its defaults, ``refinement`` for the detector's):
+    ``{name: runner's record}``."""
     jobs = tmp / f"jobs_{abs(hash(str(code)))}.json"
     jobs.write_text(json.dumps([i.job for i in inputs]))
-    done = subprocess.run([sys.executable, "-c", RUNNER, str(code), str(jobs)],
-                          capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-c", RUNNER, str(code), str(jobs),
+                           json.dumps(settings or {})], capture_output=True, text=True)
     out = {}
     for line in done.stdout.splitlines():
         if line.startswith("{"):
@@ -469,6 +476,18 @@ def ratio_interval(base: list[float], new: list[float], seed: int = 0
             float(np.exp(np.percentile(boot, 95))))
 
 
+def parse_settings(text: str) -> dict:
+    """``"a=1,b=cv"`` -> ``{"a": 1, "b": "cv"}`` (numbers as numbers)."""
+    out: dict = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        k, v = item.split("=")
+        try:
+            out[k] = int(v) if v.lstrip("-").isdigit() else float(v)
+        except ValueError:
+            out[k] = v
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("baseline", help="the commit to compare with (e.g. 0874a99, main)")
@@ -480,6 +499,10 @@ def main() -> int:
                     help="where the seeded clips are rendered once and kept")
     ap.add_argument("--validation", default=None, help="the validation renders' folder")
     ap.add_argument("--no-apriltag", action="store_true", help="skip AprilTag 3")
+    ap.add_argument("--ours", default="",
+                    help="the working tree with other settings than its defaults, e.g. "
+                         "'smoothing=cv' or 'refinement=pattern,sigma_px=0.2' (TrackConfig "
+                         "fields; refinement: the detector's)")
     args = ap.parse_args()
     quick = args.quick
     seeds = args.seeds if args.seeds is not None else (8 if quick else 30)
@@ -495,7 +518,7 @@ def main() -> int:
         print(f"tracking {len(inputs)} inputs with the baseline", file=sys.stderr, flush=True)
         base = run_tree(base_code, inputs, tmp)
         print("tracking with the working tree", file=sys.stderr, flush=True)
-        new = run_tree(REPO, inputs, tmp)
+        new = run_tree(REPO, inputs, tmp, parse_settings(args.ours))
         at3: dict[tuple[str, int], Score] = {}
         if use_at3:
             print("AprilTag 3", file=sys.stderr, flush=True)
@@ -524,7 +547,9 @@ def main() -> int:
             [(i, s) for i, s in scored[key] if i.kind == "poses"])))
     header = ["input", "method", "det%", "pos med", "p90", "rot med", "p90", "flips", "fps"]
     print(table(rows, header))
-    print(f"(baseline {args.baseline}; position mm, orientation deg, flips > {FLIP_DEG:g} deg; "
+    print(f"(baseline {args.baseline}; ours: the working tree"
+          + (f" with {args.ours}" if args.ours else "")
+          + f"; position mm, orientation deg, flips > {FLIP_DEG:g} deg; "
           "det%: of the markers in view; sheet_video: det = poses, pos/rot = spread of the "
           "pairs' relative poses; duckietown: rot = yaw error; photos: pos = corner error "
           "px; group rows: detection and flips pooled, medians of the inputs' medians)")

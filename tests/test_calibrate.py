@@ -206,3 +206,53 @@ def test_frame_step_yields_every_kth_frame_unchanged(tmp_path):
         assert [i for i, _, _ in got] == [0, 3, 6, 9]
         for i, t, img in got:
             assert np.array_equal(img, every[i]) and t == i / frames.fps
+
+
+def _rolling_shutter(img: np.ndarray, shift_px: float) -> np.ndarray:
+    """The image as a rolling shutter sees a board shaken sideways while it is read out
+    (row ``y`` shifted by ``shift_px * sin(2 pi y / height)``), motion-blurred along x."""
+    h, w = img.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    out = cv2.remap(img, xs - shift_px * np.sin(2 * np.pi * ys / h), ys, cv2.INTER_LINEAR)
+    return cv2.filter2D(out, -1, np.full((1, 3), 1 / 3, np.float32))
+
+
+def test_views_fitting_much_worse_are_left_out(tmp_path):
+    """A rendered board video, three of its 20 views warped as by a rolling shutter and
+    blurred: those three fit much worse than the rest, are left out of the final
+    calibration (and named), and the focal length and principal point come out closer
+    to the truth than with them."""
+    from vision_artic.render import default_camera
+    from vision_artic.render.charuco import CharucoSpec, render_charuco_views
+    from vision_artic.render.video import VideoWriter
+    from vision_artic.tracking import calibrate as calib
+
+    cam = default_camera(640, 360)
+    spec = CharucoSpec()
+    images, _ = render_charuco_views(cam, spec, n_views=20, seed=5, supersample=2)
+    warped = (4, 11, 15)
+    for k in warped:
+        images[k] = _rolling_shutter(images[k], 3.0)
+    video = tmp_path / "board.mp4"
+    with VideoWriter(video, cam.width, cam.height, 30.0, crf=16) as w:
+        for img in images:
+            w.write(img)
+    config = CalibrationConfig(spec.squares, spec.square_m, spec.marker_m, spec.dictionary)
+    res = calibrate_charuco(video, config)
+    assert sorted(res.left_out) == list(warped), res.left_out
+    assert not set(res.left_out) & set(res.frames)
+    assert any("left out of the calibration" in w and "frame 15" in w
+               for w in res.report.warnings)
+    # the same views all kept: what the calibration was before views were left out
+    keep = calib.BAD_VIEW_FACTOR
+    try:
+        calib.BAD_VIEW_FACTOR = np.inf
+        kept = calibrate_charuco(video, config)
+    finally:
+        calib.BAD_VIEW_FACTOR = keep
+    assert kept.left_out == [] and kept.n_views == 20
+    K = cam.K
+    err = lambda r: np.abs(r.intrinsics.camera_matrix[[0, 0, 1], [0, 2, 2]]  # noqa: E731
+                           - K[[0, 0, 1], [0, 2, 2]])
+    assert err(res).max() < err(kept).max(), (err(res), err(kept))
+    assert res.rms < kept.rms

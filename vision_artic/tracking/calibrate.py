@@ -4,8 +4,9 @@
 ``max_frames`` of them, evenly spaced), folder or glob (``cv2.aruco.CharucoDetector``),
 picks well-spread views (greedy farthest-point selection on where the board sits in the
 image, how large it is, how it is turned in the image and how it is tilted), runs
-``cv2.calibrateCameraExtended`` (or, for a fisheye lens, ``cv2.fisheye.calibrate``) and
-rejects a bad result (too few views, RMS too high) with a :class:`VisionArticError`.
+``cv2.calibrateCameraExtended`` (or, for a fisheye lens, ``cv2.fisheye.calibrate``),
+fits again without the views that fit much worse than the rest, and rejects a bad result
+(too few views, RMS too high) with a :class:`VisionArticError`.
 
 :func:`coverage_report` says what the chosen views leave out: which regions of the image
 (a grid of :data:`COVERAGE_GRID` cells) no board corner reached, the spread of the
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 import logging
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -40,9 +41,13 @@ TILT_DEG = 15.0
 #: Fewer views tilted each way than this is warned about.
 MIN_TILTED_VIEWS = 2
 #: A view whose RMS error is above this many times the median, and above
-#: :data:`BAD_VIEW_MIN_PX`, is named in a warning.
+#: :data:`BAD_VIEW_MIN_PX`, is left out of the calibration (which is then fitted again
+#: without it, at most :data:`MAX_REJECTION_ROUNDS` times) and named in a warning.
 BAD_VIEW_FACTOR = 3.0
 BAD_VIEW_MIN_PX = 0.5
+MAX_REJECTION_ROUNDS = 3
+#: Views are left out only while at least this many remain.
+MIN_VIEWS_KEPT = 8
 #: Frames of a video examined for the board, at most (evenly spaced).
 MAX_VIDEO_FRAMES = 400
 #: Stopping rule of ``cv2.fisheye.calibrate`` (its default, 100 iterations or a change
@@ -69,6 +74,9 @@ class CalibrationResult:
         Frame indices of the used views.
     report : CoverageReport
         What the used views cover, their tilts and per-view errors, and the warnings.
+    left_out : list of int
+        Frame indices of the chosen views left out because they fitted much worse than
+        the rest (:data:`BAD_VIEW_FACTOR`).
     """
 
     intrinsics: CameraIntrinsics
@@ -77,6 +85,7 @@ class CalibrationResult:
     n_candidates: int
     frames: list[int]
     report: CoverageReport
+    left_out: list[int] = field(default_factory=list)
 
 
 @dataclass
@@ -256,12 +265,26 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
             f"in {len(cands)} view(s) with at least {min_corners} corners; need {min_views}. "
             "Check --squares, --dict and the sizes, or add views")
     chosen = _spread_views(cands, size, config.max_views)
-    obj = [cands[k][1] for k in chosen]
-    img = [cands[k][2] for k in chosen]
-    if config.fisheye:
-        rms, K, D, rvecs, tvecs = _calibrate_fisheye(obj, img, size, source)
-    else:
-        rms, K, D, rvecs, tvecs = cv2.calibrateCameraExtended(obj, img, size, None, None)[:5]
+    left_out: list[tuple[int, float, float]] = []  # (frame, its RMS px, the median's)
+    for _ in range(MAX_REJECTION_ROUNDS + 1):
+        obj = [cands[k][1] for k in chosen]
+        img = [cands[k][2] for k in chosen]
+        if config.fisheye:
+            rms, K, D, rvecs, tvecs = _calibrate_fisheye(obj, img, size, source)
+        else:
+            rms, K, D, rvecs, tvecs = cv2.calibrateCameraExtended(obj, img, size, None,
+                                                                  None)[:5]
+        trial = CameraIntrinsics(K, D.reshape(-1), size[0], size[1],
+                                 model="fisheye" if config.fisheye else "pinhole")
+        view_rms = np.array([_view_rms(trial, o, p, rv, tv)
+                             for o, p, rv, tv in zip(obj, img, rvecs, tvecs, strict=True)])
+        med = float(np.median(view_rms))
+        bad = view_rms > max(BAD_VIEW_FACTOR * med, BAD_VIEW_MIN_PX)
+        if not bad.any() or len(chosen) - int(bad.sum()) < max(min_views, MIN_VIEWS_KEPT):
+            break
+        left_out += [(cands[k][0], float(e), med) for k, e, b in zip(chosen, view_rms, bad,
+                                                                     strict=True) if b]
+        chosen = [k for k, b in zip(chosen, bad, strict=True) if not b]
     rms = float(rms)
     log.info("calibration: %d views, RMS %.3f px", len(chosen), rms)
     if not np.isfinite(rms) or rms > config.max_rms_px:
@@ -274,7 +297,21 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
                             model="fisheye" if config.fisheye else "pinhole")
     used = [cands[k][0] for k in chosen]
     report = coverage_report(intr, obj, img, rvecs, tvecs, used)
-    return CalibrationResult(intr, rms, len(chosen), len(cands), used, report)
+    if left_out:
+        report.warnings.append(
+            "views fitting much worse than the rest left out of the calibration (blurred, "
+            "or a bent board?): " + ", ".join(f"frame {f} {e:.2f} px" for f, e, _ in left_out)
+            + f" against a median {left_out[0][2]:.2f} px")
+    return CalibrationResult(intr, rms, len(chosen), len(cands), used, report,
+                             [f for f, _, _ in left_out])
+
+
+def _view_rms(intr: CameraIntrinsics, obj: np.ndarray, img: np.ndarray, rvec: np.ndarray,
+              tvec: np.ndarray) -> float:
+    """RMS distance (pixels) between a view's corners ``img`` (n, 2) and the projection of
+    its board points ``obj`` (n, 3) [m] from its pose (rvec, tvec)."""
+    err = np.linalg.norm(_project(intr, obj, rvec, tvec) - img.reshape(-1, 2), axis=1)
+    return float(np.sqrt(np.mean(err ** 2)))
 
 
 def _project(intr: CameraIntrinsics, obj: np.ndarray, rvec: np.ndarray,

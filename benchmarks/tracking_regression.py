@@ -6,8 +6,8 @@ as ``shipped_accuracy.py`` does) on:
 
 - ``shipped``: the six shipped videos (``videos/``; truth ``tracks_gt.csv``);
 - ``validation``: the independent renderer's four videos (``--validation``, by default
-  ``tests/data/validation_renders`` or ``../shared/data/validation_renders``; skipped
-  when absent), truth ``NAME.truth.csv`` (its visible rows);
+  ``../shared/data/validation_renders``, else those of ``tests/data/validation_renders``;
+  skipped when absent), truth ``NAME.truth.csv`` (its visible rows);
 - ``seeded``: ``--seeds`` clips of :mod:`vision_artic.render.conditions` (distance,
   view angle, marker side, lens distortion, defocus and motion blur, noise, x264 at
   crf 18-33 or ``mp4v``, motion; 30 frames at 960x540), and the garage-like clips
@@ -142,22 +142,21 @@ def shipped_inputs(names) -> list[Input]:
     return out
 
 
-def validation_dir(given: str | None) -> Path | None:
-    for d in ([Path(given)] if given else
-              [DATA / "validation_renders", REPO.parent / "shared" / "data" /
-               "validation_renders", REPO.parents[1] / "shared" / "data" /
-               "validation_renders"]):
-        if (d / "camera.yaml").exists():
-            return d
-    return None
+def validation_dirs(given: str | None) -> list[Path]:
+    """Folders that may hold validation renders, in the order they are looked in."""
+    if given:
+        return [Path(given)]
+    shared = [REPO.parent / "shared" / "data" / "validation_renders",
+              REPO.parents[1] / "shared" / "data" / "validation_renders"]
+    return [d for d in shared + [DATA / "validation_renders"] if (d / "camera.yaml").exists()]
 
 
-def validation_inputs(folder: Path | None, names) -> list[Input]:
-    if folder is None:
-        return []
+def validation_inputs(folders: list[Path], names) -> list[Input]:
+    """Each of ``names`` from the first of ``folders`` that holds it."""
     out = []
     for name in names:
-        if not (folder / f"{name}.mp4").exists():
+        folder = next((d for d in folders if (d / f"{name}.mp4").exists()), None)
+        if folder is None:
             continue
         info = json.loads((folder / f"{name}.truth.json").read_text())
         truth = read_tracks(folder / f"{name}.truth.csv")
@@ -499,6 +498,8 @@ def main() -> int:
                     help="where the seeded clips are rendered once and kept")
     ap.add_argument("--validation", default=None, help="the validation renders' folder")
     ap.add_argument("--no-apriltag", action="store_true", help="skip AprilTag 3")
+    ap.add_argument("--only", default=None,
+                    help="only the inputs whose name matches this regular expression")
     ap.add_argument("--ours", default="",
                     help="the working tree with other settings than its defaults, e.g. "
                          "'smoothing=cv' or 'refinement=pattern,sigma_px=0.2' (TrackConfig "
@@ -510,10 +511,12 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as t:
         tmp = Path(t)
         inputs = (shipped_inputs(SHIPPED[:2] if quick else SHIPPED)
-                  + validation_inputs(validation_dir(args.validation),
+                  + validation_inputs(validation_dirs(args.validation),
                                       VALIDATION[:2] if quick else VALIDATION)
                   + seeded_inputs(seeds, 1 if quick else 3, Path(args.workdir))
                   + real_inputs(tmp))
+        if args.only:
+            inputs = [i for i in inputs if re.search(args.only, i.name)]
         base_code = export_tree(args.baseline)
         print(f"tracking {len(inputs)} inputs with the baseline", file=sys.stderr, flush=True)
         base = run_tree(base_code, inputs, tmp)

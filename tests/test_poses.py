@@ -14,6 +14,7 @@ from vision_artic.tracking.poses import (
     corner_noise,
     estimate_pose,
     is_valid_pose,
+    repeated_views,
     resolve_ambiguity,
     smooth_track,
 )
@@ -265,3 +266,51 @@ def test_head_on_crossing_passes_through_with_sharp_corners():
             flipped[prior].append(_flips(chosen, gt, thr_deg=10.0))
     assert sum(flipped[NOISE_PRIOR_OBS]) == 0, flipped
     assert sum(flipped[np.inf]) > 0, flipped
+
+
+def test_still_marker_does_not_follow_stretches_of_repeated_errors():
+    """A still marker 2.5 m away, 7 degrees off head-on: its corners are the same in every
+    frame of a stretch (the same pixels: on a still marker the sampling, blur and codec
+    errors repeat), and the stretches' errors lean towards the mirrored solution by
+    different amounts, in three of eight more than halfway (the mirrored solution fits
+    those 30 frames better), in all eight together less. Counted frame by frame as
+    independent evidence, 30 repeats of one error outweighed the continuity and the
+    track followed the mirror through those stretches and the weaker ones between
+    (150 of the 240 frames; the failure of the validation slider's frame marker);
+    counted once per distinct view (repeated_views), the track stays on the true
+    branch."""
+    from vision_artic.tracking.config import TrackConfig
+    from vision_artic.tracking.track import _Collector
+
+    rng = np.random.default_rng(3)
+    cam = camera_720p()
+    T = pose((0.05, -0.03, 2.5), (7.0, 0.0, 20.0))
+    true_uv = project(cam, T, marker_corners_3d(0.06))
+    first = estimate_pose(true_uv, 0.06, cam)
+    mirror = first.cam_T_marker[int(np.argmax(pose_errors(first.cam_T_marker,
+                                                           np.stack([T, T]))[1]))]
+    lean = project(cam, mirror, marker_corners_3d(0.06)) - true_uv  # towards the mirror
+    obs = _Collector()
+    for s, a in enumerate([0.2, 0.75, 0.3, 0.7, 0.1, 0.8, 0.25, 0.3]):
+        uv = true_uv + a * lean + rng.normal(0, 0.01, (4, 2))  # this stretch's error
+        for i in range(30 * s, 30 * s + 30):
+            corners = uv + rng.normal(0, 0.001, (4, 2))  # the same pixels, again
+            obs.add(i, i / 30, 5, estimate_pose(corners, 0.06, cam), corners)
+    tracks = obs.finish(TrackConfig(marker_size_m=0.06), "still", "video")
+    err = np.degrees(pose_errors(tracks.matrices(), np.broadcast_to(T, (len(tracks), 4, 4)))[1])
+    assert len(tracks) == 240
+    assert np.sum(err > 5.0) == 0, np.flatnonzero(err > 5.0)
+
+
+def test_repeated_views_counts_views_on_the_same_pixels():
+    """n views on the same pixels count n each, a view a pixel from all others 1, and
+    views a quarter of the radius apart count part of each other (the triangle)."""
+    quad = np.array([[100.0, 100.0], [140.0, 100.0], [140.0, 140.0], [100.0, 140.0]])
+    same = np.stack([quad] * 5 + [quad + 1.0])
+    assert repeated_views(same).tolist() == [5.0] * 5 + [1.0]
+    near = np.stack([quad, quad + 0.25 / np.sqrt(2)])  # 0.25 px apart (RMS)
+    w = repeated_views(near, radius_px=0.5)
+    assert np.allclose(w, 1.5)
+    assert repeated_views(np.zeros((0, 4, 2))).shape == (0,)
+    nan = np.stack([quad, np.full((4, 2), np.nan)])
+    assert repeated_views(nan).tolist() == [1.0, 1.0]

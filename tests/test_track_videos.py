@@ -133,3 +133,29 @@ def test_edge_fit_refits_quads_that_started_far():
     assert len(twice) >= 25 and np.median(start) > 1.0
     assert twice.max() < 0.4 and np.median(twice) < 0.2, (twice.max(), np.median(twice))
     assert once.max() > 0.8  # what the refit is for
+
+
+def test_validation_slider_frame_marker_stays_off_the_mirror(data_dir):
+    """The independent renderer's slider (tests/data/validation_renders: 8 cm markers
+    2.5 m away, mp4v): the frame's marker stands still about 7 degrees off head-on, its
+    two solutions 6-14 degrees apart and fitting within hundredths of a pixel of each
+    other. Its corner errors repeat in every frame; weighed frame by frame, stretches of
+    them led the track onto the mirrored solution (54 observations more than 10 degrees
+    off, 58 of the frame marker's 240 on the mirror); counted once per distinct view,
+    none. The panel's marker keeps its orientation noise (measured 2 single frames
+    10-12 degrees off, both solutions as far)."""
+    folder = data_dir / "validation_renders"
+    if not (folder / "slider.mp4").is_file():
+        pytest.skip("validation render not in the test data")
+    info = json.loads((folder / "slider.truth.json").read_text())
+    config = TrackConfig(dictionary=info["dictionary"], marker_size_m=info["marker_size"])
+    tracks = track_video(folder / "slider.mp4", read_calibration(folder / "camera.yaml"),
+                         config, progress=False)
+    gt = read_tracks(folder / "slider.truth.csv")
+    e, g, ig, ie = _matched(tracks, gt, 79)
+    assert len(ie) >= 230
+    _, dr = pose_errors(e.matrices()[ie], g.matrices()[ig])
+    assert np.degrees(dr).max() < 6.0, np.degrees(dr).max()
+    e, g, ig, ie = _matched(tracks, gt, 80)
+    _, dr = pose_errors(e.matrices()[ie], g.matrices()[ig])
+    assert np.sum(np.degrees(dr) > 10.0) <= 3

@@ -6,9 +6,12 @@ both with their reprojection errors; :func:`resolve_ambiguity` picks one per
 observation along a marker's track by dynamic programming (Viterbi over the two
 choices): each choice costs its reprojection error, weighed by the corner noise of
 the observation (:func:`corner_noise`: larger while the marker moves in the image,
-as motion blur biases corners), each step between consecutive observations costs the
-rotation change. Where the reprojection errors clearly differ the unary term decides;
-where they are ambiguous the track's continuity does.
+as motion blur biases corners) and by how often the same view repeats
+(:func:`repeated_views`: a still marker's corner errors are the same error in every
+frame, one piece of evidence however many frames show it), each step between
+consecutive observations costs the rotation change. Where the reprojection errors
+clearly differ the unary term decides; where they are ambiguous the track's continuity
+does.
 :func:`smooth_track` is an optional two-sided smoother on SE(3) (a local quadratic fit
 over a window of frames: no lag) that restarts at gaps and jumps, so it never smooths
 across a flip.
@@ -39,6 +42,12 @@ from vision_artic.geometry import marker_corners, rotation_angle, transform_poin
 #: solution: 12 at 10, 8 at 80, 10 with the floor (near head-on, 4 degrees off the
 #: line of sight, the mirrored solution of the rendered cabinet fits better).
 NOISE_PRIOR_OBS = 10.0
+#: RMS corner distance (pixels) from which two views of a marker have independent corner
+#: errors (:func:`repeated_views`). The corner errors' correlation between two views of
+#: a track against their corner distance, on the regression benchmark's seeded renders
+#: (33 clips, x264 and mp4v): 0.80 within 0.25 px, 0.44 at 0.25-0.5 px, then 0.2-0.4 at
+#: any distance (a bias common to the whole track, which moves both solutions alike).
+SAME_VIEW_PX = 0.5
 
 
 @dataclass
@@ -199,6 +208,43 @@ def corner_noise(frames: np.ndarray, corners: np.ndarray, sigma_px: float = 0.1,
     return np.sqrt(sigma_px ** 2 + (sigma_blur * speed) ** 2)
 
 
+def repeated_views(corners: np.ndarray, radius_px: float = SAME_VIEW_PX) -> np.ndarray:
+    """How many times each observation of one marker track saw the same corner errors.
+
+    A marker seen again on (nearly) the same pixels has (nearly) the same corner errors
+    (pixel sampling, blur, the codec's blocks: on a still marker they repeat exactly),
+    so its views are not independent evidence. For each observation, the sum over the
+    track's observations (itself included) of ``max(0, 1 - d / radius_px)``, ``d`` the
+    RMS distance between their corners: 1 for a view seen once, ``n`` for ``n`` views
+    on the same pixels. (The triangle is taken as the mean of four hard counts, at
+    radii of 1/8, 3/8, 5/8 and 7/8 of ``radius_px``.)
+
+    Parameters
+    ----------
+    corners : ndarray of shape (k, 4, 2)
+        Image corners of each observation, pixels.
+    radius_px : float
+        RMS corner distance from which views count as independent, pixels.
+
+    Returns
+    -------
+    ndarray of shape (k,), float
+        At least 1 each.
+    """
+    from scipy.spatial import cKDTree
+
+    flat = np.asarray(corners, dtype=np.float64).reshape(-1, 8)
+    out = np.ones(len(flat))
+    ok = np.all(np.isfinite(flat), axis=1)
+    if ok.sum() > 1:
+        tree = cKDTree(flat[ok])
+        # RMS over the four corners below r <=> 8-d distance below 2 r
+        counts = [tree.query_ball_point(flat[ok], 2.0 * radius_px * t, return_length=True)
+                  for t in (0.125, 0.375, 0.625, 0.875)]
+        out[ok] = np.maximum(np.mean(counts, axis=0), 1.0)
+    return out
+
+
 def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np.ndarray,
                       sigma_px: float | np.ndarray = 0.1, sigma_rot_rad: float = 0.1,
                       max_gap_frames: int = 30) -> np.ndarray:
@@ -214,7 +260,8 @@ def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np
         Their RMS reprojection errors, pixels.
     sigma_px : float or ndarray of shape (k,)
         Corner noise, pixels, of every observation or of each (:func:`corner_noise`):
-        weighs the reprojection errors.
+        weighs the reprojection errors. The tracker passes ``corner_noise * sqrt(n)``,
+        ``n`` from :func:`repeated_views`, so that a view seen ``n`` times weighs as one.
     sigma_rot_rad : float
         Expected rotation change per frame, radians: weighs continuity.
     max_gap_frames : int

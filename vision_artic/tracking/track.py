@@ -36,6 +36,7 @@ from vision_artic.tracking.poses import (
     corner_noise,
     estimate_pose,
     is_valid_pose,
+    repeated_views,
     resolve_ambiguity,
     smooth_track,
 )
@@ -96,6 +97,10 @@ class _Collector:
             sigma = corner_noise(frame[idx], corners[idx], config.sigma_px,
                                  config.sigma_blur if kind == "video" else 0.0,
                                  config.max_gap_frames, reproj_err=err[idx, 0])
+            # a view repeated n times is one piece of evidence: each copy weighs 1 / n
+            # (counted per frame, stretches of a still marker's repeated corner errors
+            # outweighed the continuity and carried the track onto the mirrored branch)
+            sigma = sigma * np.sqrt(repeated_views(corners[idx]))
             choice = resolve_ambiguity(frame[idx], cand[idx], err[idx], sigma,
                                        config.sigma_rot_rad, config.max_gap_frames)
             Tm = cand[idx, choice]

@@ -100,6 +100,30 @@ def test_model_file_round_trip(yard_stick, tmp_path):
     _assert_close(model_to_dict(back), d)
 
 
+def test_read_model_restores_parametric_links_from_params(yard_stick, tmp_path, monkeypatch):
+    """Every parametric link comes back from its ``params``, not refitted: its forward
+    poses identical to 1e-12 and its latent values too; no fit runs."""
+    from vision_artic.learning.models.base import LinkModel
+
+    _, _, model = yard_stick
+    path = tmp_path / "m.json"
+    write_model(path, model)
+    assert all(not lk.model.nonparametric for lk in model.links)
+
+    def no_fit(self, *a, **k):
+        raise AssertionError(f"{type(self).__name__} refitted")
+
+    monkeypatch.setattr(LinkModel, "fit", no_fit)
+    back = read_model(path)
+    for a, b in zip(model.links, back.links, strict=True):
+        assert type(a.model) is type(b.model)
+        q = a.sample_grid()[0]
+        np.testing.assert_allclose(b.model.forward(q), a.model.forward(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.model.project(a.fit_poses), a.model.project(a.fit_poses),
+                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(b.latent_range, a.latent_range, rtol=1e-8)
+
+
 def _assert_close(a, b, where="model"):
     """Equal JSON values, numbers within 1e-6."""
     if isinstance(a, dict):

@@ -80,16 +80,20 @@ def test_cost_components():
 
 
 def test_candidates_and_failures():
-    specs = candidate_specs(SelectionConfig())
+    specs = candidate_specs(SelectionConfig(candidates=("rigid", "prismatic", "rotational",
+                                                        "lle_gp")))
     assert specs == [("rigid", 0), ("prismatic", 1), ("rotational", 1), ("lle_gp", 1),
                      ("lle_gp", 2)]
     assert candidate_specs(SelectionConfig(max_dof=0)) == [("rigid", 0)]
-    assert ("lle_gp", 3) in candidate_specs(SelectionConfig(max_dof=3, lle_gp_dofs=(1, 2, 3)))
+    assert ("lle_gp", 3) in candidate_specs(SelectionConfig(family_dofs={"lle_gp": (1, 2, 3)}))
+    assert ("lle_gp", 3) not in candidate_specs(SelectionConfig(
+        max_dof=2, family_dofs={"lle_gp": (1, 2, 3)}))
     # 6 observations: LLE/GP cannot be fitted on 3 training samples: skipped, not fatal
     T, _ = _first_link("cabinet", n=6)
     r = select_model(T, SelectionConfig(**FAST))
     failed = {(c.type, c.dof) for c in r.candidates if not c.ok}
-    assert ("lle_gp", 2) in failed and all(c.failed for c in r.candidates if not c.ok)
+    assert ("lle_gp", 2) in failed and all(c.failed or c.pruned for c in r.candidates
+                                           if not c.ok)
     assert r.best is not None and r.best.type in ("rigid", "prismatic", "rotational")
     assert list(evenly_spaced(10, 4)) == [0, 3, 6, 9]
     assert np.array_equal(evenly_spaced(3, 5), np.arange(3))
@@ -135,16 +139,17 @@ def test_pruning_is_exact_and_recorded():
     (dict(max_dof=-1), "max_dof must be"),
     (dict(max_gp_samples=0), "max_gp_samples must be"),
     (dict(cv_gp_restarts=-1), "cv_gp_restarts must be"),
-    (dict(candidates=("rigid", "helical")), "unknown candidate model 'helical'"),
+    (dict(candidates=("rigid", "screw")), "unknown candidate model 'screw'"),
     (dict(candidates=()), "candidates must name"),
-    (dict(lle_gp_dofs=(1, 4)), "lle_gp_dofs must be of"),
+    (dict(family_dofs={"lle_gp": (1, 4)}), "family_dofs of lle_gp must be of"),
+    (dict(family_dofs={"screw": (1,)}), "family_dofs names an unknown model 'screw'"),
 ])
 def test_config_validate_names_the_bad_value(kw, match):
     from vision_artic.errors import VisionArticError
 
     SelectionConfig().validate()
     SelectionConfig(likelihood="mc", cv_gp_restarts=None, max_dof=3,
-                    lle_gp_dofs=(1, 2, 3)).validate()
+                    family_dofs={"lle_gp": (1, 2, 3)}).validate()
     with pytest.raises(VisionArticError, match=match):
         SelectionConfig(**kw).validate()
 

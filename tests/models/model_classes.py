@@ -1,6 +1,7 @@
 """Model classes under test and synthetic ground truth shared by the model tests.
 
-``MODEL_CLASSES`` lists every link-model class with its constructor keywords.
+``MODEL_CLASSES`` lists every registered link-model class (of ``LINK_MODELS``) with its
+constructor keywords.
 """
 
 from __future__ import annotations
@@ -10,18 +11,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from vision_artic.geometry import make_transforms
-from vision_artic.learning.models.lle_gp import LleGpLink
-from vision_artic.learning.models.prismatic import PrismaticLink
-from vision_artic.learning.models.rigid import RigidLink
-from vision_artic.learning.models.rotational import RotationalLink
+from vision_artic.learning.models import LINK_MODELS
 
-#: (class, extra constructor keywords) of every model, as pytest params.
-MODEL_CLASSES = [
-    pytest.param(RigidLink, {}, id="rigid"),
-    pytest.param(PrismaticLink, {}, id="prismatic"),
-    pytest.param(RotationalLink, {}, id="rotational"),
-    pytest.param(LleGpLink, {"n_components": 1}, id="lle_gp"),
-]
+#: (class, extra constructor keywords) of every registered family, as pytest params:
+#: generated from LINK_MODELS, so a new family gets every contract test.
+MODEL_CLASSES = [pytest.param(cls, {}, id=t) for t, cls in LINK_MODELS.items()]
 
 
 def random_rotation(rng: np.random.Generator) -> Rotation:

@@ -14,7 +14,7 @@ from sklearn.base import clone
 from sklearn.exceptions import NotFittedError
 
 from tests.models.model_classes import MODEL_CLASSES, add_noise, make_hinge, position_only
-from vision_artic.learning.models import PrismaticLink, RotationalLink
+from vision_artic.learning.models import LINK_MODELS, LinkModel, PrismaticLink, RotationalLink
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,7 @@ def test_fit_and_shapes(cls, kw, poses, pos_only):
     m = _model(cls, kw, position_only=pos_only)
     assert m.fit(T) is m
     d = m.n_dof
-    assert m.type_name in ("rigid", "prismatic", "rotational", "lle_gp")
+    assert LINK_MODELS.get(m.type_name) is cls
     assert m.n_train_ == len(T)
     assert isinstance(m.n_params_, int | np.integer) and m.n_params_ > 0
     assert m.latent_range_.shape == (d, 2)
@@ -155,3 +155,89 @@ def test_ransac_settings_are_parameters(cls, kw, poses):
     a, b = clone(m).fit(poses), clone(m).fit(poses)
     np.testing.assert_array_equal(a.forward(a.project(poses)), b.forward(b.project(poses)))
     assert np.array_equal(a.inlier_mask_, b.inlier_mask_) and a.inlier_mask_.any()
+
+
+def joint_chain_poses(joints, values: np.ndarray) -> np.ndarray:
+    """``parent_T_child`` (n, 4, 4) of a family's URDF joints at joint values (n, k)
+    (``LinkModel.urdf_values``): each joint's origin, then its motion by its value (its
+    ``latent_index`` column, or its ``mimic`` of an earlier joint's value), chained
+    parent to child."""
+    from vision_artic.geometry import make_transforms, rot_about
+
+    n = len(values)
+    T = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+    seen = {}
+    for j in joints:
+        if j.mimic is not None:
+            other, mult, offset = j.mimic
+            v = mult * seen[other] + offset
+        else:
+            v = values[:, j.latent_index] if j.type != "fixed" else np.zeros(n)
+        seen[j.name] = v
+        if j.type in ("revolute", "continuous"):
+            a = j.axis / np.linalg.norm(j.axis)
+            M = make_transforms(rot_about(a, v), np.zeros((n, 3)))
+        elif j.type == "prismatic":
+            a = j.axis / np.linalg.norm(j.axis)
+            M = make_transforms(None, v[:, None] * a)
+        else:
+            assert j.type == "fixed", j.type
+            M = np.broadcast_to(np.eye(4), (n, 4, 4))
+        T = T @ j.origin @ M
+    return T
+
+
+@pytest.mark.parametrize("cls,kw", MODEL_CLASSES)
+def test_family_hooks(cls, kw, poses):
+    """The hooks every family answers: restored from its params (forward poses identical
+    to 1e-12), its URDF joints reproduce its poses, its drawing and colour, its simulator
+    joint (identity at q = 0), its candidate dimensions."""
+    from vision_artic.learning.models.selection import SelectionConfig
+
+    m = _model(cls, kw).fit(poses)
+    d = m.n_dof
+    q = m.sample(9, random_state=1)[0]
+    params = json.loads(json.dumps(m.params_dict()))
+    r = cls.from_params(params, m.latent_range_, m.n_train_, init=m.get_params(deep=False))
+    if r is None:
+        assert cls.nonparametric, "a parametric family restores itself from its params"
+    else:
+        assert type(r) is cls and r.get_params() == m.get_params()
+        np.testing.assert_allclose(r.forward(q), m.forward(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r.project(poses), m.project(poses), rtol=0, atol=1e-9)
+        assert r.effective_n_params() == m.effective_n_params()
+    joints = m.urdf_joints("a__b", "a", "b")
+    if joints is not None:
+        assert joints[0].parent == "a" and joints[-1].child == "b"
+        np.testing.assert_allclose(joint_chain_poses(joints, m.urdf_values(q)), m.forward(q),
+                                   atol=1e-9)
+    drawn = m.drawing(poses[:, :3, 3])
+    assert set(drawn) <= {"axis", "centre", "anchor"}
+    assert all(np.all(np.isfinite(v)) for v in drawn.values())
+    assert len(cls.cost_colour(cls.dofs[0])) == 4
+    assert len(cls.latent_units) >= max(cls.dofs)
+    try:
+        M = cls.sim_motion(np.zeros((3, d)), np.array([0.0, 0.0, 1.0]), np.zeros(3),
+                           {"pitch": 0.01})
+    except NotImplementedError:
+        pass
+    else:
+        np.testing.assert_allclose(M, np.broadcast_to(np.eye(4), (3, 4, 4)), atol=1e-12)
+    dofs = cls.candidate_dofs(SelectionConfig())
+    assert set(dofs) <= set(cls.dofs)
+    if cls.needs_orientation:
+        assert cls.candidate_dofs(SelectionConfig(position_only=True)) == ()
+
+
+#: The contract checks of one family (class, keywords, poses), for a family defined in
+#: another test (a toy) to run them all.
+CONTRACT_CHECKS = [test_clone_and_get_params_round_trip, test_not_fitted_errors,
+                   test_fit_is_deterministic_and_leaves_input_alone,
+                   test_too_few_observations_is_a_value_error,
+                   test_class_facts_and_params_validation, test_family_hooks]
+
+
+def test_registry_is_every_family_once_in_rank_order():
+    ranks = [cls.rank for cls in LINK_MODELS.values()]
+    assert ranks == sorted(ranks) and list(LINK_MODELS)[0] == "rigid"
+    assert all(issubclass(c, LinkModel) and c.type_name == t for t, c in LINK_MODELS.items())

@@ -3,6 +3,7 @@ alone, the model selection builds it, scores it and can select it."""
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Iterator, Mapping
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from tests.models.model_classes import add_noise
+from tests.models.test_model_api import CONTRACT_CHECKS
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import check_transforms, make_transforms
 from vision_artic.learning.models import LINK_MODELS, LinkModel, register_link_model
@@ -30,7 +32,7 @@ def _screw(q: np.ndarray, pitch: float) -> np.ndarray:
     return make_transforms(rot, np.column_stack([np.zeros((len(q), 2)), pitch * q]))
 
 
-class ToyScrewLink(LinkModel):
+class ToyScrewLink(LinkModel, register=False):
     """Toy family: the child screws about the parent's z axis through its origin.
 
     ``parent_T_child(q) = screw(q) @ parent_T_zero_``, q [rad], with the pitch [m/rad]
@@ -41,6 +43,7 @@ class ToyScrewLink(LinkModel):
     type_name = "toy_screw"
     n_dof = 1
     dofs = (1,)
+    latent_units = ("rad",)
 
     def min_samples(self) -> int:
         return 2
@@ -66,7 +69,18 @@ class ToyScrewLink(LinkModel):
 
     def params_dict(self) -> dict:
         self._check_fitted()
-        return {"pitch": self.pitch_, "zero_translation": self.parent_T_zero_[:3, 3].tolist()}
+        return {"pitch": self.pitch_, "zero_translation": self.parent_T_zero_[:3, 3].tolist(),
+                "zero_quat_xyzw": Rotation.from_matrix(self.parent_T_zero_[:3, :3]).as_quat(
+                ).tolist()}
+
+    @classmethod
+    def from_params(cls, params, latent_range, n_train, *, init):
+        m = cls(**init)
+        m.pitch_ = float(params["pitch"])
+        m.parent_T_zero_ = make_transforms(Rotation.from_quat(params["zero_quat_xyzw"]),
+                                           np.asarray(params["zero_translation"]))
+        m.parent_T_zero_ = m.parent_T_zero_.reshape(4, 4)
+        return m._restored(latent_range, n_train, 7)
 
     @classmethod
     def validate_params(cls, params: Mapping) -> None:
@@ -97,7 +111,9 @@ def test_a_registered_class_is_a_candidate_that_can_win(toy_registered):
     config = SelectionConfig()
     assert ("toy_screw", 1) in candidate_specs(config)
     assert isinstance(make_model("toy_screw", 1, config), ToyScrewLink)
-    r = select_model(T, config)
+    # (the shipped screw family, which would fit it as well, left out)
+    r = select_model(T, SelectionConfig(candidates=tuple(t for t in LINK_MODELS
+                                                         if t != "helical")))
     toy = next(c for c in r.candidates if c.type == "toy_screw")
     assert toy.ok and np.isfinite(toy.cost) and toy.n_params == 7
     # a hinge cannot advance along its axis: the screw explains the data far better
@@ -117,3 +133,21 @@ def test_unregistered_again_it_is_gone():
     assert all(t != "toy_screw" for t, _ in candidate_specs(SelectionConfig()))
     with pytest.raises(VisionArticError, match="unknown candidate model 'toy_screw'"):
         SelectionConfig(candidates=("rigid", "toy_screw")).validate()
+
+
+@pytest.mark.parametrize("check", CONTRACT_CHECKS, ids=lambda f: f.__name__)
+def test_the_toy_family_gets_every_contract_check(check, toy_registered):
+    args = {"cls": toy_registered, "kw": {}, "poses": _screw_poses(60)}
+    check(**{k: args[k] for k in inspect.signature(check).parameters})
+
+
+def test_a_subclass_defining_its_type_name_registers_itself():
+    class Defined(ToyScrewLink):
+        type_name = "toy_defined"
+
+    try:
+        assert LINK_MODELS["toy_defined"] is Defined
+        assert ("toy_defined", 1) in candidate_specs(SelectionConfig())
+    finally:
+        LINK_MODELS.pop("toy_defined", None)
+    assert "toy_defined" not in LINK_MODELS

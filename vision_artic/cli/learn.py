@@ -93,8 +93,8 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
     s.add_argument(OPTION_OF["repeats"], type=int, help="CV repetitions")
     s.add_argument(OPTION_OF["seed"], type=int, help="seed of the folds")
     s.add_argument(OPTION_OF["max_dof"], type=int,
-                   help="largest latent dimension of a candidate (up to the largest a "
-                        "link-model family offers: 3 adds a 3-DOF LLE/GP)")
+                   help="largest latent dimension of a candidate (default 3: up to a "
+                        "ball joint)")
     s.add_argument("--structure", choices=("graph", "tree"), default="graph",
                    help="graph: the minimum spanning tree, then loop-closing links added "
                         "while the whole graph's held-out cost falls (closed chains, the "
@@ -120,8 +120,6 @@ def learn_config_from_args(args: argparse.Namespace) -> LearnConfig:
         if given["max_dof"] not in dofs:
             raise VisionArticError(f"{OPTION_OF['max_dof']} must be one of "
                                    f"{', '.join(map(str, dofs))}, got {given['max_dof']}")
-        given["lle_gp_dofs"] = tuple(d for d in LINK_MODELS["lle_gp"].dofs
-                                     if d <= given["max_dof"])
     config = LearnConfig(selection=SelectionConfig(**given), n_jobs=args.n_jobs,
                          progress=getattr(args, "progress", None),
                          structure=getattr(args, "structure", "graph"))

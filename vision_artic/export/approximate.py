@@ -1,8 +1,9 @@
 """The URDF joint of a link URDF cannot express (a non-parametric LLE/GP link).
 
 The candidates are fitted, as the learner fits its own, on the observations the link's
-model was fitted on (``Link.fit_poses``, stored in MODEL.json under ``fit``): revolute
-and prismatic for a 1-DOF link, planar for a link of 2 or more DOF. A candidate explains
+model was fitted on (``Link.fit_poses``, stored in MODEL.json under ``fit``): for a
+1-DOF link the families that stand for a URDF joint (``urdf_approximation``: revolute
+for rotational, prismatic for prismatic), planar for a link of 2 or more DOF. A candidate explains
 the link when its mean position error and (with orientations) its mean orientation error
 on those observations are each within :data:`EXPLAINS_FACTOR` times the link's own mean
 held-out error (MODEL.json's ``error``; the model's own residuals on the observations
@@ -28,8 +29,16 @@ from vision_artic.learning.models.base import LinkModel
 EXPLAINS_FACTOR = 2.0
 #: Smallest own error a ratio is taken against (metres or radians): a noise-free link.
 _MIN_OWN_ERROR = 1e-6
-#: URDF joint type -> the link-model family fitted for it (planar: PlanarJoint).
-_FAMILIES = {"revolute": "rotational", "prismatic": "prismatic"}
+
+
+def _stand_ins(dof: int) -> dict[str, str]:
+    """URDF joint type -> the 1-DOF link-model family fitted for it (its
+    ``urdf_approximation``), for a link of ``dof`` latent dimensions; planar
+    (:class:`PlanarJoint`) for 2 or more."""
+    if dof != 1:
+        return {"planar": "planar"}
+    return {cls.urdf_approximation: t for t, cls in LINK_MODELS.items()
+            if cls.urdf_approximation and cls.dofs == (1,)}
 
 
 @dataclass(frozen=True)
@@ -61,7 +70,7 @@ def approximate_link(link: Link) -> Approximation:
     position_only = bool(link.model.position_only)
     own = _own_errors(link)
     candidates = []
-    for joint_type in (("revolute", "prismatic") if link.dof == 1 else ("planar",)):
+    for joint_type in _stand_ins(link.dof):
         model = _fit(joint_type, link, T)
         err = _mean_errors(model, T, position_only)
         candidates.append((_ratio(err, own), joint_type, model, err))
@@ -86,7 +95,7 @@ def _fit(joint_type: str, link: Link, T: np.ndarray) -> LinkModel | PlanarJoint:
     if joint_type == "planar":
         return PlanarJoint.fit(T)
     m = link.model
-    model = LINK_MODELS[_FAMILIES[joint_type]](
+    model = LINK_MODELS[_stand_ins(1)[joint_type]](
         sigma_position=m.sigma_position, sigma_orientation=m.sigma_orientation,
         outlier_ratio=m.outlier_ratio, position_only=m.position_only)
     with np.errstate(all="ignore"):

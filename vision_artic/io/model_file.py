@@ -6,8 +6,9 @@ Besides the contract's keys each link carries the project's own: ``n`` (common f
 ``likelihood``, ``samples`` (``q``: the latent values of
 :func:`vision_artic.learning.kinematics.latent_grid` over the range, 25 for 1-DOF, a
 7 x 7 grid for 2-DOF; ``poses``: their ``parent_T_child`` as [tx, ty, tz, qx, qy, qz,
-qw]), ``fit`` (``poses``: the observations the final model was fitted on, so that
-:func:`read_model` rebuilds every model deterministically, without pickles) and
+qw]), ``fit`` (``poses``: the observations the final model was fitted on: :func:`read_model`
+restores the parametric models from ``params`` and refits the non-parametric ones on
+them, deterministically, without pickles) and
 ``hyper_params`` (the model's constructor arguments beyond the four above, as
 ``get_params()`` gives them: RANSAC sizes and seeds, the GP's restarts...; lists stand
 for tuples; a file without them rebuilds the models with the learner's defaults). A part
@@ -194,15 +195,17 @@ def read_model_dict(path: str | os.PathLike) -> dict:
 
 
 def read_model(path: str | os.PathLike) -> KinematicModel:
-    """Read MODEL.json and rebuild the KinematicModel (models refitted on the stored
-    ``fit`` poses; no pickles)."""
+    """Read MODEL.json and rebuild the KinematicModel: each parametric link restored from
+    its ``params`` (:meth:`LinkModel.from_params`), the others refitted on the stored
+    ``fit`` poses; no pickles."""
     return model_from_dict(read_model_dict(path), source=str(path))
 
 
 def model_from_dict(d: Mapping, source: str = "<model>") -> KinematicModel:
-    """Rebuild a KinematicModel from a validated MODEL.json dict: each link model is
-    refitted, deterministically, on the observations stored under ``fit``; ``source``
-    names the file in error messages."""
+    """Rebuild a KinematicModel from a validated MODEL.json dict: each link model its
+    family can restore from ``params`` is restored exactly (its ``range`` as written, to
+    9 digits), the others (LLE/GP) refitted, deterministically, on the observations
+    stored under ``fit``; ``source`` names the file in error messages."""
     seed = int(d.get("settings", {}).get("seed", 0))
     links = [_link_from_dict(ld, i, seed, source) for i, ld in enumerate(d["links"])]
     return KinematicModel(parts=[p["id"] for p in d["parts"]],
@@ -223,13 +226,19 @@ def _link_from_dict(ld: Mapping, i: int, seed: int, source: str) -> Link:
                           sigma_orientation=ld.get("sigma_orientation", 0.05),
                           outlier_ratio=ld.get("outlier_ratio", 0.05),
                           position_only=bool(ld.get("position_only", False)), seed=seed)
-    model = LINK_MODELS[ld["type"]].from_config(int(ld["dof"]), cfg)
+    cls = LINK_MODELS[ld["type"]]
+    model = cls.from_config(int(ld["dof"]), cfg)
     if "hyper_params" in ld:
         model.set_params(**{k: tuple(v) if isinstance(v, list) else v
                             for k, v in ld["hyper_params"].items()})
     T = poses_from_rows(ld["fit"]["poses"])
-    with np.errstate(all="ignore"):
-        model.fit(T)
+    restored = cls.from_params(ld["params"], np.asarray(ld["range"], dtype=np.float64),
+                               len(T), init=model.get_params(deep=False))
+    if restored is not None:
+        model = restored
+    else:
+        with np.errstate(all="ignore"):
+            model.fit(T)
     return Link(parent=ld["parent"], child=ld["child"], model=model,
                 cost=_number(ld.get("cost")), error=dict(ld.get("error", {})),
                 candidates=[candidate_from_dict(c) for c in ld.get("candidates", [])],

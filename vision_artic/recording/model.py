@@ -20,7 +20,7 @@ from vision_artic.learning.kinematics import KinematicModel, Link
 from vision_artic.learning.models import LINK_MODELS
 from vision_artic.recording import schema
 from vision_artic.recording.stream import Clock
-from vision_artic.recording.style import COST_COLOURS, GHOST_AXIS_M, part_colours, part_label
+from vision_artic.recording.style import GHOST_AXIS_M, part_colours, part_label
 from vision_artic.report import model_markdown
 
 #: Samples of a 1-DOF link's path (its child origin over the latent range).
@@ -34,9 +34,9 @@ def link_drawings(link: Link, observed: np.ndarray | None = None) -> dict[str, A
 
     Ghost poses are the model's ``forward`` over the latent grid of its range
     (:meth:`Link.sample_grid`). A 1-DOF link adds its ``path``: the child origin over the
-    latent range (a hinge's arc, a slide's stroke, an LLE/GP curve). A model whose
-    ``params`` hold an ``axis`` (the contract's joint axis, parent frame) adds it as an
-    arrow: through ``center`` when the params give one (a hinge), else along the path.
+    latent range (a hinge's arc, a slide's stroke, a screw's helix, an LLE/GP curve).
+    The family adds what its :meth:`LinkModel.drawing` gives: an ``axis`` arrow (a
+    hinge's or a screw's line, a slide's direction), a ``centre`` point (a ball joint).
 
     Parameters
     ----------
@@ -48,7 +48,8 @@ def link_drawings(link: Link, observed: np.ndarray | None = None) -> dict[str, A
     Returns
     -------
     dict of str to rerun archetype
-        Keys among ``ghosts``, ``ghost_origins``, ``path``, ``axis``, ``label``.
+        Keys among ``ghosts``, ``ghost_origins``, ``path``, ``axis``, ``centre``,
+        ``label``.
     """
     out: dict[str, Any] = {}
     q, S = link.sample_grid()
@@ -74,25 +75,17 @@ def link_drawings(link: Link, observed: np.ndarray | None = None) -> dict[str, A
     if ref is None and observed is not None and len(observed):
         ref = observed[:, :3, 3]
     anchor = np.mean(ref, axis=0) if ref is not None else np.zeros(3)
-    params = link.model.params_dict()
-    if "axis" in params and ref is not None:
-        a = np.asarray(params["axis"], dtype=np.float64)
-        a = a / np.linalg.norm(a)
-        if "center" in params:  # a line through the centre, at the path's mean height
-            c = np.asarray(params["center"], dtype=np.float64)
-            d = ref - c
-            c = c + float(np.mean(d @ a)) * a
-            radial = d - np.outer(d @ a, a)
-            half = 1.2 * max(float(np.mean(np.linalg.norm(radial, axis=1))), 0.05)
-            origin, vector = c - half * a, 2.0 * half * a
-            anchor = c
-        else:  # a direction: along the path, from its lowest point
-            s = ref @ a
-            origin = np.mean(ref - np.outer(s, a), axis=0) + float(s.min()) * a
-            vector = 1.15 * max(float(np.ptp(s)), 0.05) * a
+    drawn = link.model.drawing(ref)
+    if "axis" in drawn:
+        origin, vector = drawn["axis"]
         out["axis"] = rr.Arrows3D(origins=[origin], vectors=[vector],
                                   colors=LOOP_COLOUR if link.loop else [0, 160, 255],
                                   radii=-1.5)
+    if "centre" in drawn:
+        out["centre"] = rr.Points3D([drawn["centre"]],
+                                    colors=LOOP_COLOUR if link.loop else [0, 160, 255],
+                                    radii=-6.0)
+    anchor = drawn.get("anchor", anchor)
     kind = f"{link.type}, loop" if link.loop else link.type
     out["label"] = rr.Points3D([anchor], labels=[f"{link.name}: {kind}"],
                                colors=LOOP_COLOUR if link.loop else [255, 255, 255],
@@ -145,6 +138,17 @@ def log_graph(rec: rr.RecordingStream, model: KinematicModel) -> None:
                 rr.GraphNodes(node_ids, positions=node_pos, labels=node_lab, radii=radii,
                               colors=colors, show_labels=True),
                 rr.GraphEdges(edges, graph_type="directed" if directed else "undirected"))
+
+
+def _cost_colour(kind: str) -> list[int]:
+    """RGBA colour of a candidate kind of :func:`_candidate_name` (its family's
+    :meth:`LinkModel.cost_colour`; grey for an unknown family)."""
+    for t, cls in LINK_MODELS.items():
+        if kind == t:
+            return cls.cost_colour(cls.dofs[0])
+        if kind.startswith(f"{t}_") and kind.endswith("d") and kind[len(t) + 1:-1].isdigit():
+            return cls.cost_colour(int(kind[len(t) + 1:-1]))
+    return [200, 200, 200, 255]
 
 
 def _candidate_name(type_name: str, dof: int) -> str:
@@ -225,7 +229,7 @@ def log_models(rec: rr.RecordingStream, model: KinematicModel, parts: PartTracks
         for kind in sorted(kinds):
             # one fixed colour per model kind; points too, so that a cost logged at a
             # single frame is visible
-            rgba = COST_COLOURS.get(kind, [200, 200, 200, 255])
+            rgba = _cost_colour(kind)
             rec.log(schema.cost_path(name, kind), rr.SeriesLines(names=[kind], colors=[rgba]),
                     rr.SeriesPoints(names=[kind], colors=[rgba], marker_sizes=[3.0]),
                     static=True)

@@ -38,7 +38,8 @@ Entity paths
                                      MODEL.json text
 ``model/links/<p>-<c>``              Transform3D ``cam_T_parent`` over the frames (the
                                      drawings below are in the parent part's frame)
-``model/links/<p>-<c>/model/...``    ``ghosts``, ``ghost_origins``, ``path``, ``axis``, ``label``:
+``model/links/<p>-<c>/model/...``    ``ghosts``, ``ghost_origins``, ``path``, ``axis``,
+                                     ``centre``, ``label``:
                                      the link model, logged at the frame of each model
                                      (growth) and cleared when a later model drops it
 ``graph/candidates``                 GraphNodes/GraphEdges: all part pairs, one label

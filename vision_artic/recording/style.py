@@ -20,12 +20,8 @@ PALETTE = np.array([
 #: Colour of a part without markers (the static camera, the tracks' fixed frame).
 FIXED_FRAME_COLOUR = [230, 230, 230, 255]
 
-# colour of each candidate kind in the cost plots
-COST_COLOURS = {
-    "rigid": [150, 150, 150, 255], "prismatic": [31, 119, 180, 255],
-    "rotational": [44, 160, 44, 255], "lle_gp_1d": [255, 127, 14, 255],
-    "lle_gp_2d": [214, 39, 40, 255], "lle_gp_3d": [148, 103, 189, 255],
-}
+# the colour of each candidate kind in the cost plots is its family's
+# (LinkModel.colour / cost_colour)
 
 
 def color_of(index: int, alpha: int = 255) -> list[int]:

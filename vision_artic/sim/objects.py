@@ -21,16 +21,33 @@ import numpy as np
 
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import invert, make_transforms
+from vision_artic.learning.models import LINK_MODELS, LinkModel
 from vision_artic.sim import joints as jf
 
 #: The closed chains among :data:`OBJECT_NAMES`.
 LOOP_OBJECT_NAMES = ("lamp_arm", "four_bar", "scissor")
 OBJECT_NAMES = ("microwave", "cabinet", "garage_door", "yard_stick", "table_on_floor",
                 *LOOP_OBJECT_NAMES)
-JOINT_TYPES = ("rigid", "prismatic", "rotational", "garage", "planar")
+#: Simulator joints of no link-model family, and the family the learner should select.
+SIM_ONLY_TYPES = {"garage": "lle_gp", "planar": "lle_gp"}
+
+
+def family_joint_types() -> tuple[str, ...]:
+    """The link-model families of :data:`LINK_MODELS` that simulate their own joint
+    (:meth:`LinkModel.sim_motion`), in their order."""
+    return tuple(t for t, cls in LINK_MODELS.items()
+                 if cls.sim_motion.__func__ is not LinkModel.sim_motion.__func__)
+
+
+def learner_type(joint_type: str) -> str:
+    """The link model the learner should select for a simulator joint type."""
+    return SIM_ONLY_TYPES.get(joint_type, joint_type)
+
+
+#: Every simulator joint type when this module was imported (the families first).
+JOINT_TYPES = (*family_joint_types(), *SIM_ONLY_TYPES)
 #: The link model the learner should select for each simulator joint type.
-LEARNER_TYPE = {"rigid": "rigid", "prismatic": "prismatic", "rotational": "rotational",
-                "garage": "lle_gp", "planar": "lle_gp"}
+LEARNER_TYPE = {t: learner_type(t) for t in JOINT_TYPES}
 
 #: Marker facing -y (towards the default camera): x = world x, y = world z, z = -world y.
 R_FRONT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
@@ -115,7 +132,9 @@ class Joint:
     parent, child : str
         Part names.
     type : str
-        ``"rigid"``, ``"prismatic"``, ``"rotational"``, ``"garage"`` or ``"planar"``.
+        A link-model family that simulates its joint (``"rigid"``, ``"prismatic"``,
+        ``"rotational"``, ``"helical"``, ``"spherical"``: its
+        :meth:`LinkModel.sim_motion`), ``"garage"`` or ``"planar"``.
     dof : int
         Number of latent values (0 for rigid).
     limits : ndarray of shape (dof, 2)
@@ -123,13 +142,14 @@ class Joint:
     origin : ndarray of shape (4, 4)
         ``parent_T_child`` at q = 0.
     axis : ndarray of shape (3,) or None
-        Rotation axis (rotational) or sliding direction (prismatic), unit, parent frame;
-        the plane normal for planar.
+        Rotation axis (rotational, helical) or sliding direction (prismatic), unit,
+        parent frame; the plane normal for planar.
     center : ndarray of shape (3,) or None
-        A point on the rotation axis (rotational), parent frame, metres.
+        A point on the rotation axis (rotational, helical) or the ball's centre
+        (spherical), parent frame, metres.
     params : dict
-        Type-specific parameters: ``axes`` (2, 3) for planar; ``panel_length``,
-        ``straight``, ``radius`` for garage.
+        Type-specific parameters: ``pitch`` (m/rad) for helical; ``axes`` (2, 3) for
+        planar; ``panel_length``, ``straight``, ``radius`` for garage.
     """
 
     parent: str
@@ -143,9 +163,10 @@ class Joint:
     params: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.type not in JOINT_TYPES:
+        types = (*family_joint_types(), *SIM_ONLY_TYPES)
+        if self.type not in types:
             raise VisionArticError(f"joint {self.parent}-{self.child}: unknown type "
-                                   f"{self.type!r}; expected one of {', '.join(JOINT_TYPES)}")
+                                   f"{self.type!r}; expected one of {', '.join(types)}")
         self.limits = np.asarray(self.limits, dtype=np.float64).reshape(self.dof, 2)
         self.origin = np.asarray(self.origin, dtype=np.float64).reshape(4, 4)
         if self.axis is not None:
@@ -158,14 +179,11 @@ class Joint:
         """Transforms (n, 4, 4) applied in the parent frame (or, for garage, in the
         child's closed frame) for latent values ``q`` (n, dof)."""
         q = np.asarray(q, dtype=np.float64)
-        if self.type == "rigid":
-            n = len(q) if q.ndim == 2 else 1
-            return np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+        if self.type in LINK_MODELS:
+            if self.dof:
+                q = q.reshape(-1, self.dof)
+            return LINK_MODELS[self.type].sim_motion(q, self.axis, self.center, self.params)
         q = q.reshape(-1, self.dof)
-        if self.type == "rotational":
-            return jf.rotational_motion(q, self.axis, self.center)
-        if self.type == "prismatic":
-            return jf.prismatic_motion(q, self.axis)
         if self.type == "planar":
             return jf.planar_motion(q, self.params["axes"])
         return jf.garage_motion(q, self.params["panel_length"], self.params["straight"],

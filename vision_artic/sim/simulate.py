@@ -22,7 +22,8 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import invert, view_angles
 from vision_artic.io.atomic import write_text_atomic
 from vision_artic.io.tracks import write_tracks
-from vision_artic.sim.objects import LEARNER_TYPE, ArticulatedObject, make_object
+from vision_artic.learning.models import LINK_MODELS
+from vision_artic.sim.objects import ArticulatedObject, learner_type, make_object
 
 #: A marker is "visible" when its z axis and the unit direction to the camera have a dot
 #: product above this.
@@ -249,11 +250,12 @@ class SimResult:
             fm = obj.marker(obj.frame_marker(j.parent))
             marker_T_part = invert(fm.part_T_marker)[0]
             R, t = marker_T_part[:3, :3], marker_T_part[:3, 3]
-            learner = LEARNER_TYPE[j.type]
+            learner = learner_type(j.type)
             axis = center = None
-            if j.type in ("rotational", "prismatic"):
+            family = LINK_MODELS.get(j.type)
+            if family is not None and j.axis is not None:
                 axis = (R @ j.axis).tolist()
-            if j.type == "rotational":
+            if family is not None and j.center is not None:
                 center = (R @ j.center + t).tolist()
             link = {"parent": j.parent, "child": j.child, "type": learner, "joint": j.type,
                     "dof": j.dof, "axis": axis, "center": center,
@@ -262,6 +264,8 @@ class SimResult:
                     "limits": j.limits.tolist(),
                     "parent_marker": fm.id,
                     "child_marker": obj.frame_marker(j.child), "loop": loop}
+            if family is not None:
+                link.update(family.sim_truth(j.axis, j.center, j.params))
             if j.type == "planar":
                 link["plane_normal"] = (R @ j.axis).tolist()
             if j.type == "garage":

@@ -1,30 +1,38 @@
 """Link models: how the pose of a child part depends on a latent action, given its parent.
 
 ``LINK_MODELS`` maps each family's ``type_name`` to its class: the one place the
-learner, the model file and the recording find the families. A new model is one new
-class, added with :func:`register_link_model`.
+learner, the model file, the exporter, the recording and the simulator find the
+families. A new family is one new class in a module of this package: a
+:class:`LinkModel` subclass setting its own ``type_name`` registers itself when defined,
+and every module here is imported with the package. A class defined elsewhere joins
+with :func:`register_link_model` (or by being defined, unless ``register=False``).
 """
 
 from __future__ import annotations
 
-from vision_artic.learning.models.base import LinkModel, single_blas_thread
-from vision_artic.learning.models.lle_gp import LleGpLink
-from vision_artic.learning.models.prismatic import PrismaticLink
-from vision_artic.learning.models.rigid import RigidLink
-from vision_artic.learning.models.rotational import RotationalLink
+import importlib
+import pkgutil
 
-#: Every link-model family by its ``type_name``, simplest first.
-LINK_MODELS: dict[str, type[LinkModel]] = {}
+from vision_artic.learning.models.base import (
+    LINK_MODELS,
+    LinkModel,
+    register_family,
+    single_blas_thread,
+)
 
 
 def register_link_model(cls: type[LinkModel]) -> type[LinkModel]:
     """Add a LinkModel class to :data:`LINK_MODELS` (usable as a class decorator)."""
-    LINK_MODELS[cls.type_name] = cls
-    return cls
+    return register_family(cls)
 
 
-for _cls in (RigidLink, PrismaticLink, RotationalLink, LleGpLink):
-    register_link_model(_cls)
+for _info in pkgutil.iter_modules(__path__):
+    importlib.import_module(f"{__name__}.{_info.name}")
+
+from vision_artic.learning.models.lle_gp import LleGpLink  # noqa: E402
+from vision_artic.learning.models.prismatic import PrismaticLink  # noqa: E402
+from vision_artic.learning.models.rigid import RigidLink  # noqa: E402
+from vision_artic.learning.models.rotational import RotationalLink  # noqa: E402
 
 __all__ = ["LINK_MODELS", "LinkModel", "LleGpLink", "PrismaticLink", "RigidLink",
            "RotationalLink", "register_link_model", "single_blas_thread"]

@@ -48,6 +48,7 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import check_transforms, pose_errors
 
 if TYPE_CHECKING:
+    from vision_artic.core.urdf_joint import UrdfJoint
     from vision_artic.learning.models.selection import SelectionConfig
 
 #: Default standard deviation of position noise, metres.
@@ -86,6 +87,21 @@ def single_blas_thread() -> Iterator[None]:
             yield
         finally:
             _SINGLE_THREAD_DEPTH -= 1
+
+
+#: Every registered link-model family by its ``type_name``, ordered by ``rank``
+#: (re-exported as :data:`vision_artic.learning.models.LINK_MODELS`).
+LINK_MODELS: dict[str, type[LinkModel]] = {}
+
+
+def register_family(cls: type[LinkModel]) -> type[LinkModel]:
+    """Add (or replace) a family in :data:`LINK_MODELS`, kept sorted by ``rank`` (then
+    by the order of registration)."""
+    LINK_MODELS[cls.type_name] = cls
+    ordered = sorted(LINK_MODELS.items(), key=lambda kv: kv[1].rank)
+    LINK_MODELS.clear()
+    LINK_MODELS.update(ordered)
+    return cls
 
 
 def is_number(x: object) -> bool:
@@ -148,6 +164,30 @@ class LinkModel(BaseEstimator):
     #: smaller samples of :class:`SelectionConfig` (``max_gp_samples``,
     #: ``max_cv_gp_samples``) and scored after the parametric families.
     nonparametric: ClassVar[bool] = False
+    #: Place among the families, simplest first: :data:`LINK_MODELS` (and so the
+    #: candidates' order of the selection and its one-SE rule) is sorted by it.
+    rank: ClassVar[int] = 50
+    #: The latent dimensions a selection tries when ``SelectionConfig.family_dofs`` does
+    #: not name the family (None: all of ``dofs``); up to ``max_dof`` either way.
+    default_dofs: ClassVar[tuple[int, ...] | None] = None
+    #: Needs orientations: not a candidate of a position-only selection.
+    needs_orientation: ClassVar[bool] = False
+    #: Unit of each latent dimension, ``"rad"`` or ``"m"`` (``""``: no physical unit).
+    latent_units: ClassVar[tuple[str, ...]] = ()
+    #: RGBA colour of the family in the recording (its cost plots).
+    colour: ClassVar[tuple[int, int, int, int]] = (200, 200, 200, 255)
+
+    #: The URDF joint this family stands for when the exporter approximates a link URDF
+    #: cannot express by the nearest of them (``revolute``, ``prismatic``; None: not a
+    #: stand-in).
+    urdf_approximation: ClassVar[str | None] = None
+
+    def __init_subclass__(cls, register: bool = True, **kwargs) -> None:
+        """A subclass that sets its own ``type_name`` is a family: it joins
+        :data:`LINK_MODELS` as it is defined (``register=False``: it does not)."""
+        super().__init_subclass__(**kwargs)
+        if register and "type_name" in cls.__dict__:
+            register_family(cls)
 
     def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
                  sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,
@@ -170,9 +210,91 @@ class LinkModel(BaseEstimator):
 
     @classmethod
     def candidate_dofs(cls, config: SelectionConfig) -> tuple[int, ...]:
-        """The latent dimensions of this family's candidates under ``config``: those of
-        ``dofs`` up to ``config.max_dof`` (rigid is always one)."""
-        return tuple(d for d in cls.dofs if d == 0 or d <= config.max_dof)
+        """The latent dimensions of this family's candidates under ``config``:
+        ``config.family_dofs[type_name]`` if given, else ``default_dofs`` (all of ``dofs``
+        if None), up to ``config.max_dof`` (rigid is always one); none when the family
+        ``needs_orientation`` and the selection is position-only."""
+        if cls.needs_orientation and config.position_only:
+            return ()
+        dofs = config.family_dofs.get(cls.type_name)
+        if dofs is None:
+            dofs = cls.dofs if cls.default_dofs is None else cls.default_dofs
+        return tuple(d for d in dofs if d in cls.dofs and (d == 0 or d <= config.max_dof))
+
+    @classmethod
+    def cost_colour(cls, dof: int) -> list[int]:
+        """RGBA colour of this family's candidate of latent dimension ``dof`` in the
+        recording's cost plots: ``colour`` (a family of several dimensions may vary it)."""
+        return list(cls.colour)
+
+    @classmethod
+    def from_params(cls, params: Mapping, latent_range: np.ndarray, n_train: int, *,
+                    init: Mapping) -> LinkModel | None:
+        """The fitted model MODEL.json's ``params`` (validated) describe, restored
+        exactly, with constructor arguments ``init``, ``latent_range_`` (n_dof, 2) and
+        ``n_train_``; None: the family cannot be restored and is refitted on the stored
+        poses (the base class's answer)."""
+        return None
+
+    def _restored(self, latent_range: np.ndarray, n_train: int, n_params: int) -> LinkModel:
+        """Set the fitted attributes every restored model has; returns self."""
+        self.latent_range_ = np.asarray(latent_range, dtype=np.float64).reshape(self.n_dof, 2)
+        self.n_train_ = int(n_train)
+        self.n_params_ = int(n_params)
+        return self
+
+    @classmethod
+    def sim_motion(cls, q: np.ndarray, axis: np.ndarray | None, center: np.ndarray | None,
+                   params: Mapping) -> np.ndarray:
+        """Simulator ground truth of this family: transforms (n, 4, 4), in the parent
+        frame, applied to the child's pose at q = 0 for latent values ``q`` (n, dof);
+        ``axis`` (3,) unit, ``center`` (3,) metres, parent frame, ``params`` the joint's
+        own numbers. NotImplementedError: the family has no simulator joint."""
+        raise NotImplementedError(f"{cls.type_name}: no simulator joint")
+
+    @classmethod
+    def sim_truth(cls, axis: np.ndarray | None, center: np.ndarray | None,
+                  params: Mapping) -> dict:
+        """Extra ground-truth keys of a simulated joint of this family (beyond ``axis``
+        and ``center``, which the simulator writes), in the units of ``params``."""
+        return {}
+
+    def urdf_joints(self, name: str, parent: str, child: str) -> list[UrdfJoint] | None:
+        """The URDF joints (parents before children) that reproduce this fitted link
+        ``parent`` -> ``child``; frame links between them are named ``<child>_<role>``.
+        None: URDF cannot express the family, the exporter approximates it."""
+        return None
+
+    def urdf_values(self, q: np.ndarray) -> np.ndarray:
+        """The values (n, k) of the k moving, not mimicking, joints of
+        :meth:`urdf_joints` (``UrdfJoint.latent_index`` picks the column) for latent
+        values q (n, n_dof): here q itself (radians or metres)."""
+        q = np.asarray(q, dtype=np.float64)
+        return q.reshape(len(q) if q.ndim == 2 else -1, self.n_dof)
+
+    def drawing(self, ref: np.ndarray | None) -> dict[str, np.ndarray]:
+        """What the recording draws of this fitted link beyond its ghost poses and path,
+        in the parent frame: ``axis`` (2, 3) an arrow's origin and vector, ``centre``
+        (3,) a point to mark, ``anchor`` (3,) where the label sits; ``ref`` (k, 3) the
+        child origins drawn (the path, else the observations), metres.
+
+        Here: a ``params["axis"]`` as an arrow through ``params["center"]`` (a line, at
+        the path's mean height) or, without a centre, along the path (a direction)."""
+        params = self.params_dict()
+        if "axis" not in params or ref is None or not len(ref):
+            return {}
+        a = np.asarray(params["axis"], dtype=np.float64)
+        a = a / np.linalg.norm(a)
+        if "center" in params:
+            c = np.asarray(params["center"], dtype=np.float64)
+            d = ref - c
+            c = c + float(np.mean(d @ a)) * a
+            radial = d - np.outer(d @ a, a)
+            half = 1.2 * max(float(np.mean(np.linalg.norm(radial, axis=1))), 0.05)
+            return {"axis": np.stack([c - half * a, 2.0 * half * a]), "anchor": c}
+        s = ref @ a
+        origin = np.mean(ref - np.outer(s, a), axis=0) + float(s.min()) * a
+        return {"axis": np.stack([origin, 1.15 * max(float(np.ptp(s)), 0.05) * a])}
 
     @classmethod
     def min_n_params(cls, dof: int, position_only: bool) -> float:

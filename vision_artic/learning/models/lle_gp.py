@@ -312,7 +312,14 @@ class LleGpLink(LinkModel):
 
     type_name = "lle_gp"
     dofs = (1, 2, 3)
+    #: 3-D only when ``SelectionConfig.family_dofs`` asks for it (its cost).
+    default_dofs = (1, 2)
     nonparametric = True
+    rank = 100
+    latent_units = ("", "", "")
+    colour = (255, 127, 14, 255)
+    #: Cost-plot colour of each latent dimension.
+    COLOURS_BY_DOF = {1: (255, 127, 14, 255), 2: (214, 39, 40, 255), 3: (148, 103, 189, 255)}
 
     def __init__(self, n_components: int = 1, *, n_neighbors: int | None = None,
                  method: str = "auto",
@@ -350,9 +357,17 @@ class LleGpLink(LinkModel):
                    **kw)
 
     @classmethod
-    def candidate_dofs(cls, config: SelectionConfig) -> tuple[int, ...]:
-        """``config.lle_gp_dofs`` up to ``config.max_dof``."""
-        return tuple(d for d in config.lle_gp_dofs if d <= config.max_dof)
+    def cost_colour(cls, dof: int) -> list[int]:
+        """One colour per latent dimension (:data:`COLOURS_BY_DOF`)."""
+        return list(cls.COLOURS_BY_DOF.get(int(dof), cls.colour))
+
+    @classmethod
+    def from_params(cls, params, latent_range, n_train, *, init):
+        """None: an LLE/GP model is refitted on its stored ``fit`` poses. Its state is
+        the GP's training set (latent values and features of every inlier) and the
+        embedding chosen from them, which ``params`` does not hold; the fit is
+        deterministic (seeded), so refitting the same poses rebuilds the same model."""
+        return None
 
     @classmethod
     def min_n_params(cls, dof: int, position_only: bool) -> float:

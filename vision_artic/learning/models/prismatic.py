@@ -7,7 +7,8 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vision_artic.geometry import canonical_sign, check_transforms, make_transforms
+from vision_artic.core.urdf_joint import UrdfJoint
+from vision_artic.geometry import canonical_sign, check_transforms, from_pq, make_transforms
 from vision_artic.learning.models.base import (
     DEFAULT_OUTLIER_RATIO,
     DEFAULT_SIGMA_ORIENTATION,
@@ -86,6 +87,10 @@ class PrismaticLink(LinkModel):
     type_name = "prismatic"
     n_dof = 1
     dofs = (1,)
+    rank = 10
+    latent_units = ("m",)
+    urdf_approximation = "prismatic"
+    colour = (31, 119, 180, 255)
 
     def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
                  sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,
@@ -197,3 +202,29 @@ class PrismaticLink(LinkModel):
         T0 = self.parent_T_zero_
         return {"axis": self.axis_.tolist(), "origin": T0[:3, 3].tolist(),
                 "quat_xyzw": Rotation.from_matrix(T0[:3, :3]).as_quat(canonical=True).tolist()}
+
+    @classmethod
+    def from_params(cls, params: Mapping, latent_range: np.ndarray, n_train: int, *,
+                    init: Mapping) -> PrismaticLink:
+        """The model of ``params`` (see :meth:`params_dict`), restored without fitting."""
+        model = cls(**init)
+        model.axis_ = np.asarray(params["axis"], dtype=np.float64)
+        model.parent_T_zero_ = from_pq(np.asarray([params["origin"]], dtype=np.float64),
+                                       np.asarray([params["quat_xyzw"]], dtype=np.float64))[0]
+        return model._restored(latent_range, n_train, 8)
+
+    @classmethod
+    def sim_motion(cls, q: np.ndarray, axis: np.ndarray | None, center: np.ndarray | None,
+                   params: Mapping) -> np.ndarray:
+        """Translations (n, 4, 4) by q (n, 1) [m] along the unit ``axis``."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1, 1)
+        a = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+        return make_transforms(None, q * a)
+
+    def urdf_joints(self, name: str, parent: str, child: str) -> list[UrdfJoint]:
+        """One ``prismatic`` joint at the pose at q = 0, the axis in its frame."""
+        self._check_fitted()
+        lo, hi = self.latent_range_[0]
+        T0 = self.parent_T_zero_
+        return [UrdfJoint(name, "prismatic", parent, child, T0, axis=T0[:3, :3].T @ self.axis_,
+                          limits=(float(lo), float(hi)), source=self)]

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vision_artic.geometry import check_transforms, mean_transform, rotation_angle
+from vision_artic.core.urdf_joint import UrdfJoint
+from vision_artic.geometry import check_transforms, from_pq, mean_transform, rotation_angle
 from vision_artic.learning.models.base import (
     DEFAULT_OUTLIER_RATIO,
     DEFAULT_SIGMA_ORIENTATION,
@@ -43,6 +46,8 @@ class RigidLink(LinkModel):
     type_name = "rigid"
     n_dof = 0
     dofs = (0,)
+    rank = 0
+    colour = (150, 150, 150, 255)
 
     def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
                  sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,
@@ -90,3 +95,24 @@ class RigidLink(LinkModel):
         M = self.parent_T_child_
         return {"translation": M[:3, 3].tolist(),
                 "quat_xyzw": Rotation.from_matrix(M[:3, :3]).as_quat(canonical=True).tolist()}
+
+    @classmethod
+    def from_params(cls, params: Mapping, latent_range: np.ndarray, n_train: int, *,
+                    init: Mapping) -> RigidLink:
+        """The model of ``params`` (see :meth:`params_dict`), restored without fitting."""
+        model = cls(**init)
+        model.parent_T_child_ = from_pq(np.asarray([params["translation"]], dtype=float),
+                                        np.asarray([params["quat_xyzw"]], dtype=float))[0]
+        return model._restored(latent_range, n_train, 6)
+
+    @classmethod
+    def sim_motion(cls, q: np.ndarray, axis: np.ndarray | None, center: np.ndarray | None,
+                   params: Mapping) -> np.ndarray:
+        """No motion: identities (n, 4, 4) for the n rows of ``q`` (n, 0)."""
+        n = len(q) if np.ndim(q) == 2 else 1
+        return np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+
+    def urdf_joints(self, name: str, parent: str, child: str) -> list[UrdfJoint]:
+        """One ``fixed`` joint at the fitted pose."""
+        self._check_fitted()
+        return [UrdfJoint(name, "fixed", parent, child, self.parent_T_child_)]

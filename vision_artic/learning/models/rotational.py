@@ -11,11 +11,13 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 from sklearn.base import clone
 
+from vision_artic.core.urdf_joint import UrdfJoint
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import (
     canonical_sign,
     check_transforms,
     cross,
+    from_pq,
     make_transforms,
     perpendicular_basis,
     rot_about,
@@ -210,6 +212,18 @@ def _exp_so3(w: np.ndarray) -> np.ndarray:
         return np.eye(3) + K + 0.5 * (K @ K)
     t = math.sqrt(t2)
     return np.eye(3) + (math.sin(t) / t) * K + ((1.0 - math.cos(t)) / t2) * (K @ K)
+
+
+def _hinge_frame(axis: np.ndarray, center: np.ndarray, p0: np.ndarray
+                 ) -> tuple[float, np.ndarray]:
+    """The radius [m] of the child origin ``p0`` (3,) about the line (``center``, unit
+    ``axis``) and the hinge frame (4, 4) ``[R_c(n), c]``: origin ``center``, z = axis, x
+    towards ``p0``."""
+    d = p0 - center
+    d_in = d - np.dot(d, axis) * axis
+    radius = float(np.linalg.norm(d_in))
+    x = d_in / radius if radius > 1e-12 else perpendicular_basis(axis)[0]
+    return radius, make_transforms(np.column_stack([x, cross(axis, x), axis]), center)[0]
 
 
 class _HingeProblem:
@@ -483,6 +497,10 @@ class RotationalLink(LinkModel):
     type_name = "rotational"
     n_dof = 1
     dofs = (1,)
+    rank = 20
+    latent_units = ("rad",)
+    urdf_approximation = "revolute"
+    colour = (44, 160, 44, 255)
 
     def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
                  sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,
@@ -804,14 +822,8 @@ class RotationalLink(LinkModel):
             cut = _cut_in_largest_gap(phi)
         self.cut_ = cut
         self.inlier_mask_ = mask
-        d = p0 - center
-        d_in = d - np.dot(d, self.axis_) * self.axis_
-        self.radius_ = float(np.linalg.norm(d_in))
-        x = d_in / self.radius_ if self.radius_ > 1e-12 else perpendicular_basis(self.axis_)[0]
-        hinge = make_transforms(np.column_stack([x, cross(self.axis_, x), self.axis_]),
-                                center)[0]
-        self.parent_T_hinge_ = hinge
-        self.hinge_T_child_ = np.linalg.inv(hinge) @ self.parent_T_zero_
+        self.radius_, self.parent_T_hinge_ = _hinge_frame(self.axis_, center, p0)
+        self.hinge_T_child_ = np.linalg.inv(self.parent_T_hinge_) @ self.parent_T_zero_
 
     # ---- interface --------------------------------------------------------------------
     def _phi(self, p: np.ndarray, R: np.ndarray | None) -> np.ndarray:
@@ -855,3 +867,45 @@ class RotationalLink(LinkModel):
         return {"axis": self.axis_.tolist(), "center": self.center_.tolist(),
                 "radius": self.radius_, "offset": pose(self.hinge_T_child_),
                 "zero_pose": pose(self.parent_T_zero_), "latent_cut": self.cut_}
+
+    @classmethod
+    def from_params(cls, params: Mapping, latent_range: np.ndarray, n_train: int, *,
+                    init: Mapping) -> RotationalLink:
+        """The model of ``params`` (see :meth:`params_dict`), restored without fitting."""
+        model = cls(**init)
+        model.axis_ = np.asarray(params["axis"], dtype=np.float64)
+        model.center_ = np.asarray(params["center"], dtype=np.float64)
+
+        def pose(d: Mapping) -> np.ndarray:
+            return from_pq(np.asarray([d["translation"]], dtype=np.float64),
+                           np.asarray([d["quat_xyzw"]], dtype=np.float64))[0]
+
+        model.parent_T_zero_ = pose(params["zero_pose"])
+        model.hinge_T_child_ = pose(params["offset"])
+        model.radius_, model.parent_T_hinge_ = _hinge_frame(
+            model.axis_, model.center_, model.parent_T_zero_[:3, 3])
+        model.cut_ = float(params["latent_cut"])
+        model.start_ = "joint"
+        return model._restored(latent_range, n_train, 10)
+
+    @classmethod
+    def sim_motion(cls, q: np.ndarray, axis: np.ndarray | None, center: np.ndarray | None,
+                   params: Mapping) -> np.ndarray:
+        """Rotations (n, 4, 4) by q (n, 1) [rad] about the line through ``center`` along
+        ``axis`` (points on it stay fixed)."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1)
+        a = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+        c = np.asarray(center, dtype=np.float64).reshape(3)
+        R = rot_about(a, q)
+        return make_transforms(R, c[None] - R @ c)
+
+    def urdf_joints(self, name: str, parent: str, child: str) -> list[UrdfJoint]:
+        """A ``revolute`` joint turning the frame link ``<child>_hinge`` (z = the axis)
+        and a ``fixed`` one carrying the part."""
+        self._check_fitted()
+        lo, hi = self.latent_range_[0]
+        hinge = f"{child}_hinge"
+        return [UrdfJoint(name, "revolute", parent, hinge, self.parent_T_hinge_,
+                          axis=np.array([0.0, 0.0, 1.0]), limits=(float(lo), float(hi)),
+                          source=self),
+                UrdfJoint(f"{hinge}__{child}", "fixed", hinge, child, self.hinge_T_child_)]

@@ -5,8 +5,9 @@ Decisions (Sturm et al. 2009, III.B-C):
 - Candidates: every family of :data:`vision_artic.learning.models.LINK_MODELS` named in
   ``candidates`` (by default all registered ones), with the latent dimensions its class
   offers under the config (:meth:`LinkModel.candidate_dofs`): rigid (d = 0), prismatic
-  and rotational (d = 1), LLE/GP with d = 1 and d = 2 (d = 3 optional, off by default),
-  limited by ``max_dof``. Each is built by its class from the config
+  prismatic, rotational and helical (d = 1), spherical (d = 3, with orientations), LLE/GP
+  with d = 1 and d = 2 (d = 3 optional, off by default: ``family_dofs``), limited by
+  ``max_dof``. Each is built by its class from the config
   (:meth:`LinkModel.from_config`); no family is named in this module.
 - Cross-validation: repeated K-fold (default 2 folds x 2 repeats), shuffled, seeded
   (``sklearn.model_selection.RepeatedKFold``). Each candidate is fitted on the training
@@ -124,9 +125,12 @@ class SelectionConfig:
         Seed of the fold shuffling, the Monte Carlo samples and the LLE/GP models (the
         parametric models' RANSAC keeps its own ``ransac_seed``).
     max_dof : int
-        Largest latent dimension of a candidate (0 = rigid only).
-    lle_gp_dofs : tuple of int
-        Latent dimensions of the LLE/GP candidates (those above ``max_dof`` dropped).
+        Largest latent dimension of a candidate (0 = rigid only), the same as the CLI's
+        ``--max-dof``.
+    family_dofs : dict of str to tuple of int
+        Latent dimensions of a family's candidates by ``type_name`` (those above
+        ``max_dof`` dropped), instead of the family's ``default_dofs`` (LLE/GP: 1 and 2;
+        ``{"lle_gp": (1, 2, 3)}`` adds the 3-D one).
     candidates : tuple of str
         Model families to try, ``type_name`` s of :data:`LINK_MODELS`; by default every
         family registered when the config is made (``rigid``, ``prismatic``,
@@ -168,8 +172,8 @@ class SelectionConfig:
     folds: int = 2
     repeats: int = 2
     seed: int = 0
-    max_dof: int = 2
-    lle_gp_dofs: tuple[int, ...] = (1, 2)
+    max_dof: int = 3
+    family_dofs: dict[str, tuple[int, ...]] = field(default_factory=dict)
     candidates: tuple[str, ...] = field(default_factory=lambda: tuple(LINK_MODELS))
     max_gp_samples: int = 250
     max_fit_samples: int = 500
@@ -218,15 +222,22 @@ class SelectionConfig:
             if t not in LINK_MODELS:
                 raise VisionArticError(f"unknown candidate model {t!r} (one of "
                                        f"{', '.join(LINK_MODELS)})")
-        lle_dofs = LINK_MODELS["lle_gp"].dofs if "lle_gp" in LINK_MODELS else ()
-        for d in self.lle_gp_dofs:
-            if d not in lle_dofs:
-                raise VisionArticError(f"lle_gp_dofs must be of {lle_dofs}, got {d!r}")
+        if not isinstance(self.family_dofs, dict):
+            raise VisionArticError(f"family_dofs must map family names to latent "
+                                   f"dimensions, got {self.family_dofs!r}")
+        for t, dofs in self.family_dofs.items():
+            if t not in LINK_MODELS:
+                raise VisionArticError(f"family_dofs names an unknown model {t!r} (one of "
+                                       f"{', '.join(LINK_MODELS)})")
+            allowed = LINK_MODELS[t].dofs
+            if not all(d in allowed for d in dofs):
+                raise VisionArticError(f"family_dofs of {t} must be of {allowed}, got "
+                                       f"{tuple(dofs)!r}")
 
     def to_dict(self) -> dict:
         """JSON-ready settings."""
         d = asdict(self)
-        d["lle_gp_dofs"] = list(self.lle_gp_dofs)
+        d["family_dofs"] = {t: list(v) for t, v in self.family_dofs.items()}
         d["candidates"] = list(self.candidates)
         return d
 

@@ -56,8 +56,17 @@ def _fk_errors(model, robot, n=20):
     q, poses = model.sample_configurations(n, random_state=1)
     worst = np.zeros(2)
     for i in range(n):
-        cfg = {f"{lk.parent}__{lk.child}": float(q[lk.child][i, 0])
-               for lk in model.links if lk.dof}
+        cfg = {}
+        for lk in model.links:
+            own = lk.model.urdf_joints(f"{lk.parent}__{lk.child}", lk.parent, lk.child)
+            if not lk.dof:
+                continue
+            if own is None:
+                cfg[f"{lk.parent}__{lk.child}"] = float(q[lk.child][i, 0])
+                continue
+            values = lk.model.urdf_values(q[lk.child][i:i + 1])[0]
+            cfg.update({j.name: float(values[j.latent_index]) for j in own
+                        if j.type != "fixed" and j.mimic is None})
         robot.update_cfg(cfg)
         for part in model.parts:
             T = robot.get_transform(frame_to=part, frame_from=model.root)
@@ -248,3 +257,35 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys):
     assert len(err) == 2 and str(missing) in err[0] and "not found" in err[0]
     assert str(corrupt) in err[1] and "not valid JSON" in err[1]
     assert not out.exists()
+
+
+def _one_link_model(link_model, T):
+    from vision_artic.learning.kinematics import KinematicModel, Link
+
+    link = Link(parent="p0", child="p1", model=link_model, cost=float("nan"), error={},
+                candidates=[], n=len(T), fit_poses=T)
+    return KinematicModel(parts=["p0", "p1"], markers={"p0": [0], "p1": [1]}, root="p0",
+                          links=[link])
+
+
+def test_a_helical_link_is_a_revolute_and_a_mimic_prismatic_joint(tmp_path):
+    """The screw's advance rides on the turn: yourdfpy's forward kinematics (the mimic
+    joint following its revolute one) reproduce the model's poses."""
+    from vision_artic.learning.models.helical import HelicalLink
+
+    q = np.linspace(0.0, 4.0, 60)
+    axis = np.array([0.2, 0.1, 0.97]) / np.linalg.norm([0.2, 0.1, 0.97])
+    T0 = np.eye(4)
+    T0[:3, 3] = [0.1, 0.05, 0.02]
+    T = HelicalLink.sim_motion(q[:, None], axis, np.array([0.02, 0.0, 0.1]),
+                               {"pitch": 0.004}) @ T0
+    m = HelicalLink(sigma_position=0.001, sigma_orientation=0.01).fit(T)
+    model = _one_link_model(m, T)
+    urdf, path, robot = _export(model, tmp_path)
+    joints = _joints(robot)
+    slide = joints["p1_screw_turn__p1_screw"]
+    assert slide.type == "prismatic" and slide.mimic.joint == "p0__p1"
+    assert slide.mimic.multiplier == pytest.approx(m.pitch_) and m.pitch_ == pytest.approx(0.004)
+    assert "<mimic" in path.read_text()
+    pos, rot = _fk_errors(model, robot)
+    assert pos < 1e-9 and rot < 1e-9, (pos, rot)

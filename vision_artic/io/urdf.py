@@ -5,7 +5,8 @@ Each joint's ``origin`` is ``xyz`` (metres) and ``rpy`` (radians, fixed axes x, 
 R = Rz(yaw) Ry(pitch) Rx(roll)), numbers written in full precision. Every part link has
 a box visual and a placeholder inertial: a solid box of :data:`DENSITY_KG_M3` (at least
 :data:`MIN_MASS_KG`), not the object's mass; revolute and prismatic limits carry
-placeholder ``effort`` and ``velocity``. A joint's note (an approximation) is written
+placeholder ``effort`` and ``velocity``; a joint coupled to another (a screw's advance)
+carries ``<mimic joint multiplier offset>``. A joint's note (an approximation) is written
 as an XML comment before it, notes about the whole model (left-out loop links) after
 the header comment.
 """
@@ -37,7 +38,9 @@ _HEADER = (
     "Exported by vision-artic {version} from {source}. Link frames are the part frames "
     "(each part's lowest-id marker's frame, as in MODEL.json); metres, radians. A revolute "
     "joint <parent>__<child> turns a frame link <child>_hinge on the hinge axis (its z), "
-    "which a fixed joint ties to the part. Revolute and prismatic values are the MODEL.json "
+    "which a fixed joint ties to the part; a helical link adds a prismatic joint whose <mimic> "
+    "multiplier is its pitch (m/rad); a spherical link is three revolute joints through its "
+    "centre (intrinsic x-y-z angles of its turn). Revolute and prismatic values are the MODEL.json "
     "latent values, limits the observed range. Masses and inertias are placeholders (solid "
     "boxes of {density:g} kg/m^3, at least {mass:g} kg), as are the limits' effort and "
     "velocity: none of them was measured.")
@@ -123,6 +126,10 @@ def _joint(joint: UrdfJoint) -> ET.Element:
     _origin(el, joint.origin)
     if joint.axis is not None:
         ET.SubElement(el, "axis", xyz=_vec(joint.axis / np.linalg.norm(joint.axis)))
+    if joint.mimic is not None:
+        other, multiplier, offset = joint.mimic
+        ET.SubElement(el, "mimic", joint=other, multiplier=_num(multiplier),
+                      offset=_num(offset))
     if joint.limits is not None:
         ET.SubElement(el, "limit", lower=_num(joint.limits[0]), upper=_num(joint.limits[1]),
                       effort=_num(EFFORT_LIMIT), velocity=_num(VELOCITY_LIMIT))

@@ -259,6 +259,14 @@ class LinkModel(BaseEstimator):
         and ``center``, which the simulator writes), in the units of ``params``."""
         return {}
 
+    def unsupported_by(self, parent_T_child: np.ndarray) -> str | None:
+        """Why observations (n, 4, 4) of one pair cannot show this family apart from a
+        simpler one (a screw that does not advance, a ball turning about one axis), in
+        one line; None (here always): go ahead. The selection asks once per pair and
+        reports such a candidate as failed with the reason, instead of cross-validating
+        a model that can only fit noise better."""
+        return None
+
     def urdf_joints(self, name: str, parent: str, child: str) -> list[UrdfJoint] | None:
         """The URDF joints (parents before children) that reproduce this fitted link
         ``parent`` -> ``child``; frame links between them are named ``<child>_<role>``.

@@ -59,6 +59,9 @@ Decisions (Sturm et al. 2009, III.B-C):
   selection is the same as without pruning.
 - A candidate that fails (too few samples, numerical failure, non-finite cost) is
   skipped with a logged reason and reported with ``failed``; it never crashes the run.
+  So is one whose family finds the pair's data cannot show it apart from a simpler one
+  (:meth:`LinkModel.unsupported_by`, asked once per pair on its cross-validation
+  sample: a screw that does not advance, a ball that turns about one axis).
 - The winner (``one_se_rule``, default): the simplest candidate whose cost exceeds the
   lowest by at most one standard error (see :func:`_simplest_within_one_se`). Between
   candidates of the same latent dimension that error is measured on the pair: the two
@@ -427,6 +430,13 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
         res.pruned, res.bound = True, float(np.mean(bounds))
         logger.info("candidate %s (d=%d) pruned: bound %.3f >= best %.3f", type_name, dof,
                     res.bound, stop_above)
+        return res
+    sub = _fit_subset(type_name, np.arange(n), config, cv=True)
+    with np.errstate(all="ignore"):
+        reason = proto.unsupported_by(T[sub])
+    if reason is not None:
+        res.failed = reason
+        logger.info("candidate %s (d=%d) skipped: %s", type_name, dof, reason)
         return res
     proto = _shared_settings(proto, T, config)
     positions = make_model(type_name, dof, dataclasses.replace(config, position_only=True))

@@ -1,0 +1,550 @@
+"""Helical (screw) link: the child turns about a fixed axis and advances along it."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import ClassVar
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from vision_artic.core.urdf_joint import UrdfJoint
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import (
+    canonical_sign,
+    check_transforms,
+    from_pq,
+    make_transforms,
+    perpendicular_basis,
+    rot_about,
+    vee_antisym,
+)
+from vision_artic.learning.models.base import (
+    DEFAULT_OUTLIER_RATIO,
+    DEFAULT_SIGMA_ORIENTATION,
+    DEFAULT_SIGMA_POSITION,
+    LinkModel,
+    check_unit_axis,
+    is_number,
+    is_vector,
+    single_blas_thread,
+)
+from vision_artic.learning.models.robust import (
+    N_SIGMA,
+    RANSAC_SEED,
+    evenly_spaced,
+    inlier_mask,
+    robust_scale,
+    sample_tuples,
+)
+from vision_artic.learning.models.rotational import (
+    MAX_RADIUS_M,
+    _angles,
+    _cut_in_largest_gap,
+    _exp_so3,
+    _hinge_frame,
+    _hinge_terms,
+)
+
+_TWO_PI = 2.0 * math.pi
+#: A pitch counts (is not set to 0 after the fit, and the selection cross-validates the
+#: family on a pair) when it is this many standard errors away from 0.
+PITCH_SIGNIFICANCE = 4.0
+#: Newton steps of each observation's latent angle after its closed-form start.
+_NEWTON_STEPS = 3
+
+
+def _pose(d: Mapping) -> np.ndarray:
+    return from_pq(np.asarray([d["translation"]], dtype=np.float64),
+                   np.asarray([d["quat_xyzw"]], dtype=np.float64))[0]
+
+
+def _pose_dict(M: np.ndarray) -> dict:
+    return {"translation": M[:3, 3].tolist(),
+            "quat_xyzw": Rotation.from_matrix(M[:3, :3]).as_quat(canonical=True).tolist()}
+
+
+def screw_test(parent_T_child: np.ndarray) -> tuple[float, float, float]:
+    """A quick look for an advance along the turning axis: (pitch [m/rad], its standard
+    error, the spread [rad] of the angles) of observations (n, 4, 4).
+
+    The axis is the principal direction of the rotation vectors of the orientations
+    relative to their mean, the angle of each its turn about that axis from the mean;
+    the advance (the position along the axis) is regressed by least squares
+    on the angle, its cosine and its sine (a tilted estimate of the axis makes the
+    advance of a hinge go as a sinusoid of the angle, not as the angle), the error from
+    the residuals' robust scale."""
+    T = parent_T_child
+    R = T[:, :3, :3]
+    mean = Rotation.from_matrix(R).mean()
+    r = (Rotation.from_matrix(R) * mean.inv()).as_rotvec()
+    rc = r - r.mean(axis=0)
+    _, sv, vt = np.linalg.svd(rc, full_matrices=False)
+    n = vt[0]
+    # the angle about n of each orientation from the mean (a turn of more than pi wraps
+    # the rotation vectors), unwrapped in a window cut in the largest gap
+    M = R @ mean.as_matrix().T
+    co = 0.5 * (np.trace(M, axis1=1, axis2=2) - np.einsum("i,nij,j->n", n, M, n))
+    si = 0.5 * (vee_antisym(M) @ n)
+    phi = np.arctan2(si, co)
+    t = _cut_in_largest_gap(phi) + np.mod(phi - _cut_in_largest_gap(phi), _TWO_PI)
+    spread = float(np.std(t))
+    a = T[:, :3, 3] @ n
+    X = np.column_stack([np.ones_like(t), t, np.cos(t), np.sin(t)])
+    coef, *_ = np.linalg.lstsq(X, a, rcond=None)
+    res = a - X @ coef
+    s = robust_scale(res, 1)
+    try:
+        cov = np.linalg.inv(X.T @ X)
+    except np.linalg.LinAlgError:
+        return float(coef[1]), math.inf, spread
+    return float(coef[1]), float(s * math.sqrt(max(cov[1, 1], 0.0))), spread
+
+
+class HelicalLink(LinkModel):
+    """The child screws about an axis ``n`` through a point ``c`` of the parent: turning
+    by q [rad] advances it by ``pitch * q`` metres along ``n``.
+
+    ``parent_T_child(q) = S(q) @ T0`` with ``S(q) = [R_n(q), c - R_n(q) c + pitch q n]``
+    and T0 = ``parent_T_zero_`` the pose at q = 0. A hinge is the screw of pitch 0; a
+    slide the limit of an infinite pitch. ``pitch`` [m/rad] is signed: positive for a
+    right-handed screw (advancing along ``n`` when turning positively about it).
+
+    Fit (robust, deterministic for a fixed ``ransac_seed``; as the rotational fit):
+
+    - Hypotheses (with orientations): of ``ransac_trials`` random pairs of observations,
+      the ``ransac_hypotheses`` with the largest relative rotations; axis = the direction
+      of the rotation vector of ``R_b R_a^T``, angle θ its norm, a point of the axis the
+      least-squares solution of ``(I - R_ab) c = t_b - R_ab t_a``, pitch the advance
+      ``n . (t_b - R_ab t_a) / θ``, T0 = observation a. Position-only (not a candidate of
+      the selection: the angle and the advance are not told apart from positions of part
+      of a turn, see ``needs_orientation``): the hinge of a position-only
+      :class:`RotationalLink`, pitch 0. Each is scored on up to ``ransac_score_samples``
+      observations with a truncated quadratic cost (thresholds ``n_sigma`` noise).
+    - Refinement: ``scipy.optimize.least_squares`` (``soft_l1`` loss) over the axis
+      direction (2), its point in the plane orthogonal to it (2), the pitch (1) and T0
+      (6), each observation at its most likely angle, on up to ``refine_samples``
+      inliers, residuals scaled by the noise measured at the start; inliers re-selected
+      (``n_sigma`` robust standard deviations) and refined again if they changed.
+    - Latent value of an observation: the angle minimising
+      ``|p_hat - p|^2 / sigma_position^2 + ||R_hat - R||_F^2 / (2 sigma_orientation^2)``:
+      the closed-form angle of the turn alone (the advance left out), then
+      :data:`_NEWTON_STEPS` Newton steps with it, in the 2 pi window
+      ``[latent_cut, latent_cut + 2 pi)`` cut in the largest gap of the training angles
+      (a motion of less than a turn: the angle of a pose says which turn it is only
+      through an advance noise may hide).
+    - A pitch within :data:`PITCH_SIGNIFICANCE` standard errors of 0 (of the
+      refinement's Gauss-Newton covariance, with the axis and the rest free) is set to
+      0: a hinge stays a hinge.
+      The selection cross-validates the family on a pair only when a quick test shows
+      an advance (:meth:`unsupported_by`).
+    - q = 0 at the first inlier; the axis sign makes the mean latent value of the
+      inliers >= 0 (the pitch keeps its sign: flipping both the axis and the angle
+      leaves the screw); the centre is the point of the axis nearest the mean inlier
+      position; the radius of the circle is capped at ``MAX_RADIUS_M``.
+
+    ``n_params_ = 11``: the rotational link's 10 and the pitch, so that a hinge (pitch
+    about 0) or a slide (a tiny turn with a huge pitch) pays for the parameter it does
+    not need and stays rotational or prismatic.
+
+    Parameters
+    ----------
+    sigma_position, sigma_orientation, outlier_ratio, position_only
+        As in :class:`~vision_artic.learning.models.base.LinkModel`.
+    n_sigma : float, default=N_SIGMA
+        Inlier threshold, in (robust) standard deviations.
+    ransac_trials : int, default=384
+        Random pairs of observations drawn for screw hypotheses.
+    ransac_hypotheses : int, default=64
+        Of these, the pairs with the largest relative rotation kept.
+    ransac_score_samples : int, default=150
+        Observations (evenly spaced) each hypothesis is scored on.
+    refine_samples : int, default=150
+        Inliers (evenly spaced) the least-squares refinement runs on.
+    ransac_seed : int or None, default=RANSAC_SEED
+        Seed of the RANSAC sampler.
+
+    Attributes
+    ----------
+    axis_ : ndarray of shape (3,)
+        Unit screw axis, parent frame.
+    center_ : ndarray of shape (3,)
+        The point of the axis nearest to the mean inlier position, parent frame, metres.
+    pitch_ : float
+        Advance along ``axis_`` per radian turned, metres per radian.
+    parent_T_zero_ : ndarray of shape (4, 4)
+        Child pose at q = 0 (T0), parent frame.
+    cut_ : float
+        Lower end [rad] of the 2 pi window of latent values.
+    inlier_mask_ : ndarray of shape (n_train,), bool
+        Observations the final fit used.
+    """
+
+    type_name = "helical"
+    n_dof = 1
+    dofs = (1,)
+    rank = 30
+    needs_orientation = True
+    latent_units = ("rad",)
+    colour = (227, 119, 194, 255)
+    #: Number of free parameters of a fitted model (k_M of Eq. 8).
+    N_PARAMS: ClassVar[int] = 11
+
+    def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
+                 sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,
+                 outlier_ratio: float = DEFAULT_OUTLIER_RATIO,
+                 position_only: bool = False, n_sigma: float = N_SIGMA,
+                 ransac_trials: int = 384, ransac_hypotheses: int = 64,
+                 ransac_score_samples: int = 150, refine_samples: int = 150,
+                 ransac_seed: int | None = RANSAC_SEED) -> None:
+        super().__init__(sigma_position=sigma_position, sigma_orientation=sigma_orientation,
+                         outlier_ratio=outlier_ratio, position_only=position_only)
+        self.n_sigma = n_sigma
+        self.ransac_trials = ransac_trials
+        self.ransac_hypotheses = ransac_hypotheses
+        self.ransac_score_samples = ransac_score_samples
+        self.refine_samples = refine_samples
+        self.ransac_seed = ransac_seed
+
+    # ---- class facts ------------------------------------------------------------------
+    @classmethod
+    def validate_params(cls, params: Mapping) -> None:
+        """``axis`` a unit 3-vector, ``center`` a 3-vector [m], ``pitch`` a number
+        [m/rad], ``zero_pose`` a pose and ``latent_cut`` a number (VisionArticError
+        naming the first bad key)."""
+        super().validate_params(params)
+        check_unit_axis(params)
+        if not is_vector(params.get("center"), 3):
+            raise VisionArticError("params.center must be a 3-vector")
+        if not is_number(params.get("pitch")):
+            raise VisionArticError("params.pitch must be a number (metres per radian)")
+        zp = params.get("zero_pose")
+        if not (isinstance(zp, Mapping) and is_vector(zp.get("translation"), 3)
+                and is_vector(zp.get("quat_xyzw"), 4)):
+            raise VisionArticError("params.zero_pose must hold a 'translation' [3] and a "
+                                   "'quat_xyzw' [4]")
+        if not is_number(params.get("latent_cut")):
+            raise VisionArticError("params.latent_cut must be a number")
+
+    @classmethod
+    def from_params(cls, params: Mapping, latent_range: np.ndarray, n_train: int, *,
+                    init: Mapping) -> HelicalLink:
+        """The model of ``params`` (see :meth:`params_dict`), restored without fitting."""
+        model = cls(**init)
+        model.axis_ = np.asarray(params["axis"], dtype=np.float64)
+        model.center_ = np.asarray(params["center"], dtype=np.float64)
+        model.pitch_ = float(params["pitch"])
+        model.parent_T_zero_ = _pose(params["zero_pose"])
+        model.cut_ = float(params["latent_cut"])
+        return model._restored(latent_range, n_train, cls.N_PARAMS)
+
+    @classmethod
+    def min_n_params(cls, dof: int, position_only: bool) -> float:
+        """k_M is known before fitting: :data:`N_PARAMS`."""
+        return float(cls.N_PARAMS)
+
+    @classmethod
+    def sim_motion(cls, q: np.ndarray, axis: np.ndarray | None, center: np.ndarray | None,
+                   params: Mapping) -> np.ndarray:
+        """Screw motions (n, 4, 4): turn by q (n, 1) [rad] about the line (``center``,
+        ``axis``) and advance ``params["pitch"] * q`` metres along ``axis``."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1)
+        a = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+        c = np.asarray(center, dtype=np.float64).reshape(3)
+        R = rot_about(a, q)
+        return make_transforms(R, c[None] - R @ c + float(params["pitch"]) * q[:, None] * a)
+
+    @classmethod
+    def sim_truth(cls, axis, center, params) -> dict:
+        """The ``pitch`` [m/rad] (the same in every frame)."""
+        return {"pitch": float(params["pitch"])}
+
+    def min_samples(self) -> int:
+        """Three poses fix a screw and its noise."""
+        return 3
+
+    def unsupported_by(self, parent_T_child: np.ndarray) -> str | None:
+        """A reason when :func:`screw_test` finds no turn (angles spread less than
+        ``sigma_orientation``) or no advance (a pitch within
+        :data:`PITCH_SIGNIFICANCE` standard errors of 0); position-only: always."""
+        if self.position_only:
+            return "a screw needs orientations"
+        T = check_transforms(parent_T_child, "parent_T_child")
+        if len(T) < 8:
+            return None
+        h, se, spread = screw_test(T)
+        if spread < self.sigma_orientation:
+            return f"no turn to screw (angles spread {math.degrees(spread):.2g} deg)"
+        if not abs(h) >= PITCH_SIGNIFICANCE * se:
+            return (f"no advance along the turning axis (pitch {h:.2g} m/rad, "
+                    f"{abs(h) / se if se > 0 else 0:.2g} standard errors)")
+        return None
+
+    # ---- latent values ----------------------------------------------------------------
+    def _weights(self, sp: float, sr: float) -> tuple[float, float]:
+        return 1.0 / sp**2, (0.0 if self.position_only else 0.5 / sr**2)
+
+    def _latents(self, n, c, h, p0, R0, p, R, wp, wr, cut):
+        """Most likely angles (m,) [rad] of observations ``p`` (m, 3), ``R`` (m, 3, 3) or
+        None under the screw (axis n, point c, pitch h, T0 = (p0, R0)), weights wp, wr."""
+        use_R = wr > 0 and R is not None
+        terms = _hinge_terms(n[None], c[None], p0[None], R0[None] if use_R else None, p,
+                             R if use_R else None)
+        a, b = wp * terms["ap"][0], wp * terms["bp"][0]
+        if use_R:
+            a, b = a + wr * terms["ar"][0], b + wr * terms["br"][0]
+        phi = np.arctan2(b, a)
+        d = p @ n - float(n @ p0)  # observed advance from T0
+        t = cut + np.mod(phi - cut, _TWO_PI)
+        for _ in range(_NEWTON_STEPS):
+            co, s = np.cos(t), np.sin(t)
+            g = -2.0 * wp * h * (d - h * t) + 2.0 * (a * s - b * co)
+            H = 2.0 * wp * h * h + 2.0 * (a * co + b * s)
+            step = np.where(H > 1e-12, g / np.where(H > 1e-12, H, 1.0), 0.0)
+            t = t - np.clip(step, -0.5, 0.5)
+        return t
+
+    def _predict(self, n, c, h, p0, R0, t):
+        """Positions (m, 3) and rotations (m, 3, 3) of the screw at angles t (m,)."""
+        Rn = rot_about(n, t)
+        pos = c + (Rn @ (p0 - c)) + (h * t)[:, None] * n
+        return pos, Rn @ R0
+
+    def _errors(self, n, c, h, p0, R0, p, R, cut):
+        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
+        t = self._latents(n, c, h, p0, R0, p, R, wp, wr, cut)
+        pos, rot = self._predict(n, c, h, p0, R0, t)
+        e_p = np.linalg.norm(pos - p, axis=1)
+        if R is None:
+            return e_p, None, t
+        tr = np.einsum("mij,mij->m", rot, R)
+        return e_p, np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)), t
+
+    # ---- fit --------------------------------------------------------------------------
+    @single_blas_thread()
+    def _fit(self, parent_T_child: np.ndarray) -> None:
+        T = parent_T_child
+        p = T[:, :3, 3]
+        R = None if self.position_only else T[:, :3, :3]
+        start = self._ransac(p, R)
+        if start is None:  # no turn to learn from: a screw standing still at q = 0
+            n, c, h = np.array([0.0, 0.0, 1.0]), p.mean(axis=0), 0.0
+            p0, R0 = p[0], (np.eye(3) if R is None else R[0])
+            mask = np.ones(len(T), dtype=bool)
+            cut, se = 0.0, math.inf
+        else:
+            n, c, h, p0, R0, mask = start
+            cut = self._cut(n, c, h, p0, R0, p[mask], None if R is None else R[mask], -math.pi)
+            for _ in range(2):
+                n, c, h, p0, R0, se = self._refine(n, c, h, p0, R0, p[mask],
+                                               None if R is None else R[mask], cut)
+                cut = self._cut(n, c, h, p0, R0, p[mask], None if R is None else R[mask], cut)
+                e_p, e_r, _ = self._errors(n, c, h, p0, R0, p, R, cut)
+                new = inlier_mask(e_p, 3, self.n_sigma)
+                if R is not None:
+                    new &= inlier_mask(e_r, 3, self.n_sigma)
+                if new.sum() < self.min_samples() or np.array_equal(new, mask):
+                    break
+                mask = new
+        if not abs(h) >= PITCH_SIGNIFICANCE * se:
+            h = 0.0
+        self._finalise(n, c, h, p0, R0, p, R, mask, cut)
+        self.n_params_ = self.N_PARAMS
+
+    def _cut(self, n, c, h, p0, R0, p, R, cut):
+        """The 2 pi window's lower end in the largest gap of the angles of ``p``, ``R``."""
+        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
+        phi = _angles(n[None], c[None], p0[None], R0[None], p, R, wp, wr)[0]
+        return _cut_in_largest_gap(phi) if len(phi) else cut
+
+    def _ransac(self, p: np.ndarray, R: np.ndarray | None):
+        """The best scored screw hypothesis ``(n, c, h, p0, R0, inlier mask)``, or None
+        without a turn."""
+        n_obs = len(p)
+        if R is None:
+            from vision_artic.learning.models.rotational import RotationalLink
+
+            hinge = RotationalLink(sigma_position=self.sigma_position, position_only=True,
+                                   n_sigma=self.n_sigma, ransac_seed=self.ransac_seed)
+            with np.errstate(all="ignore"):
+                hinge.fit(make_transforms(None, p))
+            if hinge.radius_ <= 1e-9:
+                return None
+            T0 = hinge.parent_T_zero_
+            return (hinge.axis_, hinge.center_, 0.0, T0[:3, 3], np.eye(3),
+                    hinge.inlier_mask_.copy())
+        rng = np.random.default_rng(self.ransac_seed)
+        pairs = sample_tuples(n_obs, 2, self.ransac_trials, rng)
+        if not len(pairs):
+            return None
+        a, b = pairs[:, 0], pairs[:, 1]
+        M = R[b] @ np.swapaxes(R[a], 1, 2)
+        rv = Rotation.from_matrix(M).as_rotvec()
+        ang = np.linalg.norm(rv, axis=1)
+        order = np.argsort(-ang, kind="stable")[:self.ransac_hypotheses]
+        order = order[ang[order] > 1e-6]
+        if not len(order):
+            return None
+        a, b, M, ang = a[order], b[order], M[order], ang[order]
+        ax = rv[order] / ang[:, None]
+        rhs = p[b] - np.einsum("kij,kj->ki", M, p[a])
+        c = np.einsum("kij,kj->ki", np.linalg.pinv(np.eye(3) - M, rcond=1e-9), rhs)
+        h = np.sum(rhs * ax, axis=1) / ang
+        # keep centres within MAX_RADIUS_M of their reference observation
+        d = p[a] - c
+        d_in = d - np.sum(d * ax, axis=1, keepdims=True) * ax
+        r = np.linalg.norm(d_in, axis=1, keepdims=True)
+        c = c + np.where(r > MAX_RADIUS_M, 1.0 - MAX_RADIUS_M / np.maximum(r, 1e-300), 0.0) * d_in
+        idx = evenly_spaced(n_obs, self.ransac_score_samples)
+        ps, Rs = p[idx], R[idx]
+        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
+        terms = _hinge_terms(ax, c, p[a], R[a], ps, Rs)
+        th = np.arctan2(wp * terms["bp"] + wr * terms["br"], wp * terms["ap"] + wr * terms["ar"])
+        co, s = np.cos(th), np.sin(th)
+        d2 = terms["vv"] + terms["ww"] - 2.0 * (co * terms["ap"] + s * terms["bp"] + terms["hh"])
+        # the advance: |p_hinge + h t n - p|^2 = d2 + 2 h t n.(p_hinge - p) + h^2 t^2
+        nv = np.sum(ax * (p[a] - c), axis=1)[:, None]
+        nw = ps @ ax.T - np.sum(ax * c, axis=1)
+        ht = h[:, None] * th
+        e_p = np.sqrt(np.maximum(d2 + 2.0 * ht * (nv - nw.T) + ht * ht, 0.0))
+        tr = co * terms["ar"] + s * terms["br"] + terms["cr"]
+        e_r = np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+        cost = (np.minimum(e_p / (self.n_sigma * self.sigma_position), 1.0) ** 2
+                + np.minimum(e_r / (self.n_sigma * self.sigma_orientation), 1.0) ** 2)
+        best = int(np.argmin(cost.sum(axis=1)))
+        n, cb, hb, p0, R0 = ax[best], c[best], float(h[best]), p[a[best]], R[a[best]]
+        cut = self._cut(n, cb, hb, p0, R0, p, R, -math.pi)
+        e_p, e_r, _ = self._errors(n, cb, hb, p0, R0, p, R, cut)
+        mask = ((e_p <= self.n_sigma * self.sigma_position)
+                & (e_r <= self.n_sigma * self.sigma_orientation))
+        if mask.sum() < self.min_samples():
+            mask = np.ones(n_obs, dtype=bool)
+        return n, cb, hb, p0, R0, mask
+
+    def _refine(self, n0, c0, h0, p00, R00, p, R, cut):
+        """Least-squares refinement of one screw on inliers ``p``, ``R``; returns it."""
+        idx = evenly_spaced(len(p), self.refine_samples)
+        p, R = p[idx], (None if R is None else R[idx])
+        e_p, e_r, _ = self._errors(n0, c0, h0, p00, R00, p, R, cut)
+        sp = max(robust_scale(e_p, 3), 1e-3 * self.sigma_position, 1e-9)
+        sr = 1.0 if e_r is None else max(robust_scale(e_r, 3), 1e-3 * self.sigma_orientation,
+                                         1e-9)
+        wp, wr = self._weights(sp, sr)
+        u1, u2 = perpendicular_basis(n0)
+
+        def unpack(x):
+            m = n0 + x[0] * u1 + x[1] * u2
+            n = m / math.sqrt(float(m @ m))
+            c = c0 + x[2] * u1 + x[3] * u2
+            Q0 = R00 if R is None else _exp_so3(x[8:11]) @ R00
+            return n, c, h0 + x[4], p00 + x[5:8], Q0
+
+        def residuals(x):
+            n, c, h, q0, Q0 = unpack(x)
+            t = self._latents(n, c, h, q0, Q0, p, R, wp, wr, cut)
+            pos, rot = self._predict(n, c, h, q0, Q0, t)
+            res = ((pos - p) / sp).ravel()
+            if R is None:
+                return res
+            E = np.swapaxes(rot, 1, 2) @ R
+            return np.concatenate([res, (0.5 / sr) * vee_antisym(E).ravel()])
+
+        x0 = np.zeros(8 if R is None else 11)
+        with np.errstate(all="ignore"):
+            sol = least_squares(residuals, x0, loss="soft_l1", f_scale=2.0, x_scale="jac",
+                                max_nfev=40, ftol=1e-6)
+        x = sol.x if np.all(np.isfinite(sol.x)) else x0
+        try:  # the pitch's standard error from the Gauss-Newton covariance (J^T J)^-1
+            cov = np.linalg.inv(sol.jac.T @ sol.jac)
+            se = math.sqrt(cov[4, 4]) if cov[4, 4] > 0 else math.inf
+        except (np.linalg.LinAlgError, ValueError):
+            se = math.inf
+        return (*unpack(x), se)
+
+    def _finalise(self, n, c, h, p0, R0, p, R, mask, cut) -> None:
+        """T0 at the first inlier, the axis sign, the centre and the window."""
+        n = canonical_sign(n / np.linalg.norm(n))
+        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
+        first = int(np.flatnonzero(mask)[0])
+        Rf = None if R is None else R[first:first + 1]
+        t0 = self._latents(n, c, h, p0, R0, p[first:first + 1], Rf, wp, wr, cut)
+        pos, rot = self._predict(n, c, h, p0, R0, t0)
+        p0, R0 = pos[0], rot[0]
+        c = c + np.dot(p[mask].mean(axis=0) - c, n) * n
+        Rm = None if R is None else R[mask]
+        self.axis_, self.center_, self.pitch_ = n, c, float(h)
+        self.parent_T_zero_ = make_transforms(R0, p0)[0]
+        cut = self._cut(n, c, h, p0, R0, p[mask], Rm, cut)
+        t = self._latents(n, c, h, p0, R0, p[mask], Rm, wp, wr, cut)
+        if np.mean(t) < 0:
+            self.axis_ = -n
+            cut = self._cut(-n, c, h, p0, R0, p[mask], Rm, cut)
+        self.cut_ = float(cut)
+        self.inlier_mask_ = mask
+
+    # ---- interface --------------------------------------------------------------------
+    def project(self, parent_T_child: np.ndarray) -> np.ndarray:
+        """Latent angle q (n, 1) [rad] of each observation (see the class doc)."""
+        self._check_fitted()
+        T = check_transforms(parent_T_child, "parent_T_child")
+        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
+        T0 = self.parent_T_zero_
+        t = self._latents(self.axis_, self.center_, self.pitch_, T0[:3, 3], T0[:3, :3],
+                          T[:, :3, 3], None if self.position_only else T[:, :3, :3], wp, wr,
+                          self.cut_)
+        return t[:, None]
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """Poses (n, 4, 4) ``S(q) @ parent_T_zero_`` for q (n, 1) [rad]."""
+        self._check_fitted()
+        q = np.asarray(q, dtype=np.float64).reshape(-1)
+        T0 = self.parent_T_zero_
+        pos, rot = self._predict(self.axis_, self.center_, self.pitch_, T0[:3, 3], T0[:3, :3],
+                                 q)
+        return make_transforms(rot, pos)
+
+    def params_dict(self) -> dict:
+        """``axis`` [3] unit and ``center`` [3] m (parent frame), ``pitch`` (m/rad: the
+        advance along ``axis`` per radian turned about it), ``zero_pose``
+        (``translation`` m, ``quat_xyzw``: the child pose T0 at q = 0, parent frame) and
+        ``latent_cut`` (rad, lower end of the 2 pi window of latent values)."""
+        self._check_fitted()
+        return {"axis": self.axis_.tolist(), "center": self.center_.tolist(),
+                "pitch": self.pitch_, "zero_pose": _pose_dict(self.parent_T_zero_),
+                "latent_cut": self.cut_}
+
+    # ---- export and drawing -----------------------------------------------------------
+    def urdf_joints(self, name: str, parent: str, child: str) -> list[UrdfJoint]:
+        """A ``revolute`` joint about the axis into the frame link ``<child>_screw_turn``
+        (z = the axis, through the child origin at q = 0 as a hinge's frame), a
+        ``prismatic`` joint along that z into ``<child>_screw``, coupled by ``<mimic>``
+        (multiplier = the pitch, metres per radian), and a ``fixed`` joint carrying the
+        part."""
+        self._check_fitted()
+        lo, hi = self.latent_range_[0]
+        T0 = self.parent_T_zero_
+        _, hinge = _hinge_frame(self.axis_, self.center_, T0[:3, 3])
+        turn, screw = f"{child}_screw_turn", f"{child}_screw"
+        z = np.array([0.0, 0.0, 1.0])
+        adv = sorted((self.pitch_ * float(lo), self.pitch_ * float(hi)))
+        return [UrdfJoint(name, "revolute", parent, turn, hinge, axis=z,
+                          limits=(float(lo), float(hi)), source=self),
+                UrdfJoint(f"{turn}__{screw}", "prismatic", turn, screw, np.eye(4), axis=z,
+                          limits=(adv[0], adv[1]), mimic=(name, self.pitch_, 0.0)),
+                UrdfJoint(f"{screw}__{child}", "fixed", screw, child,
+                          np.linalg.inv(hinge) @ T0)]
+
+    def drawing(self, ref: np.ndarray | None) -> dict[str, np.ndarray]:
+        """The axis as an arrow through the centre along the helix drawn (its path)."""
+        if ref is None or not len(ref):
+            return {}
+        n, c = self.axis_, self.center_
+        s = (ref - c) @ n
+        radial = (ref - c) - np.outer(s, n)
+        half = 1.2 * max(float(np.mean(np.linalg.norm(radial, axis=1))), 0.05,
+                         0.5 * float(np.ptp(s)))
+        mid = c + float(np.mean(s)) * n
+        return {"axis": np.stack([mid - half * n, 2.0 * half * n]), "anchor": mid}
+

@@ -115,6 +115,8 @@ def test_pruning_is_exact_and_recorded():
             assert c.bound >= on.best.cost and ref.cost >= c.bound  # a true lower bound
             d = candidate_to_dict(c)
             assert d["pruned"] is True and d["cost"] is None and d["bound"] == c.bound
+        elif c.failed:  # a family the data cannot show (a screw that does not advance)
+            assert ref.failed == c.failed
         else:
             assert c.cost == pytest.approx(ref.cost, abs=1e-12)
     # a rigid pair: the 1-DOF models are bounded away by the rigid cost

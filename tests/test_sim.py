@@ -203,6 +203,19 @@ def test_ground_truth_axes_in_parent_marker_frame(name):
         elif link["type"] == "prismatic":
             assert np.allclose(rel[k, :3, 3] - rel[i, :3, 3], dq * np.array(link["axis"]),
                                atol=1e-9)
+        elif link["type"] == "helical":  # turned by dq about the axis, advanced pitch dq
+            from vision_artic.geometry import rot_about
+
+            a, c = np.array(link["axis"]), np.array(link["center"])
+            R = rel[k, :3, :3] @ rel[i, :3, :3].T
+            assert np.allclose(R, rot_about(a, np.array(dq)), atol=1e-9)
+            moved = (rel[k] @ invert(rel[i])[0]) @ np.append(c, 1.0)
+            assert np.allclose(moved[:3], c + link["pitch"] * dq * a, atol=1e-9)
+        elif link["type"] == "spherical":  # the ball's centre stays put
+            c = np.array(link["center"])
+            moved = np.einsum("nij,j->ni", rel @ invert(rel[0])[0], np.append(c, 1.0))
+            assert np.allclose(moved[:, :3], c, atol=1e-9) and link["dof"] == 3
+            assert np.ptp(q, axis=0).min() > 0.5  # turns about every axis
         elif link["joint"] == "planar":
             assert link["dof"] == 2
             d = rel[:, :3, 3] - rel[0, :3, 3]

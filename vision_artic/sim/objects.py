@@ -5,11 +5,13 @@ roughly along +y); objects face -y. Every part frame has the world's orientation
 all joints are at q = 0. Marker frames are OpenCV's (origin at the square's centre,
 x right, y up as printed, z out of the face). Metres and radians throughout.
 
-The five objects of Sturm et al. 2009 (section IV) and three closed chains (a parallel
+The five objects of Sturm et al. 2009 (section IV), three closed chains (a parallel
 four-bar lamp arm, a crank-rocker four-bar and a scissor linkage, each of one degree of
-freedom) are built by :func:`make_object`; :func:`lazy_tongs` builds scissor linkages of
-any number of cells. A closed chain is a tree of joints plus loop-closing joints and a
-:class:`LoopMechanism` giving every joint's latent value from the mechanism's own.
+freedom) and three objects of the screw and ball families (a jar lid and a valve wheel,
+helical; a lamp head on a ball joint, spherical) are built by :func:`make_object`;
+:func:`lazy_tongs` builds scissor linkages of any number of cells. A closed chain is a
+tree of joints plus loop-closing joints and a :class:`LoopMechanism` giving every joint's
+latent value from the mechanism's own.
 """
 
 from __future__ import annotations
@@ -26,8 +28,10 @@ from vision_artic.sim import joints as jf
 
 #: The closed chains among :data:`OBJECT_NAMES`.
 LOOP_OBJECT_NAMES = ("lamp_arm", "four_bar", "scissor")
+#: Objects of the screw (helical) and ball (spherical) families.
+SCREW_BALL_OBJECT_NAMES = ("jar_lid", "valve", "lamp_head")
 OBJECT_NAMES = ("microwave", "cabinet", "garage_door", "yard_stick", "table_on_floor",
-                *LOOP_OBJECT_NAMES)
+                *LOOP_OBJECT_NAMES, *SCREW_BALL_OBJECT_NAMES)
 #: Simulator joints of no link-model family, and the family the learner should select.
 SIM_ONLY_TYPES = {"garage": "lle_gp", "planar": "lle_gp"}
 
@@ -644,9 +648,77 @@ def lazy_tongs(n_cells: int = 2, half_length: float = 0.2,
         loops=loops, mechanism=LoopMechanism(1, lim, solve))
 
 
+# ---------------------------------------------------------------------------------------
+# Screws and a ball joint
+
+#: Pitch of the jar lid's thread, metres per turn (a few millimetres).
+JAR_LID_PITCH_PER_TURN = 0.005
+#: Pitch of the valve's spindle, metres per turn (a coarse, fast-acting thread).
+VALVE_PITCH_PER_TURN = 0.02
+
+
+def _jar_lid() -> ArticulatedObject:
+    # jar frame: bottom centre of a 0.12 m square jar, 0.15 m tall; the lid screws about
+    # the vertical axis through the centre, rising as it turns positively about +z
+    h = 0.15
+    boxes = [_box("jar", (0.0, 0.0, h / 2), (0.12, 0.12, h), _WHITE),
+             _box("lid", (0.0, 0.0, 0.0), (0.13, 0.13, 0.03), (60, 60, 200))]
+    markers = [Marker(0, "jar", pose((0.0, -0.0605, 0.075), R_FRONT), 0.05),
+               Marker(1, "lid", pose((0.03, 0.0, 0.0155), R_UP), 0.05)]
+    lid = Joint("jar", "lid", "helical", 1, [[0.0, np.deg2rad(330.0)]],
+                origin=pose((0.0, 0.0, h + 0.015)), axis=np.array([0.0, 0.0, 1.0]),
+                center=np.zeros(3),
+                params={"pitch": JAR_LID_PITCH_PER_TURN / (2.0 * np.pi)})
+    return ArticulatedObject(
+        "jar_lid", ["jar", "lid"], [lid], markers, boxes, world_T_root=np.eye(4),
+        view={"target": np.array([0.0, 0.0, 0.11]), "azimuth": np.deg2rad(15.0),
+              "elevation": np.deg2rad(40.0), "distance": 1.15})
+
+
+def _valve() -> ArticulatedObject:
+    # body frame: bottom centre of the valve body's front face (y = 0, facing -y); the
+    # hand wheel turns about a horizontal axis towards the camera and comes out along it
+    boxes = [_box("body", (0.0, 0.05, 0.15), (0.3, 0.1, 0.3), _GREY),
+             _box("wheel", (0.0, 0.01, 0.0), (0.12, 0.02, 0.12), (40, 40, 170)),
+             _box("wheel", (0.0, 0.05, 0.0), (0.02, 0.06, 0.02), _DARK)]
+    markers = [Marker(0, "body", pose((-0.1, -0.0005, 0.25), R_FRONT), 0.05),
+               Marker(1, "wheel", pose((0.03, -0.0005, 0.0), R_FRONT), 0.05)]
+    c = np.array([0.05, 0.0, 0.12])
+    wheel = Joint("body", "wheel", "helical", 1, [[0.0, np.deg2rad(300.0)]],
+                  origin=pose(c + np.array([0.0, -0.04, 0.0])),
+                  axis=np.array([0.0, -1.0, 0.0]), center=c,
+                  params={"pitch": VALVE_PITCH_PER_TURN / (2.0 * np.pi)})
+    return ArticulatedObject(
+        "valve", ["body", "wheel"], [wheel], markers, boxes,
+        world_T_root=pose((-0.02, 0.0, 0.0)),
+        view={"target": np.array([0.0, -0.03, 0.16]), "azimuth": np.deg2rad(20.0),
+              "elevation": np.deg2rad(20.0), "distance": 1.15})
+
+
+def _lamp_head() -> ArticulatedObject:
+    # arm frame: the ball's centre 0.36 m above the stand's foot; the arm reaches left
+    # of it, the head (a shade) hangs in front of and below the ball and turns about it
+    ball = np.array([0.0, 0.0, 0.36])
+    boxes = [_box("arm", (-0.2, 0.0, 0.36), (0.34, 0.04, 0.08), _WOOD),
+             _box("arm", (-0.37, 0.0, 0.18), (0.04, 0.04, 0.36), _WOOD),
+             _box("arm", (-0.02, 0.0, 0.36), (0.04, 0.04, 0.04), _DARK),
+             _box("head", (0.0, 0.0, -0.09), (0.12, 0.1, 0.1), _WHITE)]
+    markers = [Marker(0, "arm", pose((-0.2, -0.0205, 0.36), R_FRONT), 0.06),
+               Marker(1, "head", pose((0.0, -0.0505, -0.09), R_FRONT), 0.06)]
+    lim = np.deg2rad(24.0)
+    head = Joint("arm", "head", "spherical", 3, [[-lim, lim]] * 3, origin=pose(ball),
+                 center=ball)
+    return ArticulatedObject(
+        "lamp_head", ["arm", "head"], [head], markers, boxes,
+        world_T_root=pose((0.1, 0.0, 0.0)),
+        view={"target": np.array([-0.02, 0.0, 0.3]), "azimuth": np.deg2rad(15.0),
+              "elevation": np.deg2rad(15.0), "distance": 1.25})
+
+
 _BUILDERS = {"microwave": _microwave, "cabinet": _cabinet, "garage_door": _garage_door,
              "yard_stick": _yard_stick, "table_on_floor": _table_on_floor,
-             "lamp_arm": _lamp_arm, "four_bar": _crank_rocker, "scissor": lazy_tongs}
+             "lamp_arm": _lamp_arm, "four_bar": _crank_rocker, "scissor": lazy_tongs,
+             "jar_lid": _jar_lid, "valve": _valve, "lamp_head": _lamp_head}
 
 
 def make_object(name: str) -> ArticulatedObject:

@@ -111,7 +111,9 @@ def make_trajectories(obj: ArticulatedObject, n_frames: int,
     go back and forth over their whole limits (1.5-3 cycles per sequence, distinct
     numbers of cycles for the joints of one object, so that e.g. the cabinet's drawers
     move independently, also in overlapping periods); the planar joint follows
-    :func:`table_trajectory`; rigid joints get (n_frames, 0).
+    :func:`table_trajectory`; a joint of more DOF (a ball joint) cycles each of its
+    latent values independently (2.5, 4.2 and 5.9 cycles and a little, so the path
+    covers the range rather than following one curve); rigid joints get (n_frames, 0).
     """
     tau = np.linspace(0.0, 1.0, n_frames) if n_frames > 1 else np.zeros(1)
     mech = obj.mechanism
@@ -132,8 +134,10 @@ def make_trajectories(obj: ArticulatedObject, n_frames: int,
         elif j.dof == 1:
             lo, hi = j.limits[0]
             out.append((lo + (hi - lo) * cycle_profile(tau, cyc[i], rng))[:, None])
-        else:  # a generic multi-DOF joint: independent cycles per dimension
-            cols = [lo + (hi - lo) * cycle_profile(tau, 1.5 + 0.7 * k, rng)
+        else:  # a generic multi-DOF joint (a ball): independent cycles per dimension,
+            # numbers far apart so the path folds over the whole range, not one curve
+            cols = [lo + (hi - lo) * cycle_profile(tau, 2.5 + 1.7 * k + rng.uniform(0, 0.3),
+                                                   rng)
                     for k, (lo, hi) in enumerate(j.limits)]
             out.append(np.stack(cols, axis=1))
     return out

@@ -465,7 +465,9 @@ class HelicalLink(LinkModel):
 
     def _finalise(self, n, c, h, p0, R0, p, R, mask, cut) -> None:
         """T0 at the first inlier, the axis sign, the centre and the window."""
-        n = canonical_sign(n / np.linalg.norm(n))
+        n = n / np.linalg.norm(n)
+        if np.dot(canonical_sign(n), n) < 0:  # the angles change sign: mirror the window
+            n, cut = -n, -cut - _TWO_PI
         wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
         first = int(np.flatnonzero(mask)[0])
         Rf = None if R is None else R[first:first + 1]

@@ -1,4 +1,5 @@
-"""The paper's Table I protocol on the simulated microwave, drawer and garage door.
+"""The paper's Table I protocol on the simulated microwave, drawer and garage door,
+then on the jar lid, the valve and the lamp head (the helical and spherical families).
 
 10 runs; in each, 40 observations drawn at random from a simulated recording, 20 to
 learn and 20 to test; every model fitted on the 20 and its mean prediction error (at
@@ -7,7 +8,8 @@ position [mm] and orientation [deg] error per model, beside the paper's numbers;
 best model of a row has the lowest mean position error as printed (0.1 mm), ties
 going to the simpler model. Noise
 sigma = (10 mm, 1 deg); the microwave and drawer (motion-capture data in the paper) get
-0.1 sigma, the garage door 0, 0.1, 1 and 10 sigma. ``--fast``: 3 runs.
+0.1 sigma, the garage door 0, 0.1, 1 and 10 sigma; the screw and ball objects 0.1
+sigma. ``--fast``: 3 runs.
 
     python benchmarks/table1.py [--fast]
 """
@@ -55,34 +57,43 @@ def link_poses(obj: str, link: int, noise: float, seed: int) -> np.ndarray:
     return pt.pair(by_marker[truth["parent_marker"]], by_marker[truth["child_marker"]])[1]
 
 
+#: Rows of the screw and ball families (no paper numbers): (dataset, object, link,
+#: noise in sigmas, right model), with :data:`SCREW_BALL_MODELS`.
+SCREW_BALL_ROWS = [("jar lid", "jar_lid", 0, 0.1, "helical"),
+                   ("valve", "valve", 0, 0.1, "helical"),
+                   ("lamp head", "lamp_head", 0, 0.1, "spherical")]
+SCREW_BALL_MODELS = [("rotational", 1), ("prismatic", 1), ("helical", 1), ("spherical", 3),
+                     ("lle_gp", 1)]
+
+
 def _best_model(means: dict) -> str:
     """The model of the lowest mean held-out position error [mm] at the table's
     precision (0.1 mm), ties going to the simpler model (prismatic's 8 parameters, then
-    rotational's 10, then LLE/GP): a hinge of 100 m radius fits a drawer's stroke to a
-    few micrometres of the line."""
-    order = ("prismatic", "rotational", "lle_gp")
+    rotational's 10, helical's 11, spherical's 3 latent values, then LLE/GP): a hinge of
+    100 m radius fits a drawer's stroke to a few micrometres of the line."""
+    order = [k for k in ("prismatic", "rotational", "helical", "spherical", "lle_gp")
+             if k in means]
     finite = [k for k in order if np.isfinite(means[k])]
     if not finite:
         return order[0]
     return min(finite, key=lambda k: (round(means[k], 1), order.index(k)))
 
 
-def main() -> int:
-    args = parser(__doc__.splitlines()[0]).parse_args()
-    quiet()
-    runs = 3 if args.fast else 10
+def _rows(rows, models, runs: int, seed: int, paper: dict | None):
+    """The table's cells of ``rows`` for ``models`` over ``runs`` runs, whether the
+    right model was best on every row, and the LLE/GP garage check."""
     out, all_ok, gp_ok = [], True, True
-    for name, obj, link, noise, right in ROWS:
-        errs = {m: [] for m in MODELS}
+    for name, obj, link, noise, right in rows:
+        errs = {m: [] for m in models}
         for r in range(runs):
-            T = link_poses(obj, link, noise, seed=args.seed + 100 * r)
-            rng = np.random.default_rng(args.seed + r)
+            T = link_poses(obj, link, noise, seed=seed + 100 * r)
+            rng = np.random.default_rng(seed + r)
             idx = rng.choice(len(T), size=40, replace=False)
             train, test = T[idx[:20]], T[idx[20:]]
-            cfg = SelectionConfig(seed=args.seed + r,
+            cfg = SelectionConfig(seed=seed + r,
                                   sigma_position=max(SIGMA[0] * noise, 0.002),
                                   sigma_orientation=max(SIGMA[1] * noise, 0.005))
-            for m in MODELS:
+            for m in models:
                 try:
                     model = make_model(*m, cfg).fit(train)
                     e_p, e_r = model.residuals(test)
@@ -90,29 +101,43 @@ def main() -> int:
                 except Exception as exc:  # report, keep going
                     print(f"{name} run {r}: {m[0]} failed: {exc}")
         cells, means = [name], {}
-        for k, m in enumerate(MODELS):
+        for k, m in enumerate(models):
             a = np.array(errs[m]) if errs[m] else np.full((1, 2), np.nan)
             means[m[0]] = a[:, 0].mean()
-            p = PAPER[name][k]
             cells.append(f"{a[:, 0].mean():7.1f}+-{a[:, 0].std():5.1f} {a[:, 1].mean():5.1f}"
                          f"+-{a[:, 1].std():4.1f}")
-            cells.append(f"{p[0]:.1f}+-{p[1]:.1f} {p[2]:.1f}+-{p[3]:.1f}")
+            if paper is not None:
+                p = paper[name][k]
+                cells.append(f"{p[0]:.1f}+-{p[1]:.1f} {p[2]:.1f}+-{p[3]:.1f}")
         best = _best_model(means)
         ok = best == right
         all_ok &= ok
-        if obj == "garage_door":
-            gp_ok &= means["lle_gp"] <= PAPER[name][2][0]
+        if obj == "garage_door" and paper is not None:
+            gp_ok &= means["lle_gp"] <= paper[name][2][0]
         cells.append(f"{best}{'' if ok else ' (WRONG)'}")
         out.append(cells)
         print(f"{name} done", file=sys.stderr, flush=True)
     header = ["dataset"]
-    for m, _ in MODELS:
-        header += [f"{m} ours mm/deg", "paper"]
+    for m, _ in models:
+        header += [f"{m} ours mm/deg"] + (["paper"] if paper is not None else [])
     header.append("best (pos)")
+    return table(out, header), all_ok, gp_ok
+
+
+def main() -> int:
+    args = parser(__doc__.splitlines()[0]).parse_args()
+    quiet()
+    runs = 3 if args.fast else 10
+    text, all_ok, gp_ok = _rows(ROWS, MODELS, runs, args.seed, PAPER)
     print(f"Table I protocol: {runs} runs, 20 train / 20 test of 40 random observations")
-    print(table(out, header))
+    print(text)
     print(f"\nright model best on every row: {all_ok}; "
           f"LLE/GP garage errors at most the paper's: {gp_ok}")
+    text, sb_ok, _ = _rows(SCREW_BALL_ROWS, SCREW_BALL_MODELS, runs, args.seed, None)
+    print("\nThe same protocol on the screw and ball objects (no paper numbers; the "
+          "spherical model's latent is 3-D)")
+    print(text)
+    print(f"\nright model best on every screw and ball row: {sb_ok}")
     return 0
 
 

@@ -1,7 +1,7 @@
 """Regenerate every shipped rendered file: ``python pipelines/render_all.py``.
 
 Writes ``videos/<scene>/`` (video.mp4, tracks_gt.csv, ground_truth.json, calib.yaml) for
-the five scenes, ``calib/camera_720p.yaml``, ``calib/charuco_720p/view_XX.jpg`` and
+the shipped scenes (``SCENES``), ``calib/camera_720p.yaml``, ``calib/charuco_720p/view_XX.jpg`` and
 ``docs/table_on_floor_frame.png``. Everything is seeded; x264 runs with one thread, so
 the same PyAV/x264 build gives byte-identical files (each file's SHA-256 is printed).
 """
@@ -27,7 +27,8 @@ from vision_artic.render.video import read_video_frames  # noqa: E402
 
 #: (scene, seconds) of the shipped videos; 720p, 30 fps, seed 0.
 SCENES = [("table_on_floor", 18.0), ("cabinet", 12.0), ("microwave", 12.0),
-          ("garage_door", 12.0), ("yard_stick", 12.0), ("four_bar", 12.0)]
+          ("garage_door", 12.0), ("yard_stick", 12.0), ("four_bar", 12.0),
+          ("valve", 12.0), ("lamp_head", 12.0)]
 #: Frame of the table demo shown in the README.
 README_FRAME = 300
 

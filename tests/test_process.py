@@ -16,7 +16,8 @@ from vision_artic.recording.reader import read_recording_summary
 from vision_artic.sim.truth import compare_with_truth
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick", "four_bar"]
+SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick", "four_bar",
+          "valve", "lamp_head"]
 
 
 @pytest.fixture(scope="module", params=SCENES)
@@ -93,7 +94,9 @@ def test_tracks_and_recording_written_and_readable(processed):
 #: (the table's floor: planar) or fixed (the garage door's panel); a loop link is left out.
 URDF_JOINTS = {"table_on_floor": ["planar"], "cabinet": ["prismatic", "prismatic"],
                "microwave": ["revolute"], "garage_door": ["fixed"],
-               "yard_stick": ["revolute"] * 3, "four_bar": ["revolute"] * 3}
+               "yard_stick": ["revolute"] * 3, "four_bar": ["revolute"] * 3,
+               # a screw: its turn (the joint <parent>__<child>); a ball: its first turn
+               "valve": ["revolute"], "lamp_head": ["revolute"]}
 
 
 def test_model_exports_to_a_urdf_with_the_models_kinematics(processed, tmp_path):
@@ -118,8 +121,16 @@ def test_model_exports_to_a_urdf_with_the_models_kinematics(processed, tmp_path)
     if set(kinds) <= {"revolute", "prismatic"}:
         q, poses = model.sample_configurations(10, random_state=1)
         for i in range(10):
-            robot.update_cfg({f"{lk.parent}__{lk.child}": float(q[lk.child][i, 0])
-                              for lk in model.tree_links})
+            cfg = {}
+            for lk in model.tree_links:  # every moving joint a family writes, by its value
+                own = lk.model.urdf_joints(f"{lk.parent}__{lk.child}", lk.parent, lk.child)
+                if own is None:  # approximated: its joint takes the latent value
+                    cfg[f"{lk.parent}__{lk.child}"] = float(q[lk.child][i, 0])
+                    continue
+                values = lk.model.urdf_values(q[lk.child][i:i + 1])[0]
+                cfg.update({j.name: float(values[j.latent_index]) for j in own
+                            if j.type != "fixed" and j.mimic is None})
+            robot.update_cfg(cfg)
             for part in model.parts:
                 T = robot.get_transform(frame_to=part, frame_from=model.root)
                 e_p, e_r = pose_errors(T[None], poses[part][i:i + 1])

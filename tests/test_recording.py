@@ -548,3 +548,33 @@ def test_inspect_shows_the_camera_part_and_the_names(camera_scene, capsys):
     assert "  part p0 (door): markers 3" in out and "  part p1: markers 5" in out
     assert "rows of markers 3 (door), 5" in out
     assert read_recording_summary(camera_scene.path)["marker_names"] == {"3": "door"}
+
+
+def test_a_screw_is_drawn_as_its_helix_and_axis_a_ball_as_its_centre():
+    """The family's drawing: a helical link's path is the helix (advancing along the
+    axis arrow as it turns), a spherical link marks its centre and labels it there."""
+    from vision_artic.learning.models.helical import HelicalLink
+    from vision_artic.learning.models.spherical import SphericalLink
+    from vision_artic.recording.model import link_drawings
+
+    axis, c = np.array([0.0, 0.0, 1.0]), np.array([0.05, 0.0, 0.0])
+    T0 = make_transforms(None, np.array([[0.15, 0.0, 0.1]]))
+    q = np.linspace(0.0, 5.0, 80)
+    T = HelicalLink.sim_motion(q[:, None], axis, c, {"pitch": 0.01}) @ T0
+    link = Link(parent="p0", child="p1", model=HelicalLink(sigma_position=0.001).fit(T),
+                cost=0.0, error={}, candidates=[], n=len(T), fit_poses=T)
+    d = link_drawings(link)
+    path = d["path"].as_component_batches()[0].as_arrow_array().to_pylist()[0]
+    path = np.asarray(path)
+    assert np.ptp(path[:, 2]) == pytest.approx(0.05, abs=1e-3)  # 5 rad x 10 mm/rad
+    radius = np.linalg.norm(path[:, :2] - c[:2], axis=1)
+    np.testing.assert_allclose(radius, 0.1, atol=1e-6)
+    assert "axis" in d and "centre" not in d
+    qb = np.random.default_rng(0).uniform(-0.4, 0.4, (60, 3))
+    B = SphericalLink.sim_motion(qb, None, c, {}) @ T0
+    ball = Link(parent="p0", child="p1", model=SphericalLink().fit(B), cost=0.0, error={},
+                candidates=[], n=len(B), fit_poses=B)
+    d = link_drawings(ball)
+    assert "centre" in d and "axis" not in d and "path" not in d
+    centre = d["centre"].as_component_batches()[0].as_arrow_array().to_pylist()[0]
+    np.testing.assert_allclose(centre, c, atol=1e-9)

@@ -66,6 +66,32 @@ def _pose_dict(M: np.ndarray) -> dict:
             "quat_xyzw": Rotation.from_matrix(M[:3, :3]).as_quat(canonical=True).tolist()}
 
 
+#: Gaps between the training angles tried for the latent window (see ``_cut``).
+_GAPS_TRIED = 3
+
+
+def _gap_cuts(phi: np.ndarray, k: int) -> np.ndarray:
+    """Window cuts (<= k,) in (-2 pi, 0] in the middle of the k largest gaps between
+    angles ``phi`` (m,) [rad], largest first."""
+    a = np.sort(np.mod(phi, _TWO_PI))
+    gaps = np.diff(np.r_[a, a[0] + _TWO_PI])
+    order = np.argsort(-gaps, kind="stable")[:k]
+    g = np.mod(a[order] + 0.5 * gaps[order], _TWO_PI)
+    return np.where(g > 0, g - _TWO_PI, 0.0)
+
+
+def _windowed(phi: np.ndarray, rank: int = 0) -> np.ndarray:
+    """Angles (k, m) [rad], each row unwrapped into a 2 pi window cut in the middle of
+    its ``rank``-th largest gap (0: the largest; as :func:`_gap_cuts` for one row)."""
+    a = np.sort(np.mod(phi, _TWO_PI), axis=1)
+    gaps = np.diff(np.concatenate([a, a[:, :1] + _TWO_PI], axis=1), axis=1)
+    i = np.argsort(-gaps, axis=1, kind="stable")[:, min(rank, a.shape[1] - 1)]
+    rows = np.arange(len(a))
+    g = np.mod(a[rows, i] + 0.5 * gaps[rows, i], _TWO_PI)
+    cut = np.where(g > 0, g - _TWO_PI, 0.0)[:, None]
+    return cut + np.mod(phi - cut, _TWO_PI)
+
+
 def screw_test(parent_T_child: np.ndarray) -> tuple[float, float, float]:
     """A quick look for an advance along the turning axis: (pitch [m/rad], its standard
     error, the spread [rad] of the angles) of observations (n, 4, 4).
@@ -336,11 +362,11 @@ class HelicalLink(LinkModel):
             cut, se = 0.0, math.inf
         else:
             n, c, h, p0, R0, mask = start
-            cut = self._cut(n, c, h, p0, R0, p[mask], None if R is None else R[mask], -math.pi)
+            cut = self._cut(n, c, h, p0, R0, p, R, -math.pi)
             for _ in range(2):
                 n, c, h, p0, R0, se = self._refine(n, c, h, p0, R0, p[mask],
                                                None if R is None else R[mask], cut)
-                cut = self._cut(n, c, h, p0, R0, p[mask], None if R is None else R[mask], cut)
+                cut = self._cut(n, c, h, p0, R0, p, R, cut)
                 e_p, e_r, _ = self._errors(n, c, h, p0, R0, p, R, cut)
                 new = inlier_mask(e_p, 3, self.n_sigma)
                 if R is not None:
@@ -354,10 +380,25 @@ class HelicalLink(LinkModel):
         self.n_params_ = self.N_PARAMS
 
     def _cut(self, n, c, h, p0, R0, p, R, cut):
-        """The 2 pi window's lower end in the largest gap of the angles of ``p``, ``R``."""
+        """The 2 pi window's lower end for the angles of ``p``, ``R`` (all the
+        observations: the gaps between a few inliers are no guide): in the middle of one
+        of the :data:`_GAPS_TRIED` largest gaps between them, the one whose unwrapped
+        angles best explain the advances (a truncated quadratic cost; the largest gap
+        when the pitch is 0). Sampled sparsely, a motion of most of a turn has gaps
+        between samples as wide as the one it never covers; the advance tells them
+        apart."""
         wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
         phi = _angles(n[None], c[None], p0[None], R0[None], p, R, wp, wr)[0]
-        return _cut_in_largest_gap(phi) if len(phi) else cut
+        if not len(phi):
+            return cut
+        cuts = _gap_cuts(phi, _GAPS_TRIED)
+        if h == 0.0 or len(cuts) == 1:
+            return float(cuts[0])
+        d = p @ n - float(n @ p0)
+        thr = (self.n_sigma * self.sigma_position) ** 2
+        costs = [float(np.sum(np.minimum((d - h * (k + np.mod(phi - k, _TWO_PI))) ** 2, thr)))
+                 for k in cuts]
+        return float(cuts[int(np.argmin(costs))])
 
     def _ransac(self, p: np.ndarray, R: np.ndarray | None):
         """The best scored screw hypothesis ``(n, c, h, p0, R0, inlier mask)``, or None
@@ -404,16 +445,21 @@ class HelicalLink(LinkModel):
         th = np.arctan2(wp * terms["bp"] + wr * terms["br"], wp * terms["ap"] + wr * terms["ar"])
         co, s = np.cos(th), np.sin(th)
         d2 = terms["vv"] + terms["ww"] - 2.0 * (co * terms["ap"] + s * terms["bp"] + terms["hh"])
-        # the advance: |p_hinge + h t n - p|^2 = d2 + 2 h t n.(p_hinge - p) + h^2 t^2
-        nv = np.sum(ax * (p[a] - c), axis=1)[:, None]
-        nw = ps @ ax.T - np.sum(ax * c, axis=1)
-        ht = h[:, None] * th
-        e_p = np.sqrt(np.maximum(d2 + 2.0 * ht * (nv - nw.T) + ht * ht, 0.0))
         tr = co * terms["ar"] + s * terms["br"] + terms["cr"]
         e_r = np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
-        cost = (np.minimum(e_p / (self.n_sigma * self.sigma_position), 1.0) ** 2
-                + np.minimum(e_r / (self.n_sigma * self.sigma_orientation), 1.0) ** 2)
-        best = int(np.argmin(cost.sum(axis=1)))
+        cost_r = np.minimum(e_r / (self.n_sigma * self.sigma_orientation), 1.0) ** 2
+        # the advance: |p_hinge + h t n - p|^2 = d2 + 2 h t n.(p_hinge - p) + h^2 t^2, t
+        # the angle unwrapped in a window cut in one of the largest gaps (the best one)
+        nv = np.sum(ax * (p[a] - c), axis=1)[:, None]
+        nw = (ps @ ax.T - np.sum(ax * c, axis=1)).T
+        cost = None
+        for rank in range(_GAPS_TRIED):
+            ht = h[:, None] * _windowed(th, rank)
+            e_p = np.sqrt(np.maximum(d2 + 2.0 * ht * (nv - nw) + ht * ht, 0.0))
+            c_k = (np.minimum(e_p / (self.n_sigma * self.sigma_position), 1.0) ** 2
+                   + cost_r).sum(axis=1)
+            cost = c_k if cost is None else np.minimum(cost, c_k)
+        best = int(np.argmin(cost))
         n, cb, hb, p0, R0 = ax[best], c[best], float(h[best]), p[a[best]], R[a[best]]
         cut = self._cut(n, cb, hb, p0, R0, p, R, -math.pi)
         e_p, e_r, _ = self._errors(n, cb, hb, p0, R0, p, R, cut)
@@ -478,11 +524,11 @@ class HelicalLink(LinkModel):
         Rm = None if R is None else R[mask]
         self.axis_, self.center_, self.pitch_ = n, c, float(h)
         self.parent_T_zero_ = make_transforms(R0, p0)[0]
-        cut = self._cut(n, c, h, p0, R0, p[mask], Rm, cut)
+        cut = self._cut(n, c, h, p0, R0, p, R, cut)
         t = self._latents(n, c, h, p0, R0, p[mask], Rm, wp, wr, cut)
         if np.mean(t) < 0:
             self.axis_ = -n
-            cut = self._cut(-n, c, h, p0, R0, p[mask], Rm, cut)
+            cut = self._cut(-n, c, h, p0, R0, p, R, cut)
         self.cut_ = float(cut)
         self.inlier_mask_ = mask
 

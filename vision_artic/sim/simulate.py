@@ -22,7 +22,8 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import invert, view_angles
 from vision_artic.io.atomic import write_text_atomic
 from vision_artic.io.tracks import write_tracks
-from vision_artic.sim.objects import LEARNER_TYPE, ArticulatedObject, make_object
+from vision_artic.learning.models import LINK_MODELS
+from vision_artic.sim.objects import ArticulatedObject, learner_type, make_object
 
 #: A marker is "visible" when its z axis and the unit direction to the camera have a dot
 #: product above this.
@@ -110,7 +111,9 @@ def make_trajectories(obj: ArticulatedObject, n_frames: int,
     go back and forth over their whole limits (1.5-3 cycles per sequence, distinct
     numbers of cycles for the joints of one object, so that e.g. the cabinet's drawers
     move independently, also in overlapping periods); the planar joint follows
-    :func:`table_trajectory`; rigid joints get (n_frames, 0).
+    :func:`table_trajectory`; a joint of more DOF (a ball joint) cycles each of its
+    latent values independently (2.5, 4.2 and 5.9 cycles and a little, so the path
+    covers the range rather than following one curve); rigid joints get (n_frames, 0).
     """
     tau = np.linspace(0.0, 1.0, n_frames) if n_frames > 1 else np.zeros(1)
     mech = obj.mechanism
@@ -131,8 +134,10 @@ def make_trajectories(obj: ArticulatedObject, n_frames: int,
         elif j.dof == 1:
             lo, hi = j.limits[0]
             out.append((lo + (hi - lo) * cycle_profile(tau, cyc[i], rng))[:, None])
-        else:  # a generic multi-DOF joint: independent cycles per dimension
-            cols = [lo + (hi - lo) * cycle_profile(tau, 1.5 + 0.7 * k, rng)
+        else:  # a generic multi-DOF joint (a ball): independent cycles per dimension,
+            # numbers far apart so the path folds over the whole range, not one curve
+            cols = [lo + (hi - lo) * cycle_profile(tau, 2.5 + 1.7 * k + rng.uniform(0, 0.3),
+                                                   rng)
                     for k, (lo, hi) in enumerate(j.limits)]
             out.append(np.stack(cols, axis=1))
     return out
@@ -249,11 +254,12 @@ class SimResult:
             fm = obj.marker(obj.frame_marker(j.parent))
             marker_T_part = invert(fm.part_T_marker)[0]
             R, t = marker_T_part[:3, :3], marker_T_part[:3, 3]
-            learner = LEARNER_TYPE[j.type]
+            learner = learner_type(j.type)
             axis = center = None
-            if j.type in ("rotational", "prismatic"):
+            family = LINK_MODELS.get(j.type)
+            if family is not None and j.axis is not None:
                 axis = (R @ j.axis).tolist()
-            if j.type == "rotational":
+            if family is not None and j.center is not None:
                 center = (R @ j.center + t).tolist()
             link = {"parent": j.parent, "child": j.child, "type": learner, "joint": j.type,
                     "dof": j.dof, "axis": axis, "center": center,
@@ -262,6 +268,8 @@ class SimResult:
                     "limits": j.limits.tolist(),
                     "parent_marker": fm.id,
                     "child_marker": obj.frame_marker(j.child), "loop": loop}
+            if family is not None:
+                link.update(family.sim_truth(j.axis, j.center, j.params))
             if j.type == "planar":
                 link["plane_normal"] = (R @ j.axis).tolist()
             if j.type == "garage":

@@ -29,8 +29,10 @@ from vision_artic.io.model_file import model_from_dict, read_model_dict
 from vision_artic.io.tracks import read_tracks, write_tracks
 from vision_artic.io.tum import read_tum_body
 
-#: Few examples each, no deadline (a loaded 2-core machine), temp dirs shared safely.
-FEW = settings(max_examples=25, deadline=None, database=None,
+#: Few examples each, no deadline (a loaded 2-core machine), temp dirs shared safely; the
+#: same examples on every run (CI must not pass or fail by draw: the seeded fuzz
+#: benchmark, benchmarks/fuzz_inputs.py, explores further).
+FEW = settings(max_examples=25, deadline=None, database=None, derandomize=True,
                suppress_health_check=[HealthCheck.function_scoped_fixture,
                                       HealthCheck.too_slow])
 SOME = settings(FEW, max_examples=40)
@@ -524,11 +526,11 @@ def test_recording_reads(rendered):
 @settings(FEW, max_examples=15)
 @given(data=st.data())
 def test_broken_recordings_raise_our_error_naming_the_file(data, rendered, tmp_path_factory):
-    from vision_artic.recording.reader import read_recording_summary
+    from vision_artic.recording.isolated import inspect_recording
 
     p = tmp_path_factory.mktemp("rrd") / "rec.rrd"
     p.write_bytes(data.draw(binary_mutation(rendered["rrd"].read_bytes())))
-    _reads_or_names_the_file(read_recording_summary, p)
+    _reads_or_names_the_file(inspect_recording, p)  # as `inspect` reads: in a child
 
 
 def _all_frames(path: Path) -> int:

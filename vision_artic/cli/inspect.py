@@ -22,13 +22,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vision_artic.recording.reader import export_tracks, read_recording_summary
+    from vision_artic.recording.isolated import inspect_recording
     from vision_artic.report import recording_text
 
-    summary = read_recording_summary(args.recording)
+    summary, rows = inspect_recording(args.recording, args.tracks)
     if args.tracks:
-        tracks = export_tracks(args.recording, args.tracks)
-        summary["tracks_exported"] = {"path": str(args.tracks), "rows": len(tracks)}
+        summary["tracks_exported"] = {"path": str(args.tracks), "rows": rows}
     if args.json:
         print(json.dumps(summary, indent=2, sort_keys=False))
     else:

@@ -68,3 +68,14 @@ def test_views_named_by_their_file(data_dir, tmp_path, capsys):
     assert rc == 0
     (line,) = [s for s in out.splitlines() if s.startswith("per-view RMS")]
     assert "img_00.jpg" in line and "frame " not in line
+
+
+def test_unknown_option_suggests_the_closest(capsys):
+    assert main(["process", "v.mp4", "--calib", "c.yaml", "-o", "out",
+                 "--marker-szie", "0.05"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--marker-szie" in err[0]
+    assert "did you mean --marker-size?" in err[0]
+    assert main(["learn", "t.csv", "-o", "m.json", "--zzzzzz"]) == 2
+    err = capsys.readouterr().err
+    assert "unrecognized arguments: --zzzzzz" in err and "did you mean" not in err

@@ -60,6 +60,27 @@ def unknown_command(argv: list[str]) -> str | None:
             f"{', '.join(SUBCOMMANDS)}")
 
 
+def unknown_options(parser: argparse.ArgumentParser, command: str | None,
+                    extras: list[str]) -> str:
+    """One error line for arguments no option took, with the closest option of the
+    subcommand for the first unknown ``--option``."""
+    sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)),
+               None)
+    target = sub.choices[command] if sub is not None and command in (sub.choices or {}) \
+        else parser
+    prog = f"vision-artic {command}" if command else "vision-artic"
+    options = [o for o in target._option_string_actions if o.startswith("--")]
+    hint = ""
+    for word in extras:
+        if word.startswith("--"):
+            close = suggest(word.split("=", 1)[0], options)
+            if close:
+                hint = f"; did you mean {close}?"
+                break
+    return (f"{prog}: error: unrecognized arguments: {' '.join(extras)}{hint} "
+            f"(see {prog} --help)")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (0 ok, 2 bad input, 1 internal error)."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -69,7 +90,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extras = parser.parse_known_args(argv)
+        if extras:
+            print(unknown_options(parser, args.command, extras), file=sys.stderr)
+            return 2
     except SystemExit as exc:  # argparse exits 2 on usage errors, 0 on --help
         return int(exc.code or 0)
     if args.command is None:

@@ -39,6 +39,10 @@ VIDEO_RESOLUTION_RAD = float(np.deg2rad(0.5))
 DEFAULT_GROWTH = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 
 
+#: Sources already warned of a moving camera (``live`` builds its parts at every update).
+_WARNED_MOVING: set[str] = set()
+
+
 def video_grouping_config() -> GroupingConfig:
     """The rigidity test for tracked video: :class:`GroupingConfig` at the video
     resolution (``VIDEO_RESOLUTION_M``, ``VIDEO_RESOLUTION_RAD``)."""
@@ -161,7 +165,8 @@ def build_learnable_parts(tracks: Tracks, intrinsics: CameraIntrinsics,
     if static_camera:
         parts = parts.with_static_camera()
         problem = moving_camera_problem(parts)
-        if problem:
+        if problem and parts.source not in _WARNED_MOVING:  # once: live re-learns often
+            _WARNED_MOVING.add(parts.source)
             log.warning("%s: %s", parts.source, problem)
     parts.check_learnable()
     return grouping, parts

@@ -570,3 +570,33 @@ def test_broken_images_in_a_folder_raise_our_error_naming_the_image(data, render
         assert str(victim) in str(exc) or str(d) in str(exc), exc
     else:
         assert n == rendered["n"]
+
+
+# --------------------------------------------------------------------------- size limits
+
+
+@pytest.mark.parametrize("reader, name", [("tracks", "t.csv"), ("tum", "t.txt")])
+def test_files_beyond_the_row_limit_are_refused_in_one_line(tmp_path, monkeypatch, reader,
+                                                            name):
+    """The limit is lowered here; benchmarks/resource_limits.py measures the real one on a
+    10-million-row file (refused, memory bounded)."""
+    import vision_artic.io.tracks as tracks_mod
+    import vision_artic.io.tum as tum_mod
+
+    monkeypatch.setattr(tracks_mod, "MAX_TRACKS_ROWS", 50)
+    monkeypatch.setattr(tum_mod, "MAX_TRACKS_ROWS", 50)
+    p = tmp_path / name
+
+    def write(n: int) -> None:
+        if reader == "tracks":
+            p.write_text("frame,time,marker,tx,ty,tz,qx,qy,qz,qw\n" + "".join(
+                f"{i},{i / 30},1,0,0,1,0,0,0,1\n" for i in range(n)))
+        else:
+            p.write_text("".join(f"{1 + i / 30} 0 0 1 0 0 0 1\n" for i in range(n)))
+
+    read = read_tracks if reader == "tracks" else read_tum_body
+    write(50)
+    assert len(read(p).time) == 50
+    write(51)
+    with pytest.raises(VisionArticError, match=re.escape(str(p)) + ": more than 50 "):
+        read(p)

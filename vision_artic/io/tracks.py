@@ -29,7 +29,7 @@ import numpy as np
 
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
-from vision_artic.io.atomic import atomic_path, read_text
+from vision_artic.io.atomic import atomic_path
 
 logger = logging.getLogger(__name__)
 
@@ -46,6 +46,9 @@ ZERO_QUAT_NORM = 1e-6
 MAX_ABS_POSITION_M = 1e6
 #: Largest magnitude of a frame index or marker id (integers exact in float64).
 MAX_ABS_INDEX = 2 ** 53
+#: Most data rows a tracks file may hold (4 markers at 30 fps for about 4.6 hours): the
+#: reader stops there with a clear message rather than fill the memory.
+MAX_TRACKS_ROWS = 2_000_000
 #: The comment line that names the bodies.
 NAMES_PREFIX = "# names:"
 
@@ -182,6 +185,118 @@ def write_tracks(path: str | os.PathLike, tracks: Tracks) -> None:
             w.writerow(row)
 
 
+class _RowLabels(Sequence):
+    """``"row N"`` (N the file's line number) of each data row, made when asked for."""
+
+    def __init__(self, line_nos: np.ndarray) -> None:
+        self.line_nos = line_nos
+
+    def __len__(self) -> int:
+        return len(self.line_nos)
+
+    def __getitem__(self, i):  # type: ignore[override]
+        return f"row {int(self.line_nos[i])}"
+
+
+def _read_rows(path: Path, strict: bool) -> tuple[dict[int, str], list[str], np.ndarray,
+                                                  np.ndarray]:
+    """Stream the file: (names, header, values (n, n_columns) with NaN for an empty pose
+    value, line number of each row). At most :data:`MAX_TRACKS_ROWS` rows; memory stays
+    within about the values' size, however large the file."""
+    src = str(path)
+    if not path.is_file():
+        raise VisionArticError(f"{src}: tracks file not found")
+    names: dict[int, str] = {}
+    header: list[str] | None = None
+    may_be_empty: set[int] = set()
+    chunks: list[np.ndarray] = []
+    nos: list[int] = []
+    pending: list[list[str]] = []
+    n_rows = 0
+
+    def flush() -> None:
+        if pending:
+            chunks.append(_parse_chunk(pending, nos[len(nos) - len(pending):], header,
+                                       may_be_empty, src))
+            pending.clear()
+
+    try:
+        with open(path, encoding="utf-8", newline="") as fh:
+            for no, line in enumerate(fh, start=1):
+                line = line.rstrip("\r\n")
+                if line.startswith(NAMES_PREFIX):
+                    names = _parse_names(line, src, no)
+                    continue
+                if not line.strip() or line.lstrip().startswith("#"):
+                    continue
+                row = next(csv.reader([line])) if '"' in line else line.split(",")
+                if header is None:
+                    header = _check_header([h.strip() for h in row], src)
+                    if not strict:
+                        may_be_empty = {i for i, h in enumerate(header) if h in POSE_COLUMNS}
+                    continue
+                if len(row) != len(header):
+                    raise VisionArticError(
+                        f"{src}: row {no} has {len(row)} fields, the header has {len(header)}")
+                n_rows += 1
+                if n_rows > MAX_TRACKS_ROWS:
+                    raise VisionArticError(
+                        f"{src}: more than {MAX_TRACKS_ROWS} rows, more than a tracks file may "
+                        "hold (the reader's memory is bounded); split the recording, or keep "
+                        "every n-th frame")
+                pending.append(row)
+                nos.append(no)
+                if len(pending) >= _CHUNK_ROWS:
+                    flush()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VisionArticError(f"{src}: cannot read tracks file ({exc})") from None
+    if header is None:
+        raise VisionArticError(f"{src}: empty tracks file (no header)")
+    flush()
+    values = np.concatenate(chunks) if chunks else np.empty((0, len(header)))
+    return names, header, values, np.asarray(nos, dtype=np.int64)
+
+
+#: Rows parsed at a time.
+_CHUNK_ROWS = 65536
+
+
+def _check_header(header: list[str], src: str) -> list[str]:
+    missing = [c for c in BASE_COLUMNS if c not in header]
+    if missing:
+        raise VisionArticError(
+            f"{src}: missing column(s) {', '.join(missing)}; the header must start with "
+            f"frame,time,marker,tx,ty,tz[,qx,qy,qz,qw]")
+    present_q = [c for c in QUAT_COLUMNS if c in header]
+    if present_q and len(present_q) < 4:
+        absent = [c for c in QUAT_COLUMNS if c not in header]
+        raise VisionArticError(f"{src}: missing column(s) {', '.join(absent)} "
+                               "(give all of qx,qy,qz,qw or none)")
+    return header
+
+
+def _parse_chunk(rows: list[list[str]], nos: list[int], header: list[str],
+                 may_be_empty: set[int], src: str) -> np.ndarray:
+    """(len(rows), len(header)) floats; field by field (for the message) when numpy's
+    conversion of the whole chunk fails: NaN for an empty pose value, else the error."""
+    try:
+        return np.array(rows, dtype=np.float64)
+    except ValueError:
+        pass
+    values = np.full((len(rows), len(header)), np.nan)
+    for r, row in enumerate(rows):
+        for c, field_text in enumerate(row):
+            try:
+                values[r, c] = float(field_text)
+            except ValueError:
+                if c in may_be_empty and not field_text.strip():
+                    continue  # an empty pose value: a missing observation
+                raise VisionArticError(
+                    f"{src}: row {nos[r]}, column {header[c]}: not a number: {field_text!r}"
+                ) from None
+    return values
+
+
 def read_tracks(path: str | os.PathLike, position_only: bool = False, *,
                 strict: bool = False) -> Tracks:
     """Read and validate a tracks CSV.
@@ -198,48 +313,12 @@ def read_tracks(path: str | os.PathLike, position_only: bool = False, *,
     """
     path = Path(path)
     src = str(path)
-    text = read_text(path, "tracks file")
-    names: dict[int, str] = {}
-    line_nos, lines = [], []
-    for no, line in enumerate(text.splitlines(), start=1):
-        if line.startswith(NAMES_PREFIX):
-            names = _parse_names(line, src, no)
-        elif line.strip() and not line.lstrip().startswith("#"):
-            line_nos.append(no)
-            lines.append(line)
-    rows = list(csv.reader(lines))
-    if not rows:
-        raise VisionArticError(f"{src}: empty tracks file (no header)")
-    header = [h.strip() for h in rows[0]]
-    missing = [c for c in BASE_COLUMNS if c not in header]
-    if missing:
-        raise VisionArticError(
-            f"{src}: missing column(s) {', '.join(missing)}; the header must start with "
-            f"frame,time,marker,tx,ty,tz[,qx,qy,qz,qw]")
-    present_q = [c for c in QUAT_COLUMNS if c in header]
-    if present_q and len(present_q) < 4:
-        absent = [c for c in QUAT_COLUMNS if c not in header]
-        raise VisionArticError(f"{src}: missing column(s) {', '.join(absent)} "
-                               "(give all of qx,qy,qz,qw or none)")
-    has_quat = len(present_q) == 4 and not position_only
+    names, header, values, line_nos = _read_rows(path, strict)
     col = {name: i for i, name in enumerate(header)}
-    may_be_empty = set() if strict else {col[c] for c in POSE_COLUMNS if c in col}
-    data, labels = rows[1:], [f"row {no}" for no in line_nos[1:]]
-    n = len(data)
-    values = np.full((n, len(header)), np.nan)
-    for r, row in enumerate(data):
-        if len(row) != len(header):
-            raise VisionArticError(
-                f"{src}: {labels[r]} has {len(row)} fields, the header has {len(header)}")
-        for c, field_text in enumerate(row):
-            try:
-                values[r, c] = float(field_text)
-            except ValueError:
-                if c in may_be_empty and not field_text.strip():
-                    continue  # an empty pose value: a missing observation
-                raise VisionArticError(
-                    f"{src}: {labels[r]}, column {header[c]}: not a number: {field_text!r}"
-                ) from None
+    present_q = [c for c in QUAT_COLUMNS if c in header]
+    has_quat = len(present_q) == 4 and not position_only
+    labels = _RowLabels(line_nos)
+    n = len(values)
     for name in ("frame", "time", "marker"):
         bad = np.flatnonzero(~np.isfinite(values[:, col[name]]))
         if len(bad):
@@ -258,14 +337,13 @@ def read_tracks(path: str | os.PathLike, position_only: bool = False, *,
         if frame.min() < 0:
             r = int(np.argmin(frame))
             raise VisionArticError(f"{src}: {labels[r]}, column frame: negative frame index")
-        key = frame * (int(marker.max() - marker.min()) + 1) + (marker - marker.min())
-        _, first, counts = np.unique(key, return_index=True, return_counts=True)
-        if np.any(counts > 1):
-            dup_key = np.flatnonzero(counts > 1)[0]
-            rows_dup = np.flatnonzero(key == key[first[dup_key]])
+        order = np.lexsort((np.arange(n), marker, frame))  # stable: file order within a key
+        same = np.flatnonzero((np.diff(frame[order]) == 0) & (np.diff(marker[order]) == 0))
+        if len(same):
+            a, b = order[same[0]], order[same[0] + 1]
             raise VisionArticError(
-                f"{src}: rows {line_nos[rows_dup[0] + 1]} and {line_nos[rows_dup[1] + 1]}: "
-                f"duplicate (frame {frame[rows_dup[0]]}, marker {marker[rows_dup[0]]})")
+                f"{src}: rows {line_nos[a]} and {line_nos[b]}: "
+                f"duplicate (frame {frame[a]}, marker {marker[a]})")
     position = values[:, [col[c] for c in ("tx", "ty", "tz")]]
     quat = values[:, [col[c] for c in QUAT_COLUMNS]] if has_quat else None
     keep, quat = clean_poses(position, quat, labels, source=src, strict=strict)

@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
 from vision_artic.core.tracks import BodySeries, Tracks, match_bodies
 from vision_artic.errors import VisionArticError
-from vision_artic.io.atomic import read_text
-from vision_artic.io.tracks import clean_poses
+from vision_artic.io.tracks import MAX_TRACKS_ROWS, clean_poses
 
 #: Field names of a TUM line, for messages.
 TUM_COLUMNS = ["timestamp", "tx", "ty", "tz", "qx", "qy", "qz", "qw"]
@@ -46,6 +46,15 @@ def _is_number(text: str) -> bool:
     return True
 
 
+def _lines(path: Path, src: str) -> Iterator[tuple[int, str]]:
+    """(line number, line) of the file, streamed; VisionArticError if unreadable."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            yield from enumerate(fh, start=1)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VisionArticError(f"{src}: cannot read TUM trajectory file ({exc})") from None
+
+
 def read_tum_body(path: str | os.PathLike, *, strict: bool = False) -> BodySeries:
     """One TUM file as a body named after the file's stem.
 
@@ -57,9 +66,10 @@ def read_tum_body(path: str | os.PathLike, *, strict: bool = False) -> BodySerie
     """
     path = Path(path)
     src = str(path)
-    text = read_text(path, "TUM trajectory file")
+    if not path.is_file():
+        raise VisionArticError(f"{src}: TUM trajectory file not found")
     rows, labels = [], []
-    for no, line in enumerate(text.splitlines(), start=1):
+    for no, line in _lines(path, src):
         line = line.strip()
         if not line or line.startswith("#"):
             continue
@@ -75,6 +85,10 @@ def read_tum_body(path: str | os.PathLike, *, strict: bool = False) -> BodySerie
             raise VisionArticError(f"{src}: line {no}, {TUM_COLUMNS[bad]}: not a number: "
                                    f"{fields[bad]!r}") from None
         labels.append(f"line {no}")
+        if len(rows) > MAX_TRACKS_ROWS:
+            raise VisionArticError(
+                f"{src}: more than {MAX_TRACKS_ROWS} poses, more than a trajectory file may "
+                "hold (the reader's memory is bounded); split it, or keep every n-th pose")
     if not rows:
         raise VisionArticError(f"{src}: no poses (a TUM file has lines "
                                "'timestamp tx ty tz qx qy qz qw')")

@@ -96,14 +96,23 @@ class CaptureWriter:
     def close(self) -> Path | None:
         """Finish the file; returns its path, or None when no frame was written (then no
         file is left)."""
+        from vision_artic.io.atomic import WRITE_ERRNOS, OutputWriteError
+
         self._queue.put(None)
         self._thread.join()
-        self._container.close()
-        if self._error is not None or self.n_frames == 0:
-            with contextlib.suppress(FileNotFoundError):
-                self._tmp.unlink()
+        try:
+            self._container.close()
             if self._error is not None:
                 raise self._error
-            return None
-        os.replace(self._tmp, self.path)
-        return self.path
+            if self.n_frames:
+                os.replace(self._tmp, self.path)
+                return self.path
+        except OSError as exc:  # PyAV's errno errors (ENOSPC...) are OSErrors
+            if exc.errno in WRITE_ERRNOS:
+                raise OutputWriteError(f"{self.path}: cannot write it: {exc.strerror or exc}"
+                                       ) from None
+            raise
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                self._tmp.unlink()
+        return None

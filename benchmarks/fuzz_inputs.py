@@ -43,6 +43,7 @@ GROUPS = {
     "track:video": 120, "track:marker-sizes": 60, "learn:tracks": 250, "learn:tum": 50,
     "convert:tum": 150, "convert:ros1": 100, "convert:ros2": 100, "evaluate:model": 250,
     "export:model": 200, "inspect:rrd": 150, "batch:list": 20, "live:video": 40,
+    "process:calib-yaml": 40, "calibrate:images": 30,
 }
 NUMBER = re.compile(rb"-?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?")
 REPLACEMENTS = [b"nan", b"NaN", b"inf", b"-inf", b"Infinity", b"1e300", b"-1e300", b"abc",
@@ -172,6 +173,7 @@ def make_seeds(root: Path) -> dict[str, Path]:
     write_bag(s["ros1"], "ros1", rng)
     s["ros2"] = root / "poses_ros2"
     write_bag(s["ros2"], "sqlite3", rng)
+    s["charuco"] = REPO / "calib" / "charuco_720p"
     s["list"] = root / "videos.txt"
     s["list"].write_text(f"# one video\n{s['video']} marker-sizes=0=0.05,1=0.06 dict={DICT}\n")
     return s
@@ -260,6 +262,19 @@ def _case(command: str, what: str, s: dict[str, Path], d: Path, out: Path,
         if command == "evaluate":
             return ["evaluate", str(model), str(s["tracks"])], mutation
         return ["export", str(model), "-o", str(out / "object.urdf")], mutation
+    if command == "process":
+        calib = d / "calib.yaml"
+        mutation = _write_mutated(s["calib-yaml"], calib, rng, binary=False)
+        return ["process", str(s["video"]), "--calib", str(calib), *track, "--repeats", "1",
+                "-o", str(out)], mutation
+    if command == "calibrate":
+        views = d / "views"
+        shutil.copytree(s["charuco"], views)
+        victim = rng.choice(sorted(views.iterdir()))
+        mutation = _write_mutated(victim, victim, rng, binary=True)
+        return ["calibrate", str(views), "-o", str(out / "cam.yaml"), "--squares", "5x7",
+                "--square-size", "0.04", "--marker-size", "0.03", "--dict", "DICT_6X6_250",
+                "--no-progress"], mutation
     if command == "inspect":
         rrd = d / "rec.rrd"
         mutation = _write_mutated(s["rrd"], rrd, rng, binary=True)

@@ -15,10 +15,13 @@ previous frame; memory stays bounded by the prefetch depth.
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import logging
 import os
 import queue
+import sys
+import tempfile
 import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -177,10 +180,51 @@ def _prefetched(make: Callable[[], Iterator], depth: int) -> Iterator:
 
 
 def _read_image(f: str) -> np.ndarray:
-    img = cv2.imread(f, cv2.IMREAD_COLOR)
+    """The BGR image of file ``f``; a damaged one (libjpeg's or libpng's complaints) is
+    decoded as far as it goes, with one warning in our words instead of theirs."""
+    with _c_stderr_captured() as captured:
+        img = cv2.imread(f, cv2.IMREAD_COLOR)
     if img is None:
         raise VisionArticError(f"{f}: cannot read the image (missing, corrupt or not an image)")
+    if captured:
+        log.warning("%s: damaged image, decoded as far as it goes (%s)", f, captured[0])
     return img
+
+
+_STDERR_LOCK = threading.Lock()
+#: What libjpeg and libpng print on a damaged image (one line each).
+_DECODER_LINES = ("Corrupt JPEG data", "Premature end of JPEG", "Invalid SOS parameters",
+                  "Unsupported marker", "libpng warning", "libpng error")
+
+
+@contextlib.contextmanager
+def _c_stderr_captured() -> Iterator[list[str]]:
+    """Collect what C code writes on file descriptor 2 meanwhile: the image decoders'
+    lines go into the yielded list, anything else (other threads' output) is written to
+    the real stderr afterwards."""
+    lines: list[str] = []
+    with _STDERR_LOCK, tempfile.TemporaryFile() as tmp:
+        try:
+            sys.stderr.flush()
+            saved = os.dup(2)
+        except (OSError, ValueError):  # no usable stderr: nothing to protect
+            yield lines
+            return
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            with contextlib.suppress(OSError, ValueError):
+                sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            other = []
+            for line in tmp.read().decode("utf-8", "replace").splitlines(keepends=True):
+                (lines if line.startswith(_DECODER_LINES) else other).append(line)
+            if other:
+                os.write(2, "".join(other).encode())
+            lines[:] = [ln.strip() for ln in lines]
 
 
 def _natural_files(paths: list[str]) -> list[str]:

@@ -26,7 +26,10 @@ the line of sight), median and p90 position (mm) and orientation (deg) error, fl
 ``track_video`` call, one process on a shared machine: a rough figure). AprilTag 3
 (``pupil_apriltags`` on the undistorted frames, quad_decimate 1 and 2,
 ``track_accuracy.run_apriltag``) is scored beside on the inputs with pose truth
-(``--no-apriltag`` to skip). The aggregate: observations pooled for detection and flips,
+(``--no-apriltag`` to skip). A second table, part poses: on the inputs with several
+markers, every marker at the pose its part's fused pose implies (``process``'s video
+grouping and ``fuse_part_poses`` on the working tree's tracks; raw and smoothed). The
+aggregate: observations pooled for detection and flips,
 and the geometric mean over the inputs of each one's median position and orientation
 error relative to the baseline's, with a 90% bootstrap interval over the inputs (the
 noise of that figure: which inputs happen to be in the set).
@@ -93,8 +96,10 @@ for job in json.loads(open(sys.argv[2]).read()):
     corners = [[float(tracks.extra[f"c{k}{a}"][i]) for k in range(4) for a in "xy"]
                for i in range(len(tracks))]
     print(json.dumps({"name": job["name"], "frame": tracks.frame.tolist(),
+                      "time": tracks.time.tolist(),
                       "marker": tracks.marker.tolist(), "T": tracks.matrices().tolist(),
-                      "corners": corners, "seconds": seconds}), flush=True)
+                      "corners": corners, "seconds": seconds,
+                      "reproj_err": tracks.extra["reproj_err"].tolist()}), flush=True)
 """
 
 
@@ -437,6 +442,25 @@ def apriltag_scores(inp: Input, decimate: float) -> Score:
     return score_poses(inp, est, seconds)
 
 
+def part_scores(inp: Input, r: dict, smooth: bool) -> Score:
+    """Every marker at the pose its part's fused pose implies (``process``'s video
+    grouping and fusion on the working tree's tracks, ``track_accuracy.run_parts``)."""
+    from track_accuracy import run_parts
+
+    from vision_artic.core.tracks import CORNER_COLUMNS, Tracks
+    from vision_artic.render.camera import Camera
+
+    T = np.asarray(r["T"]).reshape(-1, 4, 4)
+    corners = np.asarray(r["corners"], float).reshape(-1, 8)
+    extra = {c: corners[:, j] for j, c in enumerate(CORNER_COLUMNS)}
+    extra["reproj_err"] = np.asarray(r["reproj_err"], float)
+    tracks = Tracks(frame=np.asarray(r["frame"], np.int64), time=np.asarray(r["time"]),
+                    marker=np.asarray(r["marker"], np.int64), position=T[:, :3, 3],
+                    quat_xyzw=Rotation.from_matrix(T[:, :3, :3]).as_quat(), extra=extra)
+    est = run_parts(tracks, Camera(inp.calib, 30.0), inp.sizes, smooth=smooth)
+    return score_poses(inp, est, None)
+
+
 def _fmt(v: float, digits: int) -> str:
     return "-" if v is None or not np.isfinite(v) else f"{v:.{digits}f}"
 
@@ -556,6 +580,26 @@ def main() -> int:
           "det%: of the markers in view; sheet_video: det = poses, pos/rot = spread of the "
           "pairs' relative poses; duckietown: rot = yaw error; photos: pos = corner error "
           "px; group rows: detection and flips pooled, medians of the inputs' medians)")
+    # part poses: the working tree's tracks fused per part, as process hands the learner
+    part_rows, part_scored = [], {"marker": [], "parts": [], "parts smooth": []}
+    for inp in inputs:
+        r = new.get(inp.name)
+        if inp.kind != "poses" or r is None or len({m for _, m in inp.truth}) < 2:
+            continue
+        per = {"marker": score(inp, r), "parts": part_scores(inp, r, False),
+               "parts smooth": part_scores(inp, r, True)}
+        for method, sc in per.items():
+            part_rows.append(row(inp.name, method, sc))
+            part_scored[method].append((inp, sc))
+    for method, sc in part_scored.items():
+        if sc:
+            part_rows.append(row("[all with several markers]", method, aggregate(sc)))
+    if part_rows:
+        print()
+        print(table(part_rows, header))
+        print("(part poses of the working tree: marker = the tracks; parts = every marker at "
+              "the pose its part's fused pose implies, with process's video grouping; "
+              "parts smooth = the part poses smoothed, fuse_part_poses(smooth=True))")
     # the gate
     new_flips = [(i.name, sb.flips, sn.flips) for (i, sb), (_, sn)
                  in zip(scored["base"], scored["ours"], strict=True) if sn.flips > sb.flips]

@@ -144,7 +144,8 @@ def test_smoothing_groups_on_raw_tracks_and_smooths_parts_and_tracks(tmp_path):
     config = ProcessConfig(track=TrackConfig(marker_sizes=sizes, smoothing="cv"))
     config.learn.selection.repeats = 1
     res = process_video(d / "video.mp4", cam, tmp_path, config, write_recording=False)
-    raw = track_video(d / "video.mp4", cam, TrackConfig(marker_sizes=sizes), progress=False)
+    raw = track_video(d / "video.mp4", cam, TrackConfig(marker_sizes=sizes, smoothing="none"),
+                      progress=False)
     grouping, want = build_learnable_parts(raw, cam, config.track, config.grouping,
                                            source=str(d / "video.mp4"), smooth=True)
     assert sorted(sorted(g) for g in grouping.groups_) == [[0, 1], [2], [3]]

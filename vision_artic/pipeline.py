@@ -194,7 +194,9 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     # with smoothing, the markers are grouped on the raw tracks (the rigidity test
     # measures their noise: on smoothed tracks the rendered cabinet's two body markers
     # were no longer grouped), then the fused part poses and the written tracks smoothed
-    smooth = config.track.smoothing == "cv"
+    kind = "images" if Path(video).is_dir() or any(c in str(video) for c in "*?[") \
+        else "video"
+    smooth = config.track.smoothing_for(kind) == "cv"
     t0 = time.perf_counter()
     tracks = track_video(video, intrinsics,
                          dataclasses.replace(config.track, smoothing="none") if smooth

@@ -72,8 +72,9 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
                         f"{track.max_view_angle_deg:g}: grazing views have ill-determined "
                         "depth)")
     g.add_argument("--smoothing", choices=SMOOTHING, default=track.smoothing,
-                   help=f"none (raw poses) or cv (two-sided local quadratic smoother, window "
-                        "cross-validated per track, no lag; in process the markers are "
+                   help=f"none (raw poses), cv (two-sided local quadratic smoother, window "
+                        "cross-validated per track, no lag) or auto (cv for a video, none "
+                        "for still images; in process the markers are "
                         "grouped on the raw tracks, then the parts and the written tracks "
                         f"smoothed); default {track.smoothing}")
     g.add_argument("--fps", type=float, default=track.fps,

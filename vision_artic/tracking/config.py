@@ -32,7 +32,7 @@ PROFILES = ("fast", "thorough")
 #: Values of :attr:`DetectorConfig.profile`: a profile, or "auto" to choose by source.
 PROFILE_CHOICES = ("auto", *PROFILES)
 #: Values of :attr:`TrackConfig.smoothing`.
-SMOOTHING = ("none", "cv")
+SMOOTHING = ("auto", "none", "cv")
 
 
 def parse_ids(text: str) -> list[int]:
@@ -170,8 +170,14 @@ class TrackConfig:
         ill-determined: on the rendered microwave door the median position error was
         0.4-0.8 mm up to 70 deg, 2 mm (p90 17 mm) at 70-80 deg and 55 mm beyond 80 deg.
     smoothing : str
-        One of :data:`SMOOTHING`: "none" (raw observations) or "cv" (a two-sided local
-        quadratic smoother along each track, its window cross-validated per track).
+        One of :data:`SMOOTHING`: "none" (raw observations), "cv" (a two-sided local
+        quadratic smoother along each track, its window cross-validated per track) or
+        "auto" (the default: "cv" for a video, "none" for a folder of still images,
+        which are not one motion; :meth:`smoothing_for`). Chosen on the regression
+        benchmark (``benchmarks/tracking_regression.py``: every shipped and validation
+        video and seeded clip, the real sheet video): "cv" lowered the median position
+        and orientation errors on nearly every input and left no flip; on the Duckietown
+        turntable stills it made the yaw worse.
     sigma_px : float
         Prior corner noise of a still marker in the temporal ambiguity resolution,
         pixels (:func:`vision_artic.tracking.poses.corner_noise`: each track's own is
@@ -207,7 +213,7 @@ class TrackConfig:
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     max_reproj_err_px: float = 3.0
     max_view_angle_deg: float = 75.0
-    smoothing: str = "none"
+    smoothing: str = "auto"
     sigma_px: float = 0.1
     sigma_blur: float = 0.1
     sigma_rot_rad: float = 0.1
@@ -231,6 +237,13 @@ class TrackConfig:
                 f"not negative (sigma_blur), got {self.sigma_px}, {self.sigma_rot_rad} and "
                 f"{self.sigma_blur}")
         self.detector.validate()
+
+    def smoothing_for(self, kind: str) -> str:
+        """The smoothing of a frame source of ``kind`` ("video" or "images"): "auto" is
+        "cv" for a video and "none" for still images."""
+        if self.smoothing == "auto":
+            return "cv" if kind == "video" else "none"
+        return self.smoothing
 
     def size_of(self, marker_id: int) -> float | None:
         """The side of marker ``marker_id`` in metres, None when it has none."""

@@ -14,6 +14,7 @@ their image positions from frame to frame.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -214,7 +215,9 @@ class TrackSnapshot:
 class MarkerTracker:
     """Frame-by-frame tracking state: feed images with :meth:`add_frame`, then :meth:`finish`.
 
-    :func:`track_video` drives it over a file; ``vision-artic live`` over a camera. Each
+    :func:`track_video` drives it over a file (``smoothing="auto"`` there: "cv" for a
+    video); ``vision-artic live`` over a camera ("auto" is "none" here: a two-sided
+    smoother needs the frames after the latest). Each
     frame's detections and both pose candidates per marker are kept; the planar ambiguity
     is resolved along each track only in :meth:`finish`, so the poses :meth:`add_frame`
     returns are provisional (the candidate with the lower reprojection error).
@@ -362,6 +365,7 @@ def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackC
         raise VisionArticError(
             f"{source}: frames are {frames.width}x{frames.height} but the calibration is for "
             f"{intrinsics.width}x{intrinsics.height}; use the calibration of this camera mode")
+    config = dataclasses.replace(config, smoothing=config.smoothing_for(frames.kind))
     tracker = MarkerTracker(intrinsics, config, kind=frames.kind, source=str(source))
     bar = frame_bar("track", frames.n_frames, progress)
     try:

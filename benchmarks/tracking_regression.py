@@ -41,7 +41,8 @@ above 1.
     python benchmarks/tracking_regression.py BASELINE [--quick] [--seeds 30]
         [--workdir DIR] [--validation DIR] [--no-apriltag]
 
-``--quick``: two shipped videos, two validation videos, 8 seeds, no AprilTag 3.
+``--quick``: two shipped videos, the cupboard and slider validation videos (the slider
+ships in tests/data), 8 seeds, one garage-like clip, no AprilTag 3: about a minute.
 """
 
 from __future__ import annotations
@@ -536,12 +537,17 @@ def main() -> int:
         tmp = Path(t)
         inputs = (shipped_inputs(SHIPPED[:2] if quick else SHIPPED)
                   + validation_inputs(validation_dirs(args.validation),
-                                      VALIDATION[:2] if quick else VALIDATION)
+                                      ("cupboard", "slider") if quick else VALIDATION)
                   + seeded_inputs(seeds, 1 if quick else 3, Path(args.workdir))
                   + real_inputs(tmp))
         if args.only:
             inputs = [i for i in inputs if re.search(args.only, i.name)]
-        base_code = export_tree(args.baseline)
+        try:
+            base_code = export_tree(args.baseline)
+        except subprocess.CalledProcessError:
+            print(f"tracking_regression: {args.baseline!r} is not a commit of {REPO}",
+                  file=sys.stderr)
+            return 2
         print(f"tracking {len(inputs)} inputs with the baseline", file=sys.stderr, flush=True)
         base = run_tree(base_code, inputs, tmp)
         print("tracking with the working tree", file=sys.stderr, flush=True)

@@ -39,7 +39,8 @@ def test_learn_tracks_microwave_and_summary():
     truth = s.ground_truth()["links"][0]
     assert abs(np.dot(lk.model.params_dict()["axis"], truth["axis"])) > np.cos(np.radians(2))
     assert lk.error["position"] < 0.01 and lk.n == 60
-    assert {c.type for c in lk.candidates} == {"rigid", "prismatic", "rotational", "lle_gp"}
+    assert {c.type for c in lk.candidates} == {"rigid", "prismatic", "rotational", "helical",
+                                               "lle_gp"}
     text = links_table(model)
     assert "rotational" in text and "p0" in text and len(text.splitlines()) == 2
     assert model.settings["folds"] == 2 and model.settings["repeats"] == 1

@@ -112,7 +112,8 @@ def test_pruning_is_exact_and_recorded():
     for c in on.candidates:
         ref = full[(c.type, c.dof)]
         if c.pruned:
-            assert c.bound >= on.best.cost and ref.cost >= c.bound  # a true lower bound
+            # a true lower bound (unpruned, a family the data cannot show fails instead)
+            assert c.bound >= on.best.cost and (ref.failed or ref.cost >= c.bound)
             d = candidate_to_dict(c)
             assert d["pruned"] is True and d["cost"] is None and d["bound"] == c.bound
         elif c.failed:  # a family the data cannot show (a screw that does not advance)

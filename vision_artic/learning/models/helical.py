@@ -52,6 +52,10 @@ _TWO_PI = 2.0 * math.pi
 #: A pitch counts (is not set to 0 after the fit, and the selection cross-validates the
 #: family on a pair) when it is this many standard errors away from 0.
 PITCH_SIGNIFICANCE = 4.0
+#: ``refine_ftol`` and ``refine_samples`` of the models fitted in cross-validation folds
+#: (a fold's model is scored, not delivered; the final model refines to 1e-6 on 150).
+CV_REFINE_FTOL = 1e-4
+CV_REFINE_SAMPLES = 100
 #: Newton steps of each observation's latent angle after its closed-form start.
 _NEWTON_STEPS = 3
 
@@ -191,6 +195,9 @@ class HelicalLink(LinkModel):
         Inliers (evenly spaced) the least-squares refinement runs on.
     ransac_seed : int or None, default=RANSAC_SEED
         Seed of the RANSAC sampler.
+    refine_ftol : float, default=1e-6
+        ``least_squares``' ``ftol`` of the refinement (:data:`CV_REFINE_FTOL` and
+        :data:`CV_REFINE_SAMPLES` samples inside cross-validation folds).
 
     Attributes
     ----------
@@ -224,7 +231,7 @@ class HelicalLink(LinkModel):
                  position_only: bool = False, n_sigma: float = N_SIGMA,
                  ransac_trials: int = 384, ransac_hypotheses: int = 64,
                  ransac_score_samples: int = 150, refine_samples: int = 150,
-                 ransac_seed: int | None = RANSAC_SEED) -> None:
+                 ransac_seed: int | None = RANSAC_SEED, refine_ftol: float = 1e-6) -> None:
         super().__init__(sigma_position=sigma_position, sigma_orientation=sigma_orientation,
                          outlier_ratio=outlier_ratio, position_only=position_only)
         self.n_sigma = n_sigma
@@ -233,6 +240,7 @@ class HelicalLink(LinkModel):
         self.ransac_score_samples = ransac_score_samples
         self.refine_samples = refine_samples
         self.ransac_seed = ransac_seed
+        self.refine_ftol = refine_ftol
 
     # ---- class facts ------------------------------------------------------------------
     @classmethod
@@ -270,6 +278,15 @@ class HelicalLink(LinkModel):
     def min_n_params(cls, dof: int, position_only: bool) -> float:
         """k_M is known before fitting: :data:`N_PARAMS`."""
         return float(cls.N_PARAMS)
+
+    @classmethod
+    def from_config(cls, dof: int, config, *, cv: bool = False) -> HelicalLink:
+        """The base class's model; for a cross-validation fold (``cv``) refined to
+        :data:`CV_REFINE_FTOL` on :data:`CV_REFINE_SAMPLES` inliers."""
+        model = super().from_config(dof, config, cv=cv)
+        if cv:
+            model.set_params(refine_ftol=CV_REFINE_FTOL, refine_samples=CV_REFINE_SAMPLES)
+        return model
 
     @classmethod
     def sim_motion(cls, q: np.ndarray, axis: np.ndarray | None, center: np.ndarray | None,
@@ -500,7 +517,7 @@ class HelicalLink(LinkModel):
         x0 = np.zeros(8 if R is None else 11)
         with np.errstate(all="ignore"):
             sol = least_squares(residuals, x0, loss="soft_l1", f_scale=2.0, x_scale="jac",
-                                max_nfev=40, ftol=1e-6)
+                                max_nfev=40, ftol=self.refine_ftol)
         x = sol.x if np.all(np.isfinite(sol.x)) else x0
         try:  # the pitch's standard error from the Gauss-Newton covariance (J^T J)^-1
             cov = np.linalg.inv(sol.jac.T @ sol.jac)

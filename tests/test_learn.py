@@ -11,7 +11,6 @@ from vision_artic.core.part_tracks import PartTracks
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.learning.learn import LearnConfig, learn, learn_tracks
-from vision_artic.learning.models import LINK_MODELS
 from vision_artic.learning.models.selection import SelectionConfig
 from vision_artic.report import links_table
 
@@ -40,8 +39,8 @@ def test_learn_tracks_microwave_and_summary():
     truth = s.ground_truth()["links"][0]
     assert abs(np.dot(lk.model.params_dict()["axis"], truth["axis"])) > np.cos(np.radians(2))
     assert lk.error["position"] < 0.01 and lk.n == 60
-    types = {c.type for c in lk.candidates}
-    assert {"rigid", "prismatic", "rotational", "lle_gp"} <= types <= set(LINK_MODELS)
+    assert {c.type for c in lk.candidates} == {"rigid", "prismatic", "rotational", "helical",
+                                               "lle_gp"}
     text = links_table(model)
     assert "rotational" in text and "p0" in text and len(text.splitlines()) == 2
     assert model.settings["folds"] == 2 and model.settings["repeats"] == 1

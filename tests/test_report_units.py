@@ -59,7 +59,7 @@ def test_lengths_and_angles():
     assert motion_text(drawer) == "slides -2 to 45 mm"
 
 
-class _Ball(LinkModel):
+class _Ball(LinkModel, register=False):
     """A family the report knows only by its class attributes (three angles)."""
 
     type_name = "test_ball"
@@ -68,7 +68,7 @@ class _Ball(LinkModel):
     latent_units: ClassVar[tuple[str, ...]] = ("rad",)
 
 
-class _Table(LinkModel):
+class _Table(LinkModel, register=False):
     """A family without latent units: slides x, y by q (metres) and turns by 0.1 q[0]."""
 
     type_name = "test_table"

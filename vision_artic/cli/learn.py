@@ -16,7 +16,8 @@ if TYPE_CHECKING:
 OPTION_OF = {"sigma_position": "--sigma-position", "sigma_orientation": "--sigma-orientation",
              "outlier_ratio": "--outlier-ratio", "likelihood": "--likelihood",
              "position_only": "--position-only", "folds": "--folds", "repeats": "--repeats",
-             "seed": "--seed", "max_dof": "--max-dof", "n_jobs": "--jobs"}
+             "seed": "--seed", "max_dof": "--max-dof", "n_jobs": "--jobs",
+             "uncertainty_boot": "--uncertainty-boot"}
 #: The SelectionConfig fields among them (the others are LearnConfig's).
 SELECTION_FIELDS = ("sigma_position", "sigma_orientation", "outlier_ratio", "likelihood",
                     "folds", "repeats", "seed", "max_dof")
@@ -100,6 +101,9 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
                         "while the whole graph's held-out cost falls (closed chains, the "
                         "mechanism's DOF); tree: the minimum spanning tree alone "
                         "(default graph)")
+    s.add_argument(OPTION_OF["uncertainty_boot"], type=int, metavar="N", default=None,
+                   help="bootstrap refits per link for its error bars (moving blocks over "
+                        "time; 0: none; more: steadier bars, slower; default 12)")
     s.add_argument(OPTION_OF["n_jobs"], type=int, dest="n_jobs", metavar="N",
                    help="processes for the pairs (default: 2 when there are enough pairs "
                         "and poses for it to pay, else 1)")
@@ -123,6 +127,8 @@ def learn_config_from_args(args: argparse.Namespace) -> LearnConfig:
     config = LearnConfig(selection=SelectionConfig(**given), n_jobs=args.n_jobs,
                          progress=getattr(args, "progress", None),
                          structure=getattr(args, "structure", "graph"))
+    if getattr(args, "uncertainty_boot", None) is not None:
+        config.uncertainty.n_boot = args.uncertainty_boot
     try:
         config.validate()
     except VisionArticError as exc:
@@ -138,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.core.part_tracks import PartTracks
     from vision_artic.io.model_file import write_model
     from vision_artic.learning.learn import learn
+    from vision_artic.learning.uncertainty import print_uncertainty
     from vision_artic.report import links_table
 
     tracks = read_sources_from_args(args, args.inputs, position_only=args.position_only)
@@ -165,5 +172,6 @@ def run(args: argparse.Namespace) -> int:
 
         write_learn_recording(args.rrd, tracks, model, part_tracks=parts)
     print(links_table(model))
+    print_uncertainty(model)
     print(f"wrote {args.output}")
     return 0

@@ -65,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.cli.learn import learn_config_from_args
     from vision_artic.cli.track import config_from_args
     from vision_artic.io.calibration import read_calibration
+    from vision_artic.learning.uncertainty import print_uncertainty
     from vision_artic.live import LiveConfig, run_live
     from vision_artic.report import links_table
 
@@ -80,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
     intrinsics = read_calibration(args.calib)
     res = run_live(args.input, intrinsics, args.outdir, config)
     print(links_table(res.model))
+    print_uncertainty(res.model)
     st = res.stats
     print(f"live: {st.frames_tracked} frames tracked, {st.frames_dropped} dropped, "
           f"{len(res.growth)} live models ({res.stopped}); wrote {res.outdir / 'tracks.csv'}, "

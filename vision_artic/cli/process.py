@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.cli.learn import learn_config_from_args
     from vision_artic.cli.track import config_from_args
     from vision_artic.io.calibration import read_calibration
+    from vision_artic.learning.uncertainty import print_uncertainty
     from vision_artic.pipeline import ProcessConfig, process_video
     from vision_artic.report import links_table
 
@@ -68,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     res = process_video(args.input, intrinsics, args.outdir, config,
                         write_recording=not args.no_recording, rrd_path=args.rrd)
     print(links_table(res.model))
+    print_uncertainty(res.model)
     stages = ", ".join(f"{k} {v:.1f} s" for k, v in res.timings.items())
     rec = "" if args.no_recording else f", {res.rrd_path}"
     print(f"wrote {res.outdir / 'tracks.csv'}, {res.outdir / 'model.json'}{rec} ({stages})",

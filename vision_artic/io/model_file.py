@@ -115,7 +115,21 @@ def link_to_dict(link: Link) -> dict:
         "samples": {"q": [[_r(v) for v in row] for row in q], "poses": pose_rows(poses)},
         "fit": {"poses": pose_rows(link.fit_poses)},
         "hyper_params": hyper_params(m),
+        **uncertainty_keys(link),
     }
+
+
+def uncertainty_keys(link: Link) -> dict:
+    """The link's ``uncertainty`` (when computed), ``margin_se`` and ``close_call`` (when
+    there was a runner-up), JSON-ready."""
+    from vision_artic.learning.uncertainty import is_close_call
+    out: dict = {}
+    if link.uncertainty:
+        out["uncertainty"] = _jsonable(link.uncertainty)
+    if link.margin_se is not None and math.isfinite(link.margin_se):
+        out["margin_se"] = round(float(link.margin_se), 3)
+        out["close_call"] = is_close_call(link.margin_se)
+    return out
 
 
 def candidate_to_dict(c: CandidateResult) -> dict:
@@ -243,7 +257,9 @@ def _link_from_dict(ld: Mapping, i: int, seed: int, source: str) -> Link:
                 cost=_number(ld.get("cost")), error=dict(ld.get("error", {})),
                 candidates=[candidate_from_dict(c) for c in ld.get("candidates", [])],
                 n=int(ld.get("n", len(T))), fit_poses=T, likelihood=ld.get("likelihood", "max"),
-                loop=bool(ld.get("loop", False)))
+                loop=bool(ld.get("loop", False)),
+                uncertainty=dict(ld["uncertainty"]) if ld.get("uncertainty") else None,
+                margin_se=(None if ld.get("margin_se") is None else float(ld["margin_se"])))
 
 
 def candidate_from_dict(c: Mapping) -> CandidateResult:
@@ -374,6 +390,14 @@ def validate_model_dict(d: object, source: str = "<model>") -> None:
             if not isinstance(hp, Mapping) or not set(hp) <= allowed:
                 raise bad(f"{where}: 'hyper_params' must be an object with keys among "
                           f"{', '.join(sorted(allowed))}")
+        unc = lk.get("uncertainty")
+        if unc is not None and not (isinstance(unc, Mapping) and all(
+                v is None or is_number(v) or (k == "method" and isinstance(v, str))
+                or (isinstance(v, list) and all(x is None or is_number(x) for x in v))
+                for k, v in unc.items())):
+            raise bad(f"{where}: 'uncertainty' must be an object of numbers")
+        if lk.get("margin_se") is not None and not is_number(lk["margin_se"]):
+            raise bad(f"{where}: 'margin_se' must be a number")
         loop = lk.get("loop", False)
         if not isinstance(loop, bool):
             raise bad(f"{where}: 'loop' must be true or false")

@@ -83,6 +83,11 @@ class Link:
     loop : bool
         The link closes a loop: both its parts are placed by the tree's links, and its
         model constrains their latent values.
+    uncertainty : dict or None
+        Error bars of the fitted parameters (MODEL.json's ``uncertainty``, see
+        :mod:`vision_artic.learning.uncertainty`); None when not computed.
+    margin_se : float or None
+        Standard errors by which the chosen type's cost beat the runner-up's.
     """
 
     parent: str
@@ -95,6 +100,8 @@ class Link:
     fit_poses: np.ndarray
     likelihood: str = "max"
     loop: bool = False
+    uncertainty: dict | None = None
+    margin_se: float | None = None
 
     @property
     def name(self) -> str:

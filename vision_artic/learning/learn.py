@@ -59,6 +59,7 @@ from vision_artic.learning.models.selection import (
     select_model,
 )
 from vision_artic.learning.structure import select_structure
+from vision_artic.learning.uncertainty import UncertaintyConfig, annotate_link
 
 logger = logging.getLogger(__name__)
 
@@ -85,6 +86,9 @@ class LearnConfig:
         ``"graph"`` (default): the whole-graph search that finds closed chains
         (:func:`vision_artic.learning.structure.select_structure`); ``"tree"``: the
         minimum spanning tree alone.
+    uncertainty : UncertaintyConfig
+        The links' error bars (:mod:`vision_artic.learning.uncertainty`; ``n_boot=0``:
+        none).
     """
 
     selection: SelectionConfig = field(default_factory=SelectionConfig)
@@ -92,6 +96,7 @@ class LearnConfig:
     n_jobs: int | None = None
     progress: bool | None = None
     structure: str = "graph"
+    uncertainty: UncertaintyConfig = field(default_factory=UncertaintyConfig)
 
     def validate(self) -> None:
         """Check every setting; VisionArticError with one line naming the first bad one."""
@@ -109,6 +114,11 @@ class LearnConfig:
         if self.structure not in ("graph", "tree"):
             raise VisionArticError(
                 f"structure must be 'graph' or 'tree', got {self.structure!r}")
+        n_boot = self.uncertainty.n_boot
+        if not (isinstance(n_boot, Integral) and not isinstance(n_boot, bool) and n_boot >= 0
+                and n_boot != 1):
+            raise VisionArticError(f"uncertainty_boot must be 0 (off) or an integer >= 2, "
+                                   f"got {n_boot!r}")
 
     def needed_frames(self) -> int:
         """The effective ``min_common_frames``."""
@@ -245,6 +255,9 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
             in_tree = {frozenset(e) for e in tree}
             loops = sorted(G.edges[tuple(k)]["fitted_as"] for k in keys - in_tree)
     links = orient_links(tree, G, part_tracks, cfg) + loop_links(loops, G, cfg)
+    with single_blas_thread():
+        for lk in links:
+            annotate_link(lk, dataclasses.replace(config.uncertainty, seed=cfg.seed))
     settings = cfg.to_dict()
     settings.update(min_common_frames=need, structure=config.structure)
     in_tree = {frozenset(e) for e in tree}

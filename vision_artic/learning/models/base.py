@@ -304,6 +304,29 @@ class LinkModel(BaseEstimator):
         origin = np.mean(ref - np.outer(s, a), axis=0) + float(s.min()) * a
         return {"axis": np.stack([origin, 1.15 * max(float(np.ptp(s)), 0.05) * a])}
 
+    # ---- uncertainty (vision_artic.learning.uncertainty) ------------------------------
+    def uncertainty_deviations(self, params: Mapping) -> dict[str, np.ndarray]:
+        """How far the parameters ``params`` (another fit's :meth:`params_dict`, or a
+        ground truth's of the same keys) lie from this fitted model's, per key of the
+        ``uncertainty`` dict (without its ``_95`` suffix): ``axis_deg`` (2,) degrees,
+        ``center_mm`` (2,) or (3,) millimetres, ``pitch`` (1,) m/rad, ``position_mm``
+        (3,), ``orientation_deg`` (3,); each a vector whose norm is the error. Here none
+        (a family without parameters to bootstrap)."""
+        return {}
+
+    def for_bootstrap(self) -> LinkModel:
+        """An unfitted clone for the bootstrap refits of this fitted model (a cheaper
+        fit where the family can make one from this fit's choices). Here a plain clone."""
+        return clone(self)
+
+    def uncertainty(self, parent_T_child: np.ndarray, config: object) -> dict | None:
+        """The ``uncertainty`` dict of this fitted model, given the observations (n, 4, 4)
+        it was fitted on, in time order, and an ``UncertaintyConfig``: here the
+        moving-block bootstrap of :func:`vision_artic.learning.uncertainty.
+        bootstrap_uncertainty` over :meth:`uncertainty_deviations`."""
+        from vision_artic.learning.uncertainty import bootstrap_uncertainty
+        return bootstrap_uncertainty(self, parent_T_child, config)
+
     @classmethod
     def min_n_params(cls, dof: int, position_only: bool) -> float:
         """A lower bound on k_M (Eq. 8) of a model of latent dimension ``dof``, known

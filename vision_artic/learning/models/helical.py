@@ -47,6 +47,7 @@ from vision_artic.learning.models.rotational import (
     _hinge_frame,
     _hinge_terms,
 )
+from vision_artic.learning.uncertainty import axis_deviation_deg, line_deviation_mm
 
 _TWO_PI = 2.0 * math.pi
 #: A pitch counts (is not set to 0 after the fit, and the selection cross-validates the
@@ -514,6 +515,15 @@ class HelicalLink(LinkModel):
         return {"axis": self.axis_.tolist(), "center": self.center_.tolist(),
                 "pitch": self.pitch_, "zero_pose": _pose_dict(self.parent_T_zero_),
                 "latent_cut": self.cut_}
+
+    def uncertainty_deviations(self, params: Mapping) -> dict[str, np.ndarray]:
+        """``axis_deg`` (2,), ``center_mm`` (2,) (the screw's line, see
+        :func:`~vision_artic.learning.uncertainty.line_deviation_mm`) and ``pitch`` (1,)
+        m/rad (sign-free in the axis: flipping it flips the turn and the advance)."""
+        return {"axis_deg": axis_deviation_deg(self.axis_, params["axis"]),
+                "center_mm": line_deviation_mm(self.axis_, self.center_, params["axis"],
+                                               params["center"]),
+                "pitch": np.array([float(params["pitch"]) - self.pitch_])}
 
     # ---- export and drawing -----------------------------------------------------------
     def urdf_joints(self, name: str, parent: str, child: str) -> list[UrdfJoint]:

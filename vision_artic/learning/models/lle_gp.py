@@ -584,6 +584,40 @@ class LleGpLink(LinkModel):
             "features_train": (self._y_train * self.output_scale_).tolist(),
         }
 
+    # ---- uncertainty ----------------------------------------------------------------
+    def uncertainty(self, parent_T_child: np.ndarray, config: object) -> dict | None:
+        """The GP's predictive spread of its mean curve over the latent range (no
+        bootstrap: the model has no parameters of a person's units): ``position_mm_95``
+        / ``_68`` the radius of the region of the predicted child position at the
+        latent value where it is widest, ``position_mm_95_mean`` its mean over the
+        range, and ``orientation_deg_*`` alike; the variance of the GP mean (its noise
+        term left out) times the autocorrelation time of the fit's position residuals
+        (correlated poses are fewer independent ones than the GP assumes)."""
+        from scipy.stats import chi2
+
+        from vision_artic.learning.uncertainty import residual_autocorrelation_time
+        self._check_fitted_gp()
+        lo, hi = self._x_train.min(axis=0), self._x_train.max(axis=0)
+        per_dim = {1: 64, 2: 12, 3: 6}.get(self.n_dof, 4)
+        axes = [np.linspace(a, b, per_dim) for a, b in zip(lo, hi, strict=True)]
+        q = np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+        _, std = self.gp_.predict(q, return_std=True)
+        std = np.asarray(std, dtype=np.float64).reshape(len(q), -1)[:, 0]
+        var_f = np.maximum(std**2 - float(self.kernel_.k2.noise_level), 0.0)
+        with np.errstate(all="ignore"):
+            tau = residual_autocorrelation_time(self, np.asarray(parent_T_child))
+        sd = np.sqrt(var_f * tau) * self.output_scale_  # feature units, per coordinate
+        out: dict = {"method": "gp_predictive", "tau": float(tau)}
+        for suffix, level in (("95", 0.95), ("68", 0.68)):
+            r = float(np.sqrt(chi2.ppf(level, 3)))
+            out[f"position_mm_{suffix}"] = 1000.0 * r * float(sd.max())
+            if suffix == "95":
+                out["position_mm_95_mean"] = 1000.0 * r * float(sd.mean())
+            if not self.position_only:
+                out[f"orientation_deg_{suffix}"] = float(
+                    np.degrees(r * float(sd.max()) / self.rotation_scale_))
+        return out
+
     # ---- features -----------------------------------------------------------------
     def _mean_rotation(self, T: np.ndarray) -> np.ndarray:
         if self.position_only:

@@ -24,6 +24,7 @@ from vision_artic.learning.models.robust import (
     robust_mean_rotation,
     sample_tuples,
 )
+from vision_artic.learning.uncertainty import axis_deviation_deg
 
 
 def _perp_dist(p: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> np.ndarray:
@@ -202,6 +203,10 @@ class PrismaticLink(LinkModel):
         T0 = self.parent_T_zero_
         return {"axis": self.axis_.tolist(), "origin": T0[:3, 3].tolist(),
                 "quat_xyzw": Rotation.from_matrix(T0[:3, :3]).as_quat(canonical=True).tolist()}
+
+    def uncertainty_deviations(self, params: Mapping) -> dict[str, np.ndarray]:
+        """``axis_deg`` (2,): the sliding direction ``params["axis"]`` against this one."""
+        return {"axis_deg": axis_deviation_deg(self.axis_, params["axis"])}
 
     @classmethod
     def from_params(cls, params: Mapping, latent_range: np.ndarray, n_train: int, *,

@@ -16,6 +16,7 @@ from vision_artic.learning.models.base import (
     LinkModel,
 )
 from vision_artic.learning.models.robust import N_SIGMA, inlier_mask
+from vision_artic.learning.uncertainty import point_deviation_mm, rotation_deviation_deg
 
 
 class RigidLink(LinkModel):
@@ -95,6 +96,14 @@ class RigidLink(LinkModel):
         M = self.parent_T_child_
         return {"translation": M[:3, 3].tolist(),
                 "quat_xyzw": Rotation.from_matrix(M[:3, :3]).as_quat(canonical=True).tolist()}
+
+    def uncertainty_deviations(self, params: Mapping) -> dict[str, np.ndarray]:
+        """``position_mm`` (3,) and ``orientation_deg`` (3,): the other pose of ``params``
+        (``translation``, ``quat_xyzw``) against this one."""
+        mine = self.params_dict()
+        return {"position_mm": point_deviation_mm(mine["translation"], params["translation"]),
+                "orientation_deg": rotation_deviation_deg(mine["quat_xyzw"],
+                                                          params["quat_xyzw"])}
 
     @classmethod
     def from_params(cls, params: Mapping, latent_range: np.ndarray, n_train: int, *,

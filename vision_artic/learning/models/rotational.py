@@ -43,6 +43,7 @@ from vision_artic.learning.models.robust import (
     robust_scale,
     sample_tuples,
 )
+from vision_artic.learning.uncertainty import axis_deviation_deg, line_deviation_mm
 
 if TYPE_CHECKING:
     from vision_artic.learning.models.selection import SelectionConfig
@@ -867,6 +868,19 @@ class RotationalLink(LinkModel):
         return {"axis": self.axis_.tolist(), "center": self.center_.tolist(),
                 "radius": self.radius_, "offset": pose(self.hinge_T_child_),
                 "zero_pose": pose(self.parent_T_zero_), "latent_cut": self.cut_}
+
+    def uncertainty_deviations(self, params: Mapping) -> dict[str, np.ndarray]:
+        """``axis_deg`` (2,) and ``center_mm`` (2,): the hinge line of ``params`` against
+        this one (its offset where it crosses the plane through ``center_`` normal to
+        the axis, see :func:`~vision_artic.learning.uncertainty.line_deviation_mm`)."""
+        return {"axis_deg": axis_deviation_deg(self.axis_, params["axis"]),
+                "center_mm": line_deviation_mm(self.axis_, self.center_, params["axis"],
+                                               params["center"])}
+
+    def for_bootstrap(self) -> RotationalLink:
+        """An unfitted clone refining only the start this fit kept, to the
+        cross-validation's tolerance (:data:`CV_REFINE_FTOL`)."""
+        return clone(self).set_params(starts=(self.start_,), refine_ftol=CV_REFINE_FTOL)
 
     @classmethod
     def from_params(cls, params: Mapping, latent_range: np.ndarray, n_train: int, *,

@@ -26,6 +26,7 @@ from vision_artic.learning.models.robust import (
     robust_mean_rotation,
     sample_tuples,
 )
+from vision_artic.learning.uncertainty import point_deviation_mm
 
 #: Euler convention of the three URDF revolute joints (intrinsic x, then y, then z).
 URDF_EULER = "XYZ"
@@ -257,6 +258,10 @@ class SphericalLink(LinkModel):
         return {"center": self.center_.tolist(), "center_child": self.center_child_.tolist(),
                 "rest_quat_xyzw": Rotation.from_matrix(self.rest_rotation_).as_quat(
                     canonical=True).tolist()}
+
+    def uncertainty_deviations(self, params: Mapping) -> dict[str, np.ndarray]:
+        """``center_mm`` (3,): the ball's centre ``params["center"]`` against this one."""
+        return {"center_mm": point_deviation_mm(self.center_, params["center"])}
 
     # ---- export and drawing -----------------------------------------------------------
     def urdf_values(self, q: np.ndarray) -> np.ndarray:

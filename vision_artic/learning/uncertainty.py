@@ -1,0 +1,380 @@
+"""Error bars of fitted link models, and how sure the selection was of a link's type.
+
+Parameter uncertainty (the ``uncertainty`` of a MODEL.json link): a moving-block
+bootstrap over time. The observations a link's final model was fitted on (in time order)
+are resampled as blocks of consecutive poses, the block as long as twice the
+autocorrelation time of the fit's residuals (successive poses share tracker errors: a
+resample of single poses would treat n correlated poses as n independent ones and
+understate the spread), and the model is fitted again on each resample
+(:meth:`LinkModel.for_bootstrap`'s cheaper clone). Each family turns a refit's parameters
+into deviations from the model's own (:meth:`LinkModel.uncertainty_deviations`: the axis
+as a 2-vector of degrees, the hinge line's offset as a 2-vector of millimetres, ...);
+:func:`region_radius` turns the deviations into the radius of the region holding the
+true value with a given probability: a Gaussian fitted to them, its radius widened for
+the few replicates it was estimated from (Hotelling's T², no tuned factor). A family
+without parameters to bootstrap (LLE/GP) reports its own spread
+(:meth:`LinkModel.uncertainty`).
+
+Keys, each a radius (half-width) in a person's units, with ``_95`` and ``_68`` versions:
+``axis_deg`` (the true axis within this angle of ``axis``), ``center_mm`` (the hinge
+line, at the data's mean height along the axis, or the ball's centre, within this
+distance of ``center``), ``pitch`` (metres per radian), ``position_mm`` /
+``orientation_deg`` (a rigid link's offset; LLE/GP: its mean curve), ``range`` (per
+latent dimension, the width of the observed range, in its units); plus ``method``,
+``n_boot`` and ``block`` (frames of the fit data per block).
+
+Structure confidence (``margin_se``): the cost of the runner-up minus the chosen type's,
+in standard errors of that difference (:func:`structure_margin`); negative where the
+one-standard-error rule picked the simpler type at a higher cost. A close call
+(:data:`CLOSE_CALL_SE`) is flagged.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
+from scipy.stats import f as f_dist
+from sklearn.base import clone
+
+from vision_artic.geometry import perpendicular_basis
+
+if TYPE_CHECKING:
+    from vision_artic.learning.models.base import LinkModel
+    from vision_artic.learning.models.selection import CandidateResult
+
+logger = logging.getLogger(__name__)
+
+#: Bootstrap replicates of a learn by default (``--uncertainty-boot``; 0: none).
+DEFAULT_N_BOOT = 12
+#: Confidence levels reported, as key suffixes.
+LEVELS = {"95": 0.95, "68": 0.68}
+#: A margin below this many standard errors is a close call between two types.
+CLOSE_CALL_SE = 2.0
+#: Largest margin stored (a difference with no measurable spread).
+MAX_MARGIN_SE = 999.0
+#: Monte Carlo draws of :func:`region_radius`.
+_RADIUS_DRAWS = 4000
+
+
+@dataclass
+class UncertaintyConfig:
+    """Settings of the parameter uncertainty.
+
+    Attributes
+    ----------
+    n_boot : int
+        Bootstrap replicates per link (0: no uncertainty computed).
+    seed : int
+        Seed of the resampling.
+    """
+
+    n_boot: int = DEFAULT_N_BOOT
+    seed: int = 0
+
+
+# ---- deviations, for the families' hooks ----------------------------------------------
+def axis_deviation_deg(axis: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """Deviation (2,) [deg] of the line direction ``other`` (3,) from unit ``axis`` (3,),
+    sign-free: its angle, along its direction in the basis of
+    :func:`perpendicular_basis` of ``axis``."""
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    b = np.asarray(other, dtype=np.float64)
+    b = b / np.linalg.norm(b)
+    if a @ b < 0:
+        b = -b
+    u, v = perpendicular_basis(a)
+    t = np.array([b @ u, b @ v])
+    s = float(np.linalg.norm(t))
+    ang = math.degrees(math.atan2(s, float(a @ b)))
+    return t / s * ang if s > 0 else np.zeros(2)
+
+
+def line_deviation_mm(axis: np.ndarray, center: np.ndarray, other_axis: np.ndarray,
+                      other_center: np.ndarray) -> np.ndarray:
+    """Offset (2,) [mm] of the line (``other_center``, ``other_axis``) from the line
+    (``center``, unit ``axis``) where it crosses the plane through ``center`` normal to
+    ``axis``, in the basis of :func:`perpendicular_basis` of ``axis`` (metres in)."""
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    c = np.asarray(center, dtype=np.float64)
+    b = np.asarray(other_axis, dtype=np.float64)
+    b = b / np.linalg.norm(b)
+    d = np.asarray(other_center, dtype=np.float64)
+    ab = float(a @ b)
+    if abs(ab) > 1e-6:
+        d = d + ((c - d) @ a) / ab * b
+    u, v = perpendicular_basis(a)
+    return 1000.0 * np.array([(d - c) @ u, (d - c) @ v])
+
+
+def point_deviation_mm(point: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """``other - point`` (3,) in millimetres (metres in)."""
+    return 1000.0 * (np.asarray(other, dtype=np.float64) - np.asarray(point, dtype=np.float64))
+
+
+def rotation_deviation_deg(quat_xyzw: Sequence[float], other_xyzw: Sequence[float]
+                           ) -> np.ndarray:
+    """Rotation vector (3,) [deg] of ``R^T R_other`` for two scalar-last quaternions."""
+    R = Rotation.from_quat(np.asarray(quat_xyzw, dtype=np.float64))
+    S = Rotation.from_quat(np.asarray(other_xyzw, dtype=np.float64))
+    return np.degrees((R.inv() * S).as_rotvec())
+
+
+# ---- regions ----------------------------------------------------------------------------
+def region_radius(deviations: np.ndarray, level: float, seed: int = 0) -> float:
+    """Radius of the centred region holding a deviation with probability ``level``,
+    from ``deviations`` (B, k) of B replicates (units of the deviations).
+
+    A zero-mean Gaussian with the replicates' second moment S = DᵀD / B; the radius of
+    its ``level`` region (Monte Carlo, exact for any shape), widened by
+    sqrt(T² / chi²_k) with T² = k B / (B - k + 1) F(k, B - k + 1), the quantile of
+    Hotelling's statistic for a second moment estimated from B replicates.
+    """
+    D = np.asarray(deviations, dtype=np.float64)
+    D = D.reshape(len(D), -1)
+    B, k = D.shape
+    if B < 2 or k == 0:
+        return math.nan
+    S = D.T @ D / B
+    w, V = np.linalg.eigh(S)
+    w = np.clip(w, 0.0, None)
+    z = np.random.default_rng(seed).standard_normal((_RADIUS_DRAWS, k)) * np.sqrt(w)
+    r = float(np.quantile(np.linalg.norm(z @ V.T, axis=1), level))
+    dof = B - k + 1
+    if dof < 1:
+        return math.nan
+    t2 = k * B / dof * float(f_dist.ppf(level, k, dof))
+    return r * math.sqrt(t2 / float(chi2.ppf(level, k)))
+
+
+def summarise(deviations: Mapping[str, np.ndarray], seed: int = 0) -> dict:
+    """``{key_95: r, key_68: r, ...}`` of deviations per key (B, k) (:func:`region_radius`);
+    a key ``range`` (B, d) gets one radius per latent dimension (lists)."""
+    out: dict = {}
+    for key, D in deviations.items():
+        D = np.asarray(D, dtype=np.float64)
+        for suffix, level in LEVELS.items():
+            if key == "range":
+                out[f"range_{suffix}"] = [region_radius(D[:, j:j + 1], level, seed)
+                                          for j in range(D.shape[1])]
+            else:
+                out[f"{key}_{suffix}"] = region_radius(D, level, seed)
+    return out
+
+
+# ---- the bootstrap ----------------------------------------------------------------------
+def residual_autocorrelation_time(model: LinkModel, parent_T_child: np.ndarray) -> float:
+    """Largest integrated autocorrelation time (samples) of the fitted ``model``'s
+    position residuals (each of x, y, z) on observations (n, 4, 4) in time order."""
+    from vision_artic.learning.models.selection import autocorrelation_time
+    T = parent_T_child
+    q = model.project(T) if model.n_dof else np.zeros((len(T), 0))
+    d = T[:, :3, 3] - model.forward(q)[:, :3, 3]
+    inl = getattr(model, "inlier_mask_", None)
+    if inl is not None and len(inl) == len(T) and inl.sum() > 8:
+        d = d[inl]
+    return max(autocorrelation_time(d[:, j]) for j in range(3))
+
+
+def block_length(n: int, tau: float) -> int:
+    """Frames per bootstrap block: twice the autocorrelation time ``tau``, at least 1, at
+    most n / 5 (so a resample mixes at least five blocks)."""
+    return int(max(1, min(math.ceil(2.0 * tau), n // 5)))
+
+
+def block_indices(n: int, block: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices (n,) of a moving-block resample of a series of n, sorted (time order)."""
+    n_blocks = math.ceil(n / block)
+    starts = rng.integers(0, n - block + 1, size=n_blocks)
+    idx = (starts[:, None] + np.arange(block)[None]).ravel()[:n]
+    return np.sort(idx)
+
+
+def bootstrap_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
+                          config: UncertaintyConfig) -> dict | None:
+    """The ``uncertainty`` dict of a fitted parametric ``model`` by the moving-block
+    bootstrap of its fit data ``parent_T_child`` (n, 4, 4), time order (module doc);
+    None when there is nothing to report (no deviations, fewer than half the refits
+    succeeded, too few observations)."""
+    T = np.asarray(parent_T_child, dtype=np.float64)
+    n = len(T)
+    if config.n_boot < 2 or n < 10:
+        return None
+    ref = model.params_dict()
+    if not model.uncertainty_deviations(ref) and not model.n_dof:
+        return None
+    with np.errstate(all="ignore"):
+        tau = residual_autocorrelation_time(model, T)
+    block = block_length(n, tau)
+    rng = np.random.default_rng(config.seed)
+    proto = model.for_bootstrap()
+    width_ref = np.ptp(_inlier_latents(model, T), axis=0) if model.n_dof else None
+    devs: dict[str, list[np.ndarray]] = {}
+    for _ in range(config.n_boot):
+        idx = block_indices(n, block, rng)
+        try:
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                rep = clone(proto).fit(T[idx])
+                d = dict(model.uncertainty_deviations(rep.params_dict()))
+                if model.n_dof:
+                    d["range"] = np.ptp(_inlier_latents(rep, T, model), axis=0) - width_ref
+        except Exception as exc:  # a refit that fails is left out
+            logger.info("bootstrap refit of %s failed: %s", model.type_name, exc)
+            continue
+        for key, v in d.items():
+            devs.setdefault(key, []).append(np.atleast_1d(np.asarray(v, dtype=np.float64)))
+    n_ok = min((len(v) for v in devs.values()), default=0)
+    if n_ok < max(2, config.n_boot // 2):
+        return None
+    out = summarise({k: np.stack(v[:n_ok]) for k, v in devs.items()}, config.seed)
+    out.update(method="block_bootstrap", n_boot=int(n_ok), block=int(block))
+    return out
+
+
+def _inlier_latents(model: LinkModel, T: np.ndarray, ref: LinkModel | None = None
+                    ) -> np.ndarray:
+    """Latent values (m, d) by ``model`` of the observations ``T`` that ``ref`` (default
+    ``model``) counts as inliers."""
+    ref = model if ref is None else ref
+    inl = getattr(ref, "inlier_mask_", None)
+    if inl is not None and len(inl) == len(T) and inl.any():
+        T = T[inl]
+    return model.project(T)
+
+
+def link_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
+                     config: UncertaintyConfig | None = None) -> dict | None:
+    """The ``uncertainty`` dict of a fitted link model (:meth:`LinkModel.uncertainty`),
+    None when off (``n_boot`` 0) or not available; never raises for a numerical failure."""
+    config = config or UncertaintyConfig()
+    if config.n_boot <= 0:
+        return None
+    try:
+        out = model.uncertainty(parent_T_child, config)
+    except Exception as exc:  # an error bar that cannot be computed is left out
+        logger.info("no uncertainty for %s: %s", model.type_name, exc)
+        return None
+    if not out:
+        return None
+    return {k: _clean(v) for k, v in out.items()}
+
+
+def _clean(v):
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    return v
+
+
+# ---- structure ---------------------------------------------------------------------------
+def structure_margin(candidates: Sequence[CandidateResult], chosen: CandidateResult | None
+                     ) -> tuple[float | None, CandidateResult | None]:
+    """How many standard errors the ``chosen`` candidate's cost beat the runner-up's by
+    (negative: it costs more, chosen as the simpler within one standard error), and the
+    runner-up (the lowest-cost other scored candidate; a pruned one by its lower bound
+    when none was scored, the margin then a lower bound). The standard error is the
+    paired one of the two candidates' held-out log-likelihoods, corrected for their
+    correlation in time (the selection's), where both were recorded, else the two fold
+    standard errors combined. (None, None) without a runner-up."""
+    from vision_artic.learning.models.selection import paired_standard_error
+    if chosen is None or not math.isfinite(chosen.cost):
+        return None, None
+    others = [c for c in candidates if c is not chosen and c.ok
+              and (c.type, c.dof) != (chosen.type, chosen.dof)]
+    if others:
+        other = min(others, key=lambda c: c.cost)
+        diff = other.cost - chosen.cost
+    else:
+        pruned = [c for c in candidates if c.pruned and math.isfinite(c.bound)]
+        if not pruned:
+            return None, None
+        other = min(pruned, key=lambda c: c.bound)
+        diff = other.bound - chosen.cost
+    se = math.nan
+    if chosen.held_out is not None and other.held_out is not None:
+        se = paired_standard_error(other.held_out, chosen.held_out)
+    if not (math.isfinite(se) and se > 0):
+        ses = [x.cost_se for x in (chosen, other) if math.isfinite(x.cost_se)]
+        se = math.sqrt(sum(s * s for s in ses)) if ses else math.nan
+    if not (math.isfinite(se) and se > 0):
+        return (MAX_MARGIN_SE if diff > 0 else -MAX_MARGIN_SE), other
+    return float(np.clip(diff / se, -MAX_MARGIN_SE, MAX_MARGIN_SE)), other
+
+
+def is_close_call(margin_se: float | None) -> bool:
+    """A margin under :data:`CLOSE_CALL_SE` standard errors (False when unknown)."""
+    return margin_se is not None and margin_se < CLOSE_CALL_SE
+
+
+def annotate_link(link: object, config: UncertaintyConfig | None = None) -> None:
+    """Set a learned link's ``uncertainty`` (:func:`link_uncertainty` on its fit poses)
+    and ``margin_se`` (:func:`structure_margin` of its candidates)."""
+    chosen = next((c for c in link.candidates if (c.type, c.dof) == (link.type, link.dof)
+                   and c.ok), None)
+    link.margin_se = structure_margin(link.candidates, chosen)[0]
+    link.uncertainty = link_uncertainty(link.model, link.fit_poses, config)
+
+
+# ---- words -----------------------------------------------------------------------------
+#: Printed name and unit of each key.
+_WORDS = (("axis_deg", "axis", "°"), ("center_mm", "hinge", " mm"),
+          ("pitch", "pitch", " mm/rad"), ("position_mm", "position", " mm"),
+          ("orientation_deg", "orientation", "°"))
+
+
+def format_uncertainty(link: object) -> str:
+    """One line of a link's 95% error bars and type margin, e.g. ``axis ±0.4°, hinge
+    ±3 mm, type margin 5.2 SE``; "" when it has neither. ``link``: a
+    :class:`~vision_artic.learning.kinematics.Link` (``uncertainty``, ``margin_se``)."""
+    unc = getattr(link, "uncertainty", None) or {}
+    parts = []
+    for key, word, unit in _WORDS:
+        v = unc.get(f"{key}_95")
+        if v is None:
+            continue
+        if key == "pitch":
+            v = 1000.0 * v
+        parts.append(f"{word} ±{_num(v)}{unit}")
+    rng = unc.get("range_95")
+    units = getattr(getattr(link, "model", None), "latent_units", ())
+    if rng and units and all(x is not None for x in rng):
+        conv = ["°" if u == "rad" else " mm" if u == "m" else "" for u in units]
+        vals = [math.degrees(x) if u == "rad" else 1000.0 * x if u == "m" else x
+                for x, u in zip(rng, units, strict=False)]
+        parts.append("range ±" + "/".join(f"{_num(v)}{c}" for v, c in
+                                          zip(vals, conv, strict=False)))
+    margin = getattr(link, "margin_se", None)
+    if margin is not None:
+        m = f"type margin {margin:.1f} SE"
+        parts.append(m + (" (close call)" if is_close_call(margin) else ""))
+    return ", ".join(parts)
+
+
+def uncertainty_summary(model: object) -> str:
+    """One line per link of a KinematicModel with error bars or a margin: ``error bars
+    (95%) p0-p1 rotational: axis ±0.4°, hinge ±3 mm, type margin 5.2 SE``; "" if none."""
+    lines = [f"  {lk.name} {lk.type}: {text}" for lk in model.links
+             if (text := format_uncertainty(lk))]
+    return "\n".join(["error bars (95%):", *lines]) if lines else ""
+
+
+def print_uncertainty(model: object) -> None:
+    """Print :func:`uncertainty_summary` of a model on stdout, if it has any."""
+    text = uncertainty_summary(model)
+    if text:
+        print(text)
+
+
+def _num(v: float) -> str:
+    return f"{v:.2g}" if abs(v) < 1 else f"{v:.1f}" if abs(v) < 10 else f"{v:.0f}"

@@ -55,7 +55,8 @@ def test_axis_and_line_deviations_are_the_angle_and_the_offset():
 def test_blocks_keep_runs_of_consecutive_frames():
     rng = np.random.default_rng(2)
     idx = block_indices(100, 10, rng)
-    assert len(idx) == 100 and idx.min() >= 0 and idx.max() < 100
+    assert len(idx) == 50 and len(set(idx)) == 50 and idx.min() >= 0 and idx.max() < 100
+    assert set(np.diff(idx.reshape(5, 10), axis=1).ravel()) == {1}  # whole blocks
     assert block_length(100, 0.5) == 1 and block_length(100, 4.2) == 9
     assert block_length(30, 50.0) == 6
 

@@ -102,8 +102,9 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
                         "mechanism's DOF); tree: the minimum spanning tree alone "
                         "(default graph)")
     s.add_argument(OPTION_OF["uncertainty_boot"], type=int, metavar="N", default=None,
-                   help="bootstrap refits per link for its error bars (moving blocks over "
-                        "time; 0: none; more: steadier bars, slower; default 12)")
+                   help="refits per link for its error bars (on half of its blocks of "
+                        "consecutive poses; 0: none; more: steadier bars, slower; "
+                        "default 12)")
     s.add_argument(OPTION_OF["n_jobs"], type=int, dest="n_jobs", metavar="N",
                    help="processes for the pairs (default: 2 when there are enough pairs "
                         "and poses for it to pay, else 1)")

@@ -1,12 +1,17 @@
 """Error bars of fitted link models, and how sure the selection was of a link's type.
 
-Parameter uncertainty (the ``uncertainty`` of a MODEL.json link): a moving-block
-bootstrap over time. The observations a link's final model was fitted on (in time order)
-are resampled as blocks of consecutive poses, the block as long as twice the
-autocorrelation time of the fit's residuals (successive poses share tracker errors: a
-resample of single poses would treat n correlated poses as n independent ones and
-understate the spread), and the model is fitted again on each resample
-(:meth:`LinkModel.for_bootstrap`'s cheaper clone). Each family turns a refit's parameters
+Parameter uncertainty (the ``uncertainty`` of a MODEL.json link): a block half-sampling
+bootstrap over time (the delete-half jackknife of blocks). The observations a link's
+final model was fitted on (in time order; the evenly spaced ones its estimate rests on,
+:meth:`LinkModel.fit_sample_size`) are cut into blocks of consecutive poses, each as long
+as twice the autocorrelation time of the fit's residuals (successive poses share tracker
+errors: resampling single poses would treat n correlated poses as n independent ones and
+understate the spread); the model is fitted again (:meth:`LinkModel.for_bootstrap`'s
+clone) on half of the blocks drawn at random, and a half-sample's deviation from the
+whole fit, times sqrt(m / (n - m)), has the whole fit's variance. Half-samples rather
+than resamples with replacement: the robust fits refitted on duplicated poses spread
+wider than on half-samples, and further from the errors measured across simulated seeds,
+and a half-sample costs half a fit. Each family turns a refit's parameters
 into deviations from the model's own (:meth:`LinkModel.uncertainty_deviations`: the axis
 as a 2-vector of degrees, the hinge line's offset as a 2-vector of millimetres, ...);
 :func:`region_radius` turns the deviations into the radius of the region holding the
@@ -131,28 +136,26 @@ def rotation_deviation_deg(quat_xyzw: Sequence[float], other_xyzw: Sequence[floa
 
 # ---- regions ----------------------------------------------------------------------------
 def region_radius(deviations: np.ndarray, level: float, seed: int = 0) -> float:
-    """Radius of the centred region holding a deviation with probability ``level``,
-    from ``deviations`` (B, k) of B replicates (units of the deviations).
+    """Radius of the centred region holding the error with probability ``level``, from
+    ``deviations`` (B, k) of B replicates (units of the deviations).
 
-    A zero-mean Gaussian with the replicates' second moment S = DᵀD / B; the radius of
-    its ``level`` region (Monte Carlo, exact for any shape), widened by
-    sqrt(T² / chi²_k) with T² = k B / (B - k + 1) F(k, B - k + 1), the quantile of
-    Hotelling's statistic for a second moment estimated from B replicates.
+    A zero-mean Gaussian with the replicates' covariance S (about their own mean: a
+    half-sample's own bias, larger than the whole fit's, is not counted as spread); the
+    radius of its ``level`` region (Monte Carlo, exact for any shape), widened by
+    sqrt(T² / chi²_k) with T² = k (B - 1) / (B - k) F(k, B - k), the quantile of
+    Hotelling's statistic for a covariance estimated from B replicates.
     """
     D = np.asarray(deviations, dtype=np.float64)
     D = D.reshape(len(D), -1)
     B, k = D.shape
-    if B < 2 or k == 0:
+    if B - k < 1 or k == 0:
         return math.nan
-    S = D.T @ D / B
+    S = np.atleast_2d(np.cov(D, rowvar=False))
     w, V = np.linalg.eigh(S)
     w = np.clip(w, 0.0, None)
     z = np.random.default_rng(seed).standard_normal((_RADIUS_DRAWS, k)) * np.sqrt(w)
     r = float(np.quantile(np.linalg.norm(z @ V.T, axis=1), level))
-    dof = B - k + 1
-    if dof < 1:
-        return math.nan
-    t2 = k * B / dof * float(f_dist.ppf(level, k, dof))
+    t2 = k * (B - 1) / (B - k) * float(f_dist.ppf(level, k, B - k))
     return r * math.sqrt(t2 / float(chi2.ppf(level, k)))
 
 
@@ -192,17 +195,19 @@ def block_length(n: int, tau: float) -> int:
 
 
 def block_indices(n: int, block: int, rng: np.random.Generator) -> np.ndarray:
-    """Indices (n,) of a moving-block resample of a series of n, sorted (time order)."""
+    """Indices of a block half-sample of a series of n, sorted (time order): the series
+    cut into consecutive blocks of ``block`` frames, half of the blocks (rounded down,
+    at least one) drawn without replacement."""
     n_blocks = math.ceil(n / block)
-    starts = rng.integers(0, n - block + 1, size=n_blocks)
-    idx = (starts[:, None] + np.arange(block)[None]).ravel()[:n]
-    return np.sort(idx)
+    pick = rng.choice(n_blocks, size=max(1, n_blocks // 2), replace=False)
+    idx = (np.sort(pick)[:, None] * block + np.arange(block)[None]).ravel()
+    return idx[idx < n]
 
 
 def bootstrap_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
                           config: UncertaintyConfig) -> dict | None:
-    """The ``uncertainty`` dict of a fitted parametric ``model`` by the moving-block
-    bootstrap of its fit data ``parent_T_child`` (n, 4, 4), time order (module doc);
+    """The ``uncertainty`` dict of a fitted parametric ``model`` by the block
+    half-sampling bootstrap of its fit data ``parent_T_child`` (n, 4, 4), time order (module doc);
     None when there is nothing to report (no deviations, fewer than half the refits
     succeeded, too few observations)."""
     T = np.asarray(parent_T_child, dtype=np.float64)
@@ -212,27 +217,37 @@ def bootstrap_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
     ref = model.params_dict()
     if not model.uncertainty_deviations(ref) and not model.n_dof:
         return None
+    m = model.fit_sample_size(n)
+    if m < n:  # the estimate rests on an evenly spaced subsample: resample that
+        from vision_artic.learning.models.robust import evenly_spaced
+        T = T[evenly_spaced(n, m)]
+        n = len(T)
+    T_all = np.asarray(parent_T_child, dtype=np.float64)
     with np.errstate(all="ignore"):
         tau = residual_autocorrelation_time(model, T)
     block = block_length(n, tau)
     rng = np.random.default_rng(config.seed)
     proto = model.for_bootstrap()
-    width_ref = np.ptp(_inlier_latents(model, T), axis=0) if model.n_dof else None
+    width_ref = np.ptp(_inlier_latents(model, T_all), axis=0) if model.n_dof else None
     devs: dict[str, list[np.ndarray]] = {}
     for _ in range(config.n_boot):
         idx = block_indices(n, block, rng)
+        # a half-sample's deviation from the whole fit has the whole fit's variance when
+        # scaled by sqrt(m / (n - m)) (delete-d jackknife; 1 for an exact half)
+        scale = math.sqrt(len(idx) / max(n - len(idx), 1))
         try:
             with np.errstate(all="ignore"), warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 rep = clone(proto).fit(T[idx])
                 d = dict(model.uncertainty_deviations(rep.params_dict()))
                 if model.n_dof:
-                    d["range"] = np.ptp(_inlier_latents(rep, T, model), axis=0) - width_ref
+                    d["range"] = np.ptp(_inlier_latents(rep, T_all, model), axis=0) - width_ref
         except Exception as exc:  # a refit that fails is left out
             logger.info("bootstrap refit of %s failed: %s", model.type_name, exc)
             continue
         for key, v in d.items():
-            devs.setdefault(key, []).append(np.atleast_1d(np.asarray(v, dtype=np.float64)))
+            devs.setdefault(key, []).append(
+                scale * np.atleast_1d(np.asarray(v, dtype=np.float64)))
     n_ok = min((len(v) for v in devs.values()), default=0)
     if n_ok < max(2, config.n_boot // 2):
         return None

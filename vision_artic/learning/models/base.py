@@ -319,10 +319,16 @@ class LinkModel(BaseEstimator):
         fit where the family can make one from this fit's choices). Here a plain clone."""
         return clone(self)
 
+    def fit_sample_size(self, n: int) -> int:
+        """How many of n observations a fit's estimate rests on (a fit that refines on
+        an evenly spaced subsample: its size): the bootstrap resamples that many, evenly
+        spaced, so that a refit's duplicates stand for what the estimate saw. Here n."""
+        return n
+
     def uncertainty(self, parent_T_child: np.ndarray, config: object) -> dict | None:
         """The ``uncertainty`` dict of this fitted model, given the observations (n, 4, 4)
         it was fitted on, in time order, and an ``UncertaintyConfig``: here the
-        moving-block bootstrap of :func:`vision_artic.learning.uncertainty.
+        block half-sampling bootstrap of :func:`vision_artic.learning.uncertainty.
         bootstrap_uncertainty` over :meth:`uncertainty_deviations`."""
         from vision_artic.learning.uncertainty import bootstrap_uncertainty
         return bootstrap_uncertainty(self, parent_T_child, config)

@@ -527,6 +527,10 @@ class HelicalLink(LinkModel):
                                                params["center"]),
                 "pitch": np.array([float(params["pitch"]) - self.pitch_])}
 
+    def fit_sample_size(self, n: int) -> int:
+        """The refinement's ``refine_samples`` (of n)."""
+        return min(n, int(self.refine_samples))
+
     # ---- export and drawing -----------------------------------------------------------
     def urdf_joints(self, name: str, parent: str, child: str) -> list[UrdfJoint]:
         """A ``revolute`` joint about the axis into the frame link ``<child>_screw_turn``

@@ -878,9 +878,14 @@ class RotationalLink(LinkModel):
                                                params["center"])}
 
     def for_bootstrap(self) -> RotationalLink:
-        """An unfitted clone refining only the start this fit kept, to the
-        cross-validation's tolerance (:data:`CV_REFINE_FTOL`)."""
-        return clone(self).set_params(starts=(self.start_,), refine_ftol=CV_REFINE_FTOL)
+        """An unfitted clone refined to the cross-validation's tolerance
+        (:data:`CV_REFINE_FTOL`; both starts kept: a position-led fit refitted from its
+        own start alone spread five times wider on a simulated door)."""
+        return clone(self).set_params(refine_ftol=CV_REFINE_FTOL)
+
+    def fit_sample_size(self, n: int) -> int:
+        """The refinement's ``refine_samples`` (of n)."""
+        return min(n, int(self.refine_samples))
 
     @classmethod
     def from_params(cls, params: Mapping, latent_range: np.ndarray, n_train: int, *,

@@ -1,0 +1,340 @@
+"""Are the error bars honest? Coverage of the reported 68% and 95% regions, and how they
+shrink with more frames and a wider range.
+
+Coverage: the fraction of true axes / hinge lines (ball centres, pitches) inside the
+regions a learned model reports (MODEL.json's ``uncertainty``); target 60-76% for the
+68% region and 90-98% for the 95% one. Sets:
+
+- ``sim``: simulated objects of :mod:`vision_artic.sim` with parametric links, seeded,
+  at several noise levels (independent noise per frame: the bootstrap's easy case).
+- ``videos``: the shipped videos (``videos/*/``) and the independent validation renders
+  (``../shared/data/validation_renders/``), tracked and learned (``process``), against
+  their truth JSON: one object each, so a handful of links; tracker errors are
+  correlated over frames and biased (calibration, blur), which no resampling sees.
+- ``real``: the authors' labelled logs (no reference axes): a split-half check, each
+  log's two halves fitted alone with the selected type; the two estimates must differ by
+  no more than their combined regions (radius sqrt(r1² + r2²)) as often as the level says.
+
+Shrinkage: the mean 95% axis and hinge bars of the simulated microwave door over the
+number of frames and over the door's opening range. ``--plot PNG`` draws them (pillow).
+No factor is tuned on any of this: the regions are the bootstrap's as learned.
+
+    python benchmarks/uncertainty.py [--fast] [--seeds N] [--sets sim,videos,real]
+        [--plot docs/uncertainty.png] [--cache DIR] [--boot B]
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import parser, quiet, subsample_frames, table  # noqa: E402
+
+from vision_artic.learning.learn import LearnConfig, learn_tracks  # noqa: E402
+from vision_artic.learning.models.selection import SelectionConfig, fit_final  # noqa: E402
+from vision_artic.learning.uncertainty import (  # noqa: E402
+    UncertaintyConfig,
+    link_uncertainty,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+RENDERS = ROOT.parent / "shared" / "data" / "validation_renders"
+#: Simulated objects with parametric links (closed chains left out: their loop links'
+#: truth is of the mechanism, not of a pair).
+SIM_OBJECTS = ("microwave", "cabinet", "yard_stick", "jar_lid", "valve", "lamp_head")
+#: (position std m, orientation std rad) of the simulated noise levels.
+NOISE = ((0.001, math.radians(0.5)), (0.003, math.radians(1.5)), (0.006, math.radians(3.0)))
+#: The keys whose coverage is counted, and the truth's parameters each needs.
+KEYS = ("axis_deg", "center_mm", "pitch")
+
+
+def learn_config(boot: int, seed: int = 0) -> LearnConfig:
+    cfg = LearnConfig(selection=SelectionConfig(seed=seed), n_jobs=1, progress=False)
+    cfg.uncertainty = UncertaintyConfig(n_boot=boot, seed=seed)
+    return cfg
+
+
+def link_errors(link, truth: dict) -> dict[str, float]:
+    """Norm of the deviation of the truth from the link's fit, per key of KEYS."""
+    params = {k: truth[k] for k in ("axis", "center", "pitch") if truth.get(k) is not None}
+    try:
+        dev = link.model.uncertainty_deviations(params)
+    except (KeyError, TypeError):
+        return {}
+    return {k: float(np.linalg.norm(v)) for k, v in dev.items() if k in KEYS}
+
+
+def record(rows: dict, group: str, link, truth: dict) -> None:
+    """Append (error, r68, r95) per key of one link to ``rows[(group, key)]``."""
+    unc = link.uncertainty or {}
+    for key, err in link_errors(link, truth).items():
+        r68, r95 = unc.get(f"{key}_68"), unc.get(f"{key}_95")
+        if r68 is None or r95 is None:
+            continue
+        rows[(group, key)].append((err, r68, r95))
+
+
+def match_links(model, truth_links: list[dict], part_markers: dict[str, list[int]]):
+    """(learned link, truth link) pairs whose parts carry the same markers, parent to
+    parent, and whose types agree; plus the number of truth links not matched so."""
+    mk = {p: frozenset(model.markers[p]) for p in model.parts}
+    out, missed = [], 0
+    for t in truth_links:
+        tp, tc = frozenset(part_markers[t["parent"]]), frozenset(part_markers[t["child"]])
+        lk = next((lk for lk in model.links if mk[lk.parent] == tp and mk[lk.child] == tc),
+                  None)
+        if lk is None or lk.type != t["type"] or t.get("axis") is None and t.get(
+                "center") is None:
+            missed += 1
+            continue
+        out.append((lk, t))
+    return out, missed
+
+
+# ---- sets -------------------------------------------------------------------------------
+def run_sim(rows: dict, seeds: range, n_frames: int, boot: int) -> int:
+    from vision_artic.sim import OBJECT_NAMES, simulate
+    missed = 0
+    for name in SIM_OBJECTS:
+        if name not in OBJECT_NAMES:
+            continue
+        for sp, sr in NOISE:
+            for seed in seeds:
+                sim = simulate(name, n_frames=n_frames, seed=seed, noise=(sp, sr))
+                gt = sim.ground_truth()
+                model = learn_tracks(sim.tracks, learn_config(boot, seed))
+                markers = {p["name"]: p["markers"] for p in gt["parts"]}
+                pairs, m = match_links(model, [t for t in gt["links"] if not t["loop"]],
+                                       markers)
+                missed += m
+                for lk, t in pairs:
+                    record(rows, f"sim {sp * 1e3:.0f} mm", lk, t)
+                    record(rows, "sim all", lk, t)
+    return missed
+
+
+def run_videos(rows: dict, cache: Path, boot: int) -> int:
+    from vision_artic.io.calibration import read_calibration
+    from vision_artic.io.model_file import read_model
+    from vision_artic.pipeline import ProcessConfig, process_video
+    from vision_artic.tracking.config import TrackConfig
+    jobs = []
+    for d in sorted((ROOT / "videos").iterdir()):
+        gt_path = d / "ground_truth.json"
+        if (d / "video.mp4").is_file() and gt_path.is_file():
+            gt = json.loads(gt_path.read_text())
+            sizes = {int(m["id"]): float(m["size_m"]) for m in gt.get("markers", [])}
+            markers = {p["name"]: p["markers"] for p in gt["parts"]}
+            links = [t for t in gt["links"] if not t.get("loop")]
+            jobs.append((d.name, d / "video.mp4", ROOT / "calib" / "camera_720p.yaml",
+                         gt.get("dictionary", TrackConfig.dictionary), sizes, markers, links))
+    if RENDERS.is_dir():
+        for f in sorted(RENDERS.glob("*.truth.json")):
+            gt = json.loads(f.read_text())
+            name = f.name.split(".")[0]
+            markers = dict(gt["parts"])
+            links = []
+            for t in gt["links"]:
+                pn = next(p for p, m in markers.items() if sorted(m) == sorted(t["parent_markers"]))
+                cn = next(p for p, m in markers.items() if sorted(m) == sorted(t["child_markers"]))
+                links.append({**t, "parent": pn, "child": cn})
+            size = float(gt["marker_size"])
+            jobs.append((f"render {name}", RENDERS / f"{name}.mp4", RENDERS / "camera.yaml",
+                         gt["dictionary"], {m: size for ms in markers.values() for m in ms},
+                         markers, links))
+    missed = 0
+    for name, video, calib, dictionary, sizes, markers, links in jobs:
+        out = cache / name.replace(" ", "_")
+        intr = read_calibration(calib)
+        model_json = out / "model.json"
+        t0 = time.perf_counter()
+        if model_json.is_file():  # processed before (with the same --boot)
+            model = read_model(model_json)
+        else:
+            cfg = ProcessConfig(track=TrackConfig(dictionary=dictionary,
+                                                  marker_size_m=next(iter(sizes.values())),
+                                                  marker_sizes=sizes),
+                                learn=learn_config(boot))
+            model = process_video(video, intr, out, cfg, write_recording=False).model
+        pairs, m = match_links(model, links, markers)
+        missed += m
+        for lk, t in pairs:
+            record(rows, "videos", lk, t)
+            errs = link_errors(lk, t)
+            unc = lk.uncertainty or {}
+            print(f"  {name:18s} {lk.name:7s} {lk.type:10s} "
+                  + "  ".join(f"{k} {errs[k]:.2f} / ±{unc.get(k + '_95', float('nan')):.2f}"
+                              for k in errs) + f"  ({time.perf_counter() - t0:.0f} s)",
+                  flush=True)
+    return missed
+
+
+def run_real(rows: dict, boot: int, max_obs: int | None) -> None:
+    from articulation_labels import labelled_logs
+
+    from vision_artic.io.articulation_logs import read_articulation_log
+    root = ROOT / "tests" / "data" / "articulation"
+    if not root.is_dir():
+        print(f"real logs not found at {root}")
+        return
+    for lg in labelled_logs(root):
+        tracks = subsample_frames(read_articulation_log(lg.path), max_obs)
+        model = learn_tracks(tracks, learn_config(0))
+        lk = model.links[0]
+        if lk.type not in ("rotational", "prismatic"):
+            continue
+        _, T = model_pair(model, lk)
+        half = len(T) // 2
+        cfg = SelectionConfig(position_only=lk.model.position_only)
+        fits = []
+        for part in (T[:half], T[half:]):
+            m, used = fit_final(lk.type, lk.dof, part, cfg)
+            fits.append((m, link_uncertainty(m, used, UncertaintyConfig(n_boot=boot))))
+        (m1, u1), (m2, u2) = fits
+        if not u1 or not u2:
+            continue
+        dev = m1.uncertainty_deviations(m2.params_dict())
+        for key, v in dev.items():
+            if key not in KEYS or u1.get(f"{key}_95") is None or u2.get(f"{key}_95") is None:
+                continue
+            r68 = math.hypot(u1[f"{key}_68"], u2[f"{key}_68"])
+            r95 = math.hypot(u1[f"{key}_95"], u2[f"{key}_95"])
+            rows[("real split-half", key)].append((float(np.linalg.norm(v)), r68, r95))
+
+
+def model_pair(model, lk):
+    """The link's own observations, from its fit poses (time order)."""
+    return None, lk.fit_poses
+
+
+# ---- shrinkage ----------------------------------------------------------------------------
+def shrinkage(seeds: range, boot: int, frames: tuple[int, ...], ranges: tuple[float, ...]
+              ) -> tuple[list, list]:
+    from vision_artic.sim import make_object, simulate
+
+    def bars(n, limit):
+        out = []
+        for seed in seeds:
+            obj = make_object("microwave")
+            if limit is not None:
+                obj.joints[0].limits = np.array([[0.0, limit]])
+            sim = simulate(obj, n_frames=n, seed=seed, noise=NOISE[1])
+            model = learn_tracks(sim.tracks, learn_config(boot, seed))
+            lk = model.links[0]
+            if lk.type == "rotational" and lk.uncertainty:
+                out.append((lk.uncertainty["axis_deg_95"], lk.uncertainty["center_mm_95"]))
+        return np.mean(out, axis=0) if out else (math.nan, math.nan)
+
+    by_frames = [(n, *bars(n, None)) for n in frames]
+    by_range = [(math.degrees(r), *bars(300, r)) for r in ranges]
+    return by_frames, by_range
+
+
+def plot(path: Path, by_frames: list, by_range: list) -> None:
+    """Two small line charts (pillow): 95% axis bar over frames and over range."""
+    from PIL import Image, ImageDraw
+    W, H, pad = 900, 360, 60
+    img = Image.new("RGB", (W, H), "white")
+    d = ImageDraw.Draw(img)
+    panels = [(by_frames, "frames", True, 0), (by_range, "opening range [deg]", False, W // 2)]
+    for data, xlabel, logx, x0 in panels:
+        xs = np.array([r[0] for r in data], dtype=float)
+        ys = np.array([r[1] for r in data], dtype=float)
+        ok = np.isfinite(ys)
+        if not ok.any():
+            continue
+        fx = np.log10(xs) if logx else xs
+        lo_x, hi_x = fx.min(), fx.max()
+        hi_y = float(np.nanmax(ys)) * 1.1
+        left, right, top, bottom = x0 + pad, x0 + W // 2 - 20, 30, H - pad
+
+        def px(x, y, lo_x=lo_x, hi_x=hi_x, hi_y=hi_y, left=left, right=right, top=top,
+               bottom=bottom):
+            return (left + (x - lo_x) / max(hi_x - lo_x, 1e-9) * (right - left),
+                    bottom - y / hi_y * (bottom - top))
+
+        d.line([(left, top), (left, bottom), (right, bottom)], fill="black")
+        pts = [px(x, y) for x, y in zip(fx[ok], ys[ok], strict=True)]
+        d.line(pts, fill=(31, 119, 180), width=3)
+        for (x, y), xv, yv in zip(pts, xs[ok], ys[ok], strict=True):
+            d.ellipse([x - 4, y - 4, x + 4, y + 4], fill=(31, 119, 180))
+            d.text((x - 10, bottom + 6), f"{xv:.0f}", fill="black")
+            d.text((x + 6, y - 14), f"{yv:.2f}", fill="black")
+        d.text(((left + right) / 2 - 40, H - 25), xlabel, fill="black")
+        d.text((left + 5, 8), "95% axis error bar [deg], simulated microwave door",
+               fill="black")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    img.save(path)
+
+
+# ---- report ---------------------------------------------------------------------------------
+def coverage_rows(rows: dict) -> list[list]:
+    out = []
+    for (group, key), v in sorted(rows.items()):
+        a = np.array(v, dtype=float)
+        c68 = float(np.mean(a[:, 0] <= a[:, 1]))
+        c95 = float(np.mean(a[:, 0] <= a[:, 2]))
+        flag = ("ok" if 0.60 <= c68 <= 0.76 and 0.90 <= c95 <= 0.98 else
+                "too narrow" if c95 < 0.90 else "too wide" if c95 > 0.98 else "68% off")
+        out.append([group, key, len(a), f"{c68:.0%}", f"{c95:.0%}",
+                    f"{np.median(a[:, 0]):.3g}", f"{np.median(a[:, 2]):.3g}", flag])
+    return out
+
+
+def main() -> int:
+    p = parser(__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=None, help="seeds per object and noise level "
+                   "(default 8, --fast 2)")
+    p.add_argument("--frames", type=int, default=300, help="frames per simulated recording")
+    p.add_argument("--boot", type=int, default=None, help="bootstrap refits (default: the "
+                   "learner's)")
+    p.add_argument("--sets", default="sim,videos,real,shrink")
+    p.add_argument("--cache", type=Path, default=ROOT / "out" / "uncertainty",
+                   help="tracks of the videos, kept between runs")
+    p.add_argument("--plot", type=Path, default=None, help="write the shrinkage plot here")
+    p.add_argument("--max-obs", type=int, default=300, help="observations per real log")
+    args = p.parse_args()
+    quiet()
+    boot = args.boot or UncertaintyConfig().n_boot
+    n_seeds = args.seeds or (2 if args.fast else 8)
+    sets = set(args.sets.split(","))
+    rows: dict = defaultdict(list)
+    t0 = time.perf_counter()
+    missed = {}
+    if "sim" in sets:
+        missed["sim"] = run_sim(rows, range(n_seeds), args.frames, boot)
+        print(f"sim done ({time.perf_counter() - t0:.0f} s)", flush=True)
+    if "videos" in sets:
+        missed["videos"] = run_videos(rows, args.cache, boot)
+        print(f"videos done ({time.perf_counter() - t0:.0f} s)", flush=True)
+    if "real" in sets:
+        run_real(rows, boot, args.max_obs)
+        print(f"real logs done ({time.perf_counter() - t0:.0f} s)", flush=True)
+    print(f"\nCoverage of the reported regions (target 60-76% / 90-98%; bootstrap "
+          f"refits {boot}; links of the wrong type or not found: {missed})")
+    print(table(coverage_rows(rows), ["set", "key", "links", "in 68%", "in 95%",
+                                      "median error", "median 95% bar", "verdict"]))
+    if "shrink" in sets:
+        seeds = range(2 if args.fast else 4)
+        by_frames, by_range = shrinkage(seeds, boot, (100, 300, 1000),
+                                        (math.radians(20), math.radians(50), math.radians(100)))
+        print("\nThe simulated microwave door (3 mm, 1.5° noise): mean 95% bars")
+        print(table([[f"{n} frames", f"{a:.2f}", f"{c:.1f}"] for n, a, c in by_frames]
+                    + [[f"{r:.0f}° opened (300 frames)", f"{a:.2f}", f"{c:.1f}"]
+                       for r, a, c in by_range], ["recording", "axis ±deg", "hinge ±mm"]))
+        if args.plot:
+            plot(args.plot, by_frames, by_range)
+            print(f"wrote {args.plot}")
+    print(f"\n{time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

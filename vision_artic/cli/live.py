@@ -1,5 +1,6 @@
 """``vision-artic live SOURCE --calib C --dict D --marker-size M [-o OUTDIR] [--realtime]
-[--update-every S] [--connect URL | --serve-web] [--static-camera]``.
+[--update-every S] [--connect URL | --serve-web] [--static-camera]
+[--stop-when-confident] [--target-axis-deg DEG] [--target-position-mm MM]``.
 
 Track a camera, a stream or a video file as its frames arrive, re-learn the model every
 S seconds in the background, stream everything to a rerun viewer; on Ctrl-C or at the
@@ -53,6 +54,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stall-timeout", type=float, default=5.0, metavar="S",
                    help="a source that delivers no frame for S seconds is lost: the outputs "
                         "are written and the run exits 2 (default 5)")
+    g = p.add_argument_group("when you have filmed enough")
+    g.add_argument("--target-axis-deg", type=float, default=None, metavar="DEG",
+                   help="95%% error bar a link's axis (and a rigid link's orientation) must "
+                        "reach to be confident (default 1.5, what a robot grasping a door's "
+                        "handle needs)")
+    g.add_argument("--target-position-mm", type=float, default=None, metavar="MM",
+                   help="95%% error bar of a hinge line, ball centre or position (default 10)")
+    g.add_argument("--stop-when-confident", action="store_true",
+                   help="end by itself (writing the outputs) once every link of a live model "
+                        "is within the targets")
     v = p.add_mutually_exclusive_group()
     v.add_argument("--connect", metavar="URL",
                    help="stream to a running viewer's gRPC URL, e.g. "
@@ -81,14 +92,26 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.stall_timeout) and args.stall_timeout > 0):
         raise VisionArticError(f"--stall-timeout must be a positive number of seconds, "
                                f"got {args.stall_timeout:g}")
+    from vision_artic.live.guidance import Targets
+
+    targets = Targets()
+    for name, opt in (("axis_deg", "--target-axis-deg"), ("position_mm", "--target-position-mm")):
+        v = getattr(args, f"target_{name}")
+        if v is not None:
+            if not (math.isfinite(v) and v > 0):
+                raise VisionArticError(f"{opt} must be a positive number, got {v:g}")
+            setattr(targets, name, v)
     config = LiveConfig(track=config_from_args(args), learn=learn_config_from_args(args),
                         static_camera=args.static_camera, update_every_s=args.update_every,
                         realtime=args.realtime, viewer=viewer, connect_url=args.connect,
-                        progress=args.progress, stall_timeout_s=args.stall_timeout)
+                        progress=args.progress, stall_timeout_s=args.stall_timeout,
+                        targets=targets, stop_when_confident=args.stop_when_confident)
     intrinsics = read_calibration(args.calib)
     res = run_live(args.input, intrinsics, args.outdir, config)
     print(links_table(res.model))
     print_uncertainty(res.model)
+    for v in res.guidance:
+        print(f"live: {v.line()}", file=sys.stderr)
     st = res.stats
     print(f"live: {st.frames_tracked} frames tracked, {st.frames_dropped} dropped, "
           f"{len(res.growth)} live models ({res.stopped}); wrote {res.outdir / 'tracks.csv'}, "

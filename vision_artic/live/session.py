@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +33,7 @@ from vision_artic.errors import VisionArticError
 from vision_artic.learning.kinematics import KinematicModel
 from vision_artic.learning.learn import LearnConfig
 from vision_artic.live.changes import model_changes
+from vision_artic.live.guidance import LinkVerdict, Targets, all_confident, assess
 from vision_artic.live.learner import BackgroundLearner, LearnJob, parts_from_tracks
 from vision_artic.live.source import STALL_TIMEOUT_S, LiveSource, SourceLost
 from vision_artic.parts import GroupingConfig
@@ -67,6 +69,12 @@ class LiveConfig:
     stall_timeout_s : float
         Seconds without a frame after which the source counts as lost: the outputs are
         written and :class:`~vision_artic.live.source.SourceLost` raised.
+    targets : Targets
+        The 95% error bars a link must reach to be confident
+        (:mod:`vision_artic.live.guidance`); each live model's links are announced
+        against them.
+    stop_when_confident : bool
+        End the run (and write the outputs) once every link of a live model is confident.
     """
 
     track: TrackConfig = field(default_factory=TrackConfig)
@@ -79,6 +87,8 @@ class LiveConfig:
     connect_url: str | None = None
     progress: bool | None = None
     stall_timeout_s: float = STALL_TIMEOUT_S
+    targets: Targets = field(default_factory=Targets)
+    stop_when_confident: bool = False
 
     def validate(self) -> None:
         """Check every setting; VisionArticError with one line naming the first bad one."""
@@ -91,6 +101,10 @@ class LiveConfig:
         if not (np.isfinite(self.stall_timeout_s) and self.stall_timeout_s > 0):
             raise VisionArticError(f"stall_timeout_s must be a positive number of seconds, "
                                    f"got {self.stall_timeout_s!r}")
+        for name in ("axis_deg", "position_mm"):
+            v = getattr(self.targets, name)
+            if not (np.isfinite(v) and v > 0):
+                raise VisionArticError(f"target_{name} must be a positive number, got {v!r}")
         check_viewer(self.viewer, self.connect_url)
 
 
@@ -132,7 +146,8 @@ class LiveResult:
 
     ``growth`` holds (last frame, model learned on the frames up to it) of each live
     model; ``model`` is learned on every frame (None when there was too little to learn,
-    ``error`` says why); ``stopped`` is ``"end"``, ``"interrupted"`` or ``"lost"``.
+    ``error`` says why); ``stopped`` is ``"end"``, ``"interrupted"``, ``"lost"`` or
+    ``"confident"`` (``stop_when_confident``); ``guidance`` the final model's verdicts.
     """
 
     outdir: Path
@@ -143,6 +158,7 @@ class LiveResult:
     stopped: str
     rrd_path: Path | None = None
     error: str | None = None
+    guidance: list[LinkVerdict] = field(default_factory=list)
 
 
 def _stderr(line: str) -> None:
@@ -208,6 +224,8 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
     t_start = time.perf_counter()
     next_learn = t_start + config.update_every_s
     last_model: KinematicModel | None = None
+    seen: Counter[int] = Counter()  # frames in which each marker was tracked
+    said: dict[str, str] = {}  # the last guidance announced per link
     src.start()
     try:
         while True:
@@ -216,6 +234,7 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
             if frame is not None:
                 i = stats.frames_tracked
                 det, poses = tracker.add_frame(i, frame.time_s, frame.image)
+                seen.update(int(m) for m in poses)
                 if stream is not None:
                     stream.log_poses(i, frame.time_s, det, poses)
                 stats.latency_s.append(time.perf_counter() - frame.arrival)
@@ -245,6 +264,16 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
                     last_model = model
                     if stream is not None:
                         stream.log_model(f, times[f], model)
+                    verdicts = assess(model, config.targets, seen, f + 1)
+                    for v in verdicts:
+                        if said.get(v.name) != (line := v.line()):
+                            said[v.name] = line
+                            announce(f"live: frame {f} ({times[f]:.1f} s): {line}")
+                    if config.stop_when_confident and all_confident(verdicts):
+                        stopped = "confident"
+                        announce(f"live: every link within its targets at frame {f}; "
+                                 "stopping")
+                        break
             if now >= next_learn and stats.frames_tracked:
                 next_learn = now + config.update_every_s
                 if len(tracker):
@@ -273,6 +302,8 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
         raise SourceLost(f"{lost}; {exc}") from None
     if lost is not None:
         raise SourceLost(f"{lost}; wrote what was recorded to {outdir}")
+    if result.model is not None:
+        result.guidance = assess(result.model, config.targets, seen, stats.frames_tracked)
     return result
 
 

@@ -155,3 +155,27 @@ def test_model_file_keeps_error_bars_and_rejects_bad_ones(tmp_path):
     d["links"][0]["uncertainty"] = {"axis_deg_95": "wide"}
     with pytest.raises(VisionArticError, match="uncertainty"):
         validate_model_dict(d)
+
+
+def test_evaluate_tells_a_tilted_hinge_from_noise():
+    from vision_artic.learning.evaluate import evaluate_tracks
+    from vision_artic.learning.learn import LearnConfig, learn_tracks
+    from vision_artic.sim import make_object, simulate
+
+    cfg = LearnConfig(n_jobs=1)
+    cfg.uncertainty.n_boot = 6
+    model = learn_tracks(simulate("microwave", n_frames=200, seed=2,
+                                  noise=(0.003, 0.02)).tracks, cfg)
+    (same,) = evaluate_tracks(model, simulate("microwave", n_frames=200, seed=6,
+                                              noise=(0.003, 0.02)).tracks)
+    assert same["within_error_bars"] is True
+    obj = make_object("microwave")
+    a = np.asarray(obj.joints[0].axis, dtype=float)
+    tilt = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    obj.joints[0].axis = a * math.cos(math.radians(5)) + tilt / np.linalg.norm(tilt) * math.sin(
+        math.radians(5))
+    (tilted,) = evaluate_tracks(model, simulate(obj, n_frames=200, seed=6,
+                                                noise=(0.003, 0.02)).tracks)
+    assert tilted["within_error_bars"] is False
+    assert tilted["error_bars"]["axis_deg"]["observed"] == pytest.approx(5.0, abs=1.0)
+    assert tilted["error_bars"]["axis_deg"]["ratio"] > 2

@@ -29,6 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from vision_artic.io.model_file import read_model
     from vision_artic.learning.evaluate import evaluate_tracks
+    from vision_artic.learning.uncertainty import print_error_bar_check
     from vision_artic.report import evaluation_table
 
     model = read_model(args.model)
@@ -38,4 +39,5 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"links": rows}, indent=1))
     else:
         print(evaluation_table(rows))
+        print_error_bar_check(rows)
     return 0

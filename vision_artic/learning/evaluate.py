@@ -20,6 +20,7 @@ from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import pose_errors
 from vision_artic.learning.kinematics import KinematicModel
+from vision_artic.learning.uncertainty import error_bar_check
 
 
 def _frame_markers(model: KinematicModel, tracks: Tracks) -> dict[str, int]:
@@ -96,7 +97,9 @@ def evaluate(model: KinematicModel, part_tracks: PartTracks) -> list[dict]:
         One per link: ``parent``, ``child``, ``type``, ``loop`` (closes a loop), ``n``
         (frames with both parts), ``position_error`` (mean, metres), ``orientation_error``
         (mean, radians), ``position_error_max`` and ``orientation_error_max``; errors are
-        None when n = 0.
+        None when n = 0. With the model's error bars, also ``error_bars`` and
+        ``within_error_bars`` (:func:`~vision_artic.learning.uncertainty.error_bar_check`:
+        the link refitted on this recording against the model's bars).
     """
     joint_frames, joint_q = _joint_configurations(model, part_tracks)
     out = []
@@ -119,6 +122,7 @@ def evaluate(model: KinematicModel, part_tracks: PartTracks) -> list[dict]:
                        orientation_error=float(np.mean(e_r)),
                        position_error_max=float(np.max(e_p)),
                        orientation_error_max=float(np.max(e_r)))
+            row.update(error_bar_check(lk, T))
         out.append(row)
     return out
 

@@ -177,15 +177,22 @@ def summarise(deviations: Mapping[str, np.ndarray], seed: int = 0) -> dict:
 # ---- the bootstrap ----------------------------------------------------------------------
 def residual_autocorrelation_time(model: LinkModel, parent_T_child: np.ndarray) -> float:
     """Largest integrated autocorrelation time (samples) of the fitted ``model``'s
-    position residuals (each of x, y, z) on observations (n, 4, 4) in time order."""
+    residuals on observations (n, 4, 4) in time order: each coordinate of the position
+    error and, with orientations, of the rotation error's rotation vector (an axis rests
+    mostly on the orientations, whose tracker errors may persist longer)."""
     from vision_artic.learning.models.selection import autocorrelation_time
     T = parent_T_child
     q = model.project(T) if model.n_dof else np.zeros((len(T), 0))
-    d = T[:, :3, 3] - model.forward(q)[:, :3, 3]
+    T_hat = model.forward(q)
+    res = [T[:, :3, 3] - T_hat[:, :3, 3]]
+    if not model.position_only:
+        R_err = np.einsum("nji,njk->nik", T_hat[:, :3, :3], T[:, :3, :3])
+        res.append(Rotation.from_matrix(R_err).as_rotvec())
+    d = np.hstack(res)
     inl = getattr(model, "inlier_mask_", None)
     if inl is not None and len(inl) == len(T) and inl.sum() > 8:
         d = d[inl]
-    return max(autocorrelation_time(d[:, j]) for j in range(3))
+    return max(autocorrelation_time(d[:, j]) for j in range(d.shape[1]))
 
 
 def block_length(n: int, tau: float) -> int:
@@ -341,6 +348,76 @@ def annotate_link(link: object, config: UncertaintyConfig | None = None) -> None
     link.uncertainty = link_uncertainty(link.model, link.fit_poses, config)
 
 
+def error_bar_check(link: object, parent_T_child: np.ndarray,
+                    config: UncertaintyConfig | None = None) -> dict:
+    """Does another recording of a link fall within the model's error bars?
+
+    The link's family is fitted again on the recording's poses (n, 4, 4) (time order;
+    at most 500, evenly spaced) with the model's settings, with error bars of its own;
+    per key of the model's ``uncertainty``, the refit's deviation from the model over
+    the two 95% regions combined (radius sqrt(r_model² + r_refit²)): ``ratio`` <= 1 is
+    within the bars (noise), above is a change (a drifting or different mechanism).
+    Returns ``{"error_bars": {key: {"observed", "predicted", "ratio"}}, "within_error_bars":
+    bool}``, both None where the model has no bars or the refit failed.
+    """
+    from vision_artic.learning.models.robust import evenly_spaced
+    out: dict = {"error_bars": None, "within_error_bars": None}
+    unc = getattr(link, "uncertainty", None) or {}
+    model = link.model
+    T = np.asarray(parent_T_child, dtype=np.float64)
+    if not unc or len(T) < 10:
+        return out
+    T = T[evenly_spaced(len(T), 500)]
+    try:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            refit = clone(model).fit(T)
+            dev = model.uncertainty_deviations(refit.params_dict())
+    except Exception as exc:  # a recording the family cannot be fitted on: no verdict
+        logger.info("error-bar check of %s failed: %s", model.type_name, exc)
+        return out
+    own = link_uncertainty(refit, T, config) or {}
+    bars = {}
+    for key, v in dev.items():
+        r_model = unc.get(f"{key}_95")
+        if r_model is None:
+            continue
+        predicted = math.hypot(r_model, own.get(f"{key}_95") or 0.0)
+        observed = float(np.linalg.norm(v))
+        bars[key] = {"observed": observed, "predicted": predicted,
+                     "ratio": observed / predicted if predicted > 0 else math.inf}
+    if bars:
+        out["error_bars"] = _clean_nested(bars)
+        out["within_error_bars"] = all(b["ratio"] <= 1.0 for b in bars.values())
+    return out
+
+
+def _clean_nested(d: dict) -> dict:
+    return {k: ({kk: _clean(vv) for kk, vv in v.items()} if isinstance(v, dict) else _clean(v))
+            for k, v in d.items()}
+
+
+def error_bar_lines(rows: list[dict]) -> str:
+    """Lines of :func:`error_bar_check` results of evaluate rows, e.g. ``p0-p1: within
+    the error bars (axis 0.3° of ±0.9°, hinge 2.1 mm of ±4.0 mm)``; "" if none."""
+    lines = []
+    names = dict((k, w) for k, w, _ in _WORDS)
+    units = dict((k, u) for k, _, u in _WORDS)
+    for r in rows:
+        bars = r.get("error_bars")
+        if not bars:
+            continue
+        verdict = ("within the error bars" if r.get("within_error_bars")
+                   else "OUTSIDE the error bars (a changed mechanism, or a bias of the tracks)")
+        parts = []
+        for k, b in bars.items():
+            scale = 1000.0 if k == "pitch" else 1.0
+            parts.append(f"{names.get(k, k)} {_num(scale * b['observed'])}{units.get(k, '')} "
+                         f"of ±{_num(scale * b['predicted'])}{units.get(k, '')}")
+        lines.append(f"  {r['parent']}-{r['child']}: {verdict} ({', '.join(parts)})")
+    return "\n".join(["against the model's 95% error bars:", *lines]) if lines else ""
+
+
 # ---- words -----------------------------------------------------------------------------
 #: Printed name and unit of each key.
 _WORDS = (("axis_deg", "axis", "°"), ("center_mm", "hinge", " mm"),
@@ -387,6 +464,13 @@ def uncertainty_summary(model: object) -> str:
 def print_uncertainty(model: object) -> None:
     """Print :func:`uncertainty_summary` of a model on stdout, if it has any."""
     text = uncertainty_summary(model)
+    if text:
+        print(text)
+
+
+def print_error_bar_check(rows: list[dict]) -> None:
+    """Print :func:`error_bar_lines` of evaluate rows on stdout, if any."""
+    text = error_bar_lines(rows)
     if text:
         print(text)
 

@@ -41,6 +41,7 @@ from vision_artic.learning.learn import LearnConfig, learn_tracks  # noqa: E402
 from vision_artic.learning.models.selection import SelectionConfig, fit_final  # noqa: E402
 from vision_artic.learning.uncertainty import (  # noqa: E402
     UncertaintyConfig,
+    annotate_link,
     link_uncertainty,
 )
 
@@ -53,11 +54,13 @@ SIM_OBJECTS = ("microwave", "cabinet", "yard_stick", "jar_lid", "valve", "lamp_h
 NOISE = ((0.001, math.radians(0.5)), (0.003, math.radians(1.5)), (0.006, math.radians(3.0)))
 #: The keys whose coverage is counted, and the truth's parameters each needs.
 KEYS = ("axis_deg", "center_mm", "pitch")
+#: --max-blocks (UncertaintyConfig.max_blocks) of this run.
+MAX_BLOCKS: int | None = None
 
 
 def learn_config(boot: int, seed: int = 0) -> LearnConfig:
     cfg = LearnConfig(selection=SelectionConfig(seed=seed), n_jobs=1, progress=False)
-    cfg.uncertainty = UncertaintyConfig(n_boot=boot, seed=seed)
+    cfg.uncertainty = UncertaintyConfig(n_boot=boot, seed=seed, max_blocks=MAX_BLOCKS)
     return cfg
 
 
@@ -99,9 +102,9 @@ def match_links(model, truth_links: list[dict], part_markers: dict[str, list[int
 
 
 # ---- sets -------------------------------------------------------------------------------
-def run_sim(rows: dict, seeds: range, n_frames: int, boot: int) -> int:
+def run_sim(rows: dict, seeds: range, n_frames: int, boot: int) -> dict[str, int]:
     from vision_artic.sim import OBJECT_NAMES, simulate
-    missed = 0
+    missed: dict[str, int] = defaultdict(int)
     for name in SIM_OBJECTS:
         if name not in OBJECT_NAMES:
             continue
@@ -113,11 +116,12 @@ def run_sim(rows: dict, seeds: range, n_frames: int, boot: int) -> int:
                 markers = {p["name"]: p["markers"] for p in gt["parts"]}
                 pairs, m = match_links(model, [t for t in gt["links"] if not t["loop"]],
                                        markers)
-                missed += m
+                if m:
+                    missed[name] += m
                 for lk, t in pairs:
                     record(rows, f"sim {sp * 1e3:.0f} mm", lk, t)
                     record(rows, "sim all", lk, t)
-    return missed
+    return dict(missed)
 
 
 def run_videos(rows: dict, cache: Path, boot: int) -> int:
@@ -133,7 +137,7 @@ def run_videos(rows: dict, cache: Path, boot: int) -> int:
             sizes = {int(m["id"]): float(m["size_m"]) for m in gt.get("markers", [])}
             markers = {p["name"]: p["markers"] for p in gt["parts"]}
             links = [t for t in gt["links"] if not t.get("loop")]
-            jobs.append((d.name, d / "video.mp4", ROOT / "calib" / "camera_720p.yaml",
+            jobs.append((f"shipped {d.name}", d / "video.mp4", ROOT / "calib" / "camera_720p.yaml",
                          gt.get("dictionary", TrackConfig.dictionary), sizes, markers, links))
     if RENDERS.is_dir():
         for f in sorted(RENDERS.glob("*.truth.json")):
@@ -155,8 +159,10 @@ def run_videos(rows: dict, cache: Path, boot: int) -> int:
         intr = read_calibration(calib)
         model_json = out / "model.json"
         t0 = time.perf_counter()
-        if model_json.is_file():  # processed before (with the same --boot)
+        if model_json.is_file():  # processed before: the error bars computed again
             model = read_model(model_json)
+            for lk in model.links:
+                annotate_link(lk, UncertaintyConfig(n_boot=boot, max_blocks=MAX_BLOCKS))
         else:
             cfg = ProcessConfig(track=TrackConfig(dictionary=dictionary,
                                                   marker_size_m=next(iter(sizes.values())),
@@ -166,7 +172,8 @@ def run_videos(rows: dict, cache: Path, boot: int) -> int:
         pairs, m = match_links(model, links, markers)
         missed += m
         for lk, t in pairs:
-            record(rows, "videos", lk, t)
+            record(rows, "videos " + name.split()[0], lk, t)
+            record(rows, "videos all", lk, t)
             errs = link_errors(lk, t)
             unc = lk.uncertainty or {}
             print(f"  {name:18s} {lk.name:7s} {lk.type:10s} "
@@ -196,7 +203,8 @@ def run_real(rows: dict, boot: int, max_obs: int | None) -> None:
         fits = []
         for part in (T[:half], T[half:]):
             m, used = fit_final(lk.type, lk.dof, part, cfg)
-            fits.append((m, link_uncertainty(m, used, UncertaintyConfig(n_boot=boot))))
+            ucfg = UncertaintyConfig(n_boot=boot, max_blocks=MAX_BLOCKS)
+            fits.append((m, link_uncertainty(m, used, ucfg)))
         (m1, u1), (m2, u2) = fits
         if not u1 or not u2:
             continue
@@ -300,8 +308,12 @@ def main() -> int:
                    help="tracks of the videos, kept between runs")
     p.add_argument("--plot", type=Path, default=None, help="write the shrinkage plot here")
     p.add_argument("--max-obs", type=int, default=300, help="observations per real log")
+    p.add_argument("--max-blocks", type=int, default=None,
+                   help="UncertaintyConfig.max_blocks (default: the learner's)")
     args = p.parse_args()
     quiet()
+    global MAX_BLOCKS
+    MAX_BLOCKS = args.max_blocks if args.max_blocks is not None else UncertaintyConfig().max_blocks
     boot = args.boot or UncertaintyConfig().n_boot
     n_seeds = args.seeds or (2 if args.fast else 8)
     sets = set(args.sets.split(","))

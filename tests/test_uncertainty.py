@@ -179,3 +179,22 @@ def test_evaluate_tells_a_tilted_hinge_from_noise():
     assert tilted["within_error_bars"] is False
     assert tilted["error_bars"]["axis_deg"]["observed"] == pytest.approx(5.0, abs=1.0)
     assert tilted["error_bars"]["axis_deg"]["ratio"] > 2
+
+
+def test_recording_draws_a_cone_of_the_axis_bar_and_a_hinge_region():
+    from vision_artic.learning.learn import LearnConfig, learn_tracks
+    from vision_artic.recording.uncertainty import cone_strips, uncertainty_drawings
+    from vision_artic.sim import simulate
+
+    cfg = LearnConfig(n_jobs=1)
+    cfg.uncertainty.n_boot = 4
+    (lk,) = learn_tracks(simulate("microwave", n_frames=120, seed=2,
+                                  noise=(0.003, 0.02)).tracks, cfg).links
+    drawn = uncertainty_drawings(lk)
+    assert {"axis_cone", "hinge_region", "bars"} <= set(drawn)
+    apex, vec = np.zeros(3), np.array([0.0, 0.0, 0.5])
+    strips = cone_strips(apex, vec, math.radians(2.0))
+    rim = strips[0]
+    assert np.allclose(np.linalg.norm(rim[:, :2], axis=1), 0.5 * math.tan(math.radians(2.0)))
+    lk.uncertainty = None
+    assert uncertainty_drawings(lk) == {}

@@ -79,10 +79,16 @@ class UncertaintyConfig:
         Bootstrap replicates per link (0: no uncertainty computed).
     seed : int
         Seed of the resampling.
+    max_blocks : int or None
+        Cut the fit poses into at most this many blocks (longer blocks than twice the
+        autocorrelation time where that gives more), so that tracker errors drifting
+        slowly over the motion vary between half-samples; None: the autocorrelation
+        time alone.
     """
 
     n_boot: int = DEFAULT_N_BOOT
     seed: int = 0
+    max_blocks: int | None = None
 
 
 # ---- deviations, for the families' hooks ----------------------------------------------
@@ -195,10 +201,14 @@ def residual_autocorrelation_time(model: LinkModel, parent_T_child: np.ndarray) 
     return max(autocorrelation_time(d[:, j]) for j in range(d.shape[1]))
 
 
-def block_length(n: int, tau: float) -> int:
-    """Frames per bootstrap block: twice the autocorrelation time ``tau``, at least 1, at
-    most n / 5 (so a resample mixes at least five blocks)."""
-    return int(max(1, min(math.ceil(2.0 * tau), n // 5)))
+def block_length(n: int, tau: float, max_blocks: int | None = None) -> int:
+    """Frames per block: twice the autocorrelation time ``tau`` (at least n /
+    ``max_blocks`` when given), at least 1, at most n / 5 (so a half-sample draws from at
+    least five blocks)."""
+    b = math.ceil(2.0 * tau)
+    if max_blocks:
+        b = max(b, math.ceil(n / max_blocks))
+    return int(max(1, min(b, n // 5)))
 
 
 def block_indices(n: int, block: int, rng: np.random.Generator) -> np.ndarray:
@@ -232,7 +242,7 @@ def bootstrap_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
     T_all = np.asarray(parent_T_child, dtype=np.float64)
     with np.errstate(all="ignore"):
         tau = residual_autocorrelation_time(model, T)
-    block = block_length(n, tau)
+    block = block_length(n, tau, config.max_blocks)
     rng = np.random.default_rng(config.seed)
     proto = model.for_bootstrap()
     width_ref = np.ptp(_inlier_latents(model, T_all), axis=0) if model.n_dof else None

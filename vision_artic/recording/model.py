@@ -21,6 +21,7 @@ from vision_artic.learning.models import LINK_MODELS
 from vision_artic.recording import schema
 from vision_artic.recording.stream import Clock
 from vision_artic.recording.style import GHOST_AXIS_M, part_colours, part_label
+from vision_artic.recording.uncertainty import log_uncertainty
 from vision_artic.report import model_markdown
 
 #: Samples of a 1-DOF link's path (its child origin over the latent range).
@@ -180,6 +181,7 @@ def log_model(rec: rr.RecordingStream, model: KinematicModel, parts: PartTracks 
         rec.log(base, rr.Clear(recursive=True))
         for key, arch in link_drawings(lk, observed).items():
             rec.log(f"{base}/{key}", arch)
+        log_uncertainty(rec, lk)
         costs = {_candidate_name(c.type, c.dof): c.cost for c in lk.candidates}
         costs.setdefault(_candidate_name(lk.type, lk.dof), lk.cost)
         for kind, cost in costs.items():

@@ -198,3 +198,19 @@ def test_recording_draws_a_cone_of_the_axis_bar_and_a_hinge_region():
     assert np.allclose(np.linalg.norm(rim[:, :2], axis=1), 0.5 * math.tan(math.radians(2.0)))
     lk.uncertainty = None
     assert uncertainty_drawings(lk) == {}
+
+
+def test_error_bars_in_workers_are_the_serial_ones():
+    from vision_artic.learning.learn import annotate_links, learn_tracks, LearnConfig  # noqa: I001
+    from vision_artic.learning.uncertainty import UncertaintyConfig as U
+    from vision_artic.sim import simulate
+
+    cfg = LearnConfig(n_jobs=1)
+    cfg.uncertainty.n_boot = 0
+    links = learn_tracks(simulate("cabinet", n_frames=80, seed=1, noise=(0.003, 0.02)).tracks,
+                         cfg).links
+    assert len(links) >= 2
+    annotate_links(links, U(n_boot=4), n_jobs=1)
+    serial = [lk.uncertainty for lk in links]
+    annotate_links(links, U(n_boot=4), n_jobs=2)
+    assert [lk.uncertainty for lk in links] == serial and all(serial)

@@ -59,7 +59,11 @@ from vision_artic.learning.models.selection import (
     select_model,
 )
 from vision_artic.learning.structure import select_structure
-from vision_artic.learning.uncertainty import UncertaintyConfig, annotate_link
+from vision_artic.learning.uncertainty import (
+    UncertaintyConfig,
+    annotate_link,
+    link_uncertainty,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -255,9 +259,8 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
             in_tree = {frozenset(e) for e in tree}
             loops = sorted(G.edges[tuple(k)]["fitted_as"] for k in keys - in_tree)
     links = orient_links(tree, G, part_tracks, cfg) + loop_links(loops, G, cfg)
-    with single_blas_thread():
-        for lk in links:
-            annotate_link(lk, dataclasses.replace(config.uncertainty, seed=cfg.seed))
+    annotate_links(links, dataclasses.replace(config.uncertainty, seed=cfg.seed),
+                   n_jobs=config.n_jobs)
     settings = cfg.to_dict()
     settings.update(min_common_frames=need, structure=config.structure)
     in_tree = {frozenset(e) for e in tree}
@@ -271,6 +274,38 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
                           source=part_tracks.source, pairs=graph,
                           names={p: n for p, n in part_tracks.names.items() if p in ids},
                           dof=dof)
+
+
+def _uncertainty_task(model, T: np.ndarray, ucfg: UncertaintyConfig) -> dict | None:
+    with single_blas_thread():
+        return link_uncertainty(model, T, ucfg)
+
+
+def annotate_links(links: list[Link], ucfg: UncertaintyConfig, *, n_jobs: int | None = None
+                   ) -> None:
+    """Each link's ``uncertainty`` and ``margin_se``
+    (:func:`vision_artic.learning.uncertainty.annotate_link`); the error bars of several
+    links in forked workers where :func:`auto_n_jobs` (on the links and their fit poses)
+    says it pays (``n_jobs`` None) or ``n_jobs`` asks for them."""
+    if ucfg.n_boot <= 0:
+        for lk in links:
+            annotate_link(lk, ucfg)
+        return
+    if n_jobs is None:
+        n_jobs = auto_n_jobs(len(links), sum(len(lk.fit_poses) for lk in links))
+    if n_jobs == 1 or len(links) < 2 or not fork_workers():
+        with single_blas_thread():
+            for lk in links:
+                annotate_link(lk, ucfg)
+        return
+    from joblib import effective_n_jobs
+    n_workers = max(1, min(len(links), effective_n_jobs(n_jobs)))
+    with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork")) as pool:
+        futures = [pool.submit(_uncertainty_task, lk.model, lk.fit_poses, ucfg)
+                   for lk in links]
+        for lk, fut in zip(links, futures, strict=True):
+            annotate_link(lk, UncertaintyConfig(n_boot=0))  # the margin
+            lk.uncertainty = fut.result()
 
 
 def candidate_pairs(part_tracks: PartTracks, need: int

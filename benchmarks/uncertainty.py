@@ -103,6 +103,8 @@ def match_links(model, truth_links: list[dict], part_markers: dict[str, list[int
 
 # ---- sets -------------------------------------------------------------------------------
 def run_sim(rows: dict, seeds: range, n_frames: int, boot: int) -> dict[str, int]:
+    from vision_artic.learning.learn import learn
+    from vision_artic.parts import build_parts
     from vision_artic.sim import OBJECT_NAMES, simulate
     missed: dict[str, int] = defaultdict(int)
     for name in SIM_OBJECTS:
@@ -112,7 +114,8 @@ def run_sim(rows: dict, seeds: range, n_frames: int, boot: int) -> dict[str, int
             for seed in seeds:
                 sim = simulate(name, n_frames=n_frames, seed=seed, noise=(sp, sr))
                 gt = sim.ground_truth()
-                model = learn_tracks(sim.tracks, learn_config(boot, seed))
+                # markers moving together grouped into parts, as learn does
+                model = learn(build_parts(sim.tracks)[1], learn_config(boot, seed))
                 markers = {p["name"]: p["markers"] for p in gt["parts"]}
                 pairs, m = match_links(model, [t for t in gt["links"] if not t["loop"]],
                                        markers)
@@ -261,7 +264,7 @@ def plot(path: Path, by_frames: list, by_range: list) -> None:
         fx = np.log10(xs) if logx else xs
         lo_x, hi_x = fx.min(), fx.max()
         hi_y = float(np.nanmax(ys)) * 1.1
-        left, right, top, bottom = x0 + pad, x0 + W // 2 - 20, 30, H - pad
+        left, right, top, bottom = x0 + pad, x0 + W // 2 - 60, 30, H - pad
 
         def px(x, y, lo_x=lo_x, hi_x=hi_x, hi_y=hi_y, left=left, right=right, top=top,
                bottom=bottom):

@@ -5,6 +5,9 @@ Coverage: the fraction of true axes / hinge lines (ball centres, pitches) inside
 regions a learned model reports (MODEL.json's ``uncertainty``); target 60-76% for the
 68% region and 90-98% for the 95% one. Sets:
 
+- ``fixed``: a hinge or a slide of random geometry whose motion stays the same while
+  the noise (independent per pose) is drawn again, fitted by its family directly: the
+  case the resampling models exactly.
 - ``sim``: simulated objects of :mod:`vision_artic.sim` with parametric links, seeded,
   at several noise levels (independent noise per frame: the bootstrap's easy case).
 - ``videos``: the shipped videos (``videos/*/``) and the independent validation renders
@@ -19,7 +22,7 @@ Shrinkage: the mean 95% axis and hinge bars of the simulated microwave door over
 number of frames and over the door's opening range. ``--plot PNG`` draws them (pillow).
 No factor is tuned on any of this: the regions are the bootstrap's as learned.
 
-    python benchmarks/uncertainty.py [--fast] [--seeds N] [--sets sim,videos,real]
+    python benchmarks/uncertainty.py [--fast] [--seeds N] [--sets fixed,sim,videos,real]
         [--plot docs/uncertainty.png] [--cache DIR] [--boot B]
 """
 
@@ -225,6 +228,53 @@ def model_pair(model, lk):
     return None, lk.fit_poses
 
 
+def fixed_motion(rng: np.random.Generator, kind: str, n: int) -> dict:
+    """Poses (n, 4, 4) of a child turning about (``rotational``) or sliding along
+    (``prismatic``) a random axis through a random point, 0 -> 1.5 rad (0.4 m) -> 0, with
+    a random rigid offset: ``T``, ``axis``, ``center``."""
+    from vision_artic.geometry import make_transforms, perpendicular_basis
+    from vision_artic.sim.joints import prismatic_motion, rotational_motion
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    center = rng.normal(size=3) * 0.3
+    u, _ = perpendicular_basis(axis)
+    from scipy.spatial.transform import Rotation
+    offset = make_transforms(Rotation.from_rotvec(rng.normal(size=3)), center + 0.4 * u)[0]
+    q = np.sin(np.linspace(0, np.pi, n))[:, None] ** 2
+    motion = (rotational_motion(1.5 * q, axis, center) if kind == "rotational"
+              else prismatic_motion(0.4 * q, axis))
+    return {"T": motion @ offset, "axis": axis, "center": center}
+
+
+def run_fixed(rows: dict, n_geometries: int, n_draws: int, boot: int) -> None:
+    """Coverage where only the noise is redrawn: one motion per geometry, fitted by its
+    family directly (300 poses, 3 mm / 1.5 deg of independent noise per pose)."""
+    from scipy.spatial.transform import Rotation
+
+    from vision_artic.learning.models import LINK_MODELS, single_blas_thread
+    rng = np.random.default_rng(12345)
+    sp, sr = NOISE[1]
+    for kind in ("rotational", "prismatic"):
+        for _ in range(n_geometries):
+            m = fixed_motion(rng, kind, 300)
+            for _ in range(n_draws):
+                T = m["T"].copy()
+                T[:, :3, 3] += rng.normal(scale=sp, size=(len(T), 3))
+                T[:, :3, :3] = T[:, :3, :3] @ Rotation.from_rotvec(
+                    rng.normal(scale=sr, size=(len(T), 3))).as_matrix()
+                with single_blas_thread():
+                    model = LINK_MODELS[kind](sigma_position=sp, sigma_orientation=sr).fit(T)
+                    unc = link_uncertainty(model, T, UncertaintyConfig(
+                        n_boot=boot, max_blocks=MAX_BLOCKS))
+
+                class _L:  # what record() reads of a link
+                    pass
+                lk = _L()
+                lk.model, lk.uncertainty = model, unc
+                record(rows, "fixed motion", lk, {"axis": m["axis"].tolist(),
+                                                  "center": m["center"].tolist()})
+
+
 # ---- shrinkage ----------------------------------------------------------------------------
 def shrinkage(seeds: range, boot: int, frames: tuple[int, ...], ranges: tuple[float, ...]
               ) -> tuple[list, list]:
@@ -306,7 +356,7 @@ def main() -> int:
     p.add_argument("--frames", type=int, default=300, help="frames per simulated recording")
     p.add_argument("--boot", type=int, default=None, help="bootstrap refits (default: the "
                    "learner's)")
-    p.add_argument("--sets", default="sim,videos,real,shrink")
+    p.add_argument("--sets", default="fixed,sim,videos,real,shrink")
     p.add_argument("--cache", type=Path, default=ROOT / "out" / "uncertainty",
                    help="tracks of the videos, kept between runs")
     p.add_argument("--plot", type=Path, default=None, help="write the shrinkage plot here")
@@ -323,6 +373,9 @@ def main() -> int:
     rows: dict = defaultdict(list)
     t0 = time.perf_counter()
     missed = {}
+    if "fixed" in sets:
+        run_fixed(rows, 2 if args.fast else 4, 6 if args.fast else 12, boot)
+        print(f"fixed motions done ({time.perf_counter() - t0:.0f} s)", flush=True)
     if "sim" in sets:
         missed["sim"] = run_sim(rows, range(n_seeds), args.frames, boot)
         print(f"sim done ({time.perf_counter() - t0:.0f} s)", flush=True)

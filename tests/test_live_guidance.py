@@ -38,3 +38,20 @@ def test_no_error_bars_is_never_confident():
     model.links[0].uncertainty = None
     (v,) = assess(model, Targets(axis_deg=1e3, position_mm=1e4), {}, 0)
     assert not v.confident
+
+
+def test_guidance_lines_reach_the_recording(tmp_path):
+    import rerun as rr
+
+    from vision_artic.recording.reader import read_recording_summary
+    from vision_artic.recording.uncertainty import log_guidance
+
+    path = tmp_path / "g.rrd"
+    rec = rr.RecordingStream("vision_artic_test")
+    rec.save(str(path))
+    log_guidance(rec, 5, 0.5, [("p0-p1", "p0-p1 rotational not yet: open it further", False)])
+    log_guidance(rec, 9, 0.9, [("p0-p1", "p0-p1 rotational confident: axis ±0.4°", True)])
+    rec.flush()
+    rec.disconnect()
+    ent = {e["path"].lstrip("/"): e for e in read_recording_summary(path)["entities"]}
+    assert ent["guidance/p0-p1"]["rows"] == 2

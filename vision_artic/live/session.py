@@ -40,6 +40,7 @@ from vision_artic.parts import GroupingConfig
 from vision_artic.pipeline import video_grouping_config
 from vision_artic.progress import frame_bar
 from vision_artic.recording.live import check_viewer
+from vision_artic.recording.uncertainty import log_guidance
 from vision_artic.tracking.config import TrackConfig
 
 log = logging.getLogger(__name__)
@@ -265,6 +266,9 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
                     if stream is not None:
                         stream.log_model(f, times[f], model)
                     verdicts = assess(model, config.targets, seen, f + 1)
+                    if stream is not None:
+                        log_guidance(stream.rec, f, times[f],
+                                     [(v.name, v.line(), v.confident) for v in verdicts])
                     for v in verdicts:
                         if said.get(v.name) != (line := v.line()):
                             said[v.name] = line

@@ -106,3 +106,17 @@ def log_uncertainty(rec: rr.RecordingStream, link: Link) -> None:
         rec.log(schema.cost_path(link.name, "margin"),
                 rr.TextLog(f"{link.type} by {link.margin_se:.1f} SE over the runner-up{close}",
                            level="WARN" if close else "INFO"))
+
+
+#: Root of the live guidance's text logs (one entity per link).
+GUIDANCE = "guidance"
+
+
+def log_guidance(rec: rr.RecordingStream, frame: int, t: float,
+                 lines: list[tuple[str, str, bool]]) -> None:
+    """Log a live model's guidance at ``frame`` (``t`` seconds): per (link name, line,
+    confident) a ``TextLog`` at ``guidance/<link>`` (level ``WARN`` until confident)."""
+    rec.set_time(schema.FRAME_TIMELINE, sequence=int(frame))
+    rec.set_time(schema.TIME_TIMELINE, duration=float(t))
+    for name, line, ok in lines:
+        rec.log(f"{GUIDANCE}/{name}", rr.TextLog(line, level="INFO" if ok else "WARN"))

@@ -22,6 +22,7 @@ from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import pose_errors
 from vision_artic.learning.kinematics import KinematicModel
+from vision_artic.learning.uncertainty import error_bar_check
 
 
 def _frame_markers(model: KinematicModel, tracks: Tracks) -> dict[str, int]:
@@ -105,6 +106,12 @@ class LinkEvaluation:
         at (the model's latent units), None when n = 0.
     latents : ndarray of shape (n, dof) or None
         Those latent values, one per observation.
+    error_bars : dict or None
+        Per key of the model's ``uncertainty``, the link refitted on this recording
+        against the model's 95% bars: ``{"observed", "predicted", "ratio"}``
+        (:func:`~vision_artic.learning.uncertainty.error_bar_check`); None without bars.
+    within_error_bars : bool or None
+        Every ratio is at most 1 (noise, not a changed mechanism); None without bars.
     """
 
     parent: str
@@ -118,6 +125,8 @@ class LinkEvaluation:
     orientation_error_max: float | None = None
     latent_range: np.ndarray | None = None
     latents: np.ndarray | None = None
+    error_bars: dict | None = None
+    within_error_bars: bool | None = None
 
     def to_dict(self) -> dict:
         """The row of ``evaluate --json`` (docs/formats.md): metres and radians."""
@@ -125,7 +134,8 @@ class LinkEvaluation:
                 "loop": self.loop, "n": self.n, "position_error": self.position_error,
                 "orientation_error": self.orientation_error,
                 "position_error_max": self.position_error_max,
-                "orientation_error_max": self.orientation_error_max}
+                "orientation_error_max": self.orientation_error_max,
+                "error_bars": self.error_bars, "within_error_bars": self.within_error_bars}
 
 
 def evaluate(model: KinematicModel, part_tracks: PartTracks) -> list[LinkEvaluation]:
@@ -159,6 +169,9 @@ def evaluate(model: KinematicModel, part_tracks: PartTracks) -> list[LinkEvaluat
                 np.max(e_r))
             row.latents = q
             row.latent_range = np.stack([q.min(axis=0), q.max(axis=0)], axis=1)
+            check = error_bar_check(lk, T)
+            row.error_bars = check["error_bars"]
+            row.within_error_bars = check["within_error_bars"]
         out.append(row)
     return out
 

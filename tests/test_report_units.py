@@ -174,7 +174,8 @@ def test_evaluate_typed_rows_and_json_unchanged(microwave_model, tmp_path, capsy
     assert row.latent_range.shape == (1, 2)
     assert set(row.to_dict()) == {"parent", "child", "type", "loop", "n", "position_error",
                                   "orientation_error", "position_error_max",
-                                  "orientation_error_max"}
+                                  "orientation_error_max", "error_bars",
+                                  "within_error_bars"}
     table = evaluation_table([row], model)
     assert "p0-p1 rotational: seen here turns" in table and "°" in table
     mp, tp = tmp_path / "m.json", tmp_path / "t.csv"
@@ -182,7 +183,9 @@ def test_evaluate_typed_rows_and_json_unchanged(microwave_model, tmp_path, capsy
     write_tracks(tp, s.tracks)
     assert main(["evaluate", str(mp), str(tp), "--json"]) == 0
     (jrow,) = json.loads(capsys.readouterr().out)["links"]
-    assert jrow == pytest.approx(row.to_dict())
+    flat = {k: v for k, v in row.to_dict().items() if k != "error_bars"}
+    assert {k: v for k, v in jrow.items() if k != "error_bars"} == pytest.approx(flat)
+    assert set(jrow["error_bars"]) == set(row.error_bars)
     assert main(["evaluate", str(mp), str(tp)]) == 0
     assert "seen here turns" in capsys.readouterr().out
 

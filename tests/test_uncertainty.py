@@ -168,7 +168,7 @@ def test_evaluate_tells_a_tilted_hinge_from_noise():
                                   noise=(0.003, 0.02)).tracks, cfg)
     (same,) = evaluate_tracks(model, simulate("microwave", n_frames=200, seed=6,
                                               noise=(0.003, 0.02)).tracks)
-    assert same["within_error_bars"] is True
+    assert same.within_error_bars is True
     obj = make_object("microwave")
     a = np.asarray(obj.joints[0].axis, dtype=float)
     tilt = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
@@ -176,9 +176,9 @@ def test_evaluate_tells_a_tilted_hinge_from_noise():
         math.radians(5))
     (tilted,) = evaluate_tracks(model, simulate(obj, n_frames=200, seed=6,
                                                 noise=(0.003, 0.02)).tracks)
-    assert tilted["within_error_bars"] is False
-    assert tilted["error_bars"]["axis_deg"]["observed"] == pytest.approx(5.0, abs=1.0)
-    assert tilted["error_bars"]["axis_deg"]["ratio"] > 2
+    assert tilted.within_error_bars is False
+    assert tilted.error_bars["axis_deg"]["observed"] == pytest.approx(5.0, abs=1.0)
+    assert tilted.error_bars["axis_deg"]["ratio"] > 2
 
 
 def test_recording_draws_a_cone_of_the_axis_bar_and_a_hinge_region():

@@ -314,3 +314,5 @@ def test_repeated_views_counts_views_on_the_same_pixels():
     assert repeated_views(np.zeros((0, 4, 2))).shape == (0,)
     nan = np.stack([quad, np.full((4, 2), np.nan)])
     assert repeated_views(nan).tolist() == [1.0, 1.0]
+    # a long still track is counted in blocks of consecutive observations
+    assert repeated_views(np.stack([quad] * 7), block=3).tolist() == [3.0] * 6 + [1.0]

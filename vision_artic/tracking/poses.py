@@ -48,6 +48,9 @@ NOISE_PRIOR_OBS = 10.0
 #: (33 clips, x264 and mp4v): 0.80 within 0.25 px, 0.44 at 0.25-0.5 px, then 0.2-0.4 at
 #: any distance (a bias common to the whole track, which moves both solutions alike).
 SAME_VIEW_PX = 0.5
+#: :func:`repeated_views` counts within blocks of this many consecutive observations: a
+#: still marker's views weigh as one per block (about a minute at 30 fps).
+REPEAT_BLOCK = 2000
 
 
 @dataclass
@@ -208,7 +211,8 @@ def corner_noise(frames: np.ndarray, corners: np.ndarray, sigma_px: float = 0.1,
     return np.sqrt(sigma_px ** 2 + (sigma_blur * speed) ** 2)
 
 
-def repeated_views(corners: np.ndarray, radius_px: float = SAME_VIEW_PX) -> np.ndarray:
+def repeated_views(corners: np.ndarray, radius_px: float = SAME_VIEW_PX,
+                   block: int = REPEAT_BLOCK) -> np.ndarray:
     """How many times each observation of one marker track saw the same corner errors.
 
     A marker seen again on (nearly) the same pixels has (nearly) the same corner errors
@@ -225,6 +229,10 @@ def repeated_views(corners: np.ndarray, radius_px: float = SAME_VIEW_PX) -> np.n
         Image corners of each observation, pixels.
     radius_px : float
         RMS corner distance from which views count as independent, pixels.
+    block : int
+        Views are counted among the track's consecutive blocks of this many
+        observations (a still marker's cost grows as the square of its views counted
+        together).
 
     Returns
     -------
@@ -235,13 +243,17 @@ def repeated_views(corners: np.ndarray, radius_px: float = SAME_VIEW_PX) -> np.n
 
     flat = np.asarray(corners, dtype=np.float64).reshape(-1, 8)
     out = np.ones(len(flat))
-    ok = np.all(np.isfinite(flat), axis=1)
-    if ok.sum() > 1:
-        tree = cKDTree(flat[ok])
+    for start in range(0, len(flat), block):
+        part = flat[start:start + block]
+        ok = np.all(np.isfinite(part), axis=1)
+        if ok.sum() < 2:
+            continue
+        tree = cKDTree(part[ok])
         # RMS over the four corners below r <=> 8-d distance below 2 r
-        counts = [tree.query_ball_point(flat[ok], 2.0 * radius_px * t, return_length=True)
+        counts = [tree.query_ball_point(part[ok], 2.0 * radius_px * t, return_length=True)
                   for t in (0.125, 0.375, 0.625, 0.875)]
-        out[ok] = np.maximum(np.mean(counts, axis=0), 1.0)
+        view = out[start:start + block]
+        view[ok] = np.maximum(np.mean(counts, axis=0), 1.0)
     return out
 
 

@@ -36,6 +36,10 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+#: The environment before this process imported vision_artic (whose io package sets
+#: OpenCV's log variables): the workers start with it, so that --baseline runs the other
+#: code as it would run by itself.
+ENV = dict(os.environ)
 
 #: Share of the cases per (command, input) group; scaled to ``--cases``.
 GROUPS = {
@@ -358,7 +362,7 @@ def run_all(cases: list[dict], root: Path, baseline: str | None, timeout: float)
     cases_file, results_file = root / "cases.json", root / "results.jsonl"
     cases_file.write_text(json.dumps(cases))
     extra: dict[int, dict] = {}
-    env = dict(os.environ)
+    env = dict(ENV)
     cmd = [sys.executable, __file__, "--worker", str(cases_file), str(results_file)]
     if baseline:
         cmd += ["--code", str(Path(baseline).resolve())]

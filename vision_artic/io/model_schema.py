@@ -1,13 +1,15 @@
 """The shape of a MODEL.json checked before anything is built from it.
 
-:func:`check_model_schema` walks the parsed JSON once: every key the reader uses has the
-right JSON type, every number is finite (``null`` only where the writer writes it for an
-unknown value), arrays have their shapes (``range``: ``dof`` pairs; ``samples.q``: rows of
-``dof`` values; ``samples.poses`` and ``fit.poses``: rows of 7 values, ``[tx, ty, tz,
-qx, qy, qz, qw]`` with a unit quaternion), link types are known and each family's
-``params`` hold its keys (CONTRACT.md, "Model file"). The structure (the tree, the parts'
-markers, each family's allowed ``dof``) is
-:func:`vision_artic.io.model_file.validate_model_dict`'s.
+:func:`check_model_schema` walks the parsed JSON once, before
+:func:`vision_artic.io.model_file.validate_model_dict` (which checks the parts, the root,
+the links' contract keys, types, ``dof``, ``range`` and ``params`` through each family's
+``validate_params``, and the tree, in its own words): every other key the reader uses has
+the right JSON type, every number is finite (``null`` only where the writer writes it for
+an unknown value), arrays have their shapes (``samples.q``: rows of ``dof`` values;
+``samples.poses`` and ``fit.poses``: rows of 7 values, ``[tx, ty, tz, qx, qy, qz, qw]``
+with a unit quaternion), ``hyper_params`` have the JSON types of the family's defaults,
+and the contract's ``params`` of a type whose family is not installed (``helical``:
+``axis``, ``center``, ``pitch``; ``spherical``: ``center``) are checked here.
 """
 
 from __future__ import annotations
@@ -140,23 +142,13 @@ class _Checker:
                 raise self.bad(w, f"quaternion (qx, qy, qz, qw) must have norm 1, got {norm:.6g}")
 
     # ---- the file ------------------------------------------------------------------
+    # What validate_model_dict checks (the parts, root, the links' keys, parents, types,
+    # dof, range, contract params, cost, error, hyper_params' keys, loop, the tree) is
+    # left to it, in its words; here only what it does not check, and what would make it
+    # fail other than in our words (a type that cannot be looked up).
     def model(self, d: object) -> None:
-        d = self.mapping(d, "top level")
-        for key in ("parts", "links"):
-            if key not in d:
-                raise self.bad("top level", f"missing key {key!r}")
-        for i, p in enumerate(self.seq(d["parts"], "parts")):
-            w = f"parts[{i}]"
-            p = self.mapping(p, w)
-            self.string(p.get("id"), f"{w}.id")
-            for j, m in enumerate(self.seq(p.get("markers"), f"{w}.markers")):
-                self.integer(m, f"{w}.markers[{j}]")
-            if "name" in p:
-                self.string(p["name"], f"{w}.name")
-        if "root" in d:
-            self.string(d["root"], "root")
-        if d.get("dof") is not None:
-            self.integer(d["dof"], "dof")
+        if not isinstance(d, Mapping):
+            return
         if "settings" in d:
             s = self.mapping(d["settings"], "settings")
             self.finite_tree(s, "settings")
@@ -164,42 +156,40 @@ class _Checker:
                 self.integer(s["seed"], "settings.seed")
         if d.get("source") is not None:
             self.string(d["source"], "source")
-        for i, lk in enumerate(self.seq(d["links"], "links")):
-            self.link(lk, f"links[{i}]")
+        links = d.get("links")
+        if isinstance(links, list):
+            for i, lk in enumerate(links):
+                self.link(lk, f"links[{i}]")
         for i, p in enumerate(self.seq(d.get("pairs", []), "pairs")):
             self.pair(p, f"pairs[{i}]")
 
     def link(self, lk: object, w: str) -> None:
-        lk = self.mapping(lk, w)
-        for key in ("parent", "child", "type", "dof", "params", "range"):
-            if key not in lk:
-                raise self.bad(w, f"missing key {key!r}")
-        self.string(lk["parent"], f"{w}.parent")
-        self.string(lk["child"], f"{w}.child")
-        kind = self.string(lk["type"], f"{w}.type")
+        if not isinstance(lk, Mapping):
+            return
+        kind = lk.get("type")
+        if kind is not None and not isinstance(kind, str):
+            raise self.bad(f"{w}.type", f"must be a string, got {_kind(kind)}")
         if kind not in KNOWN_TYPES:
-            raise self.bad(f"{w}.type", f"unknown type {kind!r} (one of {', '.join(KNOWN_TYPES)})")
-        dof = self.integer(lk["dof"], f"{w}.dof")
-        if dof > 16:
-            raise self.bad(f"{w}.dof", f"{dof} latent dimensions is not a link")
-        params = self.mapping(lk["params"], f"{w}.params")
-        self.finite_tree(params, f"{w}.params")
-        for key, shape in REQUIRED_PARAMS[kind].items():
-            if key not in params:
-                raise self.bad(f"{w}.params", f"a {kind} link needs {key!r}")
-            if shape == "number":
-                self.number(params[key], f"{w}.params.{key}")
-            else:
-                self.vector(params[key], f"{w}.params.{key}", 3, unit=shape == "unit3")
-        if "quat_xyzw" in params:
-            self.vector(params["quat_xyzw"], f"{w}.params.quat_xyzw", 4, unit=True)
-        for j, r in enumerate(self.seq(lk["range"], f"{w}.range", dof)):
-            self.vector(r, f"{w}.range[{j}]", 2)
-            if r[0] > r[1]:
-                raise self.bad(f"{w}.range[{j}]", f"min {r[0]} above max {r[1]}")
-        self.number(lk.get("cost"), f"{w}.cost", null=True)
-        if lk.get("error") is not None:
-            self.error(lk["error"], f"{w}.error")
+            return
+        dof = lk.get("dof")
+        dof = dof if _is_int(dof) and 0 <= dof <= 16 else None
+        params = lk.get("params")
+        if isinstance(params, Mapping):
+            required = REQUIRED_PARAMS[kind]
+            for key, v in params.items():
+                if key not in required:
+                    self.finite_tree(v, f"{w}.params.{key}")
+            if "quat_xyzw" in params:
+                self.vector(params["quat_xyzw"], f"{w}.params.quat_xyzw", 4, unit=True)
+            if not _has_family(kind):  # else the family's validate_params checks them
+                for key, shape in required.items():
+                    if key not in params:
+                        raise self.bad(f"{w}.params", f"a {kind} link needs {key!r}")
+                    if shape == "number":
+                        self.number(params[key], f"{w}.params.{key}")
+                    else:
+                        self.vector(params[key], f"{w}.params.{key}", 3,
+                                    unit=shape == "unit3")
         for j, c in enumerate(self.seq(lk.get("candidates", []), f"{w}.candidates")):
             self.candidate(c, f"{w}.candidates[{j}]")
         if "n" in lk:
@@ -214,12 +204,11 @@ class _Checker:
             if not 0 <= lk["outlier_ratio"] < 1:
                 raise self.bad(f"{w}.outlier_ratio", f"must be in [0, 1), got "
                                                      f"{lk['outlier_ratio']}")
-        for key in ("position_only", "loop"):
-            if key in lk:
-                self.boolean(lk[key], f"{w}.{key}")
+        if "position_only" in lk:
+            self.boolean(lk["position_only"], f"{w}.position_only")
         if "likelihood" in lk:
             self.string(lk["likelihood"], f"{w}.likelihood")
-        if "samples" in lk:
+        if "samples" in lk and dof is not None:
             s = self.mapping(lk["samples"], f"{w}.samples")
             q = self.seq(s.get("q"), f"{w}.samples.q")
             for j, row in enumerate(q):
@@ -229,12 +218,11 @@ class _Checker:
             f = self.mapping(lk["fit"], f"{w}.fit")
             if "poses" in f:
                 self.poses(f["poses"], f"{w}.fit.poses")
-        if "hyper_params" in lk:
+        if isinstance(lk.get("hyper_params"), Mapping):
             self.hyper_params(kind, lk["hyper_params"], f"{w}.hyper_params")
-        for key in ("uncertainty",):
-            if lk.get(key) is not None:
-                u = self.mapping(lk[key], f"{w}.{key}")
-                self.finite_tree(u, f"{w}.{key}")
+        if lk.get("uncertainty") is not None:
+            u = self.mapping(lk["uncertainty"], f"{w}.uncertainty")
+            self.finite_tree(u, f"{w}.uncertainty")
         self.number(lk.get("margin_se"), f"{w}.margin_se", null=True)
 
     def hyper_params(self, kind: str, hp: object, w: str) -> None:
@@ -301,6 +289,13 @@ class _Checker:
             self.boolean(p["in_tree"], f"{w}.in_tree")
         for j, c in enumerate(self.seq(p.get("candidates", []), f"{w}.candidates")):
             self.candidate(c, f"{w}.candidates[{j}]")
+
+
+def _has_family(kind: str) -> bool:
+    """The link family ``kind`` is installed (its ``validate_params`` checks its params)."""
+    from vision_artic.learning.models import LINK_MODELS
+
+    return kind in LINK_MODELS
 
 
 def _kind(x: object) -> str:

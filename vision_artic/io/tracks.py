@@ -221,9 +221,9 @@ def _read_rows(path: Path, strict: bool) -> tuple[dict[int, str], list[str], np.
             pending.clear()
 
     try:
-        with open(path, encoding="utf-8", newline="") as fh:
+        with open(path, encoding="utf-8") as fh:  # universal newlines, as splitlines
             for no, line in enumerate(fh, start=1):
-                line = line.rstrip("\r\n")
+                line = line.rstrip("\n")
                 if line.startswith(NAMES_PREFIX):
                     names = _parse_names(line, src, no)
                     continue

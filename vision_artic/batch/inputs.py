@@ -111,8 +111,17 @@ def _folder_videos(folder: Path) -> list[str]:
                            "and no images")
 
 
+def _expand(path: str | os.PathLike) -> Path:
+    """``path`` with a leading ``~`` or ``~user`` expanded; as written when there is no
+    such user (``~ideos/v.mp4`` is then a file name like any other)."""
+    try:
+        return Path(path).expanduser()
+    except RuntimeError:
+        return Path(path)
+
+
 def _absolute(path: str | os.PathLike) -> str:
-    return str(Path(path).expanduser().absolute())
+    return str(_expand(path).absolute())
 
 
 def read_list_file(path: str | os.PathLike) -> list[BatchJob]:
@@ -170,8 +179,8 @@ def read_list_file(path: str | os.PathLike) -> list[BatchJob]:
             except VisionArticError as exc:
                 raise VisionArticError(f"{where}: {exc}") from None
         calib = settings.get("calib")
-        jobs.append(BatchJob(_absolute(base / Path(video).expanduser()),
-                             calib=_absolute(base / Path(calib).expanduser()) if calib else None,
+        jobs.append(BatchJob(_absolute(base / _expand(video)),
+                             calib=_absolute(base / _expand(calib)) if calib else None,
                              marker_size_m=size, marker_sizes=sizes,
                              dictionary=settings.get("dict")))
     if not jobs:

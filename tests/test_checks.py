@@ -206,3 +206,13 @@ def test_millimetre_tracks_exit_2(tmp_path, capsys):
     assert main(["evaluate", str(tmp_path / "m.json"), str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "millimetres" in err[0]
+
+
+@pytest.mark.parametrize("text", ["1=inf", "1=nan", "1=-0.05", "1=0"])
+def test_marker_sizes_must_be_positive_and_finite(text):
+    from vision_artic.errors import VisionArticError
+    from vision_artic.tracking.config import parse_marker_sizes
+
+    with pytest.raises(VisionArticError, match="size of id 1 must be a positive number"):
+        parse_marker_sizes(text)
+    assert parse_marker_sizes("1=0.05,7=0.1") == {1: 0.05, 7: 0.1}

@@ -14,6 +14,8 @@ here without loading it.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 
 from vision_artic.core.dictionaries import (
@@ -59,7 +61,7 @@ def parse_ids(text: str) -> list[int]:
 
 def parse_marker_sizes(text: str | None) -> dict[int, float]:
     """Per-marker sides from an option's text: ``"3=0.05,7=0.1"`` -> ``{3: 0.05, 7: 0.1}``
-    (metres); :class:`VisionArticError` if malformed or not positive."""
+    (metres); :class:`VisionArticError` if malformed, not positive or not finite."""
     out: dict[int, float] = {}
     if not text:
         return out
@@ -74,8 +76,10 @@ def parse_marker_sizes(text: str | None) -> dict[int, float]:
             raise VisionArticError(
                 f"--marker-sizes: cannot read {item!r}; write ID=METRES,... e.g. 3=0.05"
             ) from None
-        if not out[int(k)] > 0:
-            raise VisionArticError(f"--marker-sizes: size of id {k} must be positive")
+        if not (out[int(k)] > 0 and math.isfinite(out[int(k)])):
+            raise VisionArticError(
+                f"--marker-sizes: size of id {k} must be a positive number of metres, "
+                f"got {v.strip()!r}")
     return out
 
 

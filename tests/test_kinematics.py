@@ -192,8 +192,7 @@ def test_model_file_names_hyper_params_and_marker_less_part(yard_stick, tmp_path
             read_model_dict(path)
 
     refused(lambda m: m["links"][0]["hyper_params"].update(trials=3), "hyper_params")
-    refused(lambda m: m["parts"][1].update(name=7), r"parts\[1\]\.name: must be a string")
+    refused(lambda m: m["parts"][1].update(name=7), r"parts\[1\] \(p1\): 'name' must be")
     refused(lambda m: [p.update(markers=[]) for p in m["parts"][:2]],
             r"parts\[1\] \(p1\): no markers, like p0")
-    refused(lambda m: m["parts"][0].update(markers=["a"]),
-            r"parts\[0\]\.markers\[0\]: must be a whole number")
+    refused(lambda m: m["parts"][0].update(markers=["a"]), "'markers' must be a list of ints")

@@ -111,7 +111,7 @@ def _folder_videos(folder: Path) -> list[str]:
                            "and no images")
 
 
-def _expand(path: str | os.PathLike) -> Path:
+def _expanduser(path: str | os.PathLike) -> Path:
     """``path`` with a leading ``~`` or ``~user`` expanded; as written when there is no
     such user (``~ideos/v.mp4`` is then a file name like any other)."""
     try:
@@ -121,7 +121,7 @@ def _expand(path: str | os.PathLike) -> Path:
 
 
 def _absolute(path: str | os.PathLike) -> str:
-    return str(_expand(path).absolute())
+    return str(_expanduser(path).absolute())
 
 
 def read_list_file(path: str | os.PathLike) -> list[BatchJob]:
@@ -179,8 +179,8 @@ def read_list_file(path: str | os.PathLike) -> list[BatchJob]:
             except VisionArticError as exc:
                 raise VisionArticError(f"{where}: {exc}") from None
         calib = settings.get("calib")
-        jobs.append(BatchJob(_absolute(base / _expand(video)),
-                             calib=_absolute(base / _expand(calib)) if calib else None,
+        jobs.append(BatchJob(_absolute(base / _expanduser(video)),
+                             calib=_absolute(base / _expanduser(calib)) if calib else None,
                              marker_size_m=size, marker_sizes=sizes,
                              dictionary=settings.get("dict")))
     if not jobs:

@@ -15,7 +15,6 @@ here without loading it.
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass, field
 
 from vision_artic.core.dictionaries import (

@@ -105,7 +105,7 @@ def test_model_exports_to_a_urdf_with_the_models_kinematics(processed, tmp_path)
     configurations are the model's part poses (0.1 mm, 0.01 deg)."""
     import yourdfpy
 
-    from vision_artic.export.urdf_model import urdf_model
+    from vision_artic.export.urdf_model import urdf_joint_values, urdf_model
     from vision_artic.geometry import pose_errors
     from vision_artic.io.urdf import write_urdf
 
@@ -121,15 +121,7 @@ def test_model_exports_to_a_urdf_with_the_models_kinematics(processed, tmp_path)
     if set(kinds) <= {"revolute", "prismatic"}:
         q, poses = model.sample_configurations(10, random_state=1)
         for i in range(10):
-            cfg = {}
-            for lk in model.tree_links:  # every moving joint a family writes, by its value
-                own = lk.model.urdf_joints(f"{lk.parent}__{lk.child}", lk.parent, lk.child)
-                if own is None:  # approximated: its joint takes the latent value
-                    cfg[f"{lk.parent}__{lk.child}"] = float(q[lk.child][i, 0])
-                    continue
-                values = lk.model.urdf_values(q[lk.child][i:i + 1])[0]
-                cfg.update({j.name: float(values[j.latent_index]) for j in own
-                            if j.type != "fixed" and j.mimic is None})
+            cfg = urdf_joint_values(model, {c: v[i] for c, v in q.items()})
             robot.update_cfg(cfg)
             for part in model.parts:
                 T = robot.get_transform(frame_to=part, frame_from=model.root)

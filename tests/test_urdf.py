@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from vision_artic import sim
 from vision_artic.cli.main import main
 from vision_artic.core.part_tracks import PartTracks
-from vision_artic.export.urdf_model import urdf_model
+from vision_artic.export.urdf_model import urdf_joint_values, urdf_model
 from vision_artic.geometry import pose_errors, rot_about
 from vision_artic.io.model_file import read_model, write_model
 from vision_artic.io.tracks import write_tracks
@@ -56,17 +56,7 @@ def _fk_errors(model, robot, n=20):
     q, poses = model.sample_configurations(n, random_state=1)
     worst = np.zeros(2)
     for i in range(n):
-        cfg = {}
-        for lk in model.links:
-            own = lk.model.urdf_joints(f"{lk.parent}__{lk.child}", lk.parent, lk.child)
-            if not lk.dof:
-                continue
-            if own is None:
-                cfg[f"{lk.parent}__{lk.child}"] = float(q[lk.child][i, 0])
-                continue
-            values = lk.model.urdf_values(q[lk.child][i:i + 1])[0]
-            cfg.update({j.name: float(values[j.latent_index]) for j in own
-                        if j.type != "fixed" and j.mimic is None})
+        cfg = urdf_joint_values(model, {c: v[i] for c, v in q.items()})
         robot.update_cfg(cfg)
         for part in model.parts:
             T = robot.get_transform(frame_to=part, frame_from=model.root)

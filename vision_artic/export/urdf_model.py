@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 from collections import defaultdict
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -95,6 +96,31 @@ def urdf_model(model: KinematicModel, name: str) -> UrdfModel:
     for note in notes:
         log.warning("%s", note)
     return UrdfModel(name, links, joints, notes, model.source)
+
+
+def urdf_joint_values(model: KinematicModel, q_by_child: Mapping[str, np.ndarray]
+                      ) -> dict[str, float]:
+    """The URDF configuration ({joint name: value}, radians or metres) of the moving,
+    not mimicking, joints :func:`urdf_model` writes, for one configuration of the model:
+    ``q_by_child`` maps each tree link's child part to its latent values (dof,) (as
+    :meth:`KinematicModel.sample_configurations` gives them, one row). A family's own
+    joints take :meth:`LinkModel.urdf_values`; an approximated link's joint
+    ``<parent>__<child>`` takes the latent value itself (meaningful where it was
+    approximated as revolute or prismatic)."""
+    cfg: dict[str, float] = {}
+    for lk in _tree_links(model)[0]:
+        if not lk.dof:
+            continue
+        q = np.asarray(q_by_child[lk.child], dtype=np.float64).reshape(1, -1)
+        name = f"{lk.parent}__{lk.child}"
+        own = lk.model.urdf_joints(name, lk.parent, lk.child)
+        if own is None:
+            cfg[name] = float(q[0, 0])
+            continue
+        values = lk.model.urdf_values(q)[0]
+        cfg.update({j.name: float(values[j.latent_index]) for j in own
+                    if j.type != "fixed" and j.mimic is None})
+    return cfg
 
 
 def _tree_links(model: KinematicModel) -> tuple[list[Link], list[str]]:

@@ -12,6 +12,8 @@ Conventions
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -58,6 +60,19 @@ def from_pq(position: np.ndarray, quat_xyzw: np.ndarray | None) -> np.ndarray:
     """Transforms (n, 4, 4) from positions (n, 3) [m] and quaternions (n, 4) xyzw."""
     rot = None if quat_xyzw is None else Rotation.from_quat(np.atleast_2d(quat_xyzw))
     return make_transforms(rot, position)
+
+
+def pose_to_json(T: np.ndarray) -> dict:
+    """One pose (4, 4) as MODEL.json writes it: ``{"translation": [3] m, "quat_xyzw": [4]}``
+    (the quaternion with qw >= 0)."""
+    return {"translation": T[:3, 3].tolist(),
+            "quat_xyzw": Rotation.from_matrix(T[:3, :3]).as_quat(canonical=True).tolist()}
+
+
+def pose_from_json(d: Mapping) -> np.ndarray:
+    """The pose (4, 4) of a :func:`pose_to_json` dict."""
+    return from_pq(np.asarray([d["translation"]], dtype=np.float64),
+                   np.asarray([d["quat_xyzw"]], dtype=np.float64))[0]
 
 
 def to_pq(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

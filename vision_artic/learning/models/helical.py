@@ -15,9 +15,10 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import (
     canonical_sign,
     check_transforms,
-    from_pq,
     make_transforms,
     perpendicular_basis,
+    pose_from_json,
+    pose_to_json,
     rot_about,
     vee_antisym,
 )
@@ -59,16 +60,6 @@ CV_REFINE_FTOL = 1e-4
 CV_REFINE_SAMPLES = 100
 #: Newton steps of each observation's latent angle after its closed-form start.
 _NEWTON_STEPS = 3
-
-
-def _pose(d: Mapping) -> np.ndarray:
-    return from_pq(np.asarray([d["translation"]], dtype=np.float64),
-                   np.asarray([d["quat_xyzw"]], dtype=np.float64))[0]
-
-
-def _pose_dict(M: np.ndarray) -> dict:
-    return {"translation": M[:3, 3].tolist(),
-            "quat_xyzw": Rotation.from_matrix(M[:3, :3]).as_quat(canonical=True).tolist()}
 
 
 #: Gaps between the training angles tried for the latent window (see ``_cut``).
@@ -271,7 +262,7 @@ class HelicalLink(LinkModel):
         model.axis_ = np.asarray(params["axis"], dtype=np.float64)
         model.center_ = np.asarray(params["center"], dtype=np.float64)
         model.pitch_ = float(params["pitch"])
-        model.parent_T_zero_ = _pose(params["zero_pose"])
+        model.parent_T_zero_ = pose_from_json(params["zero_pose"])
         model.cut_ = float(params["latent_cut"])
         return model._restored(latent_range, n_train, cls.N_PARAMS)
 
@@ -578,7 +569,7 @@ class HelicalLink(LinkModel):
         ``latent_cut`` (rad, lower end of the 2 pi window of latent values)."""
         self._check_fitted()
         return {"axis": self.axis_.tolist(), "center": self.center_.tolist(),
-                "pitch": self.pitch_, "zero_pose": _pose_dict(self.parent_T_zero_),
+                "pitch": self.pitch_, "zero_pose": pose_to_json(self.parent_T_zero_),
                 "latent_cut": self.cut_}
 
     def uncertainty_deviations(self, params: Mapping) -> dict[str, np.ndarray]:

@@ -5,10 +5,15 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from vision_artic.core.urdf_joint import UrdfJoint
-from vision_artic.geometry import check_transforms, from_pq, mean_transform, rotation_angle
+from vision_artic.geometry import (
+    check_transforms,
+    mean_transform,
+    pose_from_json,
+    pose_to_json,
+    rotation_angle,
+)
 from vision_artic.learning.models.base import (
     DEFAULT_OUTLIER_RATIO,
     DEFAULT_SIGMA_ORIENTATION,
@@ -93,9 +98,7 @@ class RigidLink(LinkModel):
     def params_dict(self) -> dict:
         """``{"translation": [3] m, "quat_xyzw": [4]}``, the child pose in the parent frame."""
         self._check_fitted()
-        M = self.parent_T_child_
-        return {"translation": M[:3, 3].tolist(),
-                "quat_xyzw": Rotation.from_matrix(M[:3, :3]).as_quat(canonical=True).tolist()}
+        return pose_to_json(self.parent_T_child_)
 
     def uncertainty_deviations(self, params: Mapping) -> dict[str, np.ndarray]:
         """``position_mm`` (3,) and ``orientation_deg`` (3,): the other pose of ``params``
@@ -110,8 +113,7 @@ class RigidLink(LinkModel):
                     init: Mapping) -> RigidLink:
         """The model of ``params`` (see :meth:`params_dict`), restored without fitting."""
         model = cls(**init)
-        model.parent_T_child_ = from_pq(np.asarray([params["translation"]], dtype=float),
-                                        np.asarray([params["quat_xyzw"]], dtype=float))[0]
+        model.parent_T_child_ = pose_from_json(params)
         return model._restored(latent_range, n_train, 6)
 
     @classmethod

@@ -17,9 +17,10 @@ from vision_artic.geometry import (
     canonical_sign,
     check_transforms,
     cross,
-    from_pq,
     make_transforms,
     perpendicular_basis,
+    pose_from_json,
+    pose_to_json,
     rot_about,
     rotation_angle,
     skew,
@@ -860,14 +861,9 @@ class RotationalLink(LinkModel):
         The hinge frame ``[R_c(n), c]`` has z = axis and x towards the child origin at
         q = 0, so ``offset`` has translation ``(radius, 0, h)``."""
         self._check_fitted()
-
-        def pose(M: np.ndarray) -> dict:
-            return {"translation": M[:3, 3].tolist(),
-                    "quat_xyzw": Rotation.from_matrix(M[:3, :3]).as_quat(canonical=True).tolist()}
-
         return {"axis": self.axis_.tolist(), "center": self.center_.tolist(),
-                "radius": self.radius_, "offset": pose(self.hinge_T_child_),
-                "zero_pose": pose(self.parent_T_zero_), "latent_cut": self.cut_}
+                "radius": self.radius_, "offset": pose_to_json(self.hinge_T_child_),
+                "zero_pose": pose_to_json(self.parent_T_zero_), "latent_cut": self.cut_}
 
     def uncertainty_deviations(self, params: Mapping) -> dict[str, np.ndarray]:
         """``axis_deg`` (2,) and ``center_mm`` (2,): the hinge line of ``params`` against
@@ -894,13 +890,8 @@ class RotationalLink(LinkModel):
         model = cls(**init)
         model.axis_ = np.asarray(params["axis"], dtype=np.float64)
         model.center_ = np.asarray(params["center"], dtype=np.float64)
-
-        def pose(d: Mapping) -> np.ndarray:
-            return from_pq(np.asarray([d["translation"]], dtype=np.float64),
-                           np.asarray([d["quat_xyzw"]], dtype=np.float64))[0]
-
-        model.parent_T_zero_ = pose(params["zero_pose"])
-        model.hinge_T_child_ = pose(params["offset"])
+        model.parent_T_zero_ = pose_from_json(params["zero_pose"])
+        model.hinge_T_child_ = pose_from_json(params["offset"])
         model.radius_, model.parent_T_hinge_ = _hinge_frame(
             model.axis_, model.center_, model.parent_T_zero_[:3, 3])
         model.cut_ = float(params["latent_cut"])

@@ -196,3 +196,31 @@ def test_model_file_names_hyper_params_and_marker_less_part(yard_stick, tmp_path
     refused(lambda m: [p.update(markers=[]) for p in m["parts"][:2]],
             r"parts\[1\] \(p1\): no markers, like p0")
     refused(lambda m: m["parts"][0].update(markers=["a"]), "'markers' must be a list of ints")
+
+
+def test_damaged_family_params_are_refused_by_the_family():
+    """Every key a family's from_params reads is checked by its validate_params, so a
+    damaged one is refused in one line naming the file (not a numpy or scipy error)."""
+    from vision_artic.errors import VisionArticError
+    from vision_artic.learning.models import LINK_MODELS
+
+    pose = {"translation": [0.0, 0.0, 0.0], "quat_xyzw": [0.0, 0.0, 0.0, 1.0]}
+    good = {
+        "rigid": dict(pose),
+        "prismatic": {"axis": [1.0, 0.0, 0.0], "origin": [0.0, 0.0, 0.0],
+                      "quat_xyzw": [0.0, 0.0, 0.0, 1.0]},
+        "rotational": {"axis": [0.0, 0.0, 1.0], "center": [0.0, 0.0, 0.0], "radius": 0.1,
+                       "offset": dict(pose), "zero_pose": dict(pose), "latent_cut": 0.0},
+    }
+    for kind, params in good.items():
+        LINK_MODELS[kind].validate_params(params)
+        for key, value in params.items():
+            for bad in (["junk"] * 3, "junk", [0.0, 0.0, 0.0, 0.0]):
+                if key == "radius" or value == bad:
+                    continue  # radius is derived on restore, not read
+                damaged = {**params, key: bad}
+                with pytest.raises(VisionArticError, match=f"params.*{key}|{key}.*params"):
+                    LINK_MODELS[kind].validate_params(damaged)
+    with pytest.raises(VisionArticError, match="rest_quat_xyzw must not be zero"):
+        LINK_MODELS["spherical"].validate_params(
+            {"center": [0.0] * 3, "center_child": [0.0] * 3, "rest_quat_xyzw": [0.0] * 4})

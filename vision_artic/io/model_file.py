@@ -38,7 +38,7 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 
-from vision_artic.errors import VisionArticError, first_line
+from vision_artic.errors import VisionArticError
 from vision_artic.geometry import from_pq, to_pq
 from vision_artic.io.atomic import read_text, write_text_atomic
 from vision_artic.learning.kinematics import KinematicModel, Link, PairResult
@@ -249,17 +249,8 @@ def _link_from_dict(ld: Mapping, i: int, seed: int, source: str) -> Link:
         model.set_params(**{k: tuple(v) if isinstance(v, list) else v
                             for k, v in ld["hyper_params"].items()})
     T = poses_from_rows(ld["fit"]["poses"])
-    try:
-        restored = cls.from_params(ld["params"], np.asarray(ld["range"], dtype=np.float64),
-                                   len(T), init=model.get_params(deep=False))
-    except VisionArticError:
-        raise
-    except (TypeError, ValueError, KeyError, IndexError) as exc:
-        # the family's own keys of params (beyond the contract's, which the schema
-        # checks) are the family's to read: a damaged one must still name the file
-        raise VisionArticError(
-            f"{source}: link {i} ({ld['parent']}->{ld['child']}, {ld['type']}): its "
-            f"'params' cannot be restored ({first_line(exc)})") from None
+    restored = cls.from_params(ld["params"], np.asarray(ld["range"], dtype=np.float64),
+                               len(T), init=model.get_params(deep=False))
     if restored is not None:
         model = restored
     else:

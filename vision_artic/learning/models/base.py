@@ -121,6 +121,15 @@ def check_unit_axis(params: Mapping, key: str = "axis") -> None:
         raise VisionArticError(f"params.{key} must be a unit 3-vector")
 
 
+def check_pose(pose: object, name: str, translation: str = "translation") -> None:
+    """VisionArticError unless ``pose`` (a MODEL.json object; ``name`` names it) holds a
+    3-vector ``translation`` [m] and a non-zero 4-vector ``quat_xyzw``."""
+    if not (isinstance(pose, Mapping) and is_vector(pose.get(translation), 3)
+            and is_vector(pose.get("quat_xyzw"), 4) and any(pose["quat_xyzw"])):
+        raise VisionArticError(f"{name} must hold a '{translation}' [3] and a non-zero "
+                               "'quat_xyzw' [4]")
+
+
 def gaussian_log_density(err: np.ndarray, sigma: float, dim: int = 3) -> np.ndarray:
     """Log density of an isotropic ``dim``-D Gaussian at a residual of norm ``err``."""
     return -0.5 * (err / sigma) ** 2 - dim * (np.log(sigma) + 0.5 * _LOG_2PI)

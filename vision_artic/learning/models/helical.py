@@ -27,6 +27,7 @@ from vision_artic.learning.models.base import (
     DEFAULT_SIGMA_ORIENTATION,
     DEFAULT_SIGMA_POSITION,
     LinkModel,
+    check_pose,
     check_unit_axis,
     is_number,
     is_vector,
@@ -246,11 +247,7 @@ class HelicalLink(LinkModel):
             raise VisionArticError("params.center must be a 3-vector")
         if not is_number(params.get("pitch")):
             raise VisionArticError("params.pitch must be a number (metres per radian)")
-        zp = params.get("zero_pose")
-        if not (isinstance(zp, Mapping) and is_vector(zp.get("translation"), 3)
-                and is_vector(zp.get("quat_xyzw"), 4)):
-            raise VisionArticError("params.zero_pose must hold a 'translation' [3] and a "
-                                   "'quat_xyzw' [4]")
+        check_pose(params.get("zero_pose"), "params.zero_pose")
         if not is_number(params.get("latent_cut")):
             raise VisionArticError("params.latent_cut must be a number")
 

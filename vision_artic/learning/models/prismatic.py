@@ -14,6 +14,7 @@ from vision_artic.learning.models.base import (
     DEFAULT_SIGMA_ORIENTATION,
     DEFAULT_SIGMA_POSITION,
     LinkModel,
+    check_pose,
     check_unit_axis,
 )
 from vision_artic.learning.models.robust import (
@@ -110,9 +111,11 @@ class PrismaticLink(LinkModel):
 
     @classmethod
     def validate_params(cls, params: Mapping) -> None:
-        """``params.axis`` must be a unit 3-vector (VisionArticError otherwise)."""
+        """``params.axis`` must be a unit 3-vector and ``origin``/``quat_xyzw`` the pose at
+        q = 0 (what :meth:`from_params` reads; VisionArticError otherwise)."""
         super().validate_params(params)
         check_unit_axis(params)
+        check_pose(params, "params", translation="origin")
 
     def min_samples(self) -> int:
         """Two observations define an axis."""

@@ -19,6 +19,7 @@ from vision_artic.learning.models.base import (
     DEFAULT_SIGMA_ORIENTATION,
     DEFAULT_SIGMA_POSITION,
     LinkModel,
+    check_pose,
 )
 from vision_artic.learning.models.robust import N_SIGMA, inlier_mask
 from vision_artic.learning.uncertainty import point_deviation_mm, rotation_deviation_deg
@@ -107,6 +108,13 @@ class RigidLink(LinkModel):
         return {"position_mm": point_deviation_mm(mine["translation"], params["translation"]),
                 "orientation_deg": rotation_deviation_deg(mine["quat_xyzw"],
                                                           params["quat_xyzw"])}
+
+    @classmethod
+    def validate_params(cls, params: Mapping) -> None:
+        """``params`` must hold the child's pose, ``translation`` [3] m and ``quat_xyzw``
+        (what :meth:`from_params` reads; VisionArticError otherwise)."""
+        super().validate_params(params)
+        check_pose(params, "params")
 
     @classmethod
     def from_params(cls, params: Mapping, latent_range: np.ndarray, n_train: int, *,

@@ -31,7 +31,9 @@ from vision_artic.learning.models.base import (
     DEFAULT_SIGMA_ORIENTATION,
     DEFAULT_SIGMA_POSITION,
     LinkModel,
+    check_pose,
     check_unit_axis,
+    is_number,
     is_vector,
     single_blas_thread,
 )
@@ -551,12 +553,17 @@ class RotationalLink(LinkModel):
 
     @classmethod
     def validate_params(cls, params: Mapping) -> None:
-        """``params.axis`` must be a unit 3-vector and ``params.center`` a 3-vector [m]
-        (VisionArticError otherwise)."""
+        """``params.axis`` must be a unit 3-vector, ``params.center`` a 3-vector [m],
+        ``zero_pose`` and ``offset`` poses and ``latent_cut`` a number (what
+        :meth:`from_params` reads; VisionArticError otherwise)."""
         super().validate_params(params)
         check_unit_axis(params)
         if not is_vector(params.get("center"), 3):
             raise VisionArticError("params.center must be a 3-vector")
+        check_pose(params.get("zero_pose"), "params.zero_pose")
+        check_pose(params.get("offset"), "params.offset")
+        if not is_number(params.get("latent_cut")):
+            raise VisionArticError("params.latent_cut must be a number")
 
     def min_samples(self) -> int:
         """Two poses define a hinge; three positions define a circle (position_only)."""

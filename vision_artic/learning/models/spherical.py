@@ -115,12 +115,14 @@ class SphericalLink(LinkModel):
     # ---- class facts ------------------------------------------------------------------
     @classmethod
     def validate_params(cls, params: Mapping) -> None:
-        """``center`` and ``center_child`` 3-vectors [m] and ``rest_quat_xyzw`` a
+        """``center`` and ``center_child`` 3-vectors [m] and ``rest_quat_xyzw`` a non-zero
         4-vector (VisionArticError naming the first bad key)."""
         super().validate_params(params)
         for key, n in (("center", 3), ("center_child", 3), ("rest_quat_xyzw", 4)):
             if not is_vector(params.get(key), n):
                 raise VisionArticError(f"params.{key} must be a {n}-vector")
+        if not any(params["rest_quat_xyzw"]):
+            raise VisionArticError("params.rest_quat_xyzw must not be zero")
 
     @classmethod
     def from_params(cls, params: Mapping, latent_range: np.ndarray, n_train: int, *,

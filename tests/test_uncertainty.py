@@ -179,6 +179,10 @@ def test_evaluate_tells_a_tilted_hinge_from_noise():
     assert tilted.within_error_bars is False
     assert tilted.error_bars["axis_deg"]["observed"] == pytest.approx(5.0, abs=1.0)
     assert tilted.error_bars["axis_deg"]["ratio"] > 2
+    from vision_artic.learning.uncertainty import error_bar_lines
+
+    assert "p0-p1: within the error bars (axis" in error_bar_lines([same])
+    assert "p0-p1: OUTSIDE the error bars" in error_bar_lines([tilted])
 
 
 def test_recording_draws_a_cone_of_the_axis_bar_and_a_hinge_region():

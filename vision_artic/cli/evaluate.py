@@ -44,5 +44,5 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"links": [r.to_dict() for r in rows]}, indent=1))
     else:
         print(evaluation_table(rows, model))
-        print_error_bar_check([r.to_dict() for r in rows])
+        print_error_bar_check(rows)
     return 0

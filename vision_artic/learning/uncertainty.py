@@ -407,24 +407,25 @@ def _clean_nested(d: dict) -> dict:
             for k, v in d.items()}
 
 
-def error_bar_lines(rows: list[dict]) -> str:
-    """Lines of :func:`error_bar_check` results of evaluate rows, e.g. ``p0-p1: within
+def error_bar_lines(rows: list) -> str:
+    """Lines of :func:`error_bar_check` results of evaluate rows
+    (:class:`~vision_artic.learning.evaluate.LinkEvaluation`), e.g. ``p0-p1: within
     the error bars (axis 0.3° of ±0.9°, hinge 2.1 mm of ±4.0 mm)``; "" if none."""
     lines = []
     names = dict((k, w) for k, w, _ in _WORDS)
     units = dict((k, u) for k, _, u in _WORDS)
     for r in rows:
-        bars = r.get("error_bars")
+        bars = r.error_bars
         if not bars:
             continue
-        verdict = ("within the error bars" if r.get("within_error_bars")
+        verdict = ("within the error bars" if r.within_error_bars
                    else "OUTSIDE the error bars (a changed mechanism, or a bias of the tracks)")
         parts = []
         for k, b in bars.items():
             scale = 1000.0 if k == "pitch" else 1.0
             parts.append(f"{names.get(k, k)} {_num(scale * b['observed'])}{units.get(k, '')} "
                          f"of ±{_num(scale * b['predicted'])}{units.get(k, '')}")
-        lines.append(f"  {r['parent']}-{r['child']}: {verdict} ({', '.join(parts)})")
+        lines.append(f"  {r.parent}-{r.child}: {verdict} ({', '.join(parts)})")
     return "\n".join(["against the model's 95% error bars:", *lines]) if lines else ""
 
 
@@ -478,7 +479,7 @@ def print_uncertainty(model: object) -> None:
         print(text)
 
 
-def print_error_bar_check(rows: list[dict]) -> None:
+def print_error_bar_check(rows: list) -> None:
     """Print :func:`error_bar_lines` of evaluate rows on stdout, if any."""
     text = error_bar_lines(rows)
     if text:

@@ -166,3 +166,15 @@ def test_recording_without_tracks(tmp_path):
     assert s["model"] is None and s["markers"] == []
     with pytest.raises(VisionArticError, match="no marker tracks"):
         export_tracks(path, tmp_path / "t.csv")
+
+
+def test_a_broken_recording_is_named_in_our_words_only(tmp_path, capsys):
+    """A file that is no recording: exit 2, one line naming it, none of rerun's text."""
+    from vision_artic.cli.main import main
+
+    bad = tmp_path / "notes.rrd"
+    bad.write_text("not a recording\n")
+    assert main(["inspect", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(bad) in err and "not a readable rerun recording" in err
+    assert "Failed" not in err and "RRD" not in err, err  # rerun's words stay out

@@ -71,11 +71,9 @@ def _open(path: str | os.PathLike) -> tuple[Any, Any, Any]:
             reader = RrdReader(path)
             recordings = reader.recordings()
         except (RuntimeError, ValueError, OSError) as exc:
-            msg = first_line(exc)
-            msg = msg.removeprefix(f"Failed to read RRD file at {path}: ")
-            what = ("the recording is truncated" if "exceeds file size" in msg
+            what = ("the recording is truncated" if "exceeds file size" in first_line(exc)
                     else "not a readable rerun recording (.rrd), or truncated")
-            raise VisionArticError(f"{path}: {what} ({msg})") from None
+            raise VisionArticError(f"{path}: {what}") from None
     if not recordings:
         raise VisionArticError(f"{path}: the .rrd file holds no recording (only a blueprint?)")
     try:
@@ -90,8 +88,9 @@ def _open(path: str | os.PathLike) -> tuple[Any, Any, Any]:
             store = reader.stream(store=recordings[0]).collect()
         else:
             store = reader.store(store=recordings[0])
-    except (RuntimeError, ValueError) as exc:
-        raise VisionArticError(f"{path}: cannot open the recording ({exc})") from None
+    except (RuntimeError, ValueError):
+        raise VisionArticError(f"{path}: cannot open the recording: the file is probably "
+                               "truncated or corrupt") from None
     return reader, recordings[0], store
 
 
@@ -101,9 +100,9 @@ def _chunks(store: Any, path: Path, **filters: Any) -> list[Any]:
         if filters:
             stream = stream.filter(**filters)
         return stream.to_chunks()
-    except (RuntimeError, ValueError) as exc:
+    except (RuntimeError, ValueError):
         raise VisionArticError(f"{path}: the recording's data cannot be read, the file is "
-                               f"probably truncated or corrupt ({exc})") from None
+                               "probably truncated or corrupt") from None
 
 
 def _meta(field: pa.Field, key: str) -> str | None:

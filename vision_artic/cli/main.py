@@ -16,6 +16,7 @@ import os
 import sys
 
 from vision_artic import __version__
+from vision_artic.core.params import ParameterError
 from vision_artic.errors import VisionArticError, suggest
 
 #: Subcommands in the order of the pipeline; each is vision_artic.cli.<name>.
@@ -81,6 +82,20 @@ def unknown_options(parser: argparse.ArgumentParser, command: str | None,
             f"(see {prog} --help)")
 
 
+def parameter_line(parser: argparse.ArgumentParser, command: str | None,
+                   exc: ParameterError) -> str:
+    """The error line of a setting outside its constraints, naming the subcommand's
+    option whose destination is the setting's field (else the library's own words)."""
+    sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)),
+               None)
+    target = sub.choices.get(command, parser) if sub is not None else parser
+    for action in target._actions:
+        if action.dest == exc.field and action.option_strings:
+            flag = max(action.option_strings, key=len)
+            return f"{flag} {exc.requirement}"
+    return str(exc)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (0 ok, 2 bad input, 1 internal error)."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -104,6 +119,10 @@ def main(argv: list[str] | None = None) -> int:
     module = importlib.import_module(f"vision_artic.cli.{args.command}")
     try:
         return int(module.run(args) or 0)
+    except ParameterError as exc:
+        print(f"vision-artic {args.command}: error: {parameter_line(parser, args.command, exc)}",
+              file=sys.stderr)
+        return 2
     except VisionArticError as exc:
         print(f"vision-artic {args.command}: error: {exc}", file=sys.stderr)
         return 2

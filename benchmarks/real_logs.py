@@ -22,9 +22,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from articulation_labels import labelled_logs  # noqa: E402
 from common import parser, quiet, subsample_frames, table  # noqa: E402
 
+from vision_artic.core.learn_config import LearnConfig
+from vision_artic.core.selection_config import SelectionConfig  #noqa: E402
 from vision_artic.io.articulation_logs import read_articulation_log  # noqa: E402
-from vision_artic.learning.learn import LearnConfig, learn_tracks  # noqa: E402
-from vision_artic.learning.models.selection import SelectionConfig  # noqa: E402
+from vision_artic.learning.learn import learn_tracks  #noqa: E402
 
 #: The README's least-squares mean errors (positions only, Sturm's BIC), millimetres.
 README_LS_MM = {"kitchen": "~1", "mechanisms_iros_2010/dishwasher": "~1",

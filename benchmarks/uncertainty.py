@@ -40,13 +40,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import parser, quiet, subsample_frames, table  # noqa: E402
 
-from vision_artic.learning.learn import LearnConfig, learn_tracks  # noqa: E402
-from vision_artic.learning.models.selection import SelectionConfig, fit_final  # noqa: E402
-from vision_artic.learning.uncertainty import (  # noqa: E402
-    UncertaintyConfig,
-    annotate_link,
-    link_uncertainty,
-)
+from vision_artic.core.learn_config import LearnConfig, UncertaintyConfig
+from vision_artic.core.selection_config import SelectionConfig
+from vision_artic.learning.learn import learn_tracks  #noqa: E402
+from vision_artic.learning.models.selection import fit_final  #noqa: E402
+from vision_artic.learning.uncertainty import annotate_link, link_uncertainty
 
 ROOT = Path(__file__).resolve().parents[1]
 RENDERS = ROOT.parent / "shared" / "data" / "validation_renders"
@@ -251,7 +249,8 @@ def run_fixed(rows: dict, n_geometries: int, n_draws: int, boot: int) -> None:
     family directly (300 poses, 3 mm / 1.5 deg of independent noise per pose)."""
     from scipy.spatial.transform import Rotation
 
-    from vision_artic.learning.models import LINK_MODELS, single_blas_thread
+    from vision_artic.learning.models import LINK_MODELS
+    from vision_artic.learning.threads import single_blas_thread
     rng = np.random.default_rng(12345)
     sp, sr = NOISE[1]
     for kind in ("rotational", "prismatic"):

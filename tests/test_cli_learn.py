@@ -75,9 +75,9 @@ def test_learn_bad_option(tmp_path, capsys):
     write_tracks(tmp_path / "t.csv", _drawer_tracks())
     code, _, err = _run(["learn", str(tmp_path / "t.csv"), "-o", str(tmp_path / "m.json"),
                          "--sigma-position", "0"], capsys)
-    assert code == 2 and "--sigma-position must be a finite number > 0" in err
+    assert code == 2 and "--sigma-position must be a number > 0" in err
     for opt, value, msg in [("--folds", "1", "--folds must be an integer >= 2"),
-                            ("--likelihood", "exact", "--likelihood must be 'max' or 'mc'"),
+                            ("--likelihood", "exact", "--likelihood must be one of 'max', 'mc'"),
                             ("--max-dof", "4", "--max-dof must be one of 0, 1, 2, 3"),
                             ("--jobs", "0", "--jobs must be")]:
         code, _, err = _run(["learn", str(tmp_path / "t.csv"), "-o", str(tmp_path / "m.json"),
@@ -87,7 +87,7 @@ def test_learn_bad_option(tmp_path, capsys):
 
 
 def test_learn_help_shows_the_config_defaults(capsys):
-    from vision_artic.learning.models.selection import SelectionConfig
+    from vision_artic.core.selection_config import SelectionConfig
 
     assert main(["learn", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())

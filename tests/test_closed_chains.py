@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from vision_artic.core.mechanism import Mechanism
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.geometry import pose_errors, relative
 from vision_artic.learning.learn import candidate_pairs, choose_tree, score_pairs
-from vision_artic.learning.models.selection import SelectionConfig
-from vision_artic.learning.structure import Mechanism, select_structure
+from vision_artic.learning.structure import select_structure
 from vision_artic.parts.fusion import build_parts
 from vision_artic.sim import simulate
 from vision_artic.sim.objects import lazy_tongs, make_object
@@ -199,7 +200,8 @@ def test_mechanism_without_loops_has_the_links_dof(four_bar):
 
 @pytest.fixture(scope="module")
 def four_bar_model():
-    from vision_artic.learning.learn import LearnConfig, learn
+    from vision_artic.core.learn_config import LearnConfig
+    from vision_artic.learning.learn import learn
 
     sim = simulate("four_bar", n_frames=200, seed=1, noise=NOISE)
     _, pt = build_parts(sim.tracks)

@@ -7,12 +7,14 @@ import numpy as np
 import pytest
 
 from vision_artic import sim
+from vision_artic.core.candidates import CandidateResult
+from vision_artic.core.learn_config import LearnConfig
+from vision_artic.core.model import KinematicModel, latent_grid
 from vision_artic.core.part_tracks import PartTracks
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.geometry import pose_errors
 from vision_artic.io.model_file import model_to_dict, read_model, read_model_dict, write_model
-from vision_artic.learning.kinematics import KinematicModel, latent_grid
-from vision_artic.learning.learn import LearnConfig, learn
-from vision_artic.learning.models.selection import CandidateResult, SelectionConfig
+from vision_artic.learning.learn import learn
 
 FAST = LearnConfig(selection=SelectionConfig(repeats=1, max_dof=1))
 
@@ -103,7 +105,7 @@ def test_model_file_round_trip(yard_stick, tmp_path):
 def test_read_model_restores_parametric_links_from_params(yard_stick, tmp_path, monkeypatch):
     """Every parametric link comes back from its ``params``, not refitted: its forward
     poses identical to 1e-12 and its latent values too; no fit runs."""
-    from vision_artic.learning.models.base import LinkModel
+    from vision_artic.core.link_model import LinkModel
 
     _, _, model = yard_stick
     path = tmp_path / "m.json"

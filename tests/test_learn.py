@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 from vision_artic import sim
+from vision_artic.core.learn_config import LearnConfig
 from vision_artic.core.part_tracks import PartTracks
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
-from vision_artic.learning.learn import LearnConfig, learn, learn_tracks
-from vision_artic.learning.models.selection import SelectionConfig
+from vision_artic.learning.learn import learn, learn_tracks
 from vision_artic.report import links_table
 
 

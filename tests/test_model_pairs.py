@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from vision_artic import sim
+from vision_artic.core.learn_config import LearnConfig
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.geometry import make_transforms
 from vision_artic.io.model_file import candidate_to_dict, read_model_dict, write_model
-from vision_artic.learning.learn import LearnConfig, learn_tracks
+from vision_artic.learning.learn import learn_tracks
 from vision_artic.learning.models.prismatic import PrismaticLink
-from vision_artic.learning.models.selection import SelectionConfig
 
 
 @pytest.mark.parametrize("seed", [2, 3, 4])

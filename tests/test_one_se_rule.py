@@ -3,10 +3,10 @@ error of the paired difference of held-out log-likelihoods."""
 
 import numpy as np
 
+from vision_artic.core.candidates import CandidateResult
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.learning.models.selection import (
     ONE_SE_CAP,
-    CandidateResult,
-    SelectionConfig,
     _simplest_within_one_se,
     _within_one_se,
     held_out_log_likelihood,

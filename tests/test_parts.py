@@ -17,13 +17,13 @@ from scipy.spatial.transform import Rotation
 
 from vision_artic import sim
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.grouping_config import GroupingConfig
 from vision_artic.core.tracks import CORNER_COLUMNS, Tracks, empty_tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import invert, make_transforms, marker_corners, pose_errors, relative
 from vision_artic.io.calibration import read_calibration
 from vision_artic.io.tracks import read_tracks
 from vision_artic.parts import (
-    GroupingConfig,
     RigidPartGrouping,
     build_parts,
     fuse_part_poses,

@@ -173,8 +173,8 @@ def test_demo_growth_is_what_the_readme_shows(processed):
     scene, gt, out = processed
     if scene != "table_on_floor":
         pytest.skip("the demo is the table on the floor")
+    from vision_artic.core.learn_config import LearnConfig
     from vision_artic.io.calibration import read_calibration
-    from vision_artic.learning.learn import LearnConfig
     from vision_artic.pipeline import (
         DEFAULT_GROWTH,
         build_learnable_parts,

@@ -16,14 +16,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.geometry import make_transforms
-from vision_artic.learning.models import single_blas_thread
 from vision_artic.learning.models.selection import (
-    SelectionConfig,
     autocorrelation_time,
     paired_standard_error,
     select_model,
 )
+from vision_artic.learning.threads import single_blas_thread
 
 RATE_HZ = 30.0
 

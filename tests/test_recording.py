@@ -18,14 +18,16 @@ from scipy.spatial.transform import Rotation
 
 from vision_artic.cli.main import main
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.candidates import CandidateResult
+from vision_artic.core.learn_config import LearnConfig
+from vision_artic.core.model import KinematicModel, Link, PairResult
 from vision_artic.core.part_tracks import CAMERA_PART, PartTracks
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import make_transforms, to_pq
-from vision_artic.learning.kinematics import KinematicModel, Link, PairResult
-from vision_artic.learning.learn import LearnConfig, learn
+from vision_artic.learning.learn import learn
 from vision_artic.learning.models import LleGpLink, PrismaticLink, RigidLink, RotationalLink
-from vision_artic.learning.models.selection import CandidateResult, SelectionConfig
 from vision_artic.recording.reader import read_recording_summary, read_tracks_from_recording
 from vision_artic.recording.style import FIXED_FRAME_COLOUR
 from vision_artic.recording.tracks import TRAIL_FRAMES

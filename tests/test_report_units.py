@@ -14,18 +14,20 @@ from scipy.spatial.transform import Rotation
 
 from vision_artic import sim
 from vision_artic.cli.main import main
+from vision_artic.core.candidates import CandidateResult
+from vision_artic.core.learn_config import LearnConfig
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.model import KinematicModel, Link
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.geometry import make_transforms
 from vision_artic.io.model_file import write_model
 from vision_artic.io.tracks import write_tracks
 from vision_artic.learning.evaluate import LinkEvaluation, evaluate_tracks
-from vision_artic.learning.kinematics import KinematicModel, Link
-from vision_artic.learning.learn import LearnConfig, learn_tracks
+from vision_artic.learning.learn import learn_tracks
 from vision_artic.learning.models import LINK_MODELS
-from vision_artic.learning.models.base import LinkModel
 from vision_artic.learning.models.lle_gp import LleGpLink
 from vision_artic.learning.models.prismatic import PrismaticLink
 from vision_artic.learning.models.rotational import RotationalLink
-from vision_artic.learning.models.selection import CandidateResult, SelectionConfig
 from vision_artic.report import (
     candidates_text,
     evaluation_table,

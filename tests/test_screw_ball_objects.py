@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from vision_artic import sim
+from vision_artic.core.learn_config import LearnConfig
 from vision_artic.core.part_tracks import PartTracks
-from vision_artic.learning.learn import LearnConfig, learn
-from vision_artic.learning.models.selection import SelectionConfig
+from vision_artic.core.selection_config import SelectionConfig
+from vision_artic.learning.learn import learn
 
 NOISE = (0.001, 0.005)  # metres, radians per marker pose
 

@@ -10,9 +10,9 @@ import pytest
 
 from vision_artic import sim
 from vision_artic.core.part_tracks import PartTracks
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.io.model_file import candidate_to_dict
 from vision_artic.learning.models.selection import (
-    SelectionConfig,
     candidate_specs,
     complexity_penalty,
     cross_validate,
@@ -133,17 +133,17 @@ def test_pruning_is_exact_and_recorded():
     (dict(sigma_position=0.0), "sigma_position must be"),
     (dict(sigma_orientation=-1.0), "sigma_orientation must be"),
     (dict(sigma_position=math.nan), "sigma_position must be"),
-    (dict(outlier_ratio=1.0), r"outlier_ratio must be in \[0, 1\)"),
+    (dict(outlier_ratio=1.0), r"SelectionConfig.outlier_ratio must be a number in \[0, 1\)"),
     (dict(outlier_ratio=-0.1), "outlier_ratio must be"),
     (dict(folds=1), "folds must be an integer >= 2"),
     (dict(repeats=0), "repeats must be an integer >= 1"),
-    (dict(likelihood="mean"), "likelihood must be 'max' or 'mc'"),
+    (dict(likelihood="mean"), "likelihood must be one of 'max', 'mc'"),
     (dict(n_mc=0), "n_mc must be"),
     (dict(max_dof=-1), "max_dof must be"),
     (dict(max_gp_samples=0), "max_gp_samples must be"),
     (dict(cv_gp_restarts=-1), "cv_gp_restarts must be"),
-    (dict(candidates=("rigid", "screw")), "unknown candidate model 'screw'"),
-    (dict(candidates=()), "candidates must name"),
+    (dict(candidates=("rigid", "screw")), "candidates names an unknown model 'screw'"),
+    (dict(candidates=()), "candidates must be a non-empty list"),
     (dict(family_dofs={"lle_gp": (1, 4)}), "family_dofs of lle_gp must be of"),
     (dict(family_dofs={"screw": (1,)}), "family_dofs names an unknown model 'screw'"),
 ])

@@ -13,13 +13,14 @@ import pytest
 
 from vision_artic import sim
 from vision_artic.cli.main import main
+from vision_artic.core.learn_config import LearnConfig
 from vision_artic.core.part_tracks import CAMERA_PART, PartTracks
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.errors import VisionArticError
 from vision_artic.io.model_file import read_model, read_model_dict, write_model
 from vision_artic.io.tracks import read_tracks, write_tracks
 from vision_artic.learning.evaluate import evaluate_tracks
-from vision_artic.learning.learn import LearnConfig, learn
-from vision_artic.learning.models.selection import SelectionConfig
+from vision_artic.learning.learn import learn
 
 FAST = LearnConfig(selection=SelectionConfig(repeats=1, max_dof=1), progress=False)
 DOOR = 1  # the microwave's door marker (0 is on the body)

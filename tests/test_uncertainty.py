@@ -10,10 +10,10 @@ import pytest
 from scipy.stats import chi2
 
 from tests.models.model_classes import MODEL_CLASSES, add_noise, make_hinge
+from vision_artic.core.candidates import CandidateResult
+from vision_artic.core.learn_config import UncertaintyConfig
 from vision_artic.errors import VisionArticError
-from vision_artic.learning.models.selection import CandidateResult
 from vision_artic.learning.uncertainty import (
-    UncertaintyConfig,
     axis_deviation_deg,
     block_indices,
     block_length,
@@ -134,8 +134,9 @@ def test_format_names_each_error_bar():
 
 
 def test_model_file_keeps_error_bars_and_rejects_bad_ones(tmp_path):
+    from vision_artic.core.learn_config import LearnConfig
     from vision_artic.io.model_file import read_model, validate_model_dict, write_model
-    from vision_artic.learning.learn import LearnConfig, learn_tracks
+    from vision_artic.learning.learn import learn_tracks
     from vision_artic.sim import simulate
 
     sim = simulate("microwave", n_frames=120, seed=2, noise=(0.003, 0.02))
@@ -158,8 +159,9 @@ def test_model_file_keeps_error_bars_and_rejects_bad_ones(tmp_path):
 
 
 def test_evaluate_tells_a_tilted_hinge_from_noise():
+    from vision_artic.core.learn_config import LearnConfig
     from vision_artic.learning.evaluate import evaluate_tracks
-    from vision_artic.learning.learn import LearnConfig, learn_tracks
+    from vision_artic.learning.learn import learn_tracks
     from vision_artic.sim import make_object, simulate
 
     cfg = LearnConfig(n_jobs=1)
@@ -186,7 +188,8 @@ def test_evaluate_tells_a_tilted_hinge_from_noise():
 
 
 def test_recording_draws_a_cone_of_the_axis_bar_and_a_hinge_region():
-    from vision_artic.learning.learn import LearnConfig, learn_tracks
+    from vision_artic.core.learn_config import LearnConfig
+    from vision_artic.learning.learn import learn_tracks
     from vision_artic.recording.uncertainty import cone_strips, uncertainty_drawings
     from vision_artic.sim import simulate
 
@@ -205,8 +208,9 @@ def test_recording_draws_a_cone_of_the_axis_bar_and_a_hinge_region():
 
 
 def test_error_bars_in_workers_are_the_serial_ones():
-    from vision_artic.learning.learn import annotate_links, learn_tracks, LearnConfig  # noqa: I001
-    from vision_artic.learning.uncertainty import UncertaintyConfig as U
+    from vision_artic.core.learn_config import LearnConfig  #noqa: I001
+    from vision_artic.core.learn_config import UncertaintyConfig as U
+    from vision_artic.learning.learn import annotate_links, learn_tracks
     from vision_artic.sim import simulate
 
     cfg = LearnConfig(n_jobs=1)

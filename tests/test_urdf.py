@@ -19,15 +19,16 @@ from scipy.spatial.transform import Rotation
 
 from vision_artic import sim
 from vision_artic.cli.main import main
+from vision_artic.core.learn_config import LearnConfig
 from vision_artic.core.part_tracks import PartTracks
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.export.urdf_model import urdf_joint_values, urdf_model
 from vision_artic.geometry import pose_errors, rot_about
 from vision_artic.io.model_file import read_model, write_model
 from vision_artic.io.tracks import write_tracks
 from vision_artic.io.urdf import urdf_xml, write_urdf
-from vision_artic.learning.learn import LearnConfig, learn
+from vision_artic.learning.learn import learn
 from vision_artic.learning.models.rigid import RigidLink
-from vision_artic.learning.models.selection import SelectionConfig
 
 MAX_POSITION_ERROR_M = 1e-4  # 0.1 mm
 MAX_ORIENTATION_ERROR = np.radians(0.01)
@@ -250,7 +251,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys):
 
 
 def _one_link_model(link_model, T):
-    from vision_artic.learning.kinematics import KinematicModel, Link
+    from vision_artic.core.model import KinematicModel, Link
 
     link = Link(parent="p0", child="p1", model=link_model, cost=float("nan"), error={},
                 candidates=[], n=len(T), fit_poses=T)

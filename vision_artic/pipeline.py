@@ -18,12 +18,14 @@ import numpy as np
 
 from vision_artic.checks import distance_problem, marker_size_problem, moving_camera_problem
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.grouping_config import GroupingConfig
+from vision_artic.core.learn_config import LearnConfig
+from vision_artic.core.model import KinematicModel
 from vision_artic.core.part_tracks import PartTracks
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
-from vision_artic.learning.kinematics import KinematicModel
-from vision_artic.learning.learn import LearnConfig, learn
-from vision_artic.parts import GroupingConfig, RigidPartGrouping, build_parts
+from vision_artic.learning.learn import learn
+from vision_artic.parts import RigidPartGrouping, build_parts
 from vision_artic.tracking.config import TrackConfig
 
 log = logging.getLogger(__name__)

@@ -24,11 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vision_artic.core.candidates import CandidateResult
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.model import KinematicModel, Link, latent_grid
 from vision_artic.learning.evaluate import LinkEvaluation
-from vision_artic.learning.kinematics import KinematicModel, Link, latent_grid
 from vision_artic.learning.models import LINK_MODELS
-from vision_artic.learning.models.base import LinkModel
-from vision_artic.learning.models.selection import CandidateResult
 
 #: Millimetres per metre and degrees per radian.
 MM_PER_M = 1e3

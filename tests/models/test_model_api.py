@@ -192,7 +192,7 @@ def test_family_hooks(cls, kw, poses):
     """The hooks every family answers: restored from its params (forward poses identical
     to 1e-12), its URDF joints reproduce its poses, its drawing and colour, its simulator
     joint (identity at q = 0), its candidate dimensions."""
-    from vision_artic.learning.models.selection import SelectionConfig
+    from vision_artic.core.selection_config import SelectionConfig
 
     m = _model(cls, kw).fit(poses)
     d = m.n_dof

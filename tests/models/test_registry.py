@@ -12,16 +12,12 @@ from scipy.spatial.transform import Rotation
 
 from tests.models.model_classes import add_noise
 from tests.models.test_model_api import CONTRACT_CHECKS
+from vision_artic.core.json_values import is_number
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import check_transforms, make_transforms
 from vision_artic.learning.models import LINK_MODELS, LinkModel, register_link_model
-from vision_artic.learning.models.base import is_number
-from vision_artic.learning.models.selection import (
-    SelectionConfig,
-    candidate_specs,
-    make_model,
-    select_model,
-)
+from vision_artic.learning.models.selection import candidate_specs, make_model, select_model
 
 
 def _screw(q: np.ndarray, pitch: float) -> np.ndarray:
@@ -131,7 +127,7 @@ def test_unregistered_again_it_is_gone():
     assert "toy_screw" not in LINK_MODELS
     assert "toy_screw" not in SelectionConfig().candidates
     assert all(t != "toy_screw" for t, _ in candidate_specs(SelectionConfig()))
-    with pytest.raises(VisionArticError, match="unknown candidate model 'toy_screw'"):
+    with pytest.raises(VisionArticError, match="candidates names an unknown model 'toy_screw'"):
         SelectionConfig(candidates=("rigid", "toy_screw")).validate()
 
 

@@ -10,11 +10,12 @@ import yourdfpy
 from scipy.spatial.transform import Rotation
 
 from tests.models.model_classes import add_noise, make_hinge
+from vision_artic.core.model import KinematicModel, Link
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.export.urdf_model import urdf_model
 from vision_artic.geometry import make_transforms, pose_errors
 from vision_artic.io.urdf import write_urdf
-from vision_artic.learning.kinematics import KinematicModel, Link
-from vision_artic.learning.models.selection import SelectionConfig, select_model
+from vision_artic.learning.models.selection import select_model
 from vision_artic.learning.models.spherical import SphericalLink
 
 CENTER = np.array([0.1, -0.05, 0.3])

@@ -9,8 +9,8 @@ import os
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
+from vision_artic.core.model import KinematicModel
 from vision_artic.io.atomic import write_text_atomic
-from vision_artic.learning.kinematics import KinematicModel
 
 #: The columns of summary.csv, in order.
 COLUMNS = ("video", "status", "parts", "links", "types", "dof", "frames", "seconds", "error")

@@ -8,10 +8,11 @@ import logging
 from typing import TYPE_CHECKING
 
 from vision_artic.cli.convert import add_source_options, read_sources_from_args
+from vision_artic.core.params import ParameterError
 from vision_artic.errors import VisionArticError
 
 if TYPE_CHECKING:
-    from vision_artic.learning.learn import LearnConfig
+    from vision_artic.core.learn_config import LearnConfig
 
 #: The option of each LearnConfig / SelectionConfig field the command line sets.
 OPTION_OF = {"sigma_position": "--sigma-position", "sigma_orientation": "--sigma-orientation",
@@ -26,13 +27,13 @@ SELECTION_FIELDS = ("sigma_position", "sigma_orientation", "outlier_ratio", "lik
 
 class LearnHelpFormatter(argparse.HelpFormatter):
     """Help that ends each selection option with its default, read from
-    :class:`~vision_artic.learning.models.selection.SelectionConfig` only when help is
+    :class:`~vision_artic.core.selection_config.SelectionConfig` only when help is
     shown (the learner's modules take a second to import; the parser must not)."""
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = super()._get_help_string(action)
         if action.dest in SELECTION_FIELDS:
-            from vision_artic.learning.learn import LearnConfig
+            from vision_artic.core.learn_config import LearnConfig
 
             text = f"{text} (default {getattr(LearnConfig().selection, action.dest)})"
         return text
@@ -114,9 +115,9 @@ def add_learn_options(p: argparse.ArgumentParser) -> None:
 def learn_config_from_args(args: argparse.Namespace) -> LearnConfig:
     """LearnConfig from the options of :func:`add_learn_options`, validated (errors
     name the option)."""
-    from vision_artic.learning.learn import LearnConfig
+    from vision_artic.core.learn_config import LearnConfig
+    from vision_artic.core.selection_config import SelectionConfig
     from vision_artic.learning.models import LINK_MODELS
-    from vision_artic.learning.models.selection import SelectionConfig
 
     given = {f: getattr(args, f) for f in SELECTION_FIELDS if getattr(args, f) is not None}
     if args.position_only:
@@ -133,11 +134,11 @@ def learn_config_from_args(args: argparse.Namespace) -> LearnConfig:
         config.uncertainty.n_boot = args.uncertainty_boot
     try:
         config.validate()
-    except VisionArticError as exc:
-        name, _, rest = str(exc).partition(" ")
+    except ParameterError as exc:
+        name = "uncertainty_boot" if exc.owner == "UncertaintyConfig" else exc.field
         if name not in OPTION_OF:
             raise
-        raise VisionArticError(f"{OPTION_OF[name]} {rest}") from None
+        raise VisionArticError(f"{OPTION_OF[name]} {exc.requirement}") from None
     return config
 
 

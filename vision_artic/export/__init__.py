@@ -1,4 +1,4 @@
-"""URDF export: a :class:`~vision_artic.learning.kinematics.KinematicModel` as URDF joints.
+"""URDF export: a :class:`~vision_artic.core.model.KinematicModel` as URDF joints.
 
 :mod:`vision_artic.export.urdf_model` turns the model's tree into URDF links and joints
 (``urdf_model``), :mod:`vision_artic.export.approximate` chooses the joint of a link URDF

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.model import Link
 from vision_artic.export.planar import PlanarJoint
-from vision_artic.learning.kinematics import Link
 from vision_artic.learning.models import LINK_MODELS
-from vision_artic.learning.models.base import LinkModel
 
 #: A candidate explains a link when its errors are at most this many times the link's own.
 EXPLAINS_FACTOR = 2.0

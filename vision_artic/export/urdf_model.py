@@ -6,7 +6,7 @@
   (for a part on a revolute joint), padded by :data:`BOX_PAD_M`, at least
   :data:`MIN_BOX_M` (a marker-sized square in the marker plane).
 - Joints ``<parent>__<child>``: each family writes its own
-  (:meth:`~vision_artic.learning.models.base.LinkModel.urdf_joints`): rigid ->
+  (:meth:`~vision_artic.core.link_model.LinkModel.urdf_joints`): rigid ->
   ``fixed``, prismatic -> ``prismatic``, rotational -> ``revolute``, helical -> a
   revolute and a prismatic joint coupled by ``<mimic>``, spherical -> three revolute
   joints through the centre; a link whose family writes none (LLE/GP) becomes the joint
@@ -32,13 +32,12 @@ import dataclasses
 import logging
 from collections import defaultdict
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from vision_artic.core.urdf_joint import UrdfJoint
+from vision_artic.core.model import KinematicModel, Link
+from vision_artic.core.urdf_types import UrdfJoint, UrdfLink, UrdfModel
 from vision_artic.export.approximate import approximate_link
-from vision_artic.learning.kinematics import KinematicModel, Link
 
 log = logging.getLogger(__name__)
 
@@ -46,36 +45,6 @@ log = logging.getLogger(__name__)
 MIN_BOX_M = np.array([0.05, 0.05, 0.02])
 #: Padding of a part's box around its points, metres.
 BOX_PAD_M = 0.01
-
-
-@dataclass(frozen=True)
-class UrdfLink:
-    """One URDF link.
-
-    Attributes
-    ----------
-    name : str
-        A part id, or ``<child>_hinge`` for a revolute joint's frame link.
-    box_center, box_size : ndarray of shape (3,) or None
-        The visual box, axis-aligned in the link frame (metres); None for a frame link
-        (no visual, no inertia).
-    """
-
-    name: str
-    box_center: np.ndarray | None = None
-    box_size: np.ndarray | None = None
-
-
-@dataclass
-class UrdfModel:
-    """Links and joints of one URDF robot, parents before children; ``notes``: every
-    approximation or omission, one line each (each also logged as a warning)."""
-
-    name: str
-    links: list[UrdfLink]
-    joints: list[UrdfJoint]
-    notes: list[str] = field(default_factory=list)
-    source: str = ""
 
 
 def urdf_model(model: KinematicModel, name: str) -> UrdfModel:

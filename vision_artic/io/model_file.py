@@ -4,7 +4,7 @@
 Besides the contract's keys each link carries the project's own: ``n`` (common frames),
 ``sigma_position``, ``sigma_orientation``, ``outlier_ratio``, ``position_only``,
 ``likelihood``, ``samples`` (``q``: the latent values of
-:func:`vision_artic.learning.kinematics.latent_grid` over the range, 25 for 1-DOF, a
+:func:`vision_artic.core.model.latent_grid` over the range, 25 for 1-DOF, a
 7 x 7 grid for 2-DOF; ``poses``: their ``parent_T_child`` as [tx, ty, tz, qx, qy, qz,
 qw]), ``fit`` (``poses``: the observations the final model was fitted on: :func:`read_model`
 restores the parametric models from ``params`` and refits the non-parametric ones on
@@ -38,13 +38,15 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 
+from vision_artic.core.candidates import CandidateResult
+from vision_artic.core.families import families
+from vision_artic.core.json_values import is_number, is_vector
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.model import KinematicModel, Link, PairResult
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import from_pq, to_pq
 from vision_artic.io.atomic import read_text, write_text_atomic
-from vision_artic.learning.kinematics import KinematicModel, Link, PairResult
-from vision_artic.learning.models import LINK_MODELS
-from vision_artic.learning.models.base import LinkModel, is_number, is_vector
-from vision_artic.learning.models.selection import CandidateResult, SelectionConfig
 
 MODEL_FORMAT = "vision-artic/model"
 MODEL_VERSION = 1
@@ -122,7 +124,7 @@ def link_to_dict(link: Link) -> dict:
 def uncertainty_keys(link: Link) -> dict:
     """The link's ``uncertainty`` (when computed), ``margin_se`` and ``close_call`` (when
     there was a runner-up), JSON-ready."""
-    from vision_artic.learning.uncertainty import is_close_call
+    from vision_artic.core.candidates import is_close_call
     out: dict = {}
     if link.uncertainty:
         out["uncertainty"] = _jsonable(link.uncertainty)
@@ -243,7 +245,7 @@ def _link_from_dict(ld: Mapping, i: int, seed: int, source: str) -> Link:
                           sigma_orientation=ld.get("sigma_orientation", 0.05),
                           outlier_ratio=ld.get("outlier_ratio", 0.05),
                           position_only=bool(ld.get("position_only", False)), seed=seed)
-    cls = LINK_MODELS[ld["type"]]
+    cls = families()[ld["type"]]
     model = cls.from_config(int(ld["dof"]), cfg)
     if "hyper_params" in ld:
         model.set_params(**{k: tuple(v) if isinstance(v, list) else v
@@ -302,7 +304,7 @@ def _number(x: object) -> float:
 def validate_model_dict(d: object, source: str = "<model>") -> None:
     """Check a MODEL.json dict against the contract; VisionArticError naming the problem.
 
-    Link types are those of :data:`vision_artic.learning.models.LINK_MODELS`; each
+    Link types are those of :data:`vision_artic.core.families.LINK_MODELS`; each
     family checks its ``dof`` (``cls.dofs``) and ``params`` (``cls.validate_params``).
     The links without ``"loop": true`` must form a spanning tree pointing away from the
     root; loop links join two parts by a pair no other link joins, and need ``dof``.
@@ -363,9 +365,9 @@ def validate_model_dict(d: object, source: str = "<model>") -> None:
                 raise bad(f"{where}: missing key {key!r}")
         if lk["parent"] not in ids or lk["child"] not in ids:
             raise bad(f"{where}: parent/child {lk['parent']!r}/{lk['child']!r} not in parts")
-        cls = LINK_MODELS.get(lk["type"])
+        cls = families().get(lk["type"])
         if cls is None:
-            raise bad(f"{where}: unknown type {lk['type']!r} (one of {', '.join(LINK_MODELS)})")
+            raise bad(f"{where}: unknown type {lk['type']!r} (one of {', '.join(families())})")
         dof = lk["dof"]
         if not isinstance(dof, int) or isinstance(dof, bool) or dof < 0:
             raise bad(f"{where}: 'dof' must be a non-negative int")

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+from vision_artic.core.families import families
 from vision_artic.errors import VisionArticError
 
 #: Link types this file may name: the contract's, whatever families are installed.
@@ -231,9 +232,8 @@ class _Checker:
         validate_model_dict's."""
         hp = self.mapping(hp, w)
         self.finite_tree(hp, w)
-        from vision_artic.learning.models import LINK_MODELS
 
-        cls = LINK_MODELS.get(kind)
+        cls = families().get(kind)
         if cls is None:
             return
         defaults = cls().get_params(deep=False)
@@ -293,9 +293,8 @@ class _Checker:
 
 def _has_family(kind: str) -> bool:
     """The link family ``kind`` is installed (its ``validate_params`` checks its params)."""
-    from vision_artic.learning.models import LINK_MODELS
 
-    return kind in LINK_MODELS
+    return kind in families()
 
 
 def _kind(x: object) -> str:

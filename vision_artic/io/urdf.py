@@ -22,8 +22,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vision_artic import __version__
+from vision_artic.core.urdf_types import UrdfJoint, UrdfLink, UrdfModel
 from vision_artic.errors import VisionArticError
-from vision_artic.export.urdf_model import UrdfJoint, UrdfLink, UrdfModel
 from vision_artic.io.atomic import write_text_atomic
 
 #: Density of the placeholder inertia, kg/m^3 (wood).

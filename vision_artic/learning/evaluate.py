@@ -17,11 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vision_artic.core.model import KinematicModel
 from vision_artic.core.part_tracks import PartTracks
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import pose_errors
-from vision_artic.learning.kinematics import KinematicModel
 from vision_artic.learning.uncertainty import error_bar_check
 
 

@@ -9,7 +9,7 @@ Three steps:
 2. :func:`choose_tree`: the pairs form a graph weighted by the best model's cost (plus
    the Occam term of Eq. 2); its minimum spanning tree rooted at ``p0`` (at ``camera``
    for a static camera, see :meth:`PartTracks.with_static_camera`) is the kinematic
-   structure (:mod:`vision_artic.learning.kinematics`).
+   structure (:mod:`vision_artic.core.model`).
 3. :func:`vision_artic.learning.structure.select_structure` (``structure="graph"``,
    the default): from that tree, loop-closing links are added, links removed or
    replaced while the whole graph's cost (every part's pose predicted from the
@@ -29,29 +29,21 @@ import multiprocessing as mp
 import os
 import sys
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import dataclass, field
-from numbers import Integral
 
 import networkx as nx
 import numpy as np
 from tqdm import tqdm
 
+from vision_artic.core.candidates import CandidateResult, SelectionResult
+from vision_artic.core.learn_config import LearnConfig, UncertaintyConfig
+from vision_artic.core.model import KinematicModel, Link, PairResult
 from vision_artic.core.part_tracks import CAMERA_PART, PartTracks
+from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.learning.forking import fork_workers
-from vision_artic.learning.kinematics import (
-    KinematicModel,
-    Link,
-    PairResult,
-    build_graph,
-    spanning_tree,
-)
-from vision_artic.learning.models import single_blas_thread
+from vision_artic.learning.graph import build_graph, spanning_tree
 from vision_artic.learning.models.selection import (
-    CandidateResult,
-    SelectionConfig,
-    SelectionResult,
     cross_validate,
     finish_selection,
     fit_final,
@@ -59,74 +51,10 @@ from vision_artic.learning.models.selection import (
     select_model,
 )
 from vision_artic.learning.structure import select_structure
-from vision_artic.learning.uncertainty import (
-    UncertaintyConfig,
-    annotate_link,
-    link_uncertainty,
-)
+from vision_artic.learning.threads import single_blas_thread
+from vision_artic.learning.uncertainty import annotate_link, link_uncertainty
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass
-class LearnConfig:
-    """Settings of :func:`learn`.
-
-    Attributes
-    ----------
-    selection : SelectionConfig
-        The per-pair model selection (likelihood, cross-validation, candidates).
-    min_common_frames : int
-        Fewest frames two parts must share to be a candidate pair; 0 (default) means
-        ``max(4, 2 * folds)`` (each training fold then holds at least 2 observations).
-    n_jobs : int or None
-        Processes for the pairs (forked on Linux, else joblib's loky; -1 = every CPU;
-        each worker's BLAS on one thread); 1 runs them in this process; None (default)
-        picks :func:`auto_n_jobs`. Also the loop search's forked workers
-        (:func:`vision_artic.learning.structure.select_structure`; None: min(2, CPUs)).
-    progress : bool or None
-        Show a tqdm bar over pairs on stderr; None: only when stderr is a terminal.
-    structure : {"graph", "tree"}
-        ``"graph"`` (default): the whole-graph search that finds closed chains
-        (:func:`vision_artic.learning.structure.select_structure`); ``"tree"``: the
-        minimum spanning tree alone.
-    uncertainty : UncertaintyConfig
-        The links' error bars (:mod:`vision_artic.learning.uncertainty`; ``n_boot=0``:
-        none).
-    """
-
-    selection: SelectionConfig = field(default_factory=SelectionConfig)
-    min_common_frames: int = 0
-    n_jobs: int | None = None
-    progress: bool | None = None
-    structure: str = "graph"
-    uncertainty: UncertaintyConfig = field(default_factory=UncertaintyConfig)
-
-    def validate(self) -> None:
-        """Check every setting; VisionArticError with one line naming the first bad one."""
-        self.selection.validate()
-        if not (isinstance(self.min_common_frames, Integral)
-                and not isinstance(self.min_common_frames, bool) and self.min_common_frames >= 0):
-            raise VisionArticError(
-                f"min_common_frames must be an integer >= 0, got {self.min_common_frames!r}")
-        if self.n_jobs is not None and not (isinstance(self.n_jobs, Integral)
-                                            and not isinstance(self.n_jobs, bool)
-                                            and self.n_jobs != 0):
-            raise VisionArticError(
-                f"n_jobs must be None or a non-zero integer (joblib's: -1 = every CPU), "
-                f"got {self.n_jobs!r}")
-        if self.structure not in ("graph", "tree"):
-            raise VisionArticError(
-                f"structure must be 'graph' or 'tree', got {self.structure!r}")
-        n_boot = self.uncertainty.n_boot
-        if not (isinstance(n_boot, Integral) and not isinstance(n_boot, bool) and n_boot >= 0
-                and n_boot != 1):
-            raise VisionArticError(f"uncertainty_boot must be 0 (off) or an integer >= 2, "
-                                   f"got {n_boot!r}")
-
-    def needed_frames(self) -> int:
-        """The effective ``min_common_frames``."""
-        return self.min_common_frames or max(4, 2 * self.selection.folds)
 
 
 #: ``n_jobs=None`` runs pairs in parallel from this many pairs and this many relative
@@ -372,7 +300,7 @@ def choose_tree(ids: list[str], results: dict[tuple[str, str], SelectionResult],
     twice as long), the one whose latent action needs the smaller range wins, as it
     does with the Monte Carlo likelihood. The model chosen per pair is unchanged.
 
-    Returns the graph (see :func:`vision_artic.learning.kinematics.build_graph`) and the
+    Returns the graph (see :func:`vision_artic.learning.graph.build_graph`) and the
     tree's (parent, child) pairs breadth-first from the root. VisionArticError when the
     parts are not connected (for two parts: no model could be fitted between them).
     """

@@ -40,7 +40,6 @@ import logging
 import math
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -49,46 +48,22 @@ from scipy.stats import chi2
 from scipy.stats import f as f_dist
 from sklearn.base import clone
 
+from vision_artic.core.candidates import is_close_call
+from vision_artic.core.learn_config import UncertaintyConfig
+from vision_artic.core.link_model import LinkModel
 from vision_artic.geometry import perpendicular_basis
 
 if TYPE_CHECKING:
-    from vision_artic.learning.models.base import LinkModel
-    from vision_artic.learning.models.selection import CandidateResult
+    from vision_artic.core.candidates import CandidateResult
 
 logger = logging.getLogger(__name__)
 
-#: Bootstrap replicates of a learn by default (``--uncertainty-boot``; 0: none).
-DEFAULT_N_BOOT = 12
 #: Confidence levels reported, as key suffixes.
 LEVELS = {"95": 0.95, "68": 0.68}
-#: A margin below this many standard errors is a close call between two types.
-CLOSE_CALL_SE = 2.0
 #: Largest margin stored (a difference with no measurable spread).
 MAX_MARGIN_SE = 999.0
 #: Monte Carlo draws of :func:`region_radius`.
 _RADIUS_DRAWS = 4000
-
-
-@dataclass
-class UncertaintyConfig:
-    """Settings of the parameter uncertainty.
-
-    Attributes
-    ----------
-    n_boot : int
-        Bootstrap replicates per link (0: no uncertainty computed).
-    seed : int
-        Seed of the resampling.
-    max_blocks : int or None
-        Cut the fit poses into at most this many blocks (longer blocks than twice the
-        autocorrelation time where that gives more), so that tracker errors drifting
-        slowly over the motion vary between half-samples; None: the autocorrelation
-        time alone.
-    """
-
-    n_boot: int = DEFAULT_N_BOOT
-    seed: int = 0
-    max_blocks: int | None = None
 
 
 # ---- deviations, for the families' hooks ----------------------------------------------
@@ -292,7 +267,10 @@ def link_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
     if config.n_boot <= 0:
         return None
     try:
-        out = model.uncertainty(parent_T_child, config)
+        if type(model).uncertainty is LinkModel.uncertainty:
+            out = bootstrap_uncertainty(model, parent_T_child, config)
+        else:
+            out = model.uncertainty(parent_T_child, config)
     except Exception as exc:  # an error bar that cannot be computed is left out
         logger.info("no uncertainty for %s: %s", model.type_name, exc)
         return None
@@ -342,11 +320,6 @@ def structure_margin(candidates: Sequence[CandidateResult], chosen: CandidateRes
     if not (math.isfinite(se) and se > 0):
         return (MAX_MARGIN_SE if diff > 0 else -MAX_MARGIN_SE), other
     return float(np.clip(diff / se, -MAX_MARGIN_SE, MAX_MARGIN_SE)), other
-
-
-def is_close_call(margin_se: float | None) -> bool:
-    """A margin under :data:`CLOSE_CALL_SE` standard errors (False when unknown)."""
-    return margin_se is not None and margin_se < CLOSE_CALL_SE
 
 
 def annotate_link(link: object, config: UncertaintyConfig | None = None) -> None:
@@ -439,7 +412,7 @@ _WORDS = (("axis_deg", "axis", "°"), ("center_mm", "hinge", " mm"),
 def format_uncertainty(link: object) -> str:
     """One line of a link's 95% error bars and type margin, e.g. ``axis ±0.4°, hinge
     ±3 mm, type margin 5.2 SE``; "" when it has neither. ``link``: a
-    :class:`~vision_artic.learning.kinematics.Link` (``uncertainty``, ``margin_se``)."""
+    :class:`~vision_artic.core.model.Link` (``uncertainty``, ``margin_se``)."""
     unc = getattr(link, "uncertainty", None) or {}
     parts = []
     for key, word, unit in _WORDS:

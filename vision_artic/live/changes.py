@@ -7,7 +7,7 @@ their two parts.
 
 from __future__ import annotations
 
-from vision_artic.learning.kinematics import KinematicModel
+from vision_artic.core.model import KinematicModel
 
 Part = tuple[int, ...]
 

@@ -20,8 +20,9 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from vision_artic.learning.kinematics import KinematicModel, Link
-from vision_artic.learning.uncertainty import format_uncertainty, is_close_call
+from vision_artic.core.candidates import is_close_call
+from vision_artic.core.model import KinematicModel, Link
+from vision_artic.learning.uncertainty import format_uncertainty
 
 #: Default target of the axis (and of a rigid link's orientation), degrees (95%).
 DEFAULT_TARGET_AXIS_DEG = 1.5

@@ -28,15 +28,15 @@ from pathlib import Path
 import numpy as np
 
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.grouping_config import GroupingConfig
+from vision_artic.core.learn_config import LearnConfig
+from vision_artic.core.model import KinematicModel
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
-from vision_artic.learning.kinematics import KinematicModel
-from vision_artic.learning.learn import LearnConfig
 from vision_artic.live.changes import model_changes
 from vision_artic.live.guidance import LinkVerdict, Targets, all_confident, assess
 from vision_artic.live.learner import BackgroundLearner, LearnJob, parts_from_tracks
 from vision_artic.live.source import STALL_TIMEOUT_S, LiveSource, SourceLost
-from vision_artic.parts import GroupingConfig
 from vision_artic.pipeline import video_grouping_config
 from vision_artic.progress import frame_bar
 from vision_artic.recording.live import check_viewer

@@ -6,8 +6,8 @@
 """
 
 from vision_artic.parts.fusion import build_parts, fuse_part_poses
-from vision_artic.parts.grouping import GroupingConfig, RigidPartGrouping, group_markers
+from vision_artic.parts.grouping import RigidPartGrouping, group_markers
 from vision_artic.parts.rigidity import MarkerNoise, PairTest, SpreadTest
 
-__all__ = ["GroupingConfig", "MarkerNoise", "PairTest", "RigidPartGrouping", "SpreadTest",
+__all__ = ["MarkerNoise", "PairTest", "RigidPartGrouping", "SpreadTest",
            "build_parts", "fuse_part_poses", "group_markers"]

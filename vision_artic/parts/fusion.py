@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.grouping_config import GroupingConfig
 from vision_artic.core.part_tracks import PartTracks
 from vision_artic.core.tracks import CORNER_COLUMNS, Tracks
 from vision_artic.errors import VisionArticError
@@ -30,7 +31,7 @@ from vision_artic.geometry import (
     marker_corners,
     transform_points,
 )
-from vision_artic.parts.grouping import GroupingConfig, RigidPartGrouping, group_markers
+from vision_artic.parts.grouping import RigidPartGrouping, group_markers
 from vision_artic.parts.rigidity import MarkerNoise
 from vision_artic.tracking.poses import estimate_pose, smooth_track
 

@@ -28,81 +28,19 @@ through known rigid ones.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
 
+from vision_artic.core.grouping_config import GroupingConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import invert
 from vision_artic.parts.rigidity import PairTest, marker_noise, pair_test
 
-__all__ = ["GroupingConfig", "RigidPartGrouping", "group_markers"]
+__all__ = ["RigidPartGrouping", "group_markers"]
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class GroupingConfig:
-    """Settings of the rigidity test (the method: ``vision_artic.parts.rigidity``).
-
-    Parameters
-    ----------
-    min_common_frames : int, default=10
-        Pairs seen together in fewer frames are "unknown" (not merged on their own).
-    level : float, default=0.999
-        Confidence level of the spread tests: a truly rigid pair fails each of them with
-        probability about ``1 - level``.
-    outlier_level : float, default=0.999
-        Chi-square level beyond which a single frame's relative pose is an outlier.
-    max_outlier_fraction : float, default=0.2
-        Largest fraction of outlier frames (flips, mis-detections) a rigid pair may have;
-        about the sum of the two markers' own outlier rates.
-    max_outlier_run : int, default=5
-        Longest run of consecutive (common) outlier frames a rigid pair may have: flips
-        come in isolated frames or short bursts, a real relative motion in long runs.
-    n_blocks : int, default=12
-        Number of blocks of consecutive inlier frames averaged in the slow-motion test;
-        0 disables that test.
-    max_gap_frames : int, default=3
-        Largest frame gap between the samples of a second difference (noise estimate).
-    resolution_m : float, default=2e-4
-        Relative translation (metres, std) below which no motion is claimed; added as
-        variance to the measured noise.
-    resolution_rad : float, default=1e-3
-        The same for the relative rotation (radians, about 0.06 degrees).
-    """
-
-    min_common_frames: int = 10
-    level: float = 0.999
-    outlier_level: float = 0.999
-    max_outlier_fraction: float = 0.2
-    max_outlier_run: int = 5
-    n_blocks: int = 12
-    max_gap_frames: int = 3
-    resolution_m: float = 2e-4
-    resolution_rad: float = 1e-3
-
-    def validate(self) -> None:
-        """Raise VisionArticError for out-of-range settings."""
-        if int(self.min_common_frames) < 3:
-            raise VisionArticError(
-                f"GroupingConfig.min_common_frames must be >= 3, got {self.min_common_frames}")
-        for name in ("level", "outlier_level"):
-            v = getattr(self, name)
-            if not 0.5 < v < 1.0:
-                raise VisionArticError(f"GroupingConfig.{name} must be in (0.5, 1), got {v}")
-        if not 0.0 <= self.max_outlier_fraction < 0.5:
-            raise VisionArticError("GroupingConfig.max_outlier_fraction must be in [0, 0.5), "
-                                   f"got {self.max_outlier_fraction}")
-        if int(self.n_blocks) < 0 or int(self.max_gap_frames) < 1 \
-                or int(self.max_outlier_run) < 0:
-            raise VisionArticError("GroupingConfig.n_blocks and max_outlier_run must be >= 0 "
-                                   "and max_gap_frames >= 1")
-        if self.resolution_m < 0 or self.resolution_rad < 0:
-            raise VisionArticError("GroupingConfig.resolution_m and resolution_rad must be >= 0")
-
 
 
 class RigidPartGrouping:

@@ -65,7 +65,7 @@ from scipy.stats import chi2, f
 from vision_artic.geometry import make_transforms, relative
 
 if TYPE_CHECKING:
-    from vision_artic.parts.grouping import GroupingConfig
+    from vision_artic.core.grouping_config import GroupingConfig
 
 __all__ = ["MarkerNoise", "PairTest", "SpreadTest", "marker_noise", "pair_test"]
 

@@ -20,8 +20,8 @@ import numpy as np
 import rerun as rr
 
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.model import KinematicModel
 from vision_artic.errors import VisionArticError
-from vision_artic.learning.kinematics import KinematicModel
 from vision_artic.recording import schema
 from vision_artic.recording.blueprint import blueprint
 from vision_artic.recording.model import log_model

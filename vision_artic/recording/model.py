@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from vision_artic.core.model import KinematicModel, Link
 from vision_artic.core.part_tracks import PartTracks
 from vision_artic.io.model_file import model_to_dict
-from vision_artic.learning.kinematics import KinematicModel, Link
 from vision_artic.learning.models import LINK_MODELS
 from vision_artic.recording import schema
 from vision_artic.recording.stream import Clock

@@ -10,10 +10,10 @@ import numpy as np
 import rerun as rr
 
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.model import KinematicModel
 from vision_artic.core.part_tracks import PartTracks
 from vision_artic.core.tracks import CORNER_COLUMNS, Tracks
 from vision_artic.io.tracks import BASE_COLUMNS, QUAT_COLUMNS
-from vision_artic.learning.kinematics import KinematicModel
 from vision_artic.recording import schema
 from vision_artic.recording.stream import Clock, clear_in_gaps
 from vision_artic.recording.style import (

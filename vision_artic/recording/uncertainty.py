@@ -12,9 +12,10 @@ import numpy as np
 import rerun as rr
 from scipy.spatial.transform import Rotation
 
+from vision_artic.core.candidates import is_close_call
+from vision_artic.core.model import Link
 from vision_artic.geometry import perpendicular_basis
-from vision_artic.learning.kinematics import Link
-from vision_artic.learning.uncertainty import format_uncertainty, is_close_call
+from vision_artic.learning.uncertainty import format_uncertainty
 from vision_artic.recording import schema
 
 #: Colour of the error-bar drawings (RGBA).

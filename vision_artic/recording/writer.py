@@ -15,10 +15,10 @@ import os
 from typing import Any
 
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.model import KinematicModel
 from vision_artic.core.part_tracks import PartTracks
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
-from vision_artic.learning.kinematics import KinematicModel
 from vision_artic.recording import video
 from vision_artic.recording.model import log_models
 from vision_artic.recording.stream import Clock, open_recording

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from vision_artic.learning.kinematics import KinematicModel
+from vision_artic.core.model import KinematicModel
 
 
 def compare_with_truth(model: KinematicModel, gt: dict) -> list[str]:

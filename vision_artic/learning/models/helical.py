@@ -10,7 +10,14 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from vision_artic.core.urdf_joint import UrdfJoint
+from vision_artic.core.json_values import check_pose, check_unit_axis, is_number, is_vector
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.selection_config import (
+    DEFAULT_OUTLIER_RATIO,
+    DEFAULT_SIGMA_ORIENTATION,
+    DEFAULT_SIGMA_POSITION,
+)
+from vision_artic.core.urdf_types import UrdfJoint
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import (
     canonical_sign,
@@ -21,17 +28,6 @@ from vision_artic.geometry import (
     pose_to_json,
     rot_about,
     vee_antisym,
-)
-from vision_artic.learning.models.base import (
-    DEFAULT_OUTLIER_RATIO,
-    DEFAULT_SIGMA_ORIENTATION,
-    DEFAULT_SIGMA_POSITION,
-    LinkModel,
-    check_pose,
-    check_unit_axis,
-    is_number,
-    is_vector,
-    single_blas_thread,
 )
 from vision_artic.learning.models.robust import (
     N_SIGMA,
@@ -49,6 +45,7 @@ from vision_artic.learning.models.rotational import (
     _hinge_frame,
     _hinge_terms,
 )
+from vision_artic.learning.threads import single_blas_thread
 from vision_artic.learning.uncertainty import axis_deviation_deg, line_deviation_mm
 
 _TWO_PI = 2.0 * math.pi
@@ -175,7 +172,7 @@ class HelicalLink(LinkModel):
     Parameters
     ----------
     sigma_position, sigma_orientation, outlier_ratio, position_only
-        As in :class:`~vision_artic.learning.models.base.LinkModel`.
+        As in :class:`~vision_artic.core.link_model.LinkModel`.
     n_sigma : float, default=N_SIGMA
         Inlier threshold, in (robust) standard deviations.
     ransac_trials : int, default=384

@@ -42,19 +42,19 @@ from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Product, Sum, 
 from sklearn.manifold import LocallyLinearEmbedding
 from sklearn.neighbors import NearestNeighbors
 
-from vision_artic.errors import VisionArticError
-from vision_artic.geometry import check_transforms, make_transforms
-from vision_artic.learning.models import lle
-from vision_artic.learning.models.base import (
+import vision_artic.learning.models.lle as lle
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.selection_config import (
     DEFAULT_OUTLIER_RATIO,
     DEFAULT_SIGMA_ORIENTATION,
     DEFAULT_SIGMA_POSITION,
-    LinkModel,
-    single_blas_thread,
 )
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import check_transforms, make_transforms
+from vision_artic.learning.threads import single_blas_thread
 
 if TYPE_CHECKING:
-    from vision_artic.learning.models.selection import SelectionConfig
+    from vision_artic.core.selection_config import SelectionConfig
 
 #: Latent units written into ``params_dict()``.
 LATENT_UNITS = ("approximately metres along the manifold in feature space "

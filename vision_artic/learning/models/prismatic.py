@@ -7,16 +7,15 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vision_artic.core.urdf_joint import UrdfJoint
-from vision_artic.geometry import canonical_sign, check_transforms, from_pq, make_transforms
-from vision_artic.learning.models.base import (
+from vision_artic.core.json_values import check_pose, check_unit_axis
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.selection_config import (
     DEFAULT_OUTLIER_RATIO,
     DEFAULT_SIGMA_ORIENTATION,
     DEFAULT_SIGMA_POSITION,
-    LinkModel,
-    check_pose,
-    check_unit_axis,
 )
+from vision_artic.core.urdf_types import UrdfJoint
+from vision_artic.geometry import canonical_sign, check_transforms, from_pq, make_transforms
 from vision_artic.learning.models.robust import (
     N_SIGMA,
     RANSAC_SEED,
@@ -63,7 +62,7 @@ class PrismaticLink(LinkModel):
     Parameters
     ----------
     sigma_position, sigma_orientation, outlier_ratio, position_only
-        As in :class:`~vision_artic.learning.models.base.LinkModel`.
+        As in :class:`~vision_artic.core.link_model.LinkModel`.
     n_sigma : float, default=N_SIGMA
         Inlier threshold, in (robust) standard deviations.
     ransac_trials : int, default=256

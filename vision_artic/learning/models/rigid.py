@@ -6,20 +6,20 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from vision_artic.core.urdf_joint import UrdfJoint
+from vision_artic.core.json_values import check_pose
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.selection_config import (
+    DEFAULT_OUTLIER_RATIO,
+    DEFAULT_SIGMA_ORIENTATION,
+    DEFAULT_SIGMA_POSITION,
+)
+from vision_artic.core.urdf_types import UrdfJoint
 from vision_artic.geometry import (
     check_transforms,
     mean_transform,
     pose_from_json,
     pose_to_json,
     rotation_angle,
-)
-from vision_artic.learning.models.base import (
-    DEFAULT_OUTLIER_RATIO,
-    DEFAULT_SIGMA_ORIENTATION,
-    DEFAULT_SIGMA_POSITION,
-    LinkModel,
-    check_pose,
 )
 from vision_artic.learning.models.robust import N_SIGMA, inlier_mask
 from vision_artic.learning.uncertainty import point_deviation_mm, rotation_deviation_deg
@@ -38,7 +38,7 @@ class RigidLink(LinkModel):
     Parameters
     ----------
     sigma_position, sigma_orientation, outlier_ratio, position_only
-        As in :class:`~vision_artic.learning.models.base.LinkModel`.
+        As in :class:`~vision_artic.core.link_model.LinkModel`.
     n_sigma : float, default=N_SIGMA
         Inlier threshold, in robust standard deviations.
 

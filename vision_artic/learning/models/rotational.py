@@ -11,7 +11,14 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 from sklearn.base import clone
 
-from vision_artic.core.urdf_joint import UrdfJoint
+from vision_artic.core.json_values import check_pose, check_unit_axis, is_number, is_vector
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.selection_config import (
+    DEFAULT_OUTLIER_RATIO,
+    DEFAULT_SIGMA_ORIENTATION,
+    DEFAULT_SIGMA_POSITION,
+)
+from vision_artic.core.urdf_types import UrdfJoint
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import (
     canonical_sign,
@@ -26,17 +33,6 @@ from vision_artic.geometry import (
     skew,
     vee_antisym,
 )
-from vision_artic.learning.models.base import (
-    DEFAULT_OUTLIER_RATIO,
-    DEFAULT_SIGMA_ORIENTATION,
-    DEFAULT_SIGMA_POSITION,
-    LinkModel,
-    check_pose,
-    check_unit_axis,
-    is_number,
-    is_vector,
-    single_blas_thread,
-)
 from vision_artic.learning.models.robust import (
     N_SIGMA,
     RANSAC_SEED,
@@ -46,10 +42,11 @@ from vision_artic.learning.models.robust import (
     robust_scale,
     sample_tuples,
 )
+from vision_artic.learning.threads import single_blas_thread
 from vision_artic.learning.uncertainty import axis_deviation_deg, line_deviation_mm
 
 if TYPE_CHECKING:
-    from vision_artic.learning.models.selection import SelectionConfig
+    from vision_artic.core.selection_config import SelectionConfig
 
 #: ``refine_ftol`` of the models fitted in cross-validation folds: the relative decrease
 #: of the refinement's robust cost below which ``least_squares`` stops. scipy's default
@@ -450,7 +447,7 @@ class RotationalLink(LinkModel):
     Parameters
     ----------
     sigma_position, sigma_orientation, outlier_ratio, position_only
-        As in :class:`~vision_artic.learning.models.base.LinkModel`.
+        As in :class:`~vision_artic.core.link_model.LinkModel`.
     n_sigma : float, default=N_SIGMA
         Inlier threshold, in (robust) standard deviations.
     ransac_trials : int, default=512

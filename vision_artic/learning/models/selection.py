@@ -29,7 +29,7 @@ Decisions (Sturm et al. 2009, III.B-C):
   held-out log-likelihoods the paired comparisons read, always makes its own choices.
 - Likelihood: the model's ``log_likelihood(method="max")`` (Eq. 5, default) or
   ``method="mc"`` (Eq. 2, Monte Carlo over the latent range), selectable; both include
-  the outlier term of :mod:`vision_artic.learning.models.base`.
+  the outlier term of :mod:`vision_artic.core.link_model`.
 - Cost (Eq. 8, per held-out observation, averaged over the folds)::
 
       cost = -mean_test log p(z | M) + C(M)
@@ -84,238 +84,23 @@ import dataclasses
 import logging
 import math
 import warnings
-from dataclasses import asdict, dataclass, field
-from numbers import Integral, Real
 
 import numpy as np
 from sklearn.base import clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.model_selection import RepeatedKFold
 
-from vision_artic.errors import VisionArticError
-from vision_artic.geometry import check_transforms
-from vision_artic.learning.models import LINK_MODELS
-from vision_artic.learning.models.base import (
-    DEFAULT_OUTLIER_RATIO,
-    DEFAULT_SIGMA_ORIENTATION,
-    DEFAULT_SIGMA_POSITION,
+from vision_artic.core.candidates import CandidateResult, SelectionResult
+from vision_artic.core.families import LINK_MODELS
+from vision_artic.core.link_model import (
     LinkModel,
 )
+from vision_artic.core.selection_config import SelectionConfig
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import check_transforms
 from vision_artic.learning.models.robust import evenly_spaced
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass
-class SelectionConfig:
-    """Settings of the per-link model selection.
-
-    Attributes
-    ----------
-    sigma_position, sigma_orientation : float
-        Observation noise std. dev. of the likelihood, metres and radians.
-    outlier_ratio : float
-        Weight of the uniform outlier term of the likelihood.
-    position_only : bool
-        Score positions alone (observations carry no orientation).
-    likelihood : {"max", "mc"}
-        Eq. 5 (maximum approximation) or Eq. 2 (Monte Carlo over the latent range).
-    n_mc : int
-        Latent samples of the Monte Carlo integration.
-    folds, repeats : int
-        K of the K-fold cross-validation and how often it is repeated (reshuffled).
-    seed : int
-        Seed of the fold shuffling, the Monte Carlo samples and the LLE/GP models (the
-        parametric models' RANSAC keeps its own ``ransac_seed``).
-    max_dof : int
-        Largest latent dimension of a candidate (0 = rigid only), the same as the CLI's
-        ``--max-dof``.
-    family_dofs : dict of str to tuple of int
-        Latent dimensions of a family's candidates by ``type_name`` (those above
-        ``max_dof`` dropped), instead of the family's ``default_dofs`` (LLE/GP: 1 and 2;
-        ``{"lle_gp": (1, 2, 3)}`` adds the 3-D one).
-    candidates : tuple of str
-        Model families to try, ``type_name`` s of :data:`LINK_MODELS`; by default every
-        family registered when the config is made (``rigid``, ``prismatic``,
-        ``rotational``, ``lle_gp`` and any added with ``register_link_model``).
-    max_gp_samples : int
-        Most observations a non-parametric (LLE/GP) model is fitted on (evenly spaced
-        subsample).
-    max_fit_samples : int
-        Most observations a parametric final model is fitted on.
-    max_cv_gp_samples, max_cv_fit_samples : int
-        Most training observations of a non-parametric (LLE/GP) and of a parametric
-        candidate in each cross-validation fold (evenly spaced subsample).
-    reuse_embedding : bool
-        Choose an LLE/GP candidate's embedding once per pair, reused by every fold and
-        by the final model.
-    reuse_fold_choices : bool
-        Let the repeats of the cross-validation after the first keep the choices all
-        folds of the first made alike (:meth:`LinkModel.for_other_folds`: a rotational
-        candidate's start).
-    cv_gp_restarts : int or None
-        GP optimiser restarts of the LLE/GP candidates in cross-validation (None: the
-        model's default, 1); the final model keeps the default. 0 (default) changed no
-        selection and no cost by more than 0.005 on the tests, the real logs and the
-        speed benchmark, and saves a third of the GP fitting.
-    one_se_rule : bool
-        Select the simplest candidate (rigid, prismatic, rotational, LLE/GP by rising d)
-        whose cost is within one standard error of the lowest (see
-        :func:`_simplest_within_one_se`), rather than the lowest.
-    prune : bool
-        Skip candidates whose lower cost bound shows they cannot win (exact).
-    """
-
-    sigma_position: float = DEFAULT_SIGMA_POSITION
-    sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION
-    outlier_ratio: float = DEFAULT_OUTLIER_RATIO
-    position_only: bool = False
-    likelihood: str = "max"
-    n_mc: int = 256
-    folds: int = 2
-    repeats: int = 2
-    seed: int = 0
-    max_dof: int = 3
-    family_dofs: dict[str, tuple[int, ...]] = field(default_factory=dict)
-    candidates: tuple[str, ...] = field(default_factory=lambda: tuple(LINK_MODELS))
-    max_gp_samples: int = 250
-    max_fit_samples: int = 500
-    max_cv_gp_samples: int = 120
-    max_cv_fit_samples: int = 250
-    reuse_embedding: bool = True
-    reuse_fold_choices: bool = True
-    cv_gp_restarts: int | None = 0
-    prune: bool = True
-    one_se_rule: bool = True
-
-    def validate(self) -> None:
-        """Check every setting; VisionArticError with one line naming the first bad one."""
-        def positive(name: str) -> None:
-            v = getattr(self, name)
-            if not (isinstance(v, Real) and math.isfinite(v) and v > 0):
-                raise VisionArticError(f"{name} must be a finite number > 0, got {v!r}")
-
-        def at_least(name: str, lo: int) -> None:
-            v = getattr(self, name)
-            if not (isinstance(v, Integral) and not isinstance(v, bool) and v >= lo):
-                raise VisionArticError(f"{name} must be an integer >= {lo}, got {v!r}")
-
-        positive("sigma_position")
-        positive("sigma_orientation")
-        if not (isinstance(self.outlier_ratio, Real) and 0 <= self.outlier_ratio < 1):
-            raise VisionArticError(
-                f"outlier_ratio must be in [0, 1), got {self.outlier_ratio!r}")
-        if self.likelihood not in ("max", "mc"):
-            raise VisionArticError(
-                f"likelihood must be 'max' or 'mc', got {self.likelihood!r}")
-        at_least("n_mc", 1)
-        at_least("folds", 2)
-        at_least("repeats", 1)
-        at_least("max_dof", 0)
-        for name in ("max_gp_samples", "max_fit_samples", "max_cv_gp_samples",
-                     "max_cv_fit_samples"):
-            at_least(name, 1)
-        if self.cv_gp_restarts is not None:
-            at_least("cv_gp_restarts", 0)
-        if not isinstance(self.seed, Integral) or isinstance(self.seed, bool):
-            raise VisionArticError(f"seed must be an integer, got {self.seed!r}")
-        if not self.candidates:
-            raise VisionArticError("candidates must name at least one model family")
-        for t in self.candidates:
-            if t not in LINK_MODELS:
-                raise VisionArticError(f"unknown candidate model {t!r} (one of "
-                                       f"{', '.join(LINK_MODELS)})")
-        if not isinstance(self.family_dofs, dict):
-            raise VisionArticError(f"family_dofs must map family names to latent "
-                                   f"dimensions, got {self.family_dofs!r}")
-        for t, dofs in self.family_dofs.items():
-            if t not in LINK_MODELS:
-                raise VisionArticError(f"family_dofs names an unknown model {t!r} (one of "
-                                       f"{', '.join(LINK_MODELS)})")
-            allowed = LINK_MODELS[t].dofs
-            if not all(d in allowed for d in dofs):
-                raise VisionArticError(f"family_dofs of {t} must be of {allowed}, got "
-                                       f"{tuple(dofs)!r}")
-
-    def to_dict(self) -> dict:
-        """JSON-ready settings."""
-        d = asdict(self)
-        d["family_dofs"] = {t: list(v) for t, v in self.family_dofs.items()}
-        d["candidates"] = list(self.candidates)
-        return d
-
-
-@dataclass
-class CandidateResult:
-    """Cross-validation outcome of one candidate on one link.
-
-    Attributes
-    ----------
-    type, dof : str, int
-        The family's ``type_name`` and the latent dimension d.
-    cost : float
-        Eq. 8, nats per held-out observation, mean over the folds: ``nll + penalty``.
-    nll : float
-        Its data term: minus the mean held-out log-likelihood, nats per observation.
-    penalty : float
-        Its complexity term C(M), nats per held-out observation.
-    error_position : float
-        Mean held-out position error at the projected latent value, metres.
-    error_orientation : float
-        Mean held-out orientation error (rotation angle) at the projected latent value,
-        radians (0 with ``position_only``).
-    n_params : float or None
-        k_M of the penalty, mean over the folds (None when not scored).
-    failed : str or None
-        Why the candidate could not be scored (then the numbers are NaN).
-    pruned : bool
-        Not (fully) scored because its lower cost bound ``bound`` (nats per held-out
-        observation) showed it could not beat the best one.
-    bound : float
-        That lower bound on ``cost`` (NaN unless ``pruned``).
-    cost_se : float
-        Standard error of ``cost`` over the folds, nats per held-out observation.
-    fold_costs : list of float
-        The cost of each fold, nats per held-out observation.
-    held_out : ndarray of shape (n,) or None
-        Log-likelihood of every observation of the pair (time order) in the first
-        repeat of the folds, where it was held out once: the selection's likelihood of
-        the pose, nats (None unless the candidate was scored on every fold).
-    held_out_position : ndarray of shape (n,) or None
-        The same for the observation's position alone.
-    """
-
-    type: str
-    dof: int
-    cost: float = math.nan
-    nll: float = math.nan
-    penalty: float = math.nan
-    error_position: float = math.nan
-    error_orientation: float = math.nan
-    n_params: float | None = None
-    failed: str | None = None
-    pruned: bool = False
-    bound: float = math.nan
-    cost_se: float = math.nan
-    fold_costs: list[float] = field(default_factory=list, repr=False)
-    held_out: np.ndarray | None = field(default=None, repr=False, compare=False)
-    held_out_position: np.ndarray | None = field(default=None, repr=False, compare=False)
-
-    @property
-    def ok(self) -> bool:
-        return self.failed is None and not self.pruned and math.isfinite(self.cost)
-
-
-
-@dataclass
-class SelectionResult:
-    """All candidates of one link and the winner refitted on all data."""
-
-    candidates: list[CandidateResult]
-    best: CandidateResult | None
-    model: LinkModel | None
-    n: int
-    fit_poses: np.ndarray | None = field(default=None, repr=False)
 
 
 def _family(type_name: str) -> type[LinkModel]:

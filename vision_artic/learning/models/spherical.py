@@ -8,16 +8,16 @@ from typing import ClassVar
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from vision_artic.core.urdf_joint import UrdfJoint
-from vision_artic.errors import VisionArticError
-from vision_artic.geometry import check_transforms, make_transforms
-from vision_artic.learning.models.base import (
+from vision_artic.core.json_values import is_vector
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.selection_config import (
     DEFAULT_OUTLIER_RATIO,
     DEFAULT_SIGMA_ORIENTATION,
     DEFAULT_SIGMA_POSITION,
-    LinkModel,
-    is_vector,
 )
+from vision_artic.core.urdf_types import UrdfJoint
+from vision_artic.errors import VisionArticError
+from vision_artic.geometry import check_transforms, make_transforms
 from vision_artic.learning.models.robust import (
     N_SIGMA,
     RANSAC_SEED,
@@ -67,7 +67,7 @@ class SphericalLink(LinkModel):
     Parameters
     ----------
     sigma_position, sigma_orientation, outlier_ratio, position_only
-        As in :class:`~vision_artic.learning.models.base.LinkModel`.
+        As in :class:`~vision_artic.core.link_model.LinkModel`.
     n_sigma : float, default=N_SIGMA
         Inlier threshold, in (robust) standard deviations.
     ransac_triples : int, default=64

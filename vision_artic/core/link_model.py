@@ -26,14 +26,12 @@ to know of a family sits on its class: ``type_name``, ``dofs``, ``nonparametric`
 :meth:`LinkModel.from_config`, :meth:`LinkModel.candidate_dofs`,
 :meth:`LinkModel.min_n_params`, :meth:`LinkModel.effective_n_params` and
 :meth:`LinkModel.validate_params`; a class registered in
-:data:`vision_artic.learning.models.LINK_MODELS` is a candidate of every selection.
+:data:`vision_artic.core.families.LINK_MODELS` is a candidate of every selection.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager, nullcontext
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
@@ -42,21 +40,20 @@ from scipy.special import logsumexp
 from scipy.stats import qmc
 from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
-from threadpoolctl import threadpool_limits
 
+from vision_artic.core.families import register_family
+from vision_artic.core.selection_config import (
+    DEFAULT_OUTLIER_RATIO,
+    DEFAULT_SIGMA_ORIENTATION,
+    DEFAULT_SIGMA_POSITION,
+)
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import check_transforms, pose_errors
 
 if TYPE_CHECKING:
-    from vision_artic.core.urdf_joint import UrdfJoint
-    from vision_artic.learning.models.selection import SelectionConfig
+    from vision_artic.core.selection_config import SelectionConfig
+    from vision_artic.core.urdf_types import UrdfJoint
 
-#: Default standard deviation of position noise, metres.
-DEFAULT_SIGMA_POSITION = 0.01
-#: Default standard deviation of orientation noise, radians (about 2.9 degrees).
-DEFAULT_SIGMA_ORIENTATION = 0.05
-#: Default fraction of observations expected to be outliers.
-DEFAULT_OUTLIER_RATIO = 0.05
 #: Radius of the ball over which the outlier density spreads positions, metres.
 OUTLIER_EXTENT_M = 1.0
 
@@ -64,70 +61,6 @@ _LOG_2PI = float(np.log(2.0 * np.pi))
 _LOG_POS_UNIFORM = -float(np.log(4.0 / 3.0 * np.pi * OUTLIER_EXTENT_M**3))
 _LOG_ROT_UNIFORM = -float(np.log(8.0 * np.pi**2))  # volume of SO(3) in rotation-vector measure
 
-
-#: Depth of nested :func:`single_blas_thread` blocks in this process.
-_SINGLE_THREAD_DEPTH = 0
-
-
-@contextmanager
-def single_blas_thread() -> Iterator[None]:
-    """Run the block (or the decorated function) with BLAS and OpenMP on one thread.
-
-    The link models' matrices are small (a few hundred rows): multi-threaded OpenBLAS on
-    a busy 2-core machine made one LLE/GP fit 25x slower (15.6 s against 0.65 s) and
-    ``least_squares``' small SVDs of the rotational fit 150x (150 ms instead of 1 ms for
-    a 1800 x 10 Jacobian), measured. Results do not depend on the thread count. Inside
-    such a block a nested one changes nothing (``threadpool_limits`` costs about 1 ms a
-    call, scanning the loaded libraries; a pair's selection enters some 20 blocks).
-    """
-    global _SINGLE_THREAD_DEPTH
-    with threadpool_limits(limits=1) if _SINGLE_THREAD_DEPTH == 0 else nullcontext():
-        _SINGLE_THREAD_DEPTH += 1
-        try:
-            yield
-        finally:
-            _SINGLE_THREAD_DEPTH -= 1
-
-
-#: Every registered link-model family by its ``type_name``, ordered by ``rank``
-#: (re-exported as :data:`vision_artic.learning.models.LINK_MODELS`).
-LINK_MODELS: dict[str, type[LinkModel]] = {}
-
-
-def register_family(cls: type[LinkModel]) -> type[LinkModel]:
-    """Add (or replace) a family in :data:`LINK_MODELS`, kept sorted by ``rank`` (then
-    by the order of registration)."""
-    LINK_MODELS[cls.type_name] = cls
-    ordered = sorted(LINK_MODELS.items(), key=lambda kv: kv[1].rank)
-    LINK_MODELS.clear()
-    LINK_MODELS.update(ordered)
-    return cls
-
-
-def is_number(x: object) -> bool:
-    """A finite JSON number (int or float, not bool)."""
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
-def is_vector(x: object, n: int) -> bool:
-    """A JSON list of ``n`` finite numbers."""
-    return isinstance(x, list) and len(x) == n and all(is_number(v) for v in x)
-
-
-def check_unit_axis(params: Mapping, key: str = "axis") -> None:
-    """VisionArticError unless ``params[key]`` is a unit 3-vector (to 1e-6)."""
-    ax = params.get(key)
-    if not is_vector(ax, 3) or abs(math.hypot(*ax) - 1.0) > 1e-6:
-        raise VisionArticError(f"params.{key} must be a unit 3-vector")
-
-
-def check_pose(pose: object, name: str, translation: str = "translation") -> None:
-    """VisionArticError unless ``pose`` (a MODEL.json object; ``name`` names it) holds a
-    3-vector ``translation`` [m] and a non-zero 4-vector ``quat_xyzw``."""
-    if not (isinstance(pose, Mapping) and is_vector(pose.get(translation), 3)
-            and is_vector(pose.get("quat_xyzw"), 4) and any(pose["quat_xyzw"])):
-        raise VisionArticError(f"{name} must hold a '{translation}' [3] and a non-zero "
-                               "'quat_xyzw' [4]")
 
 
 def gaussian_log_density(err: np.ndarray, sigma: float, dim: int = 3) -> np.ndarray:
@@ -337,12 +270,12 @@ class LinkModel(BaseEstimator):
         return n
 
     def uncertainty(self, parent_T_child: np.ndarray, config: object) -> dict | None:
-        """The ``uncertainty`` dict of this fitted model, given the observations (n, 4, 4)
-        it was fitted on, in time order, and an ``UncertaintyConfig``: here the
-        block half-sampling bootstrap of :func:`vision_artic.learning.uncertainty.
-        bootstrap_uncertainty` over :meth:`uncertainty_deviations`."""
-        from vision_artic.learning.uncertainty import bootstrap_uncertainty
-        return bootstrap_uncertainty(self, parent_T_child, config)
+        """A family's own ``uncertainty`` dict of this fitted model, given the
+        observations (n, 4, 4) it was fitted on, in time order, and an
+        ``UncertaintyConfig``. A family that does not override this gets the learner's
+        block half-sampling bootstrap over :meth:`uncertainty_deviations`
+        (:func:`vision_artic.learning.uncertainty.link_uncertainty`); here None."""
+        return None
 
     @classmethod
     def min_n_params(cls, dof: int, position_only: bool) -> float:

@@ -1,10 +1,10 @@
-"""One URDF joint as data: what a link-model family says it is written as
-(:meth:`vision_artic.learning.models.base.LinkModel.urdf_joints`) and what
-:mod:`vision_artic.io.urdf` writes."""
+"""URDF joints, links and robots as data: what a link-model family says it is written
+as (:meth:`vision_artic.core.link_model.LinkModel.urdf_joints`), what
+:mod:`vision_artic.export` builds and :mod:`vision_artic.io.urdf` writes."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -51,3 +51,33 @@ class UrdfJoint:
     note: str | None = None
     mimic: tuple[str, float, float] | None = None
     latent_index: int = 0
+
+
+@dataclass(frozen=True)
+class UrdfLink:
+    """One URDF link.
+
+    Attributes
+    ----------
+    name : str
+        A part id, or ``<child>_hinge`` for a revolute joint's frame link.
+    box_center, box_size : ndarray of shape (3,) or None
+        The visual box, axis-aligned in the link frame (metres); None for a frame link
+        (no visual, no inertia).
+    """
+
+    name: str
+    box_center: np.ndarray | None = None
+    box_size: np.ndarray | None = None
+
+
+@dataclass
+class UrdfModel:
+    """Links and joints of one URDF robot, parents before children; ``notes``: every
+    approximation or omission, one line each (each also logged as a warning)."""
+
+    name: str
+    links: list[UrdfLink]
+    joints: list[UrdfJoint]
+    notes: list[str] = field(default_factory=list)
+    source: str = ""

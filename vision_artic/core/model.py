@@ -9,7 +9,7 @@ explains ``parent_T_child``, its parameters in the parent part's frame.
 
 A closed chain adds loop links (``Link.loop``) to the tree: each joins two parts the
 tree already places and constrains the tree's latent values; the model's ``dof`` is then
-the mechanism's (:mod:`vision_artic.learning.structure`), not the sum of its links'.
+the mechanism's (:mod:`vision_artic.core.mechanism`), not the sum of its links'.
 
 The :class:`KinematicModel` is generative: ``sample_configurations`` draws latent values
 inside each link's observed range (for a closed chain: ``dof`` independent ones, the
@@ -23,18 +23,16 @@ recording, reports); MODEL.json reading and writing is :mod:`vision_artic.io.mod
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-import networkx as nx
 import numpy as np
 
+from vision_artic.core.candidates import CandidateResult
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.mechanism import Edge, Mechanism
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import check_transforms, relative
-from vision_artic.learning.models.base import LinkModel
-from vision_artic.learning.models.selection import CandidateResult, SelectionResult
-from vision_artic.learning.structure import Edge, Mechanism
 
 #: Latent values per dimension of :func:`latent_grid` (25 for 1-DOF, a 7 x 7 grid for
 #: 2-DOF, 5 x 5 x 5 for 3-DOF).
@@ -214,7 +212,7 @@ class KinematicModel:
         return [lk for lk in self.links if lk.loop]
 
     def mechanism(self) -> Mechanism:
-        """The links as a :class:`~vision_artic.learning.structure.Mechanism` (its tree
+        """The links as a :class:`~vision_artic.core.mechanism.Mechanism` (its tree
         is this model's tree; noise of the first link's model)."""
         weights = {frozenset((lk.parent, lk.child)): float(lk.loop) for lk in self.links}
         m0 = self.links[0].model if self.links else None
@@ -339,43 +337,3 @@ class KinematicModel:
             else:
                 out[lk.child] = np.zeros((len(poses[lk.child]), 0))
         return out
-
-
-def build_graph(part_ids: list[str], edges: Mapping[tuple[str, str], SelectionResult],
-                occam: Mapping[tuple[str, str], float] | None = None) -> nx.Graph:
-    """Graph over parts, one edge per pair (i, j) with a selected model.
-
-    ``edges[(i, j)]`` is the pair's SelectionResult; the edge attributes are ``cost``
-    (the tree's weight: the best cost minus ``occam[(i, j)]`` when given),
-    ``model_cost`` (the best cost itself) and ``selection`` (and ``fitted_as = (i, j)``:
-    the model explains ``i_T_j``).
-    """
-    G = nx.Graph()
-    G.add_nodes_from(part_ids)
-    for (i, j), sel in edges.items():
-        if sel.best is not None:
-            extra = -float(occam.get((i, j), 0.0)) if occam else 0.0
-            G.add_edge(i, j, cost=float(sel.best.cost) + extra,
-                       model_cost=float(sel.best.cost), selection=sel, fitted_as=(i, j))
-    return G
-
-
-def spanning_tree(G: nx.Graph, root: str) -> list[tuple[str, str]]:
-    """Minimum spanning tree by ``cost``, as (parent, child) pairs breadth-first from root.
-
-    Raises VisionArticError naming the parts not connected to the root.
-    """
-    if root not in G:
-        raise VisionArticError(f"root part {root} is not in the graph")
-    comp = nx.node_connected_component(G, root)
-    if len(comp) != G.number_of_nodes():
-        lonely = sorted(set(G.nodes) - comp, key=_part_key)
-        raise VisionArticError(
-            f"parts {', '.join(lonely)} are not connected to {root}: no chain of part pairs "
-            "seen together in enough frames links them")
-    T = nx.minimum_spanning_tree(G, weight="cost")
-    return list(nx.bfs_edges(T, root, sort_neighbors=lambda ns: sorted(ns, key=_part_key)))
-
-
-def _part_key(p: str) -> tuple:
-    return (int(p[1:]),) if p[1:].isdigit() else (math.inf, p)

@@ -1,0 +1,32 @@
+"""BLAS and OpenMP on one thread for the small matrices of the link models."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager, nullcontext
+
+from threadpoolctl import threadpool_limits
+
+#: Depth of nested :func:`single_blas_thread` blocks in this process.
+_SINGLE_THREAD_DEPTH = 0
+
+
+@contextmanager
+def single_blas_thread() -> Iterator[None]:
+    """Run the block (or the decorated function) with BLAS and OpenMP on one thread.
+
+    The link models' matrices are small (a few hundred rows): multi-threaded OpenBLAS on
+    a busy 2-core machine made one LLE/GP fit 25x slower (15.6 s against 0.65 s) and
+    ``least_squares``' small SVDs of the rotational fit 150x (150 ms instead of 1 ms for
+    a 1800 x 10 Jacobian), measured. Results do not depend on the thread count. Inside
+    such a block a nested one changes nothing (``threadpool_limits`` costs about 1 ms a
+    call, scanning the loaded libraries; a pair's selection enters some 20 blocks).
+    """
+    global _SINGLE_THREAD_DEPTH
+    with threadpool_limits(limits=1) if _SINGLE_THREAD_DEPTH == 0 else nullcontext():
+        _SINGLE_THREAD_DEPTH += 1
+        try:
+            yield
+        finally:
+            _SINGLE_THREAD_DEPTH -= 1
+

@@ -25,8 +25,9 @@ import numpy as np
 from common import REPO, parser, quiet, table
 
 from vision_artic.core.learn_config import LearnConfig
+from vision_artic.core.process_config import LiveConfig, ProcessConfig
 from vision_artic.io.calibration import read_calibration
-from vision_artic.live import LiveConfig, run_live
+from vision_artic.live import run_live
 from vision_artic.sim.truth import compare_with_truth
 from vision_artic.tracking.config import TrackConfig
 
@@ -61,10 +62,10 @@ def _run(scene: str, viewer: str, update_every: float, workdir: Path) -> list:
         port = _free_port()
         server = _server(port, workdir / f"{scene}_received.rrd")
         url = f"rerun+http://127.0.0.1:{port}/proxy"
-    config = LiveConfig(track=TrackConfig(dictionary=gt["dictionary"], marker_sizes=sizes),
-                        learn=LearnConfig(progress=False), update_every_s=update_every,
-                        realtime=True, viewer="connect" if url else "none", connect_url=url,
-                        progress=False)
+    process = ProcessConfig(track=TrackConfig(dictionary=gt["dictionary"], marker_sizes=sizes),
+                            learn=LearnConfig(progress=False), progress=False)
+    config = LiveConfig(process, update_every_s=update_every, realtime=True,
+                        viewer="connect" if url else "none", connect_url=url)
     try:
         res = run_live(str(d / "video.mp4"), read_calibration(REPO / "calib" / "camera_720p.yaml"),
                        workdir / f"{scene}_{viewer}", config, announce=lambda line: None)

@@ -129,9 +129,10 @@ def run_sim(rows: dict, seeds: range, n_frames: int, boot: int) -> dict[str, int
 
 
 def run_videos(rows: dict, cache: Path, boot: int) -> int:
+    from vision_artic.core.process_config import ProcessConfig
     from vision_artic.io.calibration import read_calibration
     from vision_artic.io.model_file import read_model
-    from vision_artic.pipeline import ProcessConfig, process_video
+    from vision_artic.pipeline import process_video
     from vision_artic.tracking.config import TrackConfig
     jobs = []
     for d in sorted((ROOT / "videos").iterdir()):

@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from vision_artic.core.learn_config import LearnConfig
+from vision_artic.core.process_config import Targets
 from vision_artic.learning.learn import learn_tracks
-from vision_artic.live.guidance import Targets, all_confident, assess
+from vision_artic.live.guidance import all_confident, assess
 from vision_artic.sim import make_object, simulate
 
 

@@ -134,9 +134,10 @@ def test_smoothing_groups_on_raw_tracks_and_smooths_parts_and_tracks(tmp_path):
     tracks (on smoothed ones the rigidity test misjudges their noise: the rendered cabinet
     of benchmarks/track_accuracy.py lost its body's pair), the learner gets the fused part
     poses smoothed, and the written tracks are the smoothed raw ones, nearer the truth."""
+    from vision_artic.core.process_config import ProcessConfig
     from vision_artic.geometry import pose_errors
     from vision_artic.io.calibration import read_calibration
-    from vision_artic.pipeline import ProcessConfig, build_learnable_parts, process_video
+    from vision_artic.pipeline import build_learnable_parts, process_video
     from vision_artic.tracking.config import TrackConfig
     from vision_artic.tracking.track import smooth_tracks, track_video
 
@@ -173,14 +174,11 @@ def test_demo_growth_is_what_the_readme_shows(processed):
     scene, gt, out = processed
     if scene != "table_on_floor":
         pytest.skip("the demo is the table on the floor")
+    from vision_artic.core.grouping_config import video_grouping_config
     from vision_artic.core.learn_config import LearnConfig
+    from vision_artic.core.process_config import DEFAULT_GROWTH
     from vision_artic.io.calibration import read_calibration
-    from vision_artic.pipeline import (
-        DEFAULT_GROWTH,
-        build_learnable_parts,
-        learn_growth,
-        video_grouping_config,
-    )
+    from vision_artic.pipeline import build_learnable_parts, learn_growth
     from vision_artic.report import growth_text
     from vision_artic.tracking.config import TrackConfig
 

@@ -14,14 +14,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from vision_artic.checks import distance_problem, marker_size_problem, moving_camera_problem
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.grouping_config import GroupingConfig
 from vision_artic.core.learn_config import LearnConfig
 from vision_artic.core.model import KinematicModel
 from vision_artic.core.part_tracks import PartTracks
+from vision_artic.core.process_config import DEFAULT_GROWTH, ProcessConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.learning.learn import learn
@@ -30,68 +29,11 @@ from vision_artic.tracking.config import TrackConfig
 
 log = logging.getLogger(__name__)
 
-#: Rigidity resolution for marker poses tracked from video: a tracker's poses carry
-#: view-dependent biases of about a millimetre and a few tenths of a degree between two
-#: markers of one body (measured on the rendered cabinet video: 1.1 mm / 0.3 deg), which
-#: frame-to-frame noise does not show; motions of a few millimetres or degrees stay apart.
-VIDEO_RESOLUTION_M = 2e-3
-VIDEO_RESOLUTION_RAD = float(np.deg2rad(0.5))
 
-#: Fractions of the frames on which the model is re-learned to show it grow (table demo).
-DEFAULT_GROWTH = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 
 
 #: Sources already warned of a moving camera (``live`` builds its parts at every update).
 _WARNED_MOVING: set[str] = set()
-
-
-def video_grouping_config() -> GroupingConfig:
-    """The rigidity test for tracked video: :class:`GroupingConfig` at the video
-    resolution (``VIDEO_RESOLUTION_M``, ``VIDEO_RESOLUTION_RAD``)."""
-    return GroupingConfig(resolution_m=VIDEO_RESOLUTION_M, resolution_rad=VIDEO_RESOLUTION_RAD)
-
-
-@dataclass
-class ProcessConfig:
-    """Settings of :func:`process_video`.
-
-    Attributes
-    ----------
-    track : TrackConfig
-        Dictionary, marker sizes and detection.
-    grouping : GroupingConfig
-        The rigidity test that fuses markers into parts; default
-        :func:`video_grouping_config`.
-    learn : LearnConfig
-        The learner (its ``progress`` is replaced by this config's).
-    growth : tuple of float
-        Fractions in (0, 1] of the frames to re-learn on for the recording's timeline
-        (e.g. ``DEFAULT_GROWTH``); empty: none.
-    static_camera : bool
-        The camera stood still in the world: it becomes the part ``camera`` (no
-        markers, the model's root; see :meth:`PartTracks.with_static_camera`), so one
-        moving part is enough.
-    progress : bool or None
-        Progress bars on stderr (tracking, learning); None: only on a terminal.
-    """
-
-    track: TrackConfig = field(default_factory=TrackConfig)
-    grouping: GroupingConfig = field(default_factory=video_grouping_config)
-    learn: LearnConfig = field(default_factory=LearnConfig)
-    growth: tuple[float, ...] = ()
-    static_camera: bool = False
-    progress: bool | None = None
-
-    def validate(self) -> None:
-        """Check every setting; VisionArticError with one line naming the first bad one."""
-        self.track.validate()
-        self.grouping.validate()
-        self.learn.validate()
-        if any(not 0 < f <= 1 for f in self.growth):
-            raise VisionArticError(f"growth fractions must be in (0, 1], got {self.growth}")
-        if not isinstance(self.static_camera, bool):
-            raise VisionArticError(f"static_camera must be True or False, "
-                                   f"got {self.static_camera!r}")
 
 
 @dataclass

@@ -15,8 +15,8 @@ from pathlib import Path
 
 from vision_artic.batch.inputs import BatchJob
 from vision_artic.batch.summary import SummaryRow
+from vision_artic.core.process_config import ProcessConfig
 from vision_artic.io.atomic import write_text_atomic
-from vision_artic.pipeline import ProcessConfig
 
 #: The record's file name in a video's output folder.
 RECORD = "batch.json"

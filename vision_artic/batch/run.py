@@ -24,8 +24,8 @@ from vision_artic.batch.inputs import BatchJob
 from vision_artic.batch.record import cached_row, keep_earlier_folders, settings_of
 from vision_artic.batch.summary import DONE, SummaryRow, write_summary
 from vision_artic.batch.task import job_config, process_job
+from vision_artic.core.process_config import ProcessConfig
 from vision_artic.errors import VisionArticError, first_line
-from vision_artic.pipeline import ProcessConfig
 from vision_artic.progress import frame_bar
 
 log = logging.getLogger(__name__)

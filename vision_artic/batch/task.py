@@ -9,8 +9,8 @@ from pathlib import Path
 from vision_artic.batch.inputs import BatchJob
 from vision_artic.batch.record import settings_of, write_record
 from vision_artic.batch.summary import SummaryRow
+from vision_artic.core.process_config import ProcessConfig
 from vision_artic.errors import VisionArticError, first_line
-from vision_artic.pipeline import ProcessConfig
 
 
 def job_config(job: BatchJob, config: ProcessConfig) -> ProcessConfig:

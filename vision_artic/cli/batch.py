@@ -74,8 +74,8 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.batch.summary import summary_markdown
     from vision_artic.cli.learn import learn_config_from_args
     from vision_artic.cli.track import config_from_args
+    from vision_artic.core.process_config import ProcessConfig
     from vision_artic.io.calibration import read_calibration
-    from vision_artic.pipeline import ProcessConfig
 
     if args.workers is not None and args.workers < 1:
         raise VisionArticError(f"--workers must be at least 1, got {args.workers}")

@@ -79,9 +79,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from vision_artic.cli.learn import learn_config_from_args
     from vision_artic.cli.track import config_from_args
+    from vision_artic.core.process_config import LiveConfig
     from vision_artic.io.calibration import read_calibration
     from vision_artic.learning.uncertainty import print_uncertainty
-    from vision_artic.live import LiveConfig, run_live
+    from vision_artic.live import run_live
     from vision_artic.report import model_text
 
     viewer = ("connect" if args.connect else "serve-web" if args.serve_web
@@ -92,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.stall_timeout) and args.stall_timeout > 0):
         raise VisionArticError(f"--stall-timeout must be a positive number of seconds, "
                                f"got {args.stall_timeout:g}")
-    from vision_artic.live.guidance import Targets
+    from vision_artic.core.process_config import ProcessConfig, Targets
 
     targets = Targets()
     for name, opt in (("axis_deg", "--target-axis-deg"), ("position_mm", "--target-position-mm")):
@@ -101,11 +102,12 @@ def run(args: argparse.Namespace) -> int:
             if not (math.isfinite(v) and v > 0):
                 raise VisionArticError(f"{opt} must be a positive number, got {v:g}")
             setattr(targets, name, v)
-    config = LiveConfig(track=config_from_args(args), learn=learn_config_from_args(args),
-                        static_camera=args.static_camera, update_every_s=args.update_every,
-                        realtime=args.realtime, viewer=viewer, connect_url=args.connect,
-                        progress=args.progress, stall_timeout_s=args.stall_timeout,
-                        targets=targets, stop_when_confident=args.stop_when_confident)
+    process = ProcessConfig(track=config_from_args(args), learn=learn_config_from_args(args),
+                            static_camera=args.static_camera, progress=args.progress)
+    config = LiveConfig(process, update_every_s=args.update_every, realtime=args.realtime,
+                        viewer=viewer, connect_url=args.connect,
+                        stall_timeout_s=args.stall_timeout, targets=targets,
+                        stop_when_confident=args.stop_when_confident)
     intrinsics = read_calibration(args.calib)
     res = run_live(args.input, intrinsics, args.outdir, config)
     print(model_text(res.model))

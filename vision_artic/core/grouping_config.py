@@ -6,6 +6,8 @@ from dataclasses import dataclass
 from numbers import Integral, Real
 from typing import ClassVar
 
+import numpy as np
+
 from vision_artic.core.params import (
     NON_NEGATIVE,
     NON_NEGATIVE_INT,
@@ -65,3 +67,17 @@ class GroupingConfig(Validated):
         "max_gap_frames": [POSITIVE_INT],
         "resolution_m": [NON_NEGATIVE], "resolution_rad": [NON_NEGATIVE],
     }
+
+
+#: Rigidity resolution for marker poses tracked from video: a tracker's poses carry
+#: view-dependent biases of about a millimetre and a few tenths of a degree between two
+#: markers of one body (measured on the rendered cabinet video: 1.1 mm / 0.3 deg), which
+#: frame-to-frame noise does not show; motions of a few millimetres or degrees stay apart.
+VIDEO_RESOLUTION_M = 2e-3
+VIDEO_RESOLUTION_RAD = float(np.deg2rad(0.5))
+
+
+def video_grouping_config() -> GroupingConfig:
+    """The rigidity test for tracked video: :class:`GroupingConfig` at the video
+    resolution (``VIDEO_RESOLUTION_M``, ``VIDEO_RESOLUTION_RAD``)."""
+    return GroupingConfig(resolution_m=VIDEO_RESOLUTION_M, resolution_rad=VIDEO_RESOLUTION_RAD)

@@ -181,8 +181,9 @@ class Validated:
         owner = type(self).__name__
         for f in dataclasses.fields(self):  # type: ignore[arg-type]
             value = getattr(self, f.name)
-            if isinstance(value, Validated):
-                value.validate()
+            if f.name not in self._parameter_constraints and callable(
+                    getattr(value, "validate", None)):
+                value.validate()  # nested settings check themselves
                 continue
             if f.name not in self._parameter_constraints:
                 raise TypeError(f"{owner}.{f.name} declares no constraint")

@@ -14,7 +14,8 @@ what ``process`` writes at the end.
 
 from __future__ import annotations
 
-from vision_artic.live.session import LiveConfig, LiveResult, LiveStats, run_live
+from vision_artic.core.process_config import LiveConfig
+from vision_artic.live.session import LiveResult, LiveStats, run_live
 from vision_artic.live.source import LiveSource, SourceLost
 
 __all__ = ["LiveConfig", "LiveResult", "LiveSource", "LiveStats", "SourceLost", "run_live"]

@@ -22,12 +22,9 @@ from dataclasses import dataclass, field
 
 from vision_artic.core.candidates import is_close_call
 from vision_artic.core.model import KinematicModel, Link
+from vision_artic.core.process_config import Targets
 from vision_artic.learning.uncertainty import format_uncertainty
 
-#: Default target of the axis (and of a rigid link's orientation), degrees (95%).
-DEFAULT_TARGET_AXIS_DEG = 1.5
-#: Default target of the hinge line, ball centre or position, millimetres (95%).
-DEFAULT_TARGET_POSITION_MM = 10.0
 #: A turn seen below this (degrees) or a slide below this (metres) is worth widening.
 NARROW_TURN_DEG = 60.0
 NARROW_SLIDE_M = 0.15
@@ -37,14 +34,6 @@ OUT_OF_VIEW = 0.2
 #: Which target each error bar is held to: "axis" (degrees) or "position" (mm).
 _TARGET_OF = {"axis_deg_95": "axis", "orientation_deg_95": "axis",
               "center_mm_95": "position", "position_mm_95": "position"}
-
-
-@dataclass
-class Targets:
-    """The 95% error bars a link must reach: degrees and millimetres."""
-
-    axis_deg: float = DEFAULT_TARGET_AXIS_DEG
-    position_mm: float = DEFAULT_TARGET_POSITION_MM
 
 
 @dataclass

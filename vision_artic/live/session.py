@@ -25,88 +25,21 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from vision_artic.core.camera import CameraIntrinsics
-from vision_artic.core.grouping_config import GroupingConfig
-from vision_artic.core.learn_config import LearnConfig
 from vision_artic.core.model import KinematicModel
+from vision_artic.core.process_config import LiveConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.live.changes import model_changes
-from vision_artic.live.guidance import LinkVerdict, Targets, all_confident, assess
+from vision_artic.live.guidance import LinkVerdict, all_confident, assess
 from vision_artic.live.learner import BackgroundLearner, LearnJob, parts_from_tracks
-from vision_artic.live.source import STALL_TIMEOUT_S, LiveSource, SourceLost
-from vision_artic.pipeline import video_grouping_config
+from vision_artic.live.source import LiveSource, SourceLost
 from vision_artic.progress import frame_bar
-from vision_artic.recording.live import check_viewer
 from vision_artic.recording.uncertainty import log_guidance
-from vision_artic.tracking.config import TrackConfig
 
 log = logging.getLogger(__name__)
 
-#: Default seconds between two re-learns.
-DEFAULT_UPDATE_EVERY_S = 2.0
 
-
-@dataclass
-class LiveConfig:
-    """Settings of :func:`run_live`.
-
-    Attributes
-    ----------
-    track, grouping, learn, static_camera
-        As in :class:`~vision_artic.pipeline.ProcessConfig`.
-    update_every_s : float
-        Seconds between re-learns on the poses so far (a learn still running skips one).
-    realtime : bool
-        Pace a video file at its frame rate (frames the run is too slow for are dropped).
-    viewer : str
-        Where the live stream goes, one of :data:`~vision_artic.recording.live.VIEWER_MODES`.
-    connect_url : str or None
-        The viewer's gRPC URL with ``viewer="connect"``.
-    progress : bool or None
-        Progress bar on stderr; None: only on a terminal.
-    stall_timeout_s : float
-        Seconds without a frame after which the source counts as lost: the outputs are
-        written and :class:`~vision_artic.live.source.SourceLost` raised.
-    targets : Targets
-        The 95% error bars a link must reach to be confident
-        (:mod:`vision_artic.live.guidance`); each live model's links are announced
-        against them.
-    stop_when_confident : bool
-        End the run (and write the outputs) once every link of a live model is confident.
-    """
-
-    track: TrackConfig = field(default_factory=TrackConfig)
-    grouping: GroupingConfig = field(default_factory=video_grouping_config)
-    learn: LearnConfig = field(default_factory=LearnConfig)
-    static_camera: bool = False
-    update_every_s: float = DEFAULT_UPDATE_EVERY_S
-    realtime: bool = False
-    viewer: str = "auto"
-    connect_url: str | None = None
-    progress: bool | None = None
-    stall_timeout_s: float = STALL_TIMEOUT_S
-    targets: Targets = field(default_factory=Targets)
-    stop_when_confident: bool = False
-
-    def validate(self) -> None:
-        """Check every setting; VisionArticError with one line naming the first bad one."""
-        self.track.validate()
-        self.grouping.validate()
-        self.learn.validate()
-        if not (np.isfinite(self.update_every_s) and self.update_every_s > 0):
-            raise VisionArticError(f"update_every_s must be a positive number of seconds, "
-                                   f"got {self.update_every_s!r}")
-        if not (np.isfinite(self.stall_timeout_s) and self.stall_timeout_s > 0):
-            raise VisionArticError(f"stall_timeout_s must be a positive number of seconds, "
-                                   f"got {self.stall_timeout_s!r}")
-        for name in ("axis_deg", "position_mm"):
-            v = getattr(self.targets, name)
-            if not (np.isfinite(v) and v > 0):
-                raise VisionArticError(f"target_{name} must be a positive number, got {v!r}")
-        check_viewer(self.viewer, self.connect_url)
 
 
 @dataclass
@@ -204,11 +137,11 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
         raise VisionArticError(
             f"{source}: frames are {src.width}x{src.height} but the calibration is for "
             f"{intrinsics.width}x{intrinsics.height}; use the calibration of this camera mode")
-    job = LearnJob(intrinsics, config.track, config.grouping, config.learn,
-                   config.static_camera)
+    proc = config.process
+    job = LearnJob(intrinsics, proc.track, proc.grouping, proc.learn, proc.static_camera)
     learner = BackgroundLearner(job)  # first: its worker may be forked (no threads yet)
     try:
-        tracker = MarkerTracker(intrinsics, config.track, kind="video", source=str(source))
+        tracker = MarkerTracker(intrinsics, proc.track, kind="video", source=str(source))
         outdir.mkdir(parents=True, exist_ok=True)
         rec = open_viewer_stream(config.viewer, config.connect_url)
     except BaseException:
@@ -221,7 +154,7 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
     growth: list[tuple[int, KinematicModel]] = []
     times: list[float] = []
     stopped, lost = "end", None
-    bar = frame_bar("live", src.n_frames if not src.drops else None, config.progress)
+    bar = frame_bar("live", src.n_frames if not src.drops else None, proc.progress)
     t_start = time.perf_counter()
     next_learn = t_start + config.update_every_s
     last_model: KinematicModel | None = None

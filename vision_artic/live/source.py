@@ -24,6 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from vision_artic.core.process_config import STALL_TIMEOUT_S
 from vision_artic.errors import VisionArticError
 from vision_artic.io import quiet_opencv
 
@@ -32,9 +33,6 @@ quiet_opencv()  # a damaged video is our one line, not OpenCV's or FFmpeg's
 
 #: Frame rate assumed when a camera or stream announces none, frames per second.
 DEFAULT_FPS = 30.0
-#: Default seconds without a new frame after which a source counts as lost (a read
-#: from an unplugged device or a dead connection may block rather than fail).
-STALL_TIMEOUT_S = 5.0
 #: Kinds of source (see :func:`source_kind`).
 KINDS = ("camera", "stream", "file")
 

@@ -21,6 +21,7 @@ import rerun as rr
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.model import KinematicModel
+from vision_artic.core.process_config import VIEWER_MODES
 from vision_artic.errors import VisionArticError
 from vision_artic.recording import schema
 from vision_artic.recording.blueprint import blueprint
@@ -32,10 +33,6 @@ from vision_artic.tracking.detect import Detections
 
 log = logging.getLogger(__name__)
 
-#: Where the live stream goes: ``auto`` (spawn a viewer when a display exists, else
-#: nowhere), ``spawn``, ``connect`` (a running viewer's gRPC URL), ``serve-web`` (rerun's
-#: web viewer on localhost), ``none``.
-VIEWER_MODES = ("auto", "spawn", "connect", "serve-web", "none")
 #: JPEG quality of the images sent to the viewer (0-100).
 JPEG_QUALITY = 75
 #: Port of the web viewer (``serve-web``).
@@ -55,7 +52,7 @@ def check_viewer(mode: str, url: str | None = None) -> None:
     if mode not in VIEWER_MODES:
         raise VisionArticError(f"viewer must be one of {', '.join(VIEWER_MODES)}, got {mode!r}")
     if mode == "connect" and not url:
-        raise VisionArticError("viewer 'connect' (--connect) needs a viewer's gRPC URL, e.g. "
+        raise VisionArticError("viewer 'connect' needs a viewer's gRPC URL, e.g. "
                                "rerun+http://127.0.0.1:9876/proxy")
 
 

@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from common import table
+from measurements import Section, add_write_flag
 
 from vision_artic.batch.inputs import unique_names
 from vision_artic.errors import VisionArticError
@@ -87,7 +88,9 @@ def main() -> int:
                    help="runs of each mode, in rotating order; the median is shown")
     p.add_argument("--fast", action="store_true",
                    help="two scenes, no re-render, one CV repeat")
+    add_write_flag(p)
     args = p.parse_args()
+    page = Section("batch_scaling", args)
     scenes = ["microwave", "garage_door"] if args.fast else args.scenes.split(",")
     renders = 0 if args.fast else args.renders
     with tempfile.TemporaryDirectory() as tmp:
@@ -140,6 +143,7 @@ def main() -> int:
         print(table(rows, ["run", "wall s (median)", "each run s", "speed-up",
                            "s per video", "truth ok (last run)"]))
         print(f"load average at the end {os.getloadavg()[0]:.1f}")
+    page.write()
     return 0
 
 

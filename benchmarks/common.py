@@ -11,6 +11,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from measurements import add_write_flag
 
 from vision_artic.core.tracks import Tracks
 
@@ -28,11 +29,12 @@ sys.path.insert(0, sys.argv[1])
 
 
 def parser(description: str) -> argparse.ArgumentParser:
-    """An argument parser with the common ``--fast`` and ``--seed`` options."""
+    """An argument parser with the common ``--fast``, ``--seed`` and ``--no-write``
+    options."""
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--fast", action="store_true", help="a quick, smaller run")
     p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
-    return p
+    return add_write_flag(p)
 
 
 def quiet() -> None:

@@ -49,6 +49,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from measurements import Section, add_write_flag
 from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -660,7 +661,9 @@ def main() -> int:
     ap.add_argument("--command", default=None,
                     help="the command line before 'track' (default: this Python's "
                          "'-m vision_artic'), to compare another version of the tracker")
+    add_write_flag(ap)
     args = ap.parse_args()
+    page = Section("detection_recall", args)
     command = (args.command.split() if args.command
                else [sys.executable, "-m", "vision_artic"])
     tmp = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="detection_recall_"))
@@ -686,6 +689,7 @@ def main() -> int:
     finally:
         if args.keep is None:
             shutil.rmtree(tmp, ignore_errors=True)
+    page.write()
     return 0
 
 

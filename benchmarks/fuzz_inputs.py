@@ -35,6 +35,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from measurements import Section, add_write_flag
+
 REPO = Path(__file__).resolve().parents[1]
 #: The environment before this process imported vision_artic (whose io package sets
 #: OpenCV's log variables): the workers start with it, so that --baseline runs the other
@@ -450,7 +452,9 @@ def main() -> int:
     p.add_argument("--baseline", metavar="DIR",
                    help="run the commands with the vision_artic package of another checkout")
     p.add_argument("--keep", metavar="DIR", help="work in DIR and keep it (default: a temp dir)")
+    add_write_flag(p)
     args = p.parse_args()
+    page = Section("fuzz_inputs", args)
     root = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="fuzz_inputs_"))
     if root.exists() and any(root.iterdir()):
         shutil.rmtree(root)
@@ -468,6 +472,7 @@ def main() -> int:
     finally:
         if not args.keep:
             shutil.rmtree(root, ignore_errors=True)
+    page.write()
     return 1 if n_other else 0
 
 

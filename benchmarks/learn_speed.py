@@ -38,6 +38,7 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import export_tree, parser, table  # noqa: E402
+from measurements import Section  # noqa: E402
 
 from vision_artic.core.tracks import Tracks  # noqa: E402
 from vision_artic.geometry import make_transforms, to_pq  # noqa: E402
@@ -154,6 +155,7 @@ def main() -> int:
                    help=f"commit of the baseline code (default {BASELINE_REF}); none: skip it")
     p.add_argument("--links", action="store_true", help="print the selected links")
     args = p.parse_args()
+    page = Section("learn_speed", args)
     if args.sizes:
         sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     elif args.fast:
@@ -200,6 +202,7 @@ def main() -> int:
             "speed-up", "new cpu [s]", "new pairs [s]", "new structure [s]", "new s/pair",
             "same tree links", "links (new)", "loop links (new)"]
     print(table(rows, head))
+    page.write()
     return 0
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 from common import REPO, parser, quiet, table
+from measurements import Section
 
 from vision_artic.io.calibration import read_calibration
 from vision_artic.learning.learn import LearnConfig
@@ -89,6 +90,7 @@ def main() -> None:
                    help="shipped videos (comma-separated; default cabinet,microwave)")
     p.add_argument("--update-every", type=float, default=2.0, metavar="S")
     args = p.parse_args()
+    page = Section("live_latency", args)
     quiet()
     scenes = ["microwave"] if args.fast else args.scenes.split(",")
     rows = []
@@ -104,6 +106,7 @@ def main() -> None:
                        "types ok"]))
     print(f"load average (1, 5, 15 min): {', '.join(f'{x:.1f}' for x in os.getloadavg())} "
           f"on {os.cpu_count()} cores")
+    page.write()
 
 
 if __name__ == "__main__":

@@ -15,6 +15,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from measurements import Section, add_write_flag
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick"]
 
@@ -45,7 +47,9 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenes", default=",".join(SCENES))
     p.add_argument("--growth", action="store_true", help="also learn the growing models")
+    add_write_flag(p)
     args = p.parse_args()
+    page = Section("process_speed", args)
     print(f"load average {os.getloadavg()[0]:.1f}, {os.cpu_count()} cores")
     head = (f"{'video':<16}{'frames':>7}{'track s':>9}{'track fps':>10}{'group s':>9}"
             f"{'learn s':>9}{'growth s':>9}{'record s':>9}{'total s':>9}{'peak MB':>9}"
@@ -68,6 +72,7 @@ def main() -> int:
               f"{t['group']:>9.2f}{t['learn']:>9.1f}{t.get('growth', 0.0):>9.1f}"
               f"{t.get('record', 0.0):>9.2f}{d['total']:>9.1f}{d['peak_rss_mb']:>9.0f}"
               f"{'ok' if d['ok'] else 'WRONG':>7}")
+    page.write()
     return 0
 
 

@@ -21,6 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from articulation_labels import labelled_logs  # noqa: E402
 from common import parser, quiet, subsample_frames, table  # noqa: E402
+from measurements import Section  # noqa: E402
 
 from vision_artic.io.articulation_logs import read_articulation_log  # noqa: E402
 from vision_artic.learning.learn import LearnConfig, learn_tracks  # noqa: E402
@@ -42,6 +43,7 @@ def main() -> int:
                    help="at most this many observations per log (default: all; --fast 80)")
     p.add_argument("--only", default="", help="substring filter on the log path")
     args = p.parse_args()
+    page = Section("real_logs", args)
     quiet()
     if not args.root.is_dir():
         print(f"data not found at {args.root}")
@@ -90,6 +92,7 @@ def main() -> int:
         print("\n".join(wrong))
     print(f"\n{len(logs)} logs in {time.perf_counter() - t_all:.0f} s "
           f"({'fast' if args.fast else 'full'}, max_obs={max_obs})")
+    page.write()
     return 0
 
 

@@ -26,6 +26,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from measurements import Section  # noqa: E402
+
 from benchmarks.common import parser, quiet, table  # noqa: E402
 from vision_artic.io.video import open_frames  # noqa: E402
 from vision_artic.recording import video as rv  # noqa: E402
@@ -91,6 +93,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=30.0, help="clip length (30)")
     ap.add_argument("--crf", type=int, default=rv.CRF, help=f"x264 CRF ({rv.CRF})")
     args = ap.parse_args()
+    page = Section("recording_video", args)
     quiet()
     seconds = 5.0 if args.fast else args.seconds
     n = round(seconds * FPS)
@@ -135,6 +138,7 @@ def main() -> int:
           f"key frame every {rv.KEYFRAME_INTERVAL_S:g} s\n")
     print(table(rows, ["input kind", "content", "frames", "video", "seconds", "MB",
                        "MB per 30 s", "mean abs diff"]))
+    page.write()
     return 0
 
 

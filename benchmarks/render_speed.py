@@ -16,6 +16,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from measurements import Section, add_write_flag  # noqa: E402
+
 from vision_artic.render.scene import RenderSettings, SceneRenderer, simulate_scene  # noqa: E402
 from vision_artic.render.video import VideoWriter  # noqa: E402
 
@@ -25,7 +27,9 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--scenes", nargs="*", default=["table_on_floor", "cabinet"])
     ap.add_argument("--supersample", type=int, default=2)
+    add_write_flag(ap)
     args = ap.parse_args()
+    page = Section("render_speed", args)
     print("| scene | size | supersample | render fps | encode fps | setup s |")
     print("|---|---|---|---|---|---|")
     for scene in args.scenes:
@@ -47,6 +51,7 @@ def main() -> int:
                 t_enc = time.perf_counter() - t0
             print(f"| {scene} | {w}x{h} | {args.supersample} | {len(frames) / t_render:.1f} | "
                   f"{len(frames) / t_enc:.1f} | {setup:.1f} |", flush=True)
+    page.write()
     return 0
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 from common import parser, table
+from measurements import Section
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.io.calibration import write_calibration
@@ -75,6 +76,7 @@ def tracks_file(path: Path, n_rows: int) -> None:
 def main() -> None:
     p = parser(__doc__.splitlines()[0])
     args = p.parse_args()
+    page = Section("resource_limits", args)
     lengths = [150, 300, 600] if args.fast else [600, 1800, 3600]
     counts = [100_000, 1_000_000] if args.fast else [500_000, MAX_TRACKS_ROWS, 10_000_000]
     with tempfile.TemporaryDirectory(prefix="resource_limits_") as tmp:
@@ -116,6 +118,7 @@ def main() -> None:
         print(f"\nTracks files (limit {MAX_TRACKS_ROWS:,} rows):\n")
         print(table(rows, ["run", "rows", "MB", "exit", "peak RSS [MB]", "wall [s]",
                            "stderr (last line)"]))
+    page.write()
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 from common import IMPORT_FROM_ARGV1, REPO, export_tree, table
+from measurements import Section, add_write_flag
 from track_speed import BASELINE_REF
 
 from vision_artic.geometry import pose_errors
@@ -95,7 +96,9 @@ def main() -> None:
     ap.add_argument("--root", default=str(REPO),
                     help="the folder holding videos/ (default the repository's; e.g. a "
                          "re-render: python pipelines/render_all.py --root DIR --only ...)")
+    add_write_flag(ap)
     args = ap.parse_args()
+    page = Section("shipped_accuracy", args)
     videos = args.only.split(",")
     new = run(str(REPO), videos, args.root)
     base = run(str(export_tree(args.baseline_ref)), videos, args.root)
@@ -110,6 +113,7 @@ def main() -> None:
                        "p90", "flips", "pos ours", "p90", "rot ours", "p90", "flips"]))
     print(f"(baseline {args.baseline_ref}; position mm, orientation deg, against "
           "tracks_gt.csv; all: every observation each found, common: those both found)")
+    page.write()
 
 
 if __name__ == "__main__":

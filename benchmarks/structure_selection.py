@@ -31,6 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import parser, quiet, table  # noqa: E402
+from measurements import Section  # noqa: E402
 
 from vision_artic.geometry import relative  # noqa: E402
 from vision_artic.learning.learn import candidate_pairs, choose_tree, score_pairs  # noqa: E402
@@ -84,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     p = parser(__doc__.splitlines()[0])
     p.add_argument("--objects", default=",".join(OBJECTS))
     args = p.parse_args(argv)
+    page = Section("structure_selection", args)
     quiet()
     n_frames = 150 if args.fast else 300
     cfg = SelectionConfig()
@@ -119,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         print(table(rows[-2:], HEADER), flush=True)
     print()
     print(table(rows, HEADER))
+    page.write()
     return 0
 
 

@@ -23,6 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import parser, quiet, table  # noqa: E402
+from measurements import Section  # noqa: E402
 
 from vision_artic.core.part_tracks import PartTracks  # noqa: E402
 from vision_artic.learning.models.selection import SelectionConfig, make_model  # noqa: E402
@@ -126,6 +127,7 @@ def _rows(rows, models, runs: int, seed: int, paper: dict | None):
 
 def main() -> int:
     args = parser(__doc__.splitlines()[0]).parse_args()
+    page = Section("table1", args)
     quiet()
     runs = 3 if args.fast else 10
     text, all_ok, gp_ok = _rows(ROWS, MODELS, runs, args.seed, PAPER)
@@ -138,6 +140,7 @@ def main() -> int:
           "spherical model's latent is 3-D)")
     print(text)
     print(f"\nright model best on every screw and ball row: {sb_ok}")
+    page.write()
     return 0
 
 

@@ -55,6 +55,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 from common import table
+from measurements import Section, add_write_flag
 
 from vision_artic.geometry import marker_corners, pose_errors, transform_points, view_angles
 from vision_artic.parts.fusion import fuse_part_poses
@@ -339,7 +340,9 @@ def main() -> None:
                     help="scenes also encoded at each --codec-crfs ('' for none)")
     ap.add_argument("--codec-crfs", default="14,20",
                     help=f"x264 crf values for --codec-scenes (the main table: {DEFAULT_CRF})")
+    add_write_flag(ap)
     args = ap.parse_args()
+    page = Section("track_accuracy", args)
     cam = default_camera()
     rows, notes = [], []
     with tempfile.TemporaryDirectory() as tmp:
@@ -390,6 +393,7 @@ def main() -> None:
               "corners nearer the truth)")
     for note in notes:
         print(note)
+    page.write()
 
 
 if __name__ == "__main__":

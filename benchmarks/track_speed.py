@@ -49,6 +49,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import IMPORT_FROM_ARGV1, REPO, export_tree, table  # noqa: E402
+from measurements import Section, add_write_flag  # noqa: E402
 
 #: The tracker before the detection-recall work (windows 5 and 25 px, no crops).
 BASELINE_REF = "0874a99"
@@ -239,7 +240,9 @@ def main() -> int:
     ap.add_argument("--baseline-ref", default=BASELINE_REF,
                     help=f"commit of the baseline tracker (default {BASELINE_REF}); none: skip")
     ap.add_argument("--only", default=None, help="comma-separated video names (720p, cabinet..)")
+    add_write_flag(ap)
     args = ap.parse_args()
+    page = Section("track_speed", args)
     methods = [m for m in METHODS if m != "baseline" or args.baseline_ref != "none"]
     code = {m: REPO for m in methods}
     if "baseline" in code:
@@ -304,6 +307,7 @@ def main() -> int:
     if crashes:
         print(f"worker crashes (runs lost): {crashes}")
     print(f"load average after: {_load()}")
+    page.write()
     return 0
 
 

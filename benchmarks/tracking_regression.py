@@ -59,6 +59,7 @@ from pathlib import Path
 
 import numpy as np
 from common import IMPORT_FROM_ARGV1, REPO, export_tree, table
+from measurements import Section, add_write_flag
 from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
@@ -529,7 +530,9 @@ def main() -> int:
                     help="the working tree with other settings than its defaults, e.g. "
                          "'smoothing=cv' or 'refinement=pattern,sigma_px=0.2' (TrackConfig "
                          "fields; refinement: the detector's)")
+    add_write_flag(ap)
     args = ap.parse_args()
+    page = Section("tracking_regression", args)
     quick = args.quick
     seeds = args.seeds if args.seeds is not None else (8 if quick else 30)
     use_at3 = not (args.no_apriltag or quick)
@@ -624,6 +627,7 @@ def main() -> int:
     for name, b, n in new_flips:
         print(f"new flips: {name}: {b} -> {n}")
     print(f"gate: {'pass' if ok else 'FAIL'}")
+    page.write()
     return 0 if ok else 1
 
 

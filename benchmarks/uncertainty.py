@@ -39,6 +39,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import parser, quiet, subsample_frames, table  # noqa: E402
+from measurements import Section  # noqa: E402
 
 from vision_artic.learning.learn import LearnConfig, learn_tracks  # noqa: E402
 from vision_artic.learning.models.selection import SelectionConfig, fit_final  # noqa: E402
@@ -364,6 +365,7 @@ def main() -> int:
     p.add_argument("--max-blocks", type=int, default=None,
                    help="UncertaintyConfig.max_blocks (default: the learner's)")
     args = p.parse_args()
+    page = Section("uncertainty", args)
     quiet()
     global MAX_BLOCKS
     MAX_BLOCKS = args.max_blocks if args.max_blocks is not None else UncertaintyConfig().max_blocks
@@ -401,6 +403,7 @@ def main() -> int:
             plot(args.plot, by_frames, by_range)
             print(f"wrote {args.plot}")
     print(f"\n{time.perf_counter() - t0:.0f} s")
+    page.write()
     return 0
 
 

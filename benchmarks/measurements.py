@@ -127,12 +127,15 @@ class Section:
     """What a benchmark prints from now on, kept for its section of the page.
 
     Start it after parsing the arguments (``Section("track_speed", args)``) and call
-    :meth:`write` at the end of the run: the printed text goes into the page as a code
-    block unless ``args.no_write``.
+    :meth:`write` at the end of the run: the printed text goes into the page, as a code
+    block unless ``markdown`` (the script prints markdown itself), unless
+    ``args.no_write``.
     """
 
-    def __init__(self, name: str, args: argparse.Namespace, *, page: Path = PAGE) -> None:
+    def __init__(self, name: str, args: argparse.Namespace, *, page: Path = PAGE,
+                 markdown: bool = False) -> None:
         self.name = name
+        self.markdown = markdown
         self.enabled = not getattr(args, "no_write", False)
         self.page = page
         self._tee = _Tee(sys.stdout)
@@ -147,5 +150,6 @@ class Section:
         if sys.stdout is self._tee:
             sys.stdout = self._tee.stream
         if self.enabled:
-            write_section(self.name, fenced(self.text()), command_line(), page=self.page)
+            text = self.text() if self.markdown else fenced(self.text())
+            write_section(self.name, text, command_line(), page=self.page)
             print(f"(section {self.name} written to {self.page})", file=sys.stderr)

@@ -9,6 +9,7 @@ encoding) and, separately, the H.264 encoding of the same frames, on this machin
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -29,7 +30,7 @@ def main() -> int:
     ap.add_argument("--supersample", type=int, default=2)
     add_write_flag(ap)
     args = ap.parse_args()
-    page = Section("render_speed", args)
+    page = Section("render_speed", args, markdown=True)
     print("| scene | size | supersample | render fps | encode fps | setup s |")
     print("|---|---|---|---|---|---|")
     for scene in args.scenes:
@@ -51,6 +52,7 @@ def main() -> int:
                 t_enc = time.perf_counter() - t0
             print(f"| {scene} | {w}x{h} | {args.supersample} | {len(frames) / t_render:.1f} | "
                   f"{len(frames) / t_enc:.1f} | {setup:.1f} |", flush=True)
+    print(f"\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     page.write()
     return 0
 

@@ -224,8 +224,7 @@ def test_weak_sensitivity_covers_the_head_on_markers_of_the_benchmark():
 
 def test_head_on_orientation_through_the_codec():
     """A marker nearly head-on at 1.8 m through H.264 (crf 26), tracks smoothed: the
-    pattern's median orientation error is well below the outline fit's (here about 6
-    against 0.7 degrees; 1.55 against 1.07 on the benchmark's 60-frame scene), no flips."""
+    pattern's median orientation error is well below the outline fit's, no flips."""
     cam = default_camera()
     rast = Rasterizer(cam, 2)
     n = 24
@@ -323,8 +322,7 @@ def _sheet_spread(tracks) -> tuple[float, float]:
 def test_real_sheet_video_relative_poses_steadier(data_dir):
     """The real hand-held sheet of six markers (tests/data/aruco_video; the paper bends
     a little): with the pattern, the markers' relative poses spread less than with the
-    outline fit alone (measured: 4.39 -> 3.93 mm, 2.01 -> 1.95 degrees median), and no
-    pose is lost."""
+    outline fit alone, and no pose is lost."""
     folder = data_dir / "aruco_video"
     cam = read_calibration(folder / "intrinsics.yml")
     out = {}

@@ -109,8 +109,8 @@ def test_duckietown_relative_yaw(data_dir):
 
 
 def test_duckietown_yaw_pattern_refinement(data_dir):
-    """The opt-in pattern refinement lowers the median yaw error (measured 1.70 -> 1.28
-    degrees) and keeps the worst no worse than 6.2."""
+    """The opt-in pattern refinement lowers the median yaw error and keeps the worst no
+    worse than 6.2 degrees."""
     edge = duckietown_yaw_errors(data_dir, "edge")
     pattern = duckietown_yaw_errors(data_dir, "pattern")
     assert np.median(pattern) < 0.85 * np.median(edge), (np.median(edge), np.median(pattern))

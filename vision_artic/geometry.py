@@ -95,9 +95,8 @@ def marker_corners(side_m: float) -> np.ndarray:
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a x b`` (..., 3) of broadcast vectors (..., 3), the same products and rounding
-    as ``np.cross``, without its axis handling, which costs tens of microseconds a call:
-    a fifth of the hinge fit's time, which takes thousands of small cross products, and
-    most of a quad's orientation sensitivity (both measured)."""
+    as ``np.cross``, without its per-call axis handling (the hinge fit and a quad's
+    orientation sensitivity take thousands of small cross products)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
@@ -106,7 +105,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def quad_side_lengths(quads: np.ndarray) -> np.ndarray:
     """Side lengths (..., 4) of image quads (..., 4, 2), pixels; side k runs from corner
     k to corner k + 1."""
-    d = quads[..., [1, 2, 3, 0], :] - quads  # np.roll: 3x slower
+    d = quads[..., [1, 2, 3, 0], :] - quads  # fancy indexing: cheaper than np.roll
     return np.sqrt((d * d).sum(axis=-1))  # np.linalg.norm's arithmetic, less overhead
 
 

@@ -62,9 +62,8 @@ class FrameSource:
     prefetch : int
         Frames decoded ahead in a background thread (0: decode in the caller's thread).
     gray : bool
-        Yield grey (h, w) uint8 frames instead of BGR (h, w, 3): converted in the reading
-        thread while the decoded frame is in cache (``track_video`` needs no colour;
-        converted later in the tracker's thread a 720p frame cost 0.9 ms against 0.25).
+        Yield grey (h, w) uint8 frames instead of BGR (h, w, 3), converted in the reading
+        thread while the decoded frame is in cache (``track_video`` needs no colour).
     step : int
         Yield every ``step``-th frame only (indices 0, step, 2 step, ...); the frames
         between are grabbed without being converted (a video) or not read (images).

@@ -267,7 +267,7 @@ def _robust_cov(e: np.ndarray, level: float = 0.975) -> np.ndarray:
     Mahalanobis distance is within ``chi2.ppf(level, p)``, re-estimate with the
     consistency factor of a truncated Gaussian (``chi2.cdf(c, p + 2) / level``),
     repeat. Outliers (flips) beyond the cut do not inflate it. (sklearn's ``MinCovDet``
-    gives the same here but is about 100 times slower.)
+    gives the same here, slower.)
     """
     e = np.asarray(e, dtype=np.float64)
     p = e.shape[1]

@@ -82,3 +82,17 @@ def test_section_keeps_what_the_benchmark_printed(tmp_path, monkeypatch, capsys)
     print("not written")
     off.write()
     assert page.read_text() == text
+
+
+def test_every_benchmark_writes_its_own_section():
+    """Each script of benchmarks/ with a main() starts a Section named after itself and
+    writes it, and the page holds that section's markers once."""
+    bench = measurements.REPO / "benchmarks"
+    page = measurements.PAGE.read_text()
+    scripts = [p for p in sorted(bench.glob("*.py")) if "\ndef main(" in p.read_text()]
+    assert len(scripts) >= 15
+    for p in scripts:
+        src = p.read_text()
+        assert f'Section("{p.stem}", args' in src and "page.write()" in src, p.name
+        assert page.count(measurements.begin_marker(p.stem)) == 1, p.stem
+        assert page.count(measurements.end_marker(p.stem)) == 1, p.stem

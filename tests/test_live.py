@@ -19,9 +19,9 @@ import cv2
 import pytest
 
 from vision_artic.cli.main import main
+from vision_artic.io.live_source import LiveSource
 from vision_artic.io.model_file import read_model
 from vision_artic.io.tracks import read_tracks
-from vision_artic.live.source import LiveSource
 from vision_artic.recording.reader import read_recording_summary
 from vision_artic.sim.truth import compare_with_truth
 

@@ -23,6 +23,7 @@ from vision_artic.core.part_tracks import PartTracks
 from vision_artic.core.process_config import DEFAULT_GROWTH, ProcessConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
+from vision_artic.io.atomic import ensure_dir
 from vision_artic.learning.learn import learn
 from vision_artic.parts import RigidPartGrouping, build_parts
 from vision_artic.tracking.config import TrackConfig
@@ -141,7 +142,7 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     config.validate()
     learn_config = dataclasses.replace(config.learn, progress=config.progress)
     outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
+    ensure_dir(outdir)
     timings: dict[str, float] = {}
 
     # with smoothing, the markers are grouped on the raw tracks (the rigidity test

@@ -16,10 +16,14 @@ from pathlib import Path
 from vision_artic.batch.inputs import BatchJob
 from vision_artic.batch.summary import SummaryRow
 from vision_artic.core.process_config import ProcessConfig
-from vision_artic.io.atomic import write_text_atomic
+from vision_artic.io.batch_record import (
+    RECORD,
+    has_files,
+    read_record_file,
+    records_under,
+    write_record_file,
+)
 
-#: The record's file name in a video's output folder.
-RECORD = "batch.json"
 #: The outputs of ``process`` a complete video has.
 OUTPUTS = ("tracks.csv", "model.json", "recording.rrd")
 
@@ -41,21 +45,20 @@ def _jsonable(x: object) -> object:
 
 def write_record(folder: str | os.PathLike, row: SummaryRow, settings: dict) -> None:
     """Write ``folder/batch.json`` for a finished video."""
-    write_text_atomic(Path(folder) / RECORD, json.dumps(
-        {"row": row.to_dict(), "settings": settings}, indent=1))
+    write_record_file(folder, {"row": row.to_dict(), "settings": settings})
 
 
 def cached_row(folder: str | os.PathLike, video: str, settings: dict) -> SummaryRow | None:
     """The row of a complete earlier run of ``video`` with ``settings`` into ``folder``
     (status ``done (cached)``), or None when it must be processed."""
     folder = Path(folder)
-    if not all((folder / f).is_file() for f in (*OUTPUTS, RECORD)):
+    if not has_files(folder, (*OUTPUTS, RECORD)):
         return None
+    rec = read_record_file(folder)
     try:
-        rec = json.loads((folder / RECORD).read_text(encoding="utf-8"))
         row = SummaryRow.from_dict(rec["row"])
         same = rec["settings"] == settings and row.video == video
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError):
         return None
     if not same or row.status != "done":
         return None
@@ -66,14 +69,10 @@ def cached_row(folder: str | os.PathLike, video: str, settings: dict) -> Summary
 def earlier_folders(outdir: str | os.PathLike) -> dict[str, str]:
     """The folder name under ``outdir`` of each video an earlier run recorded there."""
     out: dict[str, str] = {}
-    outdir = Path(outdir)
-    if not outdir.is_dir():
-        return out
-    for rec in sorted(outdir.glob(f"*/{RECORD}")):
+    for name, rec in records_under(outdir):
         try:
-            out.setdefault(str(json.loads(rec.read_text(encoding="utf-8"))["row"]["video"]),
-                           rec.parent.name)
-        except (OSError, ValueError, KeyError, TypeError):
+            out.setdefault(str(rec["row"]["video"]), name)
+        except (KeyError, TypeError):
             continue
     return out
 

@@ -26,6 +26,7 @@ from vision_artic.batch.summary import DONE, SummaryRow, write_summary
 from vision_artic.batch.task import job_config, process_job
 from vision_artic.core.process_config import ProcessConfig
 from vision_artic.errors import VisionArticError, first_line
+from vision_artic.io.atomic import ensure_dir
 from vision_artic.progress import frame_bar
 
 log = logging.getLogger(__name__)
@@ -72,7 +73,7 @@ def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessCo
     """
     config.validate()
     outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
+    ensure_dir(outdir)
     jobs = keep_earlier_folders(jobs, outdir)
     rows = [SummaryRow(j.video, name=j.name) for j in jobs]
     todo: list[tuple[int, BatchJob, ProcessConfig, str]] = []

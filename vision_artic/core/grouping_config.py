@@ -71,8 +71,8 @@ class GroupingConfig(Validated):
 
 #: Rigidity resolution for marker poses tracked from video: a tracker's poses carry
 #: view-dependent biases of about a millimetre and a few tenths of a degree between two
-#: markers of one body (measured on the rendered cabinet video: 1.1 mm / 0.3 deg), which
-#: frame-to-frame noise does not show; motions of a few millimetres or degrees stay apart.
+#: markers of one body, which frame-to-frame noise does not show; motions of a few
+#: millimetres or degrees stay apart.
 VIDEO_RESOLUTION_M = 2e-3
 VIDEO_RESOLUTION_RAD = float(np.deg2rad(0.5))
 

@@ -103,7 +103,7 @@ class LiveConfig(Validated):
         The viewer's gRPC URL with ``viewer="connect"``.
     stall_timeout_s : float
         Seconds without a frame after which the source counts as lost: the outputs are
-        written and :class:`~vision_artic.live.source.SourceLost` raised.
+        written and :class:`~vision_artic.io.live_source.SourceLost` raised.
     targets : Targets
         The 95% error bars a link must reach to be confident
         (:mod:`vision_artic.live.guidance`); each live model's links are announced

@@ -125,3 +125,15 @@ def read_text(path: str | os.PathLike, kind: str) -> str:
         return p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise VisionArticError(f"{p}: cannot read {kind} ({exc})") from None
+
+
+def ensure_dir(path: str | os.PathLike) -> Path:
+    """Create the output folder ``path`` (and its parents) if missing; returns it. A
+    folder that cannot be made is an :class:`OutputWriteError` naming it."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputWriteError(f"{path}: cannot create the output folder: "
+                               f"{exc.strerror or exc}") from None
+    return path

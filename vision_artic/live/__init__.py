@@ -2,9 +2,9 @@
 re-learn the model in the background as it grows, stream to a rerun viewer, and write
 what ``process`` writes at the end.
 
-- :mod:`~vision_artic.live.source`: the frame reader (one-frame slot, dropped frames
+- :mod:`~vision_artic.io.live_source`: the frame reader (one-frame slot, dropped frames
   counted, lost sources detected);
-- :mod:`~vision_artic.live.capture`: the tracked frames as H.264 (the recording's video);
+- :mod:`~vision_artic.io.capture_video`: the tracked frames as H.264 (the recording's video);
 - :mod:`~vision_artic.live.learner`: ``process``'s learning path, in a background process;
 - :mod:`~vision_artic.live.changes`: what changed between two models, for the terminal;
 - :mod:`~vision_artic.recording.live` (in recording/, which alone talks to rerun): the
@@ -15,7 +15,7 @@ what ``process`` writes at the end.
 from __future__ import annotations
 
 from vision_artic.core.process_config import LiveConfig
+from vision_artic.io.live_source import LiveSource, SourceLost
 from vision_artic.live.session import LiveResult, LiveStats, run_live
-from vision_artic.live.source import LiveSource, SourceLost
 
 __all__ = ["LiveConfig", "LiveResult", "LiveSource", "LiveStats", "SourceLost", "run_live"]

@@ -1,7 +1,7 @@
 """A live run: frames tracked as they arrive, the model re-learned as it grows, the
 result written like ``process`` writes it.
 
-:func:`run_live` takes frames from a :class:`~vision_artic.live.source.LiveSource`
+:func:`run_live` takes frames from a :class:`~vision_artic.io.live_source.LiveSource`
 (newest first, dropped frames counted), tracks each with a
 :class:`~vision_artic.tracking.track.MarkerTracker`, sends the poses (then the image) to
 the viewer and queues the frame for the captured video. Every ``update_every_s`` seconds
@@ -12,7 +12,7 @@ Ctrl-C is pressed, ``OUTDIR/tracks.csv``, ``OUTDIR/model.json`` (learned on ever
 frame), ``OUTDIR/video.mp4`` (the tracked frames) and ``OUTDIR/recording.rrd``
 (``process``'s recording of them, the live models on its timeline as growth steps)
 are written, each atomically; a lost source then raises
-:class:`~vision_artic.live.source.SourceLost`.
+:class:`~vision_artic.io.live_source.SourceLost`.
 """
 
 from __future__ import annotations
@@ -30,10 +30,11 @@ from vision_artic.core.model import KinematicModel
 from vision_artic.core.process_config import LiveConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
+from vision_artic.io.atomic import ensure_dir
+from vision_artic.io.live_source import LiveSource, SourceLost
 from vision_artic.live.changes import model_changes
 from vision_artic.live.guidance import LinkVerdict, all_confident, assess
 from vision_artic.live.learner import BackgroundLearner, LearnJob, parts_from_tracks
-from vision_artic.live.source import LiveSource, SourceLost
 from vision_artic.progress import frame_bar
 from vision_artic.recording.uncertainty import log_guidance
 
@@ -125,7 +126,7 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
         calibration, no marker seen at all, or too little to learn (after the tracks and
         the recording were written).
     """
-    from vision_artic.live.capture import CaptureWriter
+    from vision_artic.io.capture_video import CaptureWriter
     from vision_artic.recording.live import LiveStream, open_viewer_stream
     from vision_artic.tracking.track import MarkerTracker
 
@@ -142,7 +143,7 @@ def run_live(source: str, intrinsics: CameraIntrinsics, outdir: str | Path, conf
     learner = BackgroundLearner(job)  # first: its worker may be forked (no threads yet)
     try:
         tracker = MarkerTracker(intrinsics, proc.track, kind="video", source=str(source))
-        outdir.mkdir(parents=True, exist_ok=True)
+        ensure_dir(outdir)
         rec = open_viewer_stream(config.viewer, config.connect_url)
     except BaseException:
         src.stop()

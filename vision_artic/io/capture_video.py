@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vision_artic.io.atomic import ensure_dir
+
 #: Time base of the capture's timestamps, seconds per tick (90 kHz).
 TIME_BASE = Fraction(1, 90_000)
 #: x264 quality and speed of the capture.
@@ -54,7 +56,7 @@ class CaptureWriter:
 
         self.path = Path(path)
         self.n_frames = 0
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        ensure_dir(self.path.parent)
         self._tmp = self.path.with_name(f".{self.path.stem}.{os.getpid()}.part.mp4")
         self._container = av.open(str(self._tmp), "w", format="mp4")
         rate = Fraction(fps).limit_denominator(1000)

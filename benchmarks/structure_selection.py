@@ -38,7 +38,8 @@ from vision_artic.learning.models.selection import SelectionConfig  # noqa: E402
 from vision_artic.learning.structure import Edge, Mechanism, select_structure  # noqa: E402
 from vision_artic.parts.fusion import build_parts  # noqa: E402
 from vision_artic.sim import simulate  # noqa: E402
-from vision_artic.sim.objects import lazy_tongs, make_object  # noqa: E402
+from vision_artic.sim.catalog import make_object  # noqa: E402
+from vision_artic.sim.linkages import lazy_tongs  # noqa: E402
 
 NOISE = (0.002, 0.01)
 OBJECTS = ("yard_stick", "cabinet", "microwave", "lamp_arm", "four_bar", "scissor",

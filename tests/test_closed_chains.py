@@ -11,7 +11,8 @@ from vision_artic.learning.models.selection import SelectionConfig
 from vision_artic.learning.structure import Mechanism, select_structure
 from vision_artic.parts.fusion import build_parts
 from vision_artic.sim import simulate
-from vision_artic.sim.objects import lazy_tongs, make_object
+from vision_artic.sim.catalog import make_object
+from vision_artic.sim.linkages import lazy_tongs
 
 NOISE = (0.002, 0.01)
 #: Parametric candidates only: the pairs' selection takes a few seconds, and pairs that no

@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import invert, relative
 from vision_artic.io.tracks import read_tracks, write_tracks
+from vision_artic.io.truth import read_ground_truth, write_ground_truth
 from vision_artic.sim import (
     OBJECT_NAMES,
     ArticulatedObject,
@@ -19,10 +20,10 @@ from vision_artic.sim import (
     Joint,
     Marker,
     make_object,
-    save,
     simulate,
 )
-from vision_artic.sim.objects import R_FRONT, pose
+from vision_artic.sim.build import R_FRONT
+from vision_artic.sim.objects import pose
 from vision_artic.sim.simulate import MIN_FLIP_ANGLE
 
 
@@ -224,12 +225,12 @@ def test_ground_truth_axes_in_parent_marker_frame(name):
             assert link["type"] == "lle_gp" and link["dof"] == 1
 
 
-def test_save_writes_tracks_and_ground_truth(tmp_path):
+def test_tracks_and_ground_truth_round_trip(tmp_path):
     sim = simulate("cabinet", n_frames=40, seed=0, noise=(0.001, 0.01), missing=0.1)
-    paths = save(sim, tmp_path / "out")
-    gt = json.loads(paths["ground_truth"].read_text())
-    assert gt == json.loads(json.dumps(sim.ground_truth()))
-    t = read_tracks(paths["tracks"])
+    path = write_ground_truth(tmp_path / "out" / "ground_truth.json", sim.ground_truth())
+    assert read_ground_truth(path) == json.loads(json.dumps(sim.ground_truth()))
+    write_tracks(tmp_path / "out" / "tracks.csv", sim.tracks)
+    t = read_tracks(tmp_path / "out" / "tracks.csv")
     assert len(t) == len(sim.tracks)
 
 
@@ -403,7 +404,7 @@ def test_bad_input():
 
 
 def test_closed_chain_input_checks():
-    from vision_artic.sim.objects import lazy_tongs
+    from vision_artic.sim.linkages import lazy_tongs
 
     with pytest.raises(VisionArticError, match="n_cells"):
         lazy_tongs(0)

@@ -6,29 +6,26 @@
     sim.ground_truth()    # JSON-ready parts, links, axes in the parent marker frames
 """
 
+from vision_artic.sim.catalog import OBJECT_NAMES, make_object
 from vision_artic.sim.objects import (
     JOINT_TYPES,
     LEARNER_TYPE,
-    OBJECT_NAMES,
     ArticulatedObject,
     Box,
     Joint,
     Marker,
     look_at,
-    make_object,
 )
 from vision_artic.sim.simulate import (
     SimResult,
     facing,
     flip_poses,
     make_trajectories,
-    save,
     simulate,
-    write_ground_truth,
 )
 
 __all__ = [
     "JOINT_TYPES", "LEARNER_TYPE", "OBJECT_NAMES", "ArticulatedObject", "Box", "Joint",
     "Marker", "SimResult", "facing", "flip_poses", "look_at", "make_object",
-    "make_trajectories", "save", "simulate", "write_ground_truth",
+    "make_trajectories", "simulate",
 ]

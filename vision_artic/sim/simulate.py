@@ -9,10 +9,7 @@ one seed, so changing the noise level keeps the same motion.
 
 from __future__ import annotations
 
-import json
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -20,10 +17,9 @@ from scipy.spatial.transform import Rotation
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import invert, view_angles
-from vision_artic.io.atomic import write_text_atomic
-from vision_artic.io.tracks import write_tracks
 from vision_artic.learning.models import LINK_MODELS
-from vision_artic.sim.objects import ArticulatedObject, learner_type, make_object
+from vision_artic.sim.catalog import make_object
+from vision_artic.sim.objects import ArticulatedObject, learner_type
 
 #: A marker is "visible" when its z axis and the unit direction to the camera have a dot
 #: product above this.
@@ -369,17 +365,3 @@ def simulate(obj: str | ArticulatedObject, n_frames: int = 300, fps: float = 30.
         source=f"<sim {obj.name} seed {seed}>").sorted()
     return SimResult(obj, time, q, world_T_part, cam_T_world, cam_T_marker, tracks,
                      outlier_mask, fps=float(fps), q_loops=q_loops)
-
-
-def write_ground_truth(path: str | os.PathLike, sim: SimResult) -> None:
-    """Write ``sim.ground_truth()`` as indented JSON, atomically."""
-    write_text_atomic(path, json.dumps(sim.ground_truth(), indent=2) + "\n")
-
-
-def save(sim: SimResult, outdir: str | os.PathLike) -> dict[str, Path]:
-    """Write ``OUTDIR/tracks.csv`` and ``OUTDIR/ground_truth.json``; returns their paths."""
-    outdir = Path(outdir)
-    paths = {"tracks": outdir / "tracks.csv", "ground_truth": outdir / "ground_truth.json"}
-    write_tracks(paths["tracks"], sim.tracks)
-    write_ground_truth(paths["ground_truth"], sim)
-    return paths

@@ -27,9 +27,10 @@ from pathlib import Path
 from common import table
 
 from vision_artic.batch.inputs import unique_names
+from vision_artic.cli.render import render_to_folder
 from vision_artic.errors import VisionArticError
 from vision_artic.io.model_file import read_model
-from vision_artic.render.scene import RenderSettings, render_scene
+from vision_artic.render.settings import RenderSettings
 from vision_artic.sim.truth import compare_with_truth
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,7 +49,7 @@ def _videos(scenes: list[str], renders: int, workdir: Path) -> list[Path]:
             d = workdir / "renders" / f"{s}_seed{seed}"
             if not (d / "ground_truth.json").is_file():
                 t0 = time.perf_counter()
-                render_scene(s, d, RenderSettings(seconds=SECONDS[s], seed=seed),
+                render_to_folder(s, d, RenderSettings(seconds=SECONDS[s], seed=seed),
                              progress=False)
                 print(f"rendered {d.name} in {time.perf_counter() - t0:.0f} s", flush=True)
             out.append(d)

@@ -16,8 +16,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from vision_artic.io.mp4 import VideoWriter  # noqa: E402
 from vision_artic.render.scene import RenderSettings, SceneRenderer, simulate_scene  # noqa: E402
-from vision_artic.render.video import VideoWriter  # noqa: E402
 
 
 def main() -> int:

@@ -56,13 +56,13 @@ import cv2
 import numpy as np
 from common import table
 
+from vision_artic.core.encoding import DEFAULT_CRF
 from vision_artic.geometry import marker_corners, pose_errors, transform_points, view_angles
+from vision_artic.io.mp4 import VideoWriter, read_video_frames
 from vision_artic.parts.fusion import fuse_part_poses
 from vision_artic.parts.grouping import RigidPartGrouping, group_markers
 from vision_artic.pipeline import video_grouping_config
 from vision_artic.render import Rasterizer, default_camera, render_markers_image
-from vision_artic.render.settings import DEFAULT_CRF
-from vision_artic.render.video import VideoWriter, read_video_frames
 from vision_artic.sim.scenes_tracking import SCENES
 from vision_artic.tracking.config import DetectorConfig, TrackConfig
 from vision_artic.tracking.detect import detect_markers, make_detector

@@ -197,8 +197,8 @@ def _scene(i: int) -> list:
 def rendered_jobs(tmp: Path, n_frames: int) -> list[tuple[str, dict]]:
     """The 720p and 1080p renders (video and calibration written into ``tmp``)."""
     from vision_artic.io.calibration import write_calibration
+    from vision_artic.io.mp4 import VideoWriter
     from vision_artic.render import Rasterizer, default_camera, render_markers_image
-    from vision_artic.render.video import VideoWriter
     jobs = []
     for w, h in ((1280, 720), (1920, 1080)):
         cam = default_camera().scaled(w, h)

@@ -181,12 +181,13 @@ def validation_inputs(folders: list[Path], names) -> list[Input]:
 
 def seeded_inputs(seeds: int, garage_seeds: int, workdir: Path) -> list[Input]:
     """The seeded clips (rendered into ``workdir`` unless there already)."""
+    from vision_artic.io.mp4 import write_video
     from vision_artic.render.conditions import (
         DICTIONARY,
         garage_like,
         in_view,
         random_conditions,
-        write_clip,
+        render_frames,
     )
 
     workdir.mkdir(parents=True, exist_ok=True)
@@ -198,7 +199,8 @@ def seeded_inputs(seeds: int, garage_seeds: int, workdir: Path) -> list[Input]:
         spec = workdir / f"{c.name}.json"
         if not (video.exists() and spec.exists() and spec.read_text() == c.to_json()):
             print(f"rendering {c.name} ({c.codec})", file=sys.stderr, flush=True)
-            write_clip(c, video)
+            codec, crf = c.encoding()
+            write_video(video, render_frames(c), c.fps, codec=codec, crf=crf)
             spec.write_text(c.to_json())
         calib = workdir / f"{c.name}.calib.yaml"
         intr = c.camera().intrinsics

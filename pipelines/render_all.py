@@ -19,11 +19,13 @@ import cv2
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from vision_artic.cli.render import render_to_folder  # noqa: E402
 from vision_artic.io.calibration import write_calibration  # noqa: E402
+from vision_artic.io.images import write_images  # noqa: E402
+from vision_artic.io.mp4 import read_video_frames  # noqa: E402
 from vision_artic.render.camera import default_camera  # noqa: E402
-from vision_artic.render.charuco import CharucoSpec, write_charuco_set  # noqa: E402
-from vision_artic.render.scene import RenderSettings, render_scene  # noqa: E402
-from vision_artic.render.video import read_video_frames  # noqa: E402
+from vision_artic.render.charuco import CharucoSpec, render_charuco_views  # noqa: E402
+from vision_artic.render.settings import RenderSettings  # noqa: E402
 
 #: (scene, seconds) of the shipped videos; 720p, 30 fps, seed 0.
 SCENES = [("table_on_floor", 18.0), ("cabinet", 12.0), ("microwave", 12.0),
@@ -46,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         t0 = time.time()
         st = RenderSettings(width=1280, height=720, fps=30.0, seconds=seconds, seed=0)
-        paths = render_scene(scene, args.root / "videos" / scene, st)
+        paths = render_to_folder(scene, args.root / "videos" / scene, st)
         written += paths.values()
         print(f"{scene}: {st.n_frames} frames in {time.time() - t0:.0f} s, "
               f"{paths['video'].stat().st_size / 1e6:.2f} MB", flush=True)
@@ -54,8 +56,8 @@ def main(argv: list[str] | None = None) -> int:
         cam = default_camera(1280, 720, 30.0)
         write_calibration(args.root / "calib" / "camera_720p.yaml", cam.intrinsics)
         written.append(args.root / "calib" / "camera_720p.yaml")
-        written += write_charuco_set(args.root / "calib" / "charuco_720p", cam, CharucoSpec(),
-                                     n_views=18, seed=0)
+        views, _ = render_charuco_views(cam, CharucoSpec(), n_views=18, seed=0)
+        written += write_images(args.root / "calib" / "charuco_720p", views)
     if "docs" in want:
         frames = read_video_frames(args.root / "videos" / "table_on_floor" / "video.mp4")
         img = cv2.resize(frames[README_FRAME], (640, 360), interpolation=cv2.INTER_AREA)

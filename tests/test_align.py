@@ -20,10 +20,10 @@ from vision_artic.geometry import (
     view_angles,
 )
 from vision_artic.io.calibration import read_calibration
+from vision_artic.io.mp4 import VideoWriter, read_video_frames
 from vision_artic.render import default_camera, render_markers_image
 from vision_artic.render.camera import Camera, fisheye_camera
 from vision_artic.render.raster import Rasterizer
-from vision_artic.render.video import VideoWriter, read_video_frames
 from vision_artic.tracking.align import (
     MIN_CELL_PX,
     QUIET_MODULES,

@@ -186,8 +186,8 @@ def test_frame_step_yields_every_kth_frame_unchanged(tmp_path):
     import cv2
     import numpy as np
 
+    from vision_artic.io.mp4 import VideoWriter
     from vision_artic.io.video import open_frames
-    from vision_artic.render.video import VideoWriter
 
     rng = np.random.default_rng(0)
     images = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(10)]
@@ -222,9 +222,9 @@ def test_views_fitting_much_worse_are_left_out(tmp_path):
     blurred: those three fit much worse than the rest, are left out of the final
     calibration (and named), and the focal length and principal point come out closer
     to the truth than with them."""
+    from vision_artic.io.mp4 import VideoWriter
     from vision_artic.render import default_camera
     from vision_artic.render.charuco import CharucoSpec, render_charuco_views
-    from vision_artic.render.video import VideoWriter
     from vision_artic.tracking import calibrate as calib
 
     cam = default_camera(640, 360)

@@ -148,11 +148,12 @@ def test_part_fusion_with_a_fisheye():
 
 @pytest.fixture(scope="module")
 def fisheye_video(tmp_path_factory):
-    from vision_artic.render.scene import RenderSettings, render_scene
+    from vision_artic.cli.render import render_to_folder
+    from vision_artic.render.settings import RenderSettings
 
     out = tmp_path_factory.mktemp("fisheye_cabinet")
     st = RenderSettings(width=640, height=480, seconds=1.5, seed=1, lens="fisheye")
-    return render_scene("cabinet", out, st, progress=False)
+    return render_to_folder("cabinet", out, st, progress=False)
 
 
 def _pose_errors(tracks: Tracks, gt: Tracks) -> tuple[np.ndarray, np.ndarray]:

@@ -35,10 +35,11 @@ READERS = {"tracks.csv": read_tracks, "model.json": read_model_dict,
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     """A 1.5 s microwave at 480x270 (one rotational door)."""
-    from vision_artic.render.scene import RenderSettings, render_scene
+    from vision_artic.cli.render import render_to_folder
+    from vision_artic.render.settings import RenderSettings
 
     st = RenderSettings(width=480, height=270, fps=20.0, seconds=1.5, seed=2, supersample=1)
-    paths = render_scene("microwave", tmp_path_factory.mktemp("killed"), st, progress=False)
+    paths = render_to_folder("microwave", tmp_path_factory.mktemp("killed"), st, progress=False)
     gt = json.loads(paths["ground_truth"].read_text())
     return paths, gt
 

@@ -31,10 +31,11 @@ RERUN = Path(sys.executable).with_name("rerun")
 @pytest.fixture(scope="module")
 def video(tmp_path_factory):
     """A 6 s microwave (one rotational door) at 640x480, 20 fps: 120 frames."""
-    from vision_artic.render.scene import RenderSettings, render_scene
+    from vision_artic.cli.render import render_to_folder
+    from vision_artic.render.settings import RenderSettings
 
     st = RenderSettings(width=640, height=480, fps=20.0, seconds=6.0, seed=1, supersample=1)
-    paths = render_scene("microwave", tmp_path_factory.mktemp("live_video"), st,
+    paths = render_to_folder("microwave", tmp_path_factory.mktemp("live_video"), st,
                          progress=False)
     gt = json.loads(paths["ground_truth"].read_text())
     return paths, gt

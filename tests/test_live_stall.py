@@ -22,10 +22,11 @@ N_BEFORE, N_AFTER = 20, 20
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     """A 2 s microwave at 480x270, 20 fps, and its frames as JPEG."""
-    from vision_artic.render.scene import RenderSettings, render_scene
+    from vision_artic.cli.render import render_to_folder
+    from vision_artic.render.settings import RenderSettings
 
     st = RenderSettings(width=480, height=270, fps=20.0, seconds=2.0, seed=1, supersample=1)
-    paths = render_scene("microwave", tmp_path_factory.mktemp("stall"), st, progress=False)
+    paths = render_to_folder("microwave", tmp_path_factory.mktemp("stall"), st, progress=False)
     cap = cv2.VideoCapture(str(paths["video"]))
     jpgs = []
     while True:

@@ -12,7 +12,7 @@ from vision_artic.geometry import make_transforms
 from vision_artic.io.calibration import write_calibration
 from vision_artic.io.tracks import read_tracks
 from vision_artic.render.camera import default_camera
-from vision_artic.render.raster import render_markers_image
+from vision_artic.render.marker_images import render_markers_image
 
 W, H = 320, 180
 

@@ -132,11 +132,12 @@ def test_bad_marker_inputs(small_cam):
 
 @pytest.fixture(scope="module")
 def rendered_scene(tmp_path_factory):
-    from vision_artic.render.scene import RenderSettings, render_scene
+    from vision_artic.cli.render import render_to_folder
+    from vision_artic.render.settings import RenderSettings
 
     st = RenderSettings(width=320, height=180, seconds=1.0, seed=5)
     out = tmp_path_factory.mktemp("render") / "cabinet"
-    return render_scene("cabinet", out, st, progress=False), st
+    return render_to_folder("cabinet", out, st, progress=False), st
 
 
 def test_ground_truth_tracks_match_the_simulator(rendered_scene):
@@ -241,10 +242,11 @@ def test_charuco_views_calibrate_the_camera():
     (dict(dictionary="DICT_NOPE"), "unknown marker dictionary"),
 ])
 def test_render_settings_validated(tmp_path, settings, message):
-    from vision_artic.render.scene import RenderSettings, render_scene
+    from vision_artic.cli.render import render_to_folder
+    from vision_artic.render.settings import RenderSettings
 
     with pytest.raises(VisionArticError, match=message):
-        render_scene("cabinet", tmp_path / "out", RenderSettings(**settings), progress=False)
+        render_to_folder("cabinet", tmp_path / "out", RenderSettings(**settings), progress=False)
     assert not (tmp_path / "out" / "video.mp4").exists()
 
 

@@ -71,7 +71,7 @@ _API = {
     # printing and calibration
     "marker_pages": "vision_artic.printing",
     "board_page": "vision_artic.printing",
-    "write_pages": "vision_artic.printing",
+    "write_pages": "vision_artic.io.pages",
     "PrintedPage": "vision_artic.printing",
     "CoverageReport": "vision_artic.tracking.calibrate",
 }

@@ -48,7 +48,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vision_artic.cli.calibrate import parse_squares
-    from vision_artic.printing import board_page, marker_pages, write_pages
+    from vision_artic.io.pages import write_pages
+    from vision_artic.printing import board_page, marker_pages
     from vision_artic.tracking.config import parse_ids
 
     if args.print_kind == "markers":

@@ -3,6 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import logging
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from vision_artic.render.settings import RenderSettings
+
+log = logging.getLogger(__name__)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -42,14 +51,43 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "across); DIR/calib.yaml is then an equidistant calibration")
 
 
+def render_to_folder(scene: str, outdir: str | os.PathLike,
+                     settings: RenderSettings | None = None,
+                     progress: bool | None = None) -> dict[str, Path]:
+    """Render a simulated scene to ``outdir`` (created): ``video.mp4`` (H.264),
+    ``tracks_gt.csv``, ``ground_truth.json`` and ``calib.yaml``
+    (:mod:`vision_artic.render.scene`). Nothing is written when a check fails.
+
+    Returns the paths by kind: ``video``, ``tracks``, ``ground_truth``, ``calib``.
+    """
+    from vision_artic.io.calibration import write_calibration
+    from vision_artic.io.mp4 import VideoWriter
+    from vision_artic.io.tracks import write_tracks
+    from vision_artic.io.truth import write_ground_truth
+    from vision_artic.render.scene import RenderSettings, scene_renderer
+
+    st = settings or RenderSettings()
+    renderer = scene_renderer(scene, st)
+    outdir = Path(outdir)
+    paths = {"video": outdir / "video.mp4", "tracks": outdir / "tracks_gt.csv",
+             "ground_truth": outdir / "ground_truth.json", "calib": outdir / "calib.yaml"}
+    with VideoWriter(paths["video"], st.width, st.height, st.fps, crf=st.crf) as writer:
+        rendered = renderer.render(writer.write, progress)
+    write_tracks(paths["tracks"], rendered.tracks)
+    write_ground_truth(paths["ground_truth"], rendered.ground_truth)
+    write_calibration(paths["calib"], rendered.intrinsics)
+    log.info("rendered %s: %d frames to %s", scene, renderer.sim.n_frames, outdir)
+    return paths
+
+
 def run(args: argparse.Namespace) -> int:
-    from vision_artic.render.scene import RenderSettings, render_scene
+    from vision_artic.render.settings import RenderSettings
 
     st = RenderSettings(width=args.width, height=args.height, fps=args.fps,
                         seconds=args.seconds, noise=args.noise, seed=args.seed,
                         dictionary=args.dictionary, blur=args.blur,
                         supersample=args.supersample, crf=args.crf, lens=args.lens)
-    paths = render_scene(args.scene, args.output, st)
+    paths = render_to_folder(args.scene, args.output, st)
     for k, v in paths.items():
         print(f"{k}: {v}")
     return 0

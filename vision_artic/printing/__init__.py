@@ -2,7 +2,7 @@
 
 :func:`marker_pages` and :func:`board_page` lay them out on paper
 (:mod:`~vision_artic.printing.layout`, rasterised by :mod:`~vision_artic.printing.page`);
-:func:`write_pages` writes a PDF or PNGs (:mod:`~vision_artic.printing.output`).
+:func:`vision_artic.io.pages.write_pages` writes them to a PDF or PNGs.
 """
 
 from vision_artic.printing.layout import (
@@ -12,7 +12,5 @@ from vision_artic.printing.layout import (
     board_page,
     marker_pages,
 )
-from vision_artic.printing.output import write_pages
 
-__all__ = ["DEFAULT_DPI", "PAPER_SIZES_M", "PrintedPage", "board_page", "marker_pages",
-           "write_pages"]
+__all__ = ["DEFAULT_DPI", "PAPER_SIZES_M", "PrintedPage", "board_page", "marker_pages"]

@@ -2,9 +2,10 @@
 
 - :mod:`~vision_artic.render.camera`: the camera model (intrinsics, distortion, pose).
 - :mod:`~vision_artic.render.markers`: marker textures from ``cv2.aruco``.
-- :mod:`~vision_artic.render.raster`: one frame (quads, depth test, distortion, sensor);
-  :func:`render_markers_image` for markers given directly in the camera frame.
-- :mod:`~vision_artic.render.video`: H.264 encoding through PyAV.
+- :mod:`~vision_artic.render.raster`: one frame (quads, depth test, distortion, sensor).
+- :mod:`~vision_artic.render.backdrop`: the textured background and the lighting field.
+- :mod:`~vision_artic.render.marker_images`: :func:`render_markers_image`, markers given
+  directly in the camera frame.
 - :mod:`~vision_artic.render.settings`: :class:`RenderSettings` (light: the command
   line reads its defaults).
 - :mod:`~vision_artic.render.scene`: a simulated object to a video and its ground truth.
@@ -21,13 +22,14 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from vision_artic.render.camera import Camera, default_camera, default_camera_1080p
+    from vision_artic.render.marker_images import render_markers_image
     from vision_artic.render.markers import marker_texture
-    from vision_artic.render.raster import Quad, Rasterizer, render_markers_image
+    from vision_artic.render.raster import Quad, Rasterizer
 
 _MODULE_OF = {
     "Camera": "camera", "default_camera": "camera", "default_camera_1080p": "camera",
     "marker_texture": "markers",
-    "Quad": "raster", "Rasterizer": "raster", "render_markers_image": "raster",
+    "Quad": "raster", "Rasterizer": "raster", "render_markers_image": "marker_images",
 }
 
 __all__ = [

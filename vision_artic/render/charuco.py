@@ -13,9 +13,7 @@ face is seen from -z, so the quad's normal is -z.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -24,9 +22,9 @@ from scipy.spatial.transform import Rotation
 from vision_artic.core.dictionaries import DEFAULT_BOARD_DICTIONARY, get_dictionary
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import transform_points
-from vision_artic.io.atomic import atomic_path
+from vision_artic.render.backdrop import lighting_field, textured_background
 from vision_artic.render.camera import Camera
-from vision_artic.render.raster import Quad, Rasterizer, lighting_field, textured_background
+from vision_artic.render.raster import Quad, Rasterizer
 
 
 @dataclass
@@ -142,23 +140,6 @@ def render_charuco_views(camera: Camera, spec: CharucoSpec | None = None, n_view
         images.append(rast.finish(rast.resolve(canvas), blur, light, noise, rng))
         poses.append(T)
     return images, poses
-
-
-def write_charuco_set(outdir: str | os.PathLike, camera: Camera,
-                      spec: CharucoSpec | None = None, n_views: int = 18, seed: int = 0,
-                      jpeg_quality: int = 92) -> list[Path]:
-    """Render ``n_views`` board views to ``outdir/view_XX.jpg``; returns the paths."""
-    images, _ = render_charuco_views(camera, spec, n_views, seed)
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for i, img in enumerate(images):
-        p = outdir / f"view_{i:02d}.jpg"
-        with atomic_path(p) as tmp:
-            if not cv2.imwrite(str(tmp), img, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)]):
-                raise VisionArticError(f"{p}: cannot write image")
-        paths.append(p)
-    return paths
 
 
 def calibrate_from_views(images: list[np.ndarray], spec: CharucoSpec | None = None

@@ -16,25 +16,18 @@ metres; the camera is static.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
-import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import marker_corners, transform_points, view_angles
+from vision_artic.render.backdrop import lighting_field, textured_background
 from vision_artic.render.camera import Camera
-from vision_artic.render.raster import (
-    Rasterizer,
-    lighting_field,
-    marker_quads,
-    textured_background,
-)
-from vision_artic.render.video import VideoWriter
+from vision_artic.render.marker_images import marker_quads
+from vision_artic.render.raster import Rasterizer
 
 #: Codecs of :class:`Conditions`: x264 at a crf, or OpenCV's MPEG-4 Part 2.
 CODECS = ("h264-18", "h264-23", "h264-28", "h264-33", "mp4v")
@@ -114,6 +107,16 @@ class Conditions:
     def markers_at(self, u: float) -> list[tuple[int, float, np.ndarray]]:
         """``(id, side m, cam_T_marker)`` of every marker at time ``u`` in [0, 1]."""
         return [(m.marker_id, m.side_m, m.pose(u)) for m in self.markers]
+
+    def encoding(self) -> tuple[str, int]:
+        """``(codec, crf)`` for :func:`vision_artic.io.mp4.write_video` ("h264" or
+        "mp4v"; the crf only matters for h264)."""
+        if self.codec == "mp4v":
+            return "mp4v", 0
+        if not self.codec.startswith("h264-"):
+            raise VisionArticError(f"unknown codec {self.codec!r}; use one of "
+                                   f"{', '.join(CODECS)}")
+        return "h264", int(self.codec.split("-")[1])
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -241,26 +244,3 @@ def render_frames(conditions: Conditions) -> list[np.ndarray]:
             acc = img if acc is None else acc + img
         frames.append(rast.finish(acc / sub, conditions.blur_px, light, conditions.noise, rng))
     return frames
-
-
-def write_clip(conditions: Conditions, path: str | os.PathLike) -> Path:
-    """Render and encode the clip to ``path`` (``.mp4``; the codec of ``conditions``)."""
-    path = Path(path)
-    frames = render_frames(conditions)
-    if conditions.codec == "mp4v":
-        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"),
-                                 conditions.fps, (conditions.width, conditions.height))
-        if not writer.isOpened():
-            raise VisionArticError(f"{path}: OpenCV cannot write mp4v here")
-        for f in frames:
-            writer.write(f)
-        writer.release()
-        return path
-    if not conditions.codec.startswith("h264-"):
-        raise VisionArticError(f"unknown codec {conditions.codec!r}; use one of "
-                               f"{', '.join(CODECS)}")
-    with VideoWriter(path, conditions.width, conditions.height, conditions.fps,
-                     crf=int(conditions.codec.split("-")[1])) as writer:
-        for f in frames:
-            writer.write(f)
-    return path

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from vision_artic.render.backdrop import lighting_field, textured_background
 from vision_artic.render.camera import Camera
 from vision_artic.render.charuco import CharucoSpec, random_board_poses
-from vision_artic.render.raster import Quad, Rasterizer, lighting_field, textured_background
+from vision_artic.render.raster import Quad, Rasterizer
 
 
 def _quad_T(cam_T_page: np.ndarray, page_size_m: tuple[float, float]) -> np.ndarray:
@@ -42,7 +43,7 @@ def render_page_views(camera: Camera, page_image: np.ndarray,
     cam_T_pages : list of ndarray of shape (4, 4)
         The page frame (module docstring) in the camera frame, metres.
     supersample, blur, noise, seed
-        As :func:`~vision_artic.render.raster.render_markers_image` (blur: Gaussian
+        As :func:`~vision_artic.render.marker_images.render_markers_image` (blur: Gaussian
         sigma in pixels; noise: gray levels; with a lighting gradient and vignetting).
     """
     img = np.asarray(page_image, dtype=np.uint8)

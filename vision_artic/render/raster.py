@@ -20,12 +20,12 @@ How a frame is made (exact for planes):
    the supersampled grid. So straight edges curve as the lens bends them, for a
    fisheye too (its ideal canvas is the pinhole image of the same rays, which holds
    rays up to, not including, 90 degrees off the axis). The samples are then
-   averaged per pixel (``cv2.resize`` INTER_AREA): the anti-aliasing. (Remapping after
-   the downsampling would be cheaper but moves edges by up to ~0.1 px, depending on
-   their phase: bilinear resampling of a box-filtered step is not shift-invariant.)
-3. Defocus (Gaussian blur), a lighting gradient with vignetting, and sensor noise are
-   applied at output resolution. Motion blur is the average of sub-frame canvases
-   (see :mod:`vision_artic.render.scene`).
+   averaged per pixel (``cv2.resize`` INTER_AREA): the anti-aliasing. Remapping
+   before the averaging keeps edges where they are whatever their sub-pixel phase.
+3. Defocus (Gaussian blur), a lighting gradient with vignetting
+   (:mod:`~vision_artic.render.backdrop`), and sensor noise are applied at output
+   resolution. Motion blur is the average of sub-frame canvases (see
+   :mod:`vision_artic.render.scene`).
 
 The canvas is larger than the image by what the barrel distortion pulls in from
 outside the ideal field of view, plus a margin (for a wide fisheye, several times the
@@ -40,12 +40,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from vision_artic.core.dictionaries import DEFAULT_DICTIONARY
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import check_transforms, transform_points
+from vision_artic.geometry import transform_points
 from vision_artic.render.camera import Camera
-from vision_artic.render.markers import marker_texture, quad_scale
-from vision_artic.render.settings import DEFAULT_QUIET_MODULES
 
 #: Quads are clipped at this depth in front of the camera [m].
 NEAR_PLANE_M = 0.01
@@ -110,13 +107,6 @@ class Canvas:
         x0, y0, x1, y1 = rect
         return Canvas(self.image[y0:y1, x0:x1].copy(), self.inv_depth[y0:y1, x0:x1].copy(),
                       [], (x0, y0))
-
-
-def _face_texture(color_bgr: tuple[float, float, float]) -> np.ndarray:
-    tex = np.empty((1, 1, 4), np.uint8)
-    tex[0, 0, :3] = np.clip(np.round(color_bgr), 0, 255)
-    tex[0, 0, 3] = 255
-    return tex
 
 
 class Rasterizer:
@@ -261,11 +251,9 @@ class Rasterizer:
         w, h = x1 - x0, y1 - y0
         # Colours bilinear from the magnified texture: an edge between texels becomes a
         # ramp centred on its true position, so the box filter of the resolve step puts
-        # it there at any sub-sample phase. Nearest texels would snap every edge to the
-        # sample grid (half a sample off at worst, the same along a whole axis-aligned
-        # edge: 0.2 px median corner error at supersample 2). The quad's own outline
-        # (alpha, nearest) stays on the sample grid; markers' edges lie inside their
-        # quiet zone.
+        # it there at any sub-sample phase (nearest texels would snap it to the sample
+        # grid). The quad's own outline (alpha, nearest) stays on the sample grid;
+        # markers' edges lie inside their quiet zone.
         flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
         warped = cv2.warpPerspective(tex, H_inv, (w, h), flags=flags,
                                      borderMode=cv2.BORDER_REPLICATE)
@@ -416,136 +404,3 @@ def _clip_near(poly: np.ndarray, near: float) -> np.ndarray:
             s = (near - a[2]) / (b[2] - a[2])
             out.append(a + s * (b - a))
     return np.array(out).reshape(-1, 3)
-
-
-def textured_background(width: int, height: int, seed: int = 0,
-                        base_bgr: tuple[int, int, int] = (150, 160, 165)) -> np.ndarray:
-    """A seeded, low-contrast textured background (height, width, 3) uint8.
-
-    Smooth noise at two scales plus a few soft-edged rectangles and lines (clutter with
-    edges, as a room has), never darker than a mid-gray nor saturated.
-    """
-    rng = np.random.default_rng([int(seed), 7919])
-    img = np.empty((height, width, 3), np.float32)
-    img[:] = np.asarray(base_bgr, np.float32)
-    for cells, amp, chroma in ((6, 22.0, 5.0), (40, 8.0, 2.0)):
-        gw, gh = max(2, cells), max(2, int(round(cells * height / max(width, 1))))
-        lum = rng.normal(0.0, amp, (gh, gw, 1))
-        col = rng.normal(0.0, chroma, (gh, gw, 3))
-        field_ = (lum + col).astype(np.float32)
-        img += cv2.resize(field_, (width, height), interpolation=cv2.INTER_CUBIC)
-    for _ in range(14):
-        gray = rng.uniform(70, 220)
-        c = tuple(float(gray + v) for v in rng.normal(0, 12, 3))
-        x0, y0 = int(rng.uniform(0, width)), int(rng.uniform(0, height))
-        if rng.uniform() < 0.6:
-            x1 = x0 + int(rng.uniform(0.05, 0.3) * width)
-            y1 = y0 + int(rng.uniform(0.05, 0.3) * height)
-            layer = img.copy()
-            cv2.rectangle(layer, (x0, y0), (x1, y1), c, -1, cv2.LINE_AA)
-            img = cv2.addWeighted(img, 0.7, layer, 0.3, 0)
-        else:
-            x1, y1 = int(rng.uniform(0, width)), int(rng.uniform(0, height))
-            cv2.line(img, (x0, y0), (x1, y1), c, max(1, int(0.004 * width)), cv2.LINE_AA)
-    return np.clip(img, 40, 235).astype(np.uint8)
-
-
-def lighting_field(width: int, height: int, rng: np.random.Generator,
-                   strength: float = 1.0) -> np.ndarray:
-    """A smooth multiplicative lighting field (height, width) float32 around 1.
-
-    A random linear gradient (up to +-12% across the image) times a vignetting that
-    darkens the corners by about 15%, both scaled by ``strength`` (0: flat).
-    """
-    x = (np.arange(width, dtype=np.float32) / max(width - 1, 1) - 0.5)[None, :]
-    y = (np.arange(height, dtype=np.float32) / max(height - 1, 1) - 0.5)[:, None]
-    gx, gy = rng.uniform(-0.12, 0.12, 2)
-    r2 = (x * x + (y * height / width) ** 2) / (0.25 + 0.25 * (height / width) ** 2)
-    f = (1.0 + gx * x * 2 + gy * y * 2) * (1.0 - 0.15 * r2)
-    return (1.0 + strength * (f - 1.0)).astype(np.float32)
-
-
-def marker_quads(markers: list[tuple[int, float, np.ndarray]], dictionary: str,
-                 quiet_modules: int = DEFAULT_QUIET_MODULES,
-                 depth_bias_m: float = MARKER_DEPTH_BIAS_M) -> list[Quad]:
-    """Quads of markers ``(id, side_m, cam_T_marker)``, quiet zone included."""
-    scale = quad_scale(dictionary, quiet_modules)
-    out = []
-    for marker_id, side_m, cam_T_marker in markers:
-        if not side_m > 0:
-            raise VisionArticError(f"marker {marker_id}: side must be positive, got {side_m}")
-        T = check_transforms(cam_T_marker, f"cam_T_marker of marker {marker_id}")[0]
-        tex = marker_texture(dictionary, int(marker_id), quiet_modules)
-        out.append(Quad(T, side_m * scale, side_m * scale, tex, depth_bias_m, int(marker_id)))
-    return out
-
-
-def _background_image(background, rast: Rasterizer, seed: int) -> np.ndarray:
-    wc, hc = rast.canvas_size
-    if background is None or (isinstance(background, str) and background == "texture"):
-        return textured_background(wc, hc, seed)
-    if isinstance(background, (int, float, np.integer, np.floating)):
-        return np.full((hc, wc, 3), int(np.clip(background, 0, 255)), np.uint8)
-    bg = np.asarray(background)
-    if bg.shape == (3,):
-        return np.broadcast_to(np.clip(bg, 0, 255).astype(np.uint8), (hc, wc, 3)).copy()
-    if bg.ndim == 3 and bg.shape[2] == 3:
-        return bg.astype(np.uint8)
-    raise VisionArticError(
-        f"background must be 'texture', a gray level, a BGR triple or an (h, w, 3) image, "
-        f"got an array of shape {bg.shape}")
-
-
-def render_markers_image(camera: Camera, markers: list[tuple[int, float, np.ndarray]],
-                         dictionary: str = DEFAULT_DICTIONARY, supersample: int = 4,
-                         background: str | float | tuple | np.ndarray | None = "texture",
-                         blur: float = 0.0, noise: float = 0.0, seed: int = 0,
-                         quiet_modules: int = DEFAULT_QUIET_MODULES,
-                         lighting: float = 0.0,
-                         rasterizer: Rasterizer | None = None) -> np.ndarray:
-    """Render markers floating in front of a background, as ``camera`` sees them.
-
-    Parameters
-    ----------
-    camera : Camera
-        Intrinsics, lens distortion and image size (its pose is not used).
-    markers : list of (int, float, ndarray of shape (4, 4))
-        ``(marker id, side of the black square in metres, cam_T_marker)``: the
-        marker's pose in the camera frame (OpenCV marker frame: x right, y up, z out).
-        Markers facing away from the camera are not drawn; overlaps are resolved by
-        depth.
-    dictionary : str
-        ``cv2.aruco`` dictionary name.
-    supersample : int
-        Samples per pixel along each axis (anti-aliasing).
-    background : 'texture', gray level, BGR triple or ndarray of shape (h, w, 3)
-        ``'texture'`` (or None): a seeded textured background. An image is stretched
-        over the undistorted field of view.
-    blur : float
-        Gaussian defocus blur, standard deviation in pixels.
-    noise : float
-        Additive Gaussian sensor noise, standard deviation in gray levels.
-    seed : int
-        Seeds the background texture, the lighting and the noise.
-    quiet_modules : int
-        Width of the white quiet zone around each marker, in modules.
-    lighting : float
-        Strength of the lighting gradient and vignetting (0: none, 1: about +-15%).
-    rasterizer : Rasterizer, optional
-        Reuse one built for this camera and supersampling (its distortion maps take
-        ~0.1-0.5 s to build at 720p).
-
-    Returns
-    -------
-    ndarray of shape (camera.height, camera.width, 3), uint8
-        BGR image. Marker corners land at ``camera.project`` of the marker's corners.
-    """
-    rast = rasterizer
-    if rast is None or rast.camera is not camera or rast.s != int(supersample):
-        rast = Rasterizer(camera, supersample)
-    canvas = rast.new_canvas(_background_image(background, rast, seed))
-    rast.draw(canvas, marker_quads(markers, dictionary, quiet_modules))
-    rng = np.random.default_rng([int(seed), 1])
-    light = (lighting_field(camera.width, camera.height, rng, lighting)
-             if lighting > 0 else None)
-    return rast.finish(rast.resolve(canvas), blur, light, noise, rng)

@@ -1,20 +1,20 @@
-"""A simulated articulated object to a marker video and its ground truth.
+"""A simulated articulated object rendered: its frames and their ground truth.
 
-:func:`render_scene` runs the pose-level simulator (:mod:`vision_artic.sim`), renders
-every frame through the scene's camera (:attr:`RenderSettings.lens`) and writes, in ``outdir``:
+:func:`scene_renderer` runs the pose-level simulator (:mod:`vision_artic.sim`) for a
+scene and prepares its camera (:attr:`RenderSettings.lens`); :meth:`SceneRenderer.render`
+hands every frame to a sink (e.g. :class:`vision_artic.io.mp4.VideoWriter`) and returns a
+:class:`RenderedScene`:
 
-- ``video.mp4``: H.264 (see :mod:`vision_artic.render.video`);
-- ``tracks_gt.csv``: the contract's tracks, camera <- marker, for **every** marker in
+- ``tracks``: the contract's tracks, camera <- marker, for **every** marker in
   **every** frame, exactly the simulator's ``cam_T_marker``; extra columns: the
   projected corners ``c0x..c3y`` (OpenCV's order: top-left, top-right, bottom-right,
   bottom-left as printed; lens distortion included, either lens model), ``visible``
   (1 when the marker is inside the image, faces the camera and at least 80% of it is
   unoccluded), ``visible_fraction`` (unoccluded fraction of the marker and its quiet zone) and
   ``side_px`` (mean side of the projected square, pixels);
-- ``ground_truth.json``: the simulator's ``ground_truth()`` plus the marker sizes,
-  dictionary, camera and render settings;
-- ``calib.yaml``: the camera, as a calibration file of the contract (for the fisheye
-  lens, ``distortion_model: equidistant`` and its four coefficients).
+- ``ground_truth``: the simulator's ``ground_truth()`` plus the marker sizes,
+  dictionary, camera and render settings (JSON-ready);
+- ``intrinsics``: the camera (for the fisheye lens, equidistant with four coefficients).
 
 The frame is rendered at the middle of its exposure: the ground truth of frame ``i`` is
 the pose at ``time = i / fps``. Motion blur averages 3 or 5 sub-frames spread over the
@@ -23,15 +23,14 @@ exposure (half the frame period) when something moves by more than about a pixel
 
 from __future__ import annotations
 
-import json
-import logging
-import os
 import sys
-from pathlib import Path
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from tqdm import tqdm
 
+from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import (
@@ -41,9 +40,7 @@ from vision_artic.geometry import (
     to_pq,
     transform_points,
 )
-from vision_artic.io.atomic import write_text_atomic
-from vision_artic.io.calibration import write_calibration
-from vision_artic.io.tracks import write_tracks
+from vision_artic.render.backdrop import lighting_field, textured_background
 from vision_artic.render.camera import (
     DEFAULT_FOCAL_PER_WIDTH,
     FISHEYE_FOCAL_PER_WIDTH,
@@ -52,18 +49,8 @@ from vision_artic.render.camera import (
     fisheye_camera,
 )
 from vision_artic.render.markers import dictionary_size, marker_texture, quad_scale
-from vision_artic.render.raster import (
-    MARKER_DEPTH_BIAS_M,
-    Quad,
-    Rasterizer,
-    _face_texture,
-    lighting_field,
-    textured_background,
-)
+from vision_artic.render.raster import MARKER_DEPTH_BIAS_M, Quad, Rasterizer
 from vision_artic.render.settings import RenderSettings
-from vision_artic.render.video import VideoWriter
-
-log = logging.getLogger(__name__)
 
 #: Fraction of the frame period the shutter is open (motion blur).
 EXPOSURE_FRACTION = 0.5
@@ -85,9 +72,17 @@ _FACES = [
 
 def scene_names() -> tuple[str, ...]:
     """Names of the scenes that can be rendered (the simulator's objects)."""
-    from vision_artic.sim import OBJECT_NAMES
+    from vision_artic.sim.catalog import OBJECT_NAMES
 
     return tuple(OBJECT_NAMES)
+
+
+def _face_texture(color_bgr: tuple[float, float, float]) -> np.ndarray:
+    tex = np.empty((1, 1, 4), np.uint8)
+    tex[0, 0, :3] = np.clip(np.round(color_bgr), 0, 255)
+    tex[0, 0, 3] = 255
+    return tex
+
 
 
 def _box_quads(cam_T_box: np.ndarray, world_R_box: np.ndarray, size: np.ndarray,
@@ -104,8 +99,27 @@ def _box_quads(cam_T_box: np.ndarray, world_R_box: np.ndarray, size: np.ndarray,
     return out
 
 
+@dataclass
+class RenderedScene:
+    """What rendering a scene gives besides its frames (see the module docstring).
+
+    Attributes
+    ----------
+    tracks : Tracks
+        Ground-truth tracks of every marker in every frame, with corners and visibility.
+    ground_truth : dict
+        JSON-ready ground truth: the simulator's, the camera and the render settings.
+    intrinsics : CameraIntrinsics
+        The rendering camera.
+    """
+
+    tracks: Tracks
+    ground_truth: dict
+    intrinsics: CameraIntrinsics
+
+
 class SceneRenderer:
-    """Renders frames of one simulated recording (see :func:`render_scene`)."""
+    """Renders frames of one simulated recording (see :func:`scene_renderer`)."""
 
     def __init__(self, sim, settings: RenderSettings, camera: Camera | None = None) -> None:
         self.sim = sim
@@ -275,7 +289,24 @@ class SceneRenderer:
         return Tracks(frames, frames / self.camera.fps, np.concatenate(rows_m), pos, quat,
                       extra, source=f"<render {sim.object.name}>").sorted()
 
+    def render(self, write_frame: Callable[[np.ndarray], None],
+               progress: bool | None = None) -> RenderedScene:
+        """Render every frame in order, handing each ((H, W, 3) uint8 BGR) to
+        ``write_frame``; ``progress``: a tqdm bar (default: when stderr is a terminal)."""
+        if progress is None:
+            progress = sys.stderr.isatty()
+        fractions = []
+        for i in tqdm(range(self.sim.n_frames), desc=f"render {self.sim.object.name}",
+                      unit="frame", disable=not progress):
+            img, fr = self.render_frame(i)
+            write_frame(img)
+            fractions.append(fr)
+        return RenderedScene(self.ground_truth_tracks(fractions), self.ground_truth_json(),
+                             self.camera.intrinsics)
+
     def ground_truth_json(self) -> dict:
+        """JSON-ready ground truth: the simulator's plus the marker sizes, dictionary,
+        camera and render settings."""
         gt = self.sim.ground_truth()
         cam, st = self.camera, self.st
         gt["marker_sizes"] = {str(m.id): m.size_m for m in self.sim.object.markers}
@@ -314,7 +345,8 @@ def simulate_scene(scene: str, settings: RenderSettings):
     before simulating, so the simulator's ``cam_T_world`` and ``cam_T_marker`` are those
     of the rendering camera.
     """
-    from vision_artic.sim import make_object, simulate
+    from vision_artic.sim.catalog import make_object
+    from vision_artic.sim.simulate import simulate
 
     names = scene_names()
     if scene not in names:
@@ -327,47 +359,17 @@ def simulate_scene(scene: str, settings: RenderSettings):
     return simulate(obj, n_frames=settings.n_frames, fps=settings.fps, seed=settings.seed)
 
 
-def render_scene(scene: str, outdir: str | os.PathLike,
-                 settings: RenderSettings | None = None,
-                 progress: bool | None = None) -> dict[str, Path]:
-    """Render a simulated scene to ``outdir`` (video, ground truth, calibration).
+def scene_renderer(scene: str, settings: RenderSettings | None = None) -> SceneRenderer:
+    """The renderer of a simulated scene: every check (the settings, validated here; the
+    scene's name; its marker ids in the dictionary) is made before anything is rendered.
 
     Parameters
     ----------
     scene : str
         One of :func:`scene_names`.
-    outdir : path-like
-        Output folder (created).
     settings : RenderSettings, optional
-        Size, length, noise, seed, dictionary, blur... (default: the defaults); validated
-        here.
-    progress : bool, optional
-        Show a tqdm progress bar (default: when stderr is a terminal).
-
-    Returns
-    -------
-    dict of str to Path
-        ``video``, ``tracks``, ``ground_truth``, ``calib``.
+        Size, length, noise, seed, dictionary, blur... (default: the defaults).
     """
     st = settings or RenderSettings()
     st.validate()
-    sim = simulate_scene(scene, st)
-    renderer = SceneRenderer(sim, st)
-    outdir = Path(outdir)
-    paths = {"video": outdir / "video.mp4", "tracks": outdir / "tracks_gt.csv",
-             "ground_truth": outdir / "ground_truth.json", "calib": outdir / "calib.yaml"}
-    if progress is None:
-        progress = sys.stderr.isatty()
-    fractions = []
-    with VideoWriter(paths["video"], st.width, st.height, st.fps, crf=st.crf) as writer:
-        for i in tqdm(range(sim.n_frames), desc=f"render {scene}", unit="frame",
-                      disable=not progress):
-            img, fr = renderer.render_frame(i)
-            writer.write(img)
-            fractions.append(fr)
-    write_tracks(paths["tracks"], renderer.ground_truth_tracks(fractions))
-    write_text_atomic(paths["ground_truth"],
-                      json.dumps(renderer.ground_truth_json(), indent=2) + "\n")
-    write_calibration(paths["calib"], renderer.camera.intrinsics)
-    log.info("rendered %s: %d frames to %s", scene, sim.n_frames, outdir)
-    return paths
+    return SceneRenderer(simulate_scene(scene, st), st)

@@ -8,12 +8,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from vision_artic.core.dictionaries import DEFAULT_DICTIONARY, get_dictionary
+from vision_artic.core.encoding import DEFAULT_CRF
 from vision_artic.errors import VisionArticError
 
-#: x264 constant rate factor of the shipped videos (lower: bigger, better).
-DEFAULT_CRF = 26
-#: Keyframe interval of the shipped videos, frames.
-DEFAULT_GOP = 30
 #: Width of the white quiet zone around a marker's black square, in modules.
 DEFAULT_QUIET_MODULES = 1
 #: Values of :attr:`RenderSettings.lens`.

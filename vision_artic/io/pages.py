@@ -9,19 +9,30 @@ metre). Files are written atomically.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Protocol
+
+from PIL import Image
 
 from vision_artic.errors import VisionArticError
 from vision_artic.io.atomic import atomic_path
-from vision_artic.printing.layout import PrintedPage
 
 #: Output kinds by file extension.
 FORMATS = {".pdf": "PDF", ".png": "PNG"}
 
 
-def write_pages(path: str | os.PathLike, pages: list[PrintedPage]) -> list[Path]:
-    """Write ``pages`` to ``path`` (``.pdf``: one file, one page each; ``.png``: one file
-    per page, ``NAME-1.png``, ``NAME-2.png``, ... when there are several).
+class Page(Protocol):
+    """A laid-out page (e.g. :class:`vision_artic.printing.layout.PrintedPage`)."""
+
+    image: Image.Image
+    dpi: float
+
+
+def write_pages(path: str | os.PathLike, pages: Sequence[Page]) -> list[Path]:
+    """Write ``pages`` (each a Pillow image and its dots per inch) to ``path`` (``.pdf``:
+    one file, one page each; ``.png``: one file per page, ``NAME-1.png``, ``NAME-2.png``,
+    ... when there are several).
 
     Returns the paths written. Raises :class:`VisionArticError` for another extension or
     a file that cannot be written.

@@ -1,35 +1,28 @@
-"""Encoding rendered frames: H.264 in MP4 through PyAV (libx264).
+"""MP4 files of rendered frames: H.264 through PyAV, mp4v through OpenCV, read back.
 
-Why this codec
---------------
-The video must be read by OpenCV (``cv2.VideoCapture``) and by the rerun viewer as a
-video asset (``rr.AssetVideo``). OpenCV's headless wheel cannot write H.264, and the
-``mp4v`` it writes is rejected by rerun ("unsupported codec"). VP9-in-MP4 from OpenCV
-works for both but gives no control over keyframes and B-frames. H.264 through PyAV:
-
-- is read by ``cv2.VideoCapture`` (exact ``CAP_PROP_FRAME_COUNT``) and by
-  ``rr.AssetVideo(path=...).read_frame_timestamps_nanos()`` (one timestamp per frame),
-  checked in ``tests/test_render.py``; rerun's web viewer plays it natively;
-- ``yuv420p`` (the profile every decoder supports), ``crf`` 23-28 for a small file of
-  synthetic content, a keyframe every ``gop`` = 30 frames (seeking in the viewer) and
-  **no B-frames** (``bf=0``: presentation order equals decoding order, so rerun's frame
-  references and timestamps map one to one);
-- ``threads=1``: x264 with one thread is bit-exact from run to run, so regenerating the
-  shipped videos gives byte-identical files on the same PyAV/x264 build (measured:
-  same SHA-256 twice; with several threads the bytes may differ).
+H.264 is written ``yuv420p`` with a keyframe every ``gop`` frames and no B-frames, so
+that presentation order is decoding order (rerun's video asset maps frame references
+one to one); one encoder thread makes the file byte-identical from run to run on the
+same PyAV/x264 build. OpenCV's headless wheel cannot write H.264, and the ``mp4v``
+(MPEG-4 Part 2) it writes is what many cameras produce, hence :func:`write_video`'s
+second codec.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 
+from vision_artic.core.encoding import DEFAULT_CRF, DEFAULT_GOP
 from vision_artic.errors import VisionArticError
 from vision_artic.io.atomic import atomic_path
-from vision_artic.render.settings import DEFAULT_CRF, DEFAULT_GOP
+
+#: Codecs of :func:`write_video`.
+CODECS = ("h264", "mp4v")
 
 
 class VideoWriter:
@@ -124,6 +117,38 @@ class VideoWriter:
             self.close()
         else:
             self.abort()
+
+
+def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float,
+                codec: str = "h264", crf: int = DEFAULT_CRF) -> Path:
+    """Encode ``frames`` ((height, width, 3) uint8 BGR each, at least one) to ``path``.
+
+    ``codec`` is one of :data:`CODECS`: ``"h264"`` through :class:`VideoWriter` at
+    ``crf``, or ``"mp4v"`` through ``cv2.VideoWriter`` (``crf`` unused).
+    """
+    path = Path(path)
+    frames = list(frames)
+    if codec not in CODECS:
+        raise VisionArticError(f"{path}: unknown codec {codec!r}; use one of "
+                               f"{', '.join(CODECS)}")
+    if not frames:
+        raise VisionArticError(f"{path}: no frames to write")
+    height, width = frames[0].shape[:2]
+    if codec == "mp4v":
+        import cv2
+
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps,
+                                 (width, height))
+        if not writer.isOpened():
+            raise VisionArticError(f"{path}: OpenCV cannot write mp4v here")
+        for f in frames:
+            writer.write(f)
+        writer.release()
+        return path
+    with VideoWriter(path, width, height, fps, crf=crf) as writer:
+        for f in frames:
+            writer.write(f)
+    return path
 
 
 def read_video_frames(path: str | os.PathLike) -> list[np.ndarray]:

@@ -141,9 +141,16 @@ def test_png_pages_store_their_dpi(tmp_path, capsys):
     (["markers", "--ids", "0", "--size", "0.3"], "the largest that fits is --size 0.155"),
     (["board", "--squares", "5x7", "--square-size", "0.04", "--marker-size", "0.03"],
      "what fits: 5x7 with --square-size 0.036"),
-    (["markers", "--ids", "0-2", "--size", "0.05", "--quiet-zone", "0"], "at least 1 module"),
+    (["markers", "--ids", "0-2", "--size", "0.05", "--quiet-zone", "0"],
+     "--quiet-zone must be an integer >= 1, got 0"),
     (["markers", "--ids", "1-x", "--size", "0.05"], "--ids"),
-    (["markers", "--ids", "600", "--size", "0.05"], "not in DICT_APRILTAG_36h11"),
+    (["markers", "--ids", "600", "--size", "0.05"],
+     "--ids must be ids of DICT_APRILTAG_36h11 (0 to 586), got 600"),
+    (["markers", "--ids", "0", "--size", "0.05", "--dpi", "50"],
+     "--dpi must be a number in [72, 2400], got 50.0"),
+    (["markers", "--ids", "0", "--size", "-0.05"], "--size must be a number > 0, got -0.05"),
+    (["markers", "--ids", "0", "--size", "0.05", "--dict", "DICT_NOPE"],
+     "--dict must be a cv2.aruco dictionary name"),
     (["board", "--square-size", "0.02", "--marker-size", "0.03"], "smaller than the square"),
 ])
 def test_bad_requests_exit_2_with_one_line(tmp_path, capsys, argv, message):
@@ -171,3 +178,23 @@ def test_other_extension_refused(tmp_path, capsys):
     assert main(["print", "markers", "--ids", "0", "--size", "0.05", "-o",
                  str(tmp_path / "m.jpg")]) == 2
     assert ".pdf or .png" in capsys.readouterr().err
+
+
+def test_library_messages_name_settings_not_flags():
+    from vision_artic.core.params import ParameterError
+    from vision_artic.printing import marker_pages
+
+    with pytest.raises(ParameterError) as e:
+        marker_pages([0], "DICT_APRILTAG_36h11", 0.3)
+    assert e.value.field == "size_m" and "--" not in str(e.value)
+    assert str(e.value).startswith("MarkerSheet.size_m must fit on a4 paper")
+    assert "; the largest that fits is size_m 0.155" in str(e.value)
+    with pytest.raises(ParameterError) as e:
+        board_page((5, 7), 0.04, 0.03, "DICT_6X6_250")
+    assert e.value.field == "square_size_m" and "--" not in str(e.value)
+    assert "what fits: 5x7 with square_size_m 0.036" in str(e.value)
+    assert " marker_size_m 0.027" in str(e.value)
+    with pytest.raises(ParameterError, match=r"Paper.dpi must be a number in \[72, 2400\]"):
+        marker_pages([0], "DICT_APRILTAG_36h11", 0.05, dpi=10)
+    with pytest.raises(ParameterError, match="MarkerSheet.ids must be a non-empty list"):
+        marker_pages([], "DICT_APRILTAG_36h11", 0.05)

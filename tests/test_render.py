@@ -222,6 +222,21 @@ def test_render_cli_bad_scene_lists_valid_ones(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "sofa" in err and "table_on_floor" in err and "microwave" in err
     assert main(["render", "cabinet", "-o", str(tmp_path), "--dict", "DICT_X"]) == 2
+    assert "--dict must be a cv2.aruco dictionary name" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, line", [
+    (["--seconds", "0"], "--seconds must be a number > 0, got 0.0"),
+    (["--width", "321"], "--width must be an even integer >= 16, got 321"),
+    (["--crf", "60"], "--crf must be an integer in [0, 51], got 60"),
+])
+def test_render_cli_names_the_flag(tmp_path, capsys, argv, line):
+    from vision_artic.cli.main import main
+
+    assert main(["render", "cabinet", "-o", str(tmp_path / "out"), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith(line) and len(err.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
 
 
 def test_charuco_views_calibrate_the_camera():
@@ -236,10 +251,12 @@ def test_charuco_views_calibrate_the_camera():
 
 
 @pytest.mark.parametrize("settings, message", [
-    (dict(width=321), "even"),
-    (dict(seconds=0.0), "--seconds"),
-    (dict(noise=-1.0), "--noise"),
-    (dict(dictionary="DICT_NOPE"), "unknown marker dictionary"),
+    (dict(width=321), "RenderSettings.width must be an even integer >= 16"),
+    (dict(seconds=0.0), r"RenderSettings.seconds must be a number > 0, got 0.0"),
+    (dict(noise=-1.0), r"RenderSettings.noise must be a number >= 0"),
+    (dict(dictionary="DICT_NOPE"), "RenderSettings.dictionary must be a cv2.aruco dictionary"),
+    (dict(lens="wide"), "RenderSettings.lens must be one of 'pinhole', 'fisheye'"),
+    (dict(supersample=0), "RenderSettings.supersample must be an integer >= 1"),
 ])
 def test_render_settings_validated(tmp_path, settings, message):
     from vision_artic.cli.render import render_to_folder

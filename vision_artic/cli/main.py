@@ -82,18 +82,36 @@ def unknown_options(parser: argparse.ArgumentParser, command: str | None,
             f"(see {prog} --help)")
 
 
+def _options_by_dest(parser: argparse.ArgumentParser, nested: bool) -> dict[str, str]:
+    """The long option of each destination of ``parser`` (the first one declared), and
+    with ``nested`` of its own subcommands' (``print markers``, ``print board``)."""
+    out: dict[str, str] = {}
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            if nested:
+                for p in action.choices.values():
+                    for dest, flag in _options_by_dest(p, True).items():
+                        out.setdefault(dest, flag)
+        elif action.option_strings:
+            out.setdefault(action.dest, max(action.option_strings, key=len))
+    return out
+
+
 def parameter_line(parser: argparse.ArgumentParser, command: str | None,
                    exc: ParameterError) -> str:
     """The error line of a setting outside its constraints, naming the subcommand's
-    option whose destination is the setting's field (else the library's own words)."""
+    option whose destination is the setting's field (else the library's own words).
+    An error that names other settings (``requirement_with``) gets their options too."""
     sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)),
                None)
     target = sub.choices.get(command, parser) if sub is not None else parser
-    for action in target._actions:
-        if action.dest == exc.field and action.option_strings:
-            flag = max(action.option_strings, key=len)
-            return f"{flag} {exc.requirement}"
-    return str(exc)
+    flags = _options_by_dest(target, nested=target is not parser)
+    if exc.field not in flags:
+        return str(exc)
+    with_flags = getattr(exc, "requirement_with", None)
+    requirement = (exc.requirement if with_flags is None
+                   else with_flags(lambda field: flags.get(field, field)))
+    return f"{flags[exc.field]} {requirement}"
 
 
 def main(argv: list[str] | None = None) -> int:

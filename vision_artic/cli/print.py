@@ -25,24 +25,28 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                          description="Markers at true scale (the black square is --size "
                                      "metres on paper), each labelled with its id, dictionary "
                                      "and size, with a white quiet zone around it.")
-    m.add_argument("--dict", default=DEFAULT_DICTIONARY, metavar="NAME",
+    m.add_argument("--dict", dest="dictionary", default=DEFAULT_DICTIONARY, metavar="NAME",
                    help=f"marker dictionary (default {DEFAULT_DICTIONARY})")
     m.add_argument("--ids", required=True, metavar="IDS",
                    help="marker ids: a list and ranges, e.g. 0-7 or 0,3,10-12")
-    m.add_argument("--size", type=float, required=True, metavar="METRES",
+    m.add_argument("--size", dest="size_m", type=float, required=True, metavar="METRES",
                    help="side of the black square, metres (track's --marker-size)")
-    m.add_argument("--quiet-zone", type=int, default=1, metavar="MODULES",
+    m.add_argument("--quiet-zone", dest="quiet_modules", type=int, default=1,
+                   metavar="MODULES",
                    help="white border around each marker, modules (default 1, at least 1)")
     b = kinds.add_parser("board", parents=[common], help="a ChArUco board for calibrate",
                          description="A ChArUco board that calibrate accepts with the same "
                                      "--squares, --square-size, --marker-size and --dict.")
     b.add_argument("--squares", default="5x7", metavar="XxY",
                    help="board squares across x down (default 5x7)")
-    b.add_argument("--square-size", type=float, required=True, metavar="METRES",
+    b.add_argument("--square-size", dest="square_size_m", type=float, required=True,
+                   metavar="METRES",
                    help="side of a chessboard square, metres")
-    b.add_argument("--marker-size", type=float, required=True, metavar="METRES",
+    b.add_argument("--marker-size", dest="marker_size_m", type=float, required=True,
+                   metavar="METRES",
                    help="side of a board marker, metres")
-    b.add_argument("--dict", default=DEFAULT_BOARD_DICTIONARY, metavar="NAME",
+    b.add_argument("--dict", dest="dictionary", default=DEFAULT_BOARD_DICTIONARY,
+                   metavar="NAME",
                    help=f"the board's marker dictionary (default {DEFAULT_BOARD_DICTIONARY})")
 
 
@@ -53,14 +57,15 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.tracking.config import parse_ids
 
     if args.print_kind == "markers":
-        pages = marker_pages(parse_ids(args.ids), args.dict, args.size, args.paper, args.dpi,
-                             args.quiet_zone)
-        what = f"{len(parse_ids(args.ids))} marker(s) of {args.size * 1000:g} mm"
+        pages = marker_pages(parse_ids(args.ids), args.dictionary, args.size_m, args.paper,
+                             args.dpi, args.quiet_modules)
+        what = f"{len(parse_ids(args.ids))} marker(s) of {args.size_m * 1000:g} mm"
     else:
         squares = parse_squares(args.squares)
-        pages = [board_page(squares, args.square_size, args.marker_size, args.dict,
+        pages = [board_page(squares, args.square_size_m, args.marker_size_m, args.dictionary,
                             args.paper, args.dpi)]
-        what = f"a {squares[0]}x{squares[1]} ChArUco board of {args.square_size * 1000:g} mm"
+        what = (f"a {squares[0]}x{squares[1]} ChArUco board of "
+                f"{args.square_size_m * 1000:g} mm")
     paths = write_pages(args.output, pages)
     print(f"wrote {what} on {len(pages)} {args.paper} page(s) at {args.dpi:g} dpi: "
           f"{', '.join(str(p) for p in paths)}. Print at 100% / \"actual size\" and check "

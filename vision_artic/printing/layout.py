@@ -14,14 +14,25 @@ Positions are metres from the page's top-left corner (x right, y down).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from numbers import Integral, Real
+from typing import ClassVar
 
 import numpy as np
 from PIL import Image
 
-from vision_artic.errors import VisionArticError
+from vision_artic.core.params import (
+    POSITIVE,
+    TEXT,
+    Interval,
+    ParameterError,
+    Satisfies,
+    Validated,
+)
 from vision_artic.printing.page import Page
 from vision_artic.render.markers import dictionary_size, marker_texture, modules_per_side
+from vision_artic.render.settings import check_dictionary
 
 #: Paper sizes (width, height) in metres, portrait.
 PAPER_SIZES_M = {"a4": (0.210, 0.297), "letter": (0.2159, 0.2794)}
@@ -70,17 +81,75 @@ class PrintedPage:
     board_origin_m: tuple[float, float] | None = None
 
 
-def paper_size(name: str) -> tuple[float, float]:
-    """(width, height) of the paper called ``name``, metres, portrait."""
-    key = name.strip().lower()
-    if key not in PAPER_SIZES_M:
-        raise VisionArticError(f"unknown paper {name!r}; use one of {', '.join(PAPER_SIZES_M)}")
-    return PAPER_SIZES_M[key]
+class DoesNotFit(ParameterError):
+    """A marker or board too large for the paper, with settings that would fit.
+
+    ``hint`` holds ``{0}``, ``{1}``, ... where the settings of ``fits`` go (each a
+    mapping of field to value); :meth:`requirement_with` writes them with other names
+    for the fields (the command line's options).
+    """
+
+    def __init__(self, owner: str, field: str, problem: str, hint: str,
+                 fits: Sequence[dict[str, str]]) -> None:
+        self.problem, self.hint, self.fits = problem, hint, list(fits)
+        super().__init__(owner, field, self.requirement_with(str))
+
+    def requirement_with(self, name: Callable[[str], str]) -> str:
+        """The requirement with each field of :attr:`fits` written as ``name(field)``."""
+        settings = [" ".join(f"{name(k)} {v}" for k, v in fit.items()) for fit in self.fits]
+        return f"{self.problem}; {self.hint.format(*settings)}"
 
 
-def _check_dpi(dpi: float) -> None:
-    if not 72 <= dpi <= 2400:
-        raise VisionArticError(f"--dpi must be between 72 and 2400, got {dpi:g}")
+def _known_paper(name: str) -> bool:
+    return name.strip().lower() in PAPER_SIZES_M
+
+
+@dataclass
+class Paper(Validated):
+    """The paper pages are laid out on: a key of :data:`PAPER_SIZES_M` (any case) and
+    the resolution, dots per inch."""
+
+    paper: str = "a4"
+    dpi: float = DEFAULT_DPI
+
+    _parameter_constraints: ClassVar = {
+        "paper": [Satisfies(_known_paper, "one of " + ", ".join(map(repr, PAPER_SIZES_M)))],
+        "dpi": [Interval(Real, 72, 2400)],
+    }
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        """(width, height) of the paper, metres, portrait."""
+        return PAPER_SIZES_M[self.paper.strip().lower()]
+
+
+def _marker_ids(ids: object) -> bool:
+    return len(ids) > 0 and all(isinstance(i, Integral) and not isinstance(i, bool)
+                                for i in ids)
+
+
+@dataclass
+class MarkerSheet(Validated):
+    """What :func:`marker_pages` lays out (see its parameters)."""
+
+    ids: list[int]
+    dictionary: str
+    size_m: float
+    quiet_modules: int = 1
+
+    _parameter_constraints: ClassVar = {
+        "ids": [Satisfies(_marker_ids, "a non-empty list of integer marker ids")],
+        "dictionary": [TEXT], "size_m": [POSITIVE],
+        "quiet_modules": [Interval(Integral, 1, None)],
+    }
+
+    def _check_together(self) -> None:
+        check_dictionary(self)
+        n_dict = dictionary_size(self.dictionary)
+        bad = [i for i in self.ids if not 0 <= i < n_dict]
+        if bad:
+            raise self.fail("ids", f"must be ids of {self.dictionary} (0 to {n_dict - 1}), "
+                                   f"got {bad[0]}")
 
 
 def _marker_bits(dictionary: str, marker_id: int) -> np.ndarray:
@@ -123,24 +192,15 @@ def marker_pages(ids: list[int], dictionary: str, size_m: float, paper: str = "a
 
     Raises
     ------
-    VisionArticError
+    ParameterError
         Unknown dictionary or paper, an id outside the dictionary, no ids, a quiet zone
-        under one module, or a marker that does not fit the paper (the message says the
-        largest size that fits).
+        under one module, or a marker that does not fit the paper (:class:`DoesNotFit`,
+        saying the largest size that fits).
     """
-    paper_m = paper_size(paper)
-    _check_dpi(dpi)
-    n_dict = dictionary_size(dictionary)
-    if not ids:
-        raise VisionArticError("print markers: no marker ids given (--ids, e.g. 0-7)")
-    bad = [i for i in ids if not 0 <= i < n_dict]
-    if bad:
-        raise VisionArticError(f"print markers: id {bad[0]} is not in {dictionary} "
-                               f"(ids 0..{n_dict - 1})")
-    if quiet_modules < 1:
-        raise VisionArticError(f"--quiet-zone must be at least 1 module, got {quiet_modules}")
-    if not size_m > 0:
-        raise VisionArticError(f"--size must be positive, got {size_m:g} m")
+    sheet = Paper(paper, dpi)
+    sheet.validate()
+    MarkerSheet(list(ids), dictionary, size_m, quiet_modules).validate()
+    paper_m = sheet.size_m
     n_mod = modules_per_side(dictionary)
     quiet = quiet_modules * size_m / n_mod
     cell = size_m + 2 * quiet
@@ -155,11 +215,11 @@ def marker_pages(ids: list[int], dictionary: str, size_m: float, paper: str = "a
     if cols < 1 or rows < 1:
         fit = math.floor(min(usable_w, usable_h - 2.6 * label_m) / (1 + 2 * quiet_modules
                                                                     / n_mod) * 1e4) / 1e4
-        raise VisionArticError(
-            f"print markers: a {size_m * 1000:g} mm marker (with its quiet zone, "
-            f"{cell * 1000:.1f} mm) does not fit on {paper} paper "
-            f"({usable_w * 1000:.0f} x {usable_h * 1000:.0f} mm printable); the largest "
-            f"that fits is --size {fit:g}")
+        raise DoesNotFit(
+            "MarkerSheet", "size_m",
+            f"must fit on {paper} paper ({usable_w * 1000:.0f} x {usable_h * 1000:.0f} mm "
+            f"printable) with its quiet zone, got {size_m:g} ({cell * 1000:.1f} mm with "
+            "it)", "the largest that fits is {0}", [{"size_m": f"{fit:g}"}])
     per_page = cols * rows
     n_pages = -(-len(ids) // per_page)
     x_start = MARGIN_M + (usable_w - (cols * cell_w + (cols - 1) * GAP_M)) / 2
@@ -198,8 +258,9 @@ def board_page(squares: tuple[int, int], square_m: float, marker_m: float, dicti
     Raises
     ------
     VisionArticError
-        An impossible board (as ``calibrate`` would refuse it), unknown paper, or a board
-        that fits the paper neither way (the message says what fits).
+        An impossible board (as ``calibrate`` would refuse it), unknown paper or
+        resolution (:class:`ParameterError`), or a board that fits the paper neither way
+        (:class:`DoesNotFit`, saying what fits).
     """
     from vision_artic.tracking.calibrate import make_board
     from vision_artic.tracking.config import CalibrationConfig
@@ -207,8 +268,9 @@ def board_page(squares: tuple[int, int], square_m: float, marker_m: float, dicti
     config = CalibrationConfig(squares=tuple(int(n) for n in squares), square_size_m=square_m,
                                marker_size_m=marker_m, dictionary=dictionary)
     board = make_board(config)
-    paper_m = paper_size(paper)
-    _check_dpi(dpi)
+    sheet = Paper(paper, dpi)
+    sheet.validate()
+    paper_m = sheet.size_m
     cols, rows = config.squares
     n_mod = modules_per_side(dictionary)
     rim = max(marker_m / n_mod, 0.003)          # white border around the board
@@ -218,8 +280,7 @@ def board_page(squares: tuple[int, int], square_m: float, marker_m: float, dicti
     fits = [o for o in orientations
             if bw <= _usable(o)[0] and bh + caption_m <= _usable(o)[1]]
     if not fits:
-        raise VisionArticError(_board_fit_message(config, paper, orientations, rim,
-                                                  caption_m))
+        raise _board_does_not_fit(config, paper, orientations, rim, caption_m)
     paper_m = fits[0]
     usable_w, usable_h = _usable(paper_m)
     page = Page(paper_m, dpi)
@@ -245,7 +306,8 @@ def board_page(squares: tuple[int, int], square_m: float, marker_m: float, dicti
     return PrintedPage(page.image(), float(dpi), paper_m, {}, (x0, y0))
 
 
-def _board_fit_message(config, paper: str, orientations, rim: float, caption_m: float) -> str:
+def _board_does_not_fit(config, paper: str, orientations, rim: float,
+                        caption_m: float) -> DoesNotFit:
     cols, rows = config.squares
     sq, mk = config.square_size_m, config.marker_size_m
     best = 0.0
@@ -258,10 +320,13 @@ def _board_fit_message(config, paper: str, orientations, rim: float, caption_m: 
             counts = (fc, fr)
     best = math.floor(best * 1e4) / 1e4
     uw, uh = _usable(orientations[0])
-    msg = (f"print board: a {cols}x{rows} board of {sq * 1000:g} mm squares "
-           f"({cols * sq * 1000:g} x {rows * sq * 1000:g} mm) does not fit on {paper} paper "
-           f"({uw * 1000:.0f} x {uh * 1000:.0f} mm printable); what fits: {cols}x{rows} with "
-           f"--square-size {best:g} --marker-size {math.floor(best * mk / sq * 1e4) / 1e4:g}")
+    problem = (f"must fit a {cols}x{rows} board on {paper} paper ({uw * 1000:.0f} x "
+               f"{uh * 1000:.0f} mm printable), got {sq:g} ({cols * sq * 1000:g} x "
+               f"{rows * sq * 1000:g} mm)")
+    fits = [{"square_size_m": f"{best:g}",
+             "marker_size_m": f"{math.floor(best * mk / sq * 1e4) / 1e4:g}"}]
+    hint = f"what fits: {cols}x{rows} with {{0}}"
     if counts[0]:
-        msg += f", or --squares {counts[0]}x{counts[1]} at {sq * 1000:g} mm"
-    return msg
+        fits.append({"squares": f"{counts[0]}x{counts[1]}"})
+        hint += f", or {{1}} at {sq * 1000:g} mm"
+    return DoesNotFit("board_page", "square_size_m", problem, hint, fits)

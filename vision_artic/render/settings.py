@@ -6,10 +6,24 @@ No OpenCV, NumPy nor PyAV here: the command line takes its defaults from this mo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from numbers import Integral
+from typing import ClassVar
 
-from vision_artic.core.dictionaries import DEFAULT_DICTIONARY, get_dictionary
+from vision_artic.core.dictionaries import DEFAULT_DICTIONARY, dictionary_names, get_dictionary
 from vision_artic.core.encoding import DEFAULT_CRF
-from vision_artic.errors import VisionArticError
+from vision_artic.core.params import (
+    BOOL,
+    NON_NEGATIVE,
+    NON_NEGATIVE_INT,
+    POSITIVE,
+    POSITIVE_INT,
+    TEXT,
+    Interval,
+    Options,
+    Satisfies,
+    Validated,
+)
+from vision_artic.errors import VisionArticError, suggest
 
 #: Width of the white quiet zone around a marker's black square, in modules.
 DEFAULT_QUIET_MODULES = 1
@@ -17,8 +31,29 @@ DEFAULT_QUIET_MODULES = 1
 LENSES = ("pinhole", "fisheye")
 
 
+def check_dictionary(settings: Validated, field: str = "dictionary") -> None:
+    """Raise ``settings.fail(field, ...)`` unless that field names a ``cv2.aruco``
+    dictionary (loads OpenCV)."""
+    name = getattr(settings, field)
+    try:
+        get_dictionary(name)
+    except VisionArticError:
+        close = suggest(name.strip(), dictionary_names())
+        hint = f" (did you mean {close}?)" if close else ""
+        raise settings.fail(field, f"must be a cv2.aruco dictionary name such as "
+                                   f"{DEFAULT_DICTIONARY}, got {name!r}{hint}") from None
+
+
+def _even_size(v: object) -> bool:
+    return isinstance(v, Integral) and not isinstance(v, bool) and v >= 16 and v % 2 == 0
+
+
+#: An image side: H.264 yuv420p needs even sizes.
+EVEN_SIZE = Satisfies(_even_size, "an even integer >= 16")
+
+
 @dataclass
-class RenderSettings:
+class RenderSettings(Validated):
     """How a scene is rendered (everything seeded by ``seed``).
 
     Attributes
@@ -69,21 +104,19 @@ class RenderSettings:
     lighting: float = 1.0
     lens: str = "pinhole"
 
+    _parameter_constraints: ClassVar = {
+        "width": [EVEN_SIZE], "height": [EVEN_SIZE], "fps": [POSITIVE],
+        "seconds": [POSITIVE], "noise": [NON_NEGATIVE], "seed": [NON_NEGATIVE_INT],
+        "dictionary": [TEXT], "blur": [BOOL], "defocus_px": [NON_NEGATIVE],
+        "supersample": [POSITIVE_INT], "crf": [Interval(Integral, 0, 51)],
+        "quiet_modules": [NON_NEGATIVE_INT], "lighting": [NON_NEGATIVE],
+        "lens": [Options(LENSES)],
+    }
+
     @property
     def n_frames(self) -> int:
         """Frames in the video: ``seconds * fps`` rounded, at least one."""
         return max(1, int(round(self.seconds * self.fps)))
 
-    def validate(self) -> None:
-        """Raise :class:`VisionArticError` (one line) for settings that cannot be rendered."""
-        get_dictionary(self.dictionary)
-        if self.width % 2 or self.height % 2 or self.width < 16 or self.height < 16:
-            raise VisionArticError(f"video size must be even and at least 16x16, got "
-                                   f"{self.width}x{self.height}")
-        if not self.seconds > 0 or not self.fps > 0:
-            raise VisionArticError(f"--seconds and --fps must be positive, got {self.seconds}, "
-                                   f"{self.fps}")
-        if self.noise < 0:
-            raise VisionArticError(f"--noise must be >= 0, got {self.noise}")
-        if self.lens not in LENSES:
-            raise VisionArticError(f"unknown lens {self.lens!r}; use one of {', '.join(LENSES)}")
+    def _check_together(self) -> None:
+        check_dictionary(self)

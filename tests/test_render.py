@@ -239,12 +239,30 @@ def test_render_cli_names_the_flag(tmp_path, capsys, argv, line):
     assert not (tmp_path / "out").exists()
 
 
+def calibrate_from_views(images: list[np.ndarray], spec) -> tuple[float, np.ndarray]:
+    """Plain OpenCV calibration from board views: (rms px, K (3, 3))."""
+    board = spec.board()
+    det = cv2.aruco.CharucoDetector(board)
+    obj_pts, img_pts = [], []
+    for img in images:
+        cc, ci, _, _ = det.detectBoard(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
+        if ci is None or len(ci) < 6:
+            continue
+        o, p = board.matchImagePoints(cc, ci)
+        obj_pts.append(o)
+        img_pts.append(p)
+    assert len(obj_pts) >= 3, f"only {len(obj_pts)} usable ChArUco views"
+    h, w = images[0].shape[:2]
+    rms, K, _, _, _ = cv2.calibrateCamera(obj_pts, img_pts, (w, h), None, None)
+    return float(rms), K
+
+
 def test_charuco_views_calibrate_the_camera():
-    from vision_artic.render.charuco import calibrate_from_views, render_charuco_views
+    from vision_artic.render.charuco import CharucoSpec, render_charuco_views
 
     cam = default_camera(640, 360)
     imgs, _ = render_charuco_views(cam, n_views=10, seed=1, supersample=2)
-    rms, K, _ = calibrate_from_views(imgs)
+    rms, K = calibrate_from_views(imgs, CharucoSpec())
     assert rms < 0.5
     assert K[0, 0] == pytest.approx(cam.K[0, 0], rel=0.03)
     assert K[1, 2] == pytest.approx(cam.K[1, 2], abs=6)

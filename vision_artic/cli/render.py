@@ -64,7 +64,8 @@ def render_to_folder(scene: str, outdir: str | os.PathLike,
     from vision_artic.io.mp4 import VideoWriter
     from vision_artic.io.tracks import write_tracks
     from vision_artic.io.truth import write_ground_truth
-    from vision_artic.render.scene import RenderSettings, scene_renderer
+    from vision_artic.render.scene import scene_renderer
+    from vision_artic.render.settings import RenderSettings
 
     st = settings or RenderSettings()
     renderer = scene_renderer(scene, st)

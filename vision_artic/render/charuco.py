@@ -140,24 +140,3 @@ def render_charuco_views(camera: Camera, spec: CharucoSpec | None = None, n_view
         images.append(rast.finish(rast.resolve(canvas), blur, light, noise, rng))
         poses.append(T)
     return images, poses
-
-
-def calibrate_from_views(images: list[np.ndarray], spec: CharucoSpec | None = None
-                         ) -> tuple[float, np.ndarray, np.ndarray]:
-    """OpenCV calibration from board views: (rms px, K (3, 3), dist (n,)). For checks."""
-    spec = spec or CharucoSpec()
-    board = spec.board()
-    det = cv2.aruco.CharucoDetector(board)
-    obj_pts, img_pts = [], []
-    for img in images:
-        cc, ci, _, _ = det.detectBoard(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
-        if ci is None or len(ci) < 6:
-            continue
-        o, p = board.matchImagePoints(cc, ci)
-        obj_pts.append(o)
-        img_pts.append(p)
-    if len(obj_pts) < 3:
-        raise VisionArticError(f"only {len(obj_pts)} usable ChArUco views")
-    h, w = images[0].shape[:2]
-    rms, K, dist, _, _ = cv2.calibrateCamera(obj_pts, img_pts, (w, h), None, None)
-    return float(rms), K, dist.ravel()

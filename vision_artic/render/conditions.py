@@ -5,9 +5,9 @@ camera (focal length, lens distortion), a few markers (side, distance 0.5-3 m, a
 the line of sight 0-70 degrees, slow motion through tilt and across the view), defocus
 blur, motion blur, sensor noise and a codec (x264 at several crf values, or OpenCV's
 ``mp4v``: MPEG-4 Part 2, as many cameras and ``cv2.VideoWriter`` write).
-:func:`garage_like` is one fixed draw of the conditions that made the tracker follow the
-mirrored pose branch: a 6 cm marker about 2 m away seen 9-18 degrees off head-on, with
-distortion, blur, noise and ``mp4v``.
+:func:`garage_like` is one fixed draw of conditions where the planar pose ambiguity
+(the mirrored pose branch) is hard to resolve: a 6 cm marker about 2 m away seen 9-18
+degrees off head-on, with distortion, blur, noise and ``mp4v``.
 
 Poses are ``cam_T_marker`` (OpenCV's marker frame: x right, y up, z out of the face),
 metres; the camera is static.
@@ -183,7 +183,7 @@ def _spread_apart(markers: list[MarkerMotion], f: float) -> None:
 
 
 def garage_like(seed: int = 0, n_frames: int = 60) -> Conditions:
-    """The far, near-frontal failure: a 6 cm marker on a door panel 2.1 m away, its
+    """Far and near-frontal: a 6 cm marker on a door panel 2.1 m away, its
     normal 9-18 degrees off the line of sight (the panel turning slowly), with a second
     marker on the frame 25 degrees off; lens distortion, 0.8 px defocus blur, noise of
     2.5 grey levels, ``mp4v``, 1280x720 at f = 1000 px. ``seed`` draws only the noise,

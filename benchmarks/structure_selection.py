@@ -40,7 +40,8 @@ from vision_artic.learning.learn import candidate_pairs, choose_tree, score_pair
 from vision_artic.learning.structure import select_structure  #noqa: E402
 from vision_artic.parts.fusion import build_parts  # noqa: E402
 from vision_artic.sim import simulate  # noqa: E402
-from vision_artic.sim.objects import lazy_tongs, make_object  # noqa: E402
+from vision_artic.sim.catalog import make_object  # noqa: E402
+from vision_artic.sim.linkages import lazy_tongs  # noqa: E402
 
 NOISE = (0.002, 0.01)
 OBJECTS = ("yard_stick", "cabinet", "microwave", "lamp_arm", "four_bar", "scissor",

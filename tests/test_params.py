@@ -86,8 +86,10 @@ def test_every_settings_field_is_declared_and_defaults_pass():
                   if f.name not in declared and f.default_factory is not dataclasses.MISSING}
         assert names - declared <= nested, (cls.__name__, names - declared - nested)
         assert declared <= names, (cls.__name__, declared - names)
-        if not names & {"track", "process", "marker_size_m"}:  # those need a marker size
-            cls().validate()
+        required = [f for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING
+                    and f.default_factory is dataclasses.MISSING]
+        if not required and not names & {"track", "process", "marker_size_m"}:
+            cls().validate()  # (settings with a marker size or required fields: no default)
 
 
 def test_the_cli_names_the_option_of_a_bad_setting(capsys, tmp_path):

@@ -132,11 +132,12 @@ def test_bad_marker_inputs(small_cam):
 
 @pytest.fixture(scope="module")
 def rendered_scene(tmp_path_factory):
-    from vision_artic.render.scene import RenderSettings, render_scene
+    from vision_artic.cli.render import render_to_folder
+    from vision_artic.render.settings import RenderSettings
 
     st = RenderSettings(width=320, height=180, seconds=1.0, seed=5)
     out = tmp_path_factory.mktemp("render") / "cabinet"
-    return render_scene("cabinet", out, st, progress=False), st
+    return render_to_folder("cabinet", out, st, progress=False), st
 
 
 def test_ground_truth_tracks_match_the_simulator(rendered_scene):
@@ -221,30 +222,66 @@ def test_render_cli_bad_scene_lists_valid_ones(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "sofa" in err and "table_on_floor" in err and "microwave" in err
     assert main(["render", "cabinet", "-o", str(tmp_path), "--dict", "DICT_X"]) == 2
+    assert "--dict must be a cv2.aruco dictionary name" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, line", [
+    (["--seconds", "0"], "--seconds must be a number > 0, got 0.0"),
+    (["--width", "321"], "--width must be an even integer >= 16, got 321"),
+    (["--crf", "60"], "--crf must be an integer in [0, 51], got 60"),
+])
+def test_render_cli_names_the_flag(tmp_path, capsys, argv, line):
+    from vision_artic.cli.main import main
+
+    assert main(["render", "cabinet", "-o", str(tmp_path / "out"), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith(line) and len(err.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def calibrate_from_views(images: list[np.ndarray], spec) -> tuple[float, np.ndarray]:
+    """Plain OpenCV calibration from board views: (rms px, K (3, 3))."""
+    board = spec.board()
+    det = cv2.aruco.CharucoDetector(board)
+    obj_pts, img_pts = [], []
+    for img in images:
+        cc, ci, _, _ = det.detectBoard(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
+        if ci is None or len(ci) < 6:
+            continue
+        o, p = board.matchImagePoints(cc, ci)
+        obj_pts.append(o)
+        img_pts.append(p)
+    assert len(obj_pts) >= 3, f"only {len(obj_pts)} usable ChArUco views"
+    h, w = images[0].shape[:2]
+    rms, K, _, _, _ = cv2.calibrateCamera(obj_pts, img_pts, (w, h), None, None)
+    return float(rms), K
 
 
 def test_charuco_views_calibrate_the_camera():
-    from vision_artic.render.charuco import calibrate_from_views, render_charuco_views
+    from vision_artic.render.charuco import CharucoSpec, render_charuco_views
 
     cam = default_camera(640, 360)
     imgs, _ = render_charuco_views(cam, n_views=10, seed=1, supersample=2)
-    rms, K, _ = calibrate_from_views(imgs)
+    rms, K = calibrate_from_views(imgs, CharucoSpec())
     assert rms < 0.5
     assert K[0, 0] == pytest.approx(cam.K[0, 0], rel=0.03)
     assert K[1, 2] == pytest.approx(cam.K[1, 2], abs=6)
 
 
 @pytest.mark.parametrize("settings, message", [
-    (dict(width=321), "even"),
-    (dict(seconds=0.0), "--seconds"),
-    (dict(noise=-1.0), "--noise"),
-    (dict(dictionary="DICT_NOPE"), "unknown marker dictionary"),
+    (dict(width=321), "RenderSettings.width must be an even integer >= 16"),
+    (dict(seconds=0.0), r"RenderSettings.seconds must be a number > 0, got 0.0"),
+    (dict(noise=-1.0), r"RenderSettings.noise must be a number >= 0"),
+    (dict(dictionary="DICT_NOPE"), "RenderSettings.dictionary must be a cv2.aruco dictionary"),
+    (dict(lens="wide"), "RenderSettings.lens must be one of 'pinhole', 'fisheye'"),
+    (dict(supersample=0), "RenderSettings.supersample must be an integer >= 1"),
 ])
 def test_render_settings_validated(tmp_path, settings, message):
-    from vision_artic.render.scene import RenderSettings, render_scene
+    from vision_artic.cli.render import render_to_folder
+    from vision_artic.render.settings import RenderSettings
 
     with pytest.raises(VisionArticError, match=message):
-        render_scene("cabinet", tmp_path / "out", RenderSettings(**settings), progress=False)
+        render_to_folder("cabinet", tmp_path / "out", RenderSettings(**settings), progress=False)
     assert not (tmp_path / "out" / "video.mp4").exists()
 
 

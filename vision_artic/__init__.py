@@ -5,7 +5,7 @@ Pipeline, one subpackage per stage::
     video -> detections -> marker poses -> parts (super-markers)
           -> link models -> kinematic tree -> recording
     io/video  tracking/detect  tracking/poses, tracking/track  parts/
-          learning/models/  learning/learn, learning/kinematics  recording/
+          learning/models/  learning/learn, learning/graph  recording/
 
 The public API is importable from here (``from vision_artic import learn, read_tracks``);
 the names are resolved on first use, so importing the package stays cheap for the CLI.
@@ -71,7 +71,7 @@ _API = {
     # printing and calibration
     "marker_pages": "vision_artic.printing",
     "board_page": "vision_artic.printing",
-    "write_pages": "vision_artic.printing",
+    "write_pages": "vision_artic.io.pages",
     "PrintedPage": "vision_artic.printing",
     "CoverageReport": "vision_artic.tracking.calibrate",
 }

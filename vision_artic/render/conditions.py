@@ -5,9 +5,9 @@ camera (focal length, lens distortion), a few markers (side, distance 0.5-3 m, a
 the line of sight 0-70 degrees, slow motion through tilt and across the view), defocus
 blur, motion blur, sensor noise and a codec (x264 at several crf values, or OpenCV's
 ``mp4v``: MPEG-4 Part 2, as many cameras and ``cv2.VideoWriter`` write).
-:func:`garage_like` is one fixed draw of the conditions that made the tracker follow the
-mirrored pose branch: a 6 cm marker about 2 m away seen 9-18 degrees off head-on, with
-distortion, blur, noise and ``mp4v``.
+:func:`garage_like` is one fixed draw of conditions where the planar pose ambiguity
+(the mirrored pose branch) is hard to resolve: a 6 cm marker about 2 m away seen 9-18
+degrees off head-on, with distortion, blur, noise and ``mp4v``.
 
 Poses are ``cam_T_marker`` (OpenCV's marker frame: x right, y up, z out of the face),
 metres; the camera is static.
@@ -16,25 +16,18 @@ metres; the camera is static.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
-import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import marker_corners, transform_points, view_angles
+from vision_artic.render.backdrop import lighting_field, textured_background
 from vision_artic.render.camera import Camera
-from vision_artic.render.raster import (
-    Rasterizer,
-    lighting_field,
-    marker_quads,
-    textured_background,
-)
-from vision_artic.render.video import VideoWriter
+from vision_artic.render.marker_images import marker_quads
+from vision_artic.render.raster import Rasterizer
 
 #: Codecs of :class:`Conditions`: x264 at a crf, or OpenCV's MPEG-4 Part 2.
 CODECS = ("h264-18", "h264-23", "h264-28", "h264-33", "mp4v")
@@ -115,6 +108,16 @@ class Conditions:
         """``(id, side m, cam_T_marker)`` of every marker at time ``u`` in [0, 1]."""
         return [(m.marker_id, m.side_m, m.pose(u)) for m in self.markers]
 
+    def encoding(self) -> tuple[str, int]:
+        """``(codec, crf)`` for :func:`vision_artic.io.mp4.write_video` ("h264" or
+        "mp4v"; the crf only matters for h264)."""
+        if self.codec == "mp4v":
+            return "mp4v", 0
+        if not self.codec.startswith("h264-"):
+            raise VisionArticError(f"unknown codec {self.codec!r}; use one of "
+                                   f"{', '.join(CODECS)}")
+        return "h264", int(self.codec.split("-")[1])
+
     def to_json(self) -> str:
         return json.dumps(asdict(self))
 
@@ -180,7 +183,7 @@ def _spread_apart(markers: list[MarkerMotion], f: float) -> None:
 
 
 def garage_like(seed: int = 0, n_frames: int = 60) -> Conditions:
-    """The far, near-frontal failure: a 6 cm marker on a door panel 2.1 m away, its
+    """Far and near-frontal: a 6 cm marker on a door panel 2.1 m away, its
     normal 9-18 degrees off the line of sight (the panel turning slowly), with a second
     marker on the frame 25 degrees off; lens distortion, 0.8 px defocus blur, noise of
     2.5 grey levels, ``mp4v``, 1280x720 at f = 1000 px. ``seed`` draws only the noise,
@@ -241,26 +244,3 @@ def render_frames(conditions: Conditions) -> list[np.ndarray]:
             acc = img if acc is None else acc + img
         frames.append(rast.finish(acc / sub, conditions.blur_px, light, conditions.noise, rng))
     return frames
-
-
-def write_clip(conditions: Conditions, path: str | os.PathLike) -> Path:
-    """Render and encode the clip to ``path`` (``.mp4``; the codec of ``conditions``)."""
-    path = Path(path)
-    frames = render_frames(conditions)
-    if conditions.codec == "mp4v":
-        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"),
-                                 conditions.fps, (conditions.width, conditions.height))
-        if not writer.isOpened():
-            raise VisionArticError(f"{path}: OpenCV cannot write mp4v here")
-        for f in frames:
-            writer.write(f)
-        writer.release()
-        return path
-    if not conditions.codec.startswith("h264-"):
-        raise VisionArticError(f"unknown codec {conditions.codec!r}; use one of "
-                               f"{', '.join(CODECS)}")
-    with VideoWriter(path, conditions.width, conditions.height, conditions.fps,
-                     crf=int(conditions.codec.split("-")[1])) as writer:
-        for f in frames:
-            writer.write(f)
-    return path

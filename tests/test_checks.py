@@ -40,7 +40,7 @@ def test_marker_size_problem():
     assert checks.marker_size_problem(0.141) is None
     assert checks.marker_size_problem({3: 0.05, 7: 0.1}) is None
     text = checks.marker_size_problem(141)
-    assert "did you give millimetres?" in text and "--marker-size 0.141" in text
+    assert "did you give millimetres?" in text and "marker_size_m 0.141" in text
     assert "2 mm wide" in checks.marker_size_problem(0.002)
     assert "--marker-sizes 50" in checks.marker_size_problem({3: 50}, "--marker-sizes")
 

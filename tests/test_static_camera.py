@@ -62,7 +62,7 @@ def test_with_static_camera_adds_the_fixed_frame():
     cut = pt.truncated(6)
     assert cut.ids == [CAMERA_PART, "p0", "p1"] and len(cut.frames[CAMERA_PART]) == 7
     assert pt.with_static_camera() is pt
-    with pytest.raises(VisionArticError, match="only one part.*--static-camera"):
+    with pytest.raises(VisionArticError, match="only one part.*static_camera"):
         PartTracks.from_tracks(t.select(t.marker == 1)).check_learnable()
 
 

@@ -5,12 +5,12 @@ caller logs it as a warning or, where nothing sensible can come out, raises it a
 :class:`VisionArticError` (exit 2):
 
 - :func:`marker_size_problem`: a marker side outside 5 mm .. 1 m (millimetres given as
-  metres, e.g. ``--marker-size 141`` for 14.1 cm);
+  metres, e.g. ``marker_size_m=141`` for 14.1 cm);
 - :func:`distance_problem`: markers estimated beyond 20 m from the camera or behind it
   (what a marker size in the wrong unit gives);
 - :func:`millimetre_problem`: a tracks file whose positions look like millimetres
   (markers hundreds of "metres" apart or moving as far);
-- :func:`moving_camera_problem`: ``--static-camera`` when every part moves freely
+- :func:`moving_camera_problem`: ``static_camera`` when every part moves freely
   relative to the camera (turns about changing axes with no point fixed), which is what a
   hand-held camera, or an object carried about, looks like.
 
@@ -48,7 +48,7 @@ FIXED_POINT_RMS_M = 0.03
 
 
 def marker_size_problem(sizes: Mapping[int, float] | Iterable[float] | float | None,
-                        option: str = "--marker-size") -> str | None:
+                        option: str = "marker_size_m") -> str | None:
     """One line when a marker side (metres) is outside ``MIN_MARKER_SIZE_M ..
     MAX_MARKER_SIZE_M``: above it says what the value would be as millimetres."""
     if sizes is None:
@@ -88,7 +88,7 @@ def distance_problem(tracks: Tracks) -> str | None:
     if far:
         out.append(f"markers {', '.join(far[:4])}{' ...' if len(far) > 4 else ''} are "
                    f"estimated beyond {MAX_DISTANCE_M:g} m from the camera (is "
-                   "--marker-size in metres?)")
+                   "marker_size_m in metres?)")
     if behind:
         out.append(f"markers {', '.join(behind[:6])} are estimated behind the camera in "
                    "some frames (flipped poses or a wrong calibration)")
@@ -186,7 +186,7 @@ def moving_camera_problem(parts: PartTracks) -> str | None:
                      f"{m[1] * 100:.0f} cm")
     if not found:
         return None
-    return ("--static-camera: every part moves freely relative to the camera ("
+    return ("static_camera: every part moves freely relative to the camera ("
             + "; ".join(found[:3]) + "): the camera, or the whole object, moved; the model "
-            "would describe that motion. Drop --static-camera, or film with the camera on "
+            "would describe that motion. Drop static_camera, or film with the camera on "
             "a stand")

@@ -159,7 +159,7 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     timings["track"] = time.perf_counter() - t0
     if len(tracks) == 0:
         raise VisionArticError(f"{video}: no markers of {config.track.dictionary} were found "
-                               "in any frame; check --dict and the video")
+                               "in any frame; check the dictionary and the video")
     far = distance_problem(tracks)
     if far:
         sizes = marker_size_problem([config.track.size_of(m) for m in tracks.markers])

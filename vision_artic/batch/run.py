@@ -139,7 +139,7 @@ def run_batch(jobs: list[BatchJob], outdir: str | os.PathLike, config: ProcessCo
         _interrupted(rows, todo, outdir, why="the Dask scheduler was lost before it finished")
         write_summary(outdir, rows)
         n_done = sum(r.status in DONE for r in rows)
-        where = f"--scheduler {scheduler}" if scheduler else "the local Dask cluster"
+        where = f"Dask scheduler {scheduler}" if scheduler else "the local Dask cluster"
         raise SchedulerLost(
             f"{where}: lost the scheduler ({first_line(lost)}); {n_done} of {len(rows)} "
             f"videos done, the others marked cancelled in {outdir / 'summary.csv'}; run the "
@@ -172,7 +172,7 @@ def _client(stack: contextlib.ExitStack, scheduler: str | None, workers: int,
         try:
             return stack.enter_context(Client(scheduler, timeout="10s"))
         except (OSError, TimeoutError, ValueError) as exc:  # unreachable, malformed
-            raise VisionArticError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+            raise VisionArticError(f"Dask scheduler {scheduler}: cannot connect ({exc})") from None
     cluster = stack.enter_context(LocalCluster(
         n_workers=workers, threads_per_worker=1, processes=True, memory_limit=memory_limit,
         dashboard_address=":0", silence_logs=logging.ERROR,

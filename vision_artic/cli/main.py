@@ -13,7 +13,9 @@ import contextlib
 import importlib
 import logging
 import os
+import re
 import sys
+from collections.abc import Iterator
 
 from vision_artic import __version__
 from vision_artic.core.params import ParameterError
@@ -114,6 +116,44 @@ def parameter_line(parser: argparse.ArgumentParser, command: str | None,
     return f"{flags[exc.field]} {requirement}"
 
 
+#: Setting names the library's messages use, and the option that sets each (used when
+#: the subcommand has it).
+SETTING_OPTIONS = {"static_camera": "--static-camera", "marker_size_m": "--marker-size",
+                   "stall_timeout_s": "--stall-timeout"}
+
+
+def option_words(parser: argparse.ArgumentParser, command: str | None, text: str) -> str:
+    """``text`` with each setting name of :data:`SETTING_OPTIONS` replaced by the option
+    of ``command`` that sets it."""
+    sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)),
+               None)
+    target = sub.choices.get(command, parser) if sub is not None else parser
+    for name, flag in SETTING_OPTIONS.items():
+        if name in text and flag in target._option_string_actions:
+            text = re.sub(rf"(?<![\w.-]){name}(?![\w-])", flag, text)
+    return text
+
+
+@contextlib.contextmanager
+def _warnings_in_option_words(parser: argparse.ArgumentParser, command: str | None
+                              ) -> Iterator[None]:
+    """Log records made inside the block speak the CLI's words (setting names become
+    the options that set them)."""
+    make = logging.getLogRecordFactory()
+
+    def factory(*args, **kwargs) -> logging.LogRecord:
+        record = make(*args, **kwargs)
+        if record.levelno >= logging.WARNING:
+            record.msg, record.args = option_words(parser, command, record.getMessage()), ()
+        return record
+
+    logging.setLogRecordFactory(factory)
+    try:
+        yield
+    finally:
+        logging.setLogRecordFactory(make)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (0 ok, 2 bad input, 1 internal error)."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -136,13 +176,15 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     module = importlib.import_module(f"vision_artic.cli.{args.command}")
     try:
-        return int(module.run(args) or 0)
+        with _warnings_in_option_words(parser, args.command):
+            return int(module.run(args) or 0)
     except ParameterError as exc:
         print(f"vision-artic {args.command}: error: {parameter_line(parser, args.command, exc)}",
               file=sys.stderr)
         return 2
     except VisionArticError as exc:
-        print(f"vision-artic {args.command}: error: {exc}", file=sys.stderr)
+        print(f"vision-artic {args.command}: error: "
+              f"{option_words(parser, args.command, str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"vision-artic {args.command}: interrupted", file=sys.stderr)

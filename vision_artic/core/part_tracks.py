@@ -137,10 +137,10 @@ class PartTracks:
 
     def check_learnable(self) -> None:
         """Raise VisionArticError if fewer than two parts were observed (the message
-        names ``--static-camera``, which makes the fixed frame the second part)."""
+        names ``static_camera``, which makes the fixed frame the second part)."""
         if len(self.ids) < 2:
             seen = self.markers.get(self.ids[0]) if self.ids else []
             raise VisionArticError(
                 f"{self.source}: only one part (markers {seen}) was observed; a kinematic "
                 "model needs at least two parts (if the camera stood still, "
-                "--static-camera makes it one)")
+                "static_camera makes it one)")

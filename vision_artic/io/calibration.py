@@ -134,7 +134,7 @@ def _read_text(path: Path) -> str:
     """The file as text; :class:`VisionArticError` when it cannot be a calibration file."""
     if path.stat().st_size > MAX_CALIBRATION_BYTES:
         raise VisionArticError(f"{path}: {path.stat().st_size} bytes: too large to be a "
-                               "calibration file (a video or image given as --calib?)")
+                               "calibration file (a video or image given as the calibration?)")
     try:
         text = path.read_bytes().decode("utf-8")
     except UnicodeDecodeError:

@@ -210,7 +210,7 @@ class LiveSource:
             stalled = time.perf_counter() - self._last_arrival
             if frame is None and not self._done and stalled > self.stall_timeout_s:
                 raise SourceLost(f"{self.spec}: the {self.kind} delivered no frame for "
-                                 f"{stalled:.1f} s, more than --stall-timeout "
+                                 f"{stalled:.1f} s, more than stall_timeout_s "
                                  f"{self.stall_timeout_s:g} (after {self.frames_read} frames)")
             return frame
 

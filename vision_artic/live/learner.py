@@ -66,7 +66,7 @@ class LearnJob:
 def parts_from_tracks(tracks: Tracks, job: LearnJob
                       ) -> tuple[RigidPartGrouping, PartTracks]:
     """The parts (super-markers) of ``tracks`` as ``process`` builds them, checked to be
-    learnable (:class:`VisionArticError` otherwise, naming ``--static-camera``)."""
+    learnable (:class:`VisionArticError` otherwise, naming ``static_camera``)."""
     from vision_artic.pipeline import build_learnable_parts
 
     return build_learnable_parts(tracks, job.intrinsics, job.track, job.grouping,

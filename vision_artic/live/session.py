@@ -259,7 +259,8 @@ def _write_outputs(source: str, intrinsics: CameraIntrinsics, outdir: Path, trac
     if len(tracks) == 0:
         write_track_recording(rrd, video, intrinsics, tracks)
         raise VisionArticError(f"{source}: no markers of {job.track.dictionary} were seen in "
-                               f"{stats.frames_tracked} frames; check --dict and the camera")
+                               f"{stats.frames_tracked} frames; check the dictionary and the "
+                               "camera")
     try:
         grouping, parts = parts_from_tracks(tracks, job)
         model = learn(parts, job.learn)

@@ -10,7 +10,8 @@ from scipy.spatial.transform import Rotation
 from tests.models.model_classes import add_noise, axis_angle_deg, make_hinge, make_slider
 from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.geometry import make_transforms
-from vision_artic.learning.models.helical import HelicalLink, screw_test
+from vision_artic.learning.models.helical import HelicalLink
+from vision_artic.learning.models.screw import screw_test
 from vision_artic.learning.models.selection import select_model
 
 AXIS = np.array([0.3, -0.2, 0.9]) / np.linalg.norm([0.3, -0.2, 0.9])

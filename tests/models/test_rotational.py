@@ -19,8 +19,9 @@ from tests.models.model_classes import (
     position_only,
 )
 from vision_artic.geometry import from_pq, make_transforms, pose_errors
+from vision_artic.learning.models.hinge import MAX_RADIUS_M
 from vision_artic.learning.models.prismatic import PrismaticLink
-from vision_artic.learning.models.rotational import MAX_RADIUS_M, RotationalLink
+from vision_artic.learning.models.rotational import RotationalLink
 
 N = 300
 #: noise level -> (axis error deg, centre distance m, latent error rad, held-out m, rad)
@@ -177,13 +178,13 @@ def test_real_doors(data_dir, name, tol_p):
 def test_analytic_jacobian_matches_finite_differences(rng, pos_only):
     """The refinement's Jacobian (the angles' dependence on the hinge included) equals
     central differences of its residuals, at a hinge away from the reference one."""
-    from vision_artic.learning.models.rotational import _HingeProblem
+    from vision_artic.learning.models.hinge_problem import HingeProblem
 
     m = 40
     p = rng.normal(size=(m, 3)) * 0.3
     R = None if pos_only else Rotation.random(m, random_state=1).as_matrix()
     axis = np.array([0.3, -0.2, 0.9]) / np.linalg.norm([0.3, -0.2, 0.9])
-    prob = _HingeProblem(axis, np.array([0.1, 0.2, 0.0]), np.array([0.3, 0.1, 0.2]),
+    prob = HingeProblem(axis, np.array([0.1, 0.2, 0.0]), np.array([0.3, 0.1, 0.2]),
                          Rotation.from_rotvec([0.2, 0.1, -0.3]).as_matrix(), p, R,
                          1e4, 200.0, 0.01, 0.05)
     x = rng.normal(size=prob.n_params) * 0.1
@@ -198,14 +199,14 @@ def test_analytic_jacobian_matches_finite_differences(rng, pos_only):
 
 def test_closed_form_hypothesis_errors_match_the_predicted_poses(rng):
     """RANSAC scores hypotheses from matrix products of the observations
-    (_hinge_terms): the same angles, position and orientation errors as turning each
+    (hinge_terms): the same angles, position and orientation errors as turning each
     hypothesis' pose and comparing it with every observation."""
     from vision_artic.geometry import rotation_angle
-    from vision_artic.learning.models.rotational import (
-        _angles_from,
-        _errors_at,
-        _hinge_terms,
-        _predict,
+    from vision_artic.learning.models.hinge import (
+        angles_from,
+        errors_at,
+        hinge_poses,
+        hinge_terms,
     )
 
     k, m = 6, 40
@@ -215,24 +216,24 @@ def test_closed_form_hypothesis_errors_match_the_predicted_poses(rng):
     R0 = Rotation.random(k, random_state=3).as_matrix()
     p, R = rng.normal(size=(m, 3)), Rotation.random(m, random_state=4).as_matrix()
     for wr in (0.0, 2.0):
-        terms = _hinge_terms(axis, center, p0, R0, p, R)
-        th = _angles_from(terms, 3.0, wr)
+        terms = hinge_terms(axis, center, p0, R0, p, R)
+        th = angles_from(terms, 3.0, wr)
         # the angle minimises wp |p_hat - p|^2 + wr ||R_hat - R||_F^2 (grid check)
         grid = np.linspace(-np.pi, np.pi, 721)
-        pos_g, rot_g = _predict(axis, center, p0, R0, np.repeat(grid[None], k, 0))
+        pos_g, rot_g = hinge_poses(axis, center, p0, R0, np.repeat(grid[None], k, 0))
         for j in range(3):
             f = (3.0 * np.sum((pos_g[:, :, None] - p[None, None]) ** 2, axis=-1)
                  + wr * np.sum((rot_g[:, :, None] - R[None, None]) ** 2, axis=(-1, -2)))
             f_best = f[:, :, j].min(axis=1)
-            pos_t, rot_t = _predict(axis, center, p0, R0, th[:, j:j + 1])
+            pos_t, rot_t = hinge_poses(axis, center, p0, R0, th[:, j:j + 1])
             f_t = (3.0 * np.sum((pos_t[:, 0] - p[j]) ** 2, axis=-1)
                    + wr * np.sum((rot_t[:, 0] - R[j]) ** 2, axis=(-1, -2)))
             assert np.all(f_t <= f_best + 1e-9)
-        pos, rot = _predict(axis, center, p0, R0, th)
-        e_p, e_r = _errors_at(terms, th)
+        pos, rot = hinge_poses(axis, center, p0, R0, th)
+        e_p, e_r = errors_at(terms, th)
         np.testing.assert_allclose(e_p, np.linalg.norm(pos - p[None], axis=-1), atol=1e-9)
         np.testing.assert_allclose(e_r, rotation_angle(rot, R[None]), atol=1e-9)
-    e_p, e_r = _errors_at(_hinge_terms(axis, center, p0, None, p, None), th)
+    e_p, e_r = errors_at(hinge_terms(axis, center, p0, None, p, None), th)
     assert e_r is None and e_p.shape == (k, m)
 
 

@@ -8,7 +8,6 @@ from typing import ClassVar
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
 from vision_artic.core.json_values import check_pose, check_unit_axis, is_number, is_vector
 from vision_artic.core.link_model import LinkModel
@@ -29,26 +28,37 @@ from vision_artic.geometry import (
     rot_about,
     vee_antisym,
 )
+from vision_artic.learning.models.hinge import (
+    TWO_PI,
+    angles_from,
+    exp_so3,
+    hinge_frame,
+    hinge_terms,
+    noise_weights,
+    orientation_error,
+    pair_hinges,
+    squared_distance,
+    windowed,
+)
 from vision_artic.learning.models.robust import (
     N_SIGMA,
     RANSAC_SEED,
     evenly_spaced,
     inlier_mask,
     robust_scale,
-    sample_tuples,
 )
-from vision_artic.learning.models.rotational import (
-    MAX_RADIUS_M,
-    _angles,
-    _cut_in_largest_gap,
-    _exp_so3,
-    _hinge_frame,
-    _hinge_terms,
+from vision_artic.learning.models.rotational import RotationalLink
+from vision_artic.learning.models.screw import (
+    GAPS_TRIED,
+    screw_cut,
+    screw_errors,
+    screw_latents,
+    screw_poses,
+    screw_test,
 )
 from vision_artic.learning.threads import single_blas_thread
 from vision_artic.learning.uncertainty import axis_deviation_deg, line_deviation_mm
 
-_TWO_PI = 2.0 * math.pi
 #: A pitch counts (is not set to 0 after the fit, and the selection cross-validates the
 #: family on a pair) when it is this many standard errors away from 0.
 PITCH_SIGNIFICANCE = 4.0
@@ -56,71 +66,6 @@ PITCH_SIGNIFICANCE = 4.0
 #: (a fold's model is scored, not delivered; the final model refines to 1e-6 on 150).
 CV_REFINE_FTOL = 1e-4
 CV_REFINE_SAMPLES = 100
-#: Newton steps of each observation's latent angle after its closed-form start.
-_NEWTON_STEPS = 3
-
-
-#: Gaps between the training angles tried for the latent window (see ``_cut``).
-_GAPS_TRIED = 3
-
-
-def _gap_cuts(phi: np.ndarray, k: int) -> np.ndarray:
-    """Window cuts (<= k,) in (-2 pi, 0] in the middle of the k largest gaps between
-    angles ``phi`` (m,) [rad], largest first."""
-    a = np.sort(np.mod(phi, _TWO_PI))
-    gaps = np.diff(np.r_[a, a[0] + _TWO_PI])
-    order = np.argsort(-gaps, kind="stable")[:k]
-    g = np.mod(a[order] + 0.5 * gaps[order], _TWO_PI)
-    return np.where(g > 0, g - _TWO_PI, 0.0)
-
-
-def _windowed(phi: np.ndarray, rank: int = 0) -> np.ndarray:
-    """Angles (k, m) [rad], each row unwrapped into a 2 pi window cut in the middle of
-    its ``rank``-th largest gap (0: the largest; as :func:`_gap_cuts` for one row)."""
-    a = np.sort(np.mod(phi, _TWO_PI), axis=1)
-    gaps = np.diff(np.concatenate([a, a[:, :1] + _TWO_PI], axis=1), axis=1)
-    i = np.argsort(-gaps, axis=1, kind="stable")[:, min(rank, a.shape[1] - 1)]
-    rows = np.arange(len(a))
-    g = np.mod(a[rows, i] + 0.5 * gaps[rows, i], _TWO_PI)
-    cut = np.where(g > 0, g - _TWO_PI, 0.0)[:, None]
-    return cut + np.mod(phi - cut, _TWO_PI)
-
-
-def screw_test(parent_T_child: np.ndarray) -> tuple[float, float, float]:
-    """A quick look for an advance along the turning axis: (pitch [m/rad], its standard
-    error, the spread [rad] of the angles) of observations (n, 4, 4).
-
-    The axis is the principal direction of the rotation vectors of the orientations
-    relative to their mean, the angle of each its turn about that axis from the mean;
-    the advance (the position along the axis) is regressed by least squares
-    on the angle, its cosine and its sine (a tilted estimate of the axis makes the
-    advance of a hinge go as a sinusoid of the angle, not as the angle), the error from
-    the residuals' robust scale."""
-    T = parent_T_child
-    R = T[:, :3, :3]
-    mean = Rotation.from_matrix(R).mean()
-    r = (Rotation.from_matrix(R) * mean.inv()).as_rotvec()
-    rc = r - r.mean(axis=0)
-    _, sv, vt = np.linalg.svd(rc, full_matrices=False)
-    n = vt[0]
-    # the angle about n of each orientation from the mean (a turn of more than pi wraps
-    # the rotation vectors), unwrapped in a window cut in the largest gap
-    M = R @ mean.as_matrix().T
-    co = 0.5 * (np.trace(M, axis1=1, axis2=2) - np.einsum("i,nij,j->n", n, M, n))
-    si = 0.5 * (vee_antisym(M) @ n)
-    phi = np.arctan2(si, co)
-    t = _cut_in_largest_gap(phi) + np.mod(phi - _cut_in_largest_gap(phi), _TWO_PI)
-    spread = float(np.std(t))
-    a = T[:, :3, 3] @ n
-    X = np.column_stack([np.ones_like(t), t, np.cos(t), np.sin(t)])
-    coef, *_ = np.linalg.lstsq(X, a, rcond=None)
-    res = a - X @ coef
-    s = robust_scale(res, 1)
-    try:
-        cov = np.linalg.inv(X.T @ X)
-    except np.linalg.LinAlgError:
-        return float(coef[1]), math.inf, spread
-    return float(coef[1]), float(s * math.sqrt(max(cov[1, 1], 0.0))), spread
 
 
 class HelicalLink(LinkModel):
@@ -151,7 +96,8 @@ class HelicalLink(LinkModel):
     - Latent value of an observation: the angle minimising
       ``|p_hat - p|^2 / sigma_position^2 + ||R_hat - R||_F^2 / (2 sigma_orientation^2)``:
       the closed-form angle of the turn alone (the advance left out), then
-      :data:`_NEWTON_STEPS` Newton steps with it, in the 2 pi window
+      :data:`~vision_artic.learning.models.screw.NEWTON_STEPS` Newton steps with it, in
+      the 2 pi window
       ``[latent_cut, latent_cut + 2 pi)`` cut in the largest gap of the training angles
       (a motion of less than a turn: the angle of a pose says which turn it is only
       through an advance noise may hide).
@@ -163,7 +109,8 @@ class HelicalLink(LinkModel):
     - q = 0 at the first inlier; the axis sign makes the mean latent value of the
       inliers >= 0 (the pitch keeps its sign: flipping both the axis and the angle
       leaves the screw); the centre is the point of the axis nearest the mean inlier
-      position; the radius of the circle is capped at ``MAX_RADIUS_M``.
+      position; the radius of the circle is capped at
+      :data:`~vision_artic.learning.models.hinge.MAX_RADIUS_M`.
 
     ``n_params_ = 11``: the rotational link's 10 and the pitch, so that a hinge (pitch
     about 0) or a slide (a tiny turn with a huge pitch) pays for the parameter it does
@@ -313,43 +260,12 @@ class HelicalLink(LinkModel):
 
     # ---- latent values ----------------------------------------------------------------
     def _weights(self, sp: float, sr: float) -> tuple[float, float]:
-        return 1.0 / sp**2, (0.0 if self.position_only else 0.5 / sr**2)
-
-    def _latents(self, n, c, h, p0, R0, p, R, wp, wr, cut):
-        """Most likely angles (m,) [rad] of observations ``p`` (m, 3), ``R`` (m, 3, 3) or
-        None under the screw (axis n, point c, pitch h, T0 = (p0, R0)), weights wp, wr."""
-        use_R = wr > 0 and R is not None
-        terms = _hinge_terms(n[None], c[None], p0[None], R0[None] if use_R else None, p,
-                             R if use_R else None)
-        a, b = wp * terms["ap"][0], wp * terms["bp"][0]
-        if use_R:
-            a, b = a + wr * terms["ar"][0], b + wr * terms["br"][0]
-        phi = np.arctan2(b, a)
-        d = p @ n - float(n @ p0)  # observed advance from T0
-        t = cut + np.mod(phi - cut, _TWO_PI)
-        for _ in range(_NEWTON_STEPS):
-            co, s = np.cos(t), np.sin(t)
-            g = -2.0 * wp * h * (d - h * t) + 2.0 * (a * s - b * co)
-            H = 2.0 * wp * h * h + 2.0 * (a * co + b * s)
-            step = np.where(H > 1e-12, g / np.where(H > 1e-12, H, 1.0), 0.0)
-            t = t - np.clip(step, -0.5, 0.5)
-        return t
-
-    def _predict(self, n, c, h, p0, R0, t):
-        """Positions (m, 3) and rotations (m, 3, 3) of the screw at angles t (m,)."""
-        Rn = rot_about(n, t)
-        pos = c + (Rn @ (p0 - c)) + (h * t)[:, None] * n
-        return pos, Rn @ R0
+        return noise_weights(sp, sr, self.position_only)
 
     def _errors(self, n, c, h, p0, R0, p, R, cut):
-        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
-        t = self._latents(n, c, h, p0, R0, p, R, wp, wr, cut)
-        pos, rot = self._predict(n, c, h, p0, R0, t)
-        e_p = np.linalg.norm(pos - p, axis=1)
-        if R is None:
-            return e_p, None, t
-        tr = np.einsum("mij,mij->m", rot, R)
-        return e_p, np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)), t
+        """:func:`~vision_artic.learning.models.screw.screw_errors` at this model's noise."""
+        return screw_errors(n, c, h, p0, R0, p, R, cut,
+                            *self._weights(self.sigma_position, self.sigma_orientation))
 
     # ---- fit --------------------------------------------------------------------------
     @single_blas_thread()
@@ -383,33 +299,17 @@ class HelicalLink(LinkModel):
         self.n_params_ = self.N_PARAMS
 
     def _cut(self, n, c, h, p0, R0, p, R, cut):
-        """The 2 pi window's lower end for the angles of ``p``, ``R`` (all the
-        observations: the gaps between a few inliers are no guide): in the middle of one
-        of the :data:`_GAPS_TRIED` largest gaps between them, the one whose unwrapped
-        angles best explain the advances (a truncated quadratic cost; the largest gap
-        when the pitch is 0). Sampled sparsely, a motion of most of a turn has gaps
-        between samples as wide as the one it never covers; the advance tells them
-        apart."""
-        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
-        phi = _angles(n[None], c[None], p0[None], R0[None], p, R, wp, wr)[0]
-        if not len(phi):
-            return cut
-        cuts = _gap_cuts(phi, _GAPS_TRIED)
-        if h == 0.0 or len(cuts) == 1:
-            return float(cuts[0])
-        d = p @ n - float(n @ p0)
-        thr = (self.n_sigma * self.sigma_position) ** 2
-        costs = [float(np.sum(np.minimum((d - h * (k + np.mod(phi - k, _TWO_PI))) ** 2, thr)))
-                 for k in cuts]
-        return float(cuts[int(np.argmin(costs))])
+        """:func:`~vision_artic.learning.models.screw.screw_cut` at this model's noise
+        (threshold ``n_sigma`` position noise)."""
+        return screw_cut(n, c, h, p0, R0, p, R, cut,
+                         *self._weights(self.sigma_position, self.sigma_orientation),
+                         self.n_sigma * self.sigma_position)
 
     def _ransac(self, p: np.ndarray, R: np.ndarray | None):
         """The best scored screw hypothesis ``(n, c, h, p0, R0, inlier mask)``, or None
         without a turn."""
         n_obs = len(p)
         if R is None:
-            from vision_artic.learning.models.rotational import RotationalLink
-
             hinge = RotationalLink(sigma_position=self.sigma_position, position_only=True,
                                    n_sigma=self.n_sigma, ransac_seed=self.ransac_seed)
             with np.errstate(all="ignore"):
@@ -420,44 +320,27 @@ class HelicalLink(LinkModel):
             return (hinge.axis_, hinge.center_, 0.0, T0[:3, 3], np.eye(3),
                     hinge.inlier_mask_.copy())
         rng = np.random.default_rng(self.ransac_seed)
-        pairs = sample_tuples(n_obs, 2, self.ransac_trials, rng)
-        if not len(pairs):
+        pairs = pair_hinges(p, R, rng, self.ransac_trials, self.ransac_hypotheses)
+        if pairs is None:
             return None
-        a, b = pairs[:, 0], pairs[:, 1]
-        M = R[b] @ np.swapaxes(R[a], 1, 2)
-        rv = Rotation.from_matrix(M).as_rotvec()
-        ang = np.linalg.norm(rv, axis=1)
-        order = np.argsort(-ang, kind="stable")[:self.ransac_hypotheses]
-        order = order[ang[order] > 1e-6]
-        if not len(order):
-            return None
-        a, b, M, ang = a[order], b[order], M[order], ang[order]
-        ax = rv[order] / ang[:, None]
-        rhs = p[b] - np.einsum("kij,kj->ki", M, p[a])
-        c = np.einsum("kij,kj->ki", np.linalg.pinv(np.eye(3) - M, rcond=1e-9), rhs)
+        a, ax, ang, rhs, c = pairs
         h = np.sum(rhs * ax, axis=1) / ang
-        # keep centres within MAX_RADIUS_M of their reference observation
-        d = p[a] - c
-        d_in = d - np.sum(d * ax, axis=1, keepdims=True) * ax
-        r = np.linalg.norm(d_in, axis=1, keepdims=True)
-        c = c + np.where(r > MAX_RADIUS_M, 1.0 - MAX_RADIUS_M / np.maximum(r, 1e-300), 0.0) * d_in
         idx = evenly_spaced(n_obs, self.ransac_score_samples)
         ps, Rs = p[idx], R[idx]
         wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
-        terms = _hinge_terms(ax, c, p[a], R[a], ps, Rs)
-        th = np.arctan2(wp * terms["bp"] + wr * terms["br"], wp * terms["ap"] + wr * terms["ar"])
+        terms = hinge_terms(ax, c, p[a], R[a], ps, Rs)
+        th = angles_from(terms, wp, wr)
         co, s = np.cos(th), np.sin(th)
-        d2 = terms["vv"] + terms["ww"] - 2.0 * (co * terms["ap"] + s * terms["bp"] + terms["hh"])
-        tr = co * terms["ar"] + s * terms["br"] + terms["cr"]
-        e_r = np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+        d2 = squared_distance(terms, co, s)
+        e_r = orientation_error(terms, co, s)
         cost_r = np.minimum(e_r / (self.n_sigma * self.sigma_orientation), 1.0) ** 2
         # the advance: |p_hinge + h t n - p|^2 = d2 + 2 h t n.(p_hinge - p) + h^2 t^2, t
         # the angle unwrapped in a window cut in one of the largest gaps (the best one)
         nv = np.sum(ax * (p[a] - c), axis=1)[:, None]
         nw = (ps @ ax.T - np.sum(ax * c, axis=1)).T
         cost = None
-        for rank in range(_GAPS_TRIED):
-            ht = h[:, None] * _windowed(th, rank)
+        for rank in range(GAPS_TRIED):
+            ht = h[:, None] * windowed(th, rank)
             e_p = np.sqrt(np.maximum(d2 + 2.0 * ht * (nv - nw) + ht * ht, 0.0))
             c_k = (np.minimum(e_p / (self.n_sigma * self.sigma_position), 1.0) ** 2
                    + cost_r).sum(axis=1)
@@ -487,13 +370,13 @@ class HelicalLink(LinkModel):
             m = n0 + x[0] * u1 + x[1] * u2
             n = m / math.sqrt(float(m @ m))
             c = c0 + x[2] * u1 + x[3] * u2
-            Q0 = R00 if R is None else _exp_so3(x[8:11]) @ R00
+            Q0 = R00 if R is None else exp_so3(x[8:11]) @ R00
             return n, c, h0 + x[4], p00 + x[5:8], Q0
 
         def residuals(x):
             n, c, h, q0, Q0 = unpack(x)
-            t = self._latents(n, c, h, q0, Q0, p, R, wp, wr, cut)
-            pos, rot = self._predict(n, c, h, q0, Q0, t)
+            t = screw_latents(n, c, h, q0, Q0, p, R, wp, wr, cut)
+            pos, rot = screw_poses(n, c, h, q0, Q0, t)
             res = ((pos - p) / sp).ravel()
             if R is None:
                 return res
@@ -516,19 +399,19 @@ class HelicalLink(LinkModel):
         """T0 at the first inlier, the axis sign, the centre and the window."""
         n = n / np.linalg.norm(n)
         if np.dot(canonical_sign(n), n) < 0:  # the angles change sign: mirror the window
-            n, cut = -n, -cut - _TWO_PI
+            n, cut = -n, -cut - TWO_PI
         wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
         first = int(np.flatnonzero(mask)[0])
         Rf = None if R is None else R[first:first + 1]
-        t0 = self._latents(n, c, h, p0, R0, p[first:first + 1], Rf, wp, wr, cut)
-        pos, rot = self._predict(n, c, h, p0, R0, t0)
+        t0 = screw_latents(n, c, h, p0, R0, p[first:first + 1], Rf, wp, wr, cut)
+        pos, rot = screw_poses(n, c, h, p0, R0, t0)
         p0, R0 = pos[0], rot[0]
         c = c + np.dot(p[mask].mean(axis=0) - c, n) * n
         Rm = None if R is None else R[mask]
         self.axis_, self.center_, self.pitch_ = n, c, float(h)
         self.parent_T_zero_ = make_transforms(R0, p0)[0]
         cut = self._cut(n, c, h, p0, R0, p, R, cut)
-        t = self._latents(n, c, h, p0, R0, p[mask], Rm, wp, wr, cut)
+        t = screw_latents(n, c, h, p0, R0, p[mask], Rm, wp, wr, cut)
         if np.mean(t) < 0:
             self.axis_ = -n
             cut = self._cut(-n, c, h, p0, R0, p, R, cut)
@@ -542,7 +425,7 @@ class HelicalLink(LinkModel):
         T = check_transforms(parent_T_child, "parent_T_child")
         wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
         T0 = self.parent_T_zero_
-        t = self._latents(self.axis_, self.center_, self.pitch_, T0[:3, 3], T0[:3, :3],
+        t = screw_latents(self.axis_, self.center_, self.pitch_, T0[:3, 3], T0[:3, :3],
                           T[:, :3, 3], None if self.position_only else T[:, :3, :3], wp, wr,
                           self.cut_)
         return t[:, None]
@@ -552,7 +435,7 @@ class HelicalLink(LinkModel):
         self._check_fitted()
         q = np.asarray(q, dtype=np.float64).reshape(-1)
         T0 = self.parent_T_zero_
-        pos, rot = self._predict(self.axis_, self.center_, self.pitch_, T0[:3, 3], T0[:3, :3],
+        pos, rot = screw_poses(self.axis_, self.center_, self.pitch_, T0[:3, 3], T0[:3, :3],
                                  q)
         return make_transforms(rot, pos)
 
@@ -589,7 +472,7 @@ class HelicalLink(LinkModel):
         self._check_fitted()
         lo, hi = self.latent_range_[0]
         T0 = self.parent_T_zero_
-        _, hinge = _hinge_frame(self.axis_, self.center_, T0[:3, 3])
+        _, hinge = hinge_frame(self.axis_, self.center_, T0[:3, 3])
         turn, screw = f"{child}_screw_turn", f"{child}_screw"
         z = np.array([0.0, 0.0, 1.0])
         adv = sorted((self.pitch_ * float(lo), self.pitch_ * float(hi)))

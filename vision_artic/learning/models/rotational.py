@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 from sklearn.base import clone
 
@@ -23,24 +21,31 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import (
     canonical_sign,
     check_transforms,
-    cross,
     make_transforms,
-    perpendicular_basis,
     pose_from_json,
     pose_to_json,
     rot_about,
-    rotation_angle,
-    skew,
-    vee_antisym,
+)
+from vision_artic.learning.models.hinge import (
+    cut_in_largest_gap,
+    hinge_angles,
+    hinge_errors,
+    hinge_frame,
+    hinge_poses,
+    latent_window,
+    noise_weights,
+)
+from vision_artic.learning.models.hinge_problem import refine_hinge
+from vision_artic.learning.models.hinge_start import (
+    best_hypothesis,
+    hinge_hypotheses,
+    kasa_start,
 )
 from vision_artic.learning.models.robust import (
     N_SIGMA,
     RANSAC_SEED,
-    evenly_spaced,
     inlier_mask,
     robust_mean_rotation,
-    robust_scale,
-    sample_tuples,
 )
 from vision_artic.learning.threads import single_blas_thread
 from vision_artic.learning.uncertainty import axis_deviation_deg, line_deviation_mm
@@ -49,349 +54,9 @@ if TYPE_CHECKING:
     from vision_artic.core.selection_config import SelectionConfig
 
 #: ``refine_ftol`` of the models fitted in cross-validation folds: the relative decrease
-#: of the refinement's robust cost below which ``least_squares`` stops. scipy's default
-#: 1e-8 (kept by final models, whose parameters a model file reproduces by refitting)
-#: took a third more evaluations and moved no cross-validation cost by more than 0.003
-#: nats on the synthetic speed tracks and a sixth of the real logs, measured.
+#: of the refinement's robust cost below which ``least_squares`` stops (final models
+#: keep scipy's 1e-8: a model file reproduces them by refitting).
 CV_REFINE_FTOL = 1e-5
-#: Largest radius [m] a fit may return; a straight motion (a drawer) fits a circle of
-#: this radius instead of an unbounded one.
-MAX_RADIUS_M = 100.0
-_TWO_PI = 2.0 * math.pi
-
-
-def _hinge_terms(axis: np.ndarray, center: np.ndarray, p0: np.ndarray,
-                 R0: np.ndarray | None, p: np.ndarray, R: np.ndarray | None
-                 ) -> dict[str, np.ndarray]:
-    """Coefficients (k, m) of the fit of m observations to k hinge hypotheses.
-
-    Hypothesis j turns the pose (``p0[j]``, ``R0[j]``) about the line through
-    ``center[j]`` along unit ``axis[j]`` (all (k, 3) / (k, 3, 3)); observations are
-    ``p`` (m, 3) and ``R`` (m, 3, 3) or None. With v = p0 - c and w = p - c, by
-    Rodrigues' formula the turned pose at angle t agrees with the observation as
-
-        w . R_n(t) v = cos t ap + sin t bp + hh,    tr(R_hat(t)^T R) = cos t ar + sin t br + cr
-
-    with ap = w.v - (n.w)(n.v), bp = w.(n x v), hh = (n.w)(n.v) and, for M = R R0^T,
-    ar = tr M - n^T M n, br = n . vee(M - M^T), cr = n^T M n. Each is a matrix product
-    over the flattened observations, so no (k, m, 3, 3) stack is formed. Also ``vv`` =
-    |v|^2 (k, 1) and ``ww`` = |w|^2 (k, m); the rotation terms only when R and R0 are
-    given.
-    """
-    v = p0 - center
-    nv = np.sum(axis * v, axis=-1)
-    nw = p @ axis.T - np.sum(axis * center, axis=-1)  # (m, k)
-    wv = p @ v.T - np.sum(center * v, axis=-1)
-    nxv = cross(axis, v)
-    bp = p @ nxv.T - np.sum(center * nxv, axis=-1)
-    ww = (np.sum(p * p, axis=-1)[:, None] - 2.0 * p @ center.T
-          + np.sum(center * center, axis=-1))
-    hh = nw * nv
-    out = {"ap": (wv - hh).T, "bp": bp.T, "hh": hh.T, "ww": ww.T,
-           "vv": np.sum(v * v, axis=-1)[:, None]}
-    if R is not None and R0 is not None:
-        k, m = len(axis), len(R)
-        Rf = R.reshape(m, 9)
-        tr = Rf @ R0.reshape(k, 9).T
-        # n^T R R0^T n = R : (n (R0^T n)^T);  n . vee(M - M^T) = R : ([n]x R0)
-        u = np.einsum("kji,kj->ki", R0, axis)
-        cr = Rf @ (axis[:, :, None] * u[:, None, :]).reshape(k, 9).T
-        br = Rf @ (skew(axis) @ R0).reshape(k, 9).T
-        out.update(ar=(tr - cr).T, br=br.T, cr=cr.T)
-    return out
-
-
-def _angles_from(terms: dict[str, np.ndarray], wp: float, wr: float) -> np.ndarray:
-    """Most likely angles (k, m) [rad] from :func:`_hinge_terms`: the minimiser of
-    ``wp |p_hat - p|^2 + wr ||R_hat - R||_F^2``, both ``const - 2 (a cos + b sin)``, is
-    ``atan2(b, a)`` with the terms' a and b summed (positions alone without rotation
-    terms or with ``wr = 0``)."""
-    a, b = wp * terms["ap"], wp * terms["bp"]
-    if wr > 0 and "ar" in terms:
-        a, b = a + wr * terms["ar"], b + wr * terms["br"]
-    return np.arctan2(b, a)
-
-
-def _errors_at(terms: dict[str, np.ndarray], theta: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Position [m] and orientation [rad] errors (k, m) at angles ``theta`` (k, m), from
-    :func:`_hinge_terms` (orientation None without its rotation terms). The position
-    error is the root of a difference of squares: good to about 1e-8 m, for scoring
-    hypotheses against noise thresholds, not for noise-free data."""
-    c, s = np.cos(theta), np.sin(theta)
-    d2 = terms["vv"] + terms["ww"] - 2.0 * (c * terms["ap"] + s * terms["bp"] + terms["hh"])
-    e_p = np.sqrt(np.maximum(d2, 0.0))
-    if "ar" not in terms:
-        return e_p, None
-    tr = c * terms["ar"] + s * terms["br"] + terms["cr"]
-    return e_p, np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
-
-
-def _angles(axis: np.ndarray, center: np.ndarray, p0: np.ndarray, R0: np.ndarray | None,
-            p: np.ndarray, R: np.ndarray | None, wp: float, wr: float) -> np.ndarray:
-    """Most likely rotation angles (k, m) [rad] of observations for k hinge hypotheses
-    (see :func:`_hinge_terms` and :func:`_angles_from`); ``wr = 0`` or ``R is None``:
-    positions alone."""
-    use_R = wr > 0 and R is not None and R0 is not None
-    return _angles_from(_hinge_terms(axis, center, p0, R0 if use_R else None, p,
-                                     R if use_R else None), wp, wr)
-
-
-def _predict(axis: np.ndarray, center: np.ndarray, p0: np.ndarray, R0: np.ndarray,
-             theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (k, m, 3) and rotations (k, m, 3, 3) at angles ``theta`` (k, m)."""
-    Rn = rot_about(axis[:, None, :], theta)
-    pos = center[:, None, :] + np.einsum("kmij,kj->kmi", Rn, p0 - center)
-    return pos, Rn @ R0[:, None]
-
-
-def _cap_center(axis: np.ndarray, center: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """Centres (k, 3) moved towards ``ref`` (k, 3) so no radius exceeds MAX_RADIUS_M."""
-    d = ref - center
-    d_in = d - np.sum(d * axis, axis=-1, keepdims=True) * axis
-    r = np.linalg.norm(d_in, axis=-1, keepdims=True)
-    scale = np.where(r > MAX_RADIUS_M, 1.0 - MAX_RADIUS_M / np.maximum(r, 1e-300), 0.0)
-    return center + scale * d_in
-
-
-def _cap_hinge(axis: np.ndarray, center: np.ndarray, p0: np.ndarray, ref: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Centre and angle-0 position of one hinge whose radius is capped at MAX_RADIUS_M.
-
-    A straight motion drives the least-squares radius towards infinity; the capped
-    circle stays tangent to the motion at ``ref`` (the mean position of the data, so
-    the circle deviates least from the line over the data), and ``p0`` moves radially
-    onto it (by about L^2 / (2 MAX_RADIUS_M) for p0 at a distance L from ``ref``).
-    """
-    d = ref - center
-    d_in = d - np.dot(d, axis) * axis
-    r = float(np.linalg.norm(d_in))
-    if not r > MAX_RADIUS_M:
-        return center, p0
-    center = center + (1.0 - MAX_RADIUS_M / r) * d_in
-    u = p0 - center
-    u_in = u - np.dot(u, axis) * axis
-    return center, p0 + (MAX_RADIUS_M / np.linalg.norm(u_in) - 1.0) * u_in
-
-
-def _latent(phi: np.ndarray, cut: float) -> np.ndarray:
-    """Angles ``phi`` [rad] mapped into the window [cut, cut + 2 pi)."""
-    return cut + np.mod(phi - cut, _TWO_PI)
-
-
-def _cut_in_largest_gap(phi: np.ndarray) -> float:
-    """A cut angle in (-2 pi, 0] in the middle of the largest gap between angles ``phi``."""
-    a = np.sort(np.mod(phi, _TWO_PI))
-    gaps = np.diff(np.r_[a, a[0] + _TWO_PI])
-    i = int(np.argmax(gaps))
-    g = float(np.mod(a[i] + 0.5 * gaps[i], _TWO_PI))
-    return g - _TWO_PI if g > 0 else 0.0
-
-
-def _left_jacobian(phi: np.ndarray) -> np.ndarray:
-    """Left Jacobian (3, 3) of SO(3) at rotation vector ``phi`` [rad]: the derivative of
-    ``exp([phi])`` along ``d phi`` is ``[J_l(phi) d phi]x exp([phi])``."""
-    t = float(np.linalg.norm(phi))
-    K = skew(phi)
-    if t < 1e-4:
-        return np.eye(3) + 0.5 * K + K @ K / 6.0
-    return np.eye(3) + (1.0 - math.cos(t)) / t**2 * K + (t - math.sin(t)) / t**3 * (K @ K)
-
-
-def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` of two 3-vectors (3,) (``np.cross`` costs ten times more on one pair)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
-def _exp_so3(w: np.ndarray) -> np.ndarray:
-    """``exp([w]x)`` (3, 3) of a rotation vector ``w`` (3,) [rad] (Rodrigues' formula;
-    its series below 1e-4 rad)."""
-    t2 = float(w @ w)
-    K = skew(w)
-    if t2 < 1e-8:
-        return np.eye(3) + K + 0.5 * (K @ K)
-    t = math.sqrt(t2)
-    return np.eye(3) + (math.sin(t) / t) * K + ((1.0 - math.cos(t)) / t2) * (K @ K)
-
-
-def _hinge_frame(axis: np.ndarray, center: np.ndarray, p0: np.ndarray
-                 ) -> tuple[float, np.ndarray]:
-    """The radius [m] of the child origin ``p0`` (3,) about the line (``center``, unit
-    ``axis``) and the hinge frame (4, 4) ``[R_c(n), c]``: origin ``center``, z = axis, x
-    towards ``p0``."""
-    d = p0 - center
-    d_in = d - np.dot(d, axis) * axis
-    radius = float(np.linalg.norm(d_in))
-    x = d_in / radius if radius > 1e-12 else perpendicular_basis(axis)[0]
-    return radius, make_transforms(np.column_stack([x, cross(axis, x), axis]), center)[0]
-
-
-class _HingeProblem:
-    """The least-squares problem of :meth:`RotationalLink._refine`: residuals and their
-    analytic Jacobian over the 10 (7 without orientations) hinge parameters ``x``.
-
-    ``x`` perturbs a reference hinge (``axis``, ``center``, ``p0``, ``R0``): the axis by
-    ``x[0:2]`` along the basis (u1, u2) orthogonal to it (then normalised), the centre by
-    ``x[2:4]`` in that plane, the pose at angle 0 by ``x[4:7]`` (metres) and
-    ``exp([x[7:10]]) R0``. Each observation (``p`` (m, 3), ``R`` (m, 3, 3) or None) sits
-    at its closed-form most likely angle (:func:`_angles` with weights ``wp``, ``wr``);
-    residuals are the position error over ``sp`` [m] (3 per observation) and, with
-    orientations, ``vee(E - E^T) / (2 sr)`` with E the rotation error (``sin`` of its
-    angle over ``sr``, 3 per observation). The Jacobian includes the derivative of the
-    angles (``atan2(b, a)``) with respect to the parameters.
-
-    Written for the one hinge of a refinement, whose many small evaluations its cost is:
-    the turn by each angle applied by Rodrigues' formula to the few vectors it turns
-    (no stack of rotation matrices), and in the Jacobian each parameter's tangent used
-    where it is non-zero (the angle's derivative moves every column; the axis, centre,
-    offset and orientation parameters each move a block of their own).
-    """
-
-    def __init__(self, axis, center, p0, R0, p, R, wp, wr, sp, sr):
-        self.axis, self.center, self.p0, self.R0 = axis, center, p0, R0
-        self.u1, self.u2 = perpendicular_basis(axis)
-        self.p, self.R = p, R
-        self.Rf = None if R is None else R.reshape(len(R), 9)
-        self.wp, self.wr = wp, (wr if R is not None else 0.0)
-        self.sp, self.sr = sp, sr
-        self.n_params = 7 if R is None else 10
-        self._cache = None
-
-    def unpack(self, x):
-        """The hinge (axis, centre, p0, R0) of parameters ``x``."""
-        m = self.axis + x[0] * self.u1 + x[1] * self.u2
-        n = m / math.sqrt(float(m @ m))
-        c = self.center + x[2] * self.u1 + x[3] * self.u2
-        q0 = self.p0 + x[4:7]
-        Q0 = self.R0 if self.R is None else _exp_so3(x[7:10]) @ self.R0
-        return n, c, q0, Q0
-
-    def _state(self, x):
-        """The hinge of ``x`` and what its residuals and Jacobian share, cached for the
-        last ``x`` (``least_squares`` asks for the residuals, then the Jacobian there):
-        ``st`` with the hinge (n, c, q0, Q0), v0 = q0 - c, n x v0, n . v0, the angles'
-        ``atan2`` terms A, B (m,) (see :func:`_hinge_terms`), their cos and sin, and with
-        orientations u = Q0^T n and [n]x Q0."""
-        key = x.tobytes()
-        if self._cache is not None and self._cache[0] == key:
-            return self._cache[1]
-        n, c, q0, Q0 = self.unpack(x)
-        v0 = q0 - c
-        nxv0 = _cross3(n, v0)
-        nv0 = float(n @ v0)
-        # observation terms of the angle (see _hinge_terms): w = p - c against n, v0, n x v0
-        P = self.p @ np.column_stack([n, v0, nxv0]) - c @ np.column_stack([n, v0, nxv0])
-        A = self.wp * (P[:, 1] - P[:, 0] * nv0)
-        B = self.wp * P[:, 2]
-        st = {"n": n, "c": c, "q0": q0, "Q0": Q0, "v0": v0, "nxv0": nxv0, "nv0": nv0}
-        if self.R is not None:
-            u = Q0.T @ n
-            SQ = skew(n) @ Q0
-            # tr(R_n(t) Q0)^T R) = cos t (tr M - n^T M n) + sin t n . vee(M - M^T) + ..
-            rt = self.Rf @ np.column_stack([(Q0 - np.outer(n, u)).ravel(), SQ.ravel()])
-            A = A + self.wr * rt[:, 0]
-            B = B + self.wr * rt[:, 1]
-            st.update(u=u, SQ=SQ)
-        th = np.arctan2(B, A)
-        st.update(A=A, B=B, co=np.cos(th), s=np.sin(th))
-        self._cache = (key, st)
-        return st
-
-    def _turned(self, st):
-        """Positions (m, 3) of the hinge at the angles; with orientations the turned
-        orientations G = R_n(t) Q0 (m, 3, 3) and the errors E = G^T R, cached in ``st``."""
-        if "pos" not in st:
-            co, s, n = st["co"][:, None], st["s"][:, None], st["n"]
-            st["pos"] = (st["c"] + co * st["v0"] + s * st["nxv0"]
-                         + (1.0 - co) * (st["nv0"] * n))
-            if self.R is not None:
-                co3, s3 = co[:, :, None], s[:, :, None]
-                G = co3 * st["Q0"] + s3 * st["SQ"] + (1.0 - co3) * np.outer(n, st["u"])
-                st["G"], st["E"] = G, np.swapaxes(G, 1, 2) @ self.R
-        return st
-
-    def residuals(self, x):
-        """Residuals (3 m,) or (6 m,): positions, then orientations, of x (n_params,)."""
-        st = self._turned(self._state(x))
-        res = ((st["pos"] - self.p) / self.sp).ravel()
-        if self.R is None:
-            return res
-        E = st["E"]
-        return np.concatenate([res, (0.5 / self.sr) * vee_antisym(E).ravel()])
-
-    def jacobian(self, x):
-        """d residuals / d x, (len(residuals), n_params)."""
-        st = self._turned(self._state(x))
-        n, c, Q0, v0 = st["n"], st["c"], st["Q0"], st["v0"]
-        A, B, co, s = st["A"], st["B"], st["co"], st["s"]
-        k = self.n_params
-        m_ax = self.axis + x[0] * self.u1 + x[1] * self.u2
-        m_norm = math.sqrt(float(m_ax @ m_ax))
-        U = np.stack([self.u1, self.u2])  # (2, 3)
-        # tangents of the parameters (k, 3): axis dn, centre dc, p0 dq0, and the turn om
-        # of Q0 (dQ0 = [om]x Q0)
-        dn, dc, dq0, om = (np.zeros((k, 3)) for _ in range(4))
-        dn[0:2] = (U - np.outer(U @ n, n)) / m_norm
-        dc[2:4] = U
-        dq0[4:7] = np.eye(3)
-        if self.R is not None:
-            om[7:10] = _left_jacobian(x[7:10]).T
-        p, wp, wr = self.p, self.wp, self.wr
-        # the angle th = atan2(B, A) (see _angles) and its derivative
-        v = p - c
-        dv0 = dq0 - dc
-        nv0, nv = st["nv0"], v @ n
-        v0xv = cross(v0, v)
-        dnv = dn @ v.T - (dc @ n)[:, None]  # (k, m)
-        dA = wp * (dv0 @ v.T - (dc @ v0)[:, None] - (dn @ v0 + dv0 @ n)[:, None] * nv
-                   - nv0 * dnv)
-        dB = wp * (dn @ v0xv.T + (cross(v, n) @ dv0.T).T
-                   - (cross(v0, dc) @ n)[:, None])
-        if self.R is not None:
-            R = self.R
-            m = len(R)
-            M = (R.reshape(-1, 3) @ Q0.T).reshape(m, 3, 3)  # R Q0^T
-            Mn = (R.reshape(-1, 3) @ st["u"]).reshape(m, 3)
-            MTn = np.einsum("mji,j->mi", M, n)
-            wM = vee_antisym(M)
-            dA = dA - wr * (dn @ (Mn + MTn).T)
-            dB = dB + wr * (dn @ wM.T)
-            # only om moves M: dM = -M [om]x, so tr dM = om . vee(M - M^T),
-            # n^T dM n = -om . (n x M^T n) and n . vee(dM - dM^T) = -om . vee([n]x M - ..)
-            dA[7:10] += wr * (om[7:10] @ (wM + cross(n, MTn)).T)
-            dB[7:10] -= wr * (om[7:10] @ vee_antisym(skew(n) @ M).T)
-        dth = ((A * dB - B * dA) / np.maximum(A * A + B * B, 1e-300)).T  # (m, k)
-        # d Rot(n, th) = [psi]x Rot(n, th), psi = n dth + sin th dn + (1 - cos th) n x dn
-        # (dn non-zero for the axis parameters 0, 1 only): with w = Rot(n, th) v0 the
-        # position moves by dc + psi x w + Rot(n, th) dv0; stacked (m, 3, k), observation,
-        # component, parameter (the residuals' row order)
-        w = st["pos"] - c
-        z = (s[:, None, None] * dn[None, 0:2] + (1.0 - co)[:, None, None]
-             * cross(n, dn[0:2])[None])  # psi's axis part (m, 2, 3)
-        Jp = cross(n, w)[:, :, None] * dth[:, None, :]
-        Jp[:, :, 0:2] += np.swapaxes(cross(z, w[:, None, :]), 1, 2)
-        # Rot(n, th) y = cos th y + sin th n x y + (1 - cos th) (n . y) n, for y = u1, u2
-        # (dv0 = -dc) and the unit vectors (dv0 = dq0)
-        co_, s_ = co[:, None, None], s[:, None, None]
-        Rt = co_ * np.eye(3) + s_ * skew(n) + (1.0 - co_) * np.outer(n, n)
-        Jp[:, :, 2:4] += U.T - Rt @ U.T
-        Jp[:, :, 4:7] += Rt
-        J = (Jp / self.sp).reshape(-1, k)
-        if self.R is None:
-            return J
-        # d(Rt Q0) = [Om]x G, G = Rt Q0, Om = psi + Rt om; d E = -[G^T Om]x E (E = G^T R):
-        # the residual's derivative is -vee([a]x E - ..) = -(tr(E) a - E a), a = G^T Om,
-        # where G^T n = Q0^T n = u (the angle's part) and G^T Rt om = Q0^T om (constant)
-        G, E = st["G"], st["E"]
-        trE = np.trace(E, axis1=1, axis2=2)
-        u = st["u"]
-        Jr = (E @ u - trE[:, None] * u)[:, :, None] * dth[:, None, :]
-        a = np.swapaxes(G, 1, 2) @ np.swapaxes(z, 1, 2)  # (m, 3, 2)
-        Jr[:, :, 0:2] += E @ a - trE[:, None, None] * a
-        C = Q0.T @ om[7:10].T
-        Jr[:, :, 7:10] += E @ C - trE[:, None, None] * C
-        return np.vstack([J, ((0.5 / self.sr) * Jr).reshape(-1, k)])
 
 
 class RotationalLink(LinkModel):
@@ -439,7 +104,8 @@ class RotationalLink(LinkModel):
     - q = 0 at the first inlier observation; the angles are unwrapped in a window of
       width 2 pi cut in the middle of the largest angular gap of the training data; the
       axis sign is chosen so that the mean latent value of the inliers is >= 0.
-    - The radius is capped at ``MAX_RADIUS_M`` (a straight motion fits a huge circle).
+    - The radius is capped at :data:`~vision_artic.learning.models.hinge.MAX_RADIUS_M`
+      (a straight motion fits a huge circle).
 
     ``n_params_ = 10``: the axis (2), the centre in the plane orthogonal to it (2) and
     the offset ``r`` (6).
@@ -537,13 +203,7 @@ class RotationalLink(LinkModel):
     def for_other_folds(self, fitted: list[RotationalLink]) -> RotationalLink:
         """An unfitted clone refining only the start that every fit of ``fitted`` (the
         folds of the first repeat) kept; a plain clone if they kept different ones.
-
-        A repeat splits the same motion again, so where all folds of the first repeat
-        preferred one start (the joint fit, or the position-led one where the
-        orientations disagree with the positions) the others do: the second start costs
-        about a third of every further fold's fit. (Where they disagree, the two starts
-        are close and the choice moves the held-out cost: measured up to 0.27 nats on
-        one fold of a simulated object-tracker log.)"""
+        A repeat splits the same motion again, so its folds would keep that start too."""
         starts = {m.start_ for m in fitted}
         model = clone(self)
         return model.set_params(starts=(starts.pop(),)) if len(starts) == 1 else model
@@ -568,7 +228,7 @@ class RotationalLink(LinkModel):
 
     # ---- fit --------------------------------------------------------------------------
     def _weights(self, sp: float, sr: float) -> tuple[float, float]:
-        return 1.0 / sp**2, (0.0 if self.position_only else 0.5 / sr**2)
+        return noise_weights(sp, sr, self.position_only)
 
     @single_blas_thread()
     def _fit(self, parent_T_child: np.ndarray) -> None:
@@ -578,7 +238,10 @@ class RotationalLink(LinkModel):
         if not self.starts or not set(self.starts) <= {"joint", "positions"}:
             raise VisionArticError("RotationalLink: starts must name 'joint' and/or "
                                    f"'positions', got {self.starts!r}")
-        hyp = self._hypotheses(p, R)
+        hyp = hinge_hypotheses(p, R, seed=self.ransac_seed, trials=self.ransac_trials,
+                               hypotheses=self.ransac_hypotheses,
+                               triples=self.ransac_triples,
+                               score_samples=self.ransac_score_samples)
         if hyp is None:  # no motion to learn from: a degenerate hinge, q = 0 everywhere
             axis, center = np.array([0.0, 0.0, 1.0]), p.mean(axis=0)
             p0, R0 = p[0], (np.eye(3) if R is None else R[0])
@@ -588,7 +251,7 @@ class RotationalLink(LinkModel):
             wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
             best, best_ll = None, -np.inf
             for start, fit in self._candidates(hyp, p, R):
-                ll = float(np.mean(self.log_obs(*self._errors(*fit[:4], p, R, wp, wr))))
+                ll = float(np.mean(self.log_obs(*hinge_errors(*fit[:4], p, R, wp, wr))))
                 if ll > best_ll:  # the fit the likelihood of the selection prefers
                     best, best_ll, self.start_ = fit, ll, start
             axis, center, p0, R0, mask = best
@@ -611,7 +274,7 @@ class RotationalLink(LinkModel):
             return
         axis, center, p0, R0, mask = self._ransac(hyp, p, R)
         if R is None:
-            axis, center, p0 = self._kasa_init(p[mask], axis, center, p0, R0)
+            axis, center, p0 = self._kasa(p[mask], axis, center, p0, R0)
         yield "joint", self._refine_loop(axis, center, p0, R0, p, R, mask)
         if R is not None and "positions" in self.starts:
             yield "positions", self._position_led(hyp, p, R)
@@ -623,23 +286,43 @@ class RotationalLink(LinkModel):
         positions do not pin the angles down; the likelihood then prefers the other
         start.)"""
         axis, center, p0, R0, mask = self._ransac(hyp, p, None)
-        axis, center, p0 = self._kasa_init(p[mask], axis, center, p0, R0)
+        axis, center, p0 = self._kasa(p[mask], axis, center, p0, R0)
         axis, center, p0, _, mask = self._refine_loop(axis, center, p0, R0, p, None, mask)
         wp, _ = self._weights(self.sigma_position, self.sigma_orientation)
-        th = _angles(axis[None], center[None], p0[None], R0[None], p, None, wp, 0.0)[0]
+        th = hinge_angles(axis[None], center[None], p0[None], R0[None], p, None, wp, 0.0)[0]
         Rb = np.swapaxes(rot_about(axis, th), 1, 2) @ R
         R0, rot_ok = robust_mean_rotation(Rb[mask], n_sigma=self.n_sigma)
         mask = mask.copy()
         mask[mask] = rot_ok
         return axis, center, p0, R0, mask
 
+    def _ransac(self, hyp, p, R):
+        """:func:`~vision_artic.learning.models.hinge_start.best_hypothesis` at this
+        model's noise and thresholds (``n_sigma`` noise)."""
+        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
+        return best_hypothesis(
+            hyp, p, R, wp=wp, wr=wr, position_threshold=self.n_sigma * self.sigma_position,
+            orientation_threshold=self.n_sigma * self.sigma_orientation,
+            score_samples=self.ransac_score_samples, min_samples=self.min_samples())
+
+    def _kasa(self, p, axis, center, p0, R0):
+        """:func:`~vision_artic.learning.models.hinge_start.kasa_start` at this model's
+        noise."""
+        wp, _ = self._weights(self.sigma_position, self.sigma_orientation)
+        return kasa_start(p, axis, center, p0, R0, wp=wp,
+                          threshold=self.n_sigma * self.sigma_position)
+
     def _refine_loop(self, axis, center, p0, R0, p, R, mask):
-        """:meth:`_refine` on the inliers, re-selecting them (``n_sigma`` robust standard
+        """:func:`~vision_artic.learning.models.hinge_problem.refine_hinge` on the
+        inliers, re-selecting them (``n_sigma`` robust standard
         deviations) and refining again if they changed; returns the hinge and mask."""
         for _ in range(2):
-            axis, center, p0, R0, sp, sr = self._refine(axis, center, p0, R0, p[mask],
-                                                        None if R is None else R[mask])
-            e_p, e_r = self._errors(axis, center, p0, R0, p, R, *self._weights(sp, sr))
+            axis, center, p0, R0, sp, sr = refine_hinge(
+                axis, center, p0, R0, p[mask], None if R is None else R[mask],
+                sigma_position=self.sigma_position, sigma_orientation=self.sigma_orientation,
+                position_only=self.position_only, samples=self.refine_samples,
+                ftol=self.refine_ftol)
+            e_p, e_r = hinge_errors(axis, center, p0, R0, p, R, *self._weights(sp, sr))
             new = inlier_mask(e_p, 2 if R is None else 3, self.n_sigma)
             if R is not None:
                 new &= inlier_mask(e_r, 3, self.n_sigma)
@@ -648,202 +331,44 @@ class RotationalLink(LinkModel):
             mask = new
         return axis, center, p0, R0, mask
 
-    def _hypotheses(self, p: np.ndarray, R: np.ndarray | None):
-        """Stacked hypotheses (axis, center, p0, R0) (k, ...) or None without motion."""
-        rng = np.random.default_rng(self.ransac_seed)
-        axes, centers, refs, rots = [], [], [], []
-        n = len(p)
-        if R is not None:
-            pairs = sample_tuples(n, 2, self.ransac_trials, rng)
-            if len(pairs):
-                a, b = pairs[:, 0], pairs[:, 1]
-                M = R[b] @ np.swapaxes(R[a], 1, 2)
-                rv = Rotation.from_matrix(M).as_rotvec()
-                ang = np.linalg.norm(rv, axis=1)
-                order = np.argsort(-ang, kind="stable")[:self.ransac_hypotheses]
-                order = order[ang[order] > 1e-6]
-                if len(order):
-                    a, b, M = a[order], b[order], M[order]
-                    ax = rv[order] / ang[order, None]
-                    rhs = p[b] - np.einsum("kij,kj->ki", M, p[a])
-                    c = np.einsum("kij,kj->ki", np.linalg.pinv(np.eye(3) - M, rcond=1e-9), rhs)
-                    axes.append(ax)
-                    centers.append(_cap_center(ax, c, p[a]))
-                    refs.append(a)
-        n_triples = self.ransac_triples if R is not None else 6 * self.ransac_triples
-        triples = sample_tuples(n, 3, n_triples, rng)
-        if len(triples):
-            pa, pb, pc = p[triples[:, 0]], p[triples[:, 1]], p[triples[:, 2]]
-            u, v = pb - pa, pc - pa
-            w = cross(u, v)
-            w2 = np.sum(w * w, axis=1)
-            ok = w2 > 1e-24
-            if ok.any():
-                u, v, w, w2, pa = u[ok], v[ok], w[ok], w2[ok], pa[ok]
-                c = pa + (np.sum(u * u, axis=1)[:, None] * cross(v, w)
-                          + np.sum(v * v, axis=1)[:, None] * cross(w, u)) / (2 * w2[:, None])
-                ax = w / np.sqrt(w2)[:, None]
-                c = _cap_center(ax, c, pa)
-                ia = triples[ok, 0]
-                signs = (1.0, -1.0) if R is not None else (1.0,)
-                for s in signs:
-                    axes.append(s * ax)
-                    centers.append(c)
-                    refs.append(ia)
-        # a straight motion: the circle of radius MAX_RADIUS_M tangent to the principal
-        # line of the positions at the observation nearest their mean
-        sub = p[evenly_spaced(n, self.ransac_score_samples)]
-        mean = sub.mean(axis=0)
-        _, sv, vt = np.linalg.svd(sub - mean, full_matrices=False)
-        if len(sv) and sv[0] > 1e-12:
-            d = vt[0]
-            ax = vt[2] if len(vt) == 3 else perpendicular_basis(d)[0]
-            i = int(np.argmin(np.linalg.norm(p - mean, axis=1)))
-            c = p[i] + MAX_RADIUS_M * cross(ax, d)
-            for s in ((1.0, -1.0) if R is not None else (1.0,)):
-                axes.append(s * ax[None])
-                centers.append(c[None])
-                refs.append(np.array([i]))
-        if not axes:
-            return None
-        ref = np.concatenate(refs)
-        for idx in refs:
-            rots.append(np.eye(3)[None].repeat(len(idx), 0) if R is None else R[idx])
-        return (np.concatenate(axes), np.concatenate(centers), p[ref], np.concatenate(rots))
-
-    def _errors(self, axis, center, p0, R0, p, R, wp, wr):
-        """Position and orientation errors (m,) of one hinge at its most likely angles
-        (from the predicted poses: precise down to the errors of noise-free data, where
-        the inliers are chosen relative to them)."""
-        th = _angles(axis[None], center[None], p0[None], R0[None], p, R, wp, wr)
-        pos, rot = _predict(axis[None], center[None], p0[None], R0[None], th)
-        e_p = np.linalg.norm(pos[0] - p, axis=1)
-        e_r = np.zeros(len(p)) if R is None else rotation_angle(rot[0], R)
-        return e_p, e_r
-
-    def _ransac(self, hyp, p, R):
-        axes, centers, p0s, R0s = hyp
-        idx = evenly_spaced(len(p), self.ransac_score_samples)
-        wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
-        terms = _hinge_terms(axes, centers, p0s, R0s, p[idx], None if R is None else R[idx])
-        e_p, e_r = _errors_at(terms, _angles_from(terms, wp, wr))
-        tp, tr = self.n_sigma * self.sigma_position, self.n_sigma * self.sigma_orientation
-        cost = np.minimum(e_p / tp, 1.0) ** 2
-        if R is not None:
-            cost = cost + np.minimum(e_r / tr, 1.0) ** 2
-        cost = np.where(np.isfinite(cost), cost, 2.0).sum(axis=1)
-        j = int(np.argmin(cost))
-        axis, center, p0, R0 = axes[j], centers[j], p0s[j], R0s[j]
-        e_p, e_r = self._errors(axis, center, p0, R0, p, R, wp, wr)
-        mask = e_p <= tp
-        if R is not None:
-            mask &= e_r <= tr
-        if mask.sum() < self.min_samples():
-            mask = np.ones(len(p), dtype=bool)
-        return axis, center, p0, R0, mask
-
-    def _kasa_init(self, p, axis, center, p0, R0):
-        """Plane by PCA and circle by the algebraic (Kasa) fit of inlier positions (m, 3).
-
-        Keeps the RANSAC hypothesis when the points do not define a plane or a sane
-        circle, or when it explains the points better (truncated quadratic cost).
-        """
-        n, c, q0 = self._kasa(p, axis, center, p0)
-        if n is axis:
-            return axis, center, p0
-        wp, _ = self._weights(self.sigma_position, self.sigma_orientation)
-        thr = self.n_sigma * self.sigma_position
-
-        def cost(a, ce, pz):
-            e_p, _ = self._errors(a, ce, pz, R0, p, None, wp, 0.0)
-            return float(np.sum(np.minimum(e_p / thr, 1.0) ** 2))
-
-        return (n, c, q0) if cost(n, c, q0) < cost(axis, center, p0) else (axis, center, p0)
-
-    @staticmethod
-    def _kasa(p, axis, center, p0):
-        m = p.mean(axis=0)
-        _, s, vt = np.linalg.svd(p - m, full_matrices=False)
-        if len(s) < 3 or not s[2] < 0.5 * s[1]:
-            return axis, center, p0
-        n = vt[2] if np.dot(vt[2], axis) >= 0 else -vt[2]
-        u, v = perpendicular_basis(n)
-        x, y = (p - m) @ u, (p - m) @ v
-        A = np.column_stack([x, y, np.ones_like(x)])
-        sol, *_ = np.linalg.lstsq(A, -(x * x + y * y), rcond=None)
-        cx, cy = -0.5 * sol[0], -0.5 * sol[1]
-        r2 = cx * cx + cy * cy - sol[2]
-        if not (np.isfinite(r2) and 0 < r2 < MAX_RADIUS_M**2):
-            return axis, center, p0
-        c = m + cx * u + cy * v
-        d = p[0] - c
-        d_in = d - np.dot(d, n) * n
-        nd = np.linalg.norm(d_in)
-        if nd < 1e-12:
-            return axis, center, p0
-        return n, c, c + math.sqrt(r2) * d_in / nd
-
-    def _refine(self, axis, center, p0, R0, p, R):
-        """Least-squares refinement of one hinge on inliers; returns it and noise scales.
-
-        Residuals are scaled by the noise measured at the start (robust scales of the
-        position and orientation errors), so each counts by its own precision; the
-        Jacobian is analytic (:class:`_HingeProblem`).
-        """
-        idx = evenly_spaced(len(p), self.refine_samples)
-        p, R = p[idx], (None if R is None else R[idx])
-        e_p, e_r = self._errors(axis, center, p0, R0, p, R,
-                                *self._weights(self.sigma_position, self.sigma_orientation))
-        sp = max(robust_scale(e_p, 3), 1e-3 * self.sigma_position, 1e-9)
-        sr = max(robust_scale(e_r, 3), 1e-3 * self.sigma_orientation, 1e-9)
-        prob = _HingeProblem(axis, center, p0, R0, p, R, *self._weights(sp, sr), sp, sr)
-        x0 = np.zeros(prob.n_params)
-        with np.errstate(all="ignore"):
-            sol = least_squares(prob.residuals, x0, jac=prob.jacobian, loss="soft_l1",
-                                f_scale=2.0, x_scale="jac", max_nfev=60, ftol=self.refine_ftol)
-        x = sol.x if np.all(np.isfinite(sol.x)) else x0
-        n, c, q0, Q0 = prob.unpack(x)
-        c, q0 = _cap_hinge(n, c, q0, p.mean(axis=0))
-        return n, c, q0, Q0, sp, sr
-
     def _finalise(self, axis, center, p0, R0, p, R, mask) -> None:
         """Canonical centre, T0 at the first inlier, the latent window and the axis sign."""
         axis = canonical_sign(axis / np.linalg.norm(axis))
         first = int(np.flatnonzero(mask)[0])
         wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
         Rf = None if R is None else R[first:first + 1]
-        th = _angles(axis[None], center[None], p0[None], R0[None], p[first:first + 1], Rf,
-                     wp, wr)
-        pos, rot = _predict(axis[None], center[None], p0[None], R0[None], th)
+        th = hinge_angles(axis[None], center[None], p0[None], R0[None], p[first:first + 1],
+                          Rf, wp, wr)
+        pos, rot = hinge_poses(axis[None], center[None], p0[None], R0[None], th)
         p0, R0 = pos[0, 0], rot[0, 0]
         mean_p = p[mask].mean(axis=0)
         center = center + np.dot(mean_p - center, axis) * axis
         self.axis_, self.center_, self.parent_T_zero_ = axis, center, make_transforms(R0, p0)[0]
         self.cut_ = 0.0
         phi = self._phi(p[mask], None if R is None else R[mask])
-        cut = _cut_in_largest_gap(phi)
-        if np.mean(_latent(phi, cut)) < 0:
+        cut = cut_in_largest_gap(phi)
+        if np.mean(latent_window(phi, cut)) < 0:
             self.axis_ = -axis
             phi = -phi
-            cut = _cut_in_largest_gap(phi)
+            cut = cut_in_largest_gap(phi)
         self.cut_ = cut
         self.inlier_mask_ = mask
-        self.radius_, self.parent_T_hinge_ = _hinge_frame(self.axis_, center, p0)
+        self.radius_, self.parent_T_hinge_ = hinge_frame(self.axis_, center, p0)
         self.hinge_T_child_ = np.linalg.inv(self.parent_T_hinge_) @ self.parent_T_zero_
 
     # ---- interface --------------------------------------------------------------------
     def _phi(self, p: np.ndarray, R: np.ndarray | None) -> np.ndarray:
         wp, wr = self._weights(self.sigma_position, self.sigma_orientation)
         T0 = self.parent_T_zero_
-        return _angles(self.axis_[None], self.center_[None], T0[None, :3, 3], T0[None, :3, :3],
-                       p, R, wp, wr)[0]
+        return hinge_angles(self.axis_[None], self.center_[None], T0[None, :3, 3],
+                            T0[None, :3, :3], p, R, wp, wr)[0]
 
     def project(self, parent_T_child: np.ndarray) -> np.ndarray:
         """Latent angle q (n, 1) [rad] of each observation (closed-form most likely value)."""
         self._check_fitted()
         T = check_transforms(parent_T_child, "parent_T_child")
         phi = self._phi(T[:, :3, 3], None if self.position_only else T[:, :3, :3])
-        return _latent(phi, self.cut_)[:, None]
+        return latent_window(phi, self.cut_)[:, None]
 
     def forward(self, q: np.ndarray) -> np.ndarray:
         """Poses (n, 4, 4) ``parent_T_hinge_ @ rot_z(q) @ hinge_T_child_`` for q (n, 1)
@@ -879,8 +404,8 @@ class RotationalLink(LinkModel):
 
     def for_bootstrap(self) -> RotationalLink:
         """An unfitted clone refined to the cross-validation's tolerance
-        (:data:`CV_REFINE_FTOL`; both starts kept: a position-led fit refitted from its
-        own start alone spread five times wider on a simulated door)."""
+        (:data:`CV_REFINE_FTOL`), both starts kept (a refit from one start alone
+        understates the spread)."""
         return clone(self).set_params(refine_ftol=CV_REFINE_FTOL)
 
     def fit_sample_size(self, n: int) -> int:
@@ -896,7 +421,7 @@ class RotationalLink(LinkModel):
         model.center_ = np.asarray(params["center"], dtype=np.float64)
         model.parent_T_zero_ = pose_from_json(params["zero_pose"])
         model.hinge_T_child_ = pose_from_json(params["offset"])
-        model.radius_, model.parent_T_hinge_ = _hinge_frame(
+        model.radius_, model.parent_T_hinge_ = hinge_frame(
             model.axis_, model.center_, model.parent_T_zero_[:3, 3])
         model.cut_ = float(params["latent_cut"])
         model.start_ = "joint"

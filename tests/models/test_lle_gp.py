@@ -17,7 +17,8 @@ from sklearn.exceptions import NotFittedError
 
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import make_transforms, pose_errors
-from vision_artic.learning.models.lle_gp import LleGpLink, default_n_neighbors
+from vision_artic.learning.models.lle_embedding import default_n_neighbors
+from vision_artic.learning.models.lle_gp import LleGpLink
 
 NOISE = (0.01, np.deg2rad(1.0))  # the paper's noise experiment: 10 mm, 1 deg
 #: Mean norm of 3-D Gaussian position noise of 10 mm per axis: sigma * sqrt(8 / pi).
@@ -292,12 +293,12 @@ def test_closed_form_marginal_likelihood_is_scikit_learns(d):
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
-    from vision_artic.learning.models.lle_gp import _LatentGp
+    from vision_artic.learning.models.latent_gp import LatentGp
     rng = np.random.default_rng(d)
     X, Y = rng.normal(size=(60, d)), rng.normal(size=(60, 6))
     kernel = ConstantKernel(1.3) * RBF(np.full(d, 0.7)) + WhiteKernel(0.1)
     ref = GaussianProcessRegressor(kernel, optimizer=None).fit(X, Y)
-    ours = _LatentGp(kernel, optimizer=None).fit(X, Y)
+    ours = LatentGp(kernel, optimizer=None).fit(X, Y)
     theta = np.log(np.r_[0.8, np.linspace(0.4, 0.6, d), 0.05])
     ll_ref, g_ref = ref.log_marginal_likelihood(theta, eval_gradient=True)
     ll, g = ours.log_marginal_likelihood(theta, eval_gradient=True)
@@ -305,5 +306,5 @@ def test_closed_form_marginal_likelihood_is_scikit_learns(d):
     np.testing.assert_allclose(g, g_ref, rtol=1e-9, atol=1e-9)
     # and the optimised fit lands on scikit-learn's hyperparameters
     fit_ref = GaussianProcessRegressor(kernel, random_state=0).fit(X, Y)
-    fit = _LatentGp(kernel, random_state=0).fit(X, Y)
+    fit = LatentGp(kernel, random_state=0).fit(X, Y)
     np.testing.assert_allclose(fit.kernel_.theta, fit_ref.kernel_.theta, atol=1e-5)

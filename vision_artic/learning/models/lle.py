@@ -4,10 +4,9 @@ The same embeddings as :class:`sklearn.manifold.LocallyLinearEmbedding` with
 ``eigen_solver="dense"`` (standard, modified and LTSA; Roweis & Saul 2000, Zhang & Wang
 2007, Zhang & Zha 2004), to rounding, from given neighbour indices: scikit-learn solves
 each point's neighbourhood (a Gram solve, an SVD) in a Python loop and adds it into the
-alignment matrix one point at a time, which took most of an LLE/GP fit on the 120 to 250
-samples it embeds (about 27 ms an embedding, 12 per embedding choice); here the
-neighbourhoods are stacked into (n, k, m) arrays, solved by NumPy's batched LAPACK calls
-and accumulated into the matrix in one pass. The alignment matrix's null space is that
+alignment matrix one point at a time; here the neighbourhoods are stacked into (n, k, m)
+arrays, solved by NumPy's batched LAPACK calls and accumulated into the matrix in one
+pass. The alignment matrix's null space is that
 of scikit-learn's dense solver (``scipy.linalg.eigh`` of its eigenvalues 1 to d).
 
 Each point's contribution is invariant to the choice of basis where its local

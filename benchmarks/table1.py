@@ -26,7 +26,7 @@ from common import parser, quiet, table  # noqa: E402
 
 from vision_artic.core.part_tracks import PartTracks  # noqa: E402
 from vision_artic.core.selection_config import SelectionConfig
-from vision_artic.learning.models.selection import make_model  #noqa: E402
+from vision_artic.learning.models.cross_validation import make_model  # noqa: E402
 from vision_artic.sim import simulate  # noqa: E402
 
 SIGMA = (0.010, np.radians(1.0))

@@ -43,7 +43,7 @@ from common import parser, quiet, subsample_frames, table  # noqa: E402
 from vision_artic.core.learn_config import LearnConfig, UncertaintyConfig
 from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.learning.learn import learn_tracks  #noqa: E402
-from vision_artic.learning.models.selection import fit_final  #noqa: E402
+from vision_artic.learning.models.cross_validation import fit_final  # noqa: E402
 from vision_artic.learning.uncertainty import annotate_link, link_uncertainty
 
 ROOT = Path(__file__).resolve().parents[1]

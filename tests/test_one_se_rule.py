@@ -5,14 +5,14 @@ import numpy as np
 
 from vision_artic.core.candidates import CandidateResult
 from vision_artic.core.selection_config import SelectionConfig
-from vision_artic.learning.models.selection import (
+from vision_artic.learning.autocorrelation import paired_standard_error
+from vision_artic.learning.models.cross_validation import held_out_log_likelihood
+from vision_artic.learning.models.one_se_rule import (
     ONE_SE_CAP,
-    _simplest_within_one_se,
-    _within_one_se,
-    held_out_log_likelihood,
-    paired_standard_error,
-    select_model,
+    simplest_within_one_se,
+    within_one_se,
 )
+from vision_artic.learning.models.selection import select_model
 
 
 def _c(cost, kind="rotational"):
@@ -21,10 +21,10 @@ def _c(cost, kind="rotational"):
 
 def test_rule():
     best = _c(-14.32)
-    assert _within_one_se(best, best, 0.0)
-    assert _within_one_se(_c(-14.31, kind="prismatic"), best, 0.05)      # within noise
-    assert not _within_one_se(_c(-14.25, kind="prismatic"), best, 0.05)  # beyond one SE
-    assert not _within_one_se(_c(-14.31, kind="prismatic"), best, 0.0)
+    assert within_one_se(best, best, 0.0)
+    assert within_one_se(_c(-14.31, kind="prismatic"), best, 0.05)      # within noise
+    assert not within_one_se(_c(-14.25, kind="prismatic"), best, 0.05)  # beyond one SE
+    assert not within_one_se(_c(-14.31, kind="prismatic"), best, 0.0)
 
 
 def test_across_latent_dimensions_the_fold_rule_with_its_cap():
@@ -33,7 +33,7 @@ def test_across_latent_dimensions_the_fold_rule_with_its_cap():
     def pick(rigid_cost, best_se):
         res = [CandidateResult(type="rigid", dof=0, cost=rigid_cost),
                CandidateResult(type="rotational", dof=1, cost=-14.32, cost_se=best_se)]
-        return res[_simplest_within_one_se(None, SelectionConfig(), res, [0, 1], 1, [0, 1])]
+        return res[simplest_within_one_se(None, SelectionConfig(), res, [0, 1], 1, [0, 1])]
 
     assert pick(-14.31, 0.05).type == "rigid"        # within noise
     assert pick(-14.25, 0.05).type == "rotational"   # beyond one SE

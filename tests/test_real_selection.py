@@ -18,11 +18,8 @@ from scipy.spatial.transform import Rotation
 
 from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.geometry import make_transforms
-from vision_artic.learning.models.selection import (
-    autocorrelation_time,
-    paired_standard_error,
-    select_model,
-)
+from vision_artic.learning.autocorrelation import autocorrelation_time, paired_standard_error
+from vision_artic.learning.models.selection import select_model
 from vision_artic.learning.threads import single_blas_thread
 
 RATE_HZ = 30.0

@@ -12,13 +12,13 @@ from vision_artic import sim
 from vision_artic.core.part_tracks import PartTracks
 from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.io.model_file import candidate_to_dict
-from vision_artic.learning.models.selection import (
+from vision_artic.learning.models.cross_validation import (
     candidate_specs,
     complexity_penalty,
     cross_validate,
-    evenly_spaced,
-    select_model,
 )
+from vision_artic.learning.models.robust import evenly_spaced
+from vision_artic.learning.models.selection import select_model
 
 OBJECTS = ["microwave", "cabinet", "garage_door", "yard_stick", "table_on_floor"]
 #: 2 folds x 1 repeat keeps the tests fast; the default (3 repeats) is what the CLI uses.
@@ -163,7 +163,7 @@ def test_held_out_log_likelihoods_are_those_of_the_first_repeat():
     nothing again): the same as fitting those folds by hand."""
     from sklearn.base import clone
 
-    from vision_artic.learning.models.selection import _fit_subset, cv_splits, make_model
+    from vision_artic.learning.models.cross_validation import cv_splits, fit_subset, make_model
 
     T, _ = _first_link("microwave", n=80)
     cfg = SelectionConfig()
@@ -172,7 +172,7 @@ def test_held_out_log_likelihoods_are_those_of_the_first_repeat():
     positions = make_model("rotational", 1, SelectionConfig(position_only=True))
     for train, test in cv_splits(len(T), cfg)[:cfg.folds]:
         model = clone(make_model("rotational", 1, cfg, cv=True))
-        model.fit(T[_fit_subset("rotational", train, cfg, cv=True)])
+        model.fit(T[fit_subset("rotational", train, cfg, cv=True)])
         e_p, e_r = model.residuals(T[test])
         ll[test], ll_pos[test] = model.log_obs(e_p, e_r), positions.log_obs(e_p, e_r)
     np.testing.assert_allclose(res.held_out, ll, rtol=0, atol=1e-12)
@@ -182,9 +182,9 @@ def test_held_out_log_likelihoods_are_those_of_the_first_repeat():
 
 
 def test_final_lle_gp_model_keeps_the_embedding_its_folds_shared():
-    from vision_artic.learning.models.selection import (
-        _fit_subset,
+    from vision_artic.learning.models.cross_validation import (
         fit_final,
+        fit_subset,
         make_model,
     )
 
@@ -192,7 +192,7 @@ def test_final_lle_gp_model_keeps_the_embedding_its_folds_shared():
     cfg = SelectionConfig()
     model, used = fit_final("lle_gp", 1, T, cfg)
     folds = make_model("lle_gp", 1, cfg, cv=True).for_subsets_of(
-        T[_fit_subset("lle_gp", np.arange(len(T)), cfg, cv=True)])
+        T[fit_subset("lle_gp", np.arange(len(T)), cfg, cv=True)])
     assert model.method == folds.method != "auto"
     assert model.method_ == folds.method
     assert (model.neighbor_scales, model.denoise) == (folds.neighbor_scales, folds.denoise)

@@ -17,7 +17,8 @@ from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import check_transforms, make_transforms
 from vision_artic.learning.models import LINK_MODELS, LinkModel, register_link_model
-from vision_artic.learning.models.selection import candidate_specs, make_model, select_model
+from vision_artic.learning.models.cross_validation import candidate_specs, make_model
+from vision_artic.learning.models.selection import select_model
 
 
 def _screw(q: np.ndarray, pitch: float) -> np.ndarray:

@@ -1,5 +1,5 @@
-"""Settings of the per-link model selection (:mod:`vision_artic.learning.models.selection`)
-and the observation model's default noise."""
+"""Settings of the per-link model selection (docs/selection.md) and the observation
+model's default noise."""
 
 from __future__ import annotations
 
@@ -78,13 +78,11 @@ class SelectionConfig(Validated):
         candidate's start).
     cv_gp_restarts : int or None
         GP optimiser restarts of the LLE/GP candidates in cross-validation (None: the
-        model's default, 1); the final model keeps the default. 0 (default) changed no
-        selection and no cost by more than 0.005 on the tests, the real logs and the
-        speed benchmark, and saves a third of the GP fitting.
+        model's default, 1); the final model keeps the default.
     one_se_rule : bool
         Select the simplest candidate (rigid, prismatic, rotational, LLE/GP by rising d)
-        whose cost is within one standard error of the lowest (see
-        :func:`_simplest_within_one_se`), rather than the lowest.
+        whose cost is within one standard error of the lowest, rather than the lowest
+        (docs/selection.md).
     prune : bool
         Skip candidates whose lower cost bound shows they cannot win (exact).
     """

@@ -43,10 +43,9 @@ from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.learning.forking import fork_workers
 from vision_artic.learning.graph import build_graph, spanning_tree
+from vision_artic.learning.models.cross_validation import cross_validate, fit_final
 from vision_artic.learning.models.selection import (
-    cross_validate,
     finish_selection,
-    fit_final,
     score_candidates,
     select_model,
 )

@@ -56,7 +56,11 @@ from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.geometry import relative
 from vision_artic.learning.forking import ForkedPool, forked_processes
 from vision_artic.learning.models import LINK_MODELS
-from vision_artic.learning.models.selection import complexity_penalty, fit_final, make_model
+from vision_artic.learning.models.cross_validation import (
+    complexity_penalty,
+    fit_final,
+    make_model,
+)
 from vision_artic.learning.threads import single_blas_thread
 
 logger = logging.getLogger(__name__)

@@ -52,6 +52,7 @@ from vision_artic.core.candidates import is_close_call
 from vision_artic.core.learn_config import UncertaintyConfig
 from vision_artic.core.link_model import LinkModel
 from vision_artic.geometry import perpendicular_basis
+from vision_artic.learning.autocorrelation import autocorrelation_time, paired_standard_error
 
 if TYPE_CHECKING:
     from vision_artic.core.candidates import CandidateResult
@@ -161,7 +162,6 @@ def residual_autocorrelation_time(model: LinkModel, parent_T_child: np.ndarray) 
     residuals on observations (n, 4, 4) in time order: each coordinate of the position
     error and, with orientations, of the rotation error's rotation vector (an axis rests
     mostly on the orientations, whose tracker errors may persist longer)."""
-    from vision_artic.learning.models.selection import autocorrelation_time
     T = parent_T_child
     q = model.project(T) if model.n_dof else np.zeros((len(T), 0))
     T_hat = model.forward(q)
@@ -297,7 +297,6 @@ def structure_margin(candidates: Sequence[CandidateResult], chosen: CandidateRes
     paired one of the two candidates' held-out log-likelihoods, corrected for their
     correlation in time (the selection's), where both were recorded, else the two fold
     standard errors combined. (None, None) without a runner-up."""
-    from vision_artic.learning.models.selection import paired_standard_error
     if chosen is None or not math.isfinite(chosen.cost):
         return None, None
     others = [c for c in candidates if c is not chosen and c.ok

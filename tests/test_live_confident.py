@@ -12,7 +12,7 @@ import numpy as np
 from vision_artic.cli.main import main
 from vision_artic.io.model_file import read_model
 from vision_artic.io.tracks import read_tracks
-from vision_artic.learning.uncertainty import axis_deviation_deg, line_deviation_mm
+from vision_artic.learning.deviations import axis_deviation_deg, line_deviation_mm
 
 VIDEO = Path(__file__).resolve().parents[1] / "videos" / "microwave"
 

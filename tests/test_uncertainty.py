@@ -13,16 +13,15 @@ from tests.models.model_classes import MODEL_CLASSES, add_noise, make_hinge
 from vision_artic.core.candidates import CandidateResult
 from vision_artic.core.learn_config import UncertaintyConfig
 from vision_artic.errors import VisionArticError
+from vision_artic.learning.deviations import axis_deviation_deg, line_deviation_mm
 from vision_artic.learning.uncertainty import (
-    axis_deviation_deg,
     block_indices,
     block_length,
-    format_uncertainty,
-    line_deviation_mm,
     link_uncertainty,
     region_radius,
     structure_margin,
 )
+from vision_artic.learning.uncertainty_text import format_uncertainty
 
 
 def test_region_radius_of_many_gaussian_replicates_is_the_chi_square_radius():
@@ -181,7 +180,7 @@ def test_evaluate_tells_a_tilted_hinge_from_noise():
     assert tilted.within_error_bars is False
     assert tilted.error_bars["axis_deg"]["observed"] == pytest.approx(5.0, abs=1.0)
     assert tilted.error_bars["axis_deg"]["ratio"] > 2
-    from vision_artic.learning.uncertainty import error_bar_lines
+    from vision_artic.learning.uncertainty_text import error_bar_lines
 
     assert "p0-p1: within the error bars (axis" in error_bar_lines([same])
     assert "p0-p1: OUTSIDE the error bars" in error_bar_lines([tilted])

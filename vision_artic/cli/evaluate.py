@@ -30,7 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from vision_artic.io.model_file import read_model
     from vision_artic.learning.evaluate import evaluate_tracks
-    from vision_artic.learning.uncertainty import print_error_bar_check
+    from vision_artic.learning.uncertainty_text import print_error_bar_check
     from vision_artic.report import evaluation_table
 
     model = read_model(args.model)

@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.core.part_tracks import PartTracks
     from vision_artic.io.model_file import write_model
     from vision_artic.learning.learn import learn
-    from vision_artic.learning.uncertainty import print_uncertainty
+    from vision_artic.learning.uncertainty_text import print_uncertainty
     from vision_artic.report import model_text
 
     tracks = read_sources_from_args(args, args.inputs, position_only=args.position_only)

@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.cli.learn import learn_config_from_args
     from vision_artic.cli.track import config_from_args
     from vision_artic.io.calibration import read_calibration
-    from vision_artic.learning.uncertainty import print_uncertainty
+    from vision_artic.learning.uncertainty_text import print_uncertainty
     from vision_artic.pipeline import ProcessConfig, process_video
     from vision_artic.report import model_text
 

@@ -1,11 +1,17 @@
-"""Statistics of correlated time series: the autocorrelation time and the standard
-error of a paired difference of held-out log-likelihoods."""
+"""Statistics of correlated time series: the autocorrelation time, that of a fitted
+link's residuals, and the standard error of a paired difference of held-out
+log-likelihoods."""
 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.spatial.transform import Rotation
+
+if TYPE_CHECKING:
+    from vision_artic.core.link_model import LinkModel
 
 
 def autocorrelation_time(x: np.ndarray) -> float:
@@ -43,3 +49,22 @@ def paired_standard_error(ll_a: np.ndarray, ll_b: np.ndarray) -> float:
     if len(d) < 2:
         return 0.0
     return float(np.std(d) * math.sqrt(autocorrelation_time(d) / len(d)))
+
+
+def residual_autocorrelation_time(model: LinkModel, parent_T_child: np.ndarray) -> float:
+    """Largest integrated autocorrelation time (samples) of the fitted ``model``'s
+    residuals on observations (n, 4, 4) in time order: each coordinate of the position
+    error and, with orientations, of the rotation error's rotation vector (an axis rests
+    mostly on the orientations, whose tracker errors may persist longer)."""
+    T = parent_T_child
+    q = model.project(T) if model.n_dof else np.zeros((len(T), 0))
+    T_hat = model.forward(q)
+    res = [T[:, :3, 3] - T_hat[:, :3, 3]]
+    if not model.position_only:
+        R_err = np.einsum("nji,njk->nik", T_hat[:, :3, :3], T[:, :3, :3])
+        res.append(Rotation.from_matrix(R_err).as_rotvec())
+    d = np.hstack(res)
+    inl = getattr(model, "inlier_mask_", None)
+    if inl is not None and len(inl) == len(T) and inl.sum() > 8:
+        d = d[inl]
+    return max(autocorrelation_time(d[:, j]) for j in range(d.shape[1]))

@@ -43,16 +43,17 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 from scipy.stats import f as f_dist
 from sklearn.base import clone
 
-from vision_artic.core.candidates import is_close_call
 from vision_artic.core.learn_config import UncertaintyConfig
 from vision_artic.core.link_model import LinkModel
-from vision_artic.geometry import perpendicular_basis
-from vision_artic.learning.autocorrelation import autocorrelation_time, paired_standard_error
+from vision_artic.learning.autocorrelation import (
+    paired_standard_error,
+    residual_autocorrelation_time,
+)
+from vision_artic.learning.models.robust import evenly_spaced
 
 if TYPE_CHECKING:
     from vision_artic.core.candidates import CandidateResult
@@ -65,55 +66,6 @@ LEVELS = {"95": 0.95, "68": 0.68}
 MAX_MARGIN_SE = 999.0
 #: Monte Carlo draws of :func:`region_radius`.
 _RADIUS_DRAWS = 4000
-
-
-# ---- deviations, for the families' hooks ----------------------------------------------
-def axis_deviation_deg(axis: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """Deviation (2,) [deg] of the line direction ``other`` (3,) from unit ``axis`` (3,),
-    sign-free: its angle, along its direction in the basis of
-    :func:`perpendicular_basis` of ``axis``."""
-    a = np.asarray(axis, dtype=np.float64)
-    a = a / np.linalg.norm(a)
-    b = np.asarray(other, dtype=np.float64)
-    b = b / np.linalg.norm(b)
-    if a @ b < 0:
-        b = -b
-    u, v = perpendicular_basis(a)
-    t = np.array([b @ u, b @ v])
-    s = float(np.linalg.norm(t))
-    ang = math.degrees(math.atan2(s, float(a @ b)))
-    return t / s * ang if s > 0 else np.zeros(2)
-
-
-def line_deviation_mm(axis: np.ndarray, center: np.ndarray, other_axis: np.ndarray,
-                      other_center: np.ndarray) -> np.ndarray:
-    """Offset (2,) [mm] of the line (``other_center``, ``other_axis``) from the line
-    (``center``, unit ``axis``) where it crosses the plane through ``center`` normal to
-    ``axis``, in the basis of :func:`perpendicular_basis` of ``axis`` (metres in)."""
-    a = np.asarray(axis, dtype=np.float64)
-    a = a / np.linalg.norm(a)
-    c = np.asarray(center, dtype=np.float64)
-    b = np.asarray(other_axis, dtype=np.float64)
-    b = b / np.linalg.norm(b)
-    d = np.asarray(other_center, dtype=np.float64)
-    ab = float(a @ b)
-    if abs(ab) > 1e-6:
-        d = d + ((c - d) @ a) / ab * b
-    u, v = perpendicular_basis(a)
-    return 1000.0 * np.array([(d - c) @ u, (d - c) @ v])
-
-
-def point_deviation_mm(point: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """``other - point`` (3,) in millimetres (metres in)."""
-    return 1000.0 * (np.asarray(other, dtype=np.float64) - np.asarray(point, dtype=np.float64))
-
-
-def rotation_deviation_deg(quat_xyzw: Sequence[float], other_xyzw: Sequence[float]
-                           ) -> np.ndarray:
-    """Rotation vector (3,) [deg] of ``R^T R_other`` for two scalar-last quaternions."""
-    R = Rotation.from_quat(np.asarray(quat_xyzw, dtype=np.float64))
-    S = Rotation.from_quat(np.asarray(other_xyzw, dtype=np.float64))
-    return np.degrees((R.inv() * S).as_rotvec())
 
 
 # ---- regions ----------------------------------------------------------------------------
@@ -157,25 +109,6 @@ def summarise(deviations: Mapping[str, np.ndarray], seed: int = 0) -> dict:
 
 
 # ---- the bootstrap ----------------------------------------------------------------------
-def residual_autocorrelation_time(model: LinkModel, parent_T_child: np.ndarray) -> float:
-    """Largest integrated autocorrelation time (samples) of the fitted ``model``'s
-    residuals on observations (n, 4, 4) in time order: each coordinate of the position
-    error and, with orientations, of the rotation error's rotation vector (an axis rests
-    mostly on the orientations, whose tracker errors may persist longer)."""
-    T = parent_T_child
-    q = model.project(T) if model.n_dof else np.zeros((len(T), 0))
-    T_hat = model.forward(q)
-    res = [T[:, :3, 3] - T_hat[:, :3, 3]]
-    if not model.position_only:
-        R_err = np.einsum("nji,njk->nik", T_hat[:, :3, :3], T[:, :3, :3])
-        res.append(Rotation.from_matrix(R_err).as_rotvec())
-    d = np.hstack(res)
-    inl = getattr(model, "inlier_mask_", None)
-    if inl is not None and len(inl) == len(T) and inl.sum() > 8:
-        d = d[inl]
-    return max(autocorrelation_time(d[:, j]) for j in range(d.shape[1]))
-
-
 def block_length(n: int, tau: float, max_blocks: int | None = None) -> int:
     """Frames per block: twice the autocorrelation time ``tau`` (at least n /
     ``max_blocks`` when given), at least 1, at most n / 5 (so a half-sample draws from at
@@ -211,7 +144,6 @@ def bootstrap_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
         return None
     m = model.fit_sample_size(n)
     if m < n:  # the estimate rests on an evenly spaced subsample: resample that
-        from vision_artic.learning.models.robust import evenly_spaced
         T = T[evenly_spaced(n, m)]
         n = len(T)
     T_all = np.asarray(parent_T_child, dtype=np.float64)
@@ -342,7 +274,6 @@ def error_bar_check(link: object, parent_T_child: np.ndarray,
     Returns ``{"error_bars": {key: {"observed", "predicted", "ratio"}}, "within_error_bars":
     bool}``, both None where the model has no bars or the refit failed.
     """
-    from vision_artic.learning.models.robust import evenly_spaced
     out: dict = {"error_bars": None, "within_error_bars": None}
     unc = getattr(link, "uncertainty", None) or {}
     model = link.model
@@ -377,86 +308,3 @@ def error_bar_check(link: object, parent_T_child: np.ndarray,
 def _clean_nested(d: dict) -> dict:
     return {k: ({kk: _clean(vv) for kk, vv in v.items()} if isinstance(v, dict) else _clean(v))
             for k, v in d.items()}
-
-
-def error_bar_lines(rows: list) -> str:
-    """Lines of :func:`error_bar_check` results of evaluate rows
-    (:class:`~vision_artic.learning.evaluate.LinkEvaluation`), e.g. ``p0-p1: within
-    the error bars (axis 0.3° of ±0.9°, hinge 2.1 mm of ±4.0 mm)``; "" if none."""
-    lines = []
-    names = dict((k, w) for k, w, _ in _WORDS)
-    units = dict((k, u) for k, _, u in _WORDS)
-    for r in rows:
-        bars = r.error_bars
-        if not bars:
-            continue
-        verdict = ("within the error bars" if r.within_error_bars
-                   else "OUTSIDE the error bars (a changed mechanism, or a bias of the tracks)")
-        parts = []
-        for k, b in bars.items():
-            scale = 1000.0 if k == "pitch" else 1.0
-            parts.append(f"{names.get(k, k)} {_num(scale * b['observed'])}{units.get(k, '')} "
-                         f"of ±{_num(scale * b['predicted'])}{units.get(k, '')}")
-        lines.append(f"  {r.parent}-{r.child}: {verdict} ({', '.join(parts)})")
-    return "\n".join(["against the model's 95% error bars:", *lines]) if lines else ""
-
-
-# ---- words -----------------------------------------------------------------------------
-#: Printed name and unit of each key.
-_WORDS = (("axis_deg", "axis", "°"), ("center_mm", "hinge", " mm"),
-          ("pitch", "pitch", " mm/rad"), ("position_mm", "position", " mm"),
-          ("orientation_deg", "orientation", "°"))
-
-
-def format_uncertainty(link: object) -> str:
-    """One line of a link's 95% error bars and type margin, e.g. ``axis ±0.4°, hinge
-    ±3 mm, type margin 5.2 SE``; "" when it has neither. ``link``: a
-    :class:`~vision_artic.core.model.Link` (``uncertainty``, ``margin_se``)."""
-    unc = getattr(link, "uncertainty", None) or {}
-    parts = []
-    for key, word, unit in _WORDS:
-        v = unc.get(f"{key}_95")
-        if v is None:
-            continue
-        if key == "pitch":
-            v = 1000.0 * v
-        parts.append(f"{word} ±{_num(v)}{unit}")
-    rng = unc.get("range_95")
-    units = getattr(getattr(link, "model", None), "latent_units", ())
-    if rng and units and all(x is not None for x in rng):
-        conv = ["°" if u == "rad" else " mm" if u == "m" else "" for u in units]
-        vals = [math.degrees(x) if u == "rad" else 1000.0 * x if u == "m" else x
-                for x, u in zip(rng, units, strict=False)]
-        parts.append("range ±" + "/".join(f"{_num(v)}{c}" for v, c in
-                                          zip(vals, conv, strict=False)))
-    margin = getattr(link, "margin_se", None)
-    if margin is not None:
-        m = f"type margin {margin:.1f} SE"
-        parts.append(m + (" (close call)" if is_close_call(margin) else ""))
-    return ", ".join(parts)
-
-
-def uncertainty_summary(model: object) -> str:
-    """One line per link of a KinematicModel with error bars or a margin: ``error bars
-    (95%) p0-p1 rotational: axis ±0.4°, hinge ±3 mm, type margin 5.2 SE``; "" if none."""
-    lines = [f"  {lk.name} {lk.type}: {text}" for lk in model.links
-             if (text := format_uncertainty(lk))]
-    return "\n".join(["error bars (95%):", *lines]) if lines else ""
-
-
-def print_uncertainty(model: object) -> None:
-    """Print :func:`uncertainty_summary` of a model on stdout, if it has any."""
-    text = uncertainty_summary(model)
-    if text:
-        print(text)
-
-
-def print_error_bar_check(rows: list) -> None:
-    """Print :func:`error_bar_lines` of evaluate rows on stdout, if any."""
-    text = error_bar_lines(rows)
-    if text:
-        print(text)
-
-
-def _num(v: float) -> str:
-    return f"{v:.2g}" if abs(v) < 1 else f"{v:.1f}" if abs(v) < 10 else f"{v:.0f}"

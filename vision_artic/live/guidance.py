@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 from vision_artic.core.candidates import is_close_call
 from vision_artic.core.model import KinematicModel, Link
-from vision_artic.learning.uncertainty import format_uncertainty
+from vision_artic.learning.uncertainty_text import format_uncertainty
 
 #: Default target of the axis (and of a rigid link's orientation), degrees (95%).
 DEFAULT_TARGET_AXIS_DEG = 1.5

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 from vision_artic.core.candidates import is_close_call
 from vision_artic.core.model import Link
 from vision_artic.geometry import perpendicular_basis
-from vision_artic.learning.uncertainty import format_uncertainty
+from vision_artic.learning.uncertainty_text import format_uncertainty
 from vision_artic.recording import schema
 
 #: Colour of the error-bar drawings (RGBA).

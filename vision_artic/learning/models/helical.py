@@ -28,6 +28,7 @@ from vision_artic.geometry import (
     rot_about,
     vee_antisym,
 )
+from vision_artic.learning.deviations import axis_deviation_deg, line_deviation_mm
 from vision_artic.learning.models.hinge import (
     TWO_PI,
     angles_from,
@@ -57,7 +58,6 @@ from vision_artic.learning.models.screw import (
     screw_test,
 )
 from vision_artic.learning.threads import single_blas_thread
-from vision_artic.learning.uncertainty import axis_deviation_deg, line_deviation_mm
 
 #: A pitch counts (is not set to 0 after the fit, and the selection cross-validates the
 #: family on a pair) when it is this many standard errors away from 0.
@@ -451,7 +451,7 @@ class HelicalLink(LinkModel):
 
     def uncertainty_deviations(self, params: Mapping) -> dict[str, np.ndarray]:
         """``axis_deg`` (2,), ``center_mm`` (2,) (the screw's line, see
-        :func:`~vision_artic.learning.uncertainty.line_deviation_mm`) and ``pitch`` (1,)
+        :func:`~vision_artic.learning.deviations.line_deviation_mm`) and ``pitch`` (1,)
         m/rad (sign-free in the axis: flipping it flips the turn and the advance)."""
         return {"axis_deg": axis_deviation_deg(self.axis_, params["axis"]),
                 "center_mm": line_deviation_mm(self.axis_, self.center_, params["axis"],

@@ -44,6 +44,7 @@ from vision_artic.core.selection_config import (
 )
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import check_transforms, make_transforms
+from vision_artic.learning.autocorrelation import residual_autocorrelation_time
 from vision_artic.learning.models.latent_gp import (
     LatentGp,
     gp_kernel,
@@ -410,7 +411,6 @@ class LleGpLink(LinkModel):
         (correlated poses are fewer independent ones than the GP assumes)."""
         from scipy.stats import chi2
 
-        from vision_artic.learning.uncertainty import residual_autocorrelation_time
         self._check_fitted_gp()
         var_f = mean_variance(self.gp_, self._x_train)
         with np.errstate(all="ignore"):

@@ -16,6 +16,7 @@ from vision_artic.core.selection_config import (
 )
 from vision_artic.core.urdf_types import UrdfJoint
 from vision_artic.geometry import canonical_sign, check_transforms, from_pq, make_transforms
+from vision_artic.learning.deviations import axis_deviation_deg
 from vision_artic.learning.models.robust import (
     N_SIGMA,
     RANSAC_SEED,
@@ -24,7 +25,6 @@ from vision_artic.learning.models.robust import (
     robust_mean_rotation,
     sample_tuples,
 )
-from vision_artic.learning.uncertainty import axis_deviation_deg
 
 
 def _perp_dist(p: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> np.ndarray:

@@ -21,8 +21,8 @@ from vision_artic.geometry import (
     pose_to_json,
     rotation_angle,
 )
+from vision_artic.learning.deviations import point_deviation_mm, rotation_deviation_deg
 from vision_artic.learning.models.robust import N_SIGMA, inlier_mask
-from vision_artic.learning.uncertainty import point_deviation_mm, rotation_deviation_deg
 
 
 class RigidLink(LinkModel):

@@ -26,6 +26,7 @@ from vision_artic.geometry import (
     pose_to_json,
     rot_about,
 )
+from vision_artic.learning.deviations import axis_deviation_deg, line_deviation_mm
 from vision_artic.learning.models.hinge import (
     cut_in_largest_gap,
     hinge_angles,
@@ -48,7 +49,6 @@ from vision_artic.learning.models.robust import (
     robust_mean_rotation,
 )
 from vision_artic.learning.threads import single_blas_thread
-from vision_artic.learning.uncertainty import axis_deviation_deg, line_deviation_mm
 
 if TYPE_CHECKING:
     from vision_artic.core.selection_config import SelectionConfig
@@ -397,7 +397,7 @@ class RotationalLink(LinkModel):
     def uncertainty_deviations(self, params: Mapping) -> dict[str, np.ndarray]:
         """``axis_deg`` (2,) and ``center_mm`` (2,): the hinge line of ``params`` against
         this one (its offset where it crosses the plane through ``center_`` normal to
-        the axis, see :func:`~vision_artic.learning.uncertainty.line_deviation_mm`)."""
+        the axis, see :func:`~vision_artic.learning.deviations.line_deviation_mm`)."""
         return {"axis_deg": axis_deviation_deg(self.axis_, params["axis"]),
                 "center_mm": line_deviation_mm(self.axis_, self.center_, params["axis"],
                                                params["center"])}

@@ -18,6 +18,7 @@ from vision_artic.core.selection_config import (
 from vision_artic.core.urdf_types import UrdfJoint
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import check_transforms, make_transforms
+from vision_artic.learning.deviations import point_deviation_mm
 from vision_artic.learning.models.robust import (
     N_SIGMA,
     RANSAC_SEED,
@@ -26,7 +27,6 @@ from vision_artic.learning.models.robust import (
     robust_mean_rotation,
     sample_tuples,
 )
-from vision_artic.learning.uncertainty import point_deviation_mm
 
 #: Euler convention of the three URDF revolute joints (intrinsic x, then y, then z).
 URDF_EULER = "XYZ"

@@ -35,7 +35,8 @@ from common import parser, quiet, table  # noqa: E402
 from vision_artic.core.mechanism import Edge, Mechanism
 from vision_artic.core.selection_config import SelectionConfig  #noqa: E402
 from vision_artic.geometry import relative  # noqa: E402
-from vision_artic.learning.learn import candidate_pairs, choose_tree, score_pairs  # noqa: E402
+from vision_artic.learning.learn import choose_tree  # noqa: E402
+from vision_artic.learning.pairs import candidate_pairs, score_pairs  # noqa: E402
 from vision_artic.learning.structure import select_structure  #noqa: E402
 from vision_artic.parts.fusion import build_parts  # noqa: E402
 from vision_artic.sim import simulate  # noqa: E402

@@ -8,7 +8,8 @@ import pytest
 from vision_artic.core.mechanism import Mechanism
 from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.geometry import pose_errors, relative
-from vision_artic.learning.learn import candidate_pairs, choose_tree, score_pairs
+from vision_artic.learning.learn import choose_tree
+from vision_artic.learning.pairs import candidate_pairs, score_pairs
 from vision_artic.learning.structure import select_structure
 from vision_artic.parts.fusion import build_parts
 from vision_artic.sim import simulate

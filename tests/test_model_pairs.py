@@ -54,7 +54,7 @@ def test_occam_factor_is_the_laplace_term_of_eq2():
 
 def test_pairs_in_worker_processes_score_as_in_this_one():
     from vision_artic.core.part_tracks import PartTracks
-    from vision_artic.learning.learn import candidate_pairs, score_pairs
+    from vision_artic.learning.pairs import candidate_pairs, score_pairs
 
     r = sim.simulate("cabinet", n_frames=60, seed=2, noise=(0.001, 0.005))
     pairs = candidate_pairs(PartTracks.from_tracks(r.tracks), 4)

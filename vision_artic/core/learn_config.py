@@ -64,8 +64,9 @@ class LearnConfig(Validated):
     n_jobs : int or None
         Processes for the pairs (forked on Linux, else joblib's loky; -1 = every CPU;
         each worker's BLAS on one thread); 1 runs them in this process; None (default)
-        picks :func:`auto_n_jobs`. Also the loop search's forked workers
-        (:func:`vision_artic.learning.structure.select_structure`; None: min(2, CPUs)).
+        picks :func:`~vision_artic.learning.pairs.auto_n_jobs`. Also the loop search's
+        forked workers (:func:`vision_artic.learning.structure.select_structure`; None:
+        min(2, CPUs)).
     progress : bool or None
         Show a tqdm bar over pairs on stderr; None: only when stderr is a terminal.
     structure : {"graph", "tree"}

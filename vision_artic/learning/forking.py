@@ -1,6 +1,6 @@
 """Work spread over forked copies of the learning process (Linux).
 
-A forked worker starts in about 0.1 s with the parent's imports and state (fitted
+A forked worker starts at once with the parent's imports and state (fitted
 models, caches): the pairs' model selection (:mod:`vision_artic.learning.learn`) and
 the loop search's scoring rounds (:mod:`vision_artic.learning.structure`) use them.
 """

@@ -15,12 +15,10 @@ _SINGLE_THREAD_DEPTH = 0
 def single_blas_thread() -> Iterator[None]:
     """Run the block (or the decorated function) with BLAS and OpenMP on one thread.
 
-    The link models' matrices are small (a few hundred rows): multi-threaded OpenBLAS on
-    a busy 2-core machine made one LLE/GP fit 25x slower (15.6 s against 0.65 s) and
-    ``least_squares``' small SVDs of the rotational fit 150x (150 ms instead of 1 ms for
-    a 1800 x 10 Jacobian), measured. Results do not depend on the thread count. Inside
-    such a block a nested one changes nothing (``threadpool_limits`` costs about 1 ms a
-    call, scanning the loaded libraries; a pair's selection enters some 20 blocks).
+    The link models' matrices are small (a few hundred rows), where multi-threaded BLAS
+    costs more than it saves; results do not depend on the thread count. Inside such a
+    block a nested one changes nothing (``threadpool_limits`` scans the loaded
+    libraries on every call).
     """
     global _SINGLE_THREAD_DEPTH
     with threadpool_limits(limits=1) if _SINGLE_THREAD_DEPTH == 0 else nullcontext():

@@ -10,8 +10,7 @@ understate the spread); the model is fitted again (:meth:`LinkModel.for_bootstra
 clone) on half of the blocks drawn at random, and a half-sample's deviation from the
 whole fit, times sqrt(m / (n - m)), has the whole fit's variance. Half-samples rather
 than resamples with replacement: the robust fits refitted on duplicated poses spread
-wider than on half-samples, and further from the errors measured across simulated seeds,
-and a half-sample costs half a fit. Each family turns a refit's parameters
+wider than the errors across simulated seeds. Each family turns a refit's parameters
 into deviations from the model's own (:meth:`LinkModel.uncertainty_deviations`: the axis
 as a 2-vector of degrees, the hinge line's offset as a 2-vector of millimetres, ...);
 :func:`region_radius` turns the deviations into the radius of the region holding the

@@ -122,12 +122,12 @@ class LatentGp(GaussianProcessRegressor):
             return -np.inf, np.zeros_like(theta)
         ll = (-0.5 * float(np.sum(Y * a)) - m * float(np.sum(np.log(np.diag(L))))
               - m * n / 2 * np.log(2 * np.pi))
-        K_inv, info = lapack.dpotri(L, lower=1)  # from the factor: half cho_solve's cost
+        K_inv, info = lapack.dpotri(L, lower=1)  # from the factor
         if info != 0:
             return -np.inf, np.zeros_like(theta)
         # dpotri fills the lower triangle only (L's upper one is zero): K⁻¹ = Kl + Klᵀ -
         # diag(Kl), so against the symmetric K_f and D every sum equals one over 2 Kl with
-        # Kl's own diagonal (no symmetrised copy of K⁻¹, a fifth of this function's time)
+        # Kl's own diagonal (no symmetrised copy of K⁻¹)
         K_inv *= 2.0
         K_inv[np.diag_indices(n)] *= 0.5
         W = a @ a.T - m * K_inv

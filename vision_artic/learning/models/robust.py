@@ -28,8 +28,7 @@ N_SIGMA = 3.5
 @functools.cache
 def _median_chi(dim: int) -> float:
     """``sqrt(chi2.ppf(0.5, dim))``: the median norm of a ``dim``-D standard Gaussian
-    (cached: scipy's ``ppf`` costs a fifth of a millisecond, and the parametric fits ask
-    for it hundreds of times per pair)."""
+    (cached: the parametric fits ask for it hundreds of times per pair)."""
     return math.sqrt(chi2.ppf(0.5, dim))
 
 

@@ -27,7 +27,8 @@ class HingeProblem:
     ``x[0:2]`` along the basis (u1, u2) orthogonal to it (then normalised), the centre by
     ``x[2:4]`` in that plane, the pose at angle 0 by ``x[4:7]`` (metres) and
     ``exp([x[7:10]]) R0``. Each observation (``p`` (m, 3), ``R`` (m, 3, 3) or None) sits
-    at its closed-form most likely angle (:func:`hinge_angles` with weights ``wp``, ``wr``);
+    at its closed-form most likely angle
+    (:func:`~vision_artic.learning.models.hinge.hinge_angles` with weights ``wp``, ``wr``);
     residuals are the position error over ``sp`` [m] (3 per observation) and, with
     orientations, ``vee(E - E^T) / (2 sr)`` with E the rotation error (``sin`` of its
     angle over ``sr``, 3 per observation). The Jacobian includes the derivative of the
@@ -40,7 +41,9 @@ class HingeProblem:
     offset and orientation parameters each move a block of their own).
     """
 
-    def __init__(self, axis, center, p0, R0, p, R, wp, wr, sp, sr):
+    def __init__(self, axis: np.ndarray, center: np.ndarray, p0: np.ndarray, R0: np.ndarray,
+                 p: np.ndarray, R: np.ndarray | None, wp: float, wr: float, sp: float,
+                 sr: float) -> None:
         self.axis, self.center, self.p0, self.R0 = axis, center, p0, R0
         self.u1, self.u2 = perpendicular_basis(axis)
         self.p, self.R = p, R
@@ -50,7 +53,8 @@ class HingeProblem:
         self.n_params = 7 if R is None else 10
         self._cache = None
 
-    def unpack(self, x):
+    def unpack(self, x: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The hinge (axis, centre, p0, R0) of parameters ``x``."""
         m = self.axis + x[0] * self.u1 + x[1] * self.u2
         n = m / math.sqrt(float(m @ m))
@@ -103,7 +107,7 @@ class HingeProblem:
                 st["G"], st["E"] = G, np.swapaxes(G, 1, 2) @ self.R
         return st
 
-    def residuals(self, x):
+    def residuals(self, x: np.ndarray) -> np.ndarray:
         """Residuals (3 m,) or (6 m,): positions, then orientations, of x (n_params,)."""
         st = self._turned(self._state(x))
         res = ((st["pos"] - self.p) / self.sp).ravel()
@@ -112,7 +116,7 @@ class HingeProblem:
         E = st["E"]
         return np.concatenate([res, (0.5 / self.sr) * vee_antisym(E).ravel()])
 
-    def jacobian(self, x):
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
         """d residuals / d x, (len(residuals), n_params)."""
         st = self._turned(self._state(x))
         n, c, Q0, v0 = st["n"], st["c"], st["Q0"], st["v0"]

@@ -84,7 +84,8 @@ class LleGpLink(LinkModel):
         LLE method (``standard``, ``modified``, ``hessian``, ``ltsa``). "auto" embeds
         with modified LLE, LTSA and standard LLE at k and 2 k neighbours, on raw and on
         locally denoised features, and keeps the embedding whose latent neighbours best
-        predict the observations (see ``_embed``); a named method is tried alone.
+        predict the observations (:func:`~.lle_embedding.best_embedding`); a named method
+        is tried alone.
     sigma_position : float, default=DEFAULT_SIGMA_POSITION
         Std. dev. of position noise, metres. Also the lower bound of the GP noise.
     sigma_orientation : float, default=DEFAULT_SIGMA_ORIENTATION

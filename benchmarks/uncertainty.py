@@ -39,6 +39,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import parser, quiet, subsample_frames, table  # noqa: E402
+from measurements import Section  # noqa: E402
 
 from vision_artic.core.learn_config import LearnConfig, UncertaintyConfig
 from vision_artic.core.selection_config import SelectionConfig
@@ -129,9 +130,10 @@ def run_sim(rows: dict, seeds: range, n_frames: int, boot: int) -> dict[str, int
 
 
 def run_videos(rows: dict, cache: Path, boot: int) -> int:
+    from vision_artic.core.process_config import ProcessConfig
     from vision_artic.io.calibration import read_calibration
     from vision_artic.io.model_file import read_model
-    from vision_artic.pipeline import ProcessConfig, process_video
+    from vision_artic.pipeline import process_video
     from vision_artic.tracking.config import TrackConfig
     jobs = []
     for d in sorted((ROOT / "videos").iterdir()):
@@ -363,6 +365,7 @@ def main() -> int:
     p.add_argument("--max-blocks", type=int, default=None,
                    help="UncertaintyConfig.max_blocks (default: the learner's)")
     args = p.parse_args()
+    page = Section("uncertainty", args)
     quiet()
     global MAX_BLOCKS
     MAX_BLOCKS = args.max_blocks if args.max_blocks is not None else UncertaintyConfig().max_blocks
@@ -400,6 +403,7 @@ def main() -> int:
             plot(args.plot, by_frames, by_range)
             print(f"wrote {args.plot}")
     print(f"\n{time.perf_counter() - t0:.0f} s")
+    page.write()
     return 0
 
 

@@ -1,1 +1,1 @@
-"""."""
+"""The learning stage: link models, their selection per pair, the kinematic structure."""

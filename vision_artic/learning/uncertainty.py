@@ -30,7 +30,7 @@ latent dimension, the width of the observed range, in its units); plus ``method`
 Structure confidence (``margin_se``): the cost of the runner-up minus the chosen type's,
 in standard errors of that difference (:func:`structure_margin`); negative where the
 one-standard-error rule picked the simpler type at a higher cost. A close call
-(:data:`CLOSE_CALL_SE`) is flagged.
+(:data:`~vision_artic.core.candidates.CLOSE_CALL_SE`) is flagged.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ from vision_artic.core.candidates import is_close_call
 
 
 def error_bar_lines(rows: list) -> str:
-    """Lines of :func:`error_bar_check` results of evaluate rows
+    """Lines of :func:`~vision_artic.learning.uncertainty.error_bar_check` results of rows
     (:class:`~vision_artic.learning.evaluate.LinkEvaluation`), e.g. ``p0-p1: within
     the error bars (axis 0.3° of ±0.9°, hinge 2.1 mm of ±4.0 mm)``; "" if none."""
     lines = []

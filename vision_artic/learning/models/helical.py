@@ -7,7 +7,6 @@ from collections.abc import Mapping
 from typing import ClassVar
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from vision_artic.core.json_values import check_pose, check_unit_axis, is_number, is_vector
 from vision_artic.core.link_model import LinkModel
@@ -22,17 +21,14 @@ from vision_artic.geometry import (
     canonical_sign,
     check_transforms,
     make_transforms,
-    perpendicular_basis,
     pose_from_json,
     pose_to_json,
     rot_about,
-    vee_antisym,
 )
 from vision_artic.learning.deviations import axis_deviation_deg, line_deviation_mm
 from vision_artic.learning.models.hinge import (
     TWO_PI,
     angles_from,
-    exp_so3,
     hinge_frame,
     hinge_terms,
     noise_weights,
@@ -46,11 +42,11 @@ from vision_artic.learning.models.robust import (
     RANSAC_SEED,
     evenly_spaced,
     inlier_mask,
-    robust_scale,
 )
 from vision_artic.learning.models.rotational import RotationalLink
 from vision_artic.learning.models.screw import (
     GAPS_TRIED,
+    refine_screw,
     screw_cut,
     screw_errors,
     screw_latents,
@@ -283,8 +279,12 @@ class HelicalLink(LinkModel):
             n, c, h, p0, R0, mask = start
             cut = self._cut(n, c, h, p0, R0, p, R, -math.pi)
             for _ in range(2):
-                n, c, h, p0, R0, se = self._refine(n, c, h, p0, R0, p[mask],
-                                               None if R is None else R[mask], cut)
+                n, c, h, p0, R0, se = refine_screw(
+                    n, c, h, p0, R0, p[mask], None if R is None else R[mask], cut,
+                    sigma_position=self.sigma_position,
+                    sigma_orientation=self.sigma_orientation,
+                    position_only=self.position_only, samples=self.refine_samples,
+                    ftol=self.refine_ftol)
                 cut = self._cut(n, c, h, p0, R0, p, R, cut)
                 e_p, e_r, _ = self._errors(n, c, h, p0, R0, p, R, cut)
                 new = inlier_mask(e_p, 3, self.n_sigma)
@@ -354,46 +354,6 @@ class HelicalLink(LinkModel):
         if mask.sum() < self.min_samples():
             mask = np.ones(n_obs, dtype=bool)
         return n, cb, hb, p0, R0, mask
-
-    def _refine(self, n0, c0, h0, p00, R00, p, R, cut):
-        """Least-squares refinement of one screw on inliers ``p``, ``R``; returns it."""
-        idx = evenly_spaced(len(p), self.refine_samples)
-        p, R = p[idx], (None if R is None else R[idx])
-        e_p, e_r, _ = self._errors(n0, c0, h0, p00, R00, p, R, cut)
-        sp = max(robust_scale(e_p, 3), 1e-3 * self.sigma_position, 1e-9)
-        sr = 1.0 if e_r is None else max(robust_scale(e_r, 3), 1e-3 * self.sigma_orientation,
-                                         1e-9)
-        wp, wr = self._weights(sp, sr)
-        u1, u2 = perpendicular_basis(n0)
-
-        def unpack(x):
-            m = n0 + x[0] * u1 + x[1] * u2
-            n = m / math.sqrt(float(m @ m))
-            c = c0 + x[2] * u1 + x[3] * u2
-            Q0 = R00 if R is None else exp_so3(x[8:11]) @ R00
-            return n, c, h0 + x[4], p00 + x[5:8], Q0
-
-        def residuals(x):
-            n, c, h, q0, Q0 = unpack(x)
-            t = screw_latents(n, c, h, q0, Q0, p, R, wp, wr, cut)
-            pos, rot = screw_poses(n, c, h, q0, Q0, t)
-            res = ((pos - p) / sp).ravel()
-            if R is None:
-                return res
-            E = np.swapaxes(rot, 1, 2) @ R
-            return np.concatenate([res, (0.5 / sr) * vee_antisym(E).ravel()])
-
-        x0 = np.zeros(8 if R is None else 11)
-        with np.errstate(all="ignore"):
-            sol = least_squares(residuals, x0, loss="soft_l1", f_scale=2.0, x_scale="jac",
-                                max_nfev=40, ftol=self.refine_ftol)
-        x = sol.x if np.all(np.isfinite(sol.x)) else x0
-        try:  # the pitch's standard error from the Gauss-Newton covariance (J^T J)^-1
-            cov = np.linalg.inv(sol.jac.T @ sol.jac)
-            se = math.sqrt(cov[4, 4]) if cov[4, 4] > 0 else math.inf
-        except (np.linalg.LinAlgError, ValueError):
-            se = math.inf
-        return (*unpack(x), se)
 
     def _finalise(self, n, c, h, p0, R0, p, R, mask, cut) -> None:
         """T0 at the first inlier, the axis sign, the centre and the window."""

@@ -1,5 +1,6 @@
 """Screw geometry of the helical fit: the most likely angle of each observation, the
-predicted poses, the latent window, and the quick test for an advance along the axis.
+predicted poses, the latent window, the least-squares refinement, and the quick test
+for an advance along the axis.
 
 A screw turns a pose (p0 (3,) [m], R0 (3, 3)) about the line (point ``c`` (3,) [m],
 unit axis ``n`` (3,)) of the parent frame by an angle t [rad] and advances it ``h t``
@@ -13,17 +14,20 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from vision_artic.geometry import rot_about, vee_antisym
+from vision_artic.geometry import perpendicular_basis, rot_about, vee_antisym
 from vision_artic.learning.models.hinge import (
     TWO_PI,
     cut_in_largest_gap,
+    exp_so3,
     gap_cuts,
     hinge_angles,
     hinge_terms,
+    noise_weights,
 )
-from vision_artic.learning.models.robust import robust_scale
+from vision_artic.learning.models.robust import evenly_spaced, robust_scale
 
 #: Newton steps of each observation's latent angle after its closed-form start.
 NEWTON_STEPS = 3
@@ -136,3 +140,51 @@ def screw_cut(n: np.ndarray, c: np.ndarray, h: float, p0: np.ndarray, R0: np.nda
     costs = [float(np.sum(np.minimum((d - h * (k + np.mod(phi - k, TWO_PI))) ** 2, thr)))
              for k in cuts]
     return float(cuts[int(np.argmin(costs))])
+
+
+def refine_screw(n0: np.ndarray, c0: np.ndarray, h0: float, p00: np.ndarray,
+                 R00: np.ndarray, p: np.ndarray, R: np.ndarray | None, cut: float, *,
+                 sigma_position: float, sigma_orientation: float, position_only: bool,
+                 samples: int, ftol: float) -> tuple:
+    """Least-squares refinement (``soft_l1`` loss, ``least_squares``' ``ftol``) of one
+    screw on inliers ``p``, ``R`` (up to ``samples``, evenly spaced), residuals scaled by
+    the noise measured at the start; returns the screw (n, c, h, p0, R0) and the
+    standard error [m/rad] of its pitch."""
+    idx = evenly_spaced(len(p), samples)
+    p, R = p[idx], (None if R is None else R[idx])
+    e_p, e_r, _ = screw_errors(n0, c0, h0, p00, R00, p, R, cut,
+                               *noise_weights(sigma_position, sigma_orientation,
+                                              position_only))
+    sp = max(robust_scale(e_p, 3), 1e-3 * sigma_position, 1e-9)
+    sr = 1.0 if e_r is None else max(robust_scale(e_r, 3), 1e-3 * sigma_orientation, 1e-9)
+    wp, wr = noise_weights(sp, sr, position_only)
+    u1, u2 = perpendicular_basis(n0)
+
+    def unpack(x):
+        m = n0 + x[0] * u1 + x[1] * u2
+        n = m / math.sqrt(float(m @ m))
+        c = c0 + x[2] * u1 + x[3] * u2
+        Q0 = R00 if R is None else exp_so3(x[8:11]) @ R00
+        return n, c, h0 + x[4], p00 + x[5:8], Q0
+
+    def residuals(x):
+        n, c, h, q0, Q0 = unpack(x)
+        t = screw_latents(n, c, h, q0, Q0, p, R, wp, wr, cut)
+        pos, rot = screw_poses(n, c, h, q0, Q0, t)
+        res = ((pos - p) / sp).ravel()
+        if R is None:
+            return res
+        E = np.swapaxes(rot, 1, 2) @ R
+        return np.concatenate([res, (0.5 / sr) * vee_antisym(E).ravel()])
+
+    x0 = np.zeros(8 if R is None else 11)
+    with np.errstate(all="ignore"):
+        sol = least_squares(residuals, x0, loss="soft_l1", f_scale=2.0, x_scale="jac",
+                            max_nfev=40, ftol=ftol)
+    x = sol.x if np.all(np.isfinite(sol.x)) else x0
+    try:  # the pitch's standard error from the Gauss-Newton covariance (J^T J)^-1
+        cov = np.linalg.inv(sol.jac.T @ sol.jac)
+        se = math.sqrt(cov[4, 4]) if cov[4, 4] > 0 else math.inf
+    except (np.linalg.LinAlgError, ValueError):
+        se = math.inf
+    return (*unpack(x), se)

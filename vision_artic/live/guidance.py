@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from vision_artic.core.candidates import is_close_call
 from vision_artic.core.model import KinematicModel, Link
 from vision_artic.core.process_config import Targets
-from vision_artic.learning.uncertainty import format_uncertainty
+from vision_artic.learning.uncertainty_text import format_uncertainty
 
 #: A turn seen below this (degrees) or a slide below this (metres) is worth widening.
 NARROW_TURN_DEG = 60.0

@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 from common import REPO, parser, quiet, table
 
+from vision_artic.core.track_config import TrackConfig
 from vision_artic.io.calibration import read_calibration
 from vision_artic.learning.learn import LearnConfig
 from vision_artic.live import LiveConfig, run_live
 from vision_artic.sim.truth import compare_with_truth
-from vision_artic.tracking.config import TrackConfig
 
 RERUN = Path(sys.executable).with_name("rerun")
 

@@ -24,7 +24,7 @@ from pathlib import Path
 import cv2
 from vision_artic.io.calibration import read_calibration
 from vision_artic.pipeline import DEFAULT_GROWTH, ProcessConfig, process_video
-from vision_artic.tracking.track import TrackConfig
+from vision_artic.core.track_config import TrackConfig
 from vision_artic.sim.truth import compare_with_truth
 video, calib, out, growth = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4] == "1"
 gt = json.loads(Path(video).with_name("ground_truth.json").read_text())

@@ -36,7 +36,9 @@ import json
 from pathlib import Path
 from vision_artic.io.calibration import read_calibration
 try:
-    from vision_artic.tracking.track import TrackConfig, track_video
+    from vision_artic.core.track_config import TrackConfig
+    from vision_artic.tracking.track import track_video
+    from vision_artic.io.video import open_frames
 except ImportError:  # the layout before tracking/
     from vision_artic.track import TrackConfig, track_video
 
@@ -44,7 +46,7 @@ for name in sys.argv[3].split(","):
     folder = Path(sys.argv[2]) / "videos" / name
     gt = json.loads((folder / "ground_truth.json").read_text())
     sizes = {int(k): float(v) for k, v in gt["marker_sizes"].items()}
-    tracks = track_video(folder / "video.mp4", read_calibration(folder / "calib.yaml"),
+    tracks = track_video(open_frames(folder / "video.mp4"), read_calibration(folder / "calib.yaml"),
                          TrackConfig(dictionary=gt["dictionary"], marker_sizes=sizes),
                          progress=False)
     print(json.dumps({"video": name, "frame": tracks.frame.tolist(),

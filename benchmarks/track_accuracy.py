@@ -56,6 +56,7 @@ import cv2
 import numpy as np
 from common import table
 
+from vision_artic.core.track_config import DetectorConfig, TrackConfig
 from vision_artic.geometry import marker_corners, pose_errors, transform_points, view_angles
 from vision_artic.parts.fusion import fuse_part_poses
 from vision_artic.parts.grouping import RigidPartGrouping, group_markers
@@ -64,8 +65,8 @@ from vision_artic.render import Rasterizer, default_camera, render_markers_image
 from vision_artic.render.settings import DEFAULT_CRF
 from vision_artic.render.video import VideoWriter, read_video_frames
 from vision_artic.sim.scenes_tracking import SCENES
-from vision_artic.tracking.config import DetectorConfig, TrackConfig
-from vision_artic.tracking.detect import detect_markers, make_detector
+from vision_artic.tracking.detect import detect_markers
+from vision_artic.tracking.detector import make_detector
 from vision_artic.tracking.poses import estimate_pose, resolve_ambiguity
 from vision_artic.tracking.track import MarkerTracker
 

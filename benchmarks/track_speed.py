@@ -65,7 +65,8 @@ import numpy as np
 import vision_artic
 from vision_artic.io.calibration import read_calibration
 try:
-    from vision_artic.tracking.track import TrackConfig, track_video
+    from vision_artic.core.track_config import TrackConfig
+    from vision_artic.tracking.track import track_video
 except ImportError:  # the layout before tracking/
     from vision_artic.track import TrackConfig, track_video
 method = sys.argv[2]
@@ -93,10 +94,10 @@ def run(job):
     if method in ("baseline", "ours", "edge", "pattern"):
         config = TrackConfig(dictionary=job["dictionary"], marker_sizes=sizes)
         if method in ("edge", "pattern"):
-            from vision_artic.tracking.config import DetectorConfig
+            from vision_artic.core.track_config import DetectorConfig
             config.detector = DetectorConfig(refinement=method)
         t = time.perf_counter()
-        found = len(track_video(job["video"], cam, config, progress=False))
+        found = len(track_video(open_frames(job["video"]), cam, config, progress=False))
         return time.perf_counter() - t, found
     if method == "opencv":
         d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, job["dictionary"]))

@@ -78,7 +78,9 @@ import json, logging, time
 logging.disable(logging.WARNING)
 from vision_artic.io.calibration import read_calibration
 try:
-    from vision_artic.tracking.track import TrackConfig, track_video
+    from vision_artic.core.track_config import TrackConfig
+    from vision_artic.tracking.track import track_video
+    from vision_artic.io.video import open_frames
 except ImportError:  # the layout before tracking/
     from vision_artic.track import TrackConfig, track_video
 
@@ -86,12 +88,12 @@ for job in json.loads(open(sys.argv[2]).read()):
     sizes = {int(k): float(v) for k, v in job.get("sizes", {}).items()}
     extra = dict(json.loads(sys.argv[3]) if len(sys.argv) > 3 else {})
     if "refinement" in extra:
-        from vision_artic.tracking.config import DetectorConfig
+        from vision_artic.core.track_config import DetectorConfig
         extra["detector"] = DetectorConfig(refinement=extra.pop("refinement"))
     config = TrackConfig(dictionary=job["dictionary"], marker_sizes=sizes,
                          marker_size_m=job.get("size"), **extra)
     t0 = time.perf_counter()
-    tracks = track_video(job["source"], read_calibration(job["calib"]), config,
+    tracks = track_video(open_frames(job["source"]), read_calibration(job["calib"]), config,
                          progress=False)
     seconds = time.perf_counter() - t0
     corners = [[float(tracks.extra[f"c{k}{a}"][i]) for k in range(4) for a in "xy"]

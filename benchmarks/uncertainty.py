@@ -131,10 +131,10 @@ def run_sim(rows: dict, seeds: range, n_frames: int, boot: int) -> dict[str, int
 
 
 def run_videos(rows: dict, cache: Path, boot: int) -> int:
+    from vision_artic.core.track_config import TrackConfig
     from vision_artic.io.calibration import read_calibration
     from vision_artic.io.model_file import read_model
     from vision_artic.pipeline import ProcessConfig, process_video
-    from vision_artic.tracking.config import TrackConfig
     jobs = []
     for d in sorted((ROOT / "videos").iterdir()):
         gt_path = d / "ground_truth.json"

@@ -24,12 +24,12 @@ def _marker_sizes(gt: dict) -> tuple[float, dict[int, float]]:
 
 def main(scene: str, argv: list[str] | None = None, growth: bool = False) -> int:
     """Run the pipeline of one shipped scene; exit status 0 when it matches the truth."""
+    from vision_artic.core.track_config import TrackConfig
     from vision_artic.errors import VisionArticError
     from vision_artic.io.calibration import read_calibration
     from vision_artic.pipeline import DEFAULT_GROWTH, ProcessConfig, process_video
     from vision_artic.report import growth_text, link_motion_text
     from vision_artic.sim.truth import compare_with_truth
-    from vision_artic.tracking.config import TrackConfig
 
     p = argparse.ArgumentParser(description=f"Process the shipped {scene} video end to end.")
     p.add_argument("-o", "--outdir", default=str(ROOT / "out" / scene),

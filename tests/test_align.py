@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from vision_artic.core.track_config import DetectorConfig, TrackConfig
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import (
     make_transforms,
@@ -20,6 +21,7 @@ from vision_artic.geometry import (
     view_angles,
 )
 from vision_artic.io.calibration import read_calibration
+from vision_artic.io.video import open_frames
 from vision_artic.render import default_camera, render_markers_image
 from vision_artic.render.camera import Camera, fisheye_camera
 from vision_artic.render.raster import Rasterizer
@@ -33,8 +35,8 @@ from vision_artic.tracking.align import (
     orientation_sensitivity,
     refine_corners_dense,
 )
-from vision_artic.tracking.config import DetectorConfig, TrackConfig
-from vision_artic.tracking.detect import detect_markers, make_detector, weak_orientation
+from vision_artic.tracking.detect import detect_markers, weak_orientation
+from vision_artic.tracking.detector import make_detector
 from vision_artic.tracking.poses import estimate_pose
 from vision_artic.tracking.track import MarkerTracker, track_video
 
@@ -331,7 +333,7 @@ def test_real_sheet_video_relative_poses_steadier(data_dir):
     for ref in ("edge", "pattern"):
         config = TrackConfig(dictionary="DICT_ARUCO_ORIGINAL", marker_size_m=0.05,
                              detector=DetectorConfig(refinement=ref))
-        tracks = track_video(folder / "sheet.avi", cam, config, progress=False)
+        tracks = track_video(open_frames(folder / "sheet.avi"), cam, config, progress=False)
         out[ref] = (len(tracks), *_sheet_spread(tracks))
     assert out["pattern"][0] == out["edge"][0]
     assert out["pattern"][1] < 0.95 * out["edge"][1], out

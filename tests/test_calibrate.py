@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 
 from vision_artic.cli.main import main
+from vision_artic.core.params import ParameterError
+from vision_artic.core.track_config import CalibrationConfig
 from vision_artic.errors import VisionArticError
 from vision_artic.io.calibration import read_calibration
+from vision_artic.io.video import open_frames
 from vision_artic.tracking.calibrate import calibrate_charuco, make_board
-from vision_artic.tracking.config import CalibrationConfig
 
 # tutorial_camera_charuco.yml, obtained by OpenCV from the same four images
 REF = {"fx": 452.51, "fy": 456.77, "cx": 317.70, "cy": 277.75}
@@ -38,11 +40,11 @@ def test_real_charuco_images_cli(data_dir, tmp_path, capsys):
 def test_too_few_views_and_bad_board(data_dir, tmp_path, capsys):
     imgs = str(data_dir / "opencv_aruco" / "img_0[0-3].jpg")
     with pytest.raises(VisionArticError, match="found in 4 view"):
-        calibrate_charuco(imgs, CalibrationConfig(min_views=5))
+        calibrate_charuco(open_frames(imgs), CalibrationConfig(min_views=5))
     with pytest.raises(VisionArticError, match="found in 0 view"):
-        calibrate_charuco(imgs, CalibrationConfig(dictionary="DICT_4X4_50"))
+        calibrate_charuco(open_frames(imgs), CalibrationConfig(dictionary="DICT_4X4_50"))
     with pytest.raises(VisionArticError, match="RMS reprojection error"):
-        calibrate_charuco(imgs, CalibrationConfig(max_rms_px=0.01))
+        calibrate_charuco(open_frames(imgs), CalibrationConfig(max_rms_px=0.01))
     rc = main(["calibrate", imgs, "-o", str(tmp_path / "c.yaml"), "--squares", "5by7",
                "--square-size", "0.04", "--marker-size", "0.02"])
     assert rc == 2 and "--squares" in capsys.readouterr().err
@@ -54,6 +56,32 @@ def test_board_geometry_checked():
         make_board(CalibrationConfig((5, 7), 0.02, 0.04, "DICT_6X6_250"))
     with pytest.raises(VisionArticError, match="2x2"):
         make_board(CalibrationConfig((1, 7), 0.04, 0.02, "DICT_6X6_250"))
+
+
+@pytest.mark.parametrize("settings, message", [
+    (dict(squares=(5,)), "CalibrationConfig.squares must be two integers >= 2"),
+    (dict(squares=(5.5, 7)), "squares"),
+    (dict(square_size_m=0.0), "CalibrationConfig.square_size_m must be a number > 0"),
+    (dict(dictionary="DICT_NOPE"), "CalibrationConfig.dictionary must be a marker dictionary"),
+    (dict(legacy="yes"), "CalibrationConfig.legacy must be True or False or None"),
+    (dict(max_views=0), "CalibrationConfig.max_views must be an integer >= 1, got 0"),
+    (dict(min_corners=0), "CalibrationConfig.min_corners must be an integer >= 1, got 0"),
+    (dict(max_rms_px=-1.0), "CalibrationConfig.max_rms_px must be a number > 0, got -1.0"),
+    (dict(fisheye=1), "CalibrationConfig.fisheye must be True or False, got 1"),
+])
+def test_every_calibration_setting_checked(settings, message):
+    with pytest.raises(ParameterError, match=message) as ei:
+        CalibrationConfig(**settings).validate()
+    assert "--" not in str(ei.value)
+
+
+def test_cli_names_the_option_of_a_bad_setting(data_dir, tmp_path, capsys):
+    imgs = str(data_dir / "opencv_aruco" / "img_0[0-3].jpg")
+    rc = main(["calibrate", imgs, "-o", str(tmp_path / "c.yaml"), "--square-size", "0.04",
+               "--marker-size", "0.02", "--max-rms", "0"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and err == ["vision-artic calibrate: error: --max-rms must be a number > 0, "
+                               "got 0.0"]
 
 
 def test_synthetic_board_video_recovers_intrinsics(tmp_path):
@@ -75,7 +103,7 @@ def test_synthetic_board_video_recovers_intrinsics(tmp_path):
         img = cv2.warpPerspective(tex, H, (640, 480), flags=cv2.INTER_AREA,
                                   borderValue=255)
         cv2.imwrite(str(folder / f"v{i:02d}.png"), img)
-    res = calibrate_charuco(folder, CalibrationConfig(max_views=8))
+    res = calibrate_charuco(open_frames(folder), CalibrationConfig(max_views=8))
     assert res.n_views == 8 and res.n_candidates >= 10
     assert abs(res.intrinsics.fx / 800 - 1) < 0.015  # simple warp, 8 views
     assert res.rms < 0.5
@@ -84,7 +112,7 @@ def test_synthetic_board_video_recovers_intrinsics(tmp_path):
 def test_calibration_config_validated(data_dir, tmp_path, capsys):
     imgs = str(data_dir / "opencv_aruco" / "img_0[0-3].jpg")
     with pytest.raises(VisionArticError, match="min_views must be at least 1"):
-        calibrate_charuco(imgs, CalibrationConfig(min_views=10, max_views=5))
+        calibrate_charuco(open_frames(imgs), CalibrationConfig(min_views=10, max_views=5))
     rc = main(["calibrate", imgs, "-o", str(tmp_path / "c.yaml"), "--square-size", "0.04",
                "--marker-size", "0.02", "--min-views", "0"])
     assert rc == 2 and "--min-views" in capsys.readouterr().err
@@ -96,8 +124,8 @@ def test_cli_defaults_are_the_config():
     args = build_parser().parse_args(["calibrate", "in", "-o", "c.yaml", "--square-size",
                                       "0.04", "--marker-size", "0.02"])
     d = CalibrationConfig()
-    assert (args.squares, args.dict, args.legacy, args.max_views, args.min_views,
-            args.max_rms, args.fisheye) == ("5x7", d.dictionary, d.legacy, d.max_views,
+    assert (args.squares, args.dictionary, args.legacy, args.max_views, args.min_views,
+            args.max_rms_px, args.fisheye) == ("5x7", d.dictionary, d.legacy, d.max_views,
                                             d.min_views, d.max_rms_px, d.fisheye)
 
 
@@ -139,7 +167,8 @@ def test_coverage_report_of_the_shipped_set_and_real_images(data_dir, tmp_path, 
     four real images (board in the middle, seen from above): the image's corners and
     left/right tilts are missing, and the warnings say so."""
     shipped = Path(__file__).resolve().parents[1] / "calib" / "charuco_720p"
-    res = calibrate_charuco(shipped, CalibrationConfig((5, 7), 0.04, 0.03, "DICT_6X6_250"))
+    res = calibrate_charuco(open_frames(shipped),
+                            CalibrationConfig((5, 7), 0.04, 0.03, "DICT_6X6_250"))
     rep = res.report
     assert rep.warnings == [] and rep.covered_fraction == 1.0
     assert [v.frame for v in rep.views] == res.frames
@@ -174,7 +203,8 @@ def test_video_examined_at_most_max_frames(tmp_path):
     for f in shipped:
         writer.write(cv2.imread(str(f)))
     writer.release()
-    res = calibrate_charuco(video, CalibrationConfig((5, 7), 0.04, 0.03, "DICT_6X6_250"),
+    res = calibrate_charuco(open_frames(video),
+                            CalibrationConfig((5, 7), 0.04, 0.03, "DICT_6X6_250"),
                             max_frames=6)
     assert res.n_candidates == 6 and all(f % 3 == 0 for f in res.frames)
     assert abs(res.intrinsics.fx / 900 - 1) < 0.02
@@ -238,7 +268,7 @@ def test_views_fitting_much_worse_are_left_out(tmp_path):
         for img in images:
             w.write(img)
     config = CalibrationConfig(spec.squares, spec.square_m, spec.marker_m, spec.dictionary)
-    res = calibrate_charuco(video, config)
+    res = calibrate_charuco(open_frames(video), config)
     assert sorted(res.left_out) == list(warped), res.left_out
     assert not set(res.left_out) & set(res.frames)
     assert any("left out of the calibration" in w and "frame 15" in w
@@ -247,7 +277,7 @@ def test_views_fitting_much_worse_are_left_out(tmp_path):
     keep = calib.BAD_VIEW_FACTOR
     try:
         calib.BAD_VIEW_FACTOR = np.inf
-        kept = calibrate_charuco(video, config)
+        kept = calibrate_charuco(open_frames(video), config)
     finally:
         calib.BAD_VIEW_FACTOR = keep
     assert kept.left_out == [] and kept.n_views == 20

@@ -210,8 +210,8 @@ def test_millimetre_tracks_exit_2(tmp_path, capsys):
 
 @pytest.mark.parametrize("text", ["1=inf", "1=nan", "1=-0.05", "1=0"])
 def test_marker_sizes_must_be_positive_and_finite(text):
+    from vision_artic.cli.options import parse_marker_sizes
     from vision_artic.errors import VisionArticError
-    from vision_artic.tracking.config import parse_marker_sizes
 
     with pytest.raises(VisionArticError, match="size of id 1 must be a positive number"):
         parse_marker_sizes(text)

@@ -14,9 +14,10 @@ from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.dictionaries import DEFAULT_DICTIONARY, dictionary_names, get_dictionary
+from vision_artic.core.track_config import DetectorConfig
 from vision_artic.errors import VisionArticError
-from vision_artic.tracking.config import DetectorConfig
-from vision_artic.tracking.detect import Detections, detect_markers, make_detector
+from vision_artic.tracking.detect import detect_markers
+from vision_artic.tracking.detector import Detections, make_detector
 
 W720, H720 = 1280, 720
 
@@ -217,7 +218,8 @@ def test_half_resolution_pass_in_image_pixels():
     """The first pass's large window runs at half resolution; its quads come back in the
     image's pixels (no shift: the signed mean error is small in x and y, though each
     corner is 1-2 px off), and the edge-line fit takes them to the true corners."""
-    from vision_artic.tracking.detect import _half_resolution_pass, refine_corners_edge
+    from vision_artic.tracking.detect import _half_resolution_pass
+    from vision_artic.tracking.edges import refine_corners_edge
 
     cam = camera_720p()
     markers = scene_grid(1.0, n=6, seed=3)
@@ -256,7 +258,7 @@ def test_refit_setting_kept_with_a_tiny_quad_in_the_batch():
     """A quad with a side under 3 px is left as it is, and the others are refined as if
     it were not there, with the caller's ``refit_px``: a batch holding it gives the same
     corners, and starts 1.5 px off give different corners with and without the refit."""
-    from vision_artic.tracking.detect import refine_corners_edge
+    from vision_artic.tracking.edges import refine_corners_edge
 
     cam = camera_720p()
     markers = scene_grid(1.0, n=4, seed=3)

@@ -17,10 +17,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.track_config import DetectorConfig, TrackConfig
 from vision_artic.core.tracks import CORNER_COLUMNS
 from vision_artic.io.calibration import read_calibration
-from vision_artic.tracking.config import DetectorConfig, TrackConfig
-from vision_artic.tracking.detect import detect_markers, make_detector
+from vision_artic.io.video import open_frames
+from vision_artic.tracking.detect import detect_markers
+from vision_artic.tracking.detector import make_detector
 from vision_artic.tracking.track import track_video
 
 W, H, F = 640, 480, 600.0  # rendered images: pixels, focal length in pixels
@@ -175,7 +177,8 @@ def test_rendered_recall(tmp_path, name, profile):
     cam = CameraIntrinsics(K, np.zeros(5), W, H)
     config = TrackConfig(dictionary=dictionary, marker_size_m=side,
                          detector=DetectorConfig(profile=profile))
-    tracks = track_video(write_folder(tmp_path / "frames", images), cam, config, progress=False)
+    tracks = track_video(open_frames(write_folder(tmp_path / "frames", images)),
+                         cam, config, progress=False)
     n_ids = make_detector(dictionary).n_ids
     assert recall(ref, tracks, n_ids) >= 0.98, (len(ref), recall(ref, tracks, n_ids))
 
@@ -194,7 +197,8 @@ def test_printed_copies_tracked_apart(tmp_path):
     cam = CameraIntrinsics(K, np.zeros(5), W, H)
     config = TrackConfig(dictionary="DICT_ARUCO_ORIGINAL", marker_size_m=side,
                          detector=DetectorConfig(profile="fast"))
-    tracks = track_video(write_folder(tmp_path / "frames", images), cam, config, progress=False)
+    tracks = track_video(open_frames(write_folder(tmp_path / "frames", images)),
+                         cam, config, progress=False)
     assert recall(ref, tracks, 1024) >= 0.98
     pairs = list(zip(tracks.frame.tolist(), tracks.marker.tolist(), strict=True))
     assert len(set(pairs)) == len(pairs)
@@ -240,7 +244,7 @@ def test_apriltag_photo_every_copy(tmp_path, data_dir, photo):
     n_cv = len(d.detectMarkers(img)[0])
     det = detect_markers(img, make_detector("DICT_APRILTAG_36h11", kind="images"))
     assert len(det) >= n_cv and set(det.ids.tolist()) == {0}
-    tracks = track_video(path, CameraIntrinsics(Kp, np.zeros(5), w, h),
+    tracks = track_video(open_frames(path), CameraIntrinsics(Kp, np.zeros(5), w, h),
                          TrackConfig(dictionary="DICT_APRILTAG_36h11", marker_size_m=0.1),
                          progress=False)
     assert len(tracks) >= len(ref) and recall(ref, tracks, 587) == 1.0
@@ -266,6 +270,6 @@ def test_sheet_video_no_false_poses(data_dir, profile):
     cam = read_calibration(folder / "intrinsics.yml")
     config = TrackConfig(dictionary="DICT_ARUCO_ORIGINAL", marker_size_m=0.05,
                          detector=DetectorConfig(profile=profile))
-    tracks = track_video(folder / "sheet.avi", cam, config, progress=False)
+    tracks = track_video(open_frames(folder / "sheet.avi"), cam, config, progress=False)
     assert set(tracks.marker.tolist()) <= {101, 601, 701, 801, 901, 1001}
     assert len(tracks) >= 778

@@ -11,17 +11,19 @@ from scipy.ndimage import map_coordinates
 from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import make_transforms, marker_corners, to_pq, transform_points
 from vision_artic.io.calibration import read_calibration
 from vision_artic.io.tracks import read_tracks
+from vision_artic.io.video import open_frames
 from vision_artic.parts import build_parts
 from vision_artic.render import render_markers_image
 from vision_artic.render.camera import Camera, fisheye_camera
 from vision_artic.render.raster import Rasterizer
-from vision_artic.tracking.config import TrackConfig
-from vision_artic.tracking.detect import detect_markers, make_detector
+from vision_artic.tracking.detect import detect_markers
+from vision_artic.tracking.detector import make_detector
 from vision_artic.tracking.poses import estimate_pose
 from vision_artic.tracking.track import track_video
 
@@ -175,7 +177,7 @@ def test_fisheye_video_tracked_with_its_calibration(fisheye_video):
     gt = read_tracks(fisheye_video["tracks"])
     config = TrackConfig(dictionary=gt_json["dictionary"], marker_size_m=0.05,
                          marker_sizes={int(k): v for k, v in gt_json["marker_sizes"].items()})
-    tracks = track_video(fisheye_video["video"], calib, config, progress=False)
+    tracks = track_video(open_frames(fisheye_video["video"]), calib, config, progress=False)
     dp, da = _pose_errors(tracks, gt)
     assert len(tracks) >= 90
     for moving in (2, 3):  # the drawers
@@ -183,7 +185,7 @@ def test_fisheye_video_tracked_with_its_calibration(fisheye_video):
     assert np.median(dp) < 0.004 and np.median(da) < 2.5
     assert np.median(tracks.extra["reproj_err"]) < 0.1  # image pixels
     pinhole = CameraIntrinsics(calib.camera_matrix, np.zeros(5), calib.width, calib.height)
-    wrong = track_video(fisheye_video["video"], pinhole, config, progress=False)
+    wrong = track_video(open_frames(fisheye_video["video"]), pinhole, config, progress=False)
     dp_w, da_w = _pose_errors(wrong, gt)
     assert np.median(dp_w) > 0.015 and np.median(dp_w) > 5 * np.median(dp)
     assert np.median(da_w) > np.median(da)

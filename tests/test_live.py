@@ -204,10 +204,10 @@ def test_missing_source_exits_2_with_one_line(video, tmp_path, capsys, source, m
 def test_bad_viewer_settings_are_refused_in_one_line(viewer, url, message):
     """The library's LiveConfig and the stream share one check: an unknown viewer mode,
     or 'connect' without a URL, is a VisionArticError naming what is missing."""
+    from vision_artic.core.track_config import TrackConfig
     from vision_artic.errors import VisionArticError
     from vision_artic.live.session import LiveConfig
     from vision_artic.recording.live import open_viewer_stream
-    from vision_artic.tracking.config import TrackConfig
 
     with pytest.raises(VisionArticError, match=message):
         LiveConfig(track=TrackConfig(marker_size_m=0.05), viewer=viewer,

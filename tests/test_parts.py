@@ -22,6 +22,7 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import invert, make_transforms, marker_corners, pose_errors, relative
 from vision_artic.io.calibration import read_calibration
 from vision_artic.io.tracks import read_tracks
+from vision_artic.io.video import open_frames
 from vision_artic.parts import (
     GroupingConfig,
     RigidPartGrouping,
@@ -319,7 +320,7 @@ def test_rendered_cabinet_video_groups_with_a_coarser_resolution():
     gt = json.loads((d / "ground_truth.json").read_text())
     sizes = {m["id"]: m["size_m"] for m in gt["markers"]}
     cam = read_calibration(d / "calib.yaml")
-    tracks = track.track_video(d / "video.mp4", cam,
+    tracks = track.track_video(open_frames(d / "video.mp4"), cam,
                                track.TrackConfig(dictionary=gt["dictionary"],
                                                  marker_sizes=sizes), progress=False)
     parts_gt = sorted(sorted(p["markers"]) for p in gt["parts"])

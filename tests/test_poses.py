@@ -279,7 +279,7 @@ def test_still_marker_does_not_follow_stretches_of_repeated_errors():
     (150 of the 240 frames; the failure of the validation slider's frame marker);
     counted once per distinct view (repeated_views), the track stays on the true
     branch."""
-    from vision_artic.tracking.config import TrackConfig
+    from vision_artic.core.track_config import TrackConfig
     from vision_artic.tracking.track import _Collector
 
     rng = np.random.default_rng(3)

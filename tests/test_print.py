@@ -10,9 +10,9 @@ import pytest
 from PIL import Image
 
 from vision_artic.cli.main import main
+from vision_artic.core.track_config import CalibrationConfig
 from vision_artic.printing import board_page
 from vision_artic.tracking.calibrate import make_board
-from vision_artic.tracking.config import CalibrationConfig
 
 RENDER_DPI = 300.0
 PX_PER_M = RENDER_DPI / 0.0254

@@ -134,10 +134,11 @@ def test_smoothing_groups_on_raw_tracks_and_smooths_parts_and_tracks(tmp_path):
     tracks (on smoothed ones the rigidity test misjudges their noise: the rendered cabinet
     of benchmarks/track_accuracy.py lost its body's pair), the learner gets the fused part
     poses smoothed, and the written tracks are the smoothed raw ones, nearer the truth."""
+    from vision_artic.core.track_config import TrackConfig
     from vision_artic.geometry import pose_errors
     from vision_artic.io.calibration import read_calibration
+    from vision_artic.io.video import open_frames
     from vision_artic.pipeline import ProcessConfig, build_learnable_parts, process_video
-    from vision_artic.tracking.config import TrackConfig
     from vision_artic.tracking.track import smooth_tracks, track_video
 
     d = ROOT / "videos" / "cabinet"
@@ -147,7 +148,8 @@ def test_smoothing_groups_on_raw_tracks_and_smooths_parts_and_tracks(tmp_path):
     config = ProcessConfig(track=TrackConfig(marker_sizes=sizes, smoothing="cv"))
     config.learn.selection.repeats = 1
     res = process_video(d / "video.mp4", cam, tmp_path, config, write_recording=False)
-    raw = track_video(d / "video.mp4", cam, TrackConfig(marker_sizes=sizes, smoothing="none"),
+    raw = track_video(open_frames(d / "video.mp4"),
+                      cam, TrackConfig(marker_sizes=sizes, smoothing="none"),
                       progress=False)
     grouping, want = build_learnable_parts(raw, cam, config.track, config.grouping,
                                            source=str(d / "video.mp4"), smooth=True)
@@ -173,6 +175,7 @@ def test_demo_growth_is_what_the_readme_shows(processed):
     scene, gt, out = processed
     if scene != "table_on_floor":
         pytest.skip("the demo is the table on the floor")
+    from vision_artic.core.track_config import TrackConfig
     from vision_artic.io.calibration import read_calibration
     from vision_artic.learning.learn import LearnConfig
     from vision_artic.pipeline import (
@@ -182,7 +185,6 @@ def test_demo_growth_is_what_the_readme_shows(processed):
         video_grouping_config,
     )
     from vision_artic.report import growth_text
-    from vision_artic.tracking.config import TrackConfig
 
     sizes = {int(k): float(v) for k, v in gt["marker_sizes"].items()}
     track = TrackConfig(dictionary=gt["dictionary"], marker_size_m=next(iter(sizes.values())),

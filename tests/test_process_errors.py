@@ -88,3 +88,27 @@ def test_single_part_keeps_the_tracks(tmp_path, camera, calib, capsys):
     t = read_tracks(out / "tracks.csv")
     assert t.markers == [3] and len(t) == 12
     assert not (out / "model.json").exists()
+
+
+@pytest.mark.parametrize("command", ["process", "track"])
+def test_truncated_video_keeps_the_tracks_so_far(tmp_path, camera, calib, capsys, caplog,
+                                                  command):
+    """The command, not the tracker, writes the tracks: on a video cut short it still
+    writes those of the frames before the cut, then exits 2 naming the video."""
+    frames = [render_markers_image(camera, [(3, 0.06, _facing([0.01 * i, 0, 0.6]))],
+                                   supersample=2, seed=i) for i in range(12)]
+    video = _video(tmp_path / "whole.avi", frames)
+    data = video.read_bytes()
+    cut = tmp_path / "cut.avi"
+    cut.write_bytes(data[: len(data) // 2])
+    out = tmp_path / "out"
+    args = _args(cut, calib, out) if command == "process" else [
+        "track", str(cut), "--calib", str(calib), "--marker-size", "0.06",
+        "-o", str(out / "tracks.csv"), "--no-progress"]
+    out.mkdir()
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "cut.avi" in err[-1] and "truncated or corrupt" in err[-1]
+    t = read_tracks(out / "tracks.csv")
+    assert t.markers == [3] and 2 <= t.n_frames < 12
+    assert f"stopped early; {len(t)} observations so far written" in caplog.text

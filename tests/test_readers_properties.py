@@ -422,7 +422,7 @@ def test_broken_models_raise_our_error_naming_the_file(data, model_file, tmp_pat
 @given(sizes=st.dictionaries(st.integers(0, 10_000), st.floats(1e-4, 10), min_size=1,
                              max_size=5))
 def test_marker_sizes_read_back_equal(sizes):
-    from vision_artic.tracking.config import parse_marker_sizes
+    from vision_artic.cli.options import parse_marker_sizes
 
     text = ",".join(f"{k}={v!r}" for k, v in sizes.items())
     assert parse_marker_sizes(text) == sizes
@@ -431,7 +431,7 @@ def test_marker_sizes_read_back_equal(sizes):
 @SOME
 @given(text=st.text(alphabet="0123456789=,.-e xna", max_size=20))
 def test_marker_sizes_text_parses_or_is_refused_in_our_words(text):
-    from vision_artic.tracking.config import parse_marker_sizes
+    from vision_artic.cli.options import parse_marker_sizes
 
     try:
         out = parse_marker_sizes(text)

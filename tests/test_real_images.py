@@ -10,8 +10,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
-from vision_artic.tracking.config import DetectorConfig
-from vision_artic.tracking.detect import detect_markers, make_detector
+from vision_artic.core.track_config import DetectorConfig
+from vision_artic.tracking.detect import detect_markers
+from vision_artic.tracking.detector import make_detector
 from vision_artic.tracking.poses import estimate_pose
 
 SINGLE = {  # OpenCV's own test expectations (pixels, +-1 px, corner order as detected)

@@ -8,15 +8,16 @@ import pytest
 from test_detect import camera_720p, pose, render_markers
 
 from vision_artic.cli.main import main
+from vision_artic.core.params import ParameterError
+from vision_artic.core.track_config import DetectorConfig, TrackConfig
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import pose_errors
 from vision_artic.io.calibration import write_calibration
-from vision_artic.io.tracks import read_tracks
+from vision_artic.io.tracks import read_tracks, write_tracks
 from vision_artic.io.video import open_frames
 from vision_artic.render import Rasterizer, default_camera, render_markers_image
-from vision_artic.tracking.config import DetectorConfig
 from vision_artic.tracking.detect import detect_markers
-from vision_artic.tracking.track import MarkerTracker, TrackConfig, _CopyNumbering, track_video
+from vision_artic.tracking.track import MarkerTracker, _CopyNumbering, track_video
 
 N_FRAMES = 16
 SIZE = 0.06
@@ -59,7 +60,7 @@ def _errors(tracks, marker):
 
 def test_track_accuracy_and_columns(sequence):
     cam, folder, _, _ = sequence
-    tracks = track_video(folder, cam.intrinsics, TrackConfig(marker_size_m=SIZE),
+    tracks = track_video(open_frames(folder), cam.intrinsics, TrackConfig(marker_size_m=SIZE),
                          progress=False)
     # every visible marker in every frame
     for m in (1, 2, 3, 4):
@@ -81,12 +82,13 @@ def test_track_accuracy_and_columns(sequence):
 def test_allow_list_and_sizes(sequence):
     cam, folder, _, _ = sequence
     cfg = TrackConfig(marker_size_m=None, marker_sizes={1: SIZE, 3: SIZE, 9: 0.1})
-    tracks = track_video(str(folder / "frame_000[0-3].png"), cam.intrinsics, cfg,
+    tracks = track_video(open_frames(str(folder / "frame_000[0-3].png")), cam.intrinsics, cfg,
                          progress=False)
     assert tracks.markers == [1, 3] and tracks.n_frames == 4
     # a wrong size scales the distance: 2x size reads 2x as far
     cfg2 = TrackConfig(marker_size_m=SIZE, marker_sizes={1: 2 * SIZE}, allowed_ids={1, 2})
-    t2 = track_video(str(folder / "frame_0000.png"), cam.intrinsics, cfg2, progress=False)
+    t2 = track_video(open_frames(str(folder / "frame_0000.png")),
+                     cam.intrinsics, cfg2, progress=False)
     assert t2.markers == [1, 2]
     z1 = t2.of_marker(1).position[0, 2]
     assert abs(z1 - 2.0) < 0.01
@@ -108,11 +110,17 @@ def test_cli_track_writes_contract_csv(sequence, tmp_path):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--marker-size", "0.06", "--dict", "DICT_NOPE"], "unknown marker dictionary"),
-    ([], "marker size"),
+    (["--marker-size", "0.06", "--dict", "DICT_NOPE"], "--dict must be a marker dictionary"),
+    ([], "--marker-size must be given"),
     (["--marker-size", "0.06", "--marker-sizes", "3:0.05"], "marker-sizes"),
-    (["--marker-size", "-1"], "positive"),
+    (["--marker-size", "-1"], "--marker-size must be a number > 0"),
     (["--marker-size", "0.06", "--ids", "a,b"], "--ids"),
+    # the settings' own constraints, named by the option whose dest is the field
+    (["--marker-size", "0.06", "--fps", "-1"], "--fps must be a number > 0 or None, got -1"),
+    (["--marker-size", "0.06", "--max-view-angle", "120"],
+     "--max-view-angle must be a number in (0, 90], got 120"),
+    (["--marker-size", "0.06", "--min-confidence", "2"], "--min-confidence must be a number"),
+    (["--marker-size", "0.06", "--max-bit-error", "-0.5"], "--max-bit-error must be"),
 ])
 def test_cli_bad_arguments(sequence, tmp_path, capsys, args, message):
     _, folder, calib, _ = sequence
@@ -144,7 +152,8 @@ def test_bad_inputs(sequence, tmp_path, capsys):
     # calibration of another image size
     small = cam.scaled(640, 360)
     with pytest.raises(VisionArticError, match="calibration is for 640x360"):
-        track_video(folder, small.intrinsics, TrackConfig(marker_size_m=SIZE), progress=False)
+        track_video(open_frames(folder),
+                    small.intrinsics, TrackConfig(marker_size_m=SIZE), progress=False)
 
 
 def test_truncated_video_keeps_tracks(sequence, tmp_path):
@@ -160,12 +169,14 @@ def test_truncated_video_keeps_tracks(sequence, tmp_path):
     cut.write_bytes(data[: len(data) // 2])
     out = tmp_path / "partial.csv"
     with pytest.raises(VisionArticError, match="truncated or corrupt"):
-        track_video(cut, cam.intrinsics, TrackConfig(marker_size_m=SIZE), progress=False,
-                    out_path=out)
+        track_video(open_frames(cut),
+                    cam.intrinsics, TrackConfig(marker_size_m=SIZE), progress=False,
+                    on_stop=lambda so_far: write_tracks(out, so_far))
     t = read_tracks(out)
     assert 2 <= t.n_frames < N_FRAMES and 1 in t.markers
     # the whole video tracks fine and gives the video's frame count
-    full = track_video(video, cam.intrinsics, TrackConfig(marker_size_m=SIZE, allowed_ids={1}),
+    full = track_video(open_frames(video),
+                       cam.intrinsics, TrackConfig(marker_size_m=SIZE, allowed_ids={1}),
                        progress=False)
     assert full.n_frames == N_FRAMES
 
@@ -181,8 +192,10 @@ def test_interrupt_keeps_tracks(sequence, tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        track_video(folder, cam.intrinsics, TrackConfig(marker_size_m=SIZE, allowed_ids={1}),
-                    progress=False, out_path=out, on_frame=on_frame)
+        track_video(open_frames(folder),
+                    cam.intrinsics, TrackConfig(marker_size_m=SIZE, allowed_ids={1}),
+                    progress=False, on_frame=on_frame,
+                    on_stop=lambda so_far: write_tracks(out, so_far))
     t = read_tracks(out)
     assert t.frame.tolist() == [0, 1, 2, 3, 4]
     assert seen[0] == (0, 1)
@@ -237,11 +250,11 @@ def test_grey_frames_from_the_reader(sequence):
 
     MarkerTracker.add_frame = spy
     try:
-        fast = track_video(folder, cam.intrinsics, config, progress=False)
+        fast = track_video(open_frames(folder), cam.intrinsics, config, progress=False)
     finally:
         MarkerTracker.add_frame = add_frame
     assert given == [2] * len(frames)  # the tracker is handed grey frames
-    slow = track_video(folder, cam.intrinsics, config, progress=False,
+    slow = track_video(open_frames(folder), cam.intrinsics, config, progress=False,
                        on_frame=lambda i, image, det: seen.append(image.shape))
     assert len(seen) == len(frames) and all(len(shape) == 3 for shape in seen)
     assert np.array_equal(fast.matrices(), slow.matrices()) and len(fast) > 0
@@ -249,13 +262,33 @@ def test_grey_frames_from_the_reader(sequence):
 
 @pytest.mark.parametrize("config, message", [
     (TrackConfig(marker_size_m=SIZE, detector=DetectorConfig(refinement="magic")),
-     "unknown corner refinement 'magic'"),
+     "DetectorConfig.refinement must be one of .*, got 'magic'"),
     (TrackConfig(marker_size_m=SIZE, detector=DetectorConfig(profile="slow")),
-     "unknown detector profile 'slow'"),
+     "DetectorConfig.profile must be one of .*, got 'slow'"),
+    (TrackConfig(marker_size_m=SIZE, detector=DetectorConfig(min_marker_perimeter_rate=0)),
+     "min_marker_perimeter_rate must be a number in \\(0, 4\\)"),
     (TrackConfig(marker_size_m=SIZE, detector=DetectorConfig(min_confidence=1.5)),
      "min_confidence"),
-    (TrackConfig(marker_size_m=SIZE, dictionary="DICT_NOPE"), "unknown marker dictionary"),
-    (TrackConfig(marker_size_m=SIZE, smoothing="kalman"), "unknown smoothing"),
+    (TrackConfig(marker_size_m=SIZE, dictionary="DICT_NOPE"),
+     "TrackConfig.dictionary must be a marker dictionary name, got 'DICT_NOPE'"),
+    (TrackConfig(marker_size_m=SIZE, smoothing="kalman"),
+     "TrackConfig.smoothing must be one of 'auto', 'none', 'cv', got 'kalman'"),
+    # fields the tracker once took unchecked
+    (TrackConfig(marker_size_m=SIZE, max_reproj_err_px=0.0),
+     "TrackConfig.max_reproj_err_px must be a number > 0, got 0.0"),
+    (TrackConfig(marker_size_m=SIZE, max_reproj_err_px=float("nan")), "max_reproj_err_px"),
+    (TrackConfig(marker_size_m=SIZE, max_view_angle_deg=95.0),
+     "TrackConfig.max_view_angle_deg must be a number in \\(0, 90\\], got 95.0"),
+    (TrackConfig(marker_size_m=SIZE, max_view_angle_deg=-1), "max_view_angle_deg"),
+    (TrackConfig(marker_size_m=SIZE, max_gap_frames=0),
+     "TrackConfig.max_gap_frames must be an integer >= 1, got 0"),
+    (TrackConfig(marker_size_m=SIZE, max_gap_frames=2.5), "max_gap_frames"),
+    (TrackConfig(marker_size_m=SIZE, fps=0.0), "TrackConfig.fps must be a number > 0 or None"),
+    (TrackConfig(marker_size_m=SIZE, fps=float("inf")), "TrackConfig.fps"),
+    (TrackConfig(marker_size_m=SIZE, marker_sizes={3: -0.05}), "TrackConfig.marker_sizes"),
+    (TrackConfig(marker_size_m=SIZE, allowed_ids={"a"}), "TrackConfig.allowed_ids"),
+    (TrackConfig(marker_size_m=SIZE, sigma_rot_rad=0.0), "sigma_rot_rad"),
+    (TrackConfig(marker_size_m=SIZE, detector="fast"), "TrackConfig.detector"),
     (TrackConfig(marker_size_m=SIZE, sigma_px=0.0), "sigma_px"),
     (TrackConfig(marker_size_m=SIZE, sigma_blur=-1.0), "sigma_blur"),
     (TrackConfig(), "no marker size"),
@@ -264,8 +297,9 @@ def test_library_validates_config(sequence, config, message):
     """track_video itself rejects bad settings, with one line, before reading a frame."""
     cam, folder, _, _ = sequence
     with pytest.raises(VisionArticError, match=message) as ei:
-        track_video(folder, cam.intrinsics, config, progress=False)
-    assert "\n" not in str(ei.value)
+        track_video(open_frames(folder), cam.intrinsics, config, progress=False)
+    assert "\n" not in str(ei.value) and "--" not in str(ei.value)  # no CLI flag
+    assert isinstance(ei.value, ParameterError)
 
 
 def test_cli_defaults_are_the_configs():
@@ -308,8 +342,8 @@ def test_snapshot_resolves_to_the_same_tracks_while_tracking_goes_on():
     tracks finish() gives at that moment, pickled or not, and later frames do not leak in."""
     import pickle
 
+    from vision_artic.core.track_config import TrackConfig
     from vision_artic.render import default_camera, render_markers_image
-    from vision_artic.tracking.config import TrackConfig
     from vision_artic.tracking.track import MarkerTracker
 
     cam = default_camera()

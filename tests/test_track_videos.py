@@ -20,10 +20,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vision_artic.core.track_config import TrackConfig
 from vision_artic.geometry import pose_errors, view_angles
 from vision_artic.io.calibration import read_calibration
 from vision_artic.io.tracks import read_tracks
-from vision_artic.tracking.track import TrackConfig, track_video
+from vision_artic.io.video import open_frames
+from vision_artic.tracking.track import track_video
 
 VIDEOS = Path(__file__).resolve().parents[1] / "videos"
 SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick"]
@@ -39,7 +41,7 @@ def tracked(request):
     config = TrackConfig(dictionary=info["dictionary"],
                          marker_sizes={int(k): float(v)
                                        for k, v in info["marker_sizes"].items()})
-    tracks = track_video(d / "video.mp4", read_calibration(d / "calib.yaml"), config,
+    tracks = track_video(open_frames(d / "video.mp4"), read_calibration(d / "calib.yaml"), config,
                          progress=False)
     return request.param, tracks, read_tracks(d / "tracks_gt.csv")
 
@@ -98,9 +100,11 @@ def test_edge_fit_refits_quads_that_started_far():
     most, 0.11 px median), where a single fit leaves some about a pixel off (1.06)."""
     import cv2
 
+    from vision_artic.core.track_config import DetectorConfig
     from vision_artic.geometry import marker_corners, transform_points
-    from vision_artic.tracking.config import DetectorConfig
-    from vision_artic.tracking.detect import detect_markers, make_detector, refine_corners_edge
+    from vision_artic.tracking.detect import detect_markers
+    from vision_artic.tracking.detector import make_detector
+    from vision_artic.tracking.edges import refine_corners_edge
 
     d = VIDEOS / "table_on_floor"
     if not (d / "video.mp4").is_file():
@@ -149,7 +153,8 @@ def test_validation_slider_frame_marker_stays_off_the_mirror(data_dir):
         pytest.skip("validation render not in the test data")
     info = json.loads((folder / "slider.truth.json").read_text())
     config = TrackConfig(dictionary=info["dictionary"], marker_size_m=info["marker_size"])
-    tracks = track_video(folder / "slider.mp4", read_calibration(folder / "camera.yaml"),
+    tracks = track_video(open_frames(folder / "slider.mp4"),
+                         read_calibration(folder / "camera.yaml"),
                          config, progress=False)
     gt = read_tracks(folder / "slider.truth.csv")
     e, g, ig, ie = _matched(tracks, gt, 79)

@@ -36,8 +36,8 @@ _API = {
     "read_model": "vision_artic.io.model_file",
     "write_model": "vision_artic.io.model_file",
     # stages
-    "TrackConfig": "vision_artic.tracking.config",
-    "DetectorConfig": "vision_artic.tracking.config",
+    "TrackConfig": "vision_artic.core.track_config",
+    "DetectorConfig": "vision_artic.core.track_config",
     "track_video": "vision_artic.tracking.track",
     "MarkerTracker": "vision_artic.tracking.track",
     "GroupingConfig": "vision_artic.parts",

@@ -19,12 +19,12 @@ import numpy as np
 from vision_artic.checks import distance_problem, marker_size_problem, moving_camera_problem
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.part_tracks import PartTracks
+from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.learning.kinematics import KinematicModel
 from vision_artic.learning.learn import LearnConfig, learn
 from vision_artic.parts import GroupingConfig, RigidPartGrouping, build_parts
-from vision_artic.tracking.config import TrackConfig
 
 log = logging.getLogger(__name__)
 
@@ -192,6 +192,7 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     """
     from vision_artic.io.model_file import write_model
     from vision_artic.io.tracks import write_tracks
+    from vision_artic.io.video import open_frames
     from vision_artic.tracking.track import smooth_tracks, track_video
 
     config.validate()
@@ -207,29 +208,34 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
         else "video"
     smooth = config.track.smoothing_for(kind) == "cv"
     t0 = time.perf_counter()
-    tracks = track_video(video, intrinsics,
-                         dataclasses.replace(config.track, smoothing="none") if smooth
-                         else config.track, progress=config.progress,
-                         out_path=outdir / "tracks.csv")
+
+    def keep_so_far(so_far: Tracks) -> None:  # Ctrl-C or a truncated video
+        write_tracks(outdir / "tracks.csv", so_far)
+        log.warning("%s: stopped early; %d observations so far written to %s", video,
+                    len(so_far), outdir / "tracks.csv")
+
+    raw = track_video(open_frames(video, fps=config.track.fps), intrinsics,
+                      dataclasses.replace(config.track, smoothing="none") if smooth
+                      else config.track, progress=config.progress, on_stop=keep_so_far)
+    # the written tracks are smoothed (per marker, whatever the grouping) and written once
+    tracks = smooth_tracks(raw) if smooth else raw
+    write_tracks(outdir / "tracks.csv", tracks)
     timings["track"] = time.perf_counter() - t0
     if len(tracks) == 0:
         raise VisionArticError(f"{video}: no markers of {config.track.dictionary} were found "
                                "in any frame; check --dict and the video")
-    far = distance_problem(tracks)
+    far = distance_problem(raw)
     if far:
-        sizes = marker_size_problem([config.track.size_of(m) for m in tracks.markers])
+        sizes = marker_size_problem([config.track.size_of(m) for m in raw.markers])
         if sizes:  # the marker size is in the wrong unit: no model in metres can come out
             raise VisionArticError(f"{video}: {far}; {sizes}; {outdir / 'tracks.csv'} is "
                                    "written, nothing was learned")
         log.warning("%s: %s", video, far)
 
     t0 = time.perf_counter()
-    grouping, parts = build_learnable_parts(tracks, intrinsics, config.track, config.grouping,
+    grouping, parts = build_learnable_parts(raw, intrinsics, config.track, config.grouping,
                                             static_camera=config.static_camera,
                                             source=str(video), smooth=smooth)
-    if smooth:
-        tracks = smooth_tracks(tracks)
-        write_tracks(outdir / "tracks.csv", tracks)
     timings["group"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

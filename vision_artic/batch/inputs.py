@@ -141,7 +141,7 @@ def read_list_file(path: str | os.PathLike) -> list[BatchJob]:
     A line's video is anything ``process`` takes (a folder or a glob of images is one
     image sequence), not another list.
     """
-    from vision_artic.tracking.config import parse_marker_sizes
+    from vision_artic.cli.options import parse_marker_sizes
 
     path = Path(path)
     base = path.parent

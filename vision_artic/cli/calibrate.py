@@ -10,8 +10,8 @@ from vision_artic.errors import VisionArticError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    from vision_artic.core.track_config import CalibrationConfig
     from vision_artic.tracking.calibrate import MAX_VIDEO_FRAMES
-    from vision_artic.tracking.config import CalibrationConfig
 
     d = CalibrationConfig()
     p = sub.add_parser(
@@ -27,11 +27,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     squares = "x".join(str(n) for n in d.squares)
     p.add_argument("--squares", default=squares, metavar="XxY",
                    help=f"board squares across x down (default {squares})")
-    p.add_argument("--square-size", type=float, required=True, metavar="METRES",
+    # each option's dest is its CalibrationConfig field, so that a ParameterError names it
+    p.add_argument("--square-size", dest="square_size_m", type=float, required=True,
+                   metavar="METRES",
                    help="side of a chessboard square, metres")
-    p.add_argument("--marker-size", type=float, required=True, metavar="METRES",
+    p.add_argument("--marker-size", dest="marker_size_m", type=float, required=True,
+                   metavar="METRES",
                    help="side of a board marker, metres")
-    p.add_argument("--dict", default=d.dictionary, metavar="NAME",
+    p.add_argument("--dict", dest="dictionary", default=d.dictionary, metavar="NAME",
                    help=f"the board's marker dictionary (default {d.dictionary})")
     p.add_argument("--legacy", action=argparse.BooleanOptionalAction, default=d.legacy,
                    help="board layout of OpenCV < 4.6 (default: try both)")
@@ -42,7 +45,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fisheye", action="store_true", default=d.fisheye,
                    help="calibrate OpenCV's equidistant fisheye model (4 coefficients; "
                         "action cameras, very wide lenses) instead of the pinhole model")
-    p.add_argument("--max-rms", type=float, default=d.max_rms_px, metavar="PX",
+    p.add_argument("--max-rms", dest="max_rms_px", type=float, default=d.max_rms_px,
+                   metavar="PX",
                    help="reject a calibration with a larger RMS error (default "
                         f"{d.max_rms_px:g} px)")
     p.add_argument("--max-frames", type=int, default=MAX_VIDEO_FRAMES, metavar="N",
@@ -62,18 +66,21 @@ def parse_squares(text: str) -> tuple[int, int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vision_artic.core.track_config import CalibrationConfig
     from vision_artic.io.calibration import write_calibration
+    from vision_artic.io.video import open_frames
     from vision_artic.tracking.calibrate import calibrate_charuco
-    from vision_artic.tracking.config import CalibrationConfig
 
     config = CalibrationConfig(squares=parse_squares(args.squares),
-                               square_size_m=args.square_size, marker_size_m=args.marker_size,
-                               dictionary=args.dict, legacy=args.legacy,
-                               max_views=args.max_views, min_views=args.min_views,
-                               max_rms_px=args.max_rms, fisheye=args.fisheye)
+                               square_size_m=args.square_size_m,
+                               marker_size_m=args.marker_size_m, dictionary=args.dictionary,
+                               legacy=args.legacy, max_views=args.max_views,
+                               min_views=args.min_views, max_rms_px=args.max_rms_px,
+                               fisheye=args.fisheye)
     if args.max_frames < 1:
         raise VisionArticError(f"--max-frames must be at least 1, got {args.max_frames}")
-    res = calibrate_charuco(args.input, config, max_frames=args.max_frames,
+    config.validate()
+    res = calibrate_charuco(open_frames(args.input), config, max_frames=args.max_frames,
                             progress=args.progress)
     write_calibration(args.output, res.intrinsics)
     k = res.intrinsics

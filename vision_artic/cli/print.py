@@ -48,8 +48,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vision_artic.cli.calibrate import parse_squares
+    from vision_artic.cli.options import parse_ids
     from vision_artic.printing import board_page, marker_pages, write_pages
-    from vision_artic.tracking.config import parse_ids
 
     if args.print_kind == "markers":
         pages = marker_pages(parse_ids(args.ids), args.dict, args.size, args.paper, args.dpi,

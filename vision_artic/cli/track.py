@@ -7,7 +7,10 @@ import logging
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from vision_artic.tracking.config import TrackConfig
+    from vision_artic.core.track_config import TrackConfig
+    from vision_artic.core.tracks import Tracks
+
+log = logging.getLogger(__name__)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -28,9 +31,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def add_track_options(p: argparse.ArgumentParser) -> None:
     """The camera, dictionary, marker and detection options (shared with ``process``).
 
-    Defaults and choices are :class:`~vision_artic.tracking.config.TrackConfig`'s.
+    Defaults and choices are :class:`~vision_artic.core.track_config.TrackConfig`'s.
     """
-    from vision_artic.tracking.config import (
+    from vision_artic.core.track_config import (
         PROFILE_CHOICES,
         REFINEMENTS,
         SMOOTHING,
@@ -42,14 +45,16 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calib", metavar="CALIB.yaml", required=True,
                    help="camera calibration: OpenCV YAML or XML (as `vision-artic calibrate` "
                         "writes) or ROS camera_info YAML; pinhole or fisheye")
-    p.add_argument("--dict", default=track.dictionary, metavar="NAME",
+    # each option's dest is its TrackConfig field, so that a ParameterError names it
+    p.add_argument("--dict", dest="dictionary", default=track.dictionary, metavar="NAME",
                    help=f"OpenCV marker dictionary (default {track.dictionary})")
-    p.add_argument("--marker-size", type=float, default=track.marker_size_m, metavar="METRES",
+    p.add_argument("--marker-size", dest="marker_size_m", type=float,
+                   default=track.marker_size_m, metavar="METRES",
                    help="side of the black square, metres, e.g. 0.141 for 14.1 cm "
                         "(required unless --marker-sizes gives every marker's)")
     p.add_argument("--marker-sizes", metavar="ID=M,...",
                    help="per-marker sides overriding --marker-size, e.g. 3=0.05,7=0.1")
-    p.add_argument("--ids", metavar="ID,...",
+    p.add_argument("--ids", dest="allowed_ids", metavar="ID,...",
                    help="report only these marker ids (e.g. 1,2,3 or 0-7)")
     g = p.add_argument_group("detection and pose")
     g.add_argument("--refinement", default=det.refinement, choices=REFINEMENTS,
@@ -64,12 +69,13 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--max-bit-error", type=float, default=det.max_bit_error, metavar="RATE",
                    help="OpenCV errorCorrectionRate, 0..1 (default 0.6); lower rejects "
                         "more false detections")
-    g.add_argument("--detector-profile", choices=PROFILE_CHOICES, default=det.profile,
+    g.add_argument("--detector-profile", dest="profile", choices=PROFILE_CHOICES,
+                   default=det.profile,
                    help="fast (real time), thorough (finds smaller markers, slower) or auto "
                         "(thorough for image folders and globs, fast for videos; default "
                         f"{det.profile})")
-    g.add_argument("--max-view-angle", type=float, default=track.max_view_angle_deg,
-                   metavar="DEG",
+    g.add_argument("--max-view-angle", dest="max_view_angle_deg", type=float,
+                   default=track.max_view_angle_deg, metavar="DEG",
                    help="drop views more oblique than this, degrees from frontal (default "
                         f"{track.max_view_angle_deg:g}: grazing views have ill-determined "
                         "depth)")
@@ -87,20 +93,16 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace) -> TrackConfig:
     """TrackConfig from the options of :func:`add_track_options`, validated."""
-    from vision_artic.tracking.config import (
-        DetectorConfig,
-        TrackConfig,
-        parse_ids,
-        parse_marker_sizes,
-    )
+    from vision_artic.cli.options import parse_ids, parse_marker_sizes
+    from vision_artic.core.track_config import DetectorConfig, TrackConfig
 
     detector = DetectorConfig(refinement=args.refinement, min_confidence=args.min_confidence,
-                              max_bit_error=args.max_bit_error, profile=args.detector_profile)
-    config = TrackConfig(dictionary=args.dict, marker_size_m=args.marker_size,
+                              max_bit_error=args.max_bit_error, profile=args.profile)
+    config = TrackConfig(dictionary=args.dictionary, marker_size_m=args.marker_size_m,
                          marker_sizes=parse_marker_sizes(args.marker_sizes),
-                         allowed_ids=set(parse_ids(args.ids)) if args.ids else None,
-                         detector=detector,
-                         max_view_angle_deg=args.max_view_angle, smoothing=args.smoothing,
+                         allowed_ids=set(parse_ids(args.allowed_ids)) if args.allowed_ids
+                         else None, detector=detector,
+                         max_view_angle_deg=args.max_view_angle_deg, smoothing=args.smoothing,
                          fps=args.fps)
     config.validate()
     from vision_artic.checks import marker_size_problem
@@ -117,12 +119,22 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from vision_artic.io.calibration import read_calibration
+    from vision_artic.io.tracks import write_tracks
+    from vision_artic.io.video import open_frames
     from vision_artic.tracking.track import track_video
 
     config = config_from_args(args)
     intrinsics = read_calibration(args.calib)
     out = Path(args.output)
-    tracks = track_video(args.input, intrinsics, config, progress=args.progress, out_path=out)
+
+    def keep_so_far(tracks: Tracks) -> None:
+        write_tracks(out, tracks)
+        log.warning("%s: stopped early; %d observations so far written to %s", args.input,
+                    len(tracks), out)
+
+    tracks = track_video(open_frames(args.input, fps=config.fps), intrinsics, config,
+                         progress=args.progress, on_stop=keep_so_far)
+    write_tracks(out, tracks)
     from vision_artic.checks import distance_problem
 
     problem = distance_problem(tracks)

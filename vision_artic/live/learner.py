@@ -23,12 +23,12 @@ from dataclasses import dataclass
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.part_tracks import PartTracks
+from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.learning.kinematics import KinematicModel
 from vision_artic.learning.learn import LearnConfig
 from vision_artic.parts import GroupingConfig, RigidPartGrouping
-from vision_artic.tracking.config import TrackConfig
 from vision_artic.tracking.track import TrackSnapshot
 
 log = logging.getLogger(__name__)

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.learning.kinematics import KinematicModel
@@ -41,7 +42,6 @@ from vision_artic.pipeline import video_grouping_config
 from vision_artic.progress import frame_bar
 from vision_artic.recording.live import check_viewer
 from vision_artic.recording.uncertainty import log_guidance
-from vision_artic.tracking.config import TrackConfig
 
 log = logging.getLogger(__name__)
 

@@ -201,8 +201,8 @@ def board_page(squares: tuple[int, int], square_m: float, marker_m: float, dicti
         An impossible board (as ``calibrate`` would refuse it), unknown paper, or a board
         that fits the paper neither way (the message says what fits).
     """
+    from vision_artic.core.track_config import CalibrationConfig
     from vision_artic.tracking.calibrate import make_board
-    from vision_artic.tracking.config import CalibrationConfig
 
     config = CalibrationConfig(squares=tuple(int(n) for n in squares), square_size_m=square_m,
                                marker_size_m=marker_m, dictionary=dictionary)

@@ -28,7 +28,7 @@ from vision_artic.recording.model import log_model
 from vision_artic.recording.stream import Clock
 from vision_artic.recording.style import MARKER_AXIS_M, color_of
 from vision_artic.recording.tracks import log_camera, marker_group_index
-from vision_artic.tracking.detect import Detections
+from vision_artic.tracking.detector import Detections
 
 log = logging.getLogger(__name__)
 

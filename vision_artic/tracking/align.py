@@ -2,7 +2,7 @@
 
 Seen nearly head-on, a marker's orientation rests on the perspective shape of its quad,
 a few hundredths of a pixel at 1.8 m for a 6 cm marker at 720p; four corners from the
-outline (:func:`~vision_artic.tracking.detect.refine_corners_edge`) carry the noise of the
+outline (:func:`~vision_artic.tracking.edges.refine_corners_edge`) carry the noise of the
 outline's four edges alone. The marker's bit pattern is known from its dictionary, so a
 homography that aligns a template of the whole marker (border, bits and the inner
 edges between them) to the image measures that shape with many more edges: OpenCV's
@@ -17,25 +17,11 @@ in the image, shaped for the template through the homography's local stretch, it
 the one of :data:`BLUR_SIGMAS_PX` that correlates best with the aligned crop (one more
 alignment with it when it is not the first guess).
 
-Markers of at least :data:`MIN_CELL_PX` pixels a cell are aligned. Measured on the
-tracking scenes of ``benchmarks/track_accuracy.py`` (renders through x264 at crf 26,
-where the codec's corner error of about 0.065 px limits head-on views; these are our
-renders), median orientation error / position error: a marker head-on at 1.8 m 1.70 ->
-1.49 degrees, 1.85 -> 1.20 mm (tracks smoothed, ``smoothing="cv"``: 1.39 -> 0.90
-degrees); the cabinet's two head-on markers 1.30 -> 1.04 degrees (fused into their part
-and smoothed: 0.72 -> 0.37 degrees, 1.76 -> 0.52 mm); six markers at 2 m with 8 cm
-markers 0.25 -> 0.20 degrees. A marker sliding fast 60 degrees off frontal, smoothed,
-loses position, 1.16 -> 1.39 mm (its motion blur is not isotropic). On the shipped
-videos re-rendered with today's renderer every marker's median orientation error is
-lower or the same (the yard stick's fixed segment 0.28 -> 0.12 degrees, the cabinet's
-0.18 -> 0.10 and 0.11 -> 0.06); the shipped files themselves predate the renderer's
-texture fix, whose misplaced module edges cost one cabinet marker 0.14 -> 0.33. On the
-real footage of the test data it helps (see :data:`WORK_CELL_PX`). It costs about 2.5 ms
-a marker (two alignments and the blur search), several times the detection's share of a
-frame. So by default (``refinement="auto"``) only the quads whose orientation the
-outline leaves weak are aligned (:func:`orientation_sensitivity` below
-:data:`WEAK_SENSITIVITY_PX`: small markers near head-on, where it matters most);
-``refinement="pattern"`` aligns every quad.
+Markers of at least :data:`MIN_CELL_PX` pixels a cell are aligned. The alignment costs
+several times the detection's share of a frame per marker, so by default
+(``refinement="auto"``) only the quads whose orientation the outline leaves weak are
+aligned (:func:`orientation_sensitivity` below :data:`WEAK_SENSITIVITY_PX`: small markers
+near head-on, where it matters most); ``refinement="pattern"`` aligns every quad.
 
 The alignment is done in the undistorted image when the camera has distortion (pinhole
 or fisheye), where the marker's image is a homography of its face: the crop around the
@@ -57,39 +43,30 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import cross, quad_side_lengths
 
 #: Markers of fewer pixels a cell than this (shortest side over the modules across) are
-#: left to the outline fit: at 2.25 px (6 cm at 3 m, renders) the alignment gave
-#: 0.745 -> 0.694 degrees median but 7.1 -> 7.7 mm.
+#: left to the outline fit: there the alignment loses position.
 MIN_CELL_PX = 3.0
 #: Larger markers are aligned in their crop shrunk to this many pixels a cell (area
-#: averaging), which bounds the cost (it grows with the crop's pixels): 6 cm markers at
-#: 0.5 m (13 px cells, renders) 0.069 -> 0.043 degrees, 0.14 -> 0.07 mm; the real sheet
-#: video of the test data (6-17 px cells): the spread of its markers' relative poses
-#: 4.44 -> 3.91 mm and 2.03 -> 1.94 degrees median; the real Duckietown turntable
-#: images (12 px cells): median yaw error 1.69 -> 1.24 degrees (8 px: 4.00 mm, 1.95
-#: degrees; 1.29 degrees).
+#: averaging), which bounds the cost (it grows with the crop's pixels).
 WORK_CELL_PX = 6.0
 #: Template pixels per module (finer than the image's cells, so the template's blur
 #: can be shaped as the image's).
 TEMPLATE_MODULE_PX = 6
 #: The image blurs (Gaussian sigma, pixels of the crop: undistorted and, for large
 #: markers, shrunk) the template is tried with: the one
-#: that correlates best with the aligned crop is kept (renders: 0.8 px; defocus, motion
-#: and the codec all add to it).
+#: that correlates best with the aligned crop is kept (defocus, motion and the codec
+#: all add to it).
 BLUR_SIGMAS_PX = (0.45, 0.65, 0.9, 1.25, 1.75)
 #: White modules around the black square in the template (printed markers have at
 #: least one, the usual quiet zone) ...
 QUIET_MODULES = 1
 #: ... of which this many modules next to the black square are compared: prints trim
-#: the quiet zone, and beyond it lies whatever the marker is stuck on (with a sharp
-#: template, comparing all of it made the Duckietown yaw error worse, 2.50 degrees
-#: median against 1.39 for half of it; none of it made the shipped videos' worse).
+#: the quiet zone, and beyond it lies whatever the marker is stuck on.
 QUIET_COMPARED = 0.5
 #: ECC's iterations and its stopping increment of the correlation coefficient (from the
-#: outline fit's corners it converges in two or three; 3, 10 and 50 gave the same quads).
+#: outline fit's corners it converges in two or three).
 CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 10, 1e-4)
-#: The alignment is kept when its correlation coefficient reaches this (0.96-0.99 on the
-#: real sheet video, 0.99 on renders; a partly hidden marker, a reflection or a wrong
-#: template give less) ...
+#: The alignment is kept when its correlation coefficient reaches this (a partly hidden
+#: marker, a reflection or a wrong template give less) ...
 MIN_CORRELATION = 0.85
 #: ... and it moves no corner further than this fraction of a cell from the outline
 #: fit's (they agree to about 0.1 px where both are right).
@@ -97,13 +74,11 @@ MAX_SHIFT_CELLS = 0.25
 #: Markers seen so obliquely that the homography stretches the template more than this
 #: many times more along one direction than the other (its Jacobian's condition number
 #: at the centre) are left to the outline fit: one blur kernel cannot stand for the
-#: template there (at 0.35 m and 75 degrees, sides of 34 to 168 px, the alignment made
-#: the corners worse).
+#: template there.
 MAX_STRETCH_RATIO = 3.0
 #: Image pixels kept around the quad in the crop beyond the template's quiet zone (and
 #: the cells' spread of sizes). The crop must hold all the template covers: ECC reads
-#: what lies outside its input as black, and a crop of 6 px around a quad of 6 px cells
-#: biased a view of the shipped yard stick by 0.6 degrees.
+#: what lies outside its input as black.
 CROP_PAD_PX = 4
 #: Spacing of the grid the lens distortion is computed on for a crop, pixels.
 _MAP_STEP_PX = 6
@@ -111,13 +86,9 @@ _MAP_STEP_PX = 6
 
 #: Under ``refinement="auto"`` (the default) a quad is aligned only where the outline's
 #: four corners leave its orientation weak: where its :func:`orientation_sensitivity`
-#: (corner displacement per radian of tilt) is below this many pixels. The outline
-#: fit's median orientation error per frame is about 1.8 degrees over the sensitivity in
-#: px/rad on the tracking renders at crf 26 (1.67 degrees at 0-2 px/rad, 0.15 at 10-15,
-#: 0.047 at 30-50: renders, a guess for real footage), so below 3.5 it is more than
-#: half a degree, the accuracy the near-head-on views need. No marker of the shipped
-#: videos is below it (their lowest median is 3.8); a 6 cm marker at 1.8 m (720p, 900 px
-#: focal length) within about 13 degrees of head-on is (0.25 px/rad head-on, 2.6 at 10).
+#: (corner displacement per radian of tilt) is below this many pixels: below it the
+#: outline fit's orientation error per frame exceeds the half degree that near-head-on
+#: views need (e.g. a 6 cm marker at 1.8 m, 720p, within about 13 degrees of head-on).
 WEAK_SENSITIVITY_PX = 3.5
 
 
@@ -239,8 +210,8 @@ def _crop(gray: np.ndarray, quad: np.ndarray, intrinsics: CameraIntrinsics | Non
     w, h = (int(v) for v in hi - lo + 1)
     # the distortion on a coarse grid, linearly interpolated to every pixel: a smooth
     # map over a few pixels (interpolation errors below a thousandth of a pixel), at a
-    # twentieth of distorting every pixel. Interpolated here, exactly: cv2.remap rounds
-    # positions to 1/32 px, 0.08 px on a map of 6 px a step.
+    # fraction of distorting every pixel. Interpolated here, exactly: cv2.remap rounds
+    # positions to 1/32 px.
     nx, ny = max(2, -(-w // _MAP_STEP_PX) + 1), max(2, -(-h // _MAP_STEP_PX) + 1)
     gx, gy = np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny)
     coarse = intrinsics.distort_points(np.stack(np.meshgrid(gx, gy), axis=-1))
@@ -299,8 +270,7 @@ def _align(tpl: np.ndarray, mask: np.ndarray, tc: np.ndarray, crop: np.ndarray,
     correlates best, through the homography's local stretch, so that it is isotropic
     in the image): a sharp template against a blurred image, compared over a window
     that is not symmetric about every edge, shrank the fitted square by parts per
-    thousand and, on oblique views, tilted it (0.15 degrees on a still render of the
-    microwave's body at 51 degrees, against 0.03 with the matched blur).
+    thousand and, on oblique views, tilted it.
     """
     H = cv2.getPerspectiveTransform(tc.astype(np.float32), quad.astype(np.float32))
     at = tc.mean(axis=0)

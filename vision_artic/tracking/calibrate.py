@@ -1,8 +1,8 @@
 """Camera calibration from views of a ChArUco board, and how well the views cover it.
 
-:func:`calibrate_charuco` detects the board in the frames of a video (at most
-``max_frames`` of them, evenly spaced), folder or glob (``cv2.aruco.CharucoDetector``),
-picks well-spread views (greedy farthest-point selection on where the board sits in the
+:func:`calibrate_charuco` detects the board (``cv2.aruco.CharucoDetector``) in the frames
+of a video (at most ``max_frames`` of them, evenly spaced), folder or glob that the caller
+opened, picks well-spread views (greedy farthest-point selection on where the board sits in the
 image, how large it is, how it is turned in the image and how it is tilted), runs
 ``cv2.calibrateCameraExtended`` (or, for a fisheye lens, ``cv2.fisheye.calibrate``),
 fits again without the views that fit much worse than the rest, and rejects a bad result
@@ -16,6 +16,7 @@ warnings say what to film more of.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 from dataclasses import dataclass, field
@@ -25,10 +26,10 @@ import numpy as np
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.dictionaries import get_dictionary
+from vision_artic.core.track_config import CalibrationConfig
 from vision_artic.errors import VisionArticError
-from vision_artic.io.video import open_frames
+from vision_artic.io.video import FrameSource
 from vision_artic.progress import frame_bar
-from vision_artic.tracking.config import CalibrationConfig
 
 log = logging.getLogger(__name__)
 
@@ -201,15 +202,16 @@ def _view_feature(obj_pts: np.ndarray, img_pts: np.ndarray, width: int,
     return np.r_[c, np.sqrt(np.abs(ev)) * 4, np.cos(2 * ang), np.sin(2 * ang), 1.5 * n[:2]]
 
 
-def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | None = None,
+def calibrate_charuco(frames: FrameSource, config: CalibrationConfig | None = None,
                       *, max_frames: int = MAX_VIDEO_FRAMES,
                       progress: bool | None = None) -> CalibrationResult:
     """Calibrate a camera from ChArUco board views.
 
     Parameters
     ----------
-    source : str or path
-        Video file, folder of images or glob pattern.
+    frames : FrameSource
+        The opened video, folder of images or glob
+        (:func:`vision_artic.io.video.open_frames`).
     config : CalibrationConfig or None
         The board (squares, sides in metres, dictionary, layout), how many views to use
         and the largest RMS error accepted (None: the defaults); validated here.
@@ -217,6 +219,8 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
         A video's frames are examined for the board every ``ceil(n_frames / max_frames)``
         frames (images: all of them), so a long video costs no more than this many
         detections.
+    progress : bool or None
+        A progress bar on stderr; None: only on a terminal.
 
     Returns
     -------
@@ -236,9 +240,9 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
     min_corners, min_views = config.min_corners, config.min_views
     if max_frames < 1:
         raise VisionArticError(f"max_frames must be at least 1, got {max_frames}")
-    frames = open_frames(source)
+    source = frames.path
     if frames.kind == "video" and frames.n_frames:
-        frames.step = -(-int(frames.n_frames) // int(max_frames))
+        frames = dataclasses.replace(frames, step=-(-int(frames.n_frames) // int(max_frames)))
     legacies = [False, True] if config.legacy is None else [bool(config.legacy)]
     boards = [make_board(config, lg) for lg in legacies]
     detectors = [cv2.aruco.CharucoDetector(b) for b in boards]
@@ -272,7 +276,7 @@ def calibrate_charuco(source: str | os.PathLike, config: CalibrationConfig | Non
         raise VisionArticError(
             f"{source}: the {squares[0]}x{squares[1]} {dictionary} ChArUco board was found "
             f"in {len(cands)} view(s) with at least {min_corners} corners; need {min_views}. "
-            "Check --squares, --dict and the sizes, or add views")
+            "Check the board's squares, dictionary and sizes, or add views")
     chosen = _spread_views(cands, size, config.max_views)
     left_out: list[tuple[int, float, float]] = []  # (frame, its RMS px, the median's)
     for _ in range(MAX_REJECTION_ROUNDS + 1):

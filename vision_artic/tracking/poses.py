@@ -33,20 +33,12 @@ from vision_artic.errors import VisionArticError
 from vision_artic.geometry import marker_corners, rotation_angle, transform_points
 
 #: Weight of ``sigma_px`` in :func:`corner_noise`, as a number of observations, when a
-#: track's own corner noise is below it (the two are pooled). Measured on 576 simulated
-#: tracks (1.8 m, 6 cm markers at 720p, 0.01-0.05 px corner noise) whose tilt passes
-#: 0-1.5 degrees from head-on at 1-3 degrees a frame, ending 3-25 frames after: tracks
-#: with a flip 17 (sigma_px a hard floor), 5 (0), 6 (5), 7 (10), 9 (20), 12 (40); the
-#: rendered tracking scenes (10 scenes, edge and pattern refinement) have none for 0-80
-#: (3 with the floor); their choices more than 3 degrees worse than the other
-#: solution: 12 at 10, 8 at 80, 10 with the floor (near head-on, 4 degrees off the
-#: line of sight, the mirrored solution of the rendered cabinet fits better).
+#: track's own corner noise is below it (the two are pooled): few enough that a long
+#: track of sharp corners is weighed nearly by its own noise.
 NOISE_PRIOR_OBS = 10.0
 #: RMS corner distance (pixels) from which two views of a marker have independent corner
-#: errors (:func:`repeated_views`). The corner errors' correlation between two views of
-#: a track against their corner distance, on the regression benchmark's seeded renders
-#: (33 clips, x264 and mp4v): 0.80 within 0.25 px, 0.44 at 0.25-0.5 px, then 0.2-0.4 at
-#: any distance (a bias common to the whole track, which moves both solutions alike).
+#: errors (:func:`repeated_views`): closer views' corner errors are strongly correlated,
+#: beyond it only by a bias common to the whole track.
 SAME_VIEW_PX = 0.5
 #: :func:`repeated_views` counts within blocks of this many consecutive observations: a
 #: still marker's views weigh as one per block (about a minute at 30 fps).
@@ -149,25 +141,16 @@ def corner_noise(frames: np.ndarray, corners: np.ndarray, sigma_px: float = 0.1,
     ``sqrt(s^2 + (sigma_blur * v)^2)``. ``s``, the still marker's noise, is the track's
     own when its reprojection errors are given: twice their median (the RMS residual of
     eight coordinates after fitting a pose of six parameters is about half the noise).
-    Real footage is noisier than our renders (the real hand-held sheet video's markers:
-    median reprojection errors 0.17-0.57 px; the shipped renders' 0.01-0.06 px, the
-    opt-in pattern refinement's 0.01-0.03 px), and weighing its errors as 0.1 px noise
-    would let the noise, not the track's continuity, choose between two near-equal
-    solutions: a track noisier than ``sigma_px`` is weighed by its own noise. Below
-    ``sigma_px`` the two are pooled, ``sigma_px`` counting as ``prior_obs`` observations
+    A track noisier than ``sigma_px`` is weighed by its own noise; below ``sigma_px`` the
+    two are pooled, ``sigma_px`` counting as ``prior_obs`` observations
     (``s^2 = (prior_obs sigma_px^2 + n own^2) / (prior_obs + n)`` over the track's ``n``
     finite errors): a short track keeps about ``sigma_px``, a long one of sharp corners
-    is weighed nearly as its own. Near head-on the two solutions fit within hundredths
-    of a pixel of each other, so only the true noise lets those errors count: held at
-    0.1 px, a marker of the benchmark's spread_2 passing 0.6 degrees from head-on with
-    pattern-refined corners (errors 0.01-0.03 px) bounced onto the mirrored branch
-    after the crossing (3 frames 13-17 degrees off; 0 pooled). ``v`` is the marker's
-    image speed at the observation (pixels per frame): the mean displacement of its
-    corners to the previous or the next observation within ``max_gap_frames`` frames, per
-    frame between them, whichever is faster. Motion blur moves corners off the
-    projection of any square: on the rendered yard stick, a marker moving 15-20 px a
-    frame had corners up to 2 px off, and there the mirrored solution fitted them better
-    (reprojection error 0.1-0.3 against 0.3-0.6 px) for 40 frames in a row.
+    is weighed nearly as its own (near head-on the two solutions fit within hundredths
+    of a pixel of each other, so only the true noise lets those errors count). ``v`` is
+    the marker's image speed at the observation (pixels per frame): the mean
+    displacement of its corners to the previous or the next observation within
+    ``max_gap_frames`` frames, per frame between them, whichever is faster (motion blur
+    moves corners off the projection of any square).
 
     Parameters
     ----------
@@ -185,7 +168,7 @@ def corner_noise(frames: np.ndarray, corners: np.ndarray, sigma_px: float = 0.1,
         RMS reprojection error of each observation's better solution, pixels.
     prior_obs : float
         Weight of ``sigma_px``, in observations, against a track's own lower noise;
-        ``inf``: ``sigma_px`` is a hard floor (the behaviour before the pooling).
+        ``inf``: ``sigma_px`` is a hard floor.
 
     Returns
     -------
@@ -293,10 +276,8 @@ def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np
     passes through head-on the true and the mirrored solution swap, and a bounce onto
     the mirror costs the random walk little; near head-on each solution's tilt is also
     a few degrees off and biased away from head-on, so the measured true branch jumps
-    across it. A second-order term (constant angular velocity, over the last 2 to 6
-    choices) therefore did not tell a pass from a bounce: on simulated crossings it
-    gave more flips than this first-order walk. What decides there is the reprojection
-    errors weighed by the true corner noise (:func:`corner_noise`).
+    across it; what decides there is the reprojection errors weighed by the true corner
+    noise (:func:`corner_noise`).
     """
     frames = np.asarray(frames)
     k = len(frames)

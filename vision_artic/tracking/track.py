@@ -1,7 +1,8 @@
 """The tracker: calibrated monocular video -> per-frame 6-DOF marker poses.
 
-:func:`track_video` streams the frames (:mod:`vision_artic.io.video`), detects the
-markers with refined corners (:mod:`vision_artic.tracking.detect`), keeps both planar pose
+:func:`track_video` takes the frames of a :class:`~vision_artic.io.video.FrameSource`
+the caller opened, detects the markers with refined corners
+(:mod:`vision_artic.tracking.detect`), keeps both planar pose
 solutions per observation (:mod:`vision_artic.tracking.poses`) and, once the frames are read,
 resolves the two-fold ambiguity along each marker's track, optionally smooths, and
 returns the contract's tracks (``camera <- marker``) with the extra columns
@@ -18,21 +19,20 @@ import dataclasses
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import CORNER_COLUMNS, Tracks, empty_tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import quad_side_lengths, view_angles
-from vision_artic.io.tracks import write_tracks
-from vision_artic.io.video import open_frames
+from vision_artic.io.video import FrameSource
 from vision_artic.progress import frame_bar
-from vision_artic.tracking.config import TrackConfig
-from vision_artic.tracking.detect import Detections, detect_markers, make_detector
+from vision_artic.tracking.detect import detect_markers
+from vision_artic.tracking.detector import Detections, make_detector
 from vision_artic.tracking.poses import (
     corner_noise,
     estimate_pose,
@@ -63,8 +63,7 @@ class _Collector:
 
     def packed(self) -> _Collector:
         """The observations so far, each field one array (n, ...): a copy that pickles as
-        a few buffers (13.6 ms for 1440 observations as lists of small arrays, 0.2 ms
-        packed, which matters when another thread of the process is tracking)."""
+        a few buffers, far faster than the lists of small arrays."""
         other = _Collector()
         for name, value in vars(self).items():
             setattr(other, name, np.asarray(value))
@@ -215,7 +214,7 @@ class TrackSnapshot:
 class MarkerTracker:
     """Frame-by-frame tracking state: feed images with :meth:`add_frame`, then :meth:`finish`.
 
-    :func:`track_video` drives it over a file (``smoothing="auto"`` there: "cv" for a
+    :func:`track_video` drives it over a frame source (``smoothing="auto"`` there: "cv" for a
     video); ``vision-artic live`` over a camera ("auto" is "none" here: a two-sided
     smoother needs the frames after the latest). Each
     frame's detections and both pose candidates per marker are kept; the planar ambiguity
@@ -227,7 +226,8 @@ class MarkerTracker:
     intrinsics : CameraIntrinsics
         The camera's calibration; every image must have its size.
     config : TrackConfig
-        Validated here (:class:`VisionArticError` when inconsistent).
+        Validated here (:class:`~vision_artic.core.params.ParameterError` when a
+        setting is bad).
     kind : str
         ``"video"`` (consecutive frames: rejected candidates are searched only while the
         last frame gave no quads) or ``"images"``. Either way the last quad of every
@@ -289,8 +289,8 @@ class MarkerTracker:
                             if i - f <= self.config.max_gap_frames}
         hints = np.array([q for _, q in self._last_quads.values()]).reshape(-1, 4, 2)
         # around the first pass's rejected candidates: in every image of a folder; in
-        # a video only while the last frame gave no quads to look around (the cost of
-        # every frame, 15% of the detection time, is more than the speed budget)
+        # a video only while the last frame gave no quads to look around (the cost in
+        # every frame is more than the speed budget)
         det = detect_markers(image, self.detector, hints=hints, search_rejected=(
             self.kind != "video" or previous is None or len(previous) == 0))
         self._previous = det.corners
@@ -319,36 +319,35 @@ class MarkerTracker:
 
     def snapshot(self) -> TrackSnapshot:
         """The observations so far, to :meth:`TrackSnapshot.finish` later or elsewhere
-        (packed into arrays: about a millisecond for a thousand observations; the tracker
-        goes on)."""
+        (packed into arrays; the tracker goes on)."""
         frames = self._collector.frame
         return TrackSnapshot(self._collector.packed(), self.config, self.source,
                              int(frames[-1]) if frames else -1, self.kind)
 
 
-def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackConfig,
-                progress: bool | None = None, out_path: Path | None = None,
+def track_video(frames: FrameSource, intrinsics: CameraIntrinsics, config: TrackConfig,
+                progress: bool | None = None,
                 on_frame: Callable[[int, np.ndarray, Detections], None] | None = None,
-                ) -> Tracks:
-    """Track the markers of a video, a folder of images or a glob of images.
+                on_stop: Callable[[Tracks], None] | None = None) -> Tracks:
+    """Track the markers of a stream of frames (a video, a folder or a glob of images).
 
     Parameters
     ----------
-    source : str or Path
-        The input (see :func:`vision_artic.io.video.open_frames`).
+    frames : FrameSource
+        The opened input (:func:`vision_artic.io.video.open_frames`, with
+        ``fps=config.fps``); its ``kind`` picks the smoothing and the detector profile.
     intrinsics : CameraIntrinsics
         The camera's calibration; its image size must match the frames.
     config : TrackConfig
         Dictionary, marker sizes, allow-list, detector, smoothing; validated here
-        (:class:`VisionArticError` when inconsistent).
+        (:class:`~vision_artic.core.params.ParameterError` when a setting is bad).
     progress : bool or None
         A progress bar with frames per second on stderr; None: only on a terminal.
-    out_path : Path or None
-        Where to write the tracks CSV (atomically) at the end, and also on Ctrl-C or
-        on a truncated or corrupt input (then the exception is re-raised after the
-        tracks so far are written).
     on_frame : callable or None
         ``on_frame(frame_index, image_bgr, detections)`` after each frame.
+    on_stop : callable or None
+        ``on_stop(tracks_so_far)`` on Ctrl-C or a truncated or corrupt input, before the
+        exception is re-raised, so that the caller can keep what was tracked.
 
     Returns
     -------
@@ -358,15 +357,16 @@ def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackC
         ``k`` of an id printed several times is marker ``id + k * n_ids``.
     """
     config.validate()
-    frames = open_frames(source, fps=config.fps)
-    frames.gray = on_frame is None  # the tracker needs no colour; on_frame gets BGR
+    source = frames.path
+    # the tracker needs no colour (converted in the reading thread); on_frame gets BGR
+    frames = dataclasses.replace(frames, gray=on_frame is None)
     if frames.width is not None and (frames.width, frames.height) != (intrinsics.width,
                                                                         intrinsics.height):
         raise VisionArticError(
             f"{source}: frames are {frames.width}x{frames.height} but the calibration is for "
             f"{intrinsics.width}x{intrinsics.height}; use the calibration of this camera mode")
     config = dataclasses.replace(config, smoothing=config.smoothing_for(frames.kind))
-    tracker = MarkerTracker(intrinsics, config, kind=frames.kind, source=str(source))
+    tracker = MarkerTracker(intrinsics, config, kind=frames.kind, source=source)
     bar = frame_bar("track", frames.n_frames, progress)
     try:
         for i, t, image in frames:
@@ -376,16 +376,10 @@ def track_video(source: str | Path, intrinsics: CameraIntrinsics, config: TrackC
             if bar is not None:
                 bar.update(1)
     except (KeyboardInterrupt, VisionArticError):
-        tracks = tracker.finish()
-        if out_path is not None:
-            write_tracks(out_path, tracks)
-            log.warning("%s: stopped early; %d observations so far written to %s", source,
-                        len(tracks), out_path)
+        if on_stop is not None:
+            on_stop(tracker.finish())
         raise
     finally:
         if bar is not None:
             bar.close()
-    tracks = tracker.finish()
-    if out_path is not None:
-        write_tracks(out_path, tracks)
-    return tracks
+    return tracker.finish()

@@ -185,7 +185,7 @@ def test_coverage_report_of_the_shipped_set_and_real_images(data_dir, tmp_path, 
 
 
 def test_bad_view_named(tmp_path):
-    from vision_artic.tracking.calibrate import ViewReport, _coverage_warnings
+    from vision_artic.tracking.coverage import ViewReport, _coverage_warnings
 
     views = [ViewReport(i, 0.1, 24, 30.0, 25.0 * (-1) ** i, 25.0 * (-1) ** (i // 2))
              for i in range(8)]

@@ -16,8 +16,8 @@ from vision_artic.tracking.poses import (
     is_valid_pose,
     repeated_views,
     resolve_ambiguity,
-    smooth_track,
 )
+from vision_artic.tracking.smoothing import smooth_track
 
 
 def test_object_points_match_contract():

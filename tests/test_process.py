@@ -139,7 +139,8 @@ def test_smoothing_groups_on_raw_tracks_and_smooths_parts_and_tracks(tmp_path):
     from vision_artic.io.calibration import read_calibration
     from vision_artic.io.video import open_frames
     from vision_artic.pipeline import ProcessConfig, build_learnable_parts, process_video
-    from vision_artic.tracking.track import smooth_tracks, track_video
+    from vision_artic.tracking.smoothing import smooth_tracks
+    from vision_artic.tracking.track import track_video
 
     d = ROOT / "videos" / "cabinet"
     gt = json.loads((d / "ground_truth.json").read_text())

@@ -33,6 +33,7 @@ _API = {
     "read_pose_sources": "vision_artic.io.sources",
     "read_calibration": "vision_artic.io.calibration",
     "write_calibration": "vision_artic.io.calibration",
+    "open_frames": "vision_artic.io.video",
     "read_model": "vision_artic.io.model_file",
     "write_model": "vision_artic.io.model_file",
     # stages
@@ -73,7 +74,7 @@ _API = {
     "board_page": "vision_artic.printing",
     "write_pages": "vision_artic.printing",
     "PrintedPage": "vision_artic.printing",
-    "CoverageReport": "vision_artic.tracking.calibrate",
+    "CoverageReport": "vision_artic.tracking.coverage",
 }
 
 __all__ = ["VisionArticError", "__version__", *sorted(_API)]

@@ -193,7 +193,8 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     from vision_artic.io.model_file import write_model
     from vision_artic.io.tracks import write_tracks
     from vision_artic.io.video import open_frames
-    from vision_artic.tracking.track import smooth_tracks, track_video
+    from vision_artic.tracking.smoothing import smooth_tracks
+    from vision_artic.tracking.track import track_video
 
     config.validate()
     learn_config = dataclasses.replace(config.learn, progress=config.progress)

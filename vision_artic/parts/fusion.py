@@ -32,7 +32,8 @@ from vision_artic.geometry import (
 )
 from vision_artic.parts.grouping import GroupingConfig, RigidPartGrouping, group_markers
 from vision_artic.parts.rigidity import MarkerNoise
-from vision_artic.tracking.poses import estimate_pose, smooth_track
+from vision_artic.tracking.poses import estimate_pose
+from vision_artic.tracking.smoothing import smooth_track
 
 __all__ = ["build_parts", "fuse_part_poses"]
 
@@ -212,7 +213,7 @@ def fuse_part_poses(tracks: Tracks, grouping: RigidPartGrouping,
         ``max(2, 5 * median(reproj_err))`` (2 px without a ``reproj_err`` column).
     smooth : bool
         Pass each part's fused poses through
-        :func:`vision_artic.tracking.poses.smooth_track` (a two-sided fit over +-10
+        :func:`vision_artic.tracking.smoothing.smooth_track` (a two-sided fit over +-10
         frames, no lag; what ``TrackConfig(smoothing="cv")`` does to marker tracks, which
         a joint PnP from the corners would otherwise undo).
 

@@ -39,8 +39,8 @@ from vision_artic.tracking.poses import (
     is_valid_pose,
     repeated_views,
     resolve_ambiguity,
-    smooth_track,
 )
+from vision_artic.tracking.smoothing import smooth_track
 
 log = logging.getLogger(__name__)
 
@@ -125,24 +125,6 @@ class _Collector:
         tracks = Tracks(frame=frame, time=np.asarray(self.time), marker=marker,
                         position=T[:, :3, 3], quat_xyzw=quat, extra=extra, source=source)
         return tracks.select(ok).sorted()
-
-
-def smooth_tracks(tracks: Tracks) -> Tracks:
-    """The tracks with each marker's poses smoothed by
-    :func:`~vision_artic.tracking.poses.smooth_track` (what ``TrackConfig(smoothing="cv")``
-    does inside the tracker: a two-sided local quadratic fit, its window cross-validated
-    per track, no lag). Frames, times, markers and extra columns are kept. Position-only
-    tracks are returned as they are."""
-    if tracks.position_only or len(tracks) == 0:
-        return tracks
-    T = tracks.matrices()
-    for m in tracks.markers:
-        idx = np.flatnonzero(tracks.marker == m)
-        idx = idx[np.argsort(tracks.frame[idx], kind="stable")]
-        T[idx] = smooth_track(tracks.frame[idx], T[idx])
-    return Tracks(frame=tracks.frame, time=tracks.time, marker=tracks.marker,
-                  position=T[:, :3, 3], quat_xyzw=Rotation.from_matrix(T[:, :3, :3]).as_quat(),
-                  extra=dict(tracks.extra), names=dict(tracks.names), source=tracks.source)
 
 
 class _CopyNumbering:

@@ -112,3 +112,28 @@ def test_truncated_video_keeps_the_tracks_so_far(tmp_path, camera, calib, capsys
     t = read_tracks(out / "tracks.csv")
     assert t.markers == [3] and 2 <= t.n_frames < 12
     assert f"stopped early; {len(t)} observations so far written" in caplog.text
+
+
+def test_tracks_written_once_smoothed(tmp_path, camera, calib, capsys, monkeypatch):
+    """With smoothing, process writes tracks.csv once, the smoothed tracks (the markers
+    are grouped on the raw ones), even when it stops at the grouping."""
+    import vision_artic.io.tracks as tracks_io
+    from vision_artic.tracking.smoothing import smooth_tracks
+
+    frames = [render_markers_image(camera, [(3, 0.06, _facing([0.03 * np.sin(i / 3), 0, 0.6]))],
+                                   supersample=2, noise=2.0, seed=i) for i in range(12)]
+    video = _video(tmp_path / "one.avi", frames)
+    written = []
+    real = tracks_io.write_tracks
+    monkeypatch.setattr(tracks_io, "write_tracks",
+                        lambda path, t: (written.append(path), real(path, t)))
+    out = tmp_path / "out"
+    assert main(_args(video, calib, out)) == 2
+    assert "only one part" in capsys.readouterr().err
+    assert written == [out / "tracks.csv"]
+    smoothed = read_tracks(out / "tracks.csv")
+    assert main([*_args(video, calib, tmp_path / "raw"), "--smoothing", "none"]) == 2
+    raw = read_tracks(tmp_path / "raw" / "tracks.csv")
+    assert len(raw) == len(smoothed) == 12
+    assert not np.allclose(raw.matrices(), smoothed.matrices(), atol=1e-6, rtol=0)
+    np.testing.assert_allclose(smoothed.matrices(), smooth_tracks(raw).matrices(), atol=1e-6)

@@ -302,5 +302,5 @@ class CalibrationConfig(Validated):
                                              f"({self.square_size_m:g}), got "
                                              f"{self.marker_size_m!r}")
         if not self.min_views <= self.max_views:
-            raise self.fail("min_views", "must be at least 1 and at most max_views "
-                                         f"({self.max_views}), got {self.min_views!r}")
+            raise self.fail("min_views", "must be at least 1 and no more than the most views "
+                                         f"used ({self.max_views}), got {self.min_views!r}")

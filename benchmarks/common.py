@@ -26,6 +26,34 @@ sys.meta_path[:] = [f for f in sys.meta_path
 sys.path.insert(0, sys.argv[1])
 """
 
+#: Follows :data:`IMPORT_FROM_ARGV1` in a runner that tracks with the package at any
+#: commit: ``TrackConfig``, ``DetectorConfig`` and ``track_file(source, camera, config)``
+#: whichever the layout (the settings in tracking/config.py or core/track_config.py;
+#: ``track_video`` taking a path, or a frame source the caller opens).
+TRACK_ANY_LAYOUT = r"""
+try:
+    from vision_artic.core.track_config import DetectorConfig, TrackConfig
+except ImportError:
+    try:
+        from vision_artic.tracking.config import DetectorConfig, TrackConfig
+    except ImportError:  # the layout before tracking/
+        from vision_artic.track import TrackConfig
+        DetectorConfig = None
+try:
+    from vision_artic.tracking.track import track_video
+except ImportError:  # the layout before tracking/
+    from vision_artic.track import track_video
+
+
+def track_file(source, camera, config):
+    import inspect
+    if next(iter(inspect.signature(track_video).parameters)) == "frames":
+        from vision_artic.io.video import open_frames
+        return track_video(open_frames(source, fps=config.fps), camera, config,
+                           progress=False)
+    return track_video(source, camera, config, progress=False)
+"""
+
 
 def parser(description: str) -> argparse.ArgumentParser:
     """An argument parser with the common ``--fast`` and ``--seed`` options."""

@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from common import IMPORT_FROM_ARGV1, REPO, export_tree, table
+from common import IMPORT_FROM_ARGV1, REPO, TRACK_ANY_LAYOUT, export_tree, table
 from track_speed import BASELINE_REF
 
 from vision_artic.geometry import pose_errors
@@ -31,24 +31,17 @@ VIDEOS = ("cabinet", "garage_door", "microwave", "table_on_floor", "yard_stick",
 
 #: ``python -c RUNNER CODE ROOT VIDEOS``: one JSON line per video, the tracks that
 #: ``track_video`` of the package at CODE finds (frame, marker, cam_T_marker).
-RUNNER = IMPORT_FROM_ARGV1 + r"""
+RUNNER = IMPORT_FROM_ARGV1 + TRACK_ANY_LAYOUT + r"""
 import json
 from pathlib import Path
 from vision_artic.io.calibration import read_calibration
-try:
-    from vision_artic.core.track_config import TrackConfig
-    from vision_artic.tracking.track import track_video
-    from vision_artic.io.video import open_frames
-except ImportError:  # the layout before tracking/
-    from vision_artic.track import TrackConfig, track_video
 
 for name in sys.argv[3].split(","):
     folder = Path(sys.argv[2]) / "videos" / name
     gt = json.loads((folder / "ground_truth.json").read_text())
     sizes = {int(k): float(v) for k, v in gt["marker_sizes"].items()}
-    tracks = track_video(open_frames(folder / "video.mp4"), read_calibration(folder / "calib.yaml"),
-                         TrackConfig(dictionary=gt["dictionary"], marker_sizes=sizes),
-                         progress=False)
+    tracks = track_file(folder / "video.mp4", read_calibration(folder / "calib.yaml"),
+                        TrackConfig(dictionary=gt["dictionary"], marker_sizes=sizes))
     print(json.dumps({"video": name, "frame": tracks.frame.tolist(),
                       "marker": tracks.marker.tolist(),
                       "T": tracks.matrices().tolist()}), flush=True)

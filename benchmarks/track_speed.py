@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import IMPORT_FROM_ARGV1, REPO, export_tree, table  # noqa: E402
+from common import IMPORT_FROM_ARGV1, REPO, TRACK_ANY_LAYOUT, export_tree, table  # noqa: E402
 
 #: The tracker before the detection-recall work (windows 5 and 25 px, no crops).
 BASELINE_REF = "0874a99"
@@ -57,18 +57,13 @@ SCENES = ("cabinet", "garage_door", "microwave", "table_on_floor", "yard_stick")
 
 #: A worker: ``python -c RUNNER CODE METHOD``; reads one JSON job a line on stdin (video,
 #: calib, dictionary, sizes), answers one JSON line (seconds, frames, found).
-RUNNER = IMPORT_FROM_ARGV1 + r"""
+RUNNER = IMPORT_FROM_ARGV1 + TRACK_ANY_LAYOUT + r"""
 import json, logging, os, time
 logging.basicConfig(level=logging.ERROR)
 import cv2
 import numpy as np
 import vision_artic
 from vision_artic.io.calibration import read_calibration
-try:
-    from vision_artic.core.track_config import TrackConfig
-    from vision_artic.tracking.track import track_video
-except ImportError:  # the layout before tracking/
-    from vision_artic.track import TrackConfig, track_video
 method = sys.argv[2]
 print(json.dumps({"package": vision_artic.__file__}), flush=True)
 
@@ -94,10 +89,9 @@ def run(job):
     if method in ("baseline", "ours", "edge", "pattern"):
         config = TrackConfig(dictionary=job["dictionary"], marker_sizes=sizes)
         if method in ("edge", "pattern"):
-            from vision_artic.core.track_config import DetectorConfig
             config.detector = DetectorConfig(refinement=method)
         t = time.perf_counter()
-        found = len(track_video(open_frames(job["video"]), cam, config, progress=False))
+        found = len(track_file(job["video"], cam, config))
         return time.perf_counter() - t, found
     if method == "opencv":
         d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, job["dictionary"]))

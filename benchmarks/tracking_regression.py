@@ -58,7 +58,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from common import IMPORT_FROM_ARGV1, REPO, export_tree, table
+from common import IMPORT_FROM_ARGV1, REPO, TRACK_ANY_LAYOUT, export_tree, table
 from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
@@ -73,28 +73,20 @@ DATA = REPO / "tests" / "data"
 
 #: ``python -c RUNNER CODE JOBS``: for each job of the JSON file JOBS, one JSON line with
 #: the tracks ``track_video`` of the package at CODE finds and the seconds it took.
-RUNNER = IMPORT_FROM_ARGV1 + r"""
+RUNNER = IMPORT_FROM_ARGV1 + TRACK_ANY_LAYOUT + r"""
 import json, logging, time
 logging.disable(logging.WARNING)
 from vision_artic.io.calibration import read_calibration
-try:
-    from vision_artic.core.track_config import TrackConfig
-    from vision_artic.tracking.track import track_video
-    from vision_artic.io.video import open_frames
-except ImportError:  # the layout before tracking/
-    from vision_artic.track import TrackConfig, track_video
 
 for job in json.loads(open(sys.argv[2]).read()):
     sizes = {int(k): float(v) for k, v in job.get("sizes", {}).items()}
     extra = dict(json.loads(sys.argv[3]) if len(sys.argv) > 3 else {})
     if "refinement" in extra:
-        from vision_artic.core.track_config import DetectorConfig
         extra["detector"] = DetectorConfig(refinement=extra.pop("refinement"))
     config = TrackConfig(dictionary=job["dictionary"], marker_sizes=sizes,
                          marker_size_m=job.get("size"), **extra)
     t0 = time.perf_counter()
-    tracks = track_video(open_frames(job["source"]), read_calibration(job["calib"]), config,
-                         progress=False)
+    tracks = track_file(job["source"], read_calibration(job["calib"]), config)
     seconds = time.perf_counter() - t0
     corners = [[float(tracks.extra[f"c{k}{a}"][i]) for k in range(4) for a in "xy"]
                for i in range(len(tracks))]

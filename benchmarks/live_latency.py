@@ -27,10 +27,10 @@ from measurements import Section
 
 from vision_artic.core.learn_config import LearnConfig
 from vision_artic.core.process_config import LiveConfig, ProcessConfig
+from vision_artic.core.track_config import TrackConfig
 from vision_artic.io.calibration import read_calibration
 from vision_artic.live import run_live
 from vision_artic.sim.truth import compare_with_truth
-from vision_artic.tracking.config import TrackConfig
 
 RERUN = Path(sys.executable).with_name("rerun")
 

@@ -33,11 +33,12 @@ _API = {
     "read_pose_sources": "vision_artic.io.sources",
     "read_calibration": "vision_artic.io.calibration",
     "write_calibration": "vision_artic.io.calibration",
+    "open_frames": "vision_artic.io.video",
     "read_model": "vision_artic.io.model_file",
     "write_model": "vision_artic.io.model_file",
     # stages
-    "TrackConfig": "vision_artic.tracking.config",
-    "DetectorConfig": "vision_artic.tracking.config",
+    "TrackConfig": "vision_artic.core.track_config",
+    "DetectorConfig": "vision_artic.core.track_config",
     "track_video": "vision_artic.tracking.track",
     "MarkerTracker": "vision_artic.tracking.track",
     "GroupingConfig": "vision_artic.core.grouping_config",
@@ -73,7 +74,7 @@ _API = {
     "board_page": "vision_artic.printing",
     "write_pages": "vision_artic.io.pages",
     "PrintedPage": "vision_artic.printing",
-    "CoverageReport": "vision_artic.tracking.calibrate",
+    "CoverageReport": "vision_artic.tracking.coverage",
 }
 
 __all__ = ["VisionArticError", "__version__", *sorted(_API)]

@@ -52,14 +52,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vision_artic.cli.calibrate import parse_squares
+    from vision_artic.io.marker_text import parse_ids
     from vision_artic.io.pages import write_pages
     from vision_artic.printing import board_page, marker_pages
-    from vision_artic.tracking.config import parse_ids
 
     if args.print_kind == "markers":
-        pages = marker_pages(parse_ids(args.ids), args.dictionary, args.size_m, args.paper,
+        pages = marker_pages(parse_ids(args.ids, "--ids"), args.dictionary, args.size_m, args.paper,
                              args.dpi, args.quiet_modules)
-        what = f"{len(parse_ids(args.ids))} marker(s) of {args.size_m * 1000:g} mm"
+        what = f"{len(parse_ids(args.ids, "--ids"))} marker(s) of {args.size_m * 1000:g} mm"
     else:
         squares = parse_squares(args.squares)
         pages = [board_page(squares, args.square_size_m, args.marker_size_m, args.dictionary,

@@ -17,7 +17,7 @@ from vision_artic.core.params import (
     Satisfies,
     Validated,
 )
-from vision_artic.tracking.config import TrackConfig
+from vision_artic.core.track_config import TrackConfig
 
 #: Fractions of the frames on which the model is re-learned to show it grow (table demo).
 DEFAULT_GROWTH = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)

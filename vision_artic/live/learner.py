@@ -26,10 +26,10 @@ from vision_artic.core.grouping_config import GroupingConfig
 from vision_artic.core.learn_config import LearnConfig
 from vision_artic.core.model import KinematicModel
 from vision_artic.core.part_tracks import PartTracks
+from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.parts import RigidPartGrouping
-from vision_artic.tracking.config import TrackConfig
 from vision_artic.tracking.track import TrackSnapshot
 
 log = logging.getLogger(__name__)

@@ -12,9 +12,7 @@ frame, one piece of evidence however many frames show it), each step between
 consecutive observations costs the rotation change. Where the reprojection errors
 clearly differ the unary term decides; where they are ambiguous the track's continuity
 does.
-:func:`smooth_track` is an optional two-sided smoother on SE(3) (a local quadratic fit
-over a window of frames: no lag) that restarts at gaps and jumps, so it never smooths
-across a flip.
+The optional smoothing along a track is :mod:`vision_artic.tracking.smoothing`'s.
 
 All poses are ``cam_T_marker``: the marker's pose in the camera frame (OpenCV's marker
 frame: origin at the centre, x right, y up, z out of the face), metres.
@@ -26,27 +24,18 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.errors import VisionArticError
 from vision_artic.geometry import marker_corners, rotation_angle, transform_points
 
 #: Weight of ``sigma_px`` in :func:`corner_noise`, as a number of observations, when a
-#: track's own corner noise is below it (the two are pooled). Measured on 576 simulated
-#: tracks (1.8 m, 6 cm markers at 720p, 0.01-0.05 px corner noise) whose tilt passes
-#: 0-1.5 degrees from head-on at 1-3 degrees a frame, ending 3-25 frames after: tracks
-#: with a flip 17 (sigma_px a hard floor), 5 (0), 6 (5), 7 (10), 9 (20), 12 (40); the
-#: rendered tracking scenes (10 scenes, edge and pattern refinement) have none for 0-80
-#: (3 with the floor); their choices more than 3 degrees worse than the other
-#: solution: 12 at 10, 8 at 80, 10 with the floor (near head-on, 4 degrees off the
-#: line of sight, the mirrored solution of the rendered cabinet fits better).
+#: track's own corner noise is below it (the two are pooled): few enough that a long
+#: track of sharp corners is weighed nearly by its own noise.
 NOISE_PRIOR_OBS = 10.0
 #: RMS corner distance (pixels) from which two views of a marker have independent corner
-#: errors (:func:`repeated_views`). The corner errors' correlation between two views of
-#: a track against their corner distance, on the regression benchmark's seeded renders
-#: (33 clips, x264 and mp4v): 0.80 within 0.25 px, 0.44 at 0.25-0.5 px, then 0.2-0.4 at
-#: any distance (a bias common to the whole track, which moves both solutions alike).
+#: errors (:func:`repeated_views`): closer views' corner errors are strongly correlated,
+#: beyond it only by a bias common to the whole track.
 SAME_VIEW_PX = 0.5
 #: :func:`repeated_views` counts within blocks of this many consecutive observations: a
 #: still marker's views weigh as one per block (about a minute at 30 fps).
@@ -149,25 +138,16 @@ def corner_noise(frames: np.ndarray, corners: np.ndarray, sigma_px: float = 0.1,
     ``sqrt(s^2 + (sigma_blur * v)^2)``. ``s``, the still marker's noise, is the track's
     own when its reprojection errors are given: twice their median (the RMS residual of
     eight coordinates after fitting a pose of six parameters is about half the noise).
-    Real footage is noisier than our renders (the real hand-held sheet video's markers:
-    median reprojection errors 0.17-0.57 px; the shipped renders' 0.01-0.06 px, the
-    opt-in pattern refinement's 0.01-0.03 px), and weighing its errors as 0.1 px noise
-    would let the noise, not the track's continuity, choose between two near-equal
-    solutions: a track noisier than ``sigma_px`` is weighed by its own noise. Below
-    ``sigma_px`` the two are pooled, ``sigma_px`` counting as ``prior_obs`` observations
+    A track noisier than ``sigma_px`` is weighed by its own noise; below ``sigma_px`` the
+    two are pooled, ``sigma_px`` counting as ``prior_obs`` observations
     (``s^2 = (prior_obs sigma_px^2 + n own^2) / (prior_obs + n)`` over the track's ``n``
     finite errors): a short track keeps about ``sigma_px``, a long one of sharp corners
-    is weighed nearly as its own. Near head-on the two solutions fit within hundredths
-    of a pixel of each other, so only the true noise lets those errors count: held at
-    0.1 px, a marker of the benchmark's spread_2 passing 0.6 degrees from head-on with
-    pattern-refined corners (errors 0.01-0.03 px) bounced onto the mirrored branch
-    after the crossing (3 frames 13-17 degrees off; 0 pooled). ``v`` is the marker's
-    image speed at the observation (pixels per frame): the mean displacement of its
-    corners to the previous or the next observation within ``max_gap_frames`` frames, per
-    frame between them, whichever is faster. Motion blur moves corners off the
-    projection of any square: on the rendered yard stick, a marker moving 15-20 px a
-    frame had corners up to 2 px off, and there the mirrored solution fitted them better
-    (reprojection error 0.1-0.3 against 0.3-0.6 px) for 40 frames in a row.
+    is weighed nearly as its own (near head-on the two solutions fit within hundredths
+    of a pixel of each other, so only the true noise lets those errors count). ``v`` is
+    the marker's image speed at the observation (pixels per frame): the mean
+    displacement of its corners to the previous or the next observation within
+    ``max_gap_frames`` frames, per frame between them, whichever is faster (motion blur
+    moves corners off the projection of any square).
 
     Parameters
     ----------
@@ -185,7 +165,7 @@ def corner_noise(frames: np.ndarray, corners: np.ndarray, sigma_px: float = 0.1,
         RMS reprojection error of each observation's better solution, pixels.
     prior_obs : float
         Weight of ``sigma_px``, in observations, against a track's own lower noise;
-        ``inf``: ``sigma_px`` is a hard floor (the behaviour before the pooling).
+        ``inf``: ``sigma_px`` is a hard floor.
 
     Returns
     -------
@@ -293,10 +273,8 @@ def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np
     passes through head-on the true and the mirrored solution swap, and a bounce onto
     the mirror costs the random walk little; near head-on each solution's tilt is also
     a few degrees off and biased away from head-on, so the measured true branch jumps
-    across it. A second-order term (constant angular velocity, over the last 2 to 6
-    choices) therefore did not tell a pass from a bounce: on simulated crossings it
-    gave more flips than this first-order walk. What decides there is the reprojection
-    errors weighed by the true corner noise (:func:`corner_noise`).
+    across it; what decides there is the reprojection errors weighed by the true corner
+    noise (:func:`corner_noise`).
     """
     frames = np.asarray(frames)
     k = len(frames)
@@ -326,121 +304,3 @@ def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np
     for i in range(k - 1, 0, -1):
         choice[i - 1] = back[i, choice[i]]
     return choice
-
-
-def _segments(frames: np.ndarray, T: np.ndarray, max_gap_frames: int,
-              reset_angle_rad: float, reset_dist_m: float) -> np.ndarray:
-    """Start index of the segment of each observation: a new one after a gap or a jump."""
-    if len(T) < 2:
-        return np.zeros(len(T), dtype=np.int64)
-    gap = np.diff(frames)
-    ang = rotation_angle(T[:-1, :3, :3], T[1:, :3, :3])
-    dist = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
-    cut = (gap > max_gap_frames) | (gap <= 0) | (ang > reset_angle_rad) | (dist > reset_dist_m)
-    starts = np.r_[0, np.flatnonzero(cut) + 1]
-    return starts[np.searchsorted(starts, np.arange(len(T)), side="right") - 1]
-
-
-def _local_fits(frames: np.ndarray, seg: np.ndarray, pos: np.ndarray, rot: Rotation,
-                half_window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Local quadratic fits (tricube weights) at every observation.
-
-    Returns the fitted value (k, 6) (position, then the rotation vector relative to the
-    observation's own rotation), the leave-one-out residual (k, 6) and the variance
-    factor (k,) of the fit's own residual under white noise (``1 - 2 H_ii + |H_i|^2``);
-    rows without a fit (too few neighbours) are NaN.
-    """
-    k = len(frames)
-    fit = np.full((k, 6), np.nan)
-    loo = np.full((k, 6), np.nan)
-    factor = np.full(k, np.nan)
-    for i in range(k):
-        near = np.flatnonzero((seg == seg[i]) & (np.abs(frames - frames[i]) <= half_window))
-        if len(near) < 4:
-            continue
-        dt = (frames[near] - frames[i]).astype(np.float64)
-        w = (1.0 - (np.abs(dt) / (half_window + 1)) ** 3) ** 3
-        X = np.c_[np.ones_like(dt), dt, dt ** 2]
-        A = X.T @ (w[:, None] * X)
-        if np.linalg.cond(A) > 1e9:
-            continue
-        h = np.linalg.solve(A, (w[:, None] * X).T)[0]  # hat row: fit_i = h @ y
-        y = np.c_[pos[near], (rot[i].inv() * rot[near]).as_rotvec()]
-        own = int(np.flatnonzero(near == i)[0])
-        fit[i] = h @ y
-        if h[own] < 1.0 - 1e-6:
-            loo[i] = (y[own] - fit[i]) / (1.0 - h[own])
-        factor[i] = 1.0 - 2.0 * h[own] + h @ h
-    return fit, loo, factor
-
-
-def smooth_track(frames: np.ndarray, cam_T_marker: np.ndarray,
-                 half_windows: tuple[int, ...] = (2, 4, 7, 10), max_gap_frames: int = 5,
-                 reset_angle_rad: float = 0.35, reset_dist_m: float = 0.1) -> np.ndarray:
-    """Two-sided smoothing on SE(3) along one marker track (offline, no lag).
-
-    Each pose is replaced by a local quadratic fit (tricube weights) of the positions and
-    of the rotation vectors relative to it over the observations within a half-window
-    of frames on either side. The fit is centred, so motion at constant velocity or
-    acceleration comes out unchanged (no lag, no overshoot at turns). The half-window
-    is chosen per track, separately for positions and rotations, by leave-one-out
-    cross-validation among ``half_windows``: the one with the smallest median squared
-    leave-one-out error, used only if its estimated error (that minus the noise
-    variance, estimated from the smallest window's residuals) is below the noise
-    variance; otherwise that part is left as observed (medians, so that a left-over flip
-    or a mis-detection does not decide). Slow motion is thus smoothed over many frames, fast motion
-    over few or none. A track is cut into independent segments at gaps and jumps, so a
-    flip or a fast move is never smoothed over. Biases constant over the window (a
-    corner bias of a static marker) are not reduced.
-
-    Parameters
-    ----------
-    frames : ndarray of shape (k,), int
-        Increasing frame indices.
-    cam_T_marker : ndarray of shape (k, 4, 4)
-        Poses, metres.
-    half_windows : tuple of int
-        Candidate half-windows, frames, smallest first (empty: return the input).
-    max_gap_frames, reset_angle_rad, reset_dist_m : float
-        A new segment starts after a gap longer than ``max_gap_frames``, or where
-        consecutive observations differ by more than ``reset_angle_rad`` radians or
-        ``reset_dist_m`` metres.
-
-    Returns
-    -------
-    ndarray of shape (k, 4, 4)
-        Smoothed poses; always proper rotations.
-    """
-    frames = np.asarray(frames)
-    T = np.asarray(cam_T_marker, dtype=np.float64)
-    out = T.copy()
-    if len(T) < 5 or not half_windows:
-        return out
-    seg = _segments(frames, T, max_gap_frames, reset_angle_rad, reset_dist_m)
-    rot = Rotation.from_matrix(T[:, :3, :3])
-    fits = {h: _local_fits(frames, seg, T[:, :3, 3], rot, h) for h in half_windows}
-    fit0, _, factor0 = fits[half_windows[0]]
-    y = np.c_[T[:, :3, 3], np.zeros((len(T), 3))]
-    smoothed = np.full((len(T), 6), np.nan)
-    for cols in (slice(0, 3), slice(3, 6)):
-        ok = np.isfinite(factor0) & (factor0 > 1e-6)
-        if ok.sum() < 5:
-            continue
-        # medians, not means: a left-over flip or a mis-detection must not decide
-        noise = np.median(np.sum((y[ok, cols] - fit0[ok, cols]) ** 2, axis=1) / factor0[ok])
-        loo = {}
-        for h, (_, res, _) in fits.items():
-            e = np.sum(res[:, cols] ** 2, axis=1)
-            if np.isfinite(e).sum() >= 5:
-                loo[h] = np.nanmedian(e)
-        if not loo:
-            continue
-        best = min(loo, key=loo.get)
-        if loo[best] - noise < noise:
-            smoothed[:, cols] = fits[best][0][:, cols]
-    for i in range(len(T)):
-        if np.all(np.isfinite(smoothed[i, :3])):
-            out[i, :3, 3] = smoothed[i, :3]
-        if np.all(np.isfinite(smoothed[i, 3:])):
-            out[i, :3, :3] = (rot[i] * Rotation.from_rotvec(smoothed[i, 3:])).as_matrix()
-    return out

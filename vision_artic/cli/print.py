@@ -57,9 +57,10 @@ def run(args: argparse.Namespace) -> int:
     from vision_artic.printing import board_page, marker_pages
 
     if args.print_kind == "markers":
-        pages = marker_pages(parse_ids(args.ids, "--ids"), args.dictionary, args.size_m, args.paper,
-                             args.dpi, args.quiet_modules)
-        what = f"{len(parse_ids(args.ids, "--ids"))} marker(s) of {args.size_m * 1000:g} mm"
+        ids = parse_ids(args.ids, "--ids")
+        pages = marker_pages(ids, args.dictionary, args.size_m, args.paper, args.dpi,
+                             args.quiet_modules)
+        what = f"{len(ids)} marker(s) of {args.size_m * 1000:g} mm"
     else:
         squares = parse_squares(args.squares)
         pages = [board_page(squares, args.square_size_m, args.marker_size_m, args.dictionary,

@@ -434,7 +434,7 @@ def test_marker_sizes_text_parses_or_is_refused_in_our_words(text):
     from vision_artic.io.marker_text import parse_marker_sizes
 
     try:
-        out = parse_marker_sizes(text)
+        out = parse_marker_sizes(text, "--marker-sizes")
     except VisionArticError as exc:
         assert "--marker-sizes" in str(exc)
     else:

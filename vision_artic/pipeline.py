@@ -41,7 +41,8 @@ _WARNED_MOVING: set[str] = set()
 class ProcessResult:
     """What ``process`` produced, with the time spent in each stage (seconds).
 
-    ``growth`` holds (last frame, model learned on the frames up to it) per growth step.
+    ``growth`` holds (last frame, model learned on the frames up to it) per growth step;
+    ``n_frames`` the frames the input announced (None when it does not say).
     """
 
     outdir: Path
@@ -51,6 +52,7 @@ class ProcessResult:
     growth: list[tuple[int, KinematicModel]] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     rrd_path: Path | None = None
+    n_frames: int | None = None
 
 
 def learn_growth(parts: PartTracks, learn_config: LearnConfig,
@@ -160,7 +162,8 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
         log.warning("%s: stopped early; %d observations so far written to %s", video,
                     len(so_far), outdir / "tracks.csv")
 
-    raw = track_video(open_frames(video, fps=config.track.fps), intrinsics,
+    frames = open_frames(video, fps=config.track.fps)
+    raw = track_video(frames, intrinsics,
                       dataclasses.replace(config.track, smoothing="none") if smooth
                       else config.track, progress=config.progress, on_stop=keep_so_far)
     # the written tracks are smoothed (per marker, whatever the grouping) and written once
@@ -204,4 +207,4 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
                                 groups=grouping.groups_, growth=growth_models or None)
         timings["record"] = time.perf_counter() - t0
     return ProcessResult(outdir, tracks, parts, model, growth_models, timings,
-                         rrd_path if write_recording else None)
+                         rrd_path if write_recording else None, frames.n_frames or None)

@@ -39,7 +39,6 @@ def process_job(job: BatchJob, outdir: str, config: ProcessConfig, calib: str) -
     import cv2
 
     from vision_artic.io.calibration import read_calibration
-    from vision_artic.io.video import open_frames
     from vision_artic.pipeline import process_video
 
     cv2.setNumThreads(1)
@@ -47,13 +46,12 @@ def process_job(job: BatchJob, outdir: str, config: ProcessConfig, calib: str) -
     t0 = time.perf_counter()
     try:
         intrinsics = read_calibration(calib)
-        frames = len(open_frames(job.video, fps=config.track.fps)) or None
         res = process_video(job.video, intrinsics, folder, config)
     except VisionArticError as exc:
         return SummaryRow(job.video, "error", seconds=round(time.perf_counter() - t0, 2),
                           error=first_line(exc),
                           name=job.name)
-    row = SummaryRow.from_model(job.video, job.name, res.model, frames,
+    row = SummaryRow.from_model(job.video, job.name, res.model, res.n_frames,
                                 time.perf_counter() - t0)
     write_record(folder, row, settings_of(config, calib))
     return row

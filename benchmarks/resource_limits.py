@@ -1,25 +1,31 @@
-"""Memory of long inputs: peak RSS of ``track`` on synthetic 1080p videos of growing length
-(it should stay flat: frames are streamed), and of reading tracks files of growing row
-counts, up to 10 million rows (refused beyond ``MAX_TRACKS_ROWS`` with one line, in
-bounded memory, instead of an out-of-memory kill).
+"""Memory of long inputs: peak RSS of ``track``, ``track --rrd`` and ``process`` (with its
+recording) on synthetic 1080p videos of growing length (it should stay flat: frames are
+streamed, into the recording too), this tree against a baseline commit's code, and of
+reading tracks files of growing row counts, up to 10 million rows (refused beyond
+``MAX_TRACKS_ROWS`` with one line, in bounded memory, instead of an out-of-memory kill).
 
 Each measurement runs in a child process; its peak RSS is the kernel's ``ru_maxrss``.
+The videos are H.264 without B-frames (streamed into the recording as they are) or, with
+``--codec mp4v``, OpenCV's default codec (re-encoded to H.264 for the recording first).
 
-    python benchmarks/resource_limits.py [--fast]
+    python benchmarks/resource_limits.py [--fast] [--lengths N,N,...] [--codec h264|mp4v]
+        [--baseline REF|none] [--no-tracks-files]
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import av
 import cv2
 import numpy as np
-from common import parser, table
+from common import IMPORT_FROM_ARGV1, export_tree, parser, table
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.io.calibration import write_calibration
@@ -27,15 +33,22 @@ from vision_artic.io.tracks import MAX_TRACKS_ROWS
 
 W, H, FPS = 1920, 1080, 30.0
 DICT = "DICT_4X4_50"
+#: The code before the recording streamed its video (one AssetVideo of the whole file).
+BASELINE_REF = "5db4073"
+
+#: ``python -c CLI CODE ARGS...``: the command line of the package at CODE.
+CLI = IMPORT_FROM_ARGV1 + r"""
+from vision_artic.cli.main import main
+sys.exit(main(sys.argv[2:]))
+"""
 
 
-def synthetic_video(path: Path, n_frames: int) -> None:
-    """A 1080p mp4v video of two ArUco markers drifting over a grey, noisy background."""
+def synthetic_frames(n_frames: int):
+    """1080p BGR frames of two ArUco markers drifting over a grey, noisy background."""
     d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
     tags = [cv2.aruco.generateImageMarker(d, i, 200) for i in (0, 1)]
     rng = np.random.default_rng(0)
     noise = [rng.integers(0, 20, (H, W, 3), dtype=np.uint8) for _ in range(8)]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), FPS, (W, H))
     for i in range(n_frames):
         img = np.full((H, W, 3), 160, np.uint8) + noise[i % len(noise)]
         for k, tag in enumerate(tags):
@@ -43,8 +56,24 @@ def synthetic_video(path: Path, n_frames: int) -> None:
             y = int(400 + 80 * np.cos(i / 50 + k))
             img[y - 40:y + 240, x - 40:x + 240] = 255
             img[y:y + 200, x:x + 200] = tag[:, :, None]
-        writer.write(img)
-    writer.release()
+        yield img
+
+
+def synthetic_video(path: Path, n_frames: int, codec: str = "h264") -> None:
+    """:func:`synthetic_frames` as an MP4: H.264 without B-frames (PyAV, CRF 23) or mp4v."""
+    if codec == "mp4v":
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), FPS, (W, H))
+        for img in synthetic_frames(n_frames):
+            writer.write(img)
+        writer.release()
+        return
+    with av.open(str(path), "w", format="mp4") as c:
+        s = c.add_stream("libx264", rate=int(FPS))
+        s.width, s.height, s.pix_fmt = W, H, "yuv420p"
+        s.options = {"crf": "23", "preset": "veryfast", "bf": "0"}
+        for img in synthetic_frames(n_frames):
+            c.mux(s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")))
+        c.mux(s.encode())
 
 
 def peak_rss(argv: list[str]) -> tuple[int, float, float, str]:
@@ -72,31 +101,65 @@ def tracks_file(path: Path, n_rows: int) -> None:
                              for r in rows))
 
 
+def video_rows(tmp: Path, lengths: list[int], codec: str, base: Path | None) -> list[list]:
+    """Peak RSS of track, track --rrd and process per video length (this tree, then the
+    baseline's code for the commands that write a recording)."""
+    calib = str(tmp / "calib.yaml")
+    common = ["--calib", calib, "--dict", DICT, "--marker-size", "0.05", "--no-progress"]
+    rows = []
+    for n in lengths:
+        video = tmp / f"video_{n}.mp4"
+        synthetic_video(video, n, codec)
+        mb_video = video.stat().st_size / 1e6
+        runs = [("track", ["track", str(video), "-o", str(tmp / "t.csv")], False),
+                ("track --rrd", ["track", str(video), "-o", str(tmp / "t.csv"),
+                                 "--rrd", str(tmp / "r.rrd")], True),
+                ("process", ["process", str(video), "-o", str(tmp / "out")], True)]
+        for what, args, records in runs:
+            for code in [None] + ([base] if base is not None and records else []):
+                argv = ([sys.executable, "-m", "vision_artic"] if code is None
+                        else [sys.executable, "-c", CLI, str(code)]) + args + common
+                status, mb, s, last = peak_rss(argv)
+                rrd = tmp / ("out/recording.rrd" if what == "process" else "r.rrd")
+                mb_rrd = rrd.stat().st_size / 1e6 if records and rrd.exists() else 0
+                rows.append([what, "this tree" if code is None else "baseline", n,
+                             f"{n / FPS / 60:.1f}", f"{mb_video:.0f}", status, f"{mb:.0f}",
+                             f"{mb_rrd:.0f}" if records else "", f"{s:.0f}",
+                             last[:60] if status else ""])
+                rrd.unlink(missing_ok=True)
+                shutil.rmtree(tmp / "out", ignore_errors=True)
+        video.unlink()
+    return rows
+
+
 def main() -> None:
     p = parser(__doc__.splitlines()[0])
+    p.add_argument("--lengths", default=None,
+                   help="video lengths in frames, comma-separated (default 600,3600,9000; "
+                        "--fast 150,600,1800)")
+    p.add_argument("--codec", choices=("h264", "mp4v"), default="h264",
+                   help="codec of the synthetic videos (default h264, no B-frames)")
+    p.add_argument("--baseline", default=BASELINE_REF,
+                   help=f"commit whose code is measured too (default {BASELINE_REF}; none: "
+                        "skip)")
+    p.add_argument("--no-tracks-files", action="store_true",
+                   help="skip the tracks-file rows")
     args = p.parse_args()
-    lengths = [150, 300, 600] if args.fast else [600, 1800, 3600]
+    lengths = ([int(v) for v in args.lengths.split(",")] if args.lengths
+               else [150, 600, 1800] if args.fast else [600, 3600, 9000])
     counts = [100_000, 1_000_000] if args.fast else [500_000, MAX_TRACKS_ROWS, 10_000_000]
+    base = None if args.baseline == "none" else export_tree(args.baseline)
     with tempfile.TemporaryDirectory(prefix="resource_limits_") as tmp:
         tmp = Path(tmp)
         K = np.array([[1400.0, 0, W / 2], [0, 1400.0, H / 2], [0, 0, 1]])
         write_calibration(tmp / "calib.yaml", CameraIntrinsics(K, np.zeros(5), W, H, None))
-        rows = []
-        for n in lengths:
-            video = tmp / f"video_{n}.mp4"
-            synthetic_video(video, n)
-            for rrd in (False, True):
-                argv = [sys.executable, "-m", "vision_artic", "track", str(video), "--calib",
-                        str(tmp / "calib.yaml"), "--dict", DICT, "--marker-size", "0.05",
-                        "-o", str(tmp / "t.csv"), "--no-progress"]
-                if rrd:
-                    argv += ["--rrd", str(tmp / "r.rrd")]
-                code, mb, s, _ = peak_rss(argv)
-                rows.append([f"track{' --rrd' if rrd else ''}", n, f"{n / FPS / 60:.1f}", code,
-                             f"{mb:.0f}", f"{s:.0f}"])
-            video.unlink()
-        print(f"Peak RSS of track on synthetic {W}x{H} videos (frames streamed):\n")
-        print(table(rows, ["command", "frames", "minutes", "exit", "peak RSS [MB]", "wall [s]"]))
+        rows = video_rows(tmp, lengths, args.codec, base)
+        print(f"Peak RSS on synthetic {W}x{H} {args.codec} videos at {FPS:.0f} fps "
+              f"(baseline: {args.baseline}):\n")
+        print(table(rows, ["command", "code", "frames", "minutes", "video [MB]", "exit",
+                           "peak RSS [MB]", ".rrd [MB]", "wall [s]", "stderr"]))
+        if args.no_tracks_files:
+            return
 
         rows = []
         for n in counts:

@@ -91,7 +91,7 @@ def test_summary_reports_what_the_recording_holds(process_rrd):
     ents = {e["path"]: e for e in s["entities"]}
     assert ents["/camera/markers/3"]["archetypes"]["Transform3D"] == N_FRAMES
     assert ents["/camera/markers/5"]["archetypes"]["Clear"] == 1
-    assert ents["/camera/image"]["archetypes"]["VideoFrameReference"] == 10
+    assert ents["/camera/image"]["archetypes"]["VideoStream"] == 11  # 10 samples, 1 codec
     assert ents["/camera/image"]["archetypes"]["Pinhole"] == 1
     assert ents["/graph/tree"]["archetypes"]["GraphEdges"] == 2  # two growth steps
     assert ents["/summary"]["archetypes"]["TextDocument"] == 2

@@ -48,11 +48,12 @@ ROT_RADIUS = 0.2
 
 
 def make_video(path: Path, n: int = 10) -> None:
-    """A small H.264 mp4 (libx264, yuv420p, 320x240) encoded with PyAV."""
+    """A small H.264 mp4 (libx264, yuv420p, 320x240, no B-frames) encoded with PyAV."""
     import av
     with av.open(str(path), "w") as c:
         s = c.add_stream("libx264", rate=int(FPS))
         s.width, s.height, s.pix_fmt = 320, 240, "yuv420p"
+        s.options = {"bf": "0"}
         for i in range(n):
             img = np.full((240, 320, 3), 20 * i, np.uint8)
             for p in s.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
@@ -231,13 +232,18 @@ def test_timelines_frame_and_video_time(scene):
     assert scene.path.is_file() and not list(scene.path.parent.glob(".*rrd"))  # atomic
 
 
-def test_video_is_an_asset_with_frame_references(scene):
-    _, blobs = scene.rec.rows("/camera/image", "AssetVideo:blob")
-    assert len(blobs) == 1
-    assert bytes(blobs[0][0]) == scene.video.read_bytes()  # the file itself, not re-encoded
-    frames, ts = scene.rec.rows("/camera/image", "VideoFrameReference:timestamp")
+def test_video_is_a_stream_of_the_files_own_samples(scene):
+    from vision_artic.recording.video import h264_samples
+
+    frames, samples = scene.rec.rows("/camera/image", "VideoStream:sample")
     assert frames == list(range(10))
-    np.testing.assert_allclose(np.ravel(ts), np.arange(10) / FPS * 1e9, atol=1e3)
+    # the file's own samples (Annex B framing), not re-encoded
+    assert [bytes(v[0]) for v in samples] == [b for b, _, _ in h264_samples(scene.video)]
+    assert len(scene.rec.rows("/camera/image", "VideoStream:codec")[1]) == 1
+    rb = next(b for b in scene.rec.batches["/camera/image"]
+              if "VideoStream:sample" in b.schema.names)
+    np.testing.assert_allclose(rb.column("time").cast("int64").to_numpy() * 1e-9,
+                               np.arange(rb.num_rows) / FPS, atol=1e-9)
     assert not any("Image:" in n for b in scene.rec.batches["/camera/image"]
                    for n in b.schema.names)
 
@@ -391,7 +397,7 @@ def test_markdown_summary_and_blueprint(scene):
     assert {"3D", "2D", "Graph", "TimeSeries", "TextDocument"} <= kinds
 
 
-def test_mp4v_video_is_reencoded_to_h264_with_a_reference_per_frame(tmp_path):
+def test_mp4v_video_is_reencoded_to_h264_with_a_sample_per_frame(tmp_path):
     import av
     video = tmp_path / "mp4v.mp4"
     w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), FPS, (320, 240))
@@ -402,14 +408,11 @@ def test_mp4v_video_is_reencoded_to_h264_with_a_reference_per_frame(tmp_path):
     write_track_recording(path, video, INTRINSICS, make_tracks(), recording_id="r-1")
     rec = Rec(path)
     assert rec.entry.recording_id == "r-1"
-    _, blobs = rec.rows("/camera/image", "AssetVideo:blob")
-    assert len(blobs) == 1
-    with av.open(io.BytesIO(bytes(blobs[0][0]))) as c:
+    frames, samples = rec.rows("/camera/image", "VideoStream:sample")
+    assert frames == list(range(5))
+    with av.open(io.BytesIO(b"".join(bytes(v[0]) for v in samples)), format="h264") as c:
         assert c.streams.video[0].codec_context.name == "h264"
         assert len(list(c.decode(video=0))) == 5
-    frames, ts = rec.rows("/camera/image", "VideoFrameReference:timestamp")
-    assert frames == list(range(5))
-    np.testing.assert_allclose(np.ravel(ts), np.arange(5) / FPS * 1e9, atol=2e4)
     assert len(rec.rows("/camera/markers/7", "Transform3D:translation")[0]) == N_FRAMES
     assert read_recording_summary(path)["video"] is True
 
@@ -424,8 +427,8 @@ def test_junk_video_writes_the_rest_with_a_warning(tmp_path, caplog):
                for r in caplog.records)
     rec = Rec(path)
     assert rec.entry.recording_id == "r-2"
-    assert rec.rows("/camera/image", "AssetVideo:blob")[1] == []
-    assert rec.rows("/camera/image", "VideoFrameReference:timestamp")[1] == []
+    assert rec.rows("/camera/image", "VideoStream:sample")[1] == []
+    assert rec.rows("/camera/image", "VideoStream:codec")[1] == []
     assert len(rec.rows("/camera/markers/7", "Transform3D:translation")[0]) == N_FRAMES
     assert read_recording_summary(path)["video"] is False
 

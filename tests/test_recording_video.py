@@ -1,5 +1,5 @@
 """Every input OpenCV reads shows its frames in the recording: checked by reading the
-.rrd back with rerun's own reader and decoding the embedded video with PyAV."""
+.rrd back with rerun's own reader and decoding the embedded video stream with PyAV."""
 
 from __future__ import annotations
 
@@ -17,7 +17,8 @@ import rerun.chunk as rr_chunk
 
 from vision_artic.errors import VisionArticError
 from vision_artic.io.video import DEFAULT_IMAGE_FPS, open_frames
-from vision_artic.recording.video import log_video, playable_video
+from vision_artic.recording import video as rv
+from vision_artic.recording.video import h264_samples, log_video, playable_video
 
 W, H = 320, 240
 FPS = 10.0
@@ -49,15 +50,42 @@ def write_images(folder: Path, w: int = W, h: int = H) -> Path:
     return folder
 
 
-def write_h264(path: Path) -> Path:
+def write_h264(path: Path, b_frames: int = 0) -> Path:
     with av.open(str(path), "w") as c:
         s = c.add_stream("libx264", rate=int(FPS))
         s.width, s.height, s.pix_fmt = W, H, "yuv420p"
+        s.options = {"bf": str(b_frames)}
         for i in range(N):
             for p in s.encode(av.VideoFrame.from_ndarray(frame_image(i), format="bgr24")):
                 c.mux(p)
         c.mux(s.encode())
     return path
+
+
+def stream_rows(path: Path) -> SimpleNamespace:
+    """The video stream at camera/image of a saved .rrd: its codec, and its samples with
+    their frames, times (s) and key-frame flags in frame order."""
+    reader = rr_chunk.RrdReader(path)
+    store = reader.store(store=reader.recordings()[0])
+    out = SimpleNamespace(codec=None, frames=[], times=[], samples=[], keys=[], assets=0)
+    for chunk in store.stream().to_chunks():
+        rb = chunk.to_record_batch()
+        if (rb.schema.metadata or {}).get(b"rerun:entity_path") != b"/camera/image":
+            continue
+        names = rb.schema.names
+        out.assets += sum(n.startswith("AssetVideo:") for n in names)
+        if "VideoStream:codec" in names:
+            assert out.codec is None and "frame" not in names, "the codec, static, once"
+            out.codec = rb.column("VideoStream:codec").to_pylist()[0][0]
+        if "VideoStream:sample" in names:
+            out.frames += rb.column("frame").to_pylist()
+            out.times += list(rb.column("time").cast("int64").to_numpy() * 1e-9)
+            out.samples += [bytes(v[0]) for v in rb.column("VideoStream:sample").to_pylist()]
+            out.keys += [v[0] for v in rb.column("VideoStream:is_keyframe").to_pylist()]
+    order = np.argsort(out.frames, kind="stable")
+    for k in ("frames", "times", "samples", "keys"):
+        setattr(out, k, [getattr(out, k)[i] for i in order])
+    return out
 
 
 def record(tmp_path: Path, source: Path | str, **kwargs) -> SimpleNamespace:
@@ -70,35 +98,23 @@ def record(tmp_path: Path, source: Path | str, **kwargs) -> SimpleNamespace:
     ts = log_video(rec, source, **kwargs)
     rec.flush()
     rec.disconnect()
-    reader = rr_chunk.RrdReader(path)
-    store = reader.store(store=reader.recordings()[0])
-    out = SimpleNamespace(ts=ts, blob=None, media_type=None, frames=[], times=[], refs=[])
-    for chunk in store.stream().to_chunks():
-        rb = chunk.to_record_batch()
-        if (rb.schema.metadata or {}).get(b"rerun:entity_path") != b"/camera/image":
-            continue
-        names = rb.schema.names
-        if "AssetVideo:blob" in names:
-            assert out.blob is None, "one asset, logged once"
-            assert "frame" not in names, "the asset is static"
-            out.blob = bytes(rb.column("AssetVideo:blob").to_pylist()[0][0])
-            out.media_type = rb.column("AssetVideo:media_type").to_pylist()[0][0]
-        if "VideoFrameReference:timestamp" in names:
-            out.frames += rb.column("frame").to_pylist()
-            out.times += list(rb.column("time").cast("int64").to_numpy() * 1e-9)
-            out.refs += [v[0] for v in rb.column("VideoFrameReference:timestamp").to_pylist()]
+    out = stream_rows(path)
+    out.ts = ts
+    out.blob = b"".join(out.samples) or None
     return out
 
 
-def decode(blob: bytes) -> tuple[list[np.ndarray], list[int], str]:
-    """BGR frames, their timestamps (ns) and the codec of an MP4 held in memory."""
-    with av.open(io.BytesIO(blob)) as c:
+def decode(blob: bytes, fmt: str = "h264") -> tuple[list[np.ndarray], list[int], str]:
+    """BGR frames, their timestamps (ns; none from a raw H.264 stream) and the codec of a
+    video held in memory: an Annex B H.264 stream (``fmt="h264"``) or an MP4 (None)."""
+    with av.open(io.BytesIO(blob), format=fmt) as c:
         s = c.streams.video[0]
         codec = s.codec_context.name
         frames, ts = [], []
         for f in c.decode(s):
             frames.append(f.to_ndarray(format="bgr24"))
-            ts.append(round(float(f.pts * f.time_base) * 1e9))
+            if f.pts is not None and fmt is None:
+                ts.append(round(float(f.pts * f.time_base) * 1e9))
     return frames, ts, codec
 
 
@@ -118,16 +134,13 @@ def test_unplayable_input_is_reencoded_to_h264_frame_for_frame(tmp_path, inputs,
     source = inputs[kind]
     fps = DEFAULT_IMAGE_FPS if kind == "images" else FPS
     got = record(tmp_path, source)
-    assert got.media_type == "video/mp4"
-    assert got.blob is not None and got.blob != (source.read_bytes() if source.is_file()
-                                                 else None)
-    frames, ts, codec = decode(got.blob)
+    assert got.codec == rr.VideoCodec.H264.value and got.assets == 0
+    frames, _, codec = decode(got.blob)
     assert codec == "h264" and len(frames) == N
-    np.testing.assert_allclose(ts, np.arange(N) / fps * 1e9, atol=2e4)  # 90 kHz ticks
-    # the references cover every frame, each at its own timestamp, on both timelines
-    assert got.frames == list(range(N))
-    np.testing.assert_array_equal(got.refs, got.ts)
-    np.testing.assert_allclose(got.refs, ts, atol=1e3)
+    np.testing.assert_allclose(got.ts, np.arange(N) / fps * 1e9, atol=2e4)  # 90 kHz ticks
+    # one sample per frame, each at its own time on both timelines; a key frame first
+    assert got.frames == list(range(N)) and len(got.samples) == N
+    assert got.keys[0] is True
     np.testing.assert_allclose(got.times, np.arange(N) / fps, atol=1e-4)
     # the pixels are the source's, frame for frame (not a neighbour's)
     src = source_frames(source)
@@ -144,11 +157,57 @@ def test_h264_mp4_is_kept_as_is(tmp_path):
     assert playable_video(source, workdir=workdir) == source
     assert not workdir.exists()  # nothing re-encoded
     got = record(tmp_path, source, workdir=workdir)
-    assert got.blob == source.read_bytes()
-    assert got.media_type == "video/mp4"
+    # the source's own samples (re-framed to Annex B), decoding to the source's pixels
+    assert got.samples == [b for b, _, _ in h264_samples(source)]
     assert got.frames == list(range(N))
-    np.testing.assert_allclose(got.refs, np.arange(N) / FPS * 1e9, atol=1e3)
+    np.testing.assert_allclose(got.ts, np.arange(N) / FPS * 1e9, atol=1e3)
+    with av.open(str(source)) as c:
+        original = [f.to_ndarray(format="bgr24") for f in c.decode(video=0)]
+    frames, _, _ = decode(got.blob)
+    assert len(frames) == N
+    assert all(np.array_equal(a, b) for a, b in zip(frames, original, strict=True))
     assert not workdir.exists()
+
+
+def test_h264_with_b_frames_is_reencoded(tmp_path):
+    """rerun's video streams have no B-frames: such an H.264 MP4 is re-encoded."""
+    source = write_h264(tmp_path / "bframes.mp4", b_frames=2)
+    with av.open(str(source)) as c:
+        assert c.streams.video[0].codec_context.has_b_frames
+    out = playable_video(source, workdir=tmp_path / "work")
+    assert out == tmp_path / "work" / "bframes.h264.mp4"
+    with av.open(str(out)) as c:
+        assert not c.streams.video[0].codec_context.has_b_frames
+    got = record(tmp_path, source)
+    assert len(decode(got.blob)[0]) == N and got.frames == list(range(N))
+
+
+def test_samples_are_sent_a_block_at_a_time(tmp_path, inputs, monkeypatch):
+    """The video reaches the recording's sink in blocks of SAMPLES_PER_SEND frames while
+    the MP4 is read, never as one asset holding the whole file."""
+    monkeypatch.setattr(rv, "SAMPLES_PER_SEND", 6)
+    sent: list[tuple[str, int]] = []
+    n_read = 0
+
+    def counting(path):
+        nonlocal n_read
+        for item in h264_samples(path):
+            n_read += 1
+            yield item
+
+    class Rec:
+        def log(self, entity, archetype, static=False):
+            assert not isinstance(archetype, rr.AssetVideo)
+            sent.append((type(archetype).__name__, n_read))
+
+        def send_columns(self, entity, indexes, columns):
+            sent.append(("samples", n_read))  # how many frames were read when it was sent
+
+    monkeypatch.setattr(rv, "h264_samples", counting)
+    ts = log_video(Rec(), inputs["mp4v"])
+    assert len(ts) == N
+    assert sent[0] == ("VideoStream", 0)  # the codec, before any frame is read
+    assert [n for k, n in sent if k == "samples"] == [6, 12, 18, 20]
 
 
 def test_reencoded_copy_is_kept_in_workdir(tmp_path, inputs):
@@ -156,7 +215,7 @@ def test_reencoded_copy_is_kept_in_workdir(tmp_path, inputs):
     out = playable_video(inputs["mp4v"], workdir=workdir)
     assert out == workdir / "mp4v.h264.mp4" and out.is_file()
     assert [p.name for p in workdir.iterdir()] == ["mp4v.h264.mp4"]  # atomic: no temp left
-    frames, _, codec = decode(out.read_bytes())
+    frames, _, codec = decode(out.read_bytes(), fmt=None)
     assert codec == "h264" and len(frames) == N
 
 
@@ -164,7 +223,7 @@ def test_image_glob_is_reencoded_under_a_plain_name(tmp_path):
     write_images(tmp_path / "shots")
     out = playable_video(tmp_path / "shots" / "*.png", workdir=tmp_path / "work")
     assert out == tmp_path / "work" / "video.h264.mp4"
-    assert len(decode(out.read_bytes())[0]) == N
+    assert len(decode(out.read_bytes(), fmt=None)[0]) == N
 
 
 def test_odd_sized_images_are_padded_not_shifted(tmp_path):
@@ -180,7 +239,7 @@ def test_time_timeline_follows_the_given_frame_times(tmp_path, inputs):
     times = 0.5 + np.arange(N) * 0.04
     got = record(tmp_path, inputs["mjpeg"], frame_times=times)
     np.testing.assert_allclose(got.times, times, atol=1e-6)
-    np.testing.assert_allclose(got.refs, np.arange(N) / FPS * 1e9, atol=2e4)  # video's own
+    np.testing.assert_allclose(got.ts, np.arange(N) / FPS * 1e9, atol=2e4)  # video's own
     got = record(tmp_path, inputs["mjpeg"], frame_times=lambda f: 2.0 * f)
     np.testing.assert_allclose(got.times, 2.0 * np.arange(N), atol=1e-6)
     got = record(tmp_path, inputs["mjpeg"], frame_times=lambda f: None)
@@ -196,7 +255,7 @@ def test_missing_source_raises_and_unreadable_one_logs_no_video(tmp_path, caplog
     junk.write_bytes(b"not a video at all" * 10)
     with caplog.at_level(logging.WARNING, logger="vision_artic.recording.video"):
         got = record(tmp_path, junk)
-    assert got.ts is None and got.blob is None and got.refs == []
+    assert got.ts is None and got.blob is None and got.samples == []
     assert any("no video" in r.getMessage() for r in caplog.records)
 
 
@@ -245,16 +304,8 @@ def test_track_cli_records_an_image_folder_with_its_video(tmp_path):
     assert rc == 0
     summary = read_recording_summary(rrd)
     assert summary["video"] is True and summary["markers"] == [1]
-    reader = rr_chunk.RrdReader(rrd)
-    blob, refs = None, []
-    for chunk in reader.store(store=reader.recordings()[0]).stream().to_chunks():
-        rb = chunk.to_record_batch()
-        if rb.schema.metadata.get(b"rerun:entity_path") != b"/camera/image":
-            continue
-        if "AssetVideo:blob" in rb.schema.names:
-            blob = bytes(rb.column("AssetVideo:blob").to_pylist()[0][0])
-        if "VideoFrameReference:timestamp" in rb.schema.names:
-            refs += rb.column("frame").to_pylist()
+    got = stream_rows(rrd)
+    blob, refs = b"".join(got.samples), got.frames
     frames, _, codec = decode(blob)
     assert codec == "h264" and len(frames) == n and refs == list(range(n))
     err = np.abs(frames[3].astype(float) - cv2.imread(str(folder / "0003.png"))).mean()

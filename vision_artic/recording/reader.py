@@ -226,7 +226,8 @@ def read_recording_summary(path: str | os.PathLike) -> dict:
                 markers.add(marker)
             n_track_rows += rb.num_rows
     summary_text = max(summary_rows, key=lambda r: r[0])[1] if summary_rows else None
-    video = any("AssetVideo" in e["archetypes"] for e in entities.values())
+    video = any(a in e["archetypes"] for e in entities.values()
+                for a in ("AssetVideo", "VideoStream"))
     return {
         "path": str(path),
         "application_id": entry.application_id,

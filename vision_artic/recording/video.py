@@ -1,28 +1,27 @@
-"""The video of a recording: kept as is when rerun plays it, else re-encoded to H.264.
+"""The video of a recording: a stream of H.264 samples, re-encoded when the input is not.
 
-rerun 0.41 plays an ``rr.AssetVideo`` only in an MP4 container with H.264, AV1 or VP9
-inside. OpenCV's default ``mp4v`` (MPEG-4 Part 2), the MJPEG AVIs webcams write and
-folders of images hold no such video, so :func:`playable_video` re-encodes whatever
-OpenCV reads (through :func:`vision_artic.io.video.open_frames`, the tracker's own frame
-source) to H.264 with PyAV.
+rerun 0.41 plays an ``rr.VideoStream`` of H.264 samples (Annex B, no B-frames). An MP4
+holding such a video is streamed as it is (its samples rewritten from MP4's AVCC framing
+to Annex B, not re-encoded); OpenCV's default ``mp4v`` (MPEG-4 Part 2), the MJPEG AVIs
+webcams write, folders of images and H.264 with B-frames are first re-encoded by
+:func:`playable_video` to an H.264 MP4 on disk, from whatever OpenCV reads (through
+:func:`vision_artic.io.video.open_frames`, the tracker's own frame source), with PyAV.
 
 Times
 -----
 The re-encoded video gives frame ``i`` the time the tracker gives it, ``i / fps``
 seconds, with ``fps`` the video header's frame rate (30 for images,
 :data:`vision_artic.io.video.DEFAULT_IMAGE_FPS`), on a 90 kHz clock. :func:`log_video`
-puts frame ``i`` at sequence ``i`` of the ``frame`` timeline and at ``frame_times``
-(the tracks' times, when given) or the video's own timestamps on the ``time`` timeline,
-and points its ``VideoFrameReference`` at the video's timestamp of frame ``i``.
+puts the sample of frame ``i`` at sequence ``i`` of the ``frame`` timeline and at
+``frame_times`` (the tracks' times, when given) or the video's own timestamps on the
+``time`` timeline.
 
 Where the video lives
 ---------------------
-Embedded: the asset's bytes are inside the .rrd, original or re-encoded, so a recording
-is one self-contained file that can be moved, mailed or opened in a web viewer (an
-``AssetVideo`` holds its file's contents; rerun has no reference to a file beside the
-recording). The re-encoding keeps that small: a 30 s 1280x720 clip at 30 fps takes 2 to
-4 MB rendered, 10.7 MB (at the bit-rate cap) for real hand-held footage scaled to
-720p, 9 to 16 s to encode on this machine (``benchmarks/recording_video.py``).
+Embedded: the samples are inside the .rrd, so a recording is one self-contained file
+that can be moved, mailed or opened in a web viewer. They are sent to the recording's
+sink :data:`SAMPLES_PER_SEND` at a time while the MP4 is read, so memory does not grow
+with the video's length (an ``rr.AssetVideo`` would hold the whole file in memory).
 """
 
 from __future__ import annotations
@@ -53,13 +52,14 @@ log = logging.getLogger(__name__)
 
 #: Entity path of the video asset and its frame references (the pinhole's entity).
 VIDEO_ENTITY = schema.IMAGE
-#: Codecs (PyAV/FFmpeg names) rerun 0.41 decodes from an MP4 asset.
-PLAYABLE_CODECS = frozenset({"h264", "av1", "vp9"})
+#: Codecs (PyAV/FFmpeg names) streamed from an MP4 without re-encoding.
+PLAYABLE_CODECS = frozenset({"h264"})
 #: H.264 pixel formats every H.264 decoder (browsers' included) plays: 8-bit 4:2:0.
 PLAYABLE_H264_PIXEL_FORMATS = frozenset({"yuv420p", "yuvj420p"})
-#: File name endings of MP4 files (rerun's AssetVideo reads ``video/mp4`` only).
+#: File name endings of MP4 files streamed as they are.
 MP4_SUFFIXES = (".mp4", ".m4v")
-MEDIA_TYPE = "video/mp4"
+#: Video samples (one a frame) per ``send_columns`` to the recording: what is held at once.
+SAMPLES_PER_SEND = 30
 #: x264 constant rate factor of the re-encoding (0 lossless .. 51; 23 is x264's default,
 #: visually close to the source; each +6 roughly halves the size).
 CRF = 23
@@ -83,7 +83,7 @@ FrameTimes = np.ndarray | Callable[[np.ndarray], np.ndarray | None]
 
 def playable_video(source: str | os.PathLike, *, workdir: str | os.PathLike, crf: int = CRF
                    ) -> Path | None:
-    """A video file of ``source`` that rerun 0.41 plays: the original, or an H.264 copy.
+    """An H.264 MP4 of ``source`` that streams to rerun 0.41: the original, or a copy.
 
     Parameters
     ----------
@@ -99,8 +99,8 @@ def playable_video(source: str | os.PathLike, *, workdir: str | os.PathLike, crf
     Returns
     -------
     Path or None
-        ``source`` itself when it is an MP4 with H.264 (8-bit 4:2:0), AV1 or VP9 that
-        rerun reads with as many frames as OpenCV announces; else the re-encoded copy;
+        ``source`` itself when it is an MP4 of H.264 (8-bit 4:2:0, no B-frames) with as
+        many frames as OpenCV announces; else the re-encoded copy;
         None (with a warning) when OpenCV reads no frame of it.
 
     Raises
@@ -170,12 +170,12 @@ def encode_h264(source: str | os.PathLike, out_path: str | os.PathLike, *, crf: 
 def log_video(rec: rr.RecordingStream, source: str | os.PathLike, *,
               frame_times: FrameTimes | None = None,
               workdir: str | os.PathLike | None = None) -> np.ndarray | None:
-    """Log the video of ``source`` as a static asset plus one frame reference per frame.
+    """Log the video of ``source`` as an H.264 video stream, one sample per frame.
 
-    The asset (the original file when rerun plays it, else an H.264 re-encoding, see
-    :func:`playable_video`) goes to ``camera/image``, static; the frame references to the
+    The codec goes to ``camera/image``, static; the samples (of the original file when
+    it plays as it is, else of an H.264 re-encoding, see :func:`playable_video`) to the
     same entity, frame ``i`` at sequence ``i`` of the ``frame`` timeline and at its time
-    on the ``time`` timeline (duration, seconds).
+    on the ``time`` timeline (duration, seconds), :data:`SAMPLES_PER_SEND` at a time.
 
     Parameters
     ----------
@@ -189,7 +189,7 @@ def log_video(rec: rr.RecordingStream, source: str | os.PathLike, *,
         clock). None (or a function returning None): the video's own timestamps.
     workdir : str or path or None
         Where the re-encoded copy is kept; None: a temporary folder, removed afterwards
-        (the bytes are embedded in the recording either way).
+        (the samples are embedded in the recording either way).
 
     Returns
     -------
@@ -210,17 +210,57 @@ def log_video(rec: rr.RecordingStream, source: str | os.PathLike, *,
         path = playable_video(source, workdir=workdir)
         if path is None:
             return None
-        asset = rr.AssetVideo(path=path, media_type=MEDIA_TYPE)
-    ts = np.asarray(asset.read_frame_timestamps_nanos(), dtype=np.int64)
-    frames = np.arange(len(ts))
-    t = _times(frame_times, frames, source)
-    rec.log(VIDEO_ENTITY, asset, static=True)
-    rec.send_columns(VIDEO_ENTITY,
-                     indexes=[rr.TimeColumn(schema.FRAME_TIMELINE, sequence=frames),
-                              rr.TimeColumn(schema.TIME_TIMELINE,
-                                            duration=ts * 1e-9 if t is None else t)],
-                     columns=rr.VideoFrameReference.columns_nanos(ts))
-    return ts
+        return _log_samples(rec, path, frame_times, source)
+
+
+def h264_samples(path: str | os.PathLike) -> Iterator[tuple[bytes, int, bool]]:
+    """The frames of the H.264 MP4 ``path`` as rerun's video samples, in order, read lazily.
+
+    Yields
+    ------
+    (bytes, int, bool)
+        One frame's sample (Annex B: start codes, the parameter sets before each key
+        frame), its presentation time (nanoseconds) and whether it is a key frame.
+    """
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        bsf = av.bitstream.BitStreamFilterContext("h264_mp4toannexb", stream)
+        tb = stream.time_base
+        packets = (p for p in container.demux(stream) if p.size)
+        for packet in itertools.chain(packets, [None]):
+            for out in bsf.filter(packet):
+                yield bytes(out), round(float(out.pts * tb) * 1e9), bool(out.is_keyframe)
+
+
+def _log_samples(rec: rr.RecordingStream, path: Path, frame_times: FrameTimes | None,
+                 source: object) -> np.ndarray | None:
+    """Stream the samples of the H.264 MP4 ``path`` into ``rec``; their timestamps (ns)."""
+    if frame_times is not None and not callable(frame_times):
+        with av.open(str(path)) as container:
+            n_header = container.streams.video[0].frames
+        if n_header:  # fail before anything is sent when the MP4 says how many
+            _times(frame_times, np.arange(n_header), source)
+    rec.log(VIDEO_ENTITY, rr.VideoStream(codec=rr.VideoCodec.H264), static=True)
+    stamps: list[np.ndarray] = []
+    n = 0
+    for block in _batched(h264_samples(path), SAMPLES_PER_SEND):
+        samples, ts, keys = zip(*block, strict=True)
+        ts = np.asarray(ts, dtype=np.int64)
+        frames = np.arange(n, n + len(block))
+        t = _times(frame_times, frames, source, partial=True)
+        rec.send_columns(VIDEO_ENTITY,
+                         indexes=[rr.TimeColumn(schema.FRAME_TIMELINE, sequence=frames),
+                                  rr.TimeColumn(schema.TIME_TIMELINE,
+                                                duration=ts * 1e-9 if t is None else t)],
+                         columns=rr.VideoStream.columns(sample=list(samples),
+                                                        is_keyframe=list(keys)))
+        stamps.append(ts)
+        n += len(block)
+    if n == 0:
+        log.warning("%s: no video sample in %s; the recording holds no video", source, path)
+        return None
+    _times(frame_times, np.arange(n), source)  # the whole length, once known
+    return np.concatenate(stamps)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -235,32 +275,29 @@ def _check_source(source: str | os.PathLike) -> Path:
 
 
 def _plays_as_is(path: Path) -> bool:
-    """Whether rerun plays the file ``path`` as it is, frame for frame as OpenCV reads it."""
+    """Whether ``path`` streams to rerun as it is: an MP4 of 8-bit 4:2:0 H.264 without
+    B-frames holding as many frames as OpenCV reads."""
     if not (path.is_file() and path.suffix.lower() in MP4_SUFFIXES):
         return False
     try:
         with av.open(str(path)) as container:
             if not container.streams.video:
                 return False
-            ctx = container.streams.video[0].codec_context
-            codec, pix_fmt = ctx.name, ctx.pix_fmt
+            stream = container.streams.video[0]
+            ctx = stream.codec_context
+            codec, pix_fmt, b_frames, n_mp4 = (ctx.name, ctx.pix_fmt, ctx.has_b_frames,
+                                               stream.frames)
     except av.FFmpegError:
         return False
-    if codec not in PLAYABLE_CODECS or (codec == "h264"
-                                        and pix_fmt not in PLAYABLE_H264_PIXEL_FORMATS):
-        log.info("%s: %s (%s) is not played by rerun; re-encoding to H.264", path, codec,
-                 pix_fmt)
-        return False
-    try:
-        n_rerun = len(rr.AssetVideo(path=path, media_type=MEDIA_TYPE)
-                      .read_frame_timestamps_nanos())
-    except (RuntimeError, ValueError) as exc:  # rerun's error for what it cannot parse
-        log.info("%s: rerun cannot read it (%s); re-encoding to H.264", path, exc)
+    if codec not in PLAYABLE_CODECS or pix_fmt not in PLAYABLE_H264_PIXEL_FORMATS \
+            or b_frames:
+        log.info("%s: %s (%s%s) is not streamed as it is; re-encoding to H.264", path, codec,
+                 pix_fmt, ", B-frames" if b_frames else "")
         return False
     n_opencv = len(open_frames(path))
-    if n_rerun != n_opencv:
-        log.warning("%s: rerun sees %d frames, OpenCV %d; re-encoding to H.264 so that the "
-                    "video's frames match the tracks'", path, n_rerun, n_opencv)
+    if n_mp4 != n_opencv:
+        log.warning("%s: the MP4 holds %d frames, OpenCV reads %d; re-encoding to H.264 so "
+                    "that the video's frames match the tracks'", path, n_mp4, n_opencv)
         return False
     return True
 
@@ -298,9 +335,26 @@ def _frames_until_error(frames: Iterable[tuple[int, float, np.ndarray]]
         log.warning("%s; the recording's video keeps the frames before", exc)
 
 
-def _times(frame_times: FrameTimes | None, frames: np.ndarray, source: object
-           ) -> np.ndarray | None:
-    t = frame_times(frames) if callable(frame_times) else frame_times
+def _batched(items: Iterable, n: int) -> Iterator[tuple]:
+    """Tuples of ``n`` consecutive items (the last one shorter); itertools.batched of 3.12."""
+    it = iter(items)
+    while block := tuple(itertools.islice(it, n)):
+        yield block
+
+
+def _times(frame_times: FrameTimes | None, frames: np.ndarray, source: object, *,
+           partial: bool = False) -> np.ndarray | None:
+    """Seconds of ``frames`` from ``frame_times`` (None: the video's own); an array must
+    hold one time per frame of the video (with ``partial``: at least up to ``frames``)."""
+    if callable(frame_times):
+        t = frame_times(frames)
+    elif frame_times is not None and partial:
+        t = np.asarray(frame_times)[frames] if len(frame_times) >= frames[-1] + 1 else None
+        if t is None:
+            raise VisionArticError(f"{source}: frame_times holds {len(frame_times)} times "
+                                   f"for a video of more than {frames[-1]} frames")
+    else:
+        t = frame_times
     if t is None:
         return None
     t = np.asarray(t, dtype=np.float64)
@@ -310,4 +364,4 @@ def _times(frame_times: FrameTimes | None, frames: np.ndarray, source: object
     return t
 
 
-__all__ = ["encode_h264", "log_video", "playable_video"]
+__all__ = ["encode_h264", "h264_samples", "log_video", "playable_video"]

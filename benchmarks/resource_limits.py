@@ -33,6 +33,8 @@ from vision_artic.io.tracks import MAX_TRACKS_ROWS
 
 W, H, FPS = 1920, 1080, 30.0
 DICT = "DICT_4X4_50"
+#: Bits per second of the synthetic H.264 videos: a camera's 1080p at 30 fps.
+H264_BIT_RATE = 12_000_000
 #: The code before the recording streamed its video (one AssetVideo of the whole file).
 BASELINE_REF = "5db4073"
 
@@ -60,7 +62,8 @@ def synthetic_frames(n_frames: int):
 
 
 def synthetic_video(path: Path, n_frames: int, codec: str = "h264") -> None:
-    """:func:`synthetic_frames` as an MP4: H.264 without B-frames (PyAV, CRF 23) or mp4v."""
+    """:func:`synthetic_frames` as an MP4: H.264 without B-frames at :data:`H264_BIT_RATE`
+    (PyAV), or OpenCV's mp4v."""
     if codec == "mp4v":
         writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), FPS, (W, H))
         for img in synthetic_frames(n_frames):
@@ -70,7 +73,8 @@ def synthetic_video(path: Path, n_frames: int, codec: str = "h264") -> None:
     with av.open(str(path), "w", format="mp4") as c:
         s = c.add_stream("libx264", rate=int(FPS))
         s.width, s.height, s.pix_fmt = W, H, "yuv420p"
-        s.options = {"crf": "23", "preset": "veryfast", "bf": "0"}
+        s.bit_rate = H264_BIT_RATE
+        s.options = {"preset": "veryfast", "bf": "0"}
         for img in synthetic_frames(n_frames):
             c.mux(s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")))
         c.mux(s.encode())
@@ -135,7 +139,7 @@ def video_rows(tmp: Path, lengths: list[int], codec: str, base: Path | None) -> 
 def main() -> None:
     p = parser(__doc__.splitlines()[0])
     p.add_argument("--lengths", default=None,
-                   help="video lengths in frames, comma-separated (default 600,3600,9000; "
+                   help="video lengths in frames, comma-separated (default 300,1800,7200; "
                         "--fast 150,600,1800)")
     p.add_argument("--codec", choices=("h264", "mp4v"), default="h264",
                    help="codec of the synthetic videos (default h264, no B-frames)")
@@ -146,7 +150,7 @@ def main() -> None:
                    help="skip the tracks-file rows")
     args = p.parse_args()
     lengths = ([int(v) for v in args.lengths.split(",")] if args.lengths
-               else [150, 600, 1800] if args.fast else [600, 3600, 9000])
+               else [150, 600, 1800] if args.fast else [300, 1800, 7200])
     counts = [100_000, 1_000_000] if args.fast else [500_000, MAX_TRACKS_ROWS, 10_000_000]
     base = None if args.baseline == "none" else export_tree(args.baseline)
     with tempfile.TemporaryDirectory(prefix="resource_limits_") as tmp:

@@ -203,11 +203,16 @@ def test_samples_are_sent_a_block_at_a_time(tmp_path, inputs, monkeypatch):
         def send_columns(self, entity, indexes, columns):
             sent.append(("samples", n_read))  # how many frames were read when it was sent
 
+        def flush(self):
+            sent.append(("flush", n_read))
+
     monkeypatch.setattr(rv, "h264_samples", counting)
     ts = log_video(Rec(), inputs["mp4v"])
     assert len(ts) == N
     assert sent[0] == ("VideoStream", 0)  # the codec, before any frame is read
     assert [n for k, n in sent if k == "samples"] == [6, 12, 18, 20]
+    # and waits for each block to reach the file before reading on
+    assert [k for k, _ in sent[1:]] == ["samples", "flush"] * 4
 
 
 def test_reencoded_copy_is_kept_in_workdir(tmp_path, inputs):
@@ -310,3 +315,58 @@ def test_track_cli_records_an_image_folder_with_its_video(tmp_path):
     assert codec == "h264" and len(frames) == n and refs == list(range(n))
     err = np.abs(frames[3].astype(float) - cv2.imread(str(folder / "0003.png"))).mean()
     assert err < 3.0
+
+
+def test_long_recordings_are_sent_in_blocks_with_the_same_rows(tmp_path, monkeypatch):
+    """Marker and part poses, trails and detections go out ROWS_PER_SEND rows at a time
+    (what is built in memory at once), and the recording holds the same rows as in one
+    send per entity."""
+    from test_recording import (
+        INTRINSICS,
+        N_FRAMES,
+        Rec,
+        make_model,
+        make_tracks,
+        make_video,
+    )
+
+    import vision_artic.recording.tracks as rtracks
+    from vision_artic.recording.stream import PacedRecordingStream
+    from vision_artic.recording.writer import write_process_recording
+
+    sends: list[str] = []
+    send = PacedRecordingStream.send_columns
+
+    def counted(self, entity, *args, **kwargs):
+        sends.append(entity)
+        send(self, entity, *args, **kwargs)
+
+    monkeypatch.setattr(PacedRecordingStream, "send_columns", counted)
+
+    video = tmp_path / "video.mp4"
+    make_video(video)
+    tracks, model = make_tracks(), make_model()
+
+    def content(rows_per_send: int) -> tuple[dict, dict]:
+        monkeypatch.setattr(rtracks, "ROWS_PER_SEND", rows_per_send)
+        sends.clear()
+        path = tmp_path / f"rec_{rows_per_send}.rrd"
+        write_process_recording(path, video, INTRINSICS, tracks, model,
+                                groups=[[1, 2], [3], [5], [7]], recording_id="r")
+        rec = Rec(path)
+        out = {}
+        for ent, batches in rec.batches.items():
+            if ent == "/__properties":  # the recording's start time
+                continue
+            for name in {n for b in batches for n in b.schema.names}:
+                if name not in ("frame", "time", "rerun.controls.RowId"):
+                    frames, values = rec.rows(ent, name)
+                    out[ent, name] = sorted(zip(frames, map(repr, values), strict=True))
+        return out, {e: sends.count(e) for e in ("camera/markers/1", "camera/trails/markers/1",
+                                                 "camera/parts/p0", "camera/image/detections")}
+
+    whole, n_whole = content(10_000)
+    blocks, n_blocks = content(7)
+    assert blocks == whole
+    assert set(n_whole.values()) == {1}
+    assert set(n_blocks.values()) == {-(-N_FRAMES // 7)}  # 40 frames, each seen

@@ -13,8 +13,8 @@ Entity paths
 ------------
 ===================================  =================================================
 ``camera``                           ViewCoordinates RDF (static; only with a camera)
-``camera/image``                     Pinhole (static), AssetVideo (static) and one
-                                     VideoFrameReference per video frame
+``camera/image``                     Pinhole (static), VideoStream: its codec (static)
+                                     and one H.264 sample per video frame
 ``camera/image/detections``          LineStrips2D: each detected marker's quad, labelled
                                      with its id (and name), coloured by its part (every
                                      frame, empty when nothing was seen)
@@ -60,7 +60,7 @@ FRAME_TIMELINE = "frame"
 TIME_TIMELINE = "time"
 
 CAMERA = "camera"
-#: Pinhole, video asset and frame references.
+#: Pinhole and the video stream.
 IMAGE = "camera/image"
 DETECTIONS = "camera/image/detections"
 DETECTION_CORNERS = "camera/image/detections/corners"

@@ -2,7 +2,9 @@
 
 Everything is logged through an explicit ``rr.RecordingStream`` (never rerun's global
 one), mostly with ``send_columns``, on the timelines of
-:mod:`vision_artic.recording.schema`.
+:mod:`vision_artic.recording.schema`. The stream waits after each ``send_columns`` until
+its data is in the file: rerun's file sink queues without bound, so a producer faster than
+the writer would hold the recording in memory.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -19,12 +22,23 @@ from vision_artic.recording.blueprint import blueprint
 from vision_artic.recording.schema import APP_ID, FRAME_TIMELINE, TIME_TIMELINE
 
 
+class PacedRecordingStream(rr.RecordingStream):
+    """An ``rr.RecordingStream`` whose ``send_columns`` returns once the data it sent has
+    reached the sink (the file): memory holds one send at a time, not the recording."""
+
+    def send_columns(self, *args: Any, **kwargs: Any) -> None:
+        """``rr.RecordingStream.send_columns``, then a blocking flush."""
+        super().send_columns(*args, **kwargs)
+        self.flush()
+
+
 @contextlib.contextmanager
 def open_recording(path: str | os.PathLike, *, recording_id: str | None = None,
                    has_camera: bool = True, has_model: bool = True,
                    scene_points: np.ndarray | None = None, cost_timeline: bool = True
                    ) -> Iterator[rr.RecordingStream]:
-    """A recording stream saving to ``path`` atomically, blueprint included.
+    """A recording stream saving to ``path`` atomically, blueprint included (a
+    :class:`PacedRecordingStream`).
 
     Data goes to a temporary file beside ``path`` which replaces ``path`` only once the
     stream was flushed and closed without an exception. ``scene_points`` ((n, 3), camera
@@ -32,7 +46,7 @@ def open_recording(path: str | os.PathLike, *, recording_id: str | None = None,
     ``cost_timeline``: the blueprint plots the candidates' costs over time.
     """
     with atomic_path(path, suffix=".rrd") as tmp:
-        rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
+        rec = PacedRecordingStream(APP_ID, recording_id=recording_id)
         rec.set_log_time_enabled(False)
         rec.set_log_tick_enabled(False)
         rec.save(tmp, default_blueprint=blueprint(has_camera=has_camera, has_model=has_model,

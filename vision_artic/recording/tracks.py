@@ -27,6 +27,13 @@ from vision_artic.recording.style import (
 
 #: Number of past frames a trail shows.
 TRAIL_FRAMES = 60
+#: Rows per ``send_columns``: what is built in memory at once for a long video.
+ROWS_PER_SEND = 4096
+
+
+def _row_blocks(n: int) -> list[slice]:
+    """Consecutive slices of ``range(n)`` of at most :data:`ROWS_PER_SEND` rows."""
+    return [slice(a, min(a + ROWS_PER_SEND, n)) for a in range(0, n, ROWS_PER_SEND)]
 
 
 def log_camera(rec: rr.RecordingStream, intrinsics: CameraIntrinsics) -> None:
@@ -52,12 +59,6 @@ def marker_group_index(markers: list[int], groups: list[list[int]] | None) -> di
             out[m] = nxt
             nxt += 1
     return out
-
-
-def _trails(frames: np.ndarray, positions: np.ndarray, window: int) -> list[np.ndarray]:
-    """For each observation, the positions of the previous ``window`` frames (inclusive)."""
-    starts = np.searchsorted(frames, frames - window + 1, side="left")
-    return [positions[s:i + 1] for i, s in enumerate(starts)]
 
 
 def _tracks_info(tracks: Tracks) -> rr.DynamicArchetype:
@@ -86,46 +87,56 @@ def log_tracks(rec: rr.RecordingStream, tracks: Tracks, *, groups: list[list[int
     colour = marker_group_index(tracks.markers, groups)
     rec.log(schema.MARKERS, _tracks_info(tracks), static=True)
     for m in tracks.markers:
-        t = tracks.of_marker(m)
-        k = len(t)
-        idx = clock.indexes(t.frame)
-        exact: dict[str, Any] = {"time": t.time, "tx": t.position[:, 0],
-                                 "ty": t.position[:, 1], "tz": t.position[:, 2]}
-        if not t.position_only:
-            for i, name in enumerate(QUAT_COLUMNS):
-                exact[name] = t.quat_xyzw[:, i]
-        for name, v in t.extra.items():
-            exact[name] = np.asarray(v, dtype=np.float64)
-        cols = [*rr.DynamicArchetype.columns(schema.POSE_ARCHETYPE, components=exact)]
-        if t.position_only:
-            cols += [*rr.Transform3D.columns(translation=t.position)]
-        else:
-            cols += [*rr.Transform3D.columns(translation=t.position, quaternion=t.quat_xyzw)]
-        cols += [*rr.TransformAxes3D.columns(axis_length=np.full(k, MARKER_AXIS_M))]
-        cols += [*rr.Points3D.columns(positions=np.zeros((k, 3)),
-                                      colors=np.tile(color_of(colour[m]), (k, 1)),
-                                      labels=[marker_label(m, tracks.names)] * k,
-                                      radii=np.full(k, -3.0))]
+        t_all = tracks.of_marker(m)
         path = schema.marker_path(m)
-        rec.send_columns(path, indexes=idx, columns=cols)
-        clear_in_gaps(rec, path, t.frame, clock, n_frames)
-        send_trail(rec, schema.marker_trail_path(m), t.frame, t.position,
+        for rows in _row_blocks(len(t_all)):
+            _send_marker(rec, path, t_all.select(rows), clock, colour[m], tracks.names)
+        clear_in_gaps(rec, path, t_all.frame, clock, n_frames)
+        send_trail(rec, schema.marker_trail_path(m), t_all.frame, t_all.position,
                    color_of(colour[m], 160), clock, n_frames, radius=-1.0)
     _log_detections(rec, tracks, colour, clock, n_frames)
+
+
+def _send_marker(rec: rr.RecordingStream, path: str, t: Tracks, clock: Clock, colour: int,
+                 names: dict[int, str] | None) -> None:
+    """The exact and drawable poses of the rows ``t`` of one marker."""
+    m = int(t.marker[0])
+    k = len(t)
+    idx = clock.indexes(t.frame)
+    exact: dict[str, Any] = {"time": t.time, "tx": t.position[:, 0],
+                             "ty": t.position[:, 1], "tz": t.position[:, 2]}
+    if not t.position_only:
+        for i, name in enumerate(QUAT_COLUMNS):
+            exact[name] = t.quat_xyzw[:, i]
+    for name, v in t.extra.items():
+        exact[name] = np.asarray(v, dtype=np.float64)
+    cols = [*rr.DynamicArchetype.columns(schema.POSE_ARCHETYPE, components=exact)]
+    if t.position_only:
+        cols += [*rr.Transform3D.columns(translation=t.position)]
+    else:
+        cols += [*rr.Transform3D.columns(translation=t.position, quaternion=t.quat_xyzw)]
+    cols += [*rr.TransformAxes3D.columns(axis_length=np.full(k, MARKER_AXIS_M))]
+    cols += [*rr.Points3D.columns(positions=np.zeros((k, 3)),
+                                  colors=np.tile(color_of(colour), (k, 1)),
+                                  labels=[marker_label(m, names)] * k,
+                                  radii=np.full(k, -3.0))]
+    rec.send_columns(path, indexes=idx, columns=cols)
 
 
 def send_trail(rec: rr.RecordingStream, path: str, frames: np.ndarray, positions: np.ndarray,
                rgba: list[int], clock: Clock, n_frames: int, radius: float) -> None:
     """At each of ``frames``, the line through the last :data:`TRAIL_FRAMES` of
     ``positions`` ((k, 3), metres); cleared in the gaps."""
-    strips = _trails(frames, positions, TRAIL_FRAMES)
-    k = len(strips)
-    if k == 0:
+    if len(frames) == 0:
         return
-    rec.send_columns(path, indexes=clock.indexes(frames),
-                     columns=rr.LineStrips3D.columns(strips=strips,
-                                                     colors=np.tile(rgba, (k, 1)),
-                                                     radii=np.full(k, radius)))
+    starts = np.searchsorted(frames, frames - TRAIL_FRAMES + 1, side="left")
+    for rows in _row_blocks(len(frames)):
+        strips = [positions[s:i + 1] for i, s in enumerate(starts[rows], start=rows.start)]
+        k = len(strips)
+        rec.send_columns(path, indexes=clock.indexes(frames[rows]),
+                         columns=rr.LineStrips3D.columns(strips=strips,
+                                                         colors=np.tile(rgba, (k, 1)),
+                                                         radii=np.full(k, radius)))
     clear_in_gaps(rec, path, frames, clock, n_frames)
 
 
@@ -137,22 +148,27 @@ def _log_detections(rec: rr.RecordingStream, tracks: Tracks, colour: dict[int, i
     t = tracks.sorted()
     ok = np.all(np.isfinite(np.stack([t.extra[c] for c in CORNER_COLUMNS], 1)), axis=1)
     t = t.select(ok)
-    corners = np.stack([t.extra[c] for c in CORNER_COLUMNS], 1).reshape(-1, 4, 2)
-    frames = np.arange(n_frames)
-    lengths = np.bincount(t.frame, minlength=n_frames)[:n_frames]
-    quads = [np.vstack([c, c[:1]]) for c in corners]
-    rgba = np.array([color_of(colour[int(m)]) for m in t.marker], dtype=np.uint8).reshape(-1, 4)
-    labels = [marker_label(m, tracks.names) for m in t.marker]
-    idx = clock.indexes(frames)
-    rec.send_columns(schema.DETECTIONS, indexes=idx,
-                     columns=rr.LineStrips2D.columns(strips=quads, colors=rgba, labels=labels,
-                                                     radii=np.full(len(quads), -2.5)
-                                                     ).partition(lengths))
-    radii = np.tile([-5.0, -2.5, -2.5, -2.5], len(t))
-    rec.send_columns(schema.DETECTION_CORNERS, indexes=idx,
-                     columns=rr.Points2D.columns(positions=corners.reshape(-1, 2),
-                                                 colors=np.repeat(rgba, 4, axis=0),
-                                                 radii=radii).partition(lengths * 4))
+    all_corners = np.stack([t.extra[c] for c in CORNER_COLUMNS], 1).reshape(-1, 4, 2)
+    all_lengths = np.bincount(t.frame, minlength=n_frames)[:n_frames]
+    bounds = np.searchsorted(t.frame, np.arange(0, n_frames + ROWS_PER_SEND, ROWS_PER_SEND))
+    for b, rows in enumerate(_row_blocks(n_frames)):  # frames: one row each
+        obs = slice(bounds[b], bounds[b + 1])
+        corners, lengths = all_corners[obs], all_lengths[rows]
+        quads = [np.vstack([c, c[:1]]) for c in corners]
+        rgba = np.array([color_of(colour[int(m)]) for m in t.marker[obs]],
+                        dtype=np.uint8).reshape(-1, 4)
+        labels = [marker_label(m, tracks.names) for m in t.marker[obs]]
+        idx = clock.indexes(np.arange(rows.start, rows.stop))
+        rec.send_columns(schema.DETECTIONS, indexes=idx,
+                         columns=rr.LineStrips2D.columns(strips=quads, colors=rgba,
+                                                         labels=labels,
+                                                         radii=np.full(len(quads), -2.5)
+                                                         ).partition(lengths))
+        radii = np.tile([-5.0, -2.5, -2.5, -2.5], len(corners))
+        rec.send_columns(schema.DETECTION_CORNERS, indexes=idx,
+                         columns=rr.Points2D.columns(positions=corners.reshape(-1, 2),
+                                                     colors=np.repeat(rgba, 4, axis=0),
+                                                     radii=radii).partition(lengths * 4))
 
 
 def parts_from_model(tracks: Tracks, model: KinematicModel | None) -> PartTracks:
@@ -186,14 +202,17 @@ def log_parts(rec: rr.RecordingStream, parts: PartTracks, clock: Clock, n_frames
         if k == 0:
             continue
         markers = parts.markers.get(pid, [])
-        cols = [*rr.Transform3D.columns(translation=T[:, :3, 3], mat3x3=T[:, :3, :3])]
-        cols += [*rr.TransformAxes3D.columns(axis_length=np.full(k, PART_AXIS_M))]
-        cols += [*rr.Points3D.columns(positions=np.zeros((k, 3)),
-                                      colors=np.tile(colours[pid], (k, 1)),
-                                      labels=[part_label(pid, markers, parts.names)] * k,
-                                      radii=np.full(k, -5.0))]
         path = schema.part_path(pid)
-        rec.send_columns(path, indexes=clock.indexes(f), columns=cols)
+        for rows in _row_blocks(k):
+            n = rows.stop - rows.start
+            cols = [*rr.Transform3D.columns(translation=T[rows, :3, 3],
+                                            mat3x3=T[rows, :3, :3])]
+            cols += [*rr.TransformAxes3D.columns(axis_length=np.full(n, PART_AXIS_M))]
+            cols += [*rr.Points3D.columns(positions=np.zeros((n, 3)),
+                                          colors=np.tile(colours[pid], (n, 1)),
+                                          labels=[part_label(pid, markers, parts.names)] * n,
+                                          radii=np.full(n, -5.0))]
+            rec.send_columns(path, indexes=clock.indexes(f[rows]), columns=cols)
         clear_in_gaps(rec, path, f, clock, n_frames)
         if len(markers):
             send_trail(rec, schema.part_trail_path(pid), f, T[:, :3, 3], colours[pid], clock,

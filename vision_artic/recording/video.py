@@ -254,6 +254,7 @@ def _log_samples(rec: rr.RecordingStream, path: Path, frame_times: FrameTimes | 
                                                 duration=ts * 1e-9 if t is None else t)],
                          columns=rr.VideoStream.columns(sample=list(samples),
                                                         is_keyframe=list(keys)))
+        rec.flush()  # wait until the block is in the file: its sink's queue has no bound
         stamps.append(ts)
         n += len(block)
     if n == 0:

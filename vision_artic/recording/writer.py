@@ -42,8 +42,8 @@ def write_track_recording(path: str | os.PathLike, video_path: str | os.PathLike
     path : path-like
         The .rrd to write (atomically).
     video_path : path-like or None
-        The tracked video file, image folder or image glob; embedded as a video asset,
-        re-encoded to H.264 when rerun cannot play it (:mod:`vision_artic.recording.video`).
+        The tracked video file, image folder or image glob; embedded as a stream of H.264
+        samples, re-encoded when it is not H.264 (:mod:`vision_artic.recording.video`).
         When OpenCV reads no frame of it, the rest is written (with a warning).
     intrinsics : CameraIntrinsics or None
         The camera (pinhole at ``camera/image``).

@@ -19,6 +19,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -80,11 +81,15 @@ def synthetic_video(path: Path, n_frames: int, codec: str = "h264") -> None:
         c.mux(s.encode())
 
 
-def peak_rss(argv: list[str]) -> tuple[int, float, float, str]:
-    """(exit status, peak RSS in MB, wall seconds, last stderr line) of a child."""
+def peak_rss(argv: list[str], timeout_s: float = 3600.0) -> tuple[int, float, float, str]:
+    """(exit status, peak RSS in MB, wall seconds, last stderr line) of a child, killed
+    after ``timeout_s`` seconds."""
     t0 = time.perf_counter()
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    timer = threading.Timer(timeout_s, proc.kill)
+    timer.start()
     err = proc.stderr.read().decode(errors="replace")
+    timer.cancel()
     _, status, usage = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)
     last = err.strip().splitlines()[-1] if err.strip() else ""

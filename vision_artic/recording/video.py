@@ -220,16 +220,21 @@ def h264_samples(path: str | os.PathLike) -> Iterator[tuple[bytes, int, bool]]:
     ------
     (bytes, int, bool)
         One frame's sample (Annex B: start codes, the parameter sets before each key
-        frame), its presentation time (nanoseconds) and whether it is a key frame.
+        frame), its presentation time (nanoseconds) and whether it is a key frame. A
+        file that cannot be read on ends them, with a warning.
     """
     with av.open(str(path)) as container:
         stream = container.streams.video[0]
         bsf = av.bitstream.BitStreamFilterContext("h264_mp4toannexb", stream)
         tb = stream.time_base
         packets = (p for p in container.demux(stream) if p.size)
-        for packet in itertools.chain(packets, [None]):
-            for out in bsf.filter(packet):
-                yield bytes(out), round(float(out.pts * tb) * 1e9), bool(out.is_keyframe)
+        try:
+            for packet in itertools.chain(packets, [None]):
+                for out in bsf.filter(packet):
+                    yield bytes(out), round(float(out.pts * tb) * 1e9), bool(out.is_keyframe)
+        except av.FFmpegError:
+            log.warning("%s: cannot be read on; the recording's video keeps the frames "
+                        "before", path)
 
 
 def _log_samples(rec: rr.RecordingStream, path: Path, frame_times: FrameTimes | None,

@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from measurements import Section  # noqa: E402
 
 from benchmarks.common import parser, quiet, table  # noqa: E402
+from vision_artic.io import h264  # noqa: E402
 from vision_artic.io.video import open_frames  # noqa: E402
 from vision_artic.recording import video as rv  # noqa: E402
 
@@ -91,7 +92,7 @@ def mean_abs_diff(video: Path, source: Path, every: int = 30) -> float:
 def main() -> int:
     ap = parser(__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=30.0, help="clip length (30)")
-    ap.add_argument("--crf", type=int, default=rv.CRF, help=f"x264 CRF ({rv.CRF})")
+    ap.add_argument("--crf", type=int, default=h264.CRF, help=f"x264 CRF ({h264.CRF})")
     args = ap.parse_args()
     page = Section("recording_video", args)
     quiet()
@@ -134,8 +135,8 @@ def main() -> int:
                          f"{out.stat().st_size / 1e6 * 30 / duration:.2f}",
                          "0" if kept else f"{mean_abs_diff(out, source):.2f}"])
             print(f"  done: {kind}, {content}", file=sys.stderr, flush=True)
-    print(f"\nRecording video, x264 CRF {args.crf}, preset {rv.PRESET}, "
-          f"key frame every {rv.KEYFRAME_INTERVAL_S:g} s\n")
+    print(f"\nRecording video, x264 CRF {args.crf}, preset {h264.PRESET}, "
+          f"key frame every {h264.KEYFRAME_INTERVAL_S:g} s\n")
     print(table(rows, ["input kind", "content", "frames", "video", "seconds", "MB",
                        "MB per 30 s", "mean abs diff"]))
     page.write()

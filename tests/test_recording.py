@@ -235,7 +235,7 @@ def test_timelines_frame_and_video_time(scene):
 
 
 def test_video_is_a_stream_of_the_files_own_samples(scene):
-    from vision_artic.recording.video import h264_samples
+    from vision_artic.io.h264 import h264_samples
 
     frames, samples = scene.rec.rows("/camera/image", "VideoStream:sample")
     assert frames == list(range(10))

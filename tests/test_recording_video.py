@@ -16,9 +16,10 @@ import rerun as rr
 import rerun.chunk as rr_chunk
 
 from vision_artic.errors import VisionArticError
+from vision_artic.io.h264 import h264_samples
 from vision_artic.io.video import DEFAULT_IMAGE_FPS, open_frames
 from vision_artic.recording import video as rv
-from vision_artic.recording.video import h264_samples, log_video, playable_video
+from vision_artic.recording.video import log_video, playable_video
 
 W, H = 320, 240
 FPS = 10.0

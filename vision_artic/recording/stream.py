@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from vision_artic.io.atomic import atomic_path
+from vision_artic.io.rrd_file import rrd_file_stream
 from vision_artic.recording.blueprint import blueprint
 from vision_artic.recording.schema import APP_ID, FRAME_TIMELINE, TIME_TIMELINE
 
@@ -45,18 +45,16 @@ def open_recording(path: str | os.PathLike, *, recording_id: str | None = None,
     frame, metres) aim the 3D view's eye (see :func:`vision_artic.recording.blueprint.scene_eye`);
     ``cost_timeline``: the blueprint plots the candidates' costs over time.
     """
-    with atomic_path(path, suffix=".rrd") as tmp:
+    def make() -> rr.RecordingStream:
         rec = PacedRecordingStream(APP_ID, recording_id=recording_id)
         rec.set_log_time_enabled(False)
         rec.set_log_tick_enabled(False)
-        rec.save(tmp, default_blueprint=blueprint(has_camera=has_camera, has_model=has_model,
-                                                  scene_points=scene_points,
-                                                  cost_timeline=cost_timeline))
-        try:
-            yield rec
-        finally:
-            rec.flush()
-            rec.disconnect()
+        return rec
+
+    view = blueprint(has_camera=has_camera, has_model=has_model, scene_points=scene_points,
+                     cost_timeline=cost_timeline)
+    with rrd_file_stream(path, make, view) as rec:
+        yield rec
 
 
 class Clock:

@@ -320,6 +320,7 @@ def _sheet_spread(tracks) -> tuple[float, float]:
             float(np.degrees(np.median(np.concatenate(dr)))))
 
 
+@pytest.mark.real
 def test_real_sheet_video_relative_poses_steadier(data_dir):
     """The real hand-held sheet of six markers (tests/data/aruco_video; the paper bends
     a little): with the pattern, the markers' relative poses spread less than with the

@@ -38,13 +38,11 @@ CODE = str(Path(vision_artic.__file__).resolve().parents[1])
 
 
 @pytest.fixture(scope="module")
-def videos(tmp_path_factory) -> dict[str, Path]:
-    """Two 2-second 480x270 renders, in folders of their scene's name."""
-    root = tmp_path_factory.mktemp("videos")
-    for scene in SCENES:
-        assert main(["render", scene, "-o", str(root / scene), "--seconds", "2",
-                     "--width", "480", "--height", "270"]) == 0
-    return {s: root / s for s in SCENES}
+def videos(batch_videos) -> dict[str, Path]:
+    """Two 2-second 480x270 renders (one rotational link each), in folders of their
+    scene's name, all files named video.mp4 (conftest.py's batch_videos, shared)."""
+    assert tuple(batch_videos) == SCENES
+    return batch_videos
 
 
 def _list_file(paths: list[Path], listing: Path) -> Path:

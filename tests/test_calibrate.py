@@ -18,6 +18,7 @@ from vision_artic.tracking.config import CalibrationConfig
 REF = {"fx": 452.51, "fy": 456.77, "cx": 317.70, "cy": 277.75}
 
 
+@pytest.mark.real
 def test_real_charuco_images_cli(data_dir, tmp_path, capsys):
     out = tmp_path / "calib.yaml"
     rc = main(["calibrate", str(data_dir / "opencv_aruco" / "img_0[0-3].jpg"), "-o", str(out),
@@ -35,6 +36,7 @@ def test_real_charuco_images_cli(data_dir, tmp_path, capsys):
     fs.release()
 
 
+@pytest.mark.real
 def test_too_few_views_and_bad_board(data_dir, tmp_path, capsys):
     imgs = str(data_dir / "opencv_aruco" / "img_0[0-3].jpg")
     with pytest.raises(VisionArticError, match="found in 4 view"):
@@ -81,6 +83,7 @@ def test_synthetic_board_video_recovers_intrinsics(tmp_path):
     assert res.rms < 0.5
 
 
+@pytest.mark.real
 def test_calibration_config_validated(data_dir, tmp_path, capsys):
     imgs = str(data_dir / "opencv_aruco" / "img_0[0-3].jpg")
     with pytest.raises(VisionArticError, match="min_views must be at least 1"):
@@ -134,6 +137,7 @@ def test_fisheye_calibration_of_rendered_views(tmp_path, capsys):
     assert np.median(d) < 0.75 and d.max() < 1.0
 
 
+@pytest.mark.real
 def test_coverage_report_of_the_shipped_set_and_real_images(data_dir, tmp_path, capsys):
     """The shipped rendered set covers the image and tilts both ways: no warning. OpenCV's
     four real images (board in the middle, seen from above): the image's corners and

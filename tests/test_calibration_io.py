@@ -270,6 +270,7 @@ def test_shipped_calibrations(rel):
     np.testing.assert_allclose(cam.dist_coeffs, [-0.05, 0.01, 0, 0, 0])
 
 
+@pytest.mark.real
 def test_real_opencv_calibrations(data_dir):
     charuco = read_calibration(data_dir / "opencv_aruco" / "tutorial_camera_charuco.yml")
     assert (charuco.model, charuco.width, charuco.height) == ("pinhole", 640, 480)
@@ -285,6 +286,7 @@ def test_real_opencv_calibrations(data_dir):
                                   [0.0995485, -0.206384, 0.00754589, 0.00336531, 0])
 
 
+@pytest.mark.real
 def test_real_test_description_is_no_calibration(data_dir):
     """duckietown's test_info.yaml lists several cameras' K: not a calibration file."""
     with pytest.raises(VisionArticError, match="camera_matrix missing"):

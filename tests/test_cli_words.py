@@ -60,6 +60,7 @@ def test_help_marks_required_options(capsys):
     assert "side of a chessboard square, metres (required)" in out
 
 
+@pytest.mark.real
 def test_views_named_by_their_file(data_dir, tmp_path, capsys):
     imgs = str(data_dir / "opencv_aruco" / "img_0[0-3].jpg")
     rc = main(["calibrate", imgs, "-o", str(tmp_path / "c.yaml"), "--square-size", "0.04",

@@ -228,6 +228,7 @@ def _apriltag_reference(path: Path) -> np.ndarray:
 
 @pytest.mark.parametrize("photo", ["33369213973_9d9bb4cc96_c", "34085369442_304b6bafd9_c",
                                    "34139872896_defdb2f8d9_c"])
+@pytest.mark.real
 def test_apriltag_photo_every_copy(tmp_path, data_dir, photo):
     """Every tag of the photo is id 0: each is reported, under its own number, as many
     as plain OpenCV finds and poses, corners within 0.5 px (median) of AprilTag 3's."""
@@ -259,6 +260,7 @@ def test_apriltag_photo_every_copy(tmp_path, data_dir, photo):
 
 
 @pytest.mark.parametrize("profile", ["fast", "thorough"])
+@pytest.mark.real
 def test_sheet_video_no_false_poses(data_dir, profile):
     """The real hand-held sheet (markers 101, 601, ..., 1001): no other id is reported,
     and at least as many poses as plain OpenCV's (778 in 145 frames)."""

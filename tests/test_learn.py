@@ -82,6 +82,7 @@ def test_learn_validates_its_config():
     ("drawer_one/001.log", "prismatic"),
     ("mechanisms_iros_2010/left_door/001.log", "rotational"),
 ])
+@pytest.mark.real
 def test_real_logs_give_their_label(data_dir, rel, label):
     from vision_artic.io.articulation_logs import read_articulation_log
     path = data_dir / "articulation" / rel

@@ -2,6 +2,7 @@
 error of the paired difference of held-out log-likelihoods."""
 
 import numpy as np
+import pytest
 
 from vision_artic.learning.models.selection import (
     ONE_SE_CAP,
@@ -40,6 +41,7 @@ def test_across_latent_dimensions_the_fold_rule_with_its_cap():
     assert pick(-14.32 + 2 * ONE_SE_CAP, 3.0).type == "rotational"  # the cap holds
 
 
+@pytest.mark.real
 def test_kitchen_drawer_with_a_huge_hinge_tie_is_prismatic(data_dir):
     # M2U00395 (a drawer): a 100 m-radius hinge fits 0.01 nats better than the slider
     from vision_artic.core.part_tracks import PartTracks

@@ -29,7 +29,6 @@ from vision_artic.parts import (
     fuse_part_poses,
     group_markers,
 )
-from vision_artic.tracking import track
 
 NOISE = (0.001, np.deg2rad(0.5))  # 1 mm, 0.5 deg per marker and axis
 
@@ -308,20 +307,17 @@ def test_bad_input_raises_one_line_errors():
 # --------------------------------------------------------------------------- rendered video
 
 
-def test_rendered_cabinet_video_groups_with_a_coarser_resolution():
+@pytest.mark.slow
+def test_rendered_cabinet_video_groups_with_a_coarser_resolution(shipped_tracks):
     """On the tracker's output for the rendered cabinet video the two body markers'
     relative pose drifts by about 1 mm / 0.3 deg (detector bias changing over time)
     while their frame-to-frame noise is about 0.03 mm: the default resolution keeps
     them apart (never a false merge); a resolution of 1.5 mm / 0.3 deg groups them."""
     d = Path(__file__).resolve().parents[1] / "videos" / "cabinet"
-    if not (d / "video.mp4").is_file():
-        pytest.skip("rendered cabinet video not present")
+    tracks = shipped_tracks("cabinet")  # its ground truth's dictionary and marker sizes
     gt = json.loads((d / "ground_truth.json").read_text())
     sizes = {m["id"]: m["size_m"] for m in gt["markers"]}
     cam = read_calibration(d / "calib.yaml")
-    tracks = track.track_video(d / "video.mp4", cam,
-                               track.TrackConfig(dictionary=gt["dictionary"],
-                                                 marker_sizes=sizes), progress=False)
     parts_gt = sorted(sorted(p["markers"]) for p in gt["parts"])
     g = group_markers(tracks)
     for gr in g.groups_:  # default: possibly split, never merged across parts

@@ -15,6 +15,8 @@ from vision_artic.io.tracks import read_tracks
 from vision_artic.recording.reader import read_recording_summary
 from vision_artic.sim.truth import compare_with_truth
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick", "four_bar",
           "valve", "lamp_head"]
@@ -103,30 +105,17 @@ def test_model_exports_to_a_urdf_with_the_models_kinematics(processed, tmp_path)
     """Every shipped video's model as URDF (read with yourdfpy): the expected joints, and
     where they are revolute or prismatic, the URDF's forward kinematics at sampled
     configurations are the model's part poses (0.1 mm, 0.01 deg)."""
-    import yourdfpy
-
-    from vision_artic.export.urdf_model import urdf_joint_values, urdf_model
-    from vision_artic.geometry import pose_errors
-    from vision_artic.io.urdf import write_urdf
+    from urdf_fk import MAX_ORIENTATION_ERROR, MAX_POSITION_ERROR_M, export_urdf, fk_errors
 
     scene, _, out = processed
     model = read_model(out / "model.json")
-    path = tmp_path / f"{scene}.urdf"
-    write_urdf(path, urdf_model(model, scene))
-    robot = yourdfpy.URDF.load(str(path), load_meshes=False)
-    assert robot.validate()
+    _, _, robot = export_urdf(model, tmp_path, scene)
     names = {f"{lk.parent}__{lk.child}" for lk in model.tree_links}
     kinds = sorted(j.type for j in robot.robot.joints if j.name in names)
     assert kinds == sorted(URDF_JOINTS[scene])
     if set(kinds) <= {"revolute", "prismatic"}:
-        q, poses = model.sample_configurations(10, random_state=1)
-        for i in range(10):
-            cfg = urdf_joint_values(model, {c: v[i] for c, v in q.items()})
-            robot.update_cfg(cfg)
-            for part in model.parts:
-                T = robot.get_transform(frame_to=part, frame_from=model.root)
-                e_p, e_r = pose_errors(T[None], poses[part][i:i + 1])
-                assert e_p[0] < 1e-4 and e_r[0] < np.radians(0.01), (scene, part)
+        pos, rot = fk_errors(model, robot, n=10)
+        assert pos < MAX_POSITION_ERROR_M and rot < MAX_ORIENTATION_ERROR, (scene, pos, rot)
 
 
 def test_smoothing_groups_on_raw_tracks_and_smooths_parts_and_tracks(tmp_path):

@@ -14,6 +14,8 @@ from vision_artic.tracking.config import DetectorConfig
 from vision_artic.tracking.detect import detect_markers, make_detector
 from vision_artic.tracking.poses import estimate_pose
 
+pytestmark = pytest.mark.real
+
 SINGLE = {  # OpenCV's own test expectations (pixels, +-1 px, corner order as detected)
     40: [(359, 310), (404, 310), (410, 350), (362, 350)],
     98: [(427, 255), (469, 256), (477, 289), (434, 288)],

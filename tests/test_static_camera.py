@@ -185,6 +185,7 @@ def test_process_static_camera_finds_the_hinge(rendered, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("name, label", [("M2U00394", "prismatic"), ("M2U00401", "rotational")])
+@pytest.mark.real
 def test_real_log_one_body_in_a_fixed_frame(data_dir, tmp_path, capsys, name, label):
     from vision_artic.io.articulation_logs import MOVING_MARKER, read_articulation_log
 

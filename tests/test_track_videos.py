@@ -25,22 +25,17 @@ from vision_artic.io.calibration import read_calibration
 from vision_artic.io.tracks import read_tracks
 from vision_artic.tracking.track import TrackConfig, track_video
 
+pytestmark = pytest.mark.slow
+
 VIDEOS = Path(__file__).resolve().parents[1] / "videos"
 SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick"]
 
 
 @pytest.fixture(scope="module", params=SCENES)
-def tracked(request):
+def tracked(request, shipped_tracks):
     """(scene, tracks, ground-truth tracks) for one shipped video, whole sequence."""
     d = VIDEOS / request.param
-    if not (d / "video.mp4").is_file():
-        pytest.skip(f"{d}/video.mp4 not shipped")
-    info = json.loads((d / "ground_truth.json").read_text())
-    config = TrackConfig(dictionary=info["dictionary"],
-                         marker_sizes={int(k): float(v)
-                                       for k, v in info["marker_sizes"].items()})
-    tracks = track_video(d / "video.mp4", read_calibration(d / "calib.yaml"), config,
-                         progress=False)
+    tracks = shipped_tracks(request.param)
     return request.param, tracks, read_tracks(d / "tracks_gt.csv")
 
 
@@ -135,6 +130,7 @@ def test_edge_fit_refits_quads_that_started_far():
     assert once.max() > 0.8  # what the refit is for
 
 
+@pytest.mark.real
 def test_validation_slider_frame_marker_stays_off_the_mirror(data_dir):
     """The independent renderer's slider (tests/data/validation_renders: 8 cm markers
     2.5 m away, mp4v): the frame's marker stands still about 7 degrees off head-on, its

@@ -16,21 +16,21 @@ import numpy as np
 import pytest
 import yourdfpy
 from scipy.spatial.transform import Rotation
+from urdf_fk import MAX_ORIENTATION_ERROR, MAX_POSITION_ERROR_M
+from urdf_fk import export_urdf as _export
+from urdf_fk import fk_errors as _fk_errors
 
 from vision_artic import sim
 from vision_artic.cli.main import main
 from vision_artic.core.part_tracks import PartTracks
-from vision_artic.export.urdf_model import urdf_joint_values, urdf_model
+from vision_artic.export.urdf_model import urdf_model
 from vision_artic.geometry import pose_errors, rot_about
 from vision_artic.io.model_file import read_model, write_model
 from vision_artic.io.tracks import write_tracks
-from vision_artic.io.urdf import urdf_xml, write_urdf
+from vision_artic.io.urdf import urdf_xml
 from vision_artic.learning.learn import LearnConfig, learn
 from vision_artic.learning.models.rigid import RigidLink
 from vision_artic.learning.models.selection import SelectionConfig
-
-MAX_POSITION_ERROR_M = 1e-4  # 0.1 mm
-MAX_ORIENTATION_ERROR = np.radians(0.01)
 
 
 def _learn(name: str, n_frames: int, max_dof: int = 1, **selection):
@@ -38,30 +38,6 @@ def _learn(name: str, n_frames: int, max_dof: int = 1, **selection):
     config = LearnConfig(selection=SelectionConfig(repeats=1, max_dof=max_dof, **selection),
                          progress=False)
     return s, learn(PartTracks.from_tracks(s.tracks), config)
-
-
-def _export(model, tmp_path, name="object"):
-    """The UrdfModel, the file written and yourdfpy's reading of it."""
-    urdf = urdf_model(model, name)
-    path = tmp_path / f"{name}.urdf"
-    write_urdf(path, urdf)
-    robot = yourdfpy.URDF.load(str(path), load_meshes=False)
-    assert robot.validate()
-    return urdf, path, robot
-
-
-def _fk_errors(model, robot, n=20):
-    """Largest position [m] and orientation [rad] error of yourdfpy's root_T_part against
-    the model's, over n sampled configurations (joint values = MODEL.json latent values)."""
-    q, poses = model.sample_configurations(n, random_state=1)
-    worst = np.zeros(2)
-    for i in range(n):
-        cfg = urdf_joint_values(model, {c: v[i] for c, v in q.items()})
-        robot.update_cfg(cfg)
-        for part in model.parts:
-            T = robot.get_transform(frame_to=part, frame_from=model.root)
-            worst = np.maximum(worst, np.ravel(pose_errors(T[None], poses[part][i:i + 1])))
-    return worst
 
 
 def _joints(robot):
@@ -111,6 +87,7 @@ def test_cabinet_is_a_tree(tmp_path):
     assert "placeholders" in text and text.count("<box ") == len(model.parts)
 
 
+@pytest.mark.real
 def test_static_camera_on_a_real_log(data_dir, tmp_path, capsys):
     from vision_artic.io.articulation_logs import MOVING_MARKER, read_articulation_log
 

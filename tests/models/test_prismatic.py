@@ -112,6 +112,7 @@ def _log(data_dir, name):
 @pytest.mark.parametrize("name,tol_p", [("kitchen/M2U00394.log", 0.0015),
                                         ("kitchen/M2U00407.log", 0.0015),
                                         ("mechanisms_iros_2010/drawer/001.log", 0.003)])
+@pytest.mark.real
 def test_real_drawers(data_dir, name, tol_p):
     """Real drawer logs (the authors' data; the kitchen ones hold orientation outliers):
     held-out poses within about a millimetre or two, a stroke of a few decimetres."""

@@ -158,6 +158,7 @@ def _log(data_dir, name):
                                         ("kitchen/M2U00393.log", 0.004),
                                         ("mechanisms_iros_2010/dishwasher/001.log", 0.002),
                                         ("mechanisms_iros_2010/left_door/001.log", 0.005)])
+@pytest.mark.real
 def test_real_doors(data_dir, name, tol_p):
     """Real door logs (the authors' data): held-out poses within millimetres, a radius of
     a door's width and an opening of tens of degrees; a prismatic fit is far worse."""

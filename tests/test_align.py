@@ -222,6 +222,7 @@ def test_weak_sensitivity_covers_the_head_on_markers_of_the_benchmark():
     assert g(0, 0.6) < WEAK_SENSITIVITY_PX < g(20, 0.6)
 
 
+@pytest.mark.slow
 def test_head_on_orientation_through_the_codec():
     """A marker nearly head-on at 1.8 m through H.264 (crf 26), tracks smoothed: the
     pattern's median orientation error is well below the outline fit's (here about 6
@@ -321,6 +322,7 @@ def _sheet_spread(tracks) -> tuple[float, float]:
 
 
 @pytest.mark.real
+@pytest.mark.slow
 def test_real_sheet_video_relative_poses_steadier(data_dir):
     """The real hand-held sheet of six markers (tests/data/aruco_video; the paper bends
     a little): with the pattern, the markers' relative poses spread less than with the

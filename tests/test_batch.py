@@ -66,6 +66,7 @@ def _summary(out: Path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
+@pytest.mark.slow
 def test_bad_video_gets_its_row_and_exit_2_the_others_done(videos, tmp_path, capsys):
     bad = tmp_path / "broken.mp4"
     bad.write_bytes(os.urandom(4000))
@@ -92,6 +93,7 @@ def test_bad_video_gets_its_row_and_exit_2_the_others_done(videos, tmp_path, cap
     assert "2 done, 1 error" in md and md.count("| done |") == 2
 
 
+@pytest.mark.slow
 def test_second_run_skips_complete_videos(videos, tmp_path, capsys):
     listing = _list_file(videos, tmp_path / "videos.txt")
     out = tmp_path / "out"
@@ -124,6 +126,7 @@ def test_second_run_skips_complete_videos(videos, tmp_path, capsys):
     assert {r["status"] for r in _summary(out)} == {"done"}
 
 
+@pytest.mark.slow
 def test_ctrl_c_cancels_and_keeps_finished_videos(videos, tmp_path):
     listing = _list_file(videos, tmp_path / "videos.txt")
     out = tmp_path / "out"
@@ -167,6 +170,7 @@ class KillOnce(WorkerPlugin):
 
 
 @pytest.mark.parametrize("allowed_failures", [3, 0])
+@pytest.mark.slow
 def test_worker_killed_mid_run(videos, tmp_path, allowed_failures):
     """The killed worker's video is run again (Dask's allowed failures) or, with none
     allowed, reported as failed; no video is lost either way."""
@@ -193,6 +197,7 @@ def test_worker_killed_mid_run(videos, tmp_path, allowed_failures):
         assert "worker died" in failed["error"]
 
 
+@pytest.mark.slow
 def test_inputs_folders_globs_and_list_lines(videos, tmp_path):
     calib = tmp_path / "cam.yaml"
     shutil.copy(videos["microwave"] / "calib.yaml", calib)
@@ -228,6 +233,7 @@ def test_unique_names():
     assert unique_names(["/a/v.mp4", "/a/v.avi"]) == ["a_v", "a_v-2"]
 
 
+@pytest.mark.slow
 def test_bad_options_exit_2(videos, tmp_path, capsys):
     calib = videos["microwave"] / "calib.yaml"
     assert main(_batch([videos["microwave"]], tmp_path / "o", calib, "--workers", "0")) == 2

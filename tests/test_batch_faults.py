@@ -27,6 +27,8 @@ from vision_artic.io.model_file import read_model_dict
 from vision_artic.io.tracks import read_tracks
 from vision_artic.recording.reader import read_recording_summary
 
+pytestmark = pytest.mark.slow
+
 SCENES = ("microwave", "garage_door")
 #: Runs ``python -m MODULE ARGS`` with the vision_artic this test imported (argv[1] its
 #: parent folder) first on the path, whatever an editable install's import hook says.

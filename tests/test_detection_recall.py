@@ -23,6 +23,8 @@ from vision_artic.tracking.config import DetectorConfig, TrackConfig
 from vision_artic.tracking.detect import detect_markers, make_detector
 from vision_artic.tracking.track import track_video
 
+pytestmark = pytest.mark.slow
+
 W, H, F = 640, 480, 600.0  # rendered images: pixels, focal length in pixels
 K = np.array([[F, 0, (W - 1) / 2], [0, F, (H - 1) / 2], [0, 0, 1]])
 SS = 3  # supersampling per axis

@@ -164,6 +164,7 @@ def _pose_errors(tracks: Tracks, gt: Tracks) -> tuple[np.ndarray, np.ndarray]:
     return dp, np.degrees(da)
 
 
+@pytest.mark.slow
 def test_fisheye_video_tracked_with_its_calibration(fisheye_video):
     """Measured: with the fisheye calibration 111 observations, median errors 1.3 mm and
     1.6 deg (the pinhole render of the same scene: 3.5 mm, 2.1 deg); taken for an ideal

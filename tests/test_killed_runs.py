@@ -19,6 +19,8 @@ from vision_artic.io.model_file import read_model_dict
 from vision_artic.io.tracks import read_tracks
 from vision_artic.recording.reader import read_recording_summary
 
+pytestmark = pytest.mark.slow
+
 #: Runs the CLI from the vision_artic this test imported (argv[1] its parent folder), not
 #: whatever an editable install's import hook points to.
 RUN_CLI = (

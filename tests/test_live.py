@@ -84,6 +84,7 @@ def live_run(video, tmp_path_factory):
     return rc, out, received, gt
 
 
+@pytest.mark.slow
 def test_realtime_file_writes_process_outputs_with_the_true_joint_types(live_run):
     rc, out, _, gt = live_run
     assert rc == 0
@@ -98,6 +99,7 @@ def test_realtime_file_writes_process_outputs_with_the_true_joint_types(live_run
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == tracks.n_frames
 
 
+@pytest.mark.slow
 def test_grpc_server_receives_poses_images_and_models(live_run):
     from rerun.chunk import RrdReader
 
@@ -112,6 +114,7 @@ def test_grpc_server_receives_poses_images_and_models(live_run):
     assert {"/summary", "/graph/tree"} <= paths
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_cleanly_and_writes_the_outputs(video, tmp_path):
     paths, gt = video
     out = tmp_path / "out"
@@ -132,6 +135,7 @@ def test_ctrl_c_stops_cleanly_and_writes_the_outputs(video, tmp_path):
     assert (out / "model.json").is_file() and (out / "recording.rrd").is_file()
 
 
+@pytest.mark.slow
 def test_slow_consumer_drops_frames_and_counts_them(video):
     paths, _ = video
     src = LiveSource(str(paths["video"]), realtime=True).start()
@@ -150,6 +154,7 @@ def test_slow_consumer_drops_frames_and_counts_them(video):
     assert taken == sorted(taken)
 
 
+@pytest.mark.slow
 def test_unpaced_file_hands_over_every_frame(video):
     paths, _ = video
     src = LiveSource(str(paths["video"])).start()
@@ -166,6 +171,7 @@ def test_unpaced_file_hands_over_every_frame(video):
     assert src.frames_dropped == 0
 
 
+@pytest.mark.slow
 def test_lost_source_exits_2_keeping_what_was_recorded(video, tmp_path, capsys):
     """A file that ends before its header's frame count behaves like a lost stream."""
     paths, gt = video
@@ -189,6 +195,7 @@ def test_lost_source_exits_2_keeping_what_was_recorded(video, tmp_path, capsys):
 
 @pytest.mark.parametrize("source, message", [("missing.mp4", "video file not found"),
                                              ("57", "cannot open the camera")])
+@pytest.mark.slow
 def test_missing_source_exits_2_with_one_line(video, tmp_path, capsys, source, message):
     paths, gt = video
     rc = main(["live", source, "--no-viewer", *_args(paths, gt, tmp_path / "out")])

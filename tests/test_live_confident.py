@@ -8,11 +8,14 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from vision_artic.cli.main import main
 from vision_artic.io.model_file import read_model
 from vision_artic.io.tracks import read_tracks
 from vision_artic.learning.uncertainty import axis_deviation_deg, line_deviation_mm
+
+pytestmark = pytest.mark.slow
 
 VIDEO = Path(__file__).resolve().parents[1] / "videos" / "microwave"
 

@@ -96,6 +96,7 @@ def _run(scene, pause_s: float, timeout_s: float, out: Path, capsys) -> tuple[in
     return code, capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_stall_longer_than_the_timeout_writes_the_outputs_and_exits_2(scene, tmp_path,
                                                                        capsys):
     code, err = _run(scene, pause_s=30.0, timeout_s=1.5, out=tmp_path / "out", capsys=capsys)
@@ -111,6 +112,7 @@ def test_a_stall_longer_than_the_timeout_writes_the_outputs_and_exits_2(scene, t
     assert (tmp_path / "out" / "recording.rrd").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_a_stream_back_within_the_timeout_goes_on(scene, tmp_path, capsys):
     code, err = _run(scene, pause_s=1.0, timeout_s=4.0, out=tmp_path / "out", capsys=capsys)
     # the stream ends by closing the connection: lost, but after every frame it sent

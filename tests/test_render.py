@@ -139,6 +139,7 @@ def rendered_scene(tmp_path_factory):
     return render_scene("cabinet", out, st, progress=False), st
 
 
+@pytest.mark.slow
 def test_ground_truth_tracks_match_the_simulator(rendered_scene):
     from vision_artic.geometry import pose_errors
     from vision_artic.io.calibration import read_calibration
@@ -173,6 +174,7 @@ def test_ground_truth_tracks_match_the_simulator(rendered_scene):
     assert np.abs(uv - got).max() < 1e-4
 
 
+@pytest.mark.slow
 def test_video_reads_back_with_opencv_and_rerun(rendered_scene):
     import rerun as rr
 

@@ -150,6 +150,7 @@ def _process(d: Path, out: Path, *extra: str) -> list[str]:
             "--ids", str(DOOR), "-o", str(out), "--no-progress", "--repeats", "1", *extra]
 
 
+@pytest.mark.slow
 def test_process_one_marker_needs_the_flag(rendered, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(_process(rendered, out)) == 2
@@ -159,6 +160,7 @@ def test_process_one_marker_needs_the_flag(rendered, tmp_path, capsys):
     assert not (out / "model.json").exists()
 
 
+@pytest.mark.slow
 def test_process_static_camera_finds_the_hinge(rendered, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(_process(rendered, out, "--static-camera")) == 0

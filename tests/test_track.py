@@ -303,6 +303,7 @@ def test_copy_numbering_keeps_each_copy_on_its_track():
     assert n.numbers(6, 8, _quads((100, 100))) == [8]
 
 
+@pytest.mark.slow
 def test_snapshot_resolves_to_the_same_tracks_while_tracking_goes_on():
     """A MarkerTracker's snapshot (what live hands its learning process) finishes into the
     tracks finish() gives at that moment, pickled or not, and later frames do not leak in."""

@@ -10,6 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pypdfium2 as pdfium
+import pytest
 from scipy.spatial.transform import Rotation
 
 from vision_artic.cli.main import main
@@ -18,6 +19,8 @@ from vision_artic.io.tracks import read_tracks
 from vision_artic.printing import board_page, marker_pages
 from vision_artic.render.camera import Camera
 from vision_artic.render.page import board_page_poses, render_page_views
+
+pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
 TEXTURE_DPI = 200.0

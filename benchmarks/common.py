@@ -50,13 +50,13 @@ def subsample_frames(tracks: Tracks, max_frames: int | None) -> Tracks:
     return tracks.select(np.isin(tracks.frame, keep))
 
 
-def table(rows: list[list], header: list[str]) -> str:
-    """A plain text table, columns right-aligned except the first."""
+def table(rows: list[list], header: list[str], left: tuple[int, ...] = (0,)) -> str:
+    """A plain text table, columns right-aligned except those numbered in ``left``."""
     cells = [[str(h) for h in header]] + [[str(c) for c in r] for r in rows]
     w = [max(len(r[i]) for r in cells) for i in range(len(header))]
     out = []
     for k, r in enumerate(cells):
-        out.append("  ".join(c.ljust(w[i]) if i == 0 else c.rjust(w[i])
+        out.append("  ".join(c.ljust(w[i]) if i in left else c.rjust(w[i])
                              for i, c in enumerate(r)))
         if k == 0:
             out.append("  ".join("-" * x for x in w))

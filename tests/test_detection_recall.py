@@ -14,11 +14,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from baselines import plain_opencv, side_px, view_angle_deg
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.tracks import CORNER_COLUMNS
 from vision_artic.io.calibration import read_calibration
+from vision_artic.render.sheet import MarkerSheet, grid_sheet, render_sheet, sheet_pose
 from vision_artic.tracking.config import DetectorConfig, TrackConfig
 from vision_artic.tracking.detect import detect_markers, make_detector
 from vision_artic.tracking.track import track_video
@@ -27,38 +28,15 @@ pytestmark = pytest.mark.slow
 
 W, H, F = 640, 480, 600.0  # rendered images: pixels, focal length in pixels
 K = np.array([[F, 0, (W - 1) / 2], [0, F, (H - 1) / 2], [0, 0, 1]])
-SS = 3  # supersampling per axis
-
-
-def _side(c: np.ndarray) -> float:
-    return float(np.mean(np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1)))
+PPM = 4000.0  # sheet texture pixels per metre
 
 
 def opencv_poses(images: list[np.ndarray], dictionary: str, size_m: float, K: np.ndarray,
                  D: np.ndarray) -> list[tuple[int, int, np.ndarray]]:
     """(frame, id, corners (4, 2) pixels) of plain OpenCV's poses within the grazing cut."""
-    d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary))
-    det = cv2.aruco.ArucoDetector(d, cv2.aruco.DetectorParameters())
-    h = size_m / 2
-    obj = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], np.float64)
-    out = []
-    for i, img in enumerate(images):
-        corners, ids, _ = det.detectMarkers(img)
-        for c, m in zip(corners, np.asarray(ids if ids is not None else []).reshape(-1),
-                        strict=True):
-            c = np.asarray(c, np.float64).reshape(4, 2)
-            ok, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, c.reshape(4, 1, 2), K, D,
-                                                      flags=cv2.SOLVEPNP_IPPE_SQUARE)
-            if not ok or not len(rvecs):
-                continue
-            R = cv2.Rodrigues(np.asarray(rvecs[0], np.float64))[0]
-            t = np.asarray(tvecs[0], np.float64).reshape(3)
-            if not (np.all(np.isfinite(t)) and t[2] > 0):
-                continue
-            if np.degrees(np.arccos(np.clip(-R[:, 2] @ t / np.linalg.norm(t), -1, 1))) > 75:
-                continue
-            out.append((i, int(m), c))
-    return out
+    return [(p.frame, p.marker, p.corners)
+            for p in plain_opencv(images, dictionary, lambda _: size_m, K, D)
+            if view_angle_deg(p.T) <= 75]
 
 
 def _corners(tracks) -> np.ndarray:
@@ -75,70 +53,23 @@ def recall(reference: list, tracks, n_ids: int) -> float:
         sel = (tracks.frame == frame) & (printed == m)
         if sel.any():
             d = np.linalg.norm(corners[sel].mean(axis=1) - c.mean(axis=0), axis=1)
-            hit += d.min() <= 0.5 * _side(c)
+            hit += d.min() <= 0.5 * side_px(c)
     return hit / len(reference)
 
 
 # ------------------------------------------------------------------------------- renders
 
-def layout(dictionary: str, positions: list[tuple[float, float]], side: float,
-           ids: list[int], ppm: float = 4000.0, margin_m: float = 0.02):
-    """Texture of a sheet of square markers (side metres, top-left corners at
-    ``positions``), its pixels per metre, margin (pixels) and size (metres)."""
-    d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary))
-    obj = [np.array([[x, y, 0], [x + side, y, 0], [x + side, y + side, 0], [x, y + side, 0]],
-                    np.float32) for x, y in positions]
-    board = cv2.aruco.Board(obj, d, np.asarray(ids, np.int32))
-    size = (max(x for x, _ in positions) + side, max(y for _, y in positions) + side)
-    m = int(round(margin_m * ppm))
-    tex = board.generateImage((int(round(size[0] * ppm)) + 2 * m,
-                               int(round(size[1] * ppm)) + 2 * m), marginSize=m, borderBits=1)
-    return tex, ppm, m, size
-
-
-def grid_layout(dictionary: str, cols: int, rows: int, side: float, gap: float,
-                ids: list[int] | None = None, chess: bool = False):
-    """A grid of markers ``gap`` (metres) apart; ``chess``: only every other cell, so
-    that markers touch at their corners (gap 0)."""
-    cells = [(x, y) for y in range(rows) for x in range(cols) if not chess or (x + y) % 2 == 0]
-    ids = list(range(len(cells))) if ids is None else ids
-    return layout(dictionary, [(x * (side + gap), y * (side + gap)) for x, y in cells], side,
-                  ids)
-
-
-def render(sheet, distance: float, tilt_deg: float, tilt_axis: float, roll_deg: float,
-           rng: np.random.Generator, blur_px: float = 0.0) -> np.ndarray:
+def render(sheet: MarkerSheet, distance: float, tilt_deg: float, tilt_axis: float,
+           roll_deg: float, rng: np.random.Generator, blur_px: float = 0.0) -> np.ndarray:
     """The sheet's centre at ``distance`` (metres) on the optical axis, rolled and tilted
     (degrees), 3x3 supersampled, 0.5 px defocus, optional linear motion blur (pixels),
     noise (std 2 grey levels); BGR."""
-    tex, ppm, m, size = sheet
-    axis = np.array([np.cos(tilt_axis), np.sin(tilt_axis), 0.0])
-    R = (Rotation.from_rotvec(np.radians(tilt_deg) * axis)
-         * Rotation.from_euler("z", roll_deg, degrees=True)).as_matrix()
-    t = np.array([0, 0, distance]) - R @ np.array([size[0] / 2, size[1] / 2, 0])
-    A = np.array([[1 / ppm, 0, (0.5 - m) / ppm], [0, 1 / ppm, (0.5 - m) / ppm], [0, 0, 1]])
-    S = np.array([[SS, 0, (SS - 1) / 2], [0, SS, (SS - 1) / 2], [0, 0, 1]])
-    Hm = S @ K @ np.c_[R[:, :2], t] @ A
-    bg = cv2.resize(rng.uniform(40, 200, (H // 40 + 2, W // 40 + 2)).astype(np.float32),
-                    (W * SS, H * SS), interpolation=cv2.INTER_CUBIC)
-    ink = tex.astype(np.float32) * (200.0 / 255.0) + 30.0
-    img = cv2.warpPerspective(ink, Hm, (W * SS, H * SS), dst=bg, flags=cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_TRANSPARENT)
-    img = cv2.GaussianBlur(cv2.resize(img, (W, H), interpolation=cv2.INTER_AREA), (0, 0), 0.5)
-    if blur_px > 0:
-        n = int(np.ceil(blur_px)) | 1
-        k = np.zeros((n, n), np.float32)
-        direction = rng.uniform(0, np.pi)
-        for s in np.linspace(-blur_px / 2, blur_px / 2, 4 * n):
-            k[int(round(n // 2 + s * np.sin(direction))),
-              int(round(n // 2 + s * np.cos(direction)))] += 1
-        img = cv2.filter2D(img, -1, k / k.sum())
-    img = np.clip(img + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
-    return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    T = sheet_pose(sheet, [0.0, 0.0, distance], tilt_deg, tilt_axis, roll_deg)
+    return render_sheet(sheet, K, W, H, T, rng, blur_px=blur_px)
 
 
-def views(sheet, n: int, distances: tuple[float, float], tilt_deg: float, seed: int,
-          blur: tuple[float, float] = (0.0, 0.0)) -> list[np.ndarray]:
+def views(sheet: MarkerSheet, n: int, distances: tuple[float, float], tilt_deg: float,
+          seed: int, blur: tuple[float, float] = (0.0, 0.0)) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
     return [render(sheet, d, tilt_deg * np.sin(np.pi * (k + 0.5) / n), rng.uniform(0, np.pi),
                    rng.uniform(-30, 30), rng, blur_px=b)
@@ -155,13 +86,13 @@ def write_folder(folder: Path, images: list[np.ndarray]) -> Path:
 
 RENDERED = {  # name: (dictionary, marker side m, sheet, views)
     "chessboard": ("DICT_ARUCO_ORIGINAL", 0.04,
-                   lambda: grid_layout("DICT_ARUCO_ORIGINAL", 6, 6, 0.04, 0.0, chess=True),
+                   lambda: grid_sheet("DICT_ARUCO_ORIGINAL", 6, 6, 0.04, 0.0, chess=True, ppm=PPM),
                    dict(n=6, distances=(0.45, 0.75), tilt_deg=50, seed=3)),
     "small": ("DICT_4X4_50", 0.01,
-              lambda: grid_layout("DICT_4X4_50", 9, 5, 0.01, 0.01),
+              lambda: grid_sheet("DICT_4X4_50", 9, 5, 0.01, 0.01, ppm=PPM),
               dict(n=6, distances=(0.38, 0.5), tilt_deg=35, seed=6)),
     "motion_blur": ("DICT_6X6_250", 0.04,
-                    lambda: grid_layout("DICT_6X6_250", 4, 5, 0.04, 0.01),
+                    lambda: grid_sheet("DICT_6X6_250", 4, 5, 0.04, 0.01, ppm=PPM),
                     dict(n=8, distances=(0.45, 0.7), tilt_deg=40, seed=7, blur=(5.0, 10.0))),
 }
 
@@ -186,8 +117,8 @@ def test_printed_copies_tracked_apart(tmp_path):
     """A chessboard of six ids printed three times each: every copy is reported, as its
     own marker (id + k * 1024), the same copy under the same number in every frame."""
     side = 0.04
-    sheet = grid_layout("DICT_ARUCO_ORIGINAL", 6, 6, side, 0.0, [1 + k % 6 for k in range(18)],
-                        chess=True)
+    sheet = grid_sheet("DICT_ARUCO_ORIGINAL", 6, 6, side, 0.0, [1 + k % 6 for k in range(18)],
+                       chess=True, ppm=PPM)
     rng = np.random.default_rng(4)
     # the sheet slides and turns a little from frame to frame
     images = [render(sheet, 0.55 + 0.01 * k, 20 + 2 * k, 0.3, 3.0 * k, rng) for k in range(6)]
@@ -255,7 +186,7 @@ def test_apriltag_photo_every_copy(tmp_path, data_dir, photo):
     errs = []
     for c in _corners(tracks):
         d = np.linalg.norm(truth.mean(axis=1) - c.mean(axis=0), axis=1)
-        if d.min() <= 0.5 * _side(c):
+        if d.min() <= 0.5 * side_px(c):
             errs.extend(np.linalg.norm(c[:, None] - truth[d.argmin()][None], axis=2).min(axis=1))
     assert len(errs) // 4 >= min(len(truth), len(tracks)) - 3  # tags matched
     assert np.median(errs) < 0.5 and np.percentile(errs, 90) < 1.0, errs

@@ -22,7 +22,7 @@ DATA_DIR = REPO / "tests" / "data"
 VIDEOS = REPO / "videos"
 
 # benchmarks/baselines.py (the plain-OpenCV baseline) serves the tests and the benchmarks
-sys.path.insert(0, str(REPO / "benchmarks"))
+sys.path.append(str(REPO / "benchmarks"))
 
 
 @pytest.fixture

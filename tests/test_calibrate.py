@@ -60,26 +60,24 @@ def test_board_geometry_checked():
 
 def test_synthetic_board_video_recovers_intrinsics(tmp_path):
     """Many rendered board views: fx within 1.5 %, and view selection caps the count."""
+    from vision_artic.render.sheet import render_sheet, sheet_from_board
+
     board = make_board(CalibrationConfig((5, 7), 0.04, 0.02, "DICT_6X6_250"))
-    tex = board.generateImage((1000, 1400), marginSize=100)
+    sheet = sheet_from_board(board, (0.2, 0.28), ppm=5000.0)  # 5 x 7 squares of 4 cm
     K = np.array([[800.0, 0, 319.5], [0, 800.0, 239.5], [0, 0, 1]])
     rng = np.random.default_rng(0)
     folder = tmp_path / "views"
     folder.mkdir()
     for i in range(12):
-        # board plane: texture pixel -> metres -> camera; random tilts and offsets
-        rvec = np.r_[rng.uniform(-0.5, 0.5, 2), rng.uniform(-0.3, 0.3)]
-        R = cv2.Rodrigues(rvec)[0]
-        t = np.r_[rng.uniform(-0.05, 0.05, 2) - [0.1, 0.14], rng.uniform(0.45, 0.6)]
-        px = 0.2 / 1000  # the board (5 squares of 4 cm) is 1000 px wide
-        A = np.array([[px, 0, -100 * px], [0, px, -100 * px], [0, 0, 1]])
-        H = K @ np.c_[R[:, 0], R[:, 1], t] @ A
-        img = cv2.warpPerspective(tex, H, (640, 480), flags=cv2.INTER_AREA,
-                                  borderValue=255)
+        # random tilts and offsets of the board (its frame: origin at the top-left square)
+        T = np.eye(4)
+        T[:3, :3] = cv2.Rodrigues(np.r_[rng.uniform(-0.5, 0.5, 2), rng.uniform(-0.3, 0.3)])[0]
+        T[:3, 3] = np.r_[rng.uniform(-0.05, 0.05, 2) - [0.1, 0.14], rng.uniform(0.45, 0.6)]
+        img = render_sheet(sheet, K, 640, 480, T, rng)
         cv2.imwrite(str(folder / f"v{i:02d}.png"), img)
     res = calibrate_charuco(folder, CalibrationConfig(max_views=8))
     assert res.n_views == 8 and res.n_candidates >= 10
-    assert abs(res.intrinsics.fx / 800 - 1) < 0.015  # simple warp, 8 views
+    assert abs(res.intrinsics.fx / 800 - 1) < 0.015  # 8 rendered views
     assert res.rms < 0.5
 
 

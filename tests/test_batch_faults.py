@@ -27,6 +27,8 @@ from vision_artic.io.model_file import read_model_dict
 from vision_artic.io.tracks import read_tracks
 from vision_artic.recording.reader import read_recording_summary
 
+pytestmark = pytest.mark.slow
+
 SCENES = ("microwave", "garage_door")
 #: Runs ``python -m MODULE ARGS`` with the vision_artic this test imported (argv[1] its
 #: parent folder) first on the path, whatever an editable install's import hook says.
@@ -38,13 +40,11 @@ CODE = str(Path(vision_artic.__file__).resolve().parents[1])
 
 
 @pytest.fixture(scope="module")
-def videos(tmp_path_factory) -> dict[str, Path]:
-    """Two 2-second 480x270 renders, in folders of their scene's name."""
-    root = tmp_path_factory.mktemp("videos")
-    for scene in SCENES:
-        assert main(["render", scene, "-o", str(root / scene), "--seconds", "2",
-                     "--width", "480", "--height", "270"]) == 0
-    return {s: root / s for s in SCENES}
+def videos(batch_videos) -> dict[str, Path]:
+    """Two 2-second 480x270 renders (one rotational link each), in folders of their
+    scene's name, all files named video.mp4 (conftest.py's batch_videos, shared)."""
+    assert tuple(batch_videos) == SCENES
+    return batch_videos
 
 
 def _list_file(paths: list[Path], listing: Path) -> Path:

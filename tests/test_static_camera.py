@@ -151,6 +151,7 @@ def _process(d: Path, out: Path, *extra: str) -> list[str]:
             "--ids", str(DOOR), "-o", str(out), "--no-progress", "--repeats", "1", *extra]
 
 
+@pytest.mark.slow
 def test_process_one_marker_needs_the_flag(rendered, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(_process(rendered, out)) == 2
@@ -160,6 +161,7 @@ def test_process_one_marker_needs_the_flag(rendered, tmp_path, capsys):
     assert not (out / "model.json").exists()
 
 
+@pytest.mark.slow
 def test_process_static_camera_finds_the_hinge(rendered, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(_process(rendered, out, "--static-camera")) == 0
@@ -186,6 +188,7 @@ def test_process_static_camera_finds_the_hinge(rendered, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("name, label", [("M2U00394", "prismatic"), ("M2U00401", "rotational")])
+@pytest.mark.real
 def test_real_log_one_body_in_a_fixed_frame(data_dir, tmp_path, capsys, name, label):
     from vision_artic.io.articulation_logs import MOVING_MARKER, read_articulation_log
 

@@ -77,6 +77,7 @@ def test_every_calibration_setting_checked(settings, message):
     assert "--" not in str(ei.value)
 
 
+@pytest.mark.real
 def test_cli_names_the_option_of_a_bad_setting(data_dir, tmp_path, capsys):
     imgs = str(data_dir / "opencv_aruco" / "img_0[0-3].jpg")
     rc = main(["calibrate", imgs, "-o", str(tmp_path / "c.yaml"), "--square-size", "0.04",

@@ -204,7 +204,7 @@ def test_learn_and_evaluate_tum_files(tmp_path, capsys):
     assert code == 2 and "only 0 frames where p0 and p1" in err and paths[0] in err, err
     code, _, err = _run(["learn", *paths, "-o", str(tmp_path / "m2.json"), "--topics", "/a"],
                         capsys)
-    assert code == 2 and "topics apply to ROS bags" in err
+    assert code == 2 and "--topics applies to ROS bags" in err
 
 
 def test_learn_one_tum_body_with_static_camera(tmp_path, capsys):

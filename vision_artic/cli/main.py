@@ -116,10 +116,11 @@ def parameter_line(parser: argparse.ArgumentParser, command: str | None,
     return f"{flags[exc.field]} {requirement}"
 
 
-#: Setting names the library's messages use, and the option that sets each (used when
+#: Setting names (and phrases) the library's messages use, and the option that sets each (used when
 #: the subcommand has it).
 SETTING_OPTIONS = {"static_camera": "--static-camera", "marker_size_m": "--marker-size",
-                   "stall_timeout_s": "--stall-timeout"}
+                   "stall_timeout_s": "--stall-timeout",
+                   "topics applies": "--topics applies"}
 
 
 def option_words(parser: argparse.ArgumentParser, command: str | None, text: str) -> str:
@@ -129,7 +130,7 @@ def option_words(parser: argparse.ArgumentParser, command: str | None, text: str
                None)
     target = sub.choices.get(command, parser) if sub is not None else parser
     for name, flag in SETTING_OPTIONS.items():
-        if name in text and flag in target._option_string_actions:
+        if name in text and flag.split()[0] in target._option_string_actions:
             text = re.sub(rf"(?<![\w.-]){name}(?![\w-])", flag, text)
     return text
 

@@ -267,7 +267,7 @@ def _bodies(edges: list[_Edge], tol: float | None, src: str) -> list[BodySeries]
     dropped = [f"{c} (in {r!r})" for r, cs in trees.items() if r != root for c in cs]
     if dropped:
         logger.warning("%s: bodies expressed in %r; dropped those not connected to it: %s "
-                       "(choose the bodies' topics)", src, root, ", ".join(dropped))
+                       "(choose which with a topic selection)", src, root, ", ".join(dropped))
     if tol is None:
         tol = default_tolerance([e.time for e in edges if not e.static])
     bodies = []

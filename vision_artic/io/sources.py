@@ -101,13 +101,13 @@ def read_pose_sources(paths: list[str | os.PathLike], *, topics: list[str] | Non
                 f"{paths[kinds.index('tracks')]}: a tracks CSV is a whole recording; give it "
                 "alone, not with other inputs")
         if topics:
-            raise VisionArticError(f"{paths[0]}: topics apply to ROS bags, not to a "
+            raise VisionArticError(f"{paths[0]}: topics applies to ROS bags, not to a "
                                    "tracks CSV")
         from vision_artic.io.tracks import read_tracks
 
         return read_tracks(paths[0], position_only=position_only, strict=strict)
     if topics and not any(k in ("ros1", "ros2") for k in kinds):
-        raise VisionArticError(f"{paths[0]}: topics apply to ROS bags; no bag given")
+        raise VisionArticError(f"{paths[0]}: topics applies to ROS bags; no bag given")
     from vision_artic.io.rosbag import read_rosbag_bodies
     from vision_artic.io.tum import read_tum_body
 

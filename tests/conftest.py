@@ -82,3 +82,26 @@ def batch_videos(tmp_path_factory) -> dict[str, Path]:
         assert main(["render", scene, "-o", str(root / scene), "--seconds", "2",
                      "--width", "480", "--height", "270"]) == 0
     return {s: root / s for s in ("microwave", "garage_door")}
+
+
+#: Size of the small camera of the ``camera`` / ``calib`` fixtures, pixels (the tests
+#: that use them render their videos at this size).
+SMALL_W, SMALL_H = 320, 180
+
+
+@pytest.fixture(scope="module")
+def camera():
+    """A 320x180 pinhole camera (``SMALL_W`` x ``SMALL_H``) for small rendered videos."""
+    from vision_artic.render.camera import default_camera
+
+    return default_camera(SMALL_W, SMALL_H)
+
+
+@pytest.fixture
+def calib(tmp_path, camera):
+    """``camera``'s intrinsics written as a calibration YAML in ``tmp_path``."""
+    from vision_artic.io.calibration import write_calibration
+
+    p = tmp_path / "calib.yaml"
+    write_calibration(p, camera.intrinsics)
+    return p

@@ -45,18 +45,6 @@ def test_marker_size_problem():
     assert "--marker-sizes 50" in checks.marker_size_problem({3: 50}, "--marker-sizes")
 
 
-@pytest.fixture(scope="module")
-def camera():
-    return default_camera(W, H)
-
-
-@pytest.fixture
-def calib(tmp_path, camera):
-    p = tmp_path / "calib.yaml"
-    write_calibration(p, camera.intrinsics)
-    return p
-
-
 def _facing(t):
     return make_transforms(Rotation.from_euler("x", 180, degrees=True), np.array([t]))[0]
 

@@ -9,24 +9,10 @@ from scipy.spatial.transform import Rotation
 
 from vision_artic.cli.main import main
 from vision_artic.geometry import make_transforms
-from vision_artic.io.calibration import write_calibration
 from vision_artic.io.tracks import read_tracks
-from vision_artic.render.camera import default_camera
 from vision_artic.render.marker_images import render_markers_image
 
 W, H = 320, 180
-
-
-@pytest.fixture(scope="module")
-def camera():
-    return default_camera(W, H)
-
-
-@pytest.fixture
-def calib(tmp_path, camera):
-    p = tmp_path / "calib.yaml"
-    write_calibration(p, camera.intrinsics)
-    return p
 
 
 def _video(path, frames):

@@ -4,6 +4,7 @@ file access only in ``io/``, short README (issue 25)."""
 from __future__ import annotations
 
 import ast
+import functools
 import re
 from pathlib import Path
 
@@ -55,7 +56,9 @@ def _modules() -> dict[str, Path]:
     return out
 
 
+@functools.cache
 def _graph() -> nx.DiGraph:
+    """The package's import graph, built once (the tests only read it)."""
     mods = _modules()
     G = nx.DiGraph()
     for m, p in mods.items():

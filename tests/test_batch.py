@@ -61,6 +61,23 @@ def _batch(inputs: list, out: Path, calib: Path, *extra: str) -> list[str]:
             "--marker-size", "0.06", "--repeats", "1", "--no-progress", *extra]
 
 
+@pytest.fixture(scope="module")
+def done_batch(videos, tmp_path_factory) -> Path:
+    """One finished batch over both videos (``videos.txt`` and ``out/``), run once for the
+    tests that start from finished outputs: copy it, do not change it."""
+    root = tmp_path_factory.mktemp("done_batch")
+    listing = _list_file(videos, root / "videos.txt")
+    assert main(_batch([listing], root / "out", videos["microwave"] / "calib.yaml")) == 0
+    return root
+
+
+def _copy_done(done: Path, tmp_path: Path) -> tuple[Path, Path]:
+    """A copy of ``done_batch``'s list file and outputs in ``tmp_path``."""
+    shutil.copytree(done / "out", tmp_path / "out")
+    shutil.copy2(done / "videos.txt", tmp_path / "videos.txt")
+    return tmp_path / "videos.txt", tmp_path / "out"
+
+
 def _summary(out: Path) -> list[dict]:
     with open(out / "summary.csv", newline="") as fh:
         return list(csv.DictReader(fh))
@@ -94,11 +111,9 @@ def test_bad_video_gets_its_row_and_exit_2_the_others_done(videos, tmp_path, cap
 
 
 @pytest.mark.slow
-def test_second_run_skips_complete_videos(videos, tmp_path, capsys):
-    listing = _list_file(videos, tmp_path / "videos.txt")
-    out = tmp_path / "out"
+def test_second_run_skips_complete_videos(videos, done_batch, tmp_path, capsys):
+    listing, out = _copy_done(done_batch, tmp_path)
     calib = videos["microwave"] / "calib.yaml"
-    assert main(_batch([listing], out, calib)) == 0
     first = {r["video"]: r for r in _summary(out)}
     mw = out / "microwave_video"
     # a run killed before the recording: that video is processed again, the other skipped
@@ -122,16 +137,14 @@ def test_second_run_skips_complete_videos(videos, tmp_path, capsys):
     other = BatchJob("/elsewhere/video.mp4", "microwave_video")
     assert keep_earlier_folders([other], out)[0].name == "microwave_video-2"
     # other settings are not the same outputs: processed again
-    assert main(_batch([listing], out, calib, "--max-view-angle", "70")) == 0
-    assert {r["status"] for r in _summary(out)} == {"done"}
+    assert main(_batch([one], out, calib, "--max-view-angle", "70")) == 0
+    assert [r["status"] for r in _summary(out)] == ["done"]
 
 
 @pytest.mark.slow
-def test_ctrl_c_cancels_and_keeps_finished_videos(videos, tmp_path):
-    listing = _list_file(videos, tmp_path / "videos.txt")
-    out = tmp_path / "out"
+def test_ctrl_c_cancels_and_keeps_finished_videos(videos, done_batch, tmp_path):
+    listing, out = _copy_done(done_batch, tmp_path)
     calib = videos["microwave"] / "calib.yaml"
-    assert main(_batch([listing], out, calib)) == 0
     shutil.rmtree(out / "garage_door_video")  # the microwave is done, the garage door not
     # Ctrl-C at a terminal interrupts the whole process group: the command and its workers
     proc = subprocess.Popen([sys.executable, "-m", "vision_artic", *_batch([listing], out,

@@ -45,7 +45,7 @@ from vision_artic.core.learn_config import LearnConfig, UncertaintyConfig
 from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.learning.learn import learn_tracks  #noqa: E402
 from vision_artic.learning.models.cross_validation import fit_final  # noqa: E402
-from vision_artic.learning.uncertainty import annotate_link, link_uncertainty
+from vision_artic.learning.uncertainty import link_uncertainty
 
 ROOT = Path(__file__).resolve().parents[1]
 RENDERS = ROOT.parent / "shared" / "data" / "validation_renders"
@@ -54,6 +54,10 @@ RENDERS = ROOT.parent / "shared" / "data" / "validation_renders"
 SIM_OBJECTS = ("microwave", "cabinet", "yard_stick", "jar_lid", "valve", "lamp_head")
 #: (position std m, orientation std rad) of the simulated noise levels.
 NOISE = ((0.001, math.radians(0.5)), (0.003, math.radians(1.5)), (0.006, math.radians(3.0)))
+#: Table groups of the tracked videos by the first word of a job's name.
+GROUPS = {"shipped": "shipped", "render": "validation", "seeded": "seeded renders"}
+#: Scenes of the seeded renders (the ``renders`` set).
+RENDER_SCENES = ("microwave", "cabinet", "yard_stick", "lamp_head", "valve")
 #: The keys whose coverage is counted, and the truth's parameters each needs.
 KEYS = ("axis_deg", "center_mm", "pitch")
 #: --max-blocks (UncertaintyConfig.max_blocks) of this run.
@@ -129,22 +133,26 @@ def run_sim(rows: dict, seeds: range, n_frames: int, boot: int) -> dict[str, int
     return dict(missed)
 
 
-def run_videos(rows: dict, cache: Path, boot: int) -> int:
-    from vision_artic.core.process_config import ProcessConfig
+def shipped_job(name: str, d: Path, calib: Path) -> tuple | None:
+    """A video folder of the project's renderer (``video.mp4``, ``ground_truth.json``) as
+    a job of :func:`run_jobs`."""
     from vision_artic.core.track_config import TrackConfig
-    from vision_artic.io.calibration import read_calibration
-    from vision_artic.io.model_file import read_model
-    from vision_artic.pipeline import process_video
-    jobs = []
-    for d in sorted((ROOT / "videos").iterdir()):
-        gt_path = d / "ground_truth.json"
-        if (d / "video.mp4").is_file() and gt_path.is_file():
-            gt = json.loads(gt_path.read_text())
-            sizes = {int(m["id"]): float(m["size_m"]) for m in gt.get("markers", [])}
-            markers = {p["name"]: p["markers"] for p in gt["parts"]}
-            links = [t for t in gt["links"] if not t.get("loop")]
-            jobs.append((f"shipped {d.name}", d / "video.mp4", ROOT / "calib" / "camera_720p.yaml",
-                         gt.get("dictionary", TrackConfig.dictionary), sizes, markers, links))
+    gt_path = d / "ground_truth.json"
+    if not ((d / "video.mp4").is_file() and gt_path.is_file()):
+        return None
+    gt = json.loads(gt_path.read_text())
+    sizes = {int(m["id"]): float(m["size_m"]) for m in gt.get("markers", [])}
+    markers = {p["name"]: p["markers"] for p in gt["parts"]}
+    links = [t for t in gt["links"] if not t.get("loop")]
+    return (name, d / "video.mp4", calib, gt.get("dictionary", TrackConfig.dictionary), sizes,
+            markers, links)
+
+
+def video_jobs() -> list[tuple]:
+    """The shipped videos and the validation renders."""
+    jobs = [shipped_job(f"shipped {d.name}", d, ROOT / "calib" / "camera_720p.yaml")
+            for d in sorted((ROOT / "videos").iterdir())]
+    jobs = [j for j in jobs if j]
     if RENDERS.is_dir():
         for f in sorted(RENDERS.glob("*.truth.json")):
             gt = json.loads(f.read_text())
@@ -159,27 +167,50 @@ def run_videos(rows: dict, cache: Path, boot: int) -> int:
             jobs.append((f"render {name}", RENDERS / f"{name}.mp4", RENDERS / "camera.yaml",
                          gt["dictionary"], {m: size for ms in markers.values() for m in ms},
                          markers, links))
+    return jobs
+
+
+def render_jobs(cache: Path, seeds: range, seconds: float) -> list[tuple]:
+    """Seeded renders of the project's renderer (:mod:`vision_artic.render`): each scene of
+    RENDER_SCENES per seed (its trajectories, background, lighting and sensor noise
+    drawn from the seed), rendered once into ``cache``."""
+    sys.path.insert(0, str(ROOT))
+    from vision_artic.cli.render import render_to_folder
+    from vision_artic.render.settings import RenderSettings
+    jobs = []
+    for scene in RENDER_SCENES:
+        for seed in seeds:
+            d = cache / f"seeded_{scene}_{seed}"
+            if not (d / "ground_truth.json").is_file():
+                render_to_folder(scene, d, RenderSettings(seed=1000 + seed, seconds=seconds),
+                                 progress=False)
+            job = shipped_job(f"seeded {scene}-{seed}", d, d / "calib.yaml")
+            if job:
+                jobs.append(job)
+    return jobs
+
+
+def run_jobs(rows: dict, cache: Path, boot: int, jobs: list[tuple]) -> int:
+    """Track and learn each job's video (``process``), record its links' coverage."""
+    from vision_artic.core.process_config import ProcessConfig
+    from vision_artic.core.track_config import TrackConfig
+    from vision_artic.io.calibration import read_calibration
+    from vision_artic.pipeline import process_video
     missed = 0
     for name, video, calib, dictionary, sizes, markers, links in jobs:
         out = cache / name.replace(" ", "_")
         intr = read_calibration(calib)
-        model_json = out / "model.json"
         t0 = time.perf_counter()
-        if model_json.is_file():  # processed before: the error bars computed again
-            model = read_model(model_json)
-            for lk in model.links:
-                annotate_link(lk, UncertaintyConfig(n_boot=boot, max_blocks=MAX_BLOCKS))
-        else:
-            cfg = ProcessConfig(track=TrackConfig(dictionary=dictionary,
-                                                  marker_size_m=next(iter(sizes.values())),
-                                                  marker_sizes=sizes),
-                                learn=learn_config(boot))
-            model = process_video(video, intr, out, cfg, write_recording=False).model
+        cfg = ProcessConfig(track=TrackConfig(dictionary=dictionary,
+                                              marker_size_m=next(iter(sizes.values())),
+                                              marker_sizes=sizes),
+                            learn=learn_config(boot))
+        model = process_video(video, intr, out, cfg, write_recording=False).model
         pairs, m = match_links(model, links, markers)
         missed += m
         for lk, t in pairs:
-            record(rows, "videos " + name.split()[0], lk, t)
-            record(rows, "videos all", lk, t)
+            record(rows, "tracked " + GROUPS[name.split()[0]], lk, t)
+            record(rows, "tracked all", lk, t)
             errs = link_errors(lk, t)
             unc = lk.uncertainty or {}
             print(f"  {name:18s} {lk.name:7s} {lk.type:10s} "
@@ -337,16 +368,42 @@ def plot(path: Path, by_frames: list, by_range: list) -> None:
 
 
 # ---- report ---------------------------------------------------------------------------------
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson's 95% interval of a binomial proportion k / n."""
+    if n == 0:
+        return math.nan, math.nan
+    p = k / n
+    c = (p + z * z / (2 * n)) / (1 + z * z / n)
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return c - h, c + h
+
+
+def verdict(k68: int, k95: int, n: int) -> str:
+    """In band, too wide or too narrow, by the binomial intervals of the two coverages:
+    'ok' when both target bands overlap their intervals, 'unresolved' when an interval
+    is wider than its whole target band allows telling apart (too few links)."""
+    lo68, hi68 = wilson(k68, n)
+    lo95, hi95 = wilson(k95, n)
+    if hi95 < 0.90 or hi68 < 0.60:
+        return "too narrow"
+    if lo95 > 0.98 or lo68 > 0.76:
+        return "too wide"
+    if hi68 - lo68 > 0.5:
+        return "unresolved (few links)"
+    return "ok"
+
+
 def coverage_rows(rows: dict) -> list[list]:
     out = []
     for (group, key), v in sorted(rows.items()):
         a = np.array(v, dtype=float)
-        c68 = float(np.mean(a[:, 0] <= a[:, 1]))
-        c95 = float(np.mean(a[:, 0] <= a[:, 2]))
-        flag = ("ok" if 0.60 <= c68 <= 0.76 and 0.90 <= c95 <= 0.98 else
-                "too narrow" if c95 < 0.90 else "too wide" if c95 > 0.98 else "68% off")
-        out.append([group, key, len(a), f"{c68:.0%}", f"{c95:.0%}",
-                    f"{np.median(a[:, 0]):.3g}", f"{np.median(a[:, 2]):.3g}", flag])
+        n = len(a)
+        k68, k95 = int(np.sum(a[:, 0] <= a[:, 1])), int(np.sum(a[:, 0] <= a[:, 2]))
+        (l68, h68), (l95, h95) = wilson(k68, n), wilson(k95, n)
+        out.append([group, key, n, f"{k68 / n:.0%} ({l68:.0%}-{h68:.0%})",
+                    f"{k95 / n:.0%} ({l95:.0%}-{h95:.0%})",
+                    f"{np.median(a[:, 0]):.3g}", f"{np.median(a[:, 2]):.3g}",
+                    verdict(k68, k95, n)])
     return out
 
 
@@ -357,7 +414,10 @@ def main() -> int:
     p.add_argument("--frames", type=int, default=300, help="frames per simulated recording")
     p.add_argument("--boot", type=int, default=None, help="bootstrap refits (default: the "
                    "learner's)")
-    p.add_argument("--sets", default="fixed,sim,videos,real,shrink")
+    p.add_argument("--sets", default="fixed,sim,videos,renders,real,shrink")
+    p.add_argument("--render-seeds", type=int, default=None,
+                   help="seeded renders per scene (default 3, --fast 1)")
+    p.add_argument("--seconds", type=float, default=8.0, help="length of a seeded render")
     p.add_argument("--cache", type=Path, default=ROOT / "out" / "uncertainty",
                    help="tracks of the videos, kept between runs")
     p.add_argument("--plot", type=Path, default=None, help="write the shrinkage plot here")
@@ -382,15 +442,20 @@ def main() -> int:
         missed["sim"] = run_sim(rows, range(n_seeds), args.frames, boot)
         print(f"sim done ({time.perf_counter() - t0:.0f} s)", flush=True)
     if "videos" in sets:
-        missed["videos"] = run_videos(rows, args.cache, boot)
+        missed["videos"] = run_jobs(rows, args.cache, boot, video_jobs())
         print(f"videos done ({time.perf_counter() - t0:.0f} s)", flush=True)
+    if "renders" in sets:
+        missed["renders"] = run_jobs(rows, args.cache, boot, render_jobs(
+            args.cache, range(args.render_seeds or (1 if args.fast else 3)), args.seconds))
+        print(f"seeded renders done ({time.perf_counter() - t0:.0f} s)", flush=True)
     if "real" in sets:
         run_real(rows, boot, args.max_obs)
         print(f"real logs done ({time.perf_counter() - t0:.0f} s)", flush=True)
     print(f"\nCoverage of the reported regions (target 60-76% / 90-98%; bootstrap "
           f"refits {boot}; links of the wrong type or not found: {missed})")
-    print(table(coverage_rows(rows), ["set", "key", "links", "in 68%", "in 95%",
-                                      "median error", "median 95% bar", "verdict"]))
+    print(table(coverage_rows(rows), ["set", "key", "links", "in 68% (95% CI)",
+                                      "in 95% (95% CI)", "median error", "median 95% bar",
+                                      "verdict"]))
     if "shrink" in sets:
         seeds = range(2 if args.fast else 4)
         by_frames, by_range = shrinkage(seeds, boot, (100, 300, 1000),

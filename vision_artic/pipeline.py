@@ -25,6 +25,7 @@ from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.io.atomic import ensure_dir
+from vision_artic.learning.bias_model import with_pose_errors
 from vision_artic.learning.learn import learn
 from vision_artic.parts import RigidPartGrouping, build_parts
 
@@ -188,6 +189,7 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     timings["group"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
+    learn_config = with_pose_errors(learn_config, raw, intrinsics, config.track, parts)
     model = learn(parts, learn_config)
     write_model(outdir / "model.json", model)
     timings["learn"] = time.perf_counter() - t0

@@ -16,6 +16,7 @@ from vision_artic.core.params import (
     Satisfies,
     Validated,
 )
+from vision_artic.core.pose_errors import PoseErrorModel
 from vision_artic.core.selection_config import SelectionConfig
 
 #: Bootstrap replicates of a learn by default (``--uncertainty-boot``; 0: none).
@@ -37,16 +38,23 @@ class UncertaintyConfig(Validated):
         autocorrelation time where that gives more), so that tracker errors drifting
         slowly over the motion vary between half-samples; None: the autocorrelation
         time alone.
+    tracker : PoseErrorModel or None
+        The tracking's setting, for the systematic term of tracked poses' error bars
+        (:mod:`vision_artic.learning.bias_model`); None (tracks not from the tracker):
+        none.
     """
 
     n_boot: int = DEFAULT_N_BOOT
     seed: int = 0
     max_blocks: int | None = None
+    tracker: PoseErrorModel | None = None
 
     _parameter_constraints: ClassVar = {
         "n_boot": [Satisfies(lambda v: isinstance(v, Integral) and not isinstance(v, bool)
                              and (v == 0 or v >= 2), "0 (off) or an integer >= 2")],
         "seed": [INT], "max_blocks": [None, POSITIVE_INT],
+        "tracker": [None, Satisfies(lambda v: isinstance(v, PoseErrorModel),
+                                    "a PoseErrorModel")],
     }
 
 

@@ -46,7 +46,11 @@ from vision_artic.learning.models.cross_validation import cross_validate, fit_fi
 from vision_artic.learning.pairs import auto_n_jobs, candidate_pairs, score_pairs
 from vision_artic.learning.structure import select_structure
 from vision_artic.learning.threads import single_blas_thread
-from vision_artic.learning.uncertainty import annotate_link, link_uncertainty
+from vision_artic.learning.uncertainty import (
+    annotate_link,
+    camera_poses_of,
+    link_uncertainty,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -101,7 +105,7 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
             loops = sorted(G.edges[tuple(k)]["fitted_as"] for k in keys - in_tree)
     links = orient_links(tree, G, part_tracks, cfg) + loop_links(loops, G, cfg)
     annotate_links(links, dataclasses.replace(config.uncertainty, seed=cfg.seed),
-                   n_jobs=config.n_jobs)
+                   n_jobs=config.n_jobs, parts=part_tracks)
     settings = cfg.to_dict()
     settings.update(min_common_frames=need, structure=config.structure)
     in_tree = {frozenset(e) for e in tree}
@@ -117,15 +121,16 @@ def learn(part_tracks: PartTracks, config: LearnConfig | None = None) -> Kinemat
                           dof=dof)
 
 
-def _uncertainty_task(model, T: np.ndarray, ucfg: UncertaintyConfig) -> dict | None:
+def _uncertainty_task(model, T: np.ndarray, ucfg: UncertaintyConfig, cam) -> dict | None:
     with single_blas_thread():
-        return link_uncertainty(model, T, ucfg)
+        return link_uncertainty(model, T, ucfg, cam)
 
 
-def annotate_links(links: list[Link], ucfg: UncertaintyConfig, *, n_jobs: int | None = None
-                   ) -> None:
+def annotate_links(links: list[Link], ucfg: UncertaintyConfig, *, n_jobs: int | None = None,
+                   parts: PartTracks | None = None) -> None:
     """Each link's ``uncertainty`` and ``margin_se``
-    (:func:`vision_artic.learning.uncertainty.annotate_link`); the error bars of several
+    (:func:`vision_artic.learning.uncertainty.annotate_link`; ``parts``: the part tracks
+    learned from, for the systematic term of ``ucfg.tracker``); the error bars of several
     links in forked workers where :func:`auto_n_jobs` (on the links and their fit poses)
     says it pays (``n_jobs`` None) or ``n_jobs`` asks for them."""
     if ucfg.n_boot <= 0:
@@ -137,13 +142,13 @@ def annotate_links(links: list[Link], ucfg: UncertaintyConfig, *, n_jobs: int | 
     if n_jobs == 1 or len(links) < 2 or not fork_workers():
         with single_blas_thread():
             for lk in links:
-                annotate_link(lk, ucfg)
+                annotate_link(lk, ucfg, parts)
         return
     from joblib import effective_n_jobs
     n_workers = max(1, min(len(links), effective_n_jobs(n_jobs)))
     with ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork")) as pool:
-        futures = [pool.submit(_uncertainty_task, lk.model, lk.fit_poses, ucfg)
-                   for lk in links]
+        futures = [pool.submit(_uncertainty_task, lk.model, lk.fit_poses, ucfg,
+                               camera_poses_of(lk, ucfg, parts)) for lk in links]
         for lk, fut in zip(links, futures, strict=True):
             annotate_link(lk, UncertaintyConfig(n_boot=0))  # the margin
             lk.uncertainty = fut.result()

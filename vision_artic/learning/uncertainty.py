@@ -39,6 +39,7 @@ import logging
 import math
 import warnings
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -48,10 +49,12 @@ from sklearn.base import clone
 
 from vision_artic.core.learn_config import UncertaintyConfig
 from vision_artic.core.link_model import LinkModel
+from vision_artic.core.part_tracks import PartTracks
 from vision_artic.learning.autocorrelation import (
     paired_standard_error,
     residual_autocorrelation_time,
 )
+from vision_artic.learning.bias_model import link_camera_poses, systematic_deviations
 from vision_artic.learning.models.robust import evenly_spaced
 
 if TYPE_CHECKING:
@@ -68,15 +71,19 @@ _RADIUS_DRAWS = 4000
 
 
 # ---- regions ----------------------------------------------------------------------------
-def region_radius(deviations: np.ndarray, level: float, seed: int = 0) -> float:
+def region_radius(deviations: np.ndarray, level: float, seed: int = 0,
+                  systematic: np.ndarray | None = None) -> float:
     """Radius of the centred region holding the error with probability ``level``, from
-    ``deviations`` (B, k) of B replicates (units of the deviations).
+    ``deviations`` (B, k) of B replicates (units of the deviations), plus the samples
+    ``systematic`` (D, k) of an error the replicates do not vary by (zero mean).
 
     A zero-mean Gaussian with the replicates' covariance S (about their own mean: a
-    half-sample's own bias, larger than the whole fit's, is not counted as spread); the
-    radius of its ``level`` region (Monte Carlo, exact for any shape), widened by
-    sqrt(T² / chi²_k) with T² = k (B - 1) / (B - k) F(k, B - k), the quantile of
-    Hotelling's statistic for a covariance estimated from B replicates.
+    half-sample's own bias, larger than the whole fit's, is not counted as spread) plus
+    the systematic samples' second moment; the radius of its ``level`` region (Monte
+    Carlo, exact for any shape), widened by sqrt(T² / chi²_k) with T² = k (B - 1) /
+    (B - k) F(k, B - k), the quantile of Hotelling's statistic for a covariance
+    estimated from B replicates (B: the effective count of both sets' together,
+    Satterthwaite's, when there is a systematic part).
     """
     D = np.asarray(deviations, dtype=np.float64)
     D = D.reshape(len(D), -1)
@@ -84,6 +91,15 @@ def region_radius(deviations: np.ndarray, level: float, seed: int = 0) -> float:
     if B - k < 1 or k == 0:
         return math.nan
     S = np.atleast_2d(np.cov(D, rowvar=False))
+    if systematic is not None and len(systematic):
+        E = np.asarray(systematic, dtype=np.float64).reshape(len(systematic), -1)
+        if E.shape[1] == k:
+            S_sys = E.T @ E / len(E)
+            tb, ts = float(np.trace(S)), float(np.trace(S_sys))
+            if ts > 0:
+                dof = (tb + ts) ** 2 / (tb ** 2 / (B - 1) + ts ** 2 / len(E))
+                B = max(k + 1.0, dof + 1.0)
+            S = S + S_sys
     w, V = np.linalg.eigh(S)
     w = np.clip(w, 0.0, None)
     z = np.random.default_rng(seed).standard_normal((_RADIUS_DRAWS, k)) * np.sqrt(w)
@@ -92,9 +108,12 @@ def region_radius(deviations: np.ndarray, level: float, seed: int = 0) -> float:
     return r * math.sqrt(t2 / float(chi2.ppf(level, k)))
 
 
-def summarise(deviations: Mapping[str, np.ndarray], seed: int = 0) -> dict:
-    """``{key_95: r, key_68: r, ...}`` of deviations per key (B, k) (:func:`region_radius`);
-    a key ``range`` (B, d) gets one radius per latent dimension (lists)."""
+def summarise(deviations: Mapping[str, np.ndarray], seed: int = 0,
+              systematic: Mapping[str, np.ndarray] | None = None) -> dict:
+    """``{key_95: r, key_68: r, ...}`` of deviations per key (B, k) (:func:`region_radius`,
+    with the key's ``systematic`` samples (D, k) where given); a key ``range`` (B, d) gets
+    one radius per latent dimension (lists)."""
+    systematic = systematic or {}
     out: dict = {}
     for key, D in deviations.items():
         D = np.asarray(D, dtype=np.float64)
@@ -103,7 +122,7 @@ def summarise(deviations: Mapping[str, np.ndarray], seed: int = 0) -> dict:
                 out[f"range_{suffix}"] = [region_radius(D[:, j:j + 1], level, seed)
                                           for j in range(D.shape[1])]
             else:
-                out[f"{key}_{suffix}"] = region_radius(D, level, seed)
+                out[f"{key}_{suffix}"] = region_radius(D, level, seed, systematic.get(key))
     return out
 
 
@@ -129,11 +148,14 @@ def block_indices(n: int, block: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def bootstrap_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
-                          config: UncertaintyConfig) -> dict | None:
+                          config: UncertaintyConfig, camera_poses: CameraPoses | None = None
+                          ) -> dict | None:
     """The ``uncertainty`` dict of a fitted parametric ``model`` by the block
     half-sampling bootstrap of its fit data ``parent_T_child`` (n, 4, 4), time order (module doc);
-    None when there is nothing to report (no deviations, fewer than half the refits
-    succeeded, too few observations)."""
+    with ``config.tracker`` and the link's ``camera_poses`` (its parts' camera-frame poses
+    in those frames), plus the systematic tracker errors of
+    :mod:`vision_artic.learning.bias_model`. None when there is nothing to report (no
+    deviations, fewer than half the refits succeeded, too few observations)."""
     T = np.asarray(parent_T_child, dtype=np.float64)
     n = len(T)
     if config.n_boot < 2 or n < 10:
@@ -143,8 +165,11 @@ def bootstrap_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
         return None
     m = model.fit_sample_size(n)
     if m < n:  # the estimate rests on an evenly spaced subsample: resample that
-        T = T[evenly_spaced(n, m)]
+        keep = evenly_spaced(n, m)
+        T = T[keep]
         n = len(T)
+        if camera_poses is not None:
+            camera_poses = camera_poses.select(keep)
     T_all = np.asarray(parent_T_child, dtype=np.float64)
     with np.errstate(all="ignore"):
         tau = residual_autocorrelation_time(model, T)
@@ -174,8 +199,17 @@ def bootstrap_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
     n_ok = min((len(v) for v in devs.values()), default=0)
     if n_ok < max(2, config.n_boot // 2):
         return None
-    out = summarise({k: np.stack(v[:n_ok]) for k, v in devs.items()}, config.seed)
-    out.update(method="block_bootstrap", n_boot=int(n_ok), block=int(block))
+    systematic = {}
+    if config.tracker is not None and camera_poses is not None:
+        systematic = systematic_deviations(
+            model, camera_poses.parent_poses, camera_poses.child_poses, camera_poses.parent,
+            camera_poses.child, config.tracker, config.seed, proto)
+    out = summarise({k: np.stack(v[:n_ok]) for k, v in devs.items()}, config.seed,
+                    systematic)
+    out.update(method="block_bootstrap+tracker_bias" if systematic else "block_bootstrap",
+               n_boot=int(n_ok), block=int(block))
+    if systematic:
+        out["n_bias"] = int(min(len(v) for v in systematic.values()))
     return out
 
 
@@ -191,15 +225,17 @@ def _inlier_latents(model: LinkModel, T: np.ndarray, ref: LinkModel | None = Non
 
 
 def link_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
-                     config: UncertaintyConfig | None = None) -> dict | None:
-    """The ``uncertainty`` dict of a fitted link model (:meth:`LinkModel.uncertainty`),
-    None when off (``n_boot`` 0) or not available; never raises for a numerical failure."""
+                     config: UncertaintyConfig | None = None,
+                     camera_poses: CameraPoses | None = None) -> dict | None:
+    """The ``uncertainty`` dict of a fitted link model (:meth:`LinkModel.uncertainty`;
+    ``camera_poses`` see :func:`bootstrap_uncertainty`), None when off (``n_boot`` 0) or
+    not available; never raises for a numerical failure."""
     config = config or UncertaintyConfig()
     if config.n_boot <= 0:
         return None
     try:
         if type(model).uncertainty is LinkModel.uncertainty:
-            out = bootstrap_uncertainty(model, parent_T_child, config)
+            out = bootstrap_uncertainty(model, parent_T_child, config, camera_poses)
         else:
             out = model.uncertainty(parent_T_child, config)
     except Exception as exc:  # an error bar that cannot be computed is left out
@@ -252,13 +288,48 @@ def structure_margin(candidates: Sequence[CandidateResult], chosen: CandidateRes
     return float(np.clip(diff / se, -MAX_MARGIN_SE, MAX_MARGIN_SE)), other
 
 
-def annotate_link(link: object, config: UncertaintyConfig | None = None) -> None:
-    """Set a learned link's ``uncertainty`` (:func:`link_uncertainty` on its fit poses)
-    and ``margin_se`` (:func:`structure_margin` of its candidates)."""
+def annotate_link(link: object, config: UncertaintyConfig | None = None,
+                  parts: PartTracks | None = None) -> None:
+    """Set a learned link's ``uncertainty`` (:func:`link_uncertainty` on its fit poses;
+    with the systematic tracker term where ``config.tracker`` is set and ``parts`` gives
+    the parts' camera-frame poses) and ``margin_se`` (:func:`structure_margin` of its
+    candidates)."""
     chosen = next((c for c in link.candidates if (c.type, c.dof) == (link.type, link.dof)
                    and c.ok), None)
     link.margin_se = structure_margin(link.candidates, chosen)[0]
-    link.uncertainty = link_uncertainty(link.model, link.fit_poses, config)
+    link.uncertainty = link_uncertainty(link.model, link.fit_poses, config,
+                                        camera_poses_of(link, config, parts))
+
+
+def camera_poses_of(link: object, config: UncertaintyConfig | None,
+                    parts: PartTracks | None) -> CameraPoses | None:
+    """The :class:`CameraPoses` of a link's fit poses from ``parts`` (None without a
+    tracker model in ``config``, without ``parts`` or where they do not match)."""
+    if config is None or config.tracker is None or parts is None:
+        return None
+    if link.parent not in parts.poses or link.child not in parts.poses:
+        return None
+    got = link_camera_poses(parts, link.parent, link.child, link.fit_poses)
+    if got is None:
+        return None
+    return CameraPoses(parent=link.parent, child=link.child, parent_poses=got[0],
+                       child_poses=got[1])
+
+
+@dataclass
+class CameraPoses:
+    """Camera-frame poses (m, 4, 4) of a link's ``parent`` and ``child`` parts in the
+    frames of its fit poses, metres."""
+
+    parent: str
+    child: str
+    parent_poses: np.ndarray
+    child_poses: np.ndarray
+
+    def select(self, idx: np.ndarray) -> CameraPoses:
+        """Only the rows ``idx``."""
+        return CameraPoses(self.parent, self.child, self.parent_poses[idx],
+                           self.child_poses[idx])
 
 
 def error_bar_check(link: object, parent_T_child: np.ndarray,

@@ -1,0 +1,251 @@
+"""The systematic term of a link's error bars: tracker errors that last the whole recording.
+
+Resampling one recording sees the errors that vary within it; a marker's corner errors
+that repeat in every frame (the same printed corner, edge refinement, blur and pixel
+phase of a similar view: the tracker's own model of a still marker,
+:func:`vision_artic.tracking.poses.repeated_views`) bias every pose of the recording
+alike, and no half-sample differs from another by them. Modelled here from the tracking
+geometry, no tuned factor:
+
+- each marker corner carries one offset for the whole recording, normal with the
+  marker's corner noise while it stands still in the image as its standard deviation
+  (pixels; twice the median RMS reprojection error, as
+  :func:`~vision_artic.tracking.poses.corner_noise` estimates it, over the frames in
+  which it barely moves: a still marker's corner error is the one that repeats, motion
+  blur's the bootstrap sees);
+- a part's pose error in a frame is the least-squares pose change that explains those
+  offsets at the part's corners seen from the camera there (the pose Jacobian of the
+  projected corners): so it grows with distance (depth error ~ z² / (f · size) times the
+  corner offset) and is largest in orientation for a small marker seen head-on, and it
+  changes with the view over the recording as the real one does;
+- the calibration's focal length error (a fraction of it, when the calibration states
+  one) scales every depth alike.
+
+A draw perturbs both parts of a link in every frame, the link is fitted again
+(:meth:`LinkModel.for_bootstrap`'s clone) and its deviation from the refit of the
+unperturbed poses is one sample of the systematic error; their second moments add to
+the bootstrap's covariance (:func:`vision_artic.learning.uncertainty.summarise`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+from sklearn.base import clone
+
+from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.core.learn_config import LearnConfig
+from vision_artic.core.link_model import LinkModel
+from vision_artic.core.part_tracks import PartTracks
+from vision_artic.core.pose_errors import PoseErrorModel
+from vision_artic.core.track_config import TrackConfig
+from vision_artic.core.tracks import CORNER_COLUMNS, Tracks
+from vision_artic.geometry import marker_corners, relative
+
+logger = logging.getLogger(__name__)
+
+#: Draws of the systematic error per link by default.
+DEFAULT_DRAWS = 8
+#: Smallest corner noise taken, pixels (a track fitted exactly).
+MIN_SIGMA_PX = 1e-3
+#: Image speed (pixels per frame, mean over the corners) below which a marker counts as
+#: still: its corners within the tracker's same-view radius of the last frame's
+#: (:data:`vision_artic.tracking.poses.SAME_VIEW_PX`).
+STILL_PX = 0.5
+#: Still observations needed for a marker's own still corner noise.
+MIN_STILL_OBS = 10
+#: Largest distance (m) of a fit pose from the pair's pose it is taken to be (MODEL.json
+#: stores poses rounded).
+MATCH_M = 1e-5
+
+
+# ---- the model of one recording ---------------------------------------------------------
+def still_corner_noise(tracks: Tracks, marker_id: int) -> float | None:
+    """A marker's corner noise while it stands still in the image, pixels: twice the
+    median RMS reprojection error (eight coordinates less the pose's six) of its
+    observations moving less than :data:`STILL_PX` per frame (motion blur, which the
+    resampling sees, left out); None without reprojection errors or enough such
+    observations."""
+    err = tracks.extra.get("reproj_err")
+    if err is None or not all(c in tracks.extra for c in CORNER_COLUMNS):
+        return None
+    t = tracks.of_marker(marker_id)
+    e = np.asarray(t.extra["reproj_err"], dtype=np.float64)
+    c = np.stack([t.extra[k] for k in CORNER_COLUMNS], axis=1).astype(np.float64)
+    if len(t) < 2:
+        return None
+    step = np.linalg.norm(np.diff(c.reshape(-1, 4, 2), axis=0), axis=2).mean(axis=1)
+    speed = step / np.maximum(np.diff(t.frame), 1)
+    # an observation's speed: the slower of its two neighbours' (a stop counts as still)
+    v = np.minimum(np.r_[speed[:1], speed], np.r_[speed, speed[-1:]])
+    ok = (v < STILL_PX) & np.isfinite(e)
+    if ok.sum() < MIN_STILL_OBS:
+        return None
+    return max(2.0 * float(np.median(e[ok])), MIN_SIGMA_PX)
+
+
+def pose_error_model(tracks: Tracks, intrinsics: CameraIntrinsics,
+                     part_markers: dict[str, list[int]], marker_size: Callable[[int], float],
+                     default_sigma_px: float = 0.1, n_draws: int = DEFAULT_DRAWS
+                     ) -> PoseErrorModel:
+    """The :class:`PoseErrorModel` of tracked ``tracks`` (``fixed_T_marker`` in the
+    camera frame, with the tracker's ``reproj_err`` and corner columns) whose markers
+    form the parts ``part_markers`` (part id -> marker ids, the first the part frame);
+    ``marker_size(id)`` in metres. A marker's corner noise is its
+    :func:`still_corner_noise`; a marker never still takes the smallest of the
+    recording's others (the corner errors that persist are of the camera and the
+    detector, not of one marker), ``default_sigma_px`` (pixels) when none has one. A
+    part's other markers sit at their mean pose relative to its first. The focal
+    length's standard deviation is the calibration's ``fx_std`` (pixels) when it states
+    one, else 0."""
+    K = np.asarray(intrinsics.camera_matrix, dtype=np.float64)
+    own = {m: still_corner_noise(tracks, m) for ms in part_markers.values() for m in ms}
+    known = [v for v in own.values() if v is not None]
+    fallback = min(known) if known else default_sigma_px
+    corners, sigmas = {}, {}
+    for pid, markers in part_markers.items():
+        if not markers:
+            continue
+        f0, T0 = tracks.marker_poses(markers[0])
+        pts, sig = [], []
+        for m in markers:
+            X = marker_corners(marker_size(int(m)))
+            if m != markers[0]:
+                f, T = tracks.marker_poses(m)
+                _, i0, i = np.intersect1d(f0, f, return_indices=True)
+                if not len(i):
+                    continue
+                rel = relative(T0[i0], T[i])
+                R = Rotation.from_matrix(rel[:, :3, :3]).mean().as_matrix()
+                X = X @ R.T + np.median(rel[:, :3, 3], axis=0)
+            pts.append(X)
+            sig.append(np.full(4, fallback if own[m] is None else own[m]))
+        corners[pid] = np.concatenate(pts)
+        sigmas[pid] = np.concatenate(sig)
+    fx_std = float(intrinsics.extra.get("fx_std", 0.0) or 0.0)
+    return PoseErrorModel(camera_matrix=K, part_corners=corners, corner_sigma_px=sigmas,
+                          focal_rel_std=fx_std / K[0, 0] if K[0, 0] > 0 else 0.0,
+                          n_draws=n_draws)
+
+
+def link_camera_poses(parts: PartTracks, parent: str, child: str, fit_poses: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Camera-frame poses (m, 4, 4) of ``parent`` and ``child`` in the frames of a link's
+    ``fit_poses`` (m, 4, 4) (rows of ``parts.pair(parent, child)``), None where they
+    cannot all be found."""
+    frames, T = parts.pair(parent, child)
+    if not len(T) or not len(fit_poses):
+        return None
+    dist, rows = cKDTree(T[:, :3, 3]).query(np.asarray(fit_poses)[:, :3, 3])
+    if np.any(dist > MATCH_M):
+        return None
+    f = frames[rows]
+
+    def at(pid: str) -> np.ndarray:
+        return parts.poses[pid][np.searchsorted(parts.frames[pid], f)]
+
+    return at(parent), at(child)
+
+
+# ---- one draw ---------------------------------------------------------------------------
+def corner_jacobian(cam_T_part: np.ndarray, X: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Jacobian (n, 2k, 6) of the projected corners ``X`` (k, 3) (part frame, metres) in
+    pixels with respect to a change (rotation vector rad, translation m; both in the
+    part's frame) of each pose ``cam_T_part`` (n, 4, 4); pinhole ``K``."""
+    R, t = cam_T_part[:, :3, :3], cam_T_part[:, :3, 3]
+    P = np.einsum("nij,kj->nki", R, X) + t[:, None]
+    x, y, z = P[..., 0], P[..., 1], np.maximum(P[..., 2], 1e-6)
+    fx, fy = K[0, 0], K[1, 1]
+    A = np.zeros(P.shape[:2] + (2, 3))
+    A[..., 0, 0], A[..., 0, 2] = fx / z, -fx * x / z ** 2
+    A[..., 1, 1], A[..., 1, 2] = fy / z, -fy * y / z ** 2
+    # d P / d(omega, v) = R [-[X]x, I]
+    Xx = np.zeros((len(X), 3, 3))
+    Xx[:, 0, 1], Xx[:, 0, 2], Xx[:, 1, 2] = -X[:, 2], X[:, 1], -X[:, 0]
+    Xx[:, 1, 0], Xx[:, 2, 0], Xx[:, 2, 1] = X[:, 2], -X[:, 1], X[:, 0]
+    M = np.concatenate([-Xx, np.broadcast_to(np.eye(3), Xx.shape)], axis=2)  # (k, 3, 6)
+    J = np.einsum("nkab,nbc,kcd->nkad", A, R, M)
+    return J.reshape(len(P), -1, 6)
+
+
+def biased_poses(cam_T_part: np.ndarray, X: np.ndarray, K: np.ndarray,
+                 offsets_px: np.ndarray, focal_scale: float = 0.0) -> np.ndarray:
+    """The poses (n, 4, 4) a tracker reports for ``cam_T_part`` (n, 4, 4) when the
+    corners ``X`` (k, 3) are off by ``offsets_px`` (k, 2) pixels in every frame (the
+    least-squares pose change) and the focal length by the fraction ``focal_scale``
+    (depths scaled by 1 + it)."""
+    T = np.array(cam_T_part, dtype=np.float64)
+    if len(X):
+        J = corner_jacobian(T, X, K)
+        JtJ = np.einsum("nai,naj->nij", J, J) + 1e-12 * np.eye(6)
+        Jtb = np.einsum("nai,a->ni", J, offsets_px.reshape(-1))
+        d = np.linalg.solve(JtJ, Jtb[..., None])[..., 0]
+        T[:, :3, :3] = T[:, :3, :3] @ Rotation.from_rotvec(d[:, :3]).as_matrix()
+        T[:, :3, 3] += np.einsum("nij,nj->ni", cam_T_part[:, :3, :3], d[:, 3:])
+    T[:, 2, 3] *= 1.0 + focal_scale
+    return T
+
+
+def systematic_deviations(model: LinkModel, cam_T_parent: np.ndarray, cam_T_child: np.ndarray,
+                          parent: str, child: str, pem: PoseErrorModel, seed: int = 0,
+                          proto: LinkModel | None = None) -> dict[str, np.ndarray]:
+    """Samples (D, k) per key of :meth:`LinkModel.uncertainty_deviations` of the error of
+    ``model``'s parameters by the systematic tracker errors of ``pem`` (module doc), from
+    the camera-frame poses (m, 4, 4) of the link's parts in the frames it was fitted on
+    (time order); empty when there is nothing to draw or the refits fail."""
+    K = np.asarray(pem.camera_matrix, dtype=np.float64)
+    Xp = pem.part_corners.get(parent, np.zeros((0, 3)))
+    Xc = pem.part_corners.get(child, np.zeros((0, 3)))
+    if pem.n_draws < 1 or (not len(Xp) and not len(Xc) and pem.focal_rel_std <= 0):
+        return {}
+    sp = pem.corner_sigma_px.get(parent, np.zeros(0))
+    sc = pem.corner_sigma_px.get(child, np.zeros(0))
+    proto = model.for_bootstrap() if proto is None else proto
+    rng = np.random.default_rng(seed)
+    out: dict[str, list[np.ndarray]] = {}
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            ref = clone(proto).fit(relative(cam_T_parent, cam_T_child))
+        except Exception as exc:  # no reference refit: no systematic term
+            logger.info("systematic refit of %s failed: %s", model.type_name, exc)
+            return {}
+        for _ in range(pem.n_draws):
+            eps = float(rng.normal(scale=pem.focal_rel_std)) if pem.focal_rel_std > 0 else 0.0
+            P = biased_poses(cam_T_parent, Xp, K, rng.normal(size=(len(Xp), 2)) * sp[:, None],
+                             eps)
+            C = biased_poses(cam_T_child, Xc, K, rng.normal(size=(len(Xc), 2)) * sc[:, None],
+                             eps)
+            try:
+                rep = clone(proto).fit(relative(P, C))
+                d = ref.uncertainty_deviations(rep.params_dict())
+            except Exception as exc:  # a refit that fails is left out
+                logger.info("systematic refit of %s failed: %s", model.type_name, exc)
+                continue
+            for key, v in d.items():
+                out.setdefault(key, []).append(np.atleast_1d(np.asarray(v, dtype=np.float64)))
+    n_ok = min((len(v) for v in out.values()), default=0)
+    if n_ok < max(2, pem.n_draws // 2):
+        return {}
+    return {k: np.stack(v[:n_ok]) for k, v in out.items()}
+
+
+def with_pose_errors(config: LearnConfig, tracks: Tracks, intrinsics: CameraIntrinsics,
+                     track_config: TrackConfig, parts: PartTracks) -> LearnConfig:
+    """``config`` with the :class:`PoseErrorModel` of tracked ``tracks`` (the tracker's
+    raw ``cam_T_marker``) and their ``parts`` as its uncertainty's ``tracker`` (unchanged
+    when no error bars are computed or it already has one)."""
+    ucfg = config.uncertainty
+    if ucfg.n_boot <= 0 or ucfg.tracker is not None or intrinsics.model != "pinhole":
+        return config
+    sizes = {m: track_config.size_of(m) for m in tracks.markers}
+    part_markers = {p: [m for m in parts.markers[p] if sizes.get(m)] for p in parts.ids}
+    pem = pose_error_model(tracks, intrinsics, part_markers, lambda m: sizes[m],
+                           default_sigma_px=track_config.sigma_px)
+    return dataclasses.replace(config, uncertainty=dataclasses.replace(ucfg, tracker=pem))

@@ -12,8 +12,8 @@ from vision_artic.geometry import make_transforms, marker_corners
 from vision_artic.learning.bias_model import (
     biased_poses,
     corner_jacobian,
+    persistent_corner_noise,
     pose_error_model,
-    still_corner_noise,
     systematic_deviations,
 )
 from vision_artic.learning.models import LINK_MODELS
@@ -79,37 +79,39 @@ def test_focal_error_scales_depth_only():
     assert np.allclose(Tb[:, :3, :3], T[:, :3, :3])
 
 
-def tracks_of(corners, reproj, marker):
-    n = len(corners)
+INTR = CameraIntrinsics(camera_matrix=K, dist_coeffs=np.zeros(5), width=1280, height=720)
+
+
+def tracks_of(T, corners, marker):
+    n = len(T)
     extra = {k: corners.reshape(n, 8)[:, i] for i, k in enumerate(CORNER_COLUMNS)}
-    extra["reproj_err"] = reproj
-    q = np.tile([1.0, 0, 0, 0], (n, 1))
+    extra["reproj_err"] = np.full(n, 0.1)
     return Tracks(frame=np.arange(n), time=np.arange(n) / 30.0, marker=np.full(n, marker),
-                  position=np.tile([0.1 * marker, 0, 1.0], (n, 1)), quat_xyzw=q,
+                  position=T[:, :3, 3], quat_xyzw=Rotation.from_matrix(T[:, :3, :3]).as_quat(),
                   extra=extra)
 
 
-def test_corner_noise_is_a_still_markers_and_shared_with_markers_never_still():
-    n = 60
-    square = np.array([[0, 0], [40, 0], [40, 40], [0, 40]], float)
-    # marker 0: still for its first 30 frames (residual 0.05 px), then sliding 3 px/frame
-    # with blurred corners (0.3 px); marker 1 always sliding
-    shift = np.r_[np.zeros(30), 3.0 * np.arange(1, 31)]
-    c0 = square[None] + shift[:, None, None]
-    c1 = square[None] + 3.0 * np.arange(n)[:, None, None]
-    t0 = tracks_of(c0, np.r_[np.full(30, 0.05), np.full(30, 0.3)], 0)
-    t1 = tracks_of(c1, np.full(n, 0.4), 1)
-    tracks = Tracks.concatenate([t0, t1])
-    assert still_corner_noise(tracks, 0) == pytest.approx(0.1)
-    assert still_corner_noise(tracks, 1) is None
-    intr = CameraIntrinsics(camera_matrix=K, dist_coeffs=np.zeros(5), width=1280, height=720)
-    pem = pose_error_model(tracks, intr, {"p0": [0], "p1": [1]}, lambda m: 0.05)
-    assert np.allclose(pem.corner_sigma_px["p0"], 0.1)
-    assert np.allclose(pem.corner_sigma_px["p1"], 0.1)  # the recording's stillest
+def test_persistent_corner_noise_is_what_repeats_while_a_marker_stands_still():
+    n, rng = 80, np.random.default_rng(4)
+    X = marker_corners(0.05)
+    still = np.repeat(poses(1), n, axis=0)
+    r0 = rng.normal(scale=0.05, size=(4, 2))  # repeats in every frame
+    c0 = np.stack([project(T, X) for T in still]) + r0 + rng.normal(scale=0.1, size=(n, 4, 2))
+    moving = poses(n, tilt=0.3, seed=5)  # jumps every frame: never still
+    c1 = np.stack([project(T, X) for T in moving])
+    tracks = Tracks.concatenate([tracks_of(still, c0, 0), tracks_of(moving, c1, 1)])
+    s, used = persistent_corner_noise(tracks, 0, INTR, 0.05)
+    assert used == n
+    assert s == pytest.approx(2 * np.sqrt(np.mean(r0 ** 2)), rel=0.2)
+    assert persistent_corner_noise(tracks, 1, INTR, 0.05) is None
+    pem = pose_error_model(tracks, INTR, {"p0": [0], "p1": [1]}, lambda m: 0.05)
+    assert np.allclose(pem.corner_sigma_px["p0"], s)
+    assert np.allclose(pem.corner_sigma_px["p1"], s)  # the recording's still markers'
     assert pem.part_corners["p0"].shape == (4, 3)
     assert pem.focal_rel_std == 0.0
-    both = pose_error_model(tracks, intr, {"p0": [0, 1]}, lambda m: 0.05)
-    assert both.part_corners["p0"].shape == (8, 3)
+    alone = pose_error_model(tracks.of_marker(1), INTR, {"p1": [1]}, lambda m: 0.05,
+                             default_sigma_px=0.2)
+    assert np.allclose(alone.corner_sigma_px["p1"], 0.2)
 
 
 def hinge_case(n=80, seed=0):

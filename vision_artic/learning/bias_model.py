@@ -7,12 +7,11 @@ phase of a similar view: the tracker's own model of a still marker,
 alike, and no half-sample differs from another by them. Modelled here from the tracking
 geometry, no tuned factor:
 
-- each marker corner carries one offset for the whole recording, normal with the
-  marker's corner noise while it stands still in the image as its standard deviation
-  (pixels; twice the median RMS reprojection error, as
-  :func:`~vision_artic.tracking.poses.corner_noise` estimates it, over the frames in
-  which it barely moves: a still marker's corner error is the one that repeats, motion
-  blur's the bootstrap sees);
+- each marker corner carries one offset for the whole recording, normal, with the
+  standard deviation of the part of its corner errors that repeats while it stands
+  still in the image (:func:`persistent_corner_noise`: its reprojection residuals
+  averaged over still stretches; sensor noise and motion blur, which vary from frame to
+  frame, are the bootstrap's);
 - a part's pose error in a frame is the least-squares pose change that explains those
   offsets at the part's corners seen from the camera there (the pose Jacobian of the
   projected corners): so it grows with distance (depth error ~ z² / (f · size) times the
@@ -66,28 +65,53 @@ MATCH_M = 1e-5
 
 
 # ---- the model of one recording ---------------------------------------------------------
-def still_corner_noise(tracks: Tracks, marker_id: int) -> float | None:
-    """A marker's corner noise while it stands still in the image, pixels: twice the
-    median RMS reprojection error (eight coordinates less the pose's six) of its
-    observations moving less than :data:`STILL_PX` per frame (motion blur, which the
-    resampling sees, left out); None without reprojection errors or enough such
-    observations."""
-    err = tracks.extra.get("reproj_err")
-    if err is None or not all(c in tracks.extra for c in CORNER_COLUMNS):
+def persistent_corner_noise(tracks: Tracks, marker_id: int, intrinsics: CameraIntrinsics,
+                            size_m: float) -> tuple[float, int] | None:
+    """The corner error of a marker that repeats from frame to frame, pixels, and the
+    observations it rests on.
+
+    Over each stretch of at least :data:`MIN_STILL_OBS` consecutive observations in which
+    the marker stands still in the image (its corners moving less than :data:`STILL_PX`
+    per frame), the reprojection residuals of its corners (tracked corners minus the
+    tracked pose's projection, 8 coordinates) are averaged: the sensor noise averages
+    out (its share, the residuals' variance over the stretch's length, is taken off),
+    what repeats stays. The residual keeps 2 of a corner error's 8 coordinates (the pose
+    absorbs 6), so the standard deviation per coordinate is twice the RMS of the mean
+    residual. None without corner columns or such stretches.
+    """
+    if not all(c in tracks.extra for c in CORNER_COLUMNS) or tracks.position_only:
         return None
     t = tracks.of_marker(marker_id)
-    e = np.asarray(t.extra["reproj_err"], dtype=np.float64)
+    if len(t) < MIN_STILL_OBS:
+        return None
     c = np.stack([t.extra[k] for k in CORNER_COLUMNS], axis=1).astype(np.float64)
-    if len(t) < 2:
+    c = c.reshape(-1, 4, 2)
+    T = t.matrices()
+    P = np.einsum("nij,kj->nki", T[:, :3, :3], marker_corners(size_m)) + T[:, None, :3, 3]
+    with np.errstate(all="ignore"):
+        res = (c - intrinsics.project_points(P)).reshape(len(t), 8)
+    step = np.linalg.norm(np.diff(c, axis=0), axis=2).mean(axis=1)
+    still = np.r_[False, (step / np.maximum(np.diff(t.frame), 1) < STILL_PX)
+                  & (np.diff(t.frame) == 1)]
+    # stretches: runs of still steps, each with the observation before it
+    sums, weight = 0.0, 0
+    start = None
+    for i in range(1, len(t) + 1):
+        if i < len(t) and still[i]:
+            start = i - 1 if start is None else start
+            continue
+        if start is not None and i - start >= MIN_STILL_OBS:
+            r = res[start:i]
+            r = r[np.isfinite(r).all(axis=1)]
+            if len(r) >= MIN_STILL_OBS:
+                mean_sq = float(np.mean(r.mean(axis=0) ** 2))
+                noise_sq = float(np.mean(r.var(axis=0, ddof=1))) / len(r)
+                sums += (mean_sq - noise_sq) * len(r)
+                weight += len(r)
+        start = None
+    if not weight:
         return None
-    step = np.linalg.norm(np.diff(c.reshape(-1, 4, 2), axis=0), axis=2).mean(axis=1)
-    speed = step / np.maximum(np.diff(t.frame), 1)
-    # an observation's speed: the slower of its two neighbours' (a stop counts as still)
-    v = np.minimum(np.r_[speed[:1], speed], np.r_[speed, speed[-1:]])
-    ok = (v < STILL_PX) & np.isfinite(e)
-    if ok.sum() < MIN_STILL_OBS:
-        return None
-    return max(2.0 * float(np.median(e[ok])), MIN_SIGMA_PX)
+    return max(2.0 * float(np.sqrt(max(sums / weight, 0.0))), MIN_SIGMA_PX), weight
 
 
 def pose_error_model(tracks: Tracks, intrinsics: CameraIntrinsics,
@@ -98,16 +122,20 @@ def pose_error_model(tracks: Tracks, intrinsics: CameraIntrinsics,
     camera frame, with the tracker's ``reproj_err`` and corner columns) whose markers
     form the parts ``part_markers`` (part id -> marker ids, the first the part frame);
     ``marker_size(id)`` in metres. A marker's corner noise is its
-    :func:`still_corner_noise`; a marker never still takes the smallest of the
-    recording's others (the corner errors that persist are of the camera and the
-    detector, not of one marker), ``default_sigma_px`` (pixels) when none has one. A
+    :func:`persistent_corner_noise`; a marker never still takes the recording's others'
+    (pooled over their still observations: the corner errors that persist are of the
+    camera and the detector, not of one marker), ``default_sigma_px`` (pixels) when
+    none has one. A
     part's other markers sit at their mean pose relative to its first. The focal
     length's standard deviation is the calibration's ``fx_std`` (pixels) when it states
     one, else 0."""
     K = np.asarray(intrinsics.camera_matrix, dtype=np.float64)
-    own = {m: still_corner_noise(tracks, m) for ms in part_markers.values() for m in ms}
+    own = {m: persistent_corner_noise(tracks, m, intrinsics, marker_size(int(m)))
+           for ms in part_markers.values() for m in ms}
     known = [v for v in own.values() if v is not None]
-    fallback = min(known) if known else default_sigma_px
+    fallback = (float(np.sqrt(sum(s * s * w for s, w in known) / sum(w for _, w in known)))
+                if known else default_sigma_px)
+    own = {m: None if v is None else v[0] for m, v in own.items()}
     corners, sigmas = {}, {}
     for pid, markers in part_markers.items():
         if not markers:

@@ -12,18 +12,27 @@ regions a learned model reports (MODEL.json's ``uncertainty``); target 60-76% fo
   at several noise levels (independent noise per frame: the bootstrap's easy case).
 - ``videos``: the shipped videos (``videos/*/``) and the independent validation renders
   (``../shared/data/validation_renders/``), tracked and learned (``process``), against
-  their truth JSON: one object each, so a handful of links; tracker errors are
-  correlated over frames and biased (calibration, blur), which no resampling sees.
+  their truth JSON: one object each, so a handful of links. Tracker errors are
+  correlated over frames and biased; ``process`` adds the systematic term of
+  :mod:`vision_artic.learning.bias_model` for the part that lasts the recording.
+- ``renders``: seeded renders of the project's renderer (:mod:`vision_artic.render`,
+  RENDER_SCENES, ``--render-seeds`` each: trajectories, background, lighting and sensor
+  noise drawn from the seed), tracked and learned the same way; rendered once into
+  ``--cache``.
 - ``real``: the authors' labelled logs (no reference axes): a split-half check, each
   log's two halves fitted alone with the selected type; the two estimates must differ by
   no more than their combined regions (radius sqrt(r1² + r2²)) as often as the level says.
 
+Each coverage figure comes with its number of links and Wilson's 95% interval: with a
+handful of links a 68% target cannot be told from 50% or 90% ("unresolved").
 Shrinkage: the mean 95% axis and hinge bars of the simulated microwave door over the
 number of frames and over the door's opening range. ``--plot PNG`` draws them (pillow).
-No factor is tuned on any of this: the regions are the bootstrap's as learned.
+No factor is tuned on any of this: the regions are the bootstrap's (plus, for tracked
+video, the systematic term) as learned.
 
-    python benchmarks/uncertainty.py [--fast] [--seeds N] [--sets fixed,sim,videos,real]
-        [--plot docs/uncertainty.png] [--cache DIR] [--boot B]
+    python benchmarks/uncertainty.py [--fast] [--seeds N] [--render-seeds N]
+        [--sets fixed,sim,videos,renders,real,shrink] [--plot docs/uncertainty.png]
+        [--cache DIR] [--boot B]
 """
 
 from __future__ import annotations
@@ -278,33 +287,35 @@ def fixed_motion(rng: np.random.Generator, kind: str, n: int) -> dict:
 
 
 def run_fixed(rows: dict, n_geometries: int, n_draws: int, boot: int) -> None:
-    """Coverage where only the noise is redrawn: one motion per geometry, fitted by its
-    family directly (300 poses, 3 mm / 1.5 deg of independent noise per pose)."""
+    """Coverage where only the noise is redrawn: one motion per geometry and noise level
+    (NOISE, independent per pose), fitted by its family directly (300 poses)."""
     from scipy.spatial.transform import Rotation
 
     from vision_artic.learning.models import LINK_MODELS
     from vision_artic.learning.threads import single_blas_thread
     rng = np.random.default_rng(12345)
-    sp, sr = NOISE[1]
-    for kind in ("rotational", "prismatic"):
-        for _ in range(n_geometries):
-            m = fixed_motion(rng, kind, 300)
-            for _ in range(n_draws):
-                T = m["T"].copy()
-                T[:, :3, 3] += rng.normal(scale=sp, size=(len(T), 3))
-                T[:, :3, :3] = T[:, :3, :3] @ Rotation.from_rotvec(
-                    rng.normal(scale=sr, size=(len(T), 3))).as_matrix()
-                with single_blas_thread():
-                    model = LINK_MODELS[kind](sigma_position=sp, sigma_orientation=sr).fit(T)
-                    unc = link_uncertainty(model, T, UncertaintyConfig(
-                        n_boot=boot, max_blocks=MAX_BLOCKS))
+    for sp, sr in NOISE:
+        for kind in ("rotational", "prismatic"):
+            for _ in range(n_geometries):
+                m = fixed_motion(rng, kind, 300)
+                for _ in range(n_draws):
+                    T = m["T"].copy()
+                    T[:, :3, 3] += rng.normal(scale=sp, size=(len(T), 3))
+                    T[:, :3, :3] = T[:, :3, :3] @ Rotation.from_rotvec(
+                        rng.normal(scale=sr, size=(len(T), 3))).as_matrix()
+                    with single_blas_thread():
+                        model = LINK_MODELS[kind](sigma_position=sp,
+                                                  sigma_orientation=sr).fit(T)
+                        unc = link_uncertainty(model, T, UncertaintyConfig(
+                            n_boot=boot, max_blocks=MAX_BLOCKS))
 
-                class _L:  # what record() reads of a link
-                    pass
-                lk = _L()
-                lk.model, lk.uncertainty = model, unc
-                record(rows, "fixed motion", lk, {"axis": m["axis"].tolist(),
-                                                  "center": m["center"].tolist()})
+                    class _L:  # what record() reads of a link
+                        pass
+                    lk = _L()
+                    lk.model, lk.uncertainty = model, unc
+                    truth = {"axis": m["axis"].tolist(), "center": m["center"].tolist()}
+                    record(rows, f"fixed motion {sp * 1e3:.0f} mm", lk, truth)
+                    record(rows, "fixed motion", lk, truth)
 
 
 # ---- shrinkage ----------------------------------------------------------------------------
@@ -436,7 +447,7 @@ def main() -> int:
     t0 = time.perf_counter()
     missed = {}
     if "fixed" in sets:
-        run_fixed(rows, 2 if args.fast else 4, 6 if args.fast else 12, boot)
+        run_fixed(rows, 2 if args.fast else 4, 4 if args.fast else 8, boot)
         print(f"fixed motions done ({time.perf_counter() - t0:.0f} s)", flush=True)
     if "sim" in sets:
         missed["sim"] = run_sim(rows, range(n_seeds), args.frames, boot)
@@ -451,6 +462,11 @@ def main() -> int:
     if "real" in sets:
         run_real(rows, boot, args.max_obs)
         print(f"real logs done ({time.perf_counter() - t0:.0f} s)", flush=True)
+    for key in KEYS:  # every set at once: the fixed motions, the simulated and tracked
+        every = [r for g in ("fixed motion", "sim all", "tracked all")
+                 for r in rows.get((g, key), [])]
+        if every:
+            rows[("everything", key)] = every
     print(f"\nCoverage of the reported regions (target 60-76% / 90-98%; bootstrap "
           f"refits {boot}; links of the wrong type or not found: {missed})")
     print(table(coverage_rows(rows), ["set", "key", "links", "in 68% (95% CI)",

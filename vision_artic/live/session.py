@@ -251,6 +251,7 @@ def _write_outputs(source: str, intrinsics: CameraIntrinsics, outdir: Path, trac
     """tracks.csv, then model.json (learned on every frame), then recording.rrd."""
     from vision_artic.io.model_file import write_model
     from vision_artic.io.tracks import write_tracks
+    from vision_artic.learning.bias_model import with_pose_errors
     from vision_artic.learning.learn import learn
     from vision_artic.recording.writer import write_process_recording, write_track_recording
 
@@ -263,7 +264,8 @@ def _write_outputs(source: str, intrinsics: CameraIntrinsics, outdir: Path, trac
                                "camera")
     try:
         grouping, parts = parts_from_tracks(tracks, job)
-        model = learn(parts, job.learn)
+        model = learn(parts, with_pose_errors(job.learn, tracks, job.intrinsics, job.track,
+                                              parts))
     except VisionArticError as exc:
         write_track_recording(rrd, video, intrinsics, tracks)
         raise VisionArticError(f"{exc} (tracks.csv and recording.rrd written to {outdir})"

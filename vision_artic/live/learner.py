@@ -76,11 +76,10 @@ def parts_from_tracks(tracks: Tracks, job: LearnJob
 def learn_from_tracks(tracks: Tracks, job: LearnJob) -> KinematicModel:
     """The kinematic model of ``tracks`` (``cam_T_marker``, metres), learned as ``process``
     learns it."""
-    from vision_artic.learning.bias_model import with_pose_errors
     from vision_artic.learning.learn import learn
 
     _, parts = parts_from_tracks(tracks, job)
-    return learn(parts, with_pose_errors(job.learn, tracks, job.intrinsics, job.track, parts))
+    return learn(parts, job.learn)
 
 
 def _init_worker() -> None:

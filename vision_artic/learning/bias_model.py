@@ -268,7 +268,8 @@ def with_pose_errors(config: LearnConfig, tracks: Tracks, intrinsics: CameraIntr
                      track_config: TrackConfig, parts: PartTracks) -> LearnConfig:
     """``config`` with the :class:`PoseErrorModel` of tracked ``tracks`` (the tracker's
     raw ``cam_T_marker``) and their ``parts`` as its uncertainty's ``tracker`` (unchanged
-    when no error bars are computed or it already has one)."""
+    when no error bars are computed, it already has one, or the camera is a fisheye: the
+    pose Jacobian here is the pinhole's)."""
     ucfg = config.uncertainty
     if ucfg.n_boot <= 0 or ucfg.tracker is not None or intrinsics.model != "pinhole":
         return config

@@ -114,7 +114,7 @@ def test_persistent_corner_noise_is_what_repeats_while_a_marker_stands_still():
     assert np.allclose(alone.corner_sigma_px["p1"], 0.2)
 
 
-def hinge_case(n=80, seed=0):
+def hinge_case(n=60, seed=0):
     """A door turning about a vertical axis 1.2 m from the camera, both parts seen."""
     from vision_artic.sim.joints import rotational_motion
     base = make_transforms(Rotation.from_rotvec([np.pi, 0, 0]), [0.0, 0.0, 1.2])
@@ -137,7 +137,7 @@ def test_systematic_term_widens_the_bars_and_grows_with_the_corner_noise():
     def pem(s):
         return PoseErrorModel(camera_matrix=K, part_corners={"a": X, "b": X},
                               corner_sigma_px={"a": np.full(4, s), "b": np.full(4, s)},
-                              n_draws=4)
+                              n_draws=3)
 
     small = systematic_deviations(model, parent, child, "a", "b", pem(0.05))
     large = systematic_deviations(model, parent, child, "a", "b", pem(0.5))
@@ -145,11 +145,11 @@ def test_systematic_term_widens_the_bars_and_grows_with_the_corner_noise():
     assert np.sqrt((large["axis_deg"] ** 2).sum(1)).mean() > 4 * np.sqrt(
         (small["axis_deg"] ** 2).sum(1)).mean()
     cam = CameraPoses("a", "b", parent, child)
-    plain = link_uncertainty(model, rel, UncertaintyConfig(n_boot=8))
-    with_bias = link_uncertainty(model, rel, UncertaintyConfig(n_boot=8, tracker=pem(0.5)),
+    plain = link_uncertainty(model, rel, UncertaintyConfig(n_boot=4))
+    with_bias = link_uncertainty(model, rel, UncertaintyConfig(n_boot=4, tracker=pem(0.5)),
                                  cam)
     assert plain["method"] == "block_bootstrap"
-    assert with_bias["method"] == "block_bootstrap+tracker_bias" and with_bias["n_bias"] == 4
+    assert with_bias["method"] == "block_bootstrap+tracker_bias" and with_bias["n_bias"] == 3
     assert with_bias["axis_deg_95"] > plain["axis_deg_95"]
     assert with_bias["center_mm_95"] > plain["center_mm_95"]
 

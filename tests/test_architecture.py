@@ -22,6 +22,7 @@ FLOORS = [
     {"tracking"},
     {"parts"},
     {"learning"},
+    {"refine"},
     {"export", "sim", "checks"},
     {"report", "render"},
     {"recording", "printing"},

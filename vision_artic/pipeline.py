@@ -1,4 +1,5 @@
-"""The end-to-end job: video -> tracks -> parts (super-markers) -> model -> recording.
+"""The end-to-end job: video -> tracks -> parts (super-markers) -> model (refined on the
+markers' corners) -> recording.
 
 Each stage's output is written as soon as the stage is done, atomically, so an
 interrupted or failed run keeps what it already computed:
@@ -27,6 +28,7 @@ from vision_artic.errors import VisionArticError
 from vision_artic.io.atomic import ensure_dir
 from vision_artic.learning.learn import learn
 from vision_artic.parts import RigidPartGrouping, build_parts
+from vision_artic.refine import refine_model
 
 log = logging.getLogger(__name__)
 
@@ -189,8 +191,14 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
 
     t0 = time.perf_counter()
     model = learn(parts, learn_config)
-    write_model(outdir / "model.json", model)
     timings["learn"] = time.perf_counter() - t0
+    if config.refine:
+        t0 = time.perf_counter()
+        model = refine_model(model, raw, parts, grouping.part_T_marker_,
+                             {m: config.track.size_of(m) for m in raw.markers},
+                             intrinsics).model
+        timings["refine"] = time.perf_counter() - t0
+    write_model(outdir / "model.json", model)
 
     growth_models: list[tuple[int, KinematicModel]] = []
     if config.growth:

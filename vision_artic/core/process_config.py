@@ -58,6 +58,10 @@ class ProcessConfig(Validated):
         moving part is enough.
     progress : bool or None
         Progress bars on stderr (tracking, learning); None: only on a terminal.
+    refine : bool
+        Re-estimate each rotational and prismatic link from the markers' image corners
+        over all frames (:func:`vision_artic.refine.refine_model`) where its model
+        explains them.
     """
 
     track: TrackConfig = field(default_factory=TrackConfig)
@@ -66,11 +70,12 @@ class ProcessConfig(Validated):
     growth: tuple[float, ...] = ()
     static_camera: bool = False
     progress: bool | None = None
+    refine: bool = False
 
     _parameter_constraints: ClassVar = {
         "growth": [Satisfies(lambda g: all(isinstance(f, Real) and 0 < f <= 1 for f in g),
                              "fractions in (0, 1]")],
-        "static_camera": [BOOL], "progress": [None, BOOL],
+        "static_camera": [BOOL], "progress": [None, BOOL], "refine": [BOOL],
     }
 
 

@@ -79,11 +79,16 @@ def learned():
     return tracks, cam, grouping, parts, model
 
 
-def test_refined_hinge_is_closer_to_the_truth(learned):
+@pytest.fixture(scope="module")
+def refined(learned):
     tracks, cam, grouping, parts, model = learned
+    return refine_model(model, tracks, parts, grouping.part_T_marker_, {71: SIDE, 72: SIDE},
+                        cam)
+
+
+def test_refined_hinge_is_closer_to_the_truth(learned, refined):
+    model, out = learned[-1], refined
     assert [lk.type for lk in model.links] == ["rotational"]
-    out = refine_model(model, tracks, parts, grouping.part_T_marker_, {71: SIDE, 72: SIDE},
-                       cam)
     assert out.accepted == ["p0-p1"]
     assert out.model.links[0].type == "rotational"
     axis0, line0 = _hinge_errors(model)
@@ -122,3 +127,16 @@ def test_joint_params_round_trip_the_learned_model(learned):
     back = jp.to_model(np.zeros(jp.n_params), q)
     np.testing.assert_allclose(back.forward(q[:, None]), lk.model.forward(q[:, None]),
                                atol=1e-9)
+
+
+def test_a_refined_model_survives_its_model_file(refined, tmp_path):
+    from vision_artic.io.model_file import read_model, write_model
+
+    out = refined
+    write_model(tmp_path / "model.json", out.model)
+    back = read_model(tmp_path / "model.json").links[0].model
+    refined = out.model.links[0].model
+    np.testing.assert_allclose(back.axis_, refined.axis_, atol=1e-9)
+    np.testing.assert_allclose(back.center_, refined.center_, atol=1e-9)
+    q = refined.latent_range_.T
+    np.testing.assert_allclose(back.forward(q), refined.forward(q), atol=1e-9)

@@ -70,7 +70,7 @@ class ProcessConfig(Validated):
     growth: tuple[float, ...] = ()
     static_camera: bool = False
     progress: bool | None = None
-    refine: bool = False
+    refine: bool = True
 
     _parameter_constraints: ClassVar = {
         "growth": [Satisfies(lambda g: all(isinstance(f, Real) and 0 < f <= 1 for f in g),

@@ -32,9 +32,10 @@ log = logging.getLogger(__name__)
 MAX_FRAMES = 150
 #: The refined joint explains the motion when the median RMS corner error under it is
 #: at most this many times the tracker's median per-marker reprojection error...
-EXPLAINS_FACTOR = 2.0
-#: ... or at most this many pixels.
-EXPLAINS_PX = 0.5
+EXPLAINS_FACTOR = 3.0
+#: ... or at most this many pixels (a per-marker PnP's residual understates the corner
+#: noise: two degrees of freedom of its eight coordinates are left).
+EXPLAINS_PX = 0.2
 
 
 @dataclass
@@ -146,7 +147,7 @@ def refine_model(model: KinematicModel, tracks: Tracks, parts: PartTracks,
         log.info("%s: link %s refined on %d frames: median corner error %.2f -> %.2f px "
                  "(tracker %.2f px)%s", model.source, link.name, len(obs.frames),
                  res.rms_before, res.rms_after, noise, "" if explains else "; not kept")
-        if explains and res.rms_after <= res.rms_before:
+        if explains:
             links.append(dataclasses.replace(link, model=res.model))
             out.accepted.append(link.name)
         else:

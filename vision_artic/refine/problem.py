@@ -108,6 +108,9 @@ class _Problem:
         self.t_base = obs.cam_T_parent[:, :3, 3]
         self.q0 = joint.project(relative(obs.cam_T_parent, obs.cam_T_child))
         self.n_obs = len(obs.frame_index)
+        # each observation's pose in the stack [parents; children], its corners (r, 3, 4)
+        self.pose_index = obs.frame_index + self.k * obs.on_child
+        self.obj_t = np.ascontiguousarray(np.swapaxes(obs.object_points, 1, 2))
 
     @property
     def n_unknowns(self) -> int:
@@ -133,11 +136,10 @@ class _Problem:
     def corner_errors(self, z: np.ndarray) -> np.ndarray:
         """Projected minus detected corners (r, 4, 2), pixels."""
         _, base, child, _ = self.poses(z)
-        o = self.obs
-        T = np.where(o.on_child[:, None, None], child[o.frame_index], base[o.frame_index])
-        p = np.einsum("rij,rkj->rki", T[:, :3, :3], o.object_points) + T[:, None, :3, 3]
+        T = np.concatenate([base, child])[self.pose_index]
+        p = np.swapaxes(T[:, :3, :3] @ self.obj_t + T[:, :3, 3:], 1, 2)
         p[..., 2] = np.maximum(p[..., 2], 1e-6)  # behind the camera: a large error
-        return self.cam.project_points(p) - o.corners
+        return self.cam.project_points(p) - self.obs.corners
 
     def residuals(self, z: np.ndarray) -> np.ndarray:
         e = self.corner_errors(z).reshape(-1) / self.sigma

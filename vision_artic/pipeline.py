@@ -28,7 +28,7 @@ from vision_artic.errors import VisionArticError
 from vision_artic.io.atomic import ensure_dir
 from vision_artic.learning.learn import learn
 from vision_artic.parts import RigidPartGrouping, build_parts
-from vision_artic.refine import refine_model
+from vision_artic.refine import ModelRefinement, refine_model
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +44,9 @@ class ProcessResult:
     """What ``process`` produced, with the time spent in each stage (seconds).
 
     ``growth`` holds (last frame, model learned on the frames up to it) per growth step;
-    ``n_frames`` the frames the input announced (None when it does not say).
+    ``n_frames`` the frames the input announced (None when it does not say);
+    ``refinement`` what the joint-constrained refinement found per link (its parts'
+    refined poses among them; None when ``ProcessConfig.refine`` is off).
     """
 
     outdir: Path
@@ -55,6 +57,7 @@ class ProcessResult:
     timings: dict[str, float] = field(default_factory=dict)
     rrd_path: Path | None = None
     n_frames: int | None = None
+    refinement: ModelRefinement | None = None
 
 
 def learn_growth(parts: PartTracks, learn_config: LearnConfig,
@@ -192,11 +195,13 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     t0 = time.perf_counter()
     model = learn(parts, learn_config)
     timings["learn"] = time.perf_counter() - t0
+    refinement = None
     if config.refine:
         t0 = time.perf_counter()
-        model = refine_model(model, raw, parts, grouping.part_T_marker_,
-                             {m: config.track.size_of(m) for m in raw.markers},
-                             intrinsics).model
+        refinement = refine_model(model, raw, parts, grouping.part_T_marker_,
+                                  {m: config.track.size_of(m) for m in raw.markers},
+                                  intrinsics)
+        model = refinement.model
         timings["refine"] = time.perf_counter() - t0
     write_model(outdir / "model.json", model)
 
@@ -215,4 +220,5 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
                                 groups=grouping.groups_, growth=growth_models or None)
         timings["record"] = time.perf_counter() - t0
     return ProcessResult(outdir, tracks, parts, model, growth_models, timings,
-                         rrd_path if write_recording else None, frames.n_frames or None)
+                         rrd_path if write_recording else None, frames.n_frames or None,
+                         refinement)

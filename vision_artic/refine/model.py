@@ -141,9 +141,14 @@ def refine_model(model: KinematicModel, tracks: Tracks, parts: PartTracks,
         if obs is None:
             links.append(link)
             continue
-        res = refine_link(obs, joint, intrinsics, sigma_px=max(noise, 0.1))
+        try:
+            res = refine_link(obs, joint, intrinsics, sigma_px=max(noise, 0.1))
+        except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate problem
+            log.info("%s: link %s not refined: %s", model.source, link.name, exc)
+            links.append(link)
+            continue
         out.links[link.name] = res
-        explains = res.rms_after <= max(EXPLAINS_FACTOR * noise, EXPLAINS_PX)
+        explains = bool(res.rms_after <= max(EXPLAINS_FACTOR * noise, EXPLAINS_PX))
         log.info("%s: link %s refined on %d frames: median corner error %.2f -> %.2f px "
                  "(tracker %.2f px)%s", model.source, link.name, len(obs.frames),
                  res.rms_before, res.rms_after, noise, "" if explains else "; not kept")

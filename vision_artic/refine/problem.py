@@ -198,6 +198,8 @@ def refine_link(obs: LinkObservations, joint: JointParams, intrinsics: CameraInt
     sol = least_squares(prob.residuals, z0, jac_sparsity=prob.sparsity(), loss="soft_l1",
                         f_scale=2.0, x_scale="jac", method="trf", max_nfev=max_nfev,
                         tr_solver="lsmr")
+    if not np.all(np.isfinite(sol.x)):
+        raise ValueError("the refinement diverged")
     x, base, child, q = prob.poses(sol.x)
     after = _median_rms(prob.corner_errors(sol.x))
     return LinkRefinement(model=joint.to_model(x, q), frames=obs.frames, cam_T_parent=base,

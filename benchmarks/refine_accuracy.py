@@ -26,6 +26,7 @@ import time
 
 import numpy as np
 from common import REPO, table
+from measurements import Section, add_write_flag
 
 from vision_artic.core.grouping_config import video_grouping_config
 from vision_artic.core.learn_config import LearnConfig
@@ -123,7 +124,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sets", default="shipped,validation,seeded")
     ap.add_argument("--seeds", type=int, default=8)
+    add_write_flag(ap)
     args = ap.parse_args()
+    page = Section("refine_accuracy", args)
     logging.disable(logging.WARNING)
     sets = set(args.sets.split(","))
     rows, sums = [], {"before": [], "after": []}
@@ -143,12 +146,12 @@ def main() -> int:
         try:
             tracks, cam, grouping, parts, model, sizes = learned(job)
         except VisionArticError as exc:
-            print(f"{job['name']}: {exc}")
+            print(f"{job['name']}: {exc}")  # in the table's section: an input left out
             continue
         t0 = time.perf_counter()
         refined = refine_model(model, tracks, parts, grouping.part_T_marker_, sizes, cam)
         score(job["name"], model, refined, job["links"], time.perf_counter() - t0)
-        print(rows[-1], flush=True)
+        print(job["name"], "done", file=sys.stderr, flush=True)
     if "seeded" in sets:
         for seed in range(args.seeds):
             tracks, cam, grouping, parts, model, sizes, truth = seeded(seed)
@@ -162,6 +165,9 @@ def main() -> int:
         a = np.array(v, dtype=float).reshape(-1, 2)
         print(f"{k}: median axis {np.nanmedian(a[:, 0]):.2f} deg, median hinge line "
               f"{np.nanmedian(a[:, 1]):.1f} mm over {len(a)} links")
+    print("(axis deg: the learned axis against the truth; line mm: the hinge line's distance "
+          "from the true one; kept: the links whose refined joint explains the corners)")
+    page.write()
     return 0
 
 

@@ -54,6 +54,7 @@ _API = {
     "LINK_MODELS": "vision_artic.learning.models",
     "register_link_model": "vision_artic.learning.models",
     "evaluate_tracks": "vision_artic.learning.evaluate",
+    "refine_model": "vision_artic.refine",
     "ProcessConfig": "vision_artic.pipeline",
     "process_video": "vision_artic.pipeline",
     "build_learnable_parts": "vision_artic.pipeline",

@@ -28,7 +28,8 @@ the line of sight), median and p90 position (mm) and orientation (deg) error, fl
 ``track_accuracy.run_apriltag``) is scored beside on the inputs with pose truth
 (``--no-apriltag`` to skip). A second table, part poses: on the inputs with several
 markers, every marker at the pose its part's fused pose implies (``process``'s video
-grouping and ``fuse_part_poses`` on the working tree's tracks; raw and smoothed). The
+grouping and ``fuse_part_poses`` on the working tree's tracks; raw, smoothed, and where
+``process``'s joint-constrained refinement placed the parts). The
 aggregate: observations pooled for detection and flips,
 and the geometric mean over the inputs of each one's median position and orientation
 error relative to the baseline's, with a 90% bootstrap interval over the inputs (the
@@ -440,13 +441,9 @@ def apriltag_scores(inp: Input, decimate: float) -> Score:
     return score_poses(inp, est, seconds)
 
 
-def part_scores(inp: Input, r: dict, smooth: bool) -> Score:
-    """Every marker at the pose its part's fused pose implies (``process``'s video
-    grouping and fusion on the working tree's tracks, ``track_accuracy.run_parts``)."""
-    from track_accuracy import run_parts
-
+def _record_tracks(r: dict):
+    """The working tree's tracks of a run record, with their corners."""
     from vision_artic.core.tracks import CORNER_COLUMNS, Tracks
-    from vision_artic.render.camera import Camera
 
     T = np.asarray(r["T"]).reshape(-1, 4, 4)
     corners = np.asarray(r["corners"], float).reshape(-1, 8)
@@ -455,7 +452,58 @@ def part_scores(inp: Input, r: dict, smooth: bool) -> Score:
     tracks = Tracks(frame=np.asarray(r["frame"], np.int64), time=np.asarray(r["time"]),
                     marker=np.asarray(r["marker"], np.int64), position=T[:, :3, 3],
                     quat_xyzw=Rotation.from_matrix(T[:, :3, :3]).as_quat(), extra=extra)
-    est = run_parts(tracks, Camera(inp.calib, 30.0), inp.sizes, smooth=smooth)
+    return tracks
+
+
+def part_scores(inp: Input, r: dict, smooth: bool) -> Score:
+    """Every marker at the pose its part's fused pose implies (``process``'s video
+    grouping and fusion on the working tree's tracks, ``track_accuracy.run_parts``)."""
+    from track_accuracy import run_parts
+
+    from vision_artic.render.camera import Camera
+
+    est = run_parts(_record_tracks(r), Camera(inp.calib, 30.0), inp.sizes, smooth=smooth)
+    return score_poses(inp, est, None)
+
+
+def refined_part_scores(inp: Input, r: dict) -> Score:
+    """Every marker at the pose its part's refined pose implies: ``process``'s parts
+    (smoothed), its model and its joint-constrained refinement; a part keeps its fused
+    pose in the frames no kept link refined (and everywhere when nothing can be learned)."""
+    from vision_artic.core.grouping_config import video_grouping_config
+    from vision_artic.core.learn_config import LearnConfig
+    from vision_artic.errors import VisionArticError
+    from vision_artic.learning.learn import learn
+    from vision_artic.parts import build_parts
+    from vision_artic.refine import refine_model
+
+    tracks = _record_tracks(r)
+    sizes = inp.sizes if isinstance(inp.sizes, dict) else {m: inp.sizes for m in tracks.markers}
+    grouping, parts = build_parts(tracks, inp.calib, sizes, video_grouping_config(),
+                                  smooth=True)
+    poses = {pid: dict(zip(parts.frames[pid].tolist(), parts.poses[pid], strict=True))
+             for pid in parts.ids}
+    try:
+        parts.check_learnable()
+        model = learn(parts, LearnConfig(progress=False))
+        refined = refine_model(model, tracks, parts, grouping.part_T_marker_, sizes,
+                               inp.calib)
+    except VisionArticError:
+        refined = None
+    if refined is not None:  # what was kept, for the reader of the run's log
+        print(inp.name, [(lk.name, lk.type) for lk in model.links], "refined kept:",
+              refined.accepted, file=sys.stderr)
+    placed: set[str] = set()
+    for name in refined.accepted if refined else []:
+        res, (parent, child) = refined.links[name], name.split("-")
+        for pid, T in ((child, res.cam_T_child), (parent, res.cam_T_parent)):
+            if pid in poses and pid not in placed:
+                poses[pid].update(zip(res.frames.tolist(), T, strict=True))
+                placed.add(pid)
+    seen = set(_poses_from_tracks(tracks))
+    est = {(f, m): T @ grouping.part_T_marker_[m]
+           for pid, group in zip(parts.ids, grouping.groups_, strict=True)
+           for f, T in poses[pid].items() for m in group if (f, m) in seen}
     return score_poses(inp, est, None)
 
 
@@ -586,13 +634,15 @@ def main() -> int:
           "pairs' relative poses; duckietown: rot = yaw error; photos: pos = corner error "
           "px; group rows: detection and flips pooled, medians of the inputs' medians)")
     # part poses: the working tree's tracks fused per part, as process hands the learner
-    part_rows, part_scored = [], {"marker": [], "parts": [], "parts smooth": []}
+    part_rows, part_scored = [], {"marker": [], "parts": [], "parts smooth": [],
+                                  "parts refined": []}
     for inp in inputs:
         r = new.get(inp.name)
         if inp.kind != "poses" or r is None or len({m for _, m in inp.truth}) < 2:
             continue
         per = {"marker": score(inp, r), "parts": part_scores(inp, r, False),
-               "parts smooth": part_scores(inp, r, True)}
+               "parts smooth": part_scores(inp, r, True),
+               "parts refined": refined_part_scores(inp, r)}
         for method, sc in per.items():
             part_rows.append(row(inp.name, method, sc))
             part_scored[method].append((inp, sc))
@@ -604,7 +654,9 @@ def main() -> int:
         print(table(part_rows, header))
         print("(part poses of the working tree: marker = the tracks; parts = every marker at "
               "the pose its part's fused pose implies, with process's video grouping; "
-              "parts smooth = the part poses smoothed, fuse_part_poses(smooth=True))")
+              "parts smooth = the part poses smoothed, fuse_part_poses(smooth=True); parts "
+              "refined = the smoothed part poses where process's joint-constrained "
+              "refinement placed them, in the frames it used)")
     # the gate
     new_flips = [(i.name, sb.flips, sn.flips) for (i, sb), (_, sn)
                  in zip(scored["base"], scored["ours"], strict=True) if sn.flips > sb.flips]

@@ -30,8 +30,9 @@ log = logging.getLogger(__name__)
 
 #: At most this many frames (evenly spaced) per link enter the fit.
 MAX_FRAMES = 150
-#: The refined joint explains the motion when the median RMS corner error under it is
-#: at most this many times the tracker's median per-marker reprojection error...
+#: The refined joint explains the motion when the median and the 90th percentile of the
+#: observations' RMS corner errors under it are at most this many times the tracker's
+#: (its per-marker poses' reprojection errors of the same observations)...
 EXPLAINS_FACTOR = 3.0
 #: ... or at most this many pixels (a per-marker PnP's residual understates the corner
 #: noise: two degrees of freedom of its eight coordinates are left).
@@ -87,13 +88,15 @@ def link_observations(tracks: Tracks, parts: PartTracks, part_T_marker: Mapping[
     on_child = np.array([side[m] for m in markers], dtype=bool)
     if not on_child.any() or (parent != CAMERA_PART and on_child.all()):
         return None
+    rep = tracks.extra.get("reproj_err")
     obj = {m: transform_points(np.asarray(part_T_marker[m]), marker_corners(marker_sizes[m]))
            for m in side}
     return LinkObservations(
         frames=frames, cam_T_parent=cam_T_parent, cam_T_child=cam_T_child,
         frame_index=np.searchsorted(frames, tracks.frame[rows]).astype(np.int64),
         on_child=on_child, object_points=np.stack([obj[m] for m in markers]),
-        corners=uv, parent_fixed=parent == CAMERA_PART)
+        corners=uv, parent_fixed=parent == CAMERA_PART,
+        reproj_err=None if rep is None else np.asarray(rep, dtype=float)[rows])
 
 
 def _corner_noise(tracks: Tracks) -> float:
@@ -102,6 +105,18 @@ def _corner_noise(tracks: Tracks) -> float:
     if rep is None or not np.isfinite(rep).any():
         return 0.5
     return float(np.nanmedian(rep))
+
+
+def _explains(res: LinkRefinement, obs: LinkObservations, noise: float) -> bool:
+    """The refined joint fits the corners about as well as the tracker's own poses:
+    median and 90th percentile (see :data:`EXPLAINS_FACTOR`, :data:`EXPLAINS_PX`)."""
+    rep = obs.reproj_err
+    if rep is None or not np.isfinite(rep).any():
+        med = p90 = noise
+    else:
+        med, p90 = float(np.nanmedian(rep)), float(np.nanpercentile(rep, 90))
+    return bool(res.rms_after <= max(EXPLAINS_FACTOR * med, EXPLAINS_PX)
+                and res.rms_after_p90 <= max(EXPLAINS_FACTOR * p90, EXPLAINS_PX))
 
 
 def refine_model(model: KinematicModel, tracks: Tracks, parts: PartTracks,
@@ -128,8 +143,9 @@ def refine_model(model: KinematicModel, tracks: Tracks, parts: PartTracks,
     -------
     ModelRefinement
         The model (a copy; ``model`` is not changed) with every link whose refined joint
-        explains the corners (median RMS corner error at most ``EXPLAINS_FACTOR`` times
-        the tracker's median, or ``EXPLAINS_PX``) replaced, and each link's result.
+        explains the corners (median and 90th percentile of the RMS corner errors at
+        most ``EXPLAINS_FACTOR`` times the tracker's, or ``EXPLAINS_PX``) replaced, and
+        each link's result.
     """
     noise = _corner_noise(tracks)
     out = ModelRefinement(model=model)
@@ -148,10 +164,11 @@ def refine_model(model: KinematicModel, tracks: Tracks, parts: PartTracks,
             links.append(link)
             continue
         out.links[link.name] = res
-        explains = bool(res.rms_after <= max(EXPLAINS_FACTOR * noise, EXPLAINS_PX))
-        log.info("%s: link %s refined on %d frames: median corner error %.2f -> %.2f px "
-                 "(tracker %.2f px)%s", model.source, link.name, len(obs.frames),
-                 res.rms_before, res.rms_after, noise, "" if explains else "; not kept")
+        explains = _explains(res, obs, noise)
+        log.info("%s: link %s refined on %d frames: median corner error %.2f -> %.2f px, "
+                 "90th percentile %.2f px (tracker %.2f px)%s", model.source, link.name,
+                 len(obs.frames), res.rms_before, res.rms_after, res.rms_after_p90, noise,
+                 "" if explains else "; not kept")
         if explains:
             links.append(dataclasses.replace(link, model=res.model))
             out.accepted.append(link.name)

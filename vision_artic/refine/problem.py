@@ -52,6 +52,8 @@ class LinkObservations:
         The detected corners, pixels.
     parent_fixed : bool
         The parent is a static camera: its pose is not an unknown.
+    reproj_err : ndarray of shape (r,) or None
+        The tracker's RMS corner error of each observation under its own pose, pixels.
     """
 
     frames: np.ndarray
@@ -62,6 +64,7 @@ class LinkObservations:
     object_points: np.ndarray
     corners: np.ndarray
     parent_fixed: bool
+    reproj_err: np.ndarray | None = None
 
 
 @dataclass
@@ -81,6 +84,8 @@ class LinkRefinement:
     rms_before, rms_after : float
         Median over the observations of their RMS corner error (pixels) under the
         learner's model on the fused parent poses, and under the refined one.
+    rms_after_p90 : float
+        The 90th percentile of those errors under the refined one, pixels.
     converged : bool
         ``least_squares`` stopped on a tolerance (not on its evaluation budget).
     """
@@ -93,6 +98,7 @@ class LinkRefinement:
     rms_before: float
     rms_after: float
     converged: bool
+    rms_after_p90: float = float("nan")
 
 
 class _Problem:
@@ -169,8 +175,9 @@ class _Problem:
         return S
 
 
-def _median_rms(err: np.ndarray) -> float:
-    return float(np.median(np.sqrt(np.mean(np.sum(err ** 2, axis=-1), axis=-1))))
+def _rms(err: np.ndarray) -> np.ndarray:
+    """RMS corner error (r,) of corner errors (r, 4, 2)."""
+    return np.sqrt(np.mean(np.sum(err ** 2, axis=-1), axis=-1))
 
 
 def refine_link(obs: LinkObservations, joint: JointParams, intrinsics: CameraIntrinsics,
@@ -194,14 +201,15 @@ def refine_link(obs: LinkObservations, joint: JointParams, intrinsics: CameraInt
     """
     prob = _Problem(obs, joint, intrinsics, sigma_px)
     z0 = np.zeros(prob.n_unknowns)
-    before = _median_rms(prob.corner_errors(z0))
+    before = float(np.median(_rms(prob.corner_errors(z0))))
     sol = least_squares(prob.residuals, z0, jac_sparsity=prob.sparsity(), loss="soft_l1",
                         f_scale=2.0, x_scale="jac", method="trf", max_nfev=max_nfev,
                         tr_solver="lsmr")
     if not np.all(np.isfinite(sol.x)):
         raise ValueError("the refinement diverged")
     x, base, child, q = prob.poses(sol.x)
-    after = _median_rms(prob.corner_errors(sol.x))
+    after = _rms(prob.corner_errors(sol.x))
     return LinkRefinement(model=joint.to_model(x, q), frames=obs.frames, cam_T_parent=base,
-                          cam_T_child=child, q=q, rms_before=before, rms_after=after,
-                          converged=bool(sol.status > 0))
+                          cam_T_child=child, q=q, rms_before=before,
+                          rms_after=float(np.median(after)), converged=bool(sol.status > 0),
+                          rms_after_p90=float(np.percentile(after, 90)))

@@ -107,6 +107,14 @@ def _corner_noise(tracks: Tracks) -> float:
     return float(np.nanmedian(rep))
 
 
+def _fits_px(obs: LinkObservations, noise: float) -> np.ndarray:
+    """Per observation (r,), the RMS corner error (pixels) within which it fits a joint:
+    ``EXPLAINS_FACTOR`` times the tracker's own, at least ``EXPLAINS_PX``."""
+    rep = np.full(len(obs.frame_index), noise) if obs.reproj_err is None else \
+        np.where(np.isfinite(obs.reproj_err), obs.reproj_err, noise)
+    return np.maximum(EXPLAINS_FACTOR * rep, EXPLAINS_PX)
+
+
 def _explains(res: LinkRefinement, obs: LinkObservations, noise: float) -> bool:
     """The refined joint fits the corners about as well as the tracker's own poses:
     median and 90th percentile (see :data:`EXPLAINS_FACTOR`, :data:`EXPLAINS_PX`)."""
@@ -158,7 +166,8 @@ def refine_model(model: KinematicModel, tracks: Tracks, parts: PartTracks,
             links.append(link)
             continue
         try:
-            res = refine_link(obs, joint, intrinsics, sigma_px=max(noise, 0.1))
+            res = refine_link(obs, joint, intrinsics, sigma_px=max(noise, 0.1),
+                              inlier_px=_fits_px(obs, noise))
         except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate problem
             log.info("%s: link %s not refined: %s", model.source, link.name, exc)
             links.append(link)

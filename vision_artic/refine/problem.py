@@ -181,7 +181,8 @@ def _rms(err: np.ndarray) -> np.ndarray:
 
 
 def refine_link(obs: LinkObservations, joint: JointParams, intrinsics: CameraIntrinsics,
-                *, sigma_px: float = 0.5, max_nfev: int = 40) -> LinkRefinement:
+                *, sigma_px: float = 0.5, max_nfev: int = 40,
+                inlier_px: np.ndarray | float = np.inf) -> LinkRefinement:
     """Fit the joint, the latent values and the parent's poses to the corners.
 
     Parameters
@@ -198,6 +199,10 @@ def refine_link(obs: LinkObservations, joint: JointParams, intrinsics: CameraInt
     max_nfev : int
         ``least_squares``' budget of iterations (residual evaluations not counting the
         Jacobian's finite differences).
+    inlier_px : float or ndarray of shape (r,)
+        RMS corner error (pixels) under which an observation fits the refined joint: the
+        latent range is that of the frames whose child observations all fit (of all
+        frames when none does).
     """
     prob = _Problem(obs, joint, intrinsics, sigma_px)
     z0 = np.zeros(prob.n_unknowns)
@@ -209,7 +214,11 @@ def refine_link(obs: LinkObservations, joint: JointParams, intrinsics: CameraInt
         raise ValueError("the refinement diverged")
     x, base, child, q = prob.poses(sol.x)
     after = _rms(prob.corner_errors(sol.x))
-    return LinkRefinement(model=joint.to_model(x, q), frames=obs.frames, cam_T_parent=base,
+    bad = np.zeros(prob.k, dtype=bool)
+    misfit = obs.on_child & (after > inlier_px)
+    bad[obs.frame_index[misfit]] = True
+    model = joint.to_model(x, q if bad.all() else q[~bad])
+    return LinkRefinement(model=model, frames=obs.frames, cam_T_parent=base,
                           cam_T_child=child, q=q, rms_before=before,
                           rms_after=float(np.median(after)), converged=bool(sol.status > 0),
                           rms_after_p90=float(np.percentile(after, 90)))

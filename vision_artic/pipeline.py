@@ -1,4 +1,5 @@
-"""The end-to-end job: video -> tracks -> parts (super-markers) -> model -> recording.
+"""The end-to-end job: video -> tracks -> parts (super-markers) -> model (refined on the
+markers' corners) -> recording.
 
 Each stage's output is written as soon as the stage is done, atomically, so an
 interrupted or failed run keeps what it already computed:
@@ -28,6 +29,7 @@ from vision_artic.io.atomic import ensure_dir
 from vision_artic.learning.bias_model import with_pose_errors
 from vision_artic.learning.learn import learn
 from vision_artic.parts import RigidPartGrouping, build_parts
+from vision_artic.refine import ModelRefinement, refine_model
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +45,9 @@ class ProcessResult:
     """What ``process`` produced, with the time spent in each stage (seconds).
 
     ``growth`` holds (last frame, model learned on the frames up to it) per growth step;
-    ``n_frames`` the frames the input announced (None when it does not say).
+    ``n_frames`` the frames the input announced (None when it does not say);
+    ``refinement`` what the joint-constrained refinement found per link (its parts'
+    refined poses among them; None when ``ProcessConfig.refine`` is off).
     """
 
     outdir: Path
@@ -54,6 +58,7 @@ class ProcessResult:
     timings: dict[str, float] = field(default_factory=dict)
     rrd_path: Path | None = None
     n_frames: int | None = None
+    refinement: ModelRefinement | None = None
 
 
 def learn_growth(parts: PartTracks, learn_config: LearnConfig,
@@ -191,8 +196,16 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     t0 = time.perf_counter()
     learn_config = with_pose_errors(learn_config, raw, intrinsics, config.track, parts)
     model = learn(parts, learn_config)
-    write_model(outdir / "model.json", model)
     timings["learn"] = time.perf_counter() - t0
+    refinement = None
+    if config.refine:
+        t0 = time.perf_counter()
+        refinement = refine_model(model, raw, parts, grouping.part_T_marker_,
+                                  {m: config.track.size_of(m) for m in raw.markers},
+                                  intrinsics)
+        model = refinement.model
+        timings["refine"] = time.perf_counter() - t0
+    write_model(outdir / "model.json", model)
 
     growth_models: list[tuple[int, KinematicModel]] = []
     if config.growth:
@@ -209,4 +222,5 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
                                 groups=grouping.groups_, growth=growth_models or None)
         timings["record"] = time.perf_counter() - t0
     return ProcessResult(outdir, tracks, parts, model, growth_models, timings,
-                         rrd_path if write_recording else None, frames.n_frames or None)
+                         rrd_path if write_recording else None, frames.n_frames or None,
+                         refinement)

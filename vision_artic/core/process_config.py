@@ -61,7 +61,7 @@ class ProcessConfig(Validated):
     refine : bool
         Re-estimate each rotational and prismatic link from the markers' image corners
         over all frames (:func:`vision_artic.refine.refine_model`) where its model
-        explains them.
+        explains them. Off by default: it does not help on every input of its benchmark.
     """
 
     track: TrackConfig = field(default_factory=TrackConfig)
@@ -70,7 +70,7 @@ class ProcessConfig(Validated):
     growth: tuple[float, ...] = ()
     static_camera: bool = False
     progress: bool | None = None
-    refine: bool = True
+    refine: bool = False
 
     _parameter_constraints: ClassVar = {
         "growth": [Satisfies(lambda g: all(isinstance(f, Real) and 0 < f <= 1 for f in g),

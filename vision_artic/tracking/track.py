@@ -49,51 +49,91 @@ log = logging.getLogger(__name__)
 EXTRA_COLUMNS = CORNER_COLUMNS + ["reproj_err", "ambiguity"]
 
 
+#: Observations per block of :class:`_Collector`'s arrays.
+COLLECTOR_BLOCK_ROWS = 4096
+
+
 class _Collector:
-    """Observations kept per marker until the ambiguity is resolved."""
+    """Observations kept per marker until the ambiguity is resolved.
+
+    Each observation is one row of fixed size in numpy blocks of
+    :data:`COLLECTOR_BLOCK_ROWS` rows (:data:`FIELDS`), not Python objects per frame: a
+    long video's observations cost their bytes only.
+    """
+
+    #: Field -> (shape of one row, dtype): frame index, time (s), marker number, both
+    #: ``cam_T_marker`` candidates (metres), their reprojection errors (px), the image
+    #: corners (px) and the ambiguity ratio.
+    FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
+        "frame": ((), np.int64), "time": ((), np.float64), "marker": ((), np.int64),
+        "cand": ((2, 4, 4), np.float64), "err": ((2,), np.float64),
+        "corners": ((4, 2), np.float64), "ambiguity": ((), np.float64)}
 
     def __init__(self) -> None:
-        self.frame: list[int] = []
-        self.time: list[float] = []
-        self.marker: list[int] = []
-        self.cand: list[np.ndarray] = []
-        self.err: list[np.ndarray] = []
-        self.corners: list[np.ndarray] = []
-        self.ambiguity: list[float] = []
+        self.blocks: list[dict[str, np.ndarray]] = []
+        self.fill = 0  # rows used in the last block
+
+    def __len__(self) -> int:
+        return sum(len(b["frame"]) for b in self.blocks[:-1]) + self.fill
+
+    @property
+    def last_frame(self) -> int:
+        """Frame of the latest observation (-1 without any)."""
+        return int(self.blocks[-1]["frame"][self.fill - 1]) if self.fill else -1
 
     def packed(self) -> _Collector:
-        """The observations so far, each field one array (n, ...): a copy that pickles as
-        a few buffers, far faster than the lists of small arrays."""
+        """A copy of the observations so far (the last block trimmed), to finish later or
+        elsewhere: it pickles as a few buffers."""
         other = _Collector()
-        for name, value in vars(self).items():
-            setattr(other, name, np.asarray(value))
+        other.blocks = [{k: v.copy() for k, v in b.items()} for b in self.blocks[:-1]]
+        if self.blocks:
+            other.blocks.append({k: v[:self.fill].copy() for k, v in self.blocks[-1].items()})
+        other.fill = self.fill
         return other
 
     def add(self, frame: int, t: float, marker: int, cand, corners: np.ndarray) -> None:
-        self.frame.append(frame)
-        self.time.append(t)
-        self.marker.append(marker)
-        self.cand.append(cand.cam_T_marker)
-        self.err.append(cand.reproj_err)
-        self.corners.append(corners)
-        self.ambiguity.append(cand.ambiguity)
+        """One observation: ``cand`` the :class:`~vision_artic.tracking.poses.PoseCandidates`
+        of the image ``corners`` (4, 2) pixels."""
+        if not self.blocks or self.fill == len(self.blocks[-1]["frame"]):
+            self.blocks.append({k: np.empty((COLLECTOR_BLOCK_ROWS, *shape), dtype)
+                                for k, (shape, dtype) in self.FIELDS.items()})
+            self.fill = 0
+        b, i = self.blocks[-1], self.fill
+        b["frame"][i], b["time"][i], b["marker"][i] = frame, t, marker
+        b["cand"][i], b["err"][i] = cand.cam_T_marker, cand.reproj_err
+        b["corners"][i], b["ambiguity"][i] = corners, cand.ambiguity
+        self.fill += 1
+
+    def column(self, name: str, rows: np.ndarray | None = None) -> np.ndarray:
+        """Field ``name`` of all observations (n, ...) in the order added, or of the
+        ``rows`` (indices in that order) only: gathered block by block."""
+        used = [b[name][:len(b[name]) if j < len(self.blocks) - 1 else self.fill]
+                for j, b in enumerate(self.blocks)]
+        if rows is None:
+            return np.concatenate(used)
+        starts = np.cumsum([0] + [len(u) for u in used])
+        out = np.empty((len(rows), *self.FIELDS[name][0]), self.FIELDS[name][1])
+        block = np.searchsorted(starts, rows, side="right") - 1
+        for j in np.unique(block):
+            at = np.flatnonzero(block == j)
+            out[at] = used[j][rows[at] - starts[j]]
+        return out
 
     def finish(self, config: TrackConfig, source: str, kind: str) -> Tracks:
         """The tracks, the ambiguity resolved per marker; motion blur is inferred from the
         image speed only in a ``kind`` "video" (still images are not exposures of one
         motion: consecutive ones may be far apart and sharp)."""
-        if len(self.frame) == 0:
+        n = len(self)
+        if n == 0:
             return empty_tracks(source=source, extra_columns=EXTRA_COLUMNS)
-        frame = np.asarray(self.frame, np.int64)
-        marker = np.asarray(self.marker, np.int64)
-        cand = np.asarray(self.cand)
-        err = np.asarray(self.err)
-        corners = np.asarray(self.corners).reshape(-1, 4, 2)
-        T = np.empty((len(frame), 4, 4))
-        chosen_err = np.empty(len(frame))
+        frame, marker = self.column("frame"), self.column("marker")
+        err, corners = self.column("err"), self.column("corners")
+        position, quat = np.empty((n, 3)), np.empty((n, 4))
+        chosen_err, invalid, grazing = np.empty(n), np.zeros(n, bool), np.zeros(n, bool)
         for m in np.unique(marker):
             idx = np.flatnonzero(marker == m)
             idx = idx[np.argsort(frame[idx], kind="stable")]
+            cand = self.column("cand", idx)
             sigma = corner_noise(frame[idx], corners[idx], config.sigma_px,
                                  config.sigma_blur if kind == "video" else 0.0,
                                  config.max_gap_frames, reproj_err=err[idx, 0])
@@ -101,30 +141,33 @@ class _Collector:
             # (counted per frame, stretches of a still marker's repeated corner errors
             # outweighed the continuity and carried the track onto the mirrored branch)
             sigma = sigma * np.sqrt(repeated_views(corners[idx]))
-            choice = resolve_ambiguity(frame[idx], cand[idx], err[idx], sigma,
+            choice = resolve_ambiguity(frame[idx], cand, err[idx], sigma,
                                        config.sigma_rot_rad, config.max_gap_frames)
-            Tm = cand[idx, choice]
+            Tm = cand[np.arange(len(idx)), choice]
+            del cand
             if config.smoothing == "cv":
                 Tm = smooth_track(frame[idx], Tm)
-            T[idx] = Tm
             chosen_err[idx] = err[idx, choice]
-        ok = is_valid_pose(T) & np.isfinite(chosen_err)
-        if not np.all(ok):
-            log.warning("%d observations without a valid pose dropped", int((~ok).sum()))
-        grazing = ok & (view_angles(T) > np.deg2rad(config.max_view_angle_deg))
+            ok = is_valid_pose(Tm) & np.isfinite(chosen_err[idx])
+            invalid[idx] = ~ok
+            grazing[idx] = ok & (view_angles(Tm) > np.deg2rad(config.max_view_angle_deg))
+            position[idx] = Tm[:, :3, 3]
+            quat[idx] = Rotation.from_matrix(np.where(ok[:, None, None], Tm[:, :3, :3],
+                                                      np.eye(3))).as_quat()
+        if invalid.any():
+            log.warning("%d observations without a valid pose dropped", int(invalid.sum()))
         if grazing.any():
             log.info("%d observations seen more obliquely than %.0f deg dropped",
                      int(grazing.sum()), config.max_view_angle_deg)
-            ok &= ~grazing
-        corners = corners.reshape(-1, 8)
+        keep = np.flatnonzero(~invalid & ~grazing)
+        keep = keep[np.lexsort((marker[keep], frame[keep]))]  # rows by (frame, marker)
+        corners = corners.reshape(-1, 8)[keep]
         extra = {name: corners[:, j] for j, name in enumerate(CORNER_COLUMNS)}
-        extra["reproj_err"] = chosen_err
-        extra["ambiguity"] = np.asarray(self.ambiguity)
-        quat = Rotation.from_matrix(np.where(ok[:, None, None], T[:, :3, :3], np.eye(3))
-                                    ).as_quat()
-        tracks = Tracks(frame=frame, time=np.asarray(self.time), marker=marker,
-                        position=T[:, :3, 3], quat_xyzw=quat, extra=extra, source=source)
-        return tracks.select(ok).sorted()
+        extra["reproj_err"] = chosen_err[keep]
+        extra["ambiguity"] = self.column("ambiguity")[keep]
+        return Tracks(frame=frame[keep], time=self.column("time")[keep], marker=marker[keep],
+                      position=position[keep], quat_xyzw=quat[keep], extra=extra,
+                      source=source)
 
 
 class _CopyNumbering:
@@ -235,7 +278,7 @@ class MarkerTracker:
 
     def __len__(self) -> int:
         """Observations kept so far."""
-        return len(self._collector.frame)
+        return len(self._collector)
 
     def add_frame(self, i: int, t: float, image: np.ndarray
                   ) -> tuple[Detections, dict[int, np.ndarray]]:
@@ -302,9 +345,8 @@ class MarkerTracker:
     def snapshot(self) -> TrackSnapshot:
         """The observations so far, to :meth:`TrackSnapshot.finish` later or elsewhere
         (packed into arrays; the tracker goes on)."""
-        frames = self._collector.frame
         return TrackSnapshot(self._collector.packed(), self.config, self.source,
-                             int(frames[-1]) if frames else -1, self.kind)
+                             self._collector.last_frame, self.kind)
 
 
 def track_video(frames: FrameSource, intrinsics: CameraIntrinsics, config: TrackConfig,

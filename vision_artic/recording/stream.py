@@ -72,6 +72,16 @@ class Clock:
         self.frames = np.array(sorted(ft), dtype=np.int64)
         self.times = np.array([ft[int(f)] for f in self.frames], dtype=np.float64)
 
+    @classmethod
+    def of(cls, frames: np.ndarray, times: np.ndarray) -> Clock:
+        """The clock of per-row ``frames`` (int) and ``times`` (seconds), e.g. a tracks
+        file's columns (rows of one frame share its time), built from the arrays."""
+        clock = cls()
+        clock.frames, first = np.unique(np.asarray(frames, dtype=np.int64),
+                                        return_index=True)
+        clock.times = np.asarray(times, dtype=np.float64)[first]
+        return clock
+
     def __call__(self, frames: np.ndarray) -> np.ndarray | None:
         """Seconds of ``frames`` (float array of their shape), or None without known times."""
         frames = np.asarray(frames, dtype=np.float64)

@@ -81,8 +81,7 @@ def log_tracks(rec: rr.RecordingStream, tracks: Tracks, *, groups: list[list[int
     ``groups`` (marker-id lists, e.g. the super-markers) pick each marker's colour;
     markers are labelled with their id and, when ``tracks.names`` has one, their name.
     """
-    clock = clock or Clock({int(f): float(t) for f, t in zip(tracks.frame, tracks.time,
-                                                              strict=True)})
+    clock = clock or Clock.of(tracks.frame, tracks.time)
     n_frames = max(n_frames or 0, tracks.n_frames)
     colour = marker_group_index(tracks.markers, groups)
     rec.log(schema.MARKERS, _tracks_info(tracks), static=True)
@@ -145,19 +144,22 @@ def _log_detections(rec: rr.RecordingStream, tracks: Tracks, colour: dict[int, i
     """Quads and corners over the image, one row per frame (empty rows clear the view)."""
     if not all(c in tracks.extra for c in CORNER_COLUMNS):
         return
-    t = tracks.sorted()
-    ok = np.all(np.isfinite(np.stack([t.extra[c] for c in CORNER_COLUMNS], 1)), axis=1)
-    t = t.select(ok)
-    all_corners = np.stack([t.extra[c] for c in CORNER_COLUMNS], 1).reshape(-1, 4, 2)
-    all_lengths = np.bincount(t.frame, minlength=n_frames)[:n_frames]
-    bounds = np.searchsorted(t.frame, np.arange(0, n_frames + ROWS_PER_SEND, ROWS_PER_SEND))
+    # rows by (frame, marker) with finite corners: the columns needed, not a copy of all
+    all_corners = np.stack([tracks.extra[c] for c in CORNER_COLUMNS], 1)
+    order = np.lexsort((tracks.marker, tracks.frame))
+    order = order[np.all(np.isfinite(all_corners[order]), axis=1)]
+    all_corners = all_corners[order].reshape(-1, 4, 2)
+    frame, marker = tracks.frame[order], tracks.marker[order]
+    del order
+    all_lengths = np.bincount(frame, minlength=n_frames)[:n_frames]
+    bounds = np.searchsorted(frame, np.arange(0, n_frames + ROWS_PER_SEND, ROWS_PER_SEND))
     for b, rows in enumerate(_row_blocks(n_frames)):  # frames: one row each
         obs = slice(bounds[b], bounds[b + 1])
         corners, lengths = all_corners[obs], all_lengths[rows]
         quads = [np.vstack([c, c[:1]]) for c in corners]
-        rgba = np.array([color_of(colour[int(m)]) for m in t.marker[obs]],
+        rgba = np.array([color_of(colour[int(m)]) for m in marker[obs]],
                         dtype=np.uint8).reshape(-1, 4)
-        labels = [marker_label(m, tracks.names) for m in t.marker[obs]]
+        labels = [marker_label(m, tracks.names) for m in marker[obs]]
         idx = clock.indexes(np.arange(rows.start, rows.stop))
         rec.send_columns(schema.DETECTIONS, indexes=idx,
                          columns=rr.LineStrips2D.columns(strips=quads, colors=rgba,

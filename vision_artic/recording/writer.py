@@ -14,6 +14,8 @@ from __future__ import annotations
 import os
 from typing import Any
 
+import numpy as np
+
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.model import KinematicModel
 from vision_artic.core.part_tracks import PartTracks
@@ -95,8 +97,7 @@ def _write(path: str | os.PathLike, *, video_path: Any, intrinsics: CameraIntrin
     with open_recording(path, recording_id=recording_id, has_camera=has_camera,
                         has_model=model is not None, scene_points=tracks.position,
                         cost_timeline=cost_timeline) as rec:
-        clock = Clock({int(f): float(t) for f, t in zip(tracks.frame, tracks.time,
-                                                          strict=True)})
+        clock = Clock.of(tracks.frame, tracks.time)
         n_frames = tracks.n_frames
         if intrinsics is not None:
             log_camera(rec, intrinsics)
@@ -105,7 +106,7 @@ def _write(path: str | os.PathLike, *, video_path: Any, intrinsics: CameraIntrin
             if ts is not None:
                 n_frames = max(n_frames, len(ts))
                 if len(clock.frames) == 0:
-                    clock = Clock({i: float(t) * 1e-9 for i, t in enumerate(ts)})
+                    clock = Clock.of(np.arange(len(ts)), ts * 1e-9)
         if groups is None and model is not None:
             groups = [model.markers[p] for p in model.parts] or None
         log_tracks(rec, tracks, groups=groups, clock=clock, n_frames=n_frames)

@@ -7,9 +7,12 @@ reading tracks files of growing row counts, up to 10 million rows (refused beyon
 Each measurement runs in a child process; its peak RSS is the kernel's ``ru_maxrss``.
 The videos are H.264 without B-frames (streamed into the recording as they are) or, with
 ``--codec mp4v``, OpenCV's default codec (re-encoded to H.264 for the recording first).
+An H.264 video longer than :data:`SEGMENT_FRAMES` is that many frames encoded once and
+repeated (its packets copied, timestamps shifted): encoding 1080p is slower than tracking
+it. The slope of peak RSS over the longest lengths is extrapolated to 2 hours.
 
     python benchmarks/resource_limits.py [--fast] [--lengths N,N,...] [--codec h264|mp4v]
-        [--baseline REF|none] [--no-tracks-files]
+        [--baseline REF|none] [--commands track,track-rrd,process] [--no-tracks-files]
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ W, H, FPS = 1920, 1080, 30.0
 DICT = "DICT_4X4_50"
 #: Bits per second of the synthetic H.264 videos: a camera's 1080p at 30 fps.
 H264_BIT_RATE = 12_000_000
+#: Frames encoded for the H.264 videos; longer ones repeat them (:func:`long_video`).
+SEGMENT_FRAMES = 1800
 #: The code before the recording streamed its video (one AssetVideo of the whole file).
 BASELINE_REF = "5db4073"
 
@@ -82,6 +87,29 @@ def synthetic_video(path: Path, n_frames: int, codec: str = "h264") -> None:
         c.mux(s.encode())
 
 
+def long_video(path: Path, n_frames: int, segment: Path) -> None:
+    """An MP4 of ``n_frames`` frames: the H.264 MP4 ``segment`` repeated (packets copied,
+    timestamps shifted by the segment's length each time, no re-encoding)."""
+    with av.open(str(path), "w", format="mp4") as out:
+        s_out = None
+        written, k = 0, 0
+        while written < n_frames:
+            with av.open(str(segment)) as inp:
+                s_in = inp.streams.video[0]
+                if s_out is None:
+                    s_out = out.add_stream_from_template(s_in)
+                step = int(round(1 / (FPS * s_in.time_base)))  # one frame, time-base units
+                shift = k * SEGMENT_FRAMES * step
+                for p in inp.demux(s_in):
+                    if not p.size or written >= n_frames:
+                        continue
+                    p.pts, p.dts = p.pts + shift, p.dts + shift
+                    p.stream = s_out
+                    out.mux(p)
+                    written += 1
+            k += 1
+
+
 def peak_rss(argv: list[str], timeout_s: float = 3600.0) -> tuple[int, float, float, str]:
     """(exit status, peak RSS in MB, wall seconds, last stderr line) of a child, killed
     after ``timeout_s`` seconds."""
@@ -111,20 +139,32 @@ def tracks_file(path: Path, n_rows: int) -> None:
                              for r in rows))
 
 
-def video_rows(tmp: Path, lengths: list[int], codec: str, base: Path | None) -> list[list]:
+#: ``--commands`` names -> the command measured.
+COMMANDS = {"track": "track", "track-rrd": "track --rrd", "process": "process"}
+
+
+def video_rows(tmp: Path, lengths: list[int], codec: str, base: Path | None,
+               commands: list[str]) -> list[list]:
     """Peak RSS of track, track --rrd and process per video length (this tree, then the
     baseline's code for the commands that write a recording)."""
     calib = str(tmp / "calib.yaml")
     common = ["--calib", calib, "--dict", DICT, "--marker-size", "0.05", "--no-progress"]
     rows = []
+    segment = tmp / "segment.mp4"
     for n in lengths:
         video = tmp / f"video_{n}.mp4"
-        synthetic_video(video, n, codec)
+        if codec == "h264" and n >= SEGMENT_FRAMES:
+            if not segment.exists():
+                synthetic_video(segment, SEGMENT_FRAMES, codec)
+            long_video(video, n, segment)
+        else:
+            synthetic_video(video, n, codec)
         mb_video = video.stat().st_size / 1e6
         runs = [("track", ["track", str(video), "-o", str(tmp / "t.csv")], False),
                 ("track --rrd", ["track", str(video), "-o", str(tmp / "t.csv"),
                                  "--rrd", str(tmp / "r.rrd")], True),
                 ("process", ["process", str(video), "-o", str(tmp / "out")], True)]
+        runs = [r for r in runs if r[0] in {COMMANDS[c] for c in commands}]
         for what, args, records in runs:
             for code in [None] + ([base] if base is not None and records else []):
                 argv = ([sys.executable, "-m", "vision_artic"] if code is None
@@ -142,6 +182,24 @@ def video_rows(tmp: Path, lengths: list[int], codec: str, base: Path | None) -> 
     return rows
 
 
+def slopes(rows: list[list]) -> list[str]:
+    """Per command of this tree: peak RSS's growth per 10 minutes of video between the two
+    longest lengths, and the peak it extrapolates to at 2 hours."""
+    out = []
+    for what in dict.fromkeys(r[0] for r in rows):
+        pts = sorted((float(r[3]), float(r[6])) for r in rows
+                     if r[0] == what and r[1] == "this tree" and r[5] == 0)
+        if len(pts) < 2 or pts[-1][0] <= pts[-2][0]:
+            continue
+        (m0, mb0), (m1, mb1) = pts[-2], pts[-1]
+        per10 = (mb1 - mb0) / (m1 - m0) * 10
+        at2h = mb1 + (mb1 - mb0) / (m1 - m0) * (120 - m1)
+        out.append(f"{what}: {per10:+.1f} MB per 10 min of video between {m0:.0f} and "
+                   f"{m1:.0f} min; 2 h {'measured' if m1 >= 120 else 'extrapolated'}: "
+                   f"{at2h:.0f} MB")
+    return out
+
+
 def main() -> None:
     p = parser(__doc__.splitlines()[0])
     p.add_argument("--lengths", default=None,
@@ -152,6 +210,8 @@ def main() -> None:
     p.add_argument("--baseline", default=BASELINE_REF,
                    help=f"commit whose code is measured too (default {BASELINE_REF}; none: "
                         "skip)")
+    p.add_argument("--commands", default=",".join(COMMANDS),
+                   help="commands measured, comma-separated (default track,track-rrd,process)")
     p.add_argument("--no-tracks-files", action="store_true",
                    help="skip the tracks-file rows")
     args = p.parse_args()
@@ -164,11 +224,18 @@ def main() -> None:
         tmp = Path(tmp)
         K = np.array([[1400.0, 0, W / 2], [0, 1400.0, H / 2], [0, 0, 1]])
         write_calibration(tmp / "calib.yaml", CameraIntrinsics(K, np.zeros(5), W, H, None))
-        rows = video_rows(tmp, lengths, args.codec, base)
+        commands = [c.strip() for c in args.commands.split(",") if c.strip()]
+        unknown = sorted(set(commands) - set(COMMANDS))
+        if unknown:
+            p.error(f"--commands: unknown {', '.join(unknown)} (known: {', '.join(COMMANDS)})")
+        rows = video_rows(tmp, lengths, args.codec, base, commands)
         print(f"Peak RSS on synthetic {W}x{H} {args.codec} videos at {FPS:.0f} fps "
-              f"(baseline: {args.baseline}):\n")
+              f"(baseline: {args.baseline}; two markers in every frame):\n")
         print(table(rows, ["command", "code", "frames", "minutes", "video [MB]", "exit",
                            "peak RSS [MB]", ".rrd [MB]", "wall [s]", "stderr"]))
+        print()
+        for line in slopes(rows):
+            print(line)
         if args.no_tracks_files:
             return
 

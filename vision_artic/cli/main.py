@@ -22,6 +22,9 @@ from vision_artic.core.params import ParameterError
 from vision_artic.errors import VisionArticError, suggest
 
 #: Subcommands in the order of the pipeline; each is vision_artic.cli.<name>.
+#: ``RUST_LOG`` of the commands (unless the user sets one): rerun's own lines about a
+#: failed .rrd write stay off stderr; the error is reported once, in the project's words.
+QUIET_RERUN_LOG = "warn,re_log_encoding=off,re_sdk=off"
 SUBCOMMANDS = ["calibrate", "track", "convert", "learn", "process", "evaluate", "inspect",
                "render", "print", "export", "live", "batch"]
 
@@ -158,6 +161,7 @@ def _warnings_in_option_words(parser: argparse.ArgumentParser, command: str | No
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status (0 ok, 2 bad input, 1 internal error)."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    os.environ.setdefault("RUST_LOG", QUIET_RERUN_LOG)  # read once, as rerun loads
     bad = unknown_command(argv)
     if bad is not None:
         print(bad, file=sys.stderr)

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from vision_artic.io.rrd_file import rrd_file_stream
+from vision_artic.io.rrd_file import flush_rrd, rrd_file_stream
 from vision_artic.recording.blueprint import blueprint
 from vision_artic.recording.schema import APP_ID, FRAME_TIMELINE, TIME_TIMELINE
 
@@ -27,9 +27,10 @@ class PacedRecordingStream(rr.RecordingStream):
     reached the sink (the file): memory holds one send at a time, not the recording."""
 
     def send_columns(self, *args: Any, **kwargs: Any) -> None:
-        """``rr.RecordingStream.send_columns``, then a blocking flush."""
+        """``rr.RecordingStream.send_columns``, then a flush (bounded:
+        :func:`~vision_artic.io.rrd_file.flush_rrd`)."""
         super().send_columns(*args, **kwargs)
-        self.flush()
+        flush_rrd(self)
 
 
 @contextlib.contextmanager

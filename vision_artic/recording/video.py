@@ -41,6 +41,7 @@ import rerun as rr
 
 from vision_artic.errors import VisionArticError
 from vision_artic.io.h264 import CRF, encode_h264, h264_samples, mp4_frame_count, plays_as_is
+from vision_artic.io.rrd_file import flush_rrd
 from vision_artic.recording import schema
 
 log = logging.getLogger(__name__)
@@ -154,7 +155,7 @@ def _log_samples(rec: rr.RecordingStream, path: Path, frame_times: FrameTimes | 
                                                 duration=ts * 1e-9 if t is None else t)],
                          columns=rr.VideoStream.columns(sample=list(samples),
                                                         is_keyframe=list(keys)))
-        rec.flush()  # wait until the block is in the file: its sink's queue has no bound
+        flush_rrd(rec)  # wait until the block is in the file: its sink's queue has no bound
         stamps.append(ts)
         n += len(block)
     if n == 0:

@@ -150,12 +150,15 @@ def video_rows(tmp: Path, lengths: list[int], codec: str, base: Path | None,
     calib = str(tmp / "calib.yaml")
     common = ["--calib", calib, "--dict", DICT, "--marker-size", "0.05", "--no-progress"]
     rows = []
-    segment = tmp / "segment.mp4"
+    # encoded once per machine (synthetic_frames is deterministic): reused between runs
+    segment = Path(tempfile.gettempdir()) / f"vision_artic_resource_segment_{W}x{H}_" \
+        f"{SEGMENT_FRAMES}.mp4"
     for n in lengths:
         video = tmp / f"video_{n}.mp4"
         if codec == "h264" and n >= SEGMENT_FRAMES:
             if not segment.exists():
-                synthetic_video(segment, SEGMENT_FRAMES, codec)
+                synthetic_video(tmp / "segment.mp4", SEGMENT_FRAMES, codec)
+                shutil.move(tmp / "segment.mp4", segment)
             long_video(video, n, segment)
         else:
             synthetic_video(video, n, codec)

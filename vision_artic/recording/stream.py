@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from vision_artic.io.rrd_file import rrd_file_stream
+from vision_artic.io.rrd_file import flush_rrd, rrd_file_stream
 from vision_artic.recording.blueprint import blueprint
 from vision_artic.recording.schema import APP_ID, FRAME_TIMELINE, TIME_TIMELINE
 
@@ -27,9 +27,10 @@ class PacedRecordingStream(rr.RecordingStream):
     reached the sink (the file): memory holds one send at a time, not the recording."""
 
     def send_columns(self, *args: Any, **kwargs: Any) -> None:
-        """``rr.RecordingStream.send_columns``, then a blocking flush."""
+        """``rr.RecordingStream.send_columns``, then a flush (bounded:
+        :func:`~vision_artic.io.rrd_file.flush_rrd`)."""
         super().send_columns(*args, **kwargs)
-        self.flush()
+        flush_rrd(self)
 
 
 @contextlib.contextmanager
@@ -71,6 +72,16 @@ class Clock:
         ft = frame_time or {}
         self.frames = np.array(sorted(ft), dtype=np.int64)
         self.times = np.array([ft[int(f)] for f in self.frames], dtype=np.float64)
+
+    @classmethod
+    def of(cls, frames: np.ndarray, times: np.ndarray) -> Clock:
+        """The clock of per-row ``frames`` (int) and ``times`` (seconds), e.g. a tracks
+        file's columns (rows of one frame share its time), built from the arrays."""
+        clock = cls()
+        clock.frames, first = np.unique(np.asarray(frames, dtype=np.int64),
+                                        return_index=True)
+        clock.times = np.asarray(times, dtype=np.float64)[first]
+        return clock
 
     def __call__(self, frames: np.ndarray) -> np.ndarray | None:
         """Seconds of ``frames`` (float array of their shape), or None without known times."""

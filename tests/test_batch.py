@@ -58,7 +58,8 @@ def _list_file(videos: dict[str, Path], path: Path, extra: tuple[str, ...] = ())
 
 def _batch(inputs: list, out: Path, calib: Path, *extra: str) -> list[str]:
     return ["batch", *map(str, inputs), "-o", str(out), "--calib", str(calib),
-            "--marker-size", "0.06", "--repeats", "1", "--no-progress", *extra]
+            "--marker-size", "0.06", "--repeats", "1", "--no-progress",
+            "--uncertainty-boot", "0", *extra]
 
 
 @pytest.fixture(scope="module")

@@ -59,7 +59,7 @@ def _list_file(paths: list[Path], listing: Path) -> Path:
 
 def _batch_args(listing: Path, out: Path, calib: Path, *extra: str) -> list[str]:
     return ["batch", str(listing), "-o", str(out), "--calib", str(calib), "--marker-size",
-            "0.06", "--repeats", "1", "--no-progress", *extra]
+            "0.06", "--repeats", "1", "--no-progress", "--uncertainty-boot", "0", *extra]
 
 
 def _summary(out: Path) -> dict[str, dict]:

@@ -52,7 +52,8 @@ def _argv(command: str, scene, out: Path) -> list[str]:
     common = ["--calib", str(paths["calib"]), "--dict", gt["dictionary"], "--marker-sizes",
               sizes, "--no-progress"]
     if command == "process":
-        return ["process", str(paths["video"]), *common, "--repeats", "1", "-o", str(out)]
+        return ["process", str(paths["video"]), *common, "--repeats", "1",
+                "--uncertainty-boot", "0", "-o", str(out)]
     return ["track", str(paths["video"]), *common, "-o", str(out / "tracks.csv"), "--rrd",
             str(out / "recording.rrd")]
 

@@ -31,7 +31,7 @@ def _facing(t):
 
 def _args(video, calib, out):
     return ["process", str(video), "--calib", str(calib), "--marker-size", "0.06",
-            "-o", str(out), "--no-progress"]
+            "-o", str(out), "--no-progress", "--uncertainty-boot", "0"]
 
 
 def test_missing_video(tmp_path, calib, capsys):

@@ -84,7 +84,8 @@ def test_process_rrd_write_fails_in_rerun_writer(batch_videos, tmp_path):
     scene = batch_videos["microwave"]
     out = tmp_path / "out"
     run = _run_limited(["process", str(scene / "video.mp4"), *_common(scene),
-                        "--repeats", "1", "-o", str(out)], _limit(scene))
+                        "--repeats", "1", "--uncertainty-boot", "0", "-o", str(out)],
+                       _limit(scene))
     _one_error_line(run, out / "recording.rrd")
     assert read_tracks(out / "tracks.csv").n_frames > 30
     assert read_model_dict(out / "model.json")["links"]

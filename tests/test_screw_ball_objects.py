@@ -17,9 +17,9 @@ NOISE = (0.001, 0.005)  # metres, radians per marker pose
 
 
 @pytest.mark.parametrize("name, sigma_position", [
-    # a 4.6 mm advance only counts against noise of the selection's sigma_position:
-    # the default 10 mm reads the jar lid as a hinge
-    ("jar_lid", 0.002), ("valve", None), ("lamp_head", None)])
+    # a 4.6 mm advance, well under the default 10 mm noise: the lid and the hinge it
+    # nests are judged at the noise the data show
+    ("jar_lid", None), ("jar_lid", 0.002), ("valve", None), ("lamp_head", None)])
 def test_learned_as_their_family(name, sigma_position):
     s = sim.simulate(name, n_frames=300, seed=0, noise=NOISE)
     gt = s.ground_truth()["links"][0]

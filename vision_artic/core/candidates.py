@@ -59,6 +59,8 @@ class CandidateResult:
         the pose, nats (None unless the candidate was scored on every fold).
     held_out_position : ndarray of shape (n,) or None
         The same for the observation's position alone.
+    held_out_errors : tuple of two ndarrays of shape (n,) or None
+        The position [m] and orientation [rad] errors behind ``held_out``.
     """
 
     type: str
@@ -76,6 +78,8 @@ class CandidateResult:
     fold_costs: list[float] = field(default_factory=list, repr=False)
     held_out: np.ndarray | None = field(default=None, repr=False, compare=False)
     held_out_position: np.ndarray | None = field(default=None, repr=False, compare=False)
+    held_out_errors: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False,
+                                                                  compare=False)
 
     @property
     def ok(self) -> bool:

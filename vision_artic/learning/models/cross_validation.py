@@ -150,6 +150,7 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
     proto = _shared_settings(proto, T, config)
     positions = make_model(type_name, dof, dataclasses.replace(config, position_only=True))
     held, held_pos = np.full(n, np.nan), np.full(n, np.nan)
+    held_ep, held_er = np.full(n, np.nan), np.full(n, np.nan)
     nll, pen, ep, er, k = [], [], [], [], []
     first_repeat = []
     for f, (train, test) in enumerate(splits):
@@ -187,6 +188,7 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
                 proto = proto.for_other_folds(first_repeat)
         if f < config.folds:  # the first repeat holds every observation out once
             held[test], held_pos[test] = ll, positions.log_obs(e_p, e_r)
+            held_ep[test], held_er[test] = e_p, e_r
         n_params = model.effective_n_params()
         nll.append(-float(np.mean(ll)))
         pen.append(complexity_penalty(dof, n_params, len(train), len(test)))
@@ -202,6 +204,7 @@ def cross_validate(type_name: str, dof: int, parent_T_child: np.ndarray,
     res.error_position, res.error_orientation = float(np.mean(ep)), float(np.mean(er))
     res.n_params = float(np.mean(k))
     res.held_out, res.held_out_position = held, held_pos
+    res.held_out_errors = (held_ep, held_er)
     return res
 
 

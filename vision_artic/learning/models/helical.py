@@ -50,6 +50,7 @@ from vision_artic.learning.models.screw import (
     screw_cut,
     screw_errors,
     screw_latents,
+    screw_pitch,
     screw_poses,
     screw_test,
 )
@@ -157,6 +158,9 @@ class HelicalLink(LinkModel):
     colour = (227, 119, 194, 255)
     #: Number of free parameters of a fitted model (k_M of Eq. 8).
     N_PARAMS: ClassVar[int] = 11
+    #: The family a helical link is at pitch 0: the selection judges the two at the
+    #: noise the data show (:mod:`~vision_artic.learning.models.nested`).
+    nests: ClassVar[tuple[str, ...]] = ("rotational",)
 
     def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
                  sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,
@@ -346,7 +350,8 @@ class HelicalLink(LinkModel):
                    + cost_r).sum(axis=1)
             cost = c_k if cost is None else np.minimum(cost, c_k)
         best = int(np.argmin(cost))
-        n, cb, hb, p0, R0 = ax[best], c[best], float(h[best]), p[a[best]], R[a[best]]
+        n, cb, p0, R0 = ax[best], c[best], p[a[best]], R[a[best]]
+        hb, p0 = screw_pitch(n, cb, p0, R0, p, R, wp, wr, self.n_sigma * self.sigma_position)
         cut = self._cut(n, cb, hb, p0, R0, p, R, -math.pi)
         e_p, e_r, _ = self._errors(n, cb, hb, p0, R0, p, R, cut)
         mask = ((e_p <= self.n_sigma * self.sigma_position)

@@ -12,6 +12,7 @@ from vision_artic.core.candidates import CandidateResult
 from vision_artic.core.selection_config import SelectionConfig
 from vision_artic.learning.autocorrelation import paired_standard_error
 from vision_artic.learning.models.cross_validation import candidate_family
+from vision_artic.learning.models.nested import nested_wins, nesting_winner, nests
 
 logger = logging.getLogger(__name__)
 
@@ -62,6 +63,11 @@ def simplest_within_one_se(T: np.ndarray, config: SelectionConfig,
       shows in one long stretch of poses, as a drift would); else the rule above.
       (Between parametric models positions are no fair referee: a hinge near its axis
       shows its turn in the orientations alone.)
+    - A family that is another plus parameters (a helical link: a rotational one with
+      a pitch) and that other are judged at the noise the data show
+      (:func:`~vision_artic.learning.models.nested.nested_wins`), not at the configured
+      one: the winner is replaced by a candidate nesting it that beats it so, and a
+      nesting winner by the candidate it nests unless it beats that one so.
     """
     def held_out(i: int) -> tuple[np.ndarray, np.ndarray]:
         r = results[i]
@@ -70,6 +76,13 @@ def simplest_within_one_se(T: np.ndarray, config: SelectionConfig,
         return r.held_out, r.held_out_position
 
     ok = list(ok)
+    winner = _simplest(T, config, results, ok, i_best, order, held_out)
+    return nesting_winner(results, ok, winner, config)
+
+
+def _simplest(T, config, results, ok, i_best, order, held_out) -> int:
+    """The one-standard-error rule of :func:`simplest_within_one_se` before a nesting
+    candidate may replace its winner."""
     while True:
         best = results[i_best]
         overturned = False
@@ -85,6 +98,10 @@ def simplest_within_one_se(T: np.ndarray, config: SelectionConfig,
             referee = (not config.position_only and candidate_family(best.type).nonparametric
                        and not candidate_family(cand.type).nonparametric and cand.dof == best.dof)
             if not (simpler or referee):
+                continue
+            if simpler and nests(best, cand):
+                if not nested_wins(best, cand, config):
+                    return i
                 continue
             try:
                 (ll_b, pos_b), (ll_c, pos_c) = held_out(i_best), held_out(i)

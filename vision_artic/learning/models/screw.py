@@ -142,6 +142,32 @@ def screw_cut(n: np.ndarray, c: np.ndarray, h: float, p0: np.ndarray, R0: np.nda
     return float(cuts[int(np.argmin(costs))])
 
 
+def screw_pitch(n: np.ndarray, c: np.ndarray, p0: np.ndarray, R0: np.ndarray,
+                p: np.ndarray, R: np.ndarray | None, wp: float, wr: float, threshold: float
+                ) -> tuple[float, np.ndarray]:
+    """The pitch [m/rad] of a screw about the line (c, n) through T0 = (p0, R0) by least
+    squares over all observations ``p``, ``R``, and T0's position moved along ``n`` to
+    the fitted advance at angle 0: the observed advance regressed on the angle of the
+    turn alone, unwrapped in each window of :data:`GAPS_TRIED` largest gaps, the
+    window whose fit has the lowest quadratic cost truncated at ``threshold`` [m] kept.
+    (One pair of observations fixes an axis well but its pitch poorly: the advance of
+    a small turn over its angle.)"""
+    phi = hinge_angles(n[None], c[None], p0[None], R0[None], p, R, wp, wr)[0]
+    d = p @ n - float(n @ p0)
+    if len(phi) < 3:
+        return 0.0, p0
+    best = (math.inf, 0.0, 0.0)
+    for k in gap_cuts(phi, GAPS_TRIED):
+        t = k + np.mod(phi - k, TWO_PI)
+        X = np.column_stack([np.ones_like(t), t])
+        coef, *_ = np.linalg.lstsq(X, d, rcond=None)
+        cost = float(np.sum(np.minimum((d - X @ coef) ** 2, threshold**2)))
+        if cost < best[0]:
+            best = (cost, float(coef[1]), float(coef[0]))
+    _, h, a = best
+    return h, p0 + a * n
+
+
 def refine_screw(n0: np.ndarray, c0: np.ndarray, h0: float, p00: np.ndarray,
                  R00: np.ndarray, p: np.ndarray, R: np.ndarray | None, cut: float, *,
                  sigma_position: float, sigma_orientation: float, position_only: bool,

@@ -36,6 +36,22 @@ def _best_cost(results: list[CandidateResult | None], exclude: set[int] = frozen
     return min(ok, default=math.inf)
 
 
+def _nests_scored(i: int, specs: list[tuple[str, int]],
+                  results: list[CandidateResult | None]) -> bool:
+    """Candidate ``i``'s family nests a scored candidate of its latent dimension."""
+    inner = getattr(candidate_family(specs[i][0]), "nests", ())
+    return any(r is not None and r.ok and r.type in inner and r.dof == specs[i][1]
+               for r in results)
+
+
+def _prunable(i: int, specs: list[tuple[str, int]], results: list[CandidateResult | None],
+              config: SelectionConfig) -> bool:
+    """Candidate ``i`` may be pruned at the configured noise: pruning is on and its
+    family nests no scored candidate, which it is judged against at the data's noise
+    (:mod:`~vision_artic.learning.models.nested`), where that bound says nothing."""
+    return config.prune and not _nests_scored(i, specs, results)
+
+
 def score_candidates(parent_T_child: np.ndarray, config: SelectionConfig,
                      nonparametric: bool,
                      results: list[CandidateResult | None] | None = None
@@ -57,7 +73,8 @@ def score_candidates(parent_T_child: np.ndarray, config: SelectionConfig,
         t, d = specs[i]
         if candidate_family(t).nonparametric == nonparametric:
             results[i] = cross_validate(t, d, T, config, stop_above=_best_cost(results)
-                                        if config.prune else math.inf)
+                                        if _prunable(i, specs, results, config)
+                                        else math.inf)
     return results
 
 
@@ -78,11 +95,13 @@ def finish_selection(parent_T_child: np.ndarray, config: SelectionConfig,
         # a pruned candidate could only be skipped against a winner that stays: if one
         # was pruned against a cost that is no longer the best, score it after all
         floor = _best_cost(results, dropped)
-        redo = [i for i, r in enumerate(results)
-                if r.pruned and r.bound < floor and r.failed is None]
+        redo = [i for i, r in enumerate(results) if r.pruned and r.failed is None
+                and (r.bound < floor or _nests_scored(i, specs, results))]
         if redo:
             for i in redo:
-                results[i] = cross_validate(*specs[i], T, config, stop_above=floor)
+                results[i] = cross_validate(*specs[i], T, config, stop_above=floor
+                                            if _prunable(i, specs, results, config)
+                                            else math.inf)
             continue
         i_best = min(ok, key=lambda i: (results[i].cost, i))
         if config.one_se_rule:

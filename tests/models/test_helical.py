@@ -70,3 +70,18 @@ def test_selection_picks_helical_for_a_screw_only(kind):
     assert r.best.type == want, [(c.type, c.dof, c.cost, c.failed) for c in r.candidates]
     helical = next(c for c in r.candidates if c.type == "helical")
     assert helical.ok == (kind == "screw") or helical.pruned
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_at_the_default_noise_a_fine_thread_is_helical_and_a_hinge_stays(seed):
+    """5 mm per turn under the default 10 mm noise: the screw and the hinge it nests
+    are judged at the noise of the data (1 mm), where its advance shows and a hinge's
+    noise does not pass for one."""
+    rng = np.random.default_rng(10 + seed)
+    screw = add_noise(_screw(rng, 150, 0.005 / (2 * np.pi)), 0.001, 0.005, rng)
+    hinge = add_noise(make_hinge(rng, 150, radius=0.05)["T"], 0.001, 0.005, rng)
+    for T, want in ((screw, "helical"), (hinge, "rotational")):
+        r = select_model(T, SelectionConfig(repeats=1))
+        assert r.best.type == want, [(c.type, c.cost, c.failed) for c in r.candidates]
+        if want == "helical":
+            assert r.model.pitch_ == pytest.approx(0.005 / (2 * np.pi), rel=0.1)

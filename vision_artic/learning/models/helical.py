@@ -237,6 +237,12 @@ class HelicalLink(LinkModel):
         """The ``pitch`` [m/rad] (the same in every frame)."""
         return {"pitch": float(params["pitch"])}
 
+    def nested_form(self) -> str | None:
+        """``"rotational"`` when the fitted pitch is 0 (not significant): the hinge this
+        screw then is; else None."""
+        self._check_fitted()
+        return "rotational" if self.pitch_ == 0.0 else None
+
     def min_samples(self) -> int:
         """Three poses fix a screw and its noise."""
         return 3

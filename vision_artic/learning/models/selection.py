@@ -52,6 +52,15 @@ def _prunable(i: int, specs: list[tuple[str, int]], results: list[CandidateResul
     return config.prune and not _nests_scored(i, specs, results)
 
 
+def _nested_form(model, results: list[CandidateResult], ok: list[int]) -> int | None:
+    """The index of the scored candidate (of ``ok``) whose family the fitted ``model``
+    is (its ``nested_form``: a screw fitted with pitch 0 is a hinge), else None."""
+    form = getattr(model, "nested_form", None)
+    name = form() if form is not None else None
+    return next((i for i in ok if results[i].type == name
+                 and results[i].dof == model.n_dof), None)
+
+
 def score_candidates(parent_T_child: np.ndarray, config: SelectionConfig,
                      nonparametric: bool,
                      results: list[CandidateResult | None] | None = None
@@ -113,6 +122,12 @@ def finish_selection(parent_T_child: np.ndarray, config: SelectionConfig,
             best.failed = f"final fit failed: {type(exc).__name__}: {exc}"
             logger.info("candidate %s (d=%d) dropped: %s", best.type, best.dof, best.failed)
             dropped.add(i_best)
+            continue
+        inner = _nested_form(model, results, ok)
+        if inner is not None and inner != i_best:  # the nesting family's extra
+            dropped.add(i_best)                     # parameters fitted to nothing
+            logger.info("candidate %s (d=%d) dropped: its final fit is a %s", best.type,
+                        best.dof, results[inner].type)
             continue
         return SelectionResult(results, best, model, len(T), used)
 

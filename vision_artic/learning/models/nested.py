@@ -29,17 +29,14 @@ def nests(outer: CandidateResult, inner: CandidateResult) -> bool:
             and inner.type in getattr(candidate_family(outer.type), "nests", ()))
 
 
-def data_noise(inner: CandidateResult, config: SelectionConfig) -> tuple[float, float]:
-    """Position [m] and orientation [rad] noise per axis measured on ``inner``'s held-out
-    errors (robust scale), at most the configured ``sigma_position`` and
-    ``sigma_orientation`` and at least :data:`NOISE_FLOOR` of them."""
-    e_p, e_r = inner.held_out_errors
-
-    def scale(e: np.ndarray, sigma: float) -> float:
-        e = e[np.isfinite(e)]
-        return float(np.clip(robust_scale(e, 3), NOISE_FLOOR * sigma, sigma))
-
-    return (scale(e_p, config.sigma_position), scale(e_r, config.sigma_orientation))
+def data_noise(inner: CandidateResult, config: SelectionConfig) -> float:
+    """Position noise [m] per axis measured on ``inner``'s held-out position errors
+    (robust scale), at most the configured ``sigma_position`` and at least
+    :data:`NOISE_FLOOR` of it."""
+    e_p = inner.held_out_errors[0]
+    e_p = e_p[np.isfinite(e_p)]
+    sigma = config.sigma_position
+    return float(np.clip(robust_scale(e_p, 3), NOISE_FLOOR * sigma, sigma))
 
 
 def nested_gain(outer: CandidateResult, inner: CandidateResult, config: SelectionConfig
@@ -47,19 +44,22 @@ def nested_gain(outer: CandidateResult, inner: CandidateResult, config: Selectio
     """How much better ``outer`` (nesting ``inner``) explains the held-out observations:
     (gain, its standard error), nats per held-out observation.
 
-    Both candidates' held-out errors (first repeat, each observation held out once) are
-    scored by the observation model at the noise :func:`data_noise` measures on
-    ``inner``'s, not the configured one: a fixed noise larger than the data's hides an
-    advance of a few millimetres that the data show many times over. The gain is the
-    mean paired difference of these log-likelihoods less the extra complexity penalty
-    of ``outer``'s parameters (their cross-validation penalties' difference); its
-    standard error that of the paired difference, corrected for correlation in time
-    (:func:`paired_standard_error`)."""
+    Both candidates' held-out position errors (first repeat, each observation held
+    out once) are scored by the observation model at the position noise
+    :func:`data_noise` measures on ``inner``'s, not the configured one: a fixed noise
+    larger than the data's hides an advance of a few millimetres that the data show
+    many times over. Positions alone: the parameters ``outer`` adds move the positions
+    (a pitch advances the part), the two turn it alike, and orientations judged at a
+    noise measured this way would weigh a tracker's orientation quirks above the
+    motion. The gain is the mean paired difference of these log-likelihoods less the
+    extra complexity penalty of ``outer``'s parameters (their cross-validation
+    penalties' difference); its standard error that of the paired difference,
+    corrected for correlation in time (:func:`paired_standard_error`)."""
     if outer.held_out_errors is None or inner.held_out_errors is None:
         raise ValueError("no held-out errors recorded")
-    sp, sr = data_noise(inner, config)
     scorer = make_model(outer.type, outer.dof,
-                        dataclasses.replace(config, sigma_position=sp, sigma_orientation=sr))
+                        dataclasses.replace(config, sigma_position=data_noise(inner, config),
+                                            position_only=True))
     ll_o, ll_i = (scorer.log_obs(*c.held_out_errors) for c in (outer, inner))
     keep = np.isfinite(ll_o) & np.isfinite(ll_i)
     if keep.sum() < 2:

@@ -84,7 +84,10 @@ class HelicalLink(LinkModel):
       the selection: the angle and the advance are not told apart from positions of part
       of a turn, see ``needs_orientation``): the hinge of a position-only
       :class:`RotationalLink`, pitch 0. Each is scored on up to ``ransac_score_samples``
-      observations with a truncated quadratic cost (thresholds ``n_sigma`` noise).
+      observations with a truncated quadratic cost (thresholds ``n_sigma`` noise); the
+      best one's pitch is then the least-squares slope of the advance on the angle over
+      all observations (:func:`~vision_artic.learning.models.screw.screw_pitch`: one
+      pair's advance over its angle is too noisy to cut the latent window by).
     - Refinement: ``scipy.optimize.least_squares`` (``soft_l1`` loss) over the axis
       direction (2), its point in the plane orthogonal to it (2), the pitch (1) and T0
       (6), each observation at its most likely angle, on up to ``refine_samples``

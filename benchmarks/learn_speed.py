@@ -67,7 +67,10 @@ try:
     from vision_artic.core.tracks import Tracks
     from vision_artic.learning import learn as learn_module
     from vision_artic.learning.learn import LearnConfig, learn_tracks
-    from vision_artic.core.selection_config import SelectionConfig
+    try:
+        from vision_artic.core.selection_config import SelectionConfig
+    except ImportError:  # before the settings moved to core (e.g. fa5ec1e)
+        from vision_artic.learning.models.selection import SelectionConfig
     config = LearnConfig(selection=SelectionConfig(likelihood=lik), progress=False, **extra)
     # wall-clock seconds of the stages this code has: the pairs' model selection and,
     # where there is one, the search for loops over the graph of pairs

@@ -9,18 +9,20 @@ working tree's code, and the baseline ``--baseline-ref`` (default :data:`BASELIN
 the learner before it was made faster) exported by ``git archive`` into a directory
 under the temporary directory and run with ``PYTHONPATH`` pointing at it (nothing
 installed; ``none`` skips it). Each row gives the 1-minute load average when it started
-(the machine is shared), wall-clock seconds of both, the speed-up, CPU seconds of the
-new code (its worker processes included), the wall-clock seconds of the new code's two
+(the machine is shared), wall-clock seconds of both, the speed-up, CPU seconds of both
+(worker processes included), the wall-clock seconds of the new code's two
 stages (the pairs' model selection, ``score_pairs``, and the search for loops over the
 graph of pairs, ``select_structure``, "-" where the code has none), whether the two
 selected the same tree links (parent, child, type, dof), with a digest of the new code's,
 and how many links the new code added to close loops (its loop search: every part of
 these tracks follows the same motion u(t), so the parts are coupled and a loop through
-two moving parts can lower the mechanism's DOF).
+two moving parts can lower the mechanism's DOF). ``--repeats N`` learns each size N
+times with each version, alternately: the run of median wall-clock time is shown, and
+the CPU seconds as the median with their range over the repeats (the noise).
 Targets (2 cores): 4 parts x 1000 frames under 2 s, 16 parts x 1000 frames under 40 s.
 
     python benchmarks/learn_speed.py [--fast] [--sizes PxF,...] [--jobs N]
-        [--likelihood max|mc|both] [--baseline-ref COMMIT|none] [--links]
+        [--likelihood max|mc|both] [--baseline-ref COMMIT|none] [--repeats N] [--links]
 """
 
 from __future__ import annotations
@@ -105,6 +107,19 @@ print(json.dumps({"wall": wall, "cpu": cpu, "links": links, "loops": loops, "sta
 """
 
 
+def _median_run(runs: list[dict]) -> dict:
+    """The run of median wall-clock time of ``runs`` (one code version, repeated)."""
+    return sorted(runs, key=lambda r: r["wall"])[len(runs) // 2]
+
+
+def _spread(values: list[float]) -> str:
+    """Median of ``values`` [s], with their range over the repeats when there are
+    several (the noise of a shared machine)."""
+    v = sorted(values)
+    med = f"{v[len(v) // 2]:.1f}"
+    return med if len(v) == 1 else f"{med} ({v[0]:.1f}-{v[-1]:.1f})"
+
+
 def synthetic_tracks(n_parts: int, n_frames: int, seed: int) -> Tracks:
     """Tracks of ``n_parts`` markers; marker k's motion relative to marker 0 is rigid,
     prismatic or rotational (k mod 3)."""
@@ -156,6 +171,9 @@ def main() -> int:
     p.add_argument("--likelihood", choices=("max", "mc", "both"), default="max")
     p.add_argument("--baseline-ref", default=BASELINE_REF,
                    help=f"commit of the baseline code (default {BASELINE_REF}); none: skip it")
+    p.add_argument("--repeats", type=int, default=1,
+                   help="learn each size this many times with each code version, "
+                        "alternately (median run; CPU range shown)")
     p.add_argument("--links", action="store_true", help="print the selected links")
     args = p.parse_args()
     page = Section("learn_speed", args)
@@ -176,8 +194,11 @@ def main() -> int:
             n_pairs = n_parts * (n_parts - 1) // 2
             for lik in liks:
                 load = os.getloadavg()[0]
-                old = run_learner(base, npz, lik, args.jobs) if base else None
-                new = run_learner(REPO, npz, lik, args.jobs)
+                olds, news = [], []
+                for _ in range(args.repeats):  # alternately, so both see the same load
+                    olds.append(run_learner(base, npz, lik, args.jobs) if base else None)
+                    news.append(run_learner(REPO, npz, lik, args.jobs))
+                old, new = _median_run(olds) if base else None, _median_run(news)
                 if args.links:
                     for name, r in (("baseline", old), ("new", new)):
                         if r:
@@ -190,7 +211,8 @@ def main() -> int:
                 else:
                     row += ["-", f"{new['wall']:.1f}", "-"]
                 st = new.get("stages", {})
-                row += [f"{new['cpu']:.1f}",
+                row += [_spread([r["cpu"] for r in olds]) if base else "-",
+                        _spread([r["cpu"] for r in news]),
                         *(f"{st[k]:.1f}" if k in st else "-"
                           for k in ("score_pairs", "select_structure")),
                         f"{new['wall'] / n_pairs:.2f}",
@@ -202,7 +224,8 @@ def main() -> int:
                       flush=True)
     ref = args.baseline_ref if base else "none"
     head = ["parts x frames", "likelihood", "pairs", "load", f"baseline {ref} [s]", "new [s]",
-            "speed-up", "new cpu [s]", "new pairs [s]", "new structure [s]", "new s/pair",
+            "speed-up", "baseline cpu [s]", "new cpu [s]", "new pairs [s]",
+            "new structure [s]", "new s/pair",
             "same tree links", "links (new)", "loop links (new)"]
     print(table(rows, head))
     page.write()

@@ -208,9 +208,11 @@ def refine_screw(n0: np.ndarray, c0: np.ndarray, h0: float, p00: np.ndarray,
         sol = least_squares(residuals, x0, loss="soft_l1", f_scale=2.0, x_scale="jac",
                             max_nfev=40, ftol=ftol)
     x = sol.x if np.all(np.isfinite(sol.x)) else x0
-    try:  # the pitch's standard error from the Gauss-Newton covariance (J^T J)^-1
-        cov = np.linalg.inv(sol.jac.T @ sol.jac)
-        se = math.sqrt(cov[4, 4]) if cov[4, 4] > 0 else math.inf
+    try:  # the pitch's standard error from the Gauss-Newton covariance (J^T J)^-1, by
+        # the SVD of J (its inverse formed directly loses the sign of a tiny variance)
+        _, sv, vt = np.linalg.svd(sol.jac, full_matrices=False)
+        var = float(np.sum((vt[:, 4] / sv) ** 2)) if sv[-1] > sv[0] * 1e-12 else math.inf
+        se = math.sqrt(var) if var > 0 else math.inf
     except (np.linalg.LinAlgError, ValueError):
         se = math.inf
     return (*unpack(x), se)

@@ -50,6 +50,7 @@ from vision_artic.learning.models.screw import (
     screw_cut,
     screw_errors,
     screw_latents,
+    screw_pitch,
     screw_poses,
     screw_test,
 )
@@ -83,7 +84,10 @@ class HelicalLink(LinkModel):
       the selection: the angle and the advance are not told apart from positions of part
       of a turn, see ``needs_orientation``): the hinge of a position-only
       :class:`RotationalLink`, pitch 0. Each is scored on up to ``ransac_score_samples``
-      observations with a truncated quadratic cost (thresholds ``n_sigma`` noise).
+      observations with a truncated quadratic cost (thresholds ``n_sigma`` noise); the
+      best one's pitch is then the least-squares slope of the advance on the angle over
+      all observations (:func:`~vision_artic.learning.models.screw.screw_pitch`: one
+      pair's advance over its angle is too noisy to cut the latent window by).
     - Refinement: ``scipy.optimize.least_squares`` (``soft_l1`` loss) over the axis
       direction (2), its point in the plane orthogonal to it (2), the pitch (1) and T0
       (6), each observation at its most likely angle, on up to ``refine_samples``
@@ -157,6 +161,9 @@ class HelicalLink(LinkModel):
     colour = (227, 119, 194, 255)
     #: Number of free parameters of a fitted model (k_M of Eq. 8).
     N_PARAMS: ClassVar[int] = 11
+    #: The family a helical link is at pitch 0: the selection judges the two at the
+    #: noise the data show (:mod:`~vision_artic.learning.models.nested`).
+    nests: ClassVar[tuple[str, ...]] = ("rotational",)
 
     def __init__(self, *, sigma_position: float = DEFAULT_SIGMA_POSITION,
                  sigma_orientation: float = DEFAULT_SIGMA_ORIENTATION,
@@ -232,6 +239,12 @@ class HelicalLink(LinkModel):
     def sim_truth(cls, axis, center, params) -> dict:
         """The ``pitch`` [m/rad] (the same in every frame)."""
         return {"pitch": float(params["pitch"])}
+
+    def nested_form(self) -> str | None:
+        """``"rotational"`` when the fitted pitch is 0 (not significant): the hinge this
+        screw then is; else None."""
+        self._check_fitted()
+        return "rotational" if self.pitch_ == 0.0 else None
 
     def min_samples(self) -> int:
         """Three poses fix a screw and its noise."""
@@ -346,7 +359,8 @@ class HelicalLink(LinkModel):
                    + cost_r).sum(axis=1)
             cost = c_k if cost is None else np.minimum(cost, c_k)
         best = int(np.argmin(cost))
-        n, cb, hb, p0, R0 = ax[best], c[best], float(h[best]), p[a[best]], R[a[best]]
+        n, cb, p0, R0 = ax[best], c[best], p[a[best]], R[a[best]]
+        hb, p0 = screw_pitch(n, cb, p0, R0, p, R, wp, wr, self.n_sigma * self.sigma_position)
         cut = self._cut(n, cb, hb, p0, R0, p, R, -math.pi)
         e_p, e_r, _ = self._errors(n, cb, hb, p0, R0, p, R, cut)
         mask = ((e_p <= self.n_sigma * self.sigma_position)

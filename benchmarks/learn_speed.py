@@ -23,6 +23,7 @@ Targets (2 cores): 4 parts x 1000 frames under 2 s, 16 parts x 1000 frames under
 
     python benchmarks/learn_speed.py [--fast] [--sizes PxF,...] [--jobs N]
         [--likelihood max|mc|both] [--baseline-ref COMMIT|none] [--repeats N] [--links]
+        [--no-error-bars]
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ import json, os, sys, time, warnings, logging
 warnings.filterwarnings("ignore")
 logging.basicConfig(level=logging.ERROR)
 import numpy as np
-path, lik, jobs, code = sys.argv[1:5]
+path, lik, jobs, code, bars = sys.argv[1:6]
 # an editable install's import hook would win over PYTHONPATH: drop it, import from code
 sys.meta_path[:] = [f for f in sys.meta_path
                     if not str(getattr(f, "__module__", "")).startswith("__editable__")]
@@ -74,6 +75,8 @@ try:
     except ImportError:  # before the settings moved to core (e.g. fa5ec1e)
         from vision_artic.learning.models.selection import SelectionConfig
     config = LearnConfig(selection=SelectionConfig(likelihood=lik), progress=False, **extra)
+    if bars == "off" and hasattr(config, "uncertainty"):  # code with error bars: none
+        config.uncertainty.n_boot = 0
     # wall-clock seconds of the stages this code has: the pairs' model selection and,
     # where there is one, the search for loops over the graph of pairs
     for stage in ("score_pairs", "select_structure"):
@@ -148,12 +151,15 @@ def synthetic_tracks(n_parts: int, n_frames: int, seed: int) -> Tracks:
     return Tracks(frame, frame / 30.0, marker, p, q, source="synthetic")
 
 
-def run_learner(code: Path, npz: Path, likelihood: str, jobs: int | None) -> dict:
+def run_learner(code: Path, npz: Path, likelihood: str, jobs: int | None,
+                error_bars: bool = True) -> dict:
     """Learn the tracks of ``npz`` in a fresh process importing ``vision_artic`` from
-    ``code``; the runner's JSON result."""
+    ``code`` (without the links' error bars when ``error_bars`` is False and the code
+    has them); the runner's JSON result."""
     env = dict(os.environ, PYTHONPATH=str(code))
     proc = subprocess.run([sys.executable, "-c", RUNNER, str(npz), likelihood,
-                           "default" if jobs is None else str(jobs), str(code)],
+                           "default" if jobs is None else str(jobs), str(code),
+                           "on" if error_bars else "off"],
                           capture_output=True, text=True, env=env)
     if proc.returncode != 0:
         raise RuntimeError(f"learning with the code in {code} failed:\n{proc.stderr}")
@@ -175,6 +181,9 @@ def main() -> int:
                    help="learn each size this many times with each code version, "
                         "alternately (median run; CPU range shown)")
     p.add_argument("--links", action="store_true", help="print the selected links")
+    p.add_argument("--no-error-bars", action="store_true",
+                   help="learn without the links' error bars (UncertaintyConfig.n_boot=0) "
+                        "where the code has them: the same work as a baseline without them")
     args = p.parse_args()
     page = Section("learn_speed", args)
     if args.sizes:
@@ -196,8 +205,9 @@ def main() -> int:
                 load = os.getloadavg()[0]
                 olds, news = [], []
                 for _ in range(args.repeats):  # alternately, so both see the same load
-                    olds.append(run_learner(base, npz, lik, args.jobs) if base else None)
-                    news.append(run_learner(REPO, npz, lik, args.jobs))
+                    bars = not args.no_error_bars
+                    olds.append(run_learner(base, npz, lik, args.jobs, bars) if base else None)
+                    news.append(run_learner(REPO, npz, lik, args.jobs, bars))
                 old, new = _median_run(olds) if base else None, _median_run(news)
                 if args.links:
                     for name, r in (("baseline", old), ("new", new)):

@@ -44,7 +44,7 @@ def video(tmp_path_factory):
 def _args(paths, gt, out: Path) -> list[str]:
     sizes = ",".join(f"{k}={v}" for k, v in gt["marker_sizes"].items())
     return ["--calib", str(paths["calib"]), "--dict", gt["dictionary"], "--marker-sizes", sizes,
-            "-o", str(out), "--repeats", "1", "--no-progress"]
+            "-o", str(out), "--repeats", "1", "--no-progress", "--uncertainty-boot", "0"]
 
 
 def _default_sigint() -> None:

@@ -20,6 +20,9 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick", "four_bar",
           "valve", "lamp_head"]
+#: Scenes processed with the default error bars, and the method each link's get (the
+#: others run without: the error bars' own tests are in test_uncertainty.py).
+DEFAULT_BARS = {"table_on_floor": "gp_predictive", "microwave": "block_bootstrap+tracker_bias"}
 
 
 @pytest.fixture(scope="module", params=SCENES)
@@ -40,6 +43,8 @@ def processed(request, tmp_path_factory):
         argv += ["--growth", "0.1,0.3,0.6,1"]
     else:
         argv += ["--repeats", "1"]
+    if scene not in DEFAULT_BARS:  # error bars: see test_structure_and_types_match_the_truth
+        argv += ["--uncertainty-boot", "0"]
     assert main(argv) == 0
     return scene, gt, out
 
@@ -50,6 +55,12 @@ def test_structure_and_types_match_the_truth(processed):
     assert compare_with_truth(model, gt) == [], scene
     if scene == "cabinet":  # the body's two markers form one super-marker
         assert sorted(model.markers.values())[0] == [0, 1]
+    links = read_model_dict(out / "model.json")["links"]
+    methods = [lk.get("uncertainty", {}).get("method") for lk in links]
+    if scene in DEFAULT_BARS:  # the default error bars; a hinge's with the tracker's term
+        assert methods == [DEFAULT_BARS[scene]] * len(links), methods
+    else:
+        assert methods == [None] * len(links), methods
 
 
 def test_rotational_axes_near_the_truth(processed):
@@ -138,6 +149,7 @@ def test_smoothing_groups_on_raw_tracks_and_smooths_parts_and_tracks(tmp_path):
     cam = read_calibration(d / "calib.yaml")
     config = ProcessConfig(track=TrackConfig(marker_sizes=sizes, smoothing="cv"))
     config.learn.selection.repeats = 1
+    config.learn.uncertainty.n_boot = 0
     res = process_video(d / "video.mp4", cam, tmp_path, config, write_recording=False)
     raw = track_video(open_frames(d / "video.mp4"),
                       cam, TrackConfig(marker_sizes=sizes, smoothing="none"),

@@ -148,7 +148,8 @@ def _process(d: Path, out: Path, *extra: str) -> list[str]:
     gt = json.loads((d / "ground_truth.json").read_text())
     return ["process", str(d / "video.mp4"), "--calib", str(d / "calib.yaml"),
             "--dict", gt["dictionary"], "--marker-size", str(gt["marker_sizes"][str(DOOR)]),
-            "--ids", str(DOOR), "-o", str(out), "--no-progress", "--repeats", "1", *extra]
+            "--ids", str(DOOR), "-o", str(out), "--no-progress", "--repeats", "1",
+            "--uncertainty-boot", "0", *extra]
 
 
 @pytest.mark.slow

@@ -185,8 +185,9 @@ def main() -> int:
                    help="learn without the links' error bars (UncertaintyConfig.n_boot=0) "
                         "where the code has them: the same work as a baseline without them")
     args = p.parse_args()
-    page = Section("learn_speed_without_error_bars" if args.no_error_bars else "learn_speed",
-                   args)
+    page = Section("learn_speed", args)
+    if args.no_error_bars:  # not the default's figures: a section of its own
+        page.name = "learn_speed_without_error_bars"
     if args.sizes:
         sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     elif args.fast:

@@ -13,15 +13,14 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+from child_process import module_command
 from distributed import Client, LocalCluster
 from distributed.diagnostics.plugin import WorkerPlugin
 
-import vision_artic
 from vision_artic.cli.main import main
 from vision_artic.io.model_file import read_model_dict
 from vision_artic.io.tracks import read_tracks
@@ -30,13 +29,6 @@ from vision_artic.recording.reader import read_recording_summary
 pytestmark = pytest.mark.slow
 
 SCENES = ("microwave", "garage_door")
-#: Runs ``python -m MODULE ARGS`` with the vision_artic this test imported (argv[1] its
-#: parent folder) first on the path, whatever an editable install's import hook says.
-RUN_MODULE = (
-    "import runpy, sys; sys.meta_path[:] = [f for f in sys.meta_path if not str(getattr("
-    "f, '__module__', '')).startswith('__editable__')]; sys.path.insert(0, sys.argv.pop(1)); "
-    "mod = sys.argv.pop(1); sys.argv[0] = mod; runpy.run_module(mod, run_name='__main__')")
-CODE = str(Path(vision_artic.__file__).resolve().parents[1])
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +136,7 @@ def _start(module: str, *args: str, log: Path) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")])}
     with open(log, "wb") as fh:
-        return subprocess.Popen([sys.executable, "-c", RUN_MODULE, CODE, module, *args],
+        return subprocess.Popen(module_command(module, *args),
                                 stdout=fh, stderr=subprocess.STDOUT, start_new_session=True,
                                 env=env)
 
@@ -178,8 +170,8 @@ def test_scheduler_lost_mid_batch_then_a_rerun_resumes(videos, tmp_path):
             client.wait_for_workers(1, timeout=60)
             client.register_plugin(KillScheduler(scheduler.pid))
         run = subprocess.run(
-            [sys.executable, "-c", RUN_MODULE, CODE, "vision_artic",
-             *_batch_args(listing, out, calib, "--scheduler", address)],
+            module_command("vision_artic",
+                           *_batch_args(listing, out, calib, "--scheduler", address)),
             capture_output=True, text=True, timeout=300)
     finally:
         _stop(scheduler)

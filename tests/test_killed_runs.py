@@ -8,26 +8,18 @@ import json
 import random
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+from child_process import cli_command
 
-import vision_artic
 from vision_artic.io.model_file import read_model_dict
 from vision_artic.io.tracks import read_tracks
 from vision_artic.recording.reader import read_recording_summary
 
 pytestmark = pytest.mark.slow
 
-#: Runs the CLI from the vision_artic this test imported (argv[1] its parent folder), not
-#: whatever an editable install's import hook points to.
-RUN_CLI = (
-    "import sys; sys.meta_path[:] = [f for f in sys.meta_path if not str(getattr(f, "
-    "'__module__', '')).startswith('__editable__')]; sys.path.insert(0, sys.argv.pop(1)); "
-    "from vision_artic.cli.main import main; sys.exit(main(sys.argv[1:]))")
-CODE = str(Path(vision_artic.__file__).resolve().parents[1])
 
 #: The outputs of each command and how to read one back.
 READERS = {"tracks.csv": read_tracks, "model.json": read_model_dict,
@@ -59,7 +51,7 @@ def _argv(command: str, scene, out: Path) -> list[str]:
 
 
 def _start(argv: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", RUN_CLI, CODE, *argv],
+    return subprocess.Popen(cli_command(*argv),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 

@@ -13,23 +13,16 @@ from __future__ import annotations
 import json
 import resource
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from child_process import cli_command
 
-import vision_artic
 from vision_artic.io.model_file import read_model_dict
 from vision_artic.io.tracks import read_tracks
 
 pytestmark = pytest.mark.slow
 
-#: Runs the CLI from the vision_artic this test imported (argv[1] its parent folder).
-RUN_CLI = (
-    "import sys; sys.meta_path[:] = [f for f in sys.meta_path if not str(getattr(f, "
-    "'__module__', '')).startswith('__editable__')]; sys.path.insert(0, sys.argv.pop(1)); "
-    "from vision_artic.cli.main import main; sys.exit(main(sys.argv[1:]))")
-CODE = str(Path(vision_artic.__file__).resolve().parents[1])
 
 
 def _common(scene: Path) -> list[str]:
@@ -45,7 +38,7 @@ def _run_limited(argv: list[str], max_file_bytes: int) -> subprocess.CompletedPr
     def limit() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (max_file_bytes, max_file_bytes))
 
-    return subprocess.run([sys.executable, "-c", RUN_CLI, CODE, *argv], preexec_fn=limit,
+    return subprocess.run(cli_command(*argv), preexec_fn=limit,
                           capture_output=True, text=True, timeout=300)
 
 

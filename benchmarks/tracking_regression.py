@@ -15,10 +15,10 @@ as ``shipped_accuracy.py`` does) on:
   into ``--workdir`` and reused;
 - ``real``: the real hand-held sheet video (six markers on one sheet: the spread of
   each pair's relative pose about its median, and relative orientations more than
-  10 degrees off as flips), the Duckietown turntable (15 photos taken as a sequence, yaw
-  of each relative to the 0-degree one against its angle), the real photos with
-  reference corners (OpenCV's singlemarkers, AprilTag's three, Ubiquity's two: tags
-  found, median corner error).
+  10 degrees off on the mirrored branch as flips), the Duckietown turntable (15 photos
+  taken as a sequence, yaw of each relative to the 0-degree one against its angle), the
+  real photos with reference corners (OpenCV's singlemarkers, AprilTag's three,
+  Ubiquity's two: tags found, median corner error).
 
 Per input: detection (of the markers in view: whole in the image and within 74 degrees of
 the line of sight), median and p90 position (mm) and orientation (deg) error, flips
@@ -67,6 +67,7 @@ from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.geometry import pose_errors
 from vision_artic.io.calibration import read_calibration, write_calibration
 from vision_artic.io.tracks import read_tracks
+from vision_artic.tracking.poses import estimate_pose
 
 FLIP_DEG = 10.0
 SHIPPED = ("cabinet", "garage_door", "microwave", "table_on_floor", "yard_stick", "four_bar")
@@ -237,7 +238,7 @@ def real_inputs(tmp: Path) -> list[Input]:
                          {"name": "sheet_video", "source": str(sheet / "sheet.avi"),
                           "calib": str(sheet / "intrinsics.yml"),
                           "dictionary": "DICT_ARUCO_ORIGINAL", "size": 0.05},
-                         n_frames=145))
+                         calib=read_calibration(sheet / "intrinsics.yml"), n_frames=145))
     duck = DATA / "duckietown"
     if duck.is_dir():
         seq = tmp / "duckietown"
@@ -359,27 +360,69 @@ def score_poses(inp: Input, est: dict, seconds: float | None) -> Score:
     return s
 
 
+def _mirrored(T: np.ndarray, corners: np.ndarray, size: float,
+              cam: CameraIntrinsics) -> np.ndarray:
+    """The other IPPE solution of each chosen ``cam_T_marker`` (n, 4, 4), from its image
+    corners (n, 8) pixels: the candidate farther in rotation from the chosen one."""
+    out = np.empty_like(T)
+    for k in range(len(T)):
+        cand = estimate_pose(corners[k].reshape(4, 2), size, cam).cam_T_marker
+        d = [Rotation.from_matrix(c[:3, :3] @ T[k, :3, :3].T).magnitude() for c in cand]
+        out[k] = cand[int(np.argmax(d))]
+    return out
+
+
 def score_sheet(inp: Input, r: dict) -> Score:
-    """Spread of each marker pair's relative pose about its median (mm, deg)."""
+    """Spread of each marker pair's relative pose about its median (mm, deg).
+
+    A flip is a pair's relative orientation more than :data:`FLIP_DEG` off that is on the
+    mirrored branch: the other IPPE solution of one of its two markers (from the record's
+    corners) brings it closer to the median. The sheet is held in the hand and bends, and
+    a blurred frame's pose can be that far off on the right branch: those excursions are
+    counted in the note, not as flips. Without corners in the record, every excursion
+    counts."""
+    poses = _record_poses(r)
+    corners = np.asarray(r.get("corners", []), float).reshape(-1, 8)
+    alt = {}
+    if len(corners) == len(poses) and inp.calib is not None:
+        keys = list(poses)
+        mirrored = _mirrored(np.array([poses[k] for k in keys]), corners,
+                             inp.job["size"], inp.calib)
+        alt = dict(zip(keys, mirrored, strict=True))
     by: dict[int, dict[int, np.ndarray]] = {}
-    for (f, m), T in _record_poses(r).items():
+    for (f, m), T in poses.items():
         by.setdefault(f, {})[m] = T
     markers = sorted({m for d in by.values() for m in d})
-    dp, dr = [], []
+    dp, dr, flips, off = [], [], 0, 0
     for i, a in enumerate(markers):
         for b in markers[i + 1:]:
-            rel = np.array([np.linalg.inv(d[a]) @ d[b] for d in by.values() if a in d and b in d])
+            frames = [f for f, d in by.items() if a in d and b in d]
+            rel = np.array([np.linalg.inv(by[f][a]) @ by[f][b] for f in frames])
             if len(rel) < 5:
                 continue
             p, R = rel[:, :3, 3], Rotation.from_matrix(rel[:, :3, :3])
             med = Rotation.from_matrix(R.mean().as_matrix())
+            ang = np.degrees((R * med.inv()).magnitude())
             dp.append(np.linalg.norm(p - np.median(p, axis=0), axis=1))
-            dr.append(np.degrees((R * med.inv()).magnitude()))
+            dr.append(ang)
+            for f, g in zip(frames, ang, strict=True):
+                if g <= FLIP_DEG:
+                    continue
+                off += 1
+                if not alt:
+                    flips += 1
+                    continue
+                swaps = (np.linalg.inv(alt[(f, a)]) @ by[f][b],
+                         np.linalg.inv(by[f][a]) @ alt[(f, b)])
+                closer = [np.degrees((Rotation.from_matrix(s[:3, :3]) * med.inv()).magnitude())
+                          < g for s in swaps]
+                flips += int(any(closer))
     dp, dr = 1e3 * np.concatenate(dp), np.concatenate(dr)
     return Score(det=float(len(r["frame"])), pos=float(np.median(dp)),
                  pos90=float(np.percentile(dp, 90)), rot=float(np.median(dr)),
-                 rot90=float(np.percentile(dr, 90)), flips=int(np.sum(dr > FLIP_DEG)),
-                 fps=inp.n_frames / r["seconds"], note="poses; relative spread")
+                 rot90=float(np.percentile(dr, 90)), flips=flips,
+                 fps=inp.n_frames / r["seconds"],
+                 note=f"poses; relative spread; {off} pairs > {FLIP_DEG:g} deg")
 
 
 def score_yaw(inp: Input, r: dict) -> Score:

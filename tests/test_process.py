@@ -22,7 +22,8 @@ SCENES = ["table_on_floor", "cabinet", "microwave", "garage_door", "yard_stick",
           "valve", "lamp_head"]
 #: Scenes processed with the default error bars, and the method each link's get (the
 #: others run without: the error bars' own tests are in test_uncertainty.py).
-DEFAULT_BARS = {"table_on_floor": "gp_predictive", "microwave": "block_bootstrap+tracker_bias"}
+DEFAULT_BARS = {"table_on_floor": "gp_predictive", "microwave":
+               "block_bootstrap+tracker_bias+noise_bias"}
 
 
 @pytest.fixture(scope="module", params=SCENES)

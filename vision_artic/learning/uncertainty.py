@@ -17,7 +17,10 @@ as a 2-vector of degrees, the hinge line's offset as a 2-vector of millimetres, 
 true value with a given probability: a Gaussian fitted to them, its radius widened for
 the few replicates it was estimated from (Hotelling's T², no tuned factor). A family
 without parameters to bootstrap (LLE/GP) reports its own spread
-(:meth:`LinkModel.uncertainty`).
+(:meth:`LinkModel.uncertainty`). Where the parts' own poses are known (learned from
+part tracks), the fit's bias by their frame-to-frame noise, which every half-sample
+shares, is added (:mod:`vision_artic.learning.uncertainty_noise_bias`); for tracked video
+also the tracker's errors that last the recording (:mod:`vision_artic.learning.bias_model`).
 
 Keys, each a radius (half-width) in a person's units, with ``_95`` and ``_68`` versions:
 ``axis_deg`` (the true axis within this angle of ``axis``), ``center_mm`` (the hinge
@@ -56,6 +59,11 @@ from vision_artic.learning.autocorrelation import (
 )
 from vision_artic.learning.bias_model import link_camera_poses, systematic_deviations
 from vision_artic.learning.models.robust import evenly_spaced
+from vision_artic.learning.uncertainty_noise_bias import (
+    bias_second_moment,
+    frame_noise,
+    noise_bias_deviations,
+)
 
 if TYPE_CHECKING:
     from vision_artic.core.candidates import CandidateResult
@@ -72,10 +80,12 @@ _RADIUS_DRAWS = 4000
 
 # ---- regions ----------------------------------------------------------------------------
 def region_radius(deviations: np.ndarray, level: float, seed: int = 0,
-                  systematic: np.ndarray | None = None) -> float:
+                  systematic: np.ndarray | None = None, bias: np.ndarray | None = None
+                  ) -> float:
     """Radius of the centred region holding the error with probability ``level``, from
     ``deviations`` (B, k) of B replicates (units of the deviations), plus the samples
-    ``systematic`` (D, k) of an error the replicates do not vary by (zero mean).
+    ``systematic`` (D, k) of an error the replicates do not vary by (zero mean), plus
+    the squared bias ``bias`` (k, k) of the estimate (units squared).
 
     A zero-mean Gaussian with the replicates' covariance S (about their own mean: a
     half-sample's own bias, larger than the whole fit's, is not counted as spread) plus
@@ -83,7 +93,8 @@ def region_radius(deviations: np.ndarray, level: float, seed: int = 0,
     Carlo, exact for any shape), widened by sqrt(T² / chi²_k) with T² = k (B - 1) /
     (B - k) F(k, B - k), the quantile of Hotelling's statistic for a covariance
     estimated from B replicates (B: the effective count of both sets' together,
-    Satterthwaite's, when there is a systematic part).
+    Satterthwaite's, when there is a systematic part). The bias adds to the second
+    moment (the estimate's mean squared error about the truth).
     """
     D = np.asarray(deviations, dtype=np.float64)
     D = D.reshape(len(D), -1)
@@ -100,6 +111,8 @@ def region_radius(deviations: np.ndarray, level: float, seed: int = 0,
                 dof = (tb + ts) ** 2 / (tb ** 2 / (B - 1) + ts ** 2 / len(E))
                 B = max(k + 1.0, dof + 1.0)
             S = S + S_sys
+    if bias is not None and np.shape(bias) == (k, k):
+        S = S + np.asarray(bias, dtype=np.float64)
     w, V = np.linalg.eigh(S)
     w = np.clip(w, 0.0, None)
     z = np.random.default_rng(seed).standard_normal((_RADIUS_DRAWS, k)) * np.sqrt(w)
@@ -109,11 +122,13 @@ def region_radius(deviations: np.ndarray, level: float, seed: int = 0,
 
 
 def summarise(deviations: Mapping[str, np.ndarray], seed: int = 0,
-              systematic: Mapping[str, np.ndarray] | None = None) -> dict:
+              systematic: Mapping[str, np.ndarray] | None = None,
+              bias: Mapping[str, np.ndarray] | None = None) -> dict:
     """``{key_95: r, key_68: r, ...}`` of deviations per key (B, k) (:func:`region_radius`,
-    with the key's ``systematic`` samples (D, k) where given); a key ``range`` (B, d) gets
-    one radius per latent dimension (lists)."""
+    with the key's ``systematic`` samples (D, k) and the squared ``bias`` (k, k) where
+    given); a key ``range`` (B, d) gets one radius per latent dimension (lists)."""
     systematic = systematic or {}
+    bias = bias or {}
     out: dict = {}
     for key, D in deviations.items():
         D = np.asarray(D, dtype=np.float64)
@@ -122,7 +137,8 @@ def summarise(deviations: Mapping[str, np.ndarray], seed: int = 0,
                 out[f"range_{suffix}"] = [region_radius(D[:, j:j + 1], level, seed)
                                           for j in range(D.shape[1])]
             else:
-                out[f"{key}_{suffix}"] = region_radius(D, level, seed, systematic.get(key))
+                out[f"{key}_{suffix}"] = region_radius(D, level, seed, systematic.get(key),
+                                                       bias.get(key))
     return out
 
 
@@ -199,17 +215,23 @@ def bootstrap_uncertainty(model: LinkModel, parent_T_child: np.ndarray,
     n_ok = min((len(v) for v in devs.values()), default=0)
     if n_ok < max(2, config.n_boot // 2):
         return None
-    systematic = {}
+    systematic, noise = {}, {}
     if config.tracker is not None and camera_poses is not None:
         systematic = systematic_deviations(
             model, camera_poses.parent_poses, camera_poses.child_poses, camera_poses.parent,
             camera_poses.child, config.tracker, config.seed, proto)
+    if camera_poses is not None:
+        noise = noise_bias_deviations(
+            model, camera_poses.parent_poses, camera_poses.child_poses,
+            camera_poses.parent_noise, camera_poses.child_noise, config.seed, proto)
     out = summarise({k: np.stack(v[:n_ok]) for k, v in devs.items()}, config.seed,
-                    systematic)
-    out.update(method="block_bootstrap+tracker_bias" if systematic else "block_bootstrap",
-               n_boot=int(n_ok), block=int(block))
+                    systematic, {k: bias_second_moment(v) for k, v in noise.items()})
+    out.update(method="block_bootstrap" + ("+tracker_bias" if systematic else "")
+               + ("+noise_bias" if noise else ""), n_boot=int(n_ok), block=int(block))
     if systematic:
         out["n_bias"] = int(min(len(v) for v in systematic.values()))
+    if noise:
+        out["n_noise_bias"] = int(min(len(v) for v in noise.values()))
     return out
 
 
@@ -291,9 +313,9 @@ def structure_margin(candidates: Sequence[CandidateResult], chosen: CandidateRes
 def annotate_link(link: object, config: UncertaintyConfig | None = None,
                   parts: PartTracks | None = None) -> None:
     """Set a learned link's ``uncertainty`` (:func:`link_uncertainty` on its fit poses;
-    with the systematic tracker term where ``config.tracker`` is set and ``parts`` gives
-    the parts' camera-frame poses) and ``margin_se`` (:func:`structure_margin` of its
-    candidates)."""
+    where ``parts`` gives the parts' camera-frame poses, with the bias by their noise
+    and, where ``config.tracker`` is set, the systematic tracker term) and ``margin_se``
+    (:func:`structure_margin` of its candidates)."""
     chosen = next((c for c in link.candidates if (c.type, c.dof) == (link.type, link.dof)
                    and c.ok), None)
     link.margin_se = structure_margin(link.candidates, chosen)[0]
@@ -303,9 +325,10 @@ def annotate_link(link: object, config: UncertaintyConfig | None = None,
 
 def camera_poses_of(link: object, config: UncertaintyConfig | None,
                     parts: PartTracks | None) -> CameraPoses | None:
-    """The :class:`CameraPoses` of a link's fit poses from ``parts`` (None without a
-    tracker model in ``config``, without ``parts`` or where they do not match)."""
-    if config is None or config.tracker is None or parts is None:
+    """The :class:`CameraPoses` of a link's fit poses from ``parts``, with each part's
+    frame-to-frame noise (:func:`frame_noise` of its whole series) (None without
+    ``parts`` or where they do not match)."""
+    if config is None or parts is None:
         return None
     if link.parent not in parts.poses or link.child not in parts.poses:
         return None
@@ -313,23 +336,30 @@ def camera_poses_of(link: object, config: UncertaintyConfig | None,
     if got is None:
         return None
     return CameraPoses(parent=link.parent, child=link.child, parent_poses=got[0],
-                       child_poses=got[1])
+                       child_poses=got[1],
+                       parent_noise=frame_noise(parts.poses[link.parent],
+                                                parts.frames[link.parent]),
+                       child_noise=frame_noise(parts.poses[link.child],
+                                               parts.frames[link.child]))
 
 
 @dataclass
 class CameraPoses:
     """Camera-frame poses (m, 4, 4) of a link's ``parent`` and ``child`` parts in the
-    frames of its fit poses, metres."""
+    frames of its fit poses, metres; each part's frame-to-frame noise (6,) (metres,
+    radians; :func:`frame_noise`) or None."""
 
     parent: str
     child: str
     parent_poses: np.ndarray
     child_poses: np.ndarray
+    parent_noise: np.ndarray | None = None
+    child_noise: np.ndarray | None = None
 
     def select(self, idx: np.ndarray) -> CameraPoses:
         """Only the rows ``idx``."""
         return CameraPoses(self.parent, self.child, self.parent_poses[idx],
-                           self.child_poses[idx])
+                           self.child_poses[idx], self.parent_noise, self.child_noise)
 
 
 def error_bar_check(link: object, parent_T_child: np.ndarray,

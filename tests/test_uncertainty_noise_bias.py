@@ -1,8 +1,12 @@
 """The error bars' bias term: a fit's bias by its parts' frame-to-frame pose noise."""
 
+import math
+
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
+from tests.models.model_classes import MODEL_CLASSES, add_noise, make_hinge
 from vision_artic.core.learn_config import UncertaintyConfig
 from vision_artic.geometry import invert, make_transforms
 from vision_artic.learning.models import LINK_MODELS
@@ -81,3 +85,25 @@ def test_bias_term_finds_the_lever_arm_bias_and_widens_the_bars():
     assert with_bias["method"] == "block_bootstrap+noise_bias"
     assert with_bias["n_noise_bias"] == 8
     assert with_bias["center_mm_95"] > plain["center_mm_95"]
+
+
+@pytest.mark.parametrize("cls,kw", MODEL_CLASSES)
+def test_every_family_takes_the_bias_term(cls, kw):
+    """With the parts' camera poses and their noise, each family's bars stay finite, the
+    bootstrapped ones saying they carry the term."""
+    rng = np.random.default_rng(5)
+    T = add_noise(make_hinge(rng, 60)["T"], 0.002, 0.01, rng)
+    dof = cls.dofs[-1] if cls.dofs != (0,) else 0
+    model = cls(sigma_position=0.004, sigma_orientation=0.02,
+                **({"n_components": dof} if "n_components" in cls._get_param_names() else {}))
+    model.fit(T)
+    parent = np.repeat(make_transforms(Rotation.from_rotvec([np.pi, 0, 0]),
+                                       [0.0, 0.0, 1.0]), len(T), axis=0)
+    sigma = np.r_[np.full(3, 0.002), np.full(3, 0.01)]
+    cam = CameraPoses("a", "b", parent, parent @ T, sigma, sigma)
+    u = link_uncertainty(model, T, UncertaintyConfig(n_boot=4), cam)
+    assert u, f"{cls.type_name}: no uncertainty"
+    if u["method"].startswith("block_bootstrap"):
+        assert u["method"].endswith("+noise_bias") and u["n_noise_bias"] >= 4
+    radii = [v for k, v in u.items() if k.endswith("_95") and not isinstance(v, list)]
+    assert radii and all(v is not None and math.isfinite(v) for v in radii)

@@ -17,13 +17,15 @@ import cv2
 import numpy as np
 
 from vision_artic.core.camera import CameraIntrinsics
+from vision_artic.tracking.edge_blur import centroid_bias, centroids
 
 
 def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
                         intrinsics: CameraIntrinsics | None = None,
                         step_px: float = 0.25, margin_cells: float = 0.6,
                         margin_px: float = 0.0, noise_floor: float = 0.05,
-                        half_window_cells: float = 0.5, refit_px: float = 1.0) -> np.ndarray:
+                        half_window_cells: float = 0.5, refit_px: float = 1.0,
+                        blur_model: bool = False) -> np.ndarray:
     """Refine marker quads by fitting a line to each side's black-to-white edge.
 
     Parameters
@@ -52,6 +54,12 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
         A quad whose fit moved a corner further than this (pixels) is fitted again from
         the corners found (once; ``inf``: never): the profiles' first window is placed
         about the start, and the centroid's bias grows with the start's error.
+    blur_model : bool
+        Correct each side's gradient centroids by a blurred model of the border
+        (:func:`~vision_artic.tracking.edge_blur.centroid_bias`): where the blur is a
+        fair part of a cell, the one-cell black border's other edges pull the
+        centroids off the edge. Off by default: the regression gate
+        (``benchmarks/tracking_regression.py``) found it worse on the aggregate.
 
     Returns
     -------
@@ -74,7 +82,7 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
         if np.any(~bad):
             out[~bad] = refine_corners_edge(gray, corners[~bad], modules, intrinsics, step_px,
                                             margin_cells, margin_px, noise_floor,
-                                            half_window_cells, refit_px)
+                                            half_window_cells, refit_px, blur_model)
         return out
     u = side / length[..., None]
     normal = np.stack([u[..., 1], -u[..., 0]], axis=-1)
@@ -87,7 +95,11 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
     # bit further since OpenCV's corners sit inside the true edge
     w_in = np.clip(0.7 * module, 1.0, 4.0)
     w_out = w_in + 1.0
-    n_off = int(np.ceil((w_in.max() + w_out.max()) / step_px)) + 1
+    # the border model also sees the black border's inner edge and the quiet zone's
+    # outer one (a cell in and out)
+    w_s = np.clip(1.3 * module, w_in, 6.0) if blur_model else w_in
+    w_so = np.maximum(w_s, w_out) if blur_model else w_out
+    n_off = int(np.ceil((w_s.max() + w_so.max()) / step_px)) + 1
     k = np.arange(n_off) * step_px  # offsets, shifted per marker below
     n_s = 24  # samples along each side
     t = (np.arange(n_s) + 0.5) / n_s
@@ -95,7 +107,7 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
     margin = np.clip(np.maximum(margin_cells * module[:, None], margin_px) / length, 0.05, 0.35)
     tt = margin[..., None] + (1.0 - 2.0 * margin[..., None]) * t  # (n, 4, n_s)
     base = p0[:, :, None, :] + tt[..., None] * side[:, :, None, :]  # (n, 4, n_s, 2)
-    offs = -w_in[:, None] + k[None, :]  # (n, n_off)
+    offs = -w_s[:, None] + k[None, :]  # (n, n_off)
     # the profiles in float32 (cv2.remap's map type; grey levels are exact in it)
     # (separate x and y maps: the same points, built faster than one (..., 2) map)
     base32 = base.astype(np.float32)
@@ -104,24 +116,18 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
     map_y = (base32[..., 1, None] + along[:, :, None, :, 1]).reshape(-1, n_off)
     prof = cv2.remap(gray, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     prof = prof.reshape(n, 4, n_s, n_off).astype(np.float32)
-    gmid = (0.5 * (offs[:, 1:] + offs[:, :-1])).astype(np.float32)  # (n, n_off-1)
-    gmid_col = gmid[:, None, :, None]  # for centroids as matrix products over offsets
-    # the positive gradient between offsets k and k+1, within the window
-    valid = (offs[:, 1:] <= w_out[:, None] + 1e-9).astype(np.float32)
-    g = np.maximum(prof[..., 1:] - prof[..., :-1], 0.0) * valid[:, None, None, :]
-    gsum = g.sum(axis=3)
-    d_edge = (g @ gmid_col)[..., 0] / np.maximum(gsum, 1e-9)
-    contrast = gsum  # white minus black along this normal
     # second pass: a window symmetric about the first estimate (a lopsided window
     # biases the centroid), with a small noise floor subtracted from the gradient
     # At most half a cell inwards: beyond the middle of the one-cell black border the
     # gradient of its inner edge (a white bit) would cut the tail and pull outwards.
-    hw = np.clip(half_window_cells * module, 0.75, 4.0).astype(np.float32)[:, None, None, None]
-    g_floor = np.maximum(g - np.float32(noise_floor) * g.max(axis=3, keepdims=True), 0.0)
-    for _ in range(2):
-        g2 = g_floor * (np.abs(gmid[:, None, None, :] - d_edge[..., None]) <= hw)
-        d_edge = (g2 @ gmid_col)[..., 0] / np.maximum(g2.sum(axis=3), 1e-9)
-    d_edge = d_edge.astype(np.float64)
+    hw = np.clip(half_window_cells * module, 0.75, 4.0)
+    d_edge, gsum = centroids(prof, offs, w_in, w_out, hw, noise_floor)
+    contrast = gsum  # white minus black along this normal
+    if blur_model:
+        # the contrast mask of the line fit below, for the profiles the model pools
+        used = gsum > 0.25 * np.median(gsum, axis=2, keepdims=True)
+        d_edge = d_edge - centroid_bias(prof, offs, d_edge, used, length / modules,
+                                        (w_in, w_out, hw, noise_floor))[..., None]
     edge_pts = base + d_edge[..., None] * normal[:, :, None, :]
     out = corners.copy()
     und = intrinsics.undistort_points(edge_pts) if distorted else edge_pts
@@ -151,7 +157,8 @@ def refine_corners_edge(gray: np.ndarray, corners: np.ndarray, modules: int = 8,
     far = ok & (np.max(shift, axis=1) > refit_px)
     if np.any(far):
         again = refine_corners_edge(gray, out[far], modules, intrinsics, step_px, margin_cells,
-                                    margin_px, noise_floor, half_window_cells, np.inf)
+                                    margin_px, noise_floor, half_window_cells, np.inf,
+                                    blur_model)
         moved = np.max(np.linalg.norm(again - corners[far], axis=2), axis=1)
         keep = moved <= max_shift[far]
         idx = np.flatnonzero(far)[keep]

@@ -303,6 +303,8 @@ def main() -> int:
         print("\nWhere the validation images' edges are against the truth (a blurred step "
               "fitted to the pixels, px outwards):")
         print(table(img_rows, ["input", "edge offset px"]))
+        print("(per side; the same shift of all four sides moves each corner sqrt(2) times "
+              "as far along its diagonal, the radial figures above)")
         print("\nThe cupboard's body marker re-drawn at its true corners:")
         print(table(reproduced_rows(folder), ["drawn", "edge", "edge+blur", "pattern"]))
     print("\nSeeded renders (before encoding):")

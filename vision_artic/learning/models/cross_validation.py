@@ -4,6 +4,7 @@ fits and the final fit (see docs/selection.md)."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 import warnings
@@ -91,10 +92,20 @@ def _shared_settings(model: LinkModel, parent_T_child: np.ndarray,
 
 
 def cv_splits(n: int, config: SelectionConfig) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(train, test) index arrays of the repeated K-fold of ``config``, train sorted."""
-    cv = RepeatedKFold(n_splits=config.folds, n_repeats=config.repeats,
-                       random_state=config.seed)
-    return [(np.sort(tr), te) for tr, te in cv.split(np.arange(n))]
+    """(train, test) index arrays of the repeated K-fold of ``config`` on ``n``
+    observations, train sorted (read-only: made once per ``n`` and setting, as every
+    candidate of a pair is cross-validated on the same folds)."""
+    return list(_splits(n, config.folds, config.repeats, config.seed))
+
+
+@functools.lru_cache(maxsize=64)
+def _splits(n: int, folds: int, repeats: int, seed: int | None
+            ) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    cv = RepeatedKFold(n_splits=folds, n_repeats=repeats, random_state=seed)
+    out = tuple((np.sort(tr), te) for tr, te in cv.split(np.arange(n)))
+    for tr, te in out:
+        tr.flags.writeable = te.flags.writeable = False
+    return out
 
 
 def cost_lower_bound(type_name: str, dof: int, n: int, config: SelectionConfig,

@@ -280,7 +280,7 @@ def test_still_marker_does_not_follow_stretches_of_repeated_errors():
     counted once per distinct view (repeated_views), the track stays on the true
     branch."""
     from vision_artic.core.track_config import TrackConfig
-    from vision_artic.tracking.track import _Collector
+    from vision_artic.tracking.online import Collector
 
     rng = np.random.default_rng(3)
     cam = camera_720p()
@@ -290,13 +290,13 @@ def test_still_marker_does_not_follow_stretches_of_repeated_errors():
     mirror = first.cam_T_marker[int(np.argmax(pose_errors(first.cam_T_marker,
                                                            np.stack([T, T]))[1]))]
     lean = project(cam, mirror, marker_corners_3d(0.06)) - true_uv  # towards the mirror
-    obs = _Collector()
+    obs = Collector(TrackConfig(marker_size_m=0.06), "video", "still")
     for s, a in enumerate([0.2, 0.75, 0.3, 0.7, 0.1, 0.8, 0.25, 0.3]):
         uv = true_uv + a * lean + rng.normal(0, 0.01, (4, 2))  # this stretch's error
         for i in range(30 * s, 30 * s + 30):
             corners = uv + rng.normal(0, 0.001, (4, 2))  # the same pixels, again
             obs.add(i, i / 30, 5, estimate_pose(corners, 0.06, cam), corners)
-    tracks = obs.finish(TrackConfig(marker_size_m=0.06), "still", "video")
+    tracks = obs.close()
     err = np.degrees(pose_errors(tracks.matrices(), np.broadcast_to(T, (len(tracks), 4, 4)))[1])
     assert len(tracks) == 240
     assert np.sum(err > 5.0) == 0, np.flatnonzero(err > 5.0)

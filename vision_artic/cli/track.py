@@ -6,6 +6,8 @@ import argparse
 import logging
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 if TYPE_CHECKING:
     from vision_artic.core.track_config import TrackConfig
     from vision_artic.core.tracks import Tracks
@@ -115,29 +117,77 @@ def config_from_args(args: argparse.Namespace) -> TrackConfig:
     return config
 
 
+class _DistanceCheck:
+    """What :func:`~vision_artic.checks.distance_problem` needs of rows that are not kept:
+    each marker's distances (float32, 4 bytes a row) and whether it was ever behind."""
+
+    def __init__(self) -> None:
+        self.distances: dict[int, list[np.ndarray]] = {}
+        self.behind: set[int] = set()
+
+    def add(self, tracks: Tracks) -> None:
+        for m in np.unique(tracks.marker):
+            p = tracks.position[tracks.marker == m]
+            self.distances.setdefault(int(m), []).append(
+                np.linalg.norm(p, axis=1).astype(np.float32))
+            if np.any(p[:, 2] < 0):
+                self.behind.add(int(m))
+
+    def problem(self) -> str | None:
+        from vision_artic.checks import distance_problem
+        from vision_artic.core.tracks import Tracks
+
+        if not self.distances:
+            return None
+        markers = sorted(self.distances)
+        d = [np.concatenate(self.distances[m]).astype(np.float64) for m in markers]
+        # distance_problem looks at the distances and the sign of z only
+        pos = [np.c_[np.zeros((len(x), 2)), x * (-1.0 if m in self.behind else 1.0)]
+               for m, x in zip(markers, d, strict=True)]
+        return distance_problem(Tracks(frame=np.zeros(sum(map(len, d)), np.int64),
+                                       time=np.zeros(sum(map(len, d))),
+                                       marker=np.repeat(markers, [len(x) for x in d]),
+                                       position=np.concatenate(pos), quat_xyzw=None))
+
+
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from vision_artic.io.calibration import read_calibration
-    from vision_artic.io.tracks import write_tracks
+    from vision_artic.io.tracks import TracksWriter
     from vision_artic.io.video import open_frames
-    from vision_artic.tracking.track import track_video
+    from vision_artic.tracking.track import EXTRA_COLUMNS, track_video
 
     config = config_from_args(args)
     intrinsics = read_calibration(args.calib)
     out = Path(args.output)
+    frames = open_frames(args.input, fps=config.fps)
+    # the rows are written as they are finished (a long video's tracks are never all
+    # in memory); kept only for the recording
+    writer = TracksWriter(out, EXTRA_COLUMNS)
+    check = _DistanceCheck()
+    done = False
 
-    def keep_so_far(tracks: Tracks) -> None:
-        write_tracks(out, tracks)
+    def on_rows(tracks: Tracks) -> None:
+        writer.write(tracks)
+        check.add(tracks)
+
+    def keep_so_far(_: Tracks) -> None:
+        nonlocal done
+        writer.commit()
+        done = True
         log.warning("%s: stopped early; %d observations so far written to %s", args.input,
-                    len(tracks), out)
+                    writer.rows, out)
 
-    tracks = track_video(open_frames(args.input, fps=config.fps), intrinsics, config,
-                         progress=args.progress, on_stop=keep_so_far)
-    write_tracks(out, tracks)
-    from vision_artic.checks import distance_problem
-
-    problem = distance_problem(tracks)
+    try:
+        tracks = track_video(frames, intrinsics, config, progress=args.progress,
+                             on_stop=keep_so_far, on_rows=on_rows, keep=bool(args.rrd))
+        writer.commit()
+        done = True
+    finally:
+        if not done:
+            writer.abort()
+    problem = check.problem()
     if problem:
         logging.getLogger("vision_artic.checks").warning("%s: %s", out, problem)
     if args.rrd:

@@ -18,6 +18,7 @@ refuses them instead.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import logging
 import os
@@ -161,20 +162,72 @@ def write_tracks(path: str | os.PathLike, tracks: Tracks) -> None:
 
     With ``tracks.names``, the first line is the ``# names: 0=door,1=frame`` comment.
     """
-    t = tracks.sorted()
-    header = BASE_COLUMNS + ([] if t.position_only else QUAT_COLUMNS) + list(t.extra)
-    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
-        if t.names:
-            items = ",".join(f"{k}={_encode_name(v)}" for k, v in sorted(t.names.items()))
-            fh.write(f"{NAMES_PREFIX} {items}\n")
-        w = csv.writer(fh)
-        w.writerow(header)
+    order = np.lexsort((tracks.marker, tracks.frame))
+    # sorted already (the tracker's): no copy of a long video's tracks
+    t = tracks if np.array_equal(order, np.arange(len(order))) else tracks.select(order)
+    del order
+    with TracksWriter(path, list(t.extra), position_only=t.position_only,
+                      names=t.names) as writer:
+        writer.write(t)
+
+
+class TracksWriter:
+    """The contract's CSV written in batches of rows as they come (a long video's tracks
+    are never all in memory), atomically: into a temporary file beside ``path``, renamed
+    onto it by :meth:`commit` (or on leaving a ``with`` block without an exception; with
+    one, or by :meth:`abort`, the temporary file is removed and ``path`` left as it was).
+    The same bytes as :func:`write_tracks` of all the batches at once, when the batches
+    come in (frame, marker) order.
+
+    Parameters
+    ----------
+    path : path-like
+        The tracks file.
+    extra_columns : list of str
+        Columns after the pose, in this order.
+    position_only : bool
+        No quaternion columns.
+    names : dict of int to str, optional
+        Body names for the ``# names:`` comment.
+    """
+
+    def __init__(self, path: str | os.PathLike, extra_columns: list[str], *,
+                 position_only: bool = False, names: dict[int, str] | None = None) -> None:
+        self.path = Path(path)
+        self.extra_columns = list(extra_columns)
+        self.position_only = position_only
+        self.rows = 0
+        self._stack = contextlib.ExitStack()
+        tmp = self._stack.enter_context(atomic_path(self.path))
+        self._fh = self._stack.enter_context(open(tmp, "w", newline="", encoding="utf-8"))
+        if names:
+            items = ",".join(f"{k}={_encode_name(v)}" for k, v in sorted(names.items()))
+            self._fh.write(f"{NAMES_PREFIX} {items}\n")
+        self._csv = csv.writer(self._fh)
+        self._csv.writerow(BASE_COLUMNS + ([] if position_only else QUAT_COLUMNS)
+                           + self.extra_columns)
+
+    def write(self, t: Tracks) -> None:
+        """Append the rows of ``t`` (its columns those of the writer), in their order.
+
+        Raises
+        ------
+        OutputWriteError
+            The disk refused the write (the temporary file is removed then).
+        """
+        try:
+            self._write(t)
+        except OSError as exc:
+            self._stack.__exit__(type(exc), exc, exc.__traceback__)  # OutputWriteError
+            raise
+
+    def _write(self, t: Tracks) -> None:
         for i in range(len(t)):
             row = [str(int(t.frame[i])), f"{t.time[i]:.6f}", str(int(t.marker[i]))]
             row += [f"{v:.9g}" for v in t.position[i]]
-            if not t.position_only:
+            if not self.position_only:
                 row += [f"{v:.9g}" for v in t.quat_xyzw[i]]
-            for k in t.extra:
+            for k in self.extra_columns:
                 v = t.extra[k][i]
                 if isinstance(v, (bool, np.bool_)):
                     row.append(str(int(v)))
@@ -182,7 +235,25 @@ def write_tracks(path: str | os.PathLike, tracks: Tracks) -> None:
                     row.append(str(int(v)))
                 else:
                     row.append(f"{float(v):.9g}")
-            w.writerow(row)
+            self._csv.writerow(row)
+        self.rows += len(t)
+
+    def commit(self) -> None:
+        """Finish the file: rename it onto ``path``."""
+        self._stack.close()
+
+    def abort(self) -> None:
+        """Drop the file: ``path`` stays as it was."""
+        self._stack.__exit__(VisionArticError, VisionArticError("aborted"), None)
+
+    def __enter__(self) -> TracksWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self._stack.__exit__(exc_type, exc, tb)
 
 
 class _RowLabels(Sequence):

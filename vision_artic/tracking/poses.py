@@ -276,31 +276,146 @@ def resolve_ambiguity(frames: np.ndarray, candidates: np.ndarray, reproj_err: np
     across it; what decides there is the reprojection errors weighed by the true corner
     noise (:func:`corner_noise`).
     """
-    frames = np.asarray(frames)
-    k = len(frames)
-    if k == 0:
-        return np.zeros(0, dtype=np.int64)
-    e = np.asarray(reproj_err, dtype=np.float64)
-    e = np.where(np.isfinite(e), e, 1e3)
-    valid = is_valid_pose(candidates)  # (k, 2)
-    sigma = np.broadcast_to(np.asarray(sigma_px, dtype=np.float64), (k,))
-    unary = 4.0 * e ** 2 / sigma[:, None] ** 2
-    unary = np.where(valid, unary, 1e12)
-    R = np.where(valid[..., None, None], candidates[:, :, :3, :3], np.eye(3))
-    cost = unary[0].copy()
-    back = np.zeros((k, 2), dtype=np.int64)
-    for i in range(1, k):
-        gap = int(frames[i] - frames[i - 1])
-        if gap > max_gap_frames or gap <= 0:
-            pair = np.zeros((2, 2))
+    viterbi = OnlineViterbi(sigma_rot_rad, max_gap_frames)
+    viterbi.push(frames, candidates, reproj_err, sigma_px)
+    return viterbi.flush()
+
+
+class OnlineViterbi:
+    """:func:`resolve_ambiguity`'s Viterbi run forward over a track given in pieces, its
+    choices committed as soon as they are final.
+
+    :meth:`push` feeds observations (the same arithmetic as one whole run, so the costs
+    and choices are bitwise those of :func:`resolve_ambiguity` on the concatenation).
+    :meth:`commit` returns the choices of the observations where the two survivor paths
+    (the best path ending in either candidate) have merged: no later observation can
+    change them, so they are the whole-sequence choices. Where the paths have not merged
+    for more than ``max_lag`` observations (a long stretch where both branches stay
+    equally plausible and never cross), :meth:`commit` commits the older half of them
+    along the best path so far and restarts the later ones from its state: only there
+    can the result differ from the whole-sequence Viterbi. :meth:`flush` ends the track.
+
+    Parameters
+    ----------
+    sigma_rot_rad, max_gap_frames : float, int
+        As :func:`resolve_ambiguity`'s.
+    max_lag : int or None
+        Most observations left uncommitted; None: no limit (the exact whole-sequence
+        Viterbi, memory growing with the track).
+    """
+
+    def __init__(self, sigma_rot_rad: float = 0.1, max_gap_frames: int = 30,
+                 max_lag: int | None = None) -> None:
+        self.sigma_rot_rad = sigma_rot_rad
+        self.max_gap_frames = max_gap_frames
+        self.max_lag = max_lag
+        self.cost: np.ndarray | None = None  # (2,) best cost ending in either candidate
+        # per uncommitted observation: frame, back pointer (2,), unary (2,), R (2, 3, 3)
+        self._frame: list[int] = []
+        self._back: list[np.ndarray] = []
+        self._unary: list[np.ndarray] = []
+        self._R: list[np.ndarray] = []
+        self._last_R: np.ndarray | None = None  # (2, 3, 3) of the last observation
+        self._last_frame = 0
+        #: Observations whose choice is committed.
+        self.n_committed = 0
+        #: Times :meth:`commit` fell back to the best path so far (``max_lag``).
+        self.forced = 0
+
+    @property
+    def pending(self) -> int:
+        """Observations fed but not committed."""
+        return len(self._frame)
+
+    def push(self, frames: np.ndarray, candidates: np.ndarray, reproj_err: np.ndarray,
+             sigma_px: float | np.ndarray) -> None:
+        """Feed the next observations: frames (k,), both candidates (k, 2, 4, 4), their
+        errors (k, 2) pixels, the corner noise (k,) or scalar, pixels."""
+        frames = np.asarray(frames)
+        k = len(frames)
+        if k == 0:
+            return
+        e = np.asarray(reproj_err, dtype=np.float64)
+        e = np.where(np.isfinite(e), e, 1e3)
+        valid = is_valid_pose(candidates)  # (k, 2)
+        sigma = np.broadcast_to(np.asarray(sigma_px, dtype=np.float64), (k,))
+        unary = 4.0 * e ** 2 / sigma[:, None] ** 2
+        unary = np.where(valid, unary, 1e12)
+        R = np.where(valid[..., None, None], candidates[:, :, :3, :3], np.eye(3))
+        for i in range(k):
+            self._step(int(frames[i]), unary[i], R[i])
+
+    def _step(self, frame: int, unary: np.ndarray, R: np.ndarray) -> None:
+        back = np.zeros(2, dtype=np.int64)
+        if self.cost is None:
+            self.cost = unary.copy()
         else:
-            ang = rotation_angle(R[i - 1][:, None], R[i][None, :])  # (prev, cur)
-            pair = np.nan_to_num(ang ** 2 / (sigma_rot_rad ** 2 * gap), nan=1e6)
-        tot = cost[:, None] + pair  # (prev, cur)
-        back[i] = np.argmin(tot, axis=0)
-        cost = tot[back[i], [0, 1]] + unary[i]
-    choice = np.zeros(k, dtype=np.int64)
-    choice[-1] = int(np.argmin(cost))
-    for i in range(k - 1, 0, -1):
-        choice[i - 1] = back[i, choice[i]]
-    return choice
+            gap = frame - self._last_frame
+            if gap > self.max_gap_frames or gap <= 0:
+                pair = np.zeros((2, 2))
+            else:
+                ang = rotation_angle(self._last_R[:, None], R[None, :])  # (prev, cur)
+                pair = np.nan_to_num(ang ** 2 / (self.sigma_rot_rad ** 2 * gap), nan=1e6)
+            tot = self.cost[:, None] + pair  # (prev, cur)
+            back = np.argmin(tot, axis=0)
+            self.cost = tot[back, [0, 1]] + unary
+        self._frame.append(frame)
+        self._back.append(back)
+        self._unary.append(unary)
+        self._R.append(R)
+        self._last_R, self._last_frame = R, frame
+
+    def _trace(self, end: int, state: int) -> np.ndarray:
+        """Choices of the uncommitted observations ``[0, end]`` on the path through
+        ``state`` at ``end``."""
+        out = np.empty(end + 1, dtype=np.int64)
+        out[end] = state
+        for i in range(end, 0, -1):
+            out[i - 1] = self._back[i][out[i]]
+        return out
+
+    def _drop(self, n: int) -> None:
+        del self._frame[:n], self._back[:n], self._unary[:n], self._R[:n]
+        self.n_committed += n
+
+    def commit(self) -> np.ndarray:
+        """Choices (0 or 1) of the next observations that are final (possibly none)."""
+        n = self.pending
+        s = np.array([0, 1])
+        merged = -1
+        for i in range(n - 1, 0, -1):
+            s = self._back[i][s]
+            if s[0] == s[1]:
+                merged = i - 1
+                break
+        if merged >= 0:
+            out = self._trace(merged, int(s[0]))
+            self._drop(merged + 1)
+            return out
+        if self.max_lag is None or n <= self.max_lag:
+            return np.zeros(0, dtype=np.int64)
+        # fallback: the older half along the best path so far, the rest re-run from it
+        self.forced += 1
+        keep = n - self.max_lag // 2
+        path = self._trace(n - 1, int(np.argmin(self.cost)))
+        state = int(path[keep - 1])
+        last_R, last_frame = self._R[keep - 1], self._frame[keep - 1]
+        rest = list(zip(self._frame[keep:], self._unary[keep:], self._R[keep:], strict=True))
+        self._drop(keep)
+        self._frame, self._back, self._unary, self._R = [], [], [], []
+        self.cost = np.where(np.arange(2) == state, 0.0, np.inf)
+        self._last_R, self._last_frame = last_R, last_frame
+        for frame, unary, R in rest:
+            self._step(frame, unary, R)
+        return path[:keep]
+
+    def flush(self) -> np.ndarray:
+        """Choices of all uncommitted observations, as if the track ended here (exact
+        when the next observation, if any, is more than ``max_gap_frames`` later: it is
+        not linked). The costs are kept, so a later observation goes on as in one run."""
+        n = self.pending
+        if n == 0:
+            return np.zeros(0, dtype=np.int64)
+        out = self._trace(n - 1, int(np.argmin(self.cost)))
+        self._drop(n)
+        return out

@@ -13,6 +13,13 @@ from scipy.spatial.transform import Rotation
 from vision_artic.core.tracks import Tracks
 from vision_artic.geometry import rotation_angle
 
+#: :func:`smooth_track`'s candidate half-windows, frames.
+HALF_WINDOWS = (2, 4, 7, 10)
+#: :func:`smooth_tracks` chooses the window per block of this many consecutive
+#: observations of a marker (about a minute at 30 fps), so that a long video is smoothed
+#: in bounded memory: a track up to this long is smoothed as one.
+SMOOTH_BLOCK = 2000
+
 
 def _segments(frames: np.ndarray, T: np.ndarray, max_gap_frames: int,
               reset_angle_rad: float, reset_dist_m: float) -> np.ndarray:
@@ -28,8 +35,10 @@ def _segments(frames: np.ndarray, T: np.ndarray, max_gap_frames: int,
 
 
 def _local_fits(frames: np.ndarray, seg: np.ndarray, pos: np.ndarray, rot: Rotation,
-                half_window: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Local quadratic fits (tricube weights) at every observation.
+                half_window: int, rows: range | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local quadratic fits (tricube weights) at every observation (or at ``rows`` only:
+    the other rows of the results are NaN).
 
     Returns the fitted value (k, 6) (position, then the rotation vector relative to the
     observation's own rotation), the leave-one-out residual (k, 6) and the variance
@@ -40,7 +49,7 @@ def _local_fits(frames: np.ndarray, seg: np.ndarray, pos: np.ndarray, rot: Rotat
     fit = np.full((k, 6), np.nan)
     loo = np.full((k, 6), np.nan)
     factor = np.full(k, np.nan)
-    for i in range(k):
+    for i in rows if rows is not None else range(k):
         near = np.flatnonzero((seg == seg[i]) & (np.abs(frames - frames[i]) <= half_window))
         if len(near) < 4:
             continue
@@ -61,8 +70,9 @@ def _local_fits(frames: np.ndarray, seg: np.ndarray, pos: np.ndarray, rot: Rotat
 
 
 def smooth_track(frames: np.ndarray, cam_T_marker: np.ndarray,
-                 half_windows: tuple[int, ...] = (2, 4, 7, 10), max_gap_frames: int = 5,
-                 reset_angle_rad: float = 0.35, reset_dist_m: float = 0.1) -> np.ndarray:
+                 half_windows: tuple[int, ...] = HALF_WINDOWS, max_gap_frames: int = 5,
+                 reset_angle_rad: float = 0.35, reset_dist_m: float = 0.1,
+                 own: slice | None = None) -> np.ndarray:
     """Two-sided smoothing on SE(3) along one marker track (offline, no lag).
 
     Each pose is replaced by a local quadratic fit (tricube weights) of the positions and
@@ -91,20 +101,27 @@ def smooth_track(frames: np.ndarray, cam_T_marker: np.ndarray,
         A new segment starts after a gap longer than ``max_gap_frames``, or where
         consecutive observations differ by more than ``reset_angle_rad`` radians or
         ``reset_dist_m`` metres.
+    own : slice or None
+        Smooth only these rows, the window chosen on them alone: the others are their
+        context (a window of a long track, :func:`smooth_context`). None: all rows.
 
     Returns
     -------
-    ndarray of shape (k, 4, 4)
+    ndarray of shape (k, 4, 4), or of the ``own`` rows
         Smoothed poses; always proper rotations.
     """
     frames = np.asarray(frames)
     T = np.asarray(cam_T_marker, dtype=np.float64)
-    out = T.copy()
-    if len(T) < 5 or not half_windows:
+    own = slice(0, len(T)) if own is None else own
+    out = T[own].copy()
+    rows = range(len(T))[own]
+    if len(rows) < 5 or not half_windows:
         return out
     seg = _segments(frames, T, max_gap_frames, reset_angle_rad, reset_dist_m)
     rot = Rotation.from_matrix(T[:, :3, :3])
-    fits = {h: _local_fits(frames, seg, T[:, :3, 3], rot, h) for h in half_windows}
+    fits = {h: [a[own] for a in _local_fits(frames, seg, T[:, :3, 3], rot, h, rows)]
+            for h in half_windows}
+    T, rot = T[own], rot[own]
     fit0, _, factor0 = fits[half_windows[0]]
     y = np.c_[T[:, :3, 3], np.zeros((len(T), 3))]
     smoothed = np.full((len(T), 6), np.nan)
@@ -136,15 +153,37 @@ def smooth_tracks(tracks: Tracks) -> Tracks:
     """The tracks with each marker's poses smoothed by
     :func:`smooth_track` (what ``TrackConfig(smoothing="cv")``
     does inside the tracker: a two-sided local quadratic fit, its window cross-validated
-    per track, no lag). Frames, times, markers and extra columns are kept. Position-only
-    tracks are returned as they are."""
+    per track, no lag), in blocks of :data:`SMOOTH_BLOCK` observations per marker (each
+    block's window chosen on it, its neighbours within a half-window as context).
+    Frames, times, markers and extra columns are kept. Position-only tracks are
+    returned as they are."""
     if tracks.position_only or len(tracks) == 0:
         return tracks
-    T = tracks.matrices()
+    position, quat = tracks.position.copy(), tracks.quat_xyzw.copy()
     for m in tracks.markers:
         idx = np.flatnonzero(tracks.marker == m)
         idx = idx[np.argsort(tracks.frame[idx], kind="stable")]
-        T[idx] = smooth_track(tracks.frame[idx], T[idx])
+        frames = tracks.frame[idx]
+        for lo, hi in _blocks(len(idx), SMOOTH_BLOCK):
+            a, b = smooth_context(frames, lo, hi)
+            T = tracks.select(idx[a:b]).matrices()
+            T = smooth_track(frames[a:b], T, own=slice(lo - a, hi - a))
+            position[idx[lo:hi]] = T[:, :3, 3]
+            quat[idx[lo:hi]] = Rotation.from_matrix(T[:, :3, :3]).as_quat()
     return Tracks(frame=tracks.frame, time=tracks.time, marker=tracks.marker,
-                  position=T[:, :3, 3], quat_xyzw=Rotation.from_matrix(T[:, :3, :3]).as_quat(),
+                  position=position, quat_xyzw=quat,
                   extra=dict(tracks.extra), names=dict(tracks.names), source=tracks.source)
+
+
+def _blocks(n: int, size: int) -> list[tuple[int, int]]:
+    return [(a, min(a + size, n)) for a in range(0, n, size)]
+
+
+def smooth_context(frames: np.ndarray, lo: int, hi: int,
+                   half_windows: tuple[int, ...] = HALF_WINDOWS) -> tuple[int, int]:
+    """The rows ``[a, b)`` of a track (``frames`` increasing) that smoothing its rows
+    ``[lo, hi)`` looks at: those within the largest half-window of them."""
+    reach = max(half_windows, default=0)
+    a = int(np.searchsorted(frames, frames[lo] - reach, side="left"))
+    b = int(np.searchsorted(frames, frames[hi - 1] + reach, side="right"))
+    return a, b

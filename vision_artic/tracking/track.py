@@ -22,152 +22,25 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
-from scipy.spatial.transform import Rotation
 
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.track_config import TrackConfig
-from vision_artic.core.tracks import CORNER_COLUMNS, Tracks, empty_tracks
+from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
-from vision_artic.geometry import quad_side_lengths, view_angles
+from vision_artic.geometry import quad_side_lengths
 from vision_artic.io.video import FrameSource
 from vision_artic.progress import frame_bar
 from vision_artic.tracking.detect import detect_markers
 from vision_artic.tracking.detector import Detections, make_detector
-from vision_artic.tracking.poses import (
-    corner_noise,
-    estimate_pose,
-    is_valid_pose,
-    repeated_views,
-    resolve_ambiguity,
-)
-from vision_artic.tracking.smoothing import smooth_track
+from vision_artic.tracking.online import EXTRA_COLUMNS as ONLINE_EXTRA_COLUMNS
+from vision_artic.tracking.online import Collector
+from vision_artic.tracking.poses import estimate_pose
 
 log = logging.getLogger(__name__)
 
 #: Columns of the tracks beyond the contract's: corners (pixels), reprojection error
 #: (pixels) and the planar-ambiguity ratio.
-EXTRA_COLUMNS = CORNER_COLUMNS + ["reproj_err", "ambiguity"]
-
-
-#: Observations per block of :class:`_Collector`'s arrays.
-COLLECTOR_BLOCK_ROWS = 4096
-
-
-class _Collector:
-    """Observations kept per marker until the ambiguity is resolved.
-
-    Each observation is one row of fixed size in numpy blocks of
-    :data:`COLLECTOR_BLOCK_ROWS` rows (:data:`FIELDS`), not Python objects per frame: a
-    long video's observations cost their bytes only.
-    """
-
-    #: Field -> (shape of one row, dtype): frame index, time (s), marker number, both
-    #: ``cam_T_marker`` candidates (metres), their reprojection errors (px), the image
-    #: corners (px) and the ambiguity ratio.
-    FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
-        "frame": ((), np.int64), "time": ((), np.float64), "marker": ((), np.int64),
-        "cand": ((2, 4, 4), np.float64), "err": ((2,), np.float64),
-        "corners": ((4, 2), np.float64), "ambiguity": ((), np.float64)}
-
-    def __init__(self) -> None:
-        self.blocks: list[dict[str, np.ndarray]] = []
-        self.fill = 0  # rows used in the last block
-
-    def __len__(self) -> int:
-        return sum(len(b["frame"]) for b in self.blocks[:-1]) + self.fill
-
-    @property
-    def last_frame(self) -> int:
-        """Frame of the latest observation (-1 without any)."""
-        return int(self.blocks[-1]["frame"][self.fill - 1]) if self.fill else -1
-
-    def packed(self) -> _Collector:
-        """A copy of the observations so far (the last block trimmed), to finish later or
-        elsewhere: it pickles as a few buffers."""
-        other = _Collector()
-        other.blocks = [{k: v.copy() for k, v in b.items()} for b in self.blocks[:-1]]
-        if self.blocks:
-            other.blocks.append({k: v[:self.fill].copy() for k, v in self.blocks[-1].items()})
-        other.fill = self.fill
-        return other
-
-    def add(self, frame: int, t: float, marker: int, cand, corners: np.ndarray) -> None:
-        """One observation: ``cand`` the :class:`~vision_artic.tracking.poses.PoseCandidates`
-        of the image ``corners`` (4, 2) pixels."""
-        if not self.blocks or self.fill == len(self.blocks[-1]["frame"]):
-            self.blocks.append({k: np.empty((COLLECTOR_BLOCK_ROWS, *shape), dtype)
-                                for k, (shape, dtype) in self.FIELDS.items()})
-            self.fill = 0
-        b, i = self.blocks[-1], self.fill
-        b["frame"][i], b["time"][i], b["marker"][i] = frame, t, marker
-        b["cand"][i], b["err"][i] = cand.cam_T_marker, cand.reproj_err
-        b["corners"][i], b["ambiguity"][i] = corners, cand.ambiguity
-        self.fill += 1
-
-    def column(self, name: str, rows: np.ndarray | None = None) -> np.ndarray:
-        """Field ``name`` of all observations (n, ...) in the order added, or of the
-        ``rows`` (indices in that order) only: gathered block by block."""
-        used = [b[name][:len(b[name]) if j < len(self.blocks) - 1 else self.fill]
-                for j, b in enumerate(self.blocks)]
-        if rows is None:
-            return np.concatenate(used)
-        starts = np.cumsum([0] + [len(u) for u in used])
-        out = np.empty((len(rows), *self.FIELDS[name][0]), self.FIELDS[name][1])
-        block = np.searchsorted(starts, rows, side="right") - 1
-        for j in np.unique(block):
-            at = np.flatnonzero(block == j)
-            out[at] = used[j][rows[at] - starts[j]]
-        return out
-
-    def finish(self, config: TrackConfig, source: str, kind: str) -> Tracks:
-        """The tracks, the ambiguity resolved per marker; motion blur is inferred from the
-        image speed only in a ``kind`` "video" (still images are not exposures of one
-        motion: consecutive ones may be far apart and sharp)."""
-        n = len(self)
-        if n == 0:
-            return empty_tracks(source=source, extra_columns=EXTRA_COLUMNS)
-        frame, marker = self.column("frame"), self.column("marker")
-        err, corners = self.column("err"), self.column("corners")
-        position, quat = np.empty((n, 3)), np.empty((n, 4))
-        chosen_err, invalid, grazing = np.empty(n), np.zeros(n, bool), np.zeros(n, bool)
-        for m in np.unique(marker):
-            idx = np.flatnonzero(marker == m)
-            idx = idx[np.argsort(frame[idx], kind="stable")]
-            cand = self.column("cand", idx)
-            sigma = corner_noise(frame[idx], corners[idx], config.sigma_px,
-                                 config.sigma_blur if kind == "video" else 0.0,
-                                 config.max_gap_frames, reproj_err=err[idx, 0])
-            # a view repeated n times is one piece of evidence: each copy weighs 1 / n
-            # (counted per frame, stretches of a still marker's repeated corner errors
-            # outweighed the continuity and carried the track onto the mirrored branch)
-            sigma = sigma * np.sqrt(repeated_views(corners[idx]))
-            choice = resolve_ambiguity(frame[idx], cand, err[idx], sigma,
-                                       config.sigma_rot_rad, config.max_gap_frames)
-            Tm = cand[np.arange(len(idx)), choice]
-            del cand
-            if config.smoothing == "cv":
-                Tm = smooth_track(frame[idx], Tm)
-            chosen_err[idx] = err[idx, choice]
-            ok = is_valid_pose(Tm) & np.isfinite(chosen_err[idx])
-            invalid[idx] = ~ok
-            grazing[idx] = ok & (view_angles(Tm) > np.deg2rad(config.max_view_angle_deg))
-            position[idx] = Tm[:, :3, 3]
-            quat[idx] = Rotation.from_matrix(np.where(ok[:, None, None], Tm[:, :3, :3],
-                                                      np.eye(3))).as_quat()
-        if invalid.any():
-            log.warning("%d observations without a valid pose dropped", int(invalid.sum()))
-        if grazing.any():
-            log.info("%d observations seen more obliquely than %.0f deg dropped",
-                     int(grazing.sum()), config.max_view_angle_deg)
-        keep = np.flatnonzero(~invalid & ~grazing)
-        keep = keep[np.lexsort((marker[keep], frame[keep]))]  # rows by (frame, marker)
-        corners = corners.reshape(-1, 8)[keep]
-        extra = {name: corners[:, j] for j, name in enumerate(CORNER_COLUMNS)}
-        extra["reproj_err"] = chosen_err[keep]
-        extra["ambiguity"] = self.column("ambiguity")[keep]
-        return Tracks(frame=frame[keep], time=self.column("time")[keep], marker=marker[keep],
-                      position=position[keep], quat_xyzw=quat[keep], extra=extra,
-                      source=source)
+EXTRA_COLUMNS = ONLINE_EXTRA_COLUMNS
 
 
 class _CopyNumbering:
@@ -225,7 +98,7 @@ class TrackSnapshot:
     into tracks elsewhere (``live`` resolves them in its learning process, so the
     tracking thread does not pay the ambiguity resolution, which grows with the run)."""
 
-    observations: _Collector
+    observations: Collector
     config: TrackConfig
     source: str
     last_frame: int
@@ -233,7 +106,7 @@ class TrackSnapshot:
 
     def finish(self) -> Tracks:
         """The tracks of these observations (as :meth:`MarkerTracker.finish`)."""
-        return self.observations.finish(self.config, self.source, self.kind)
+        return self.observations.close()
 
 
 class MarkerTracker:
@@ -242,9 +115,11 @@ class MarkerTracker:
     :func:`track_video` drives it over a frame source (``smoothing="auto"`` there: "cv" for a
     video); ``vision-artic live`` over a camera ("auto" is "none" here: a two-sided
     smoother needs the frames after the latest). Each
-    frame's detections and both pose candidates per marker are kept; the planar ambiguity
-    is resolved along each track only in :meth:`finish`, so the poses :meth:`add_frame`
-    returns are provisional (the candidate with the lower reprojection error).
+    frame's detections and both pose candidates per marker go to
+    :class:`~vision_artic.tracking.online.Collector`, which resolves the planar ambiguity
+    along each track (and smooths) as the frames come, in blocks, keeping a bounded
+    number of observations; the poses :meth:`add_frame` returns are provisional (the
+    candidate with the lower reprojection error).
 
     Parameters
     ----------
@@ -259,10 +134,17 @@ class MarkerTracker:
         track seen within ``config.max_gap_frames`` frames is a detection hint.
     source : str
         The input's name, for messages and the tracks' ``source``.
+    on_rows : callable or None
+        ``on_rows(tracks)`` with each batch of finished rows, in (frame, marker) order
+        over the whole run.
+    keep : bool
+        Keep the finished rows (compactly) for :meth:`finish` / :meth:`close`; False:
+        they only go to ``on_rows``.
     """
 
     def __init__(self, intrinsics: CameraIntrinsics, config: TrackConfig,
-                 kind: str = "video", source: str = "") -> None:
+                 kind: str = "video", source: str = "",
+                 on_rows: Callable[[Tracks], None] | None = None, keep: bool = True) -> None:
         config.validate()
         self.intrinsics = intrinsics
         self.config = config
@@ -270,7 +152,7 @@ class MarkerTracker:
         self.source = source
         self.detector = make_detector(config.dictionary, config.detector, kind=kind,
                                       allowed_ids=config.tracked_ids(), intrinsics=intrinsics)
-        self._collector = _Collector()
+        self._collector = Collector(config, kind, source, sink=on_rows, keep=keep)
         self._copies = _CopyNumbering(self.detector.n_ids, config.max_gap_frames)
         self._previous = None  # the last frame's quads
         # reported marker number -> (frame last seen, its quad (4, 2)): hints for the detector
@@ -336,11 +218,22 @@ class MarkerTracker:
                 continue
             self._collector.add(i, t, int(number), cand, corners)
             poses[int(number)] = cand.cam_T_marker[int(np.argmin(cand.reproj_err))]
+        self._collector.advance(i)
         return det, poses
 
+    @property
+    def held(self) -> int:
+        """Observations and rows held until they are finished (bounded; not the kept rows)."""
+        return self._collector.held
+
     def finish(self) -> Tracks:
-        """All observations so far with the ambiguity resolved along each track."""
-        return self._collector.finish(self.config, self.source, self.kind)
+        """All observations so far with the ambiguity resolved along each track, as if the
+        input ended here (the tracker goes on)."""
+        return self._collector.finish()
+
+    def close(self) -> Tracks:
+        """End of the input: the last rows go out (to ``on_rows``); the kept tracks."""
+        return self._collector.close()
 
     def snapshot(self) -> TrackSnapshot:
         """The observations so far, to :meth:`TrackSnapshot.finish` later or elsewhere
@@ -352,7 +245,8 @@ class MarkerTracker:
 def track_video(frames: FrameSource, intrinsics: CameraIntrinsics, config: TrackConfig,
                 progress: bool | None = None,
                 on_frame: Callable[[int, np.ndarray, Detections], None] | None = None,
-                on_stop: Callable[[Tracks], None] | None = None) -> Tracks:
+                on_stop: Callable[[Tracks], None] | None = None,
+                on_rows: Callable[[Tracks], None] | None = None, keep: bool = True) -> Tracks:
     """Track the markers of a stream of frames (a video, a folder or a glob of images).
 
     Parameters
@@ -371,7 +265,14 @@ def track_video(frames: FrameSource, intrinsics: CameraIntrinsics, config: Track
         ``on_frame(frame_index, image_bgr, detections)`` after each frame.
     on_stop : callable or None
         ``on_stop(tracks_so_far)`` on Ctrl-C or a truncated or corrupt input, before the
-        exception is re-raised, so that the caller can keep what was tracked.
+        exception is re-raised, so that the caller can keep what was tracked (with
+        ``on_rows``, the rows so far have all been sent to it before).
+    on_rows : callable or None
+        ``on_rows(tracks)`` with each batch of finished rows as they come, in (frame,
+        marker) order over the whole run (a long video is written as it is tracked).
+    keep : bool
+        Also keep all rows to return them (compactly); False: the tracks returned are
+        empty and the rows only go to ``on_rows`` (memory flat in the video's length).
 
     Returns
     -------
@@ -390,7 +291,8 @@ def track_video(frames: FrameSource, intrinsics: CameraIntrinsics, config: Track
             f"{source}: frames are {frames.width}x{frames.height} but the calibration is for "
             f"{intrinsics.width}x{intrinsics.height}; use the calibration of this camera mode")
     config = dataclasses.replace(config, smoothing=config.smoothing_for(frames.kind))
-    tracker = MarkerTracker(intrinsics, config, kind=frames.kind, source=source)
+    tracker = MarkerTracker(intrinsics, config, kind=frames.kind, source=source,
+                            on_rows=on_rows, keep=keep)
     bar = frame_bar("track", frames.n_frames, progress)
     try:
         for i, t, image in frames:
@@ -400,10 +302,11 @@ def track_video(frames: FrameSource, intrinsics: CameraIntrinsics, config: Track
             if bar is not None:
                 bar.update(1)
     except (KeyboardInterrupt, VisionArticError):
+        so_far = tracker.close()
         if on_stop is not None:
-            on_stop(tracker.finish())
+            on_stop(so_far)
         raise
     finally:
         if bar is not None:
             bar.close()
-    return tracker.finish()
+    return tracker.close()

@@ -13,6 +13,10 @@ it. The slope of peak RSS over the longest lengths is extrapolated to 2 hours.
 
     python benchmarks/resource_limits.py [--fast] [--lengths N,N,...] [--codec h264|mp4v]
         [--baseline REF|none] [--commands track,track-rrd,process] [--no-tracks-files]
+        [--max-frames COMMAND=N,...]
+
+``--max-frames track-rrd=18000``: that command only on the lengths up to N frames (a long
+length for the others only, where time is short).
 """
 
 from __future__ import annotations
@@ -144,9 +148,11 @@ COMMANDS = {"track": "track", "track-rrd": "track --rrd", "process": "process"}
 
 
 def video_rows(tmp: Path, lengths: list[int], codec: str, base: Path | None,
-               commands: list[str]) -> list[list]:
+               commands: list[str], max_frames: dict[str, int] | None = None) -> list[list]:
     """Peak RSS of track, track --rrd and process per video length (this tree, then the
-    baseline's code for the commands that write a recording)."""
+    baseline's code for the commands that write a recording); ``max_frames``: command
+    name -> the longest length it is run on."""
+    max_frames = max_frames or {}
     calib = str(tmp / "calib.yaml")
     common = ["--calib", calib, "--dict", DICT, "--marker-size", "0.05", "--no-progress"]
     rows = []
@@ -154,6 +160,9 @@ def video_rows(tmp: Path, lengths: list[int], codec: str, base: Path | None,
     segment = Path(tempfile.gettempdir()) / f"vision_artic_resource_segment_{W}x{H}_" \
         f"{SEGMENT_FRAMES}.mp4"
     for n in lengths:
+        wanted = {COMMANDS[c] for c in commands if n <= max_frames.get(c, n)}
+        if not wanted:
+            continue
         video = tmp / f"video_{n}.mp4"
         if codec == "h264" and n >= SEGMENT_FRAMES:
             if not segment.exists():
@@ -167,7 +176,7 @@ def video_rows(tmp: Path, lengths: list[int], codec: str, base: Path | None,
                 ("track --rrd", ["track", str(video), "-o", str(tmp / "t.csv"),
                                  "--rrd", str(tmp / "r.rrd")], True),
                 ("process", ["process", str(video), "-o", str(tmp / "out")], True)]
-        runs = [r for r in runs if r[0] in {COMMANDS[c] for c in commands}]
+        runs = [r for r in runs if r[0] in wanted]
         for what, args, records in runs:
             for code in [None] + ([base] if base is not None and records else []):
                 argv = ([sys.executable, "-m", "vision_artic"] if code is None
@@ -217,6 +226,8 @@ def main() -> None:
                    help="commands measured, comma-separated (default track,track-rrd,process)")
     p.add_argument("--no-tracks-files", action="store_true",
                    help="skip the tracks-file rows")
+    p.add_argument("--max-frames", default="", metavar="COMMAND=N,...",
+                   help="run these commands only on the lengths up to N frames")
     args = p.parse_args()
     page = Section("resource_limits", args)
     lengths = ([int(v) for v in args.lengths.split(",")] if args.lengths
@@ -231,7 +242,12 @@ def main() -> None:
         unknown = sorted(set(commands) - set(COMMANDS))
         if unknown:
             p.error(f"--commands: unknown {', '.join(unknown)} (known: {', '.join(COMMANDS)})")
-        rows = video_rows(tmp, lengths, args.codec, base, commands)
+        try:
+            max_frames = {k.strip(): int(v) for k, v in
+                          (item.split("=") for item in args.max_frames.split(",") if item)}
+        except ValueError:
+            p.error(f"--max-frames: cannot read {args.max_frames!r}; e.g. track-rrd=18000")
+        rows = video_rows(tmp, lengths, args.codec, base, commands, max_frames)
         print(f"Peak RSS on synthetic {W}x{H} {args.codec} videos at {FPS:.0f} fps "
               f"(baseline: {args.baseline}; two markers in every frame):\n")
         print(table(rows, ["command", "code", "frames", "minutes", "video [MB]", "exit",
@@ -240,6 +256,7 @@ def main() -> None:
         for line in slopes(rows):
             print(line)
         if args.no_tracks_files:
+            page.write()
             return
 
         rows = []

@@ -86,13 +86,17 @@ def log_tracks(rec: rr.RecordingStream, tracks: Tracks, *, groups: list[list[int
     colour = marker_group_index(tracks.markers, groups)
     rec.log(schema.MARKERS, _tracks_info(tracks), static=True)
     for m in tracks.markers:
-        t_all = tracks.of_marker(m)
+        # the marker's row indices, not a copy of its rows: a block at a time is built
+        idx = np.flatnonzero(tracks.marker == m)
+        idx = idx[np.argsort(tracks.frame[idx], kind="stable")]
         path = schema.marker_path(m)
-        for rows in _row_blocks(len(t_all)):
-            _send_marker(rec, path, t_all.select(rows), clock, colour[m], tracks.names)
-        clear_in_gaps(rec, path, t_all.frame, clock, n_frames)
-        send_trail(rec, schema.marker_trail_path(m), t_all.frame, t_all.position,
+        for rows in _row_blocks(len(idx)):
+            _send_marker(rec, path, tracks.select(idx[rows]), clock, colour[m], tracks.names)
+        frames = tracks.frame[idx]
+        clear_in_gaps(rec, path, frames, clock, n_frames)
+        send_trail(rec, schema.marker_trail_path(m), frames, tracks.position[idx],
                    color_of(colour[m], 160), clock, n_frames, radius=-1.0)
+        del idx, frames
     _log_detections(rec, tracks, colour, clock, n_frames)
 
 
@@ -144,22 +148,31 @@ def _log_detections(rec: rr.RecordingStream, tracks: Tracks, colour: dict[int, i
     """Quads and corners over the image, one row per frame (empty rows clear the view)."""
     if not all(c in tracks.extra for c in CORNER_COLUMNS):
         return
-    # rows by (frame, marker) with finite corners: the columns needed, not a copy of all
-    all_corners = np.stack([tracks.extra[c] for c in CORNER_COLUMNS], 1)
+    # row indices by (frame, marker) with finite corners (none needed when the tracks are
+    # in that order, as the tracker's): each block's corners are gathered for it alone
     order = np.lexsort((tracks.marker, tracks.frame))
-    order = order[np.all(np.isfinite(all_corners[order]), axis=1)]
-    all_corners = all_corners[order].reshape(-1, 4, 2)
-    frame, marker = tracks.frame[order], tracks.marker[order]
-    del order
+    if np.array_equal(order, np.arange(len(order))):
+        order = None
+    finite = np.ones(len(tracks), bool)
+    for c in CORNER_COLUMNS:
+        finite &= np.isfinite(tracks.extra[c] if order is None else tracks.extra[c][order])
+    if order is None:
+        order = np.flatnonzero(finite) if not finite.all() else None
+    else:
+        order = order[finite]
+    del finite
+    frame = tracks.frame if order is None else tracks.frame[order]
     all_lengths = np.bincount(frame, minlength=n_frames)[:n_frames]
     bounds = np.searchsorted(frame, np.arange(0, n_frames + ROWS_PER_SEND, ROWS_PER_SEND))
     for b, rows in enumerate(_row_blocks(n_frames)):  # frames: one row each
         obs = slice(bounds[b], bounds[b + 1])
-        corners, lengths = all_corners[obs], all_lengths[rows]
+        at = np.arange(obs.start, obs.stop) if order is None else order[obs]
+        corners = np.stack([tracks.extra[c][at] for c in CORNER_COLUMNS], 1).reshape(-1, 4, 2)
+        marker, lengths = tracks.marker[at], all_lengths[rows]
         quads = [np.vstack([c, c[:1]]) for c in corners]
-        rgba = np.array([color_of(colour[int(m)]) for m in marker[obs]],
+        rgba = np.array([color_of(colour[int(m)]) for m in marker],
                         dtype=np.uint8).reshape(-1, 4)
-        labels = [marker_label(m, tracks.names) for m in marker[obs]]
+        labels = [marker_label(m, tracks.names) for m in marker]
         idx = clock.indexes(np.arange(rows.start, rows.stop))
         rec.send_columns(schema.DETECTIONS, indexes=idx,
                          columns=rr.LineStrips2D.columns(strips=quads, colors=rgba,

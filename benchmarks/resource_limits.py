@@ -188,6 +188,7 @@ def video_rows(tmp: Path, lengths: list[int], codec: str, base: Path | None,
                              f"{n / FPS / 60:.1f}", f"{mb_video:.0f}", status, f"{mb:.0f}",
                              f"{mb_rrd:.0f}" if records else "", f"{s:.0f}",
                              last[:60] if status else ""])
+                print("measured:", *rows[-1], file=sys.stderr, flush=True)  # as it goes
                 rrd.unlink(missing_ok=True)
                 shutil.rmtree(tmp / "out", ignore_errors=True)
         video.unlink()

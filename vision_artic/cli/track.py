@@ -83,7 +83,8 @@ def add_track_options(p: argparse.ArgumentParser) -> None:
                         "depth)")
     g.add_argument("--smoothing", choices=SMOOTHING, default=track.smoothing,
                    help=f"none (raw poses), cv (two-sided local quadratic smoother, window "
-                        "cross-validated per track, no lag) or auto (cv for a video, none "
+                        "cross-validated per track or per minute of a long one, no lag) or "
+                        "auto (cv for a video, none "
                         "for still images; in process the markers are "
                         "grouped on the raw tracks, then the parts and the written tracks "
                         f"smoothed); default {track.smoothing}")

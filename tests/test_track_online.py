@@ -86,11 +86,10 @@ def test_blocks_resolve_as_the_whole_sequence_viterbi(monkeypatch, smoothing):
 
 
 def test_shipped_video_tracks_are_the_whole_sequence_ones(tmp_path, monkeypatch):
-    """track_video on a shipped video (smoothing "cv"): the CSV byte for byte as resolved
-    over the whole sequence from the same observations."""
-    from vision_artic.io.calibration import read_calibration
-    from vision_artic.io.video import open_frames
-    from vision_artic.tracking.track import track_video
+    """`vision-artic track` on a shipped video (smoothing "cv", rows written as they are
+    finished): the CSV byte for byte as resolved over the whole sequence from the same
+    observations and written at once."""
+    from vision_artic.cli.main import main
 
     d = VIDEOS / "cabinet"
     if not (d / "video.mp4").is_file():
@@ -104,14 +103,16 @@ def test_shipped_video_tracks_are_the_whole_sequence_ones(tmp_path, monkeypatch)
 
     monkeypatch.setattr(Collector, "add", spy)
     info = json.loads((d / "ground_truth.json").read_text())
-    config = TrackConfig(dictionary=info["dictionary"],
+    sizes = ",".join(f"{k}={v}" for k, v in info["marker_sizes"].items())
+    out = tmp_path / "online.csv"
+    assert main(["track", str(d / "video.mp4"), "--calib", str(d / "calib.yaml"), "--dict",
+                 info["dictionary"], "--marker-sizes", sizes, "-o", str(out),
+                 "--no-progress"]) == 0
+    config = TrackConfig(dictionary=info["dictionary"], smoothing="cv",
                          marker_sizes={int(k): float(v) for k, v in info["marker_sizes"].items()})
-    got = track_video(open_frames(d / "video.mp4"), read_calibration(d / "calib.yaml"), config,
-                      progress=False)
-    ref = whole_sequence_tracks(rec.rows, TrackConfig(**{**config.__dict__, "smoothing": "cv"}),
-                                str(d / "video.mp4"))
-    assert len(got) > 500
-    assert _csv(tmp_path, got, "online.csv") == _csv(tmp_path, ref, "whole.csv")
+    ref = whole_sequence_tracks(rec.rows, config, str(d / "video.mp4"))
+    assert len(ref) > 500
+    assert out.read_bytes() == _csv(tmp_path, ref, "whole.csv")
 
 
 def _facing(t: np.ndarray, sign: float) -> np.ndarray:

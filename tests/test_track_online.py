@@ -124,21 +124,23 @@ def _facing(t: np.ndarray, sign: float) -> np.ndarray:
 
 def test_collector_holds_a_bounded_number_of_rows(monkeypatch):
     """On a sequence of thirty blocks (two markers in every frame, a third seen briefly
-    at the start, one of them hidden for a while) the collector holds at most a few
-    blocks of observations per marker at any time, and every row comes out once, in
-    (frame, marker) order, to the sink alone (nothing kept)."""
+    at the start, a fourth now and then, one of them hidden for a while) the collector
+    holds at most a few blocks of observations per marker at any time, and every row
+    comes out once, in (frame, marker) order, to the sink alone (nothing kept)."""
     block = 50
     monkeypatch.setattr(online, "BLOCK", block)
     monkeypatch.setattr(online, "CLOSE_AFTER_FRAMES", block)
     monkeypatch.setattr(online, "MAX_LAG", 2 * block)
+    monkeypatch.setattr(online, "SPAN_FRAMES", 2 * block)
     out: list[Tracks] = []
     c = Collector(TrackConfig(marker_size_m=0.05, smoothing="cv"), "video", "long",
                   sink=out.append, keep=False)
     corners = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
     n_frames, held, added = 30 * block, [], 0
     for i in range(n_frames):
-        for m in (3, 7, 12):
-            if (m == 12 and i > 30) or (m == 7 and 500 <= i < 750):
+        for m in (3, 7, 12, 20):
+            if (m == 12 and i > 30) or (m == 7 and 500 <= i < 750) or \
+                    (m == 20 and i % 40 > 2):
                 continue
             t = np.array([0.1 * m + 1e-4 * i, 0.0, 1.0])
             cand = PoseCandidates(np.stack([_facing(t, -1), _facing(t, 1)]),
@@ -147,8 +149,8 @@ def test_collector_holds_a_bounded_number_of_rows(monkeypatch):
             added += 1
         c.advance(i)
         held.append(c.held)
-    assert max(held) <= 3 * (3 * block + online.KEEP_BEHIND)
-    assert held[-1] < added / 10
+    bound = 4 * (3 * block + online.KEEP_BEHIND)  # markers x (blocks + look-back)
+    assert max(held) <= bound < added / 4
     assert len(c.close()) == 0  # nothing kept
     rows = Tracks.concatenate(out)
     assert len(rows) == added

@@ -17,10 +17,11 @@ Each marker's observations (both pose candidates, corners) go through, in blocks
    once no marker can still add an earlier row.
 
 A block also ends when its marker has not been seen for :data:`CLOSE_AFTER_FRAMES`
-frames, and at the end of the input. A track of at most :data:`BLOCK` observations (and
-no such absence) comes out exactly as resolved over the whole sequence; a longer one
-differs only in that the noise level and the smoothing window are chosen per block
-(the Viterbi across blocks is the whole-sequence one unless :data:`MAX_LAG` forced it).
+frames, when it spans :data:`SPAN_FRAMES` frames, and at the end of the input. A track
+of at most :data:`BLOCK` observations within :data:`SPAN_FRAMES` frames comes out exactly
+as resolved over the whole sequence; a longer one differs only in that the noise level
+and the smoothing window are chosen per block (the Viterbi across blocks is the
+whole-sequence one unless :data:`MAX_LAG` forced it).
 """
 
 from __future__ import annotations
@@ -50,6 +51,9 @@ log = logging.getLogger(__name__)
 BLOCK = REPEAT_BLOCK
 #: A marker's open block ends after it has not been seen for this many frames.
 CLOSE_AFTER_FRAMES = REPEAT_BLOCK
+#: A marker's open block ends once it spans this many frames (a marker seen now and then
+#: must not hold the other markers' finished rows back for long).
+SPAN_FRAMES = 2 * REPEAT_BLOCK
 #: Most observations of a marker whose ambiguity is left unresolved while the survivor
 #: paths have not merged (then the older half follows the best path so far).
 MAX_LAG = 2 * REPEAT_BLOCK
@@ -165,6 +169,9 @@ class MarkerStream:
                 hi = self.block_start + BLOCK
             elif final or idle >= CLOSE_AFTER_FRAMES or (count == BLOCK and idle >= gap):
                 hi = end
+            elif count >= 2 and (self._last_frame(end - 1) - self._last_frame(
+                    self.block_start + 1) >= SPAN_FRAMES):
+                hi = end - 1  # the latest observation is the next block's, its look-ahead
             else:
                 break
             self._noise(self.block_start, hi)

@@ -199,13 +199,17 @@ class TracksWriter:
         self.rows = 0
         self._stack = contextlib.ExitStack()
         tmp = self._stack.enter_context(atomic_path(self.path))
-        self._fh = self._stack.enter_context(open(tmp, "w", newline="", encoding="utf-8"))
-        if names:
-            items = ",".join(f"{k}={_encode_name(v)}" for k, v in sorted(names.items()))
-            self._fh.write(f"{NAMES_PREFIX} {items}\n")
-        self._csv = csv.writer(self._fh)
-        self._csv.writerow(BASE_COLUMNS + ([] if position_only else QUAT_COLUMNS)
-                           + self.extra_columns)
+        try:
+            self._fh = self._stack.enter_context(open(tmp, "w", newline="", encoding="utf-8"))
+            if names:
+                items = ",".join(f"{k}={_encode_name(v)}" for k, v in sorted(names.items()))
+                self._fh.write(f"{NAMES_PREFIX} {items}\n")
+            self._csv = csv.writer(self._fh)
+            self._csv.writerow(BASE_COLUMNS + ([] if position_only else QUAT_COLUMNS)
+                               + self.extra_columns)
+        except BaseException as exc:  # an OSError of a full disk: OutputWriteError
+            self._stack.__exit__(type(exc), exc, exc.__traceback__)
+            raise
 
     def write(self, t: Tracks) -> None:
         """Append the rows of ``t`` (its columns those of the writer), in their order.
@@ -217,8 +221,8 @@ class TracksWriter:
         """
         try:
             self._write(t)
-        except OSError as exc:
-            self._stack.__exit__(type(exc), exc, exc.__traceback__)  # OutputWriteError
+        except OSError as exc:  # a full disk: OutputWriteError
+            self._stack.__exit__(type(exc), exc, exc.__traceback__)
             raise
 
     def _write(self, t: Tracks) -> None:

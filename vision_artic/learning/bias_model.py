@@ -46,6 +46,7 @@ from vision_artic.core.pose_errors import PoseErrorModel
 from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import CORNER_COLUMNS, Tracks
 from vision_artic.geometry import marker_corners, relative
+from vision_artic.learning.refits import refit_deviations
 
 logger = logging.getLogger(__name__)
 
@@ -236,7 +237,6 @@ def systematic_deviations(model: LinkModel, cam_T_parent: np.ndarray, cam_T_chil
     sc = pem.corner_sigma_px.get(child, np.zeros(0))
     proto = model.for_bootstrap() if proto is None else proto
     rng = np.random.default_rng(seed)
-    out: dict[str, list[np.ndarray]] = {}
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
@@ -244,24 +244,18 @@ def systematic_deviations(model: LinkModel, cam_T_parent: np.ndarray, cam_T_chil
         except Exception as exc:  # no reference refit: no systematic term
             logger.info("systematic refit of %s failed: %s", model.type_name, exc)
             return {}
-        for _ in range(pem.n_draws):
-            eps = float(rng.normal(scale=pem.focal_rel_std)) if pem.focal_rel_std > 0 else 0.0
-            P = biased_poses(cam_T_parent, Xp, K, rng.normal(size=(len(Xp), 2)) * sp[:, None],
-                             eps)
-            C = biased_poses(cam_T_child, Xc, K, rng.normal(size=(len(Xc), 2)) * sc[:, None],
-                             eps)
-            try:
-                rep = clone(proto).fit(relative(P, C))
-                d = ref.uncertainty_deviations(rep.params_dict())
-            except Exception as exc:  # a refit that fails is left out
-                logger.info("systematic refit of %s failed: %s", model.type_name, exc)
-                continue
-            for key, v in d.items():
-                out.setdefault(key, []).append(np.atleast_1d(np.asarray(v, dtype=np.float64)))
-    n_ok = min((len(v) for v in out.values()), default=0)
-    if n_ok < max(2, pem.n_draws // 2):
-        return {}
-    return {k: np.stack(v[:n_ok]) for k, v in out.items()}
+
+        def draws():
+            for _ in range(pem.n_draws):
+                eps = (float(rng.normal(scale=pem.focal_rel_std)) if pem.focal_rel_std > 0
+                       else 0.0)
+                P = biased_poses(cam_T_parent, Xp, K,
+                                 rng.normal(size=(len(Xp), 2)) * sp[:, None], eps)
+                C = biased_poses(cam_T_child, Xc, K,
+                                 rng.normal(size=(len(Xc), 2)) * sc[:, None], eps)
+                yield P, C
+
+        return refit_deviations(proto, ref, draws(), max(2, pem.n_draws // 2), "systematic")
 
 
 def with_pose_errors(config: LearnConfig, tracks: Tracks, intrinsics: CameraIntrinsics,

@@ -24,10 +24,10 @@ import warnings
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-from sklearn.base import clone
 
 from vision_artic.core.link_model import LinkModel
 from vision_artic.geometry import relative
+from vision_artic.learning.refits import refit_deviations
 
 logger = logging.getLogger(__name__)
 
@@ -93,7 +93,6 @@ def noise_bias_deviations(model: LinkModel, cam_T_parent: np.ndarray,
         return {}
     proto = model.for_bootstrap() if proto is None else proto
     rng = np.random.default_rng([seed, 24])
-    out: dict[str, list[np.ndarray]] = {}
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
@@ -102,21 +101,9 @@ def noise_bias_deviations(model: LinkModel, cam_T_parent: np.ndarray,
         except Exception as exc:  # no poses of the model: no bias term
             logger.info("noise-bias poses of %s failed: %s", model.type_name, exc)
             return {}
-        for _ in range(n_draws):
-            P = noisy_poses(cam_T_parent, sp, rng)
-            C = noisy_poses(own, sc, rng)
-            try:
-                rep = clone(proto).fit(relative(P, C))
-                d = model.uncertainty_deviations(rep.params_dict())
-            except Exception as exc:  # a refit that fails is left out
-                logger.info("noise-bias refit of %s failed: %s", model.type_name, exc)
-                continue
-            for key, v in d.items():
-                out.setdefault(key, []).append(np.atleast_1d(np.asarray(v, dtype=np.float64)))
-    n_ok = min((len(v) for v in out.values()), default=0)
-    if n_ok < max(2, n_draws // 2):
-        return {}
-    return {k: np.stack(v[:n_ok]) for k, v in out.items()}
+        draws = ((noisy_poses(cam_T_parent, sp, rng), noisy_poses(own, sc, rng))
+                 for _ in range(n_draws))
+        return refit_deviations(proto, model, draws, max(2, n_draws // 2), "noise-bias")
 
 
 def bias_second_moment(samples: np.ndarray) -> np.ndarray:

@@ -25,12 +25,12 @@ from measurements import Section
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_detect import camera_720p, marker_corners_3d, pose, project  # noqa: E402
-from whole_sequence import Recorder, whole_sequence_tracks  # noqa: E402
+from whole_sequence import Recorder, online_tracks, whole_sequence_tracks  # noqa: E402
 
 from vision_artic.core.track_config import TrackConfig  # noqa: E402
 from vision_artic.geometry import pose_errors  # noqa: E402
-from vision_artic.tracking.online import BLOCK, Collector  # noqa: E402
-from vision_artic.tracking.poses import PoseCandidates, estimate_pose  # noqa: E402
+from vision_artic.tracking.online import BLOCK  # noqa: E402
+from vision_artic.tracking.poses import estimate_pose  # noqa: E402
 
 SIZE = 0.06
 
@@ -70,19 +70,6 @@ def observations(n: int, seed: int) -> tuple[list[tuple], dict[tuple[int, int], 
             rec.add(i, i / 30, m, estimate_pose(uv, SIZE, cam), uv)
             truth[i, m] = T
     return rec.rows, truth
-
-
-def online_tracks(rows: list[tuple], config: TrackConfig):
-    c = Collector(config, "video", "seq")
-    frame = -1
-    for r in rows:
-        if r[0] != frame:
-            if frame >= 0:
-                c.advance(frame)
-            frame = r[0]
-        c.add(r[0], r[1], r[2], PoseCandidates(r[3], r[4]), r[5])
-    c.advance(frame)
-    return c.close()
 
 
 def errors(tracks, truth) -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 from test_detect import camera_720p, marker_corners_3d, pose, project
-from whole_sequence import Recorder, whole_sequence_tracks
+from whole_sequence import Recorder, online_tracks, whole_sequence_tracks
 
 from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import Tracks
@@ -45,19 +45,6 @@ def _ambiguous_observations(n: int, seed: int) -> list[tuple]:
     return rec.rows
 
 
-def _online(rows: list[tuple], config: TrackConfig, kind: str = "video", **kw) -> Tracks:
-    c = Collector(config, kind, "seq", **kw)
-    frame = -1
-    for r in rows:
-        if r[0] != frame:
-            if frame >= 0:
-                c.advance(frame)
-            frame = r[0]
-        c.add(r[0], r[1], r[2], PoseCandidates(r[3], r[4]), r[5])
-    c.advance(frame)
-    return c.close()
-
-
 @pytest.mark.parametrize("smoothing", ["none", "cv"])
 def test_ambiguous_render_gives_the_whole_sequence_csv(tmp_path, smoothing):
     """Tracks shorter than a block come out byte for byte as resolved over the whole
@@ -65,7 +52,7 @@ def test_ambiguous_render_gives_the_whole_sequence_csv(tmp_path, smoothing):
     rows = _ambiguous_observations(600, seed=1)
     config = TrackConfig(marker_size_m=0.06, smoothing=smoothing)
     ref = whole_sequence_tracks(rows, config, "seq")
-    got = _online(rows, config)
+    got = online_tracks(rows, config)
     assert len(got) > 1000
     assert np.unique(ref.extra["ambiguity"] > 0.9).size == 2  # near-ties in there
     assert _csv(tmp_path, got, "online.csv") == _csv(tmp_path, ref, "whole.csv")
@@ -79,7 +66,7 @@ def test_blocks_resolve_as_the_whole_sequence_viterbi(monkeypatch, smoothing):
     rows = _ambiguous_observations(700, seed=2)
     config = TrackConfig(marker_size_m=0.06, smoothing=smoothing)
     ref = whole_sequence_tracks(rows, config, "seq", noise_block=150)
-    got = _online(rows, config)
+    got = online_tracks(rows, config)
     assert np.array_equal(got.frame, ref.frame) and np.array_equal(got.marker, ref.marker)
     assert np.allclose(got.position, ref.position, rtol=0, atol=1e-9)
     assert np.allclose(np.abs(np.sum(got.quat_xyzw * ref.quat_xyzw, axis=1)), 1.0, atol=1e-9)

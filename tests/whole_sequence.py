@@ -11,8 +11,9 @@ from scipy.spatial.transform import Rotation
 from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import CORNER_COLUMNS, Tracks, empty_tracks
 from vision_artic.geometry import view_angles
-from vision_artic.tracking.online import EXTRA_COLUMNS
+from vision_artic.tracking.online import EXTRA_COLUMNS, Collector
 from vision_artic.tracking.poses import (
+    PoseCandidates,
     corner_noise,
     is_valid_pose,
     repeated_views,
@@ -31,6 +32,23 @@ class Recorder:
     def add(self, frame, t, marker, cand, corners) -> None:
         self.rows.append((frame, t, marker, cand.cam_T_marker.copy(), cand.reproj_err.copy(),
                           np.array(corners, dtype=np.float64), cand.ambiguity))
+
+
+def online_tracks(rows: list[tuple], config: TrackConfig, kind: str = "video",
+                  **kw) -> Tracks:
+    """The tracks of ``rows`` (:class:`Recorder`'s) through the online
+    :class:`~vision_artic.tracking.online.Collector`, frame by frame as a tracker feeds it
+    (``kw``: the collector's own options)."""
+    c = Collector(config, kind, "seq", **kw)
+    frame = -1
+    for r in rows:
+        if r[0] != frame:
+            if frame >= 0:
+                c.advance(frame)
+            frame = r[0]
+        c.add(r[0], r[1], r[2], PoseCandidates(r[3], r[4]), r[5])
+    c.advance(frame)
+    return c.close()
 
 
 def whole_sequence_tracks(rows: list[tuple], config: TrackConfig, source: str = "",

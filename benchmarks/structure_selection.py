@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
                          "yes" if {e.key for e in edges} == truth else "no",
                          f"{1e3 * mean_e:.2f}", f"{1e3 * max_e:.2f}", f"{t_pairs:.1f}", secs,
                          f"{load:.1f}"])
-        print(table(rows[-2:], HEADER), flush=True)
+        print(table(rows[-2:], HEADER), file=sys.stderr, flush=True)
     print()
     print(table(rows, HEADER))
     page.write()

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import export_tree, parser, table  # noqa: E402
+from common import IMPORT_FROM_ARGV1, export_tree, parser, table  # noqa: E402
 from learn_speed import synthetic_tracks  # noqa: E402
 from measurements import Section  # noqa: E402
 
@@ -34,15 +34,12 @@ REPO = Path(__file__).resolve().parents[1]
 BASELINE_REF = "fa5ec1e"
 
 #: Learns an .npz's tracks in one process under cProfile (CPU clock), dumps the stats.
-RUNNER = r"""
-import cProfile, logging, sys, time, warnings
+RUNNER = IMPORT_FROM_ARGV1 + r"""
+import cProfile, logging, time, warnings
 warnings.filterwarnings("ignore")
 logging.basicConfig(level=logging.ERROR)
 import numpy as np
-path, code, out = sys.argv[1:4]
-sys.meta_path[:] = [f for f in sys.meta_path
-                    if not str(getattr(f, "__module__", "")).startswith("__editable__")]
-sys.path.insert(0, code)
+path, out = sys.argv[2:4]
 from vision_artic.core.tracks import Tracks
 from vision_artic.learning.learn import LearnConfig, learn_tracks
 config = LearnConfig(progress=False, n_jobs=1)
@@ -116,7 +113,7 @@ def _own_times(stats: dict) -> dict[str, tuple[float, int]]:
 def profile(code: Path, npz: Path, out: Path) -> dict:
     """Profile learning ``npz``'s tracks with the code in ``code``; its stats."""
     env = dict(os.environ, PYTHONPATH=str(code))
-    proc = subprocess.run([sys.executable, "-c", RUNNER, str(npz), str(code), str(out)],
+    proc = subprocess.run([sys.executable, "-c", RUNNER, str(code), str(npz), str(out)],
                           capture_output=True, text=True, env=env)
     if proc.returncode != 0:
         raise RuntimeError(f"learning with the code in {code} failed:\n{proc.stderr}")

@@ -40,7 +40,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import export_tree, parser, table  # noqa: E402
+from common import IMPORT_FROM_ARGV1, export_tree, parser, table  # noqa: E402
 from measurements import Section  # noqa: E402
 
 from vision_artic.core.tracks import Tracks  # noqa: E402
@@ -53,16 +53,12 @@ BASELINE_REF = "0874a99"
 #: Learns the tracks of an .npz in this process and prints one JSON line; runs under
 #: either code version (the pre-restructuring layout has ``vision_artic.learn`` and
 #: ``LearnConfig(likelihood=...)``).
-RUNNER = r"""
-import json, os, sys, time, warnings, logging
+RUNNER = IMPORT_FROM_ARGV1 + r"""
+import json, os, time, warnings, logging
 warnings.filterwarnings("ignore")
 logging.basicConfig(level=logging.ERROR)
 import numpy as np
-path, lik, jobs, code, bars = sys.argv[1:6]
-# an editable install's import hook would win over PYTHONPATH: drop it, import from code
-sys.meta_path[:] = [f for f in sys.meta_path
-                    if not str(getattr(f, "__module__", "")).startswith("__editable__")]
-sys.path.insert(0, code)
+path, lik, jobs, bars = sys.argv[2:6]
 import vision_artic
 extra = {} if jobs == "default" else {"n_jobs": int(jobs)}
 stages = {}
@@ -157,8 +153,8 @@ def run_learner(code: Path, npz: Path, likelihood: str, jobs: int | None,
     ``code`` (without the links' error bars when ``error_bars`` is False and the code
     has them); the runner's JSON result."""
     env = dict(os.environ, PYTHONPATH=str(code))
-    proc = subprocess.run([sys.executable, "-c", RUNNER, str(npz), likelihood,
-                           "default" if jobs is None else str(jobs), str(code),
+    proc = subprocess.run([sys.executable, "-c", RUNNER, str(code), str(npz), likelihood,
+                           "default" if jobs is None else str(jobs),
                            "on" if error_bars else "off"],
                           capture_output=True, text=True, env=env)
     if proc.returncode != 0:

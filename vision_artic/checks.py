@@ -74,24 +74,27 @@ def marker_size_problem(sizes: Mapping[int, float] | Iterable[float] | float | N
 def distance_problem(tracks: Tracks) -> str | None:
     """One line when markers of camera-frame tracks lie beyond ``MAX_DISTANCE_M`` (their
     median distance) or behind the camera (z < 0 in some frame), naming them."""
-    if len(tracks) == 0:
-        return None
-    far, behind = [], []
+    medians, behind = {}, []
     for m in tracks.markers:
         p = tracks.position[tracks.marker == m]
-        d = float(np.median(np.linalg.norm(p, axis=1)))
-        if d > MAX_DISTANCE_M:
-            far.append(f"{m} ({d:.0f} m)")
+        medians[int(m)] = float(np.median(np.linalg.norm(p, axis=1)))
         if np.any(p[:, 2] < 0):
-            behind.append(str(m))
+            behind.append(int(m))
+    return distance_message(medians, behind)
+
+
+def distance_message(median_distance: dict[int, float], behind: list[int]) -> str | None:
+    """:func:`distance_problem`'s line from each marker's median distance from the camera
+    (metres, in marker order) and the markers seen behind it; None when all is well."""
+    far = [f"{m} ({d:.0f} m)" for m, d in median_distance.items() if d > MAX_DISTANCE_M]
     out = []
     if far:
         out.append(f"markers {', '.join(far[:4])}{' ...' if len(far) > 4 else ''} are "
                    f"estimated beyond {MAX_DISTANCE_M:g} m from the camera (is "
                    "marker_size_m in metres?)")
     if behind:
-        out.append(f"markers {', '.join(behind[:6])} are estimated behind the camera in "
-                   "some frames (flipped poses or a wrong calibration)")
+        out.append(f"markers {', '.join(map(str, behind[:6]))} are estimated behind the "
+                   "camera in some frames (flipped poses or a wrong calibration)")
     return "; ".join(out) if out else None
 
 

@@ -119,7 +119,7 @@ def config_from_args(args: argparse.Namespace) -> TrackConfig:
 
 
 class _DistanceCheck:
-    """What :func:`~vision_artic.checks.distance_problem` needs of rows that are not kept:
+    """What :func:`~vision_artic.checks.distance_message` needs of rows that are not kept:
     each marker's distances (float32, 4 bytes a row) and whether it was ever behind."""
 
     def __init__(self) -> None:
@@ -135,20 +135,11 @@ class _DistanceCheck:
                 self.behind.add(int(m))
 
     def problem(self) -> str | None:
-        from vision_artic.checks import distance_problem
-        from vision_artic.core.tracks import Tracks
+        from vision_artic.checks import distance_message
 
-        if not self.distances:
-            return None
-        markers = sorted(self.distances)
-        d = [np.concatenate(self.distances[m]).astype(np.float64) for m in markers]
-        # distance_problem looks at the distances and the sign of z only
-        pos = [np.c_[np.zeros((len(x), 2)), x * (-1.0 if m in self.behind else 1.0)]
-               for m, x in zip(markers, d, strict=True)]
-        return distance_problem(Tracks(frame=np.zeros(sum(map(len, d)), np.int64),
-                                       time=np.zeros(sum(map(len, d))),
-                                       marker=np.repeat(markers, [len(x) for x in d]),
-                                       position=np.concatenate(pos), quat_xyzw=None))
+        medians = {m: float(np.median(np.concatenate(self.distances[m]).astype(np.float64)))
+                   for m in sorted(self.distances)}
+        return distance_message(medians, sorted(self.behind))
 
 
 def run(args: argparse.Namespace) -> int:

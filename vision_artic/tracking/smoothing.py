@@ -12,13 +12,14 @@ from scipy.spatial.transform import Rotation
 
 from vision_artic.core.tracks import Tracks
 from vision_artic.geometry import rotation_angle
+from vision_artic.tracking.poses import REPEAT_BLOCK
 
 #: :func:`smooth_track`'s candidate half-windows, frames.
 HALF_WINDOWS = (2, 4, 7, 10)
 #: :func:`smooth_tracks` chooses the window per block of this many consecutive
-#: observations of a marker (about a minute at 30 fps), so that a long video is smoothed
-#: in bounded memory: a track up to this long is smoothed as one.
-SMOOTH_BLOCK = 2000
+#: observations of a marker (about a minute at 30 fps; the tracker's own blocks), so that
+#: a long video is smoothed in bounded memory: a track up to this long is smoothed as one.
+SMOOTH_BLOCK = REPEAT_BLOCK
 
 
 def _segments(frames: np.ndarray, T: np.ndarray, max_gap_frames: int,

@@ -148,25 +148,18 @@ def _log_detections(rec: rr.RecordingStream, tracks: Tracks, colour: dict[int, i
     """Quads and corners over the image, one row per frame (empty rows clear the view)."""
     if not all(c in tracks.extra for c in CORNER_COLUMNS):
         return
-    # row indices by (frame, marker) with finite corners (none needed when the tracks are
-    # in that order, as the tracker's): each block's corners are gathered for it alone
+    # row indices by (frame, marker) with finite corners: each block's corners are
+    # gathered for it alone
+    finite = np.all([np.isfinite(tracks.extra[c]) for c in CORNER_COLUMNS], axis=0)
     order = np.lexsort((tracks.marker, tracks.frame))
-    if np.array_equal(order, np.arange(len(order))):
-        order = None
-    finite = np.ones(len(tracks), bool)
-    for c in CORNER_COLUMNS:
-        finite &= np.isfinite(tracks.extra[c] if order is None else tracks.extra[c][order])
-    if order is None:
-        order = np.flatnonzero(finite) if not finite.all() else None
-    else:
-        order = order[finite]
+    order = order[finite[order]]
     del finite
-    frame = tracks.frame if order is None else tracks.frame[order]
+    frame = tracks.frame[order]
     all_lengths = np.bincount(frame, minlength=n_frames)[:n_frames]
     bounds = np.searchsorted(frame, np.arange(0, n_frames + ROWS_PER_SEND, ROWS_PER_SEND))
     for b, rows in enumerate(_row_blocks(n_frames)):  # frames: one row each
         obs = slice(bounds[b], bounds[b + 1])
-        at = np.arange(obs.start, obs.stop) if order is None else order[obs]
+        at = order[obs]
         corners = np.stack([tracks.extra[c][at] for c in CORNER_COLUMNS], 1).reshape(-1, 4, 2)
         marker, lengths = tracks.marker[at], all_lengths[rows]
         quads = [np.vstack([c, c[:1]]) for c in corners]

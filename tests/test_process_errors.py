@@ -110,9 +110,13 @@ def test_tracks_written_once_smoothed(tmp_path, camera, calib, capsys, monkeypat
                                    supersample=2, noise=2.0, seed=i) for i in range(12)]
     video = _video(tmp_path / "one.avi", frames)
     written = []
-    real = tracks_io.write_tracks
-    monkeypatch.setattr(tracks_io, "write_tracks",
-                        lambda path, t: (written.append(path), real(path, t)))
+    real = tracks_io.TracksWriter.__init__
+
+    def counted(self, path, *args, **kwargs):
+        written.append(path)
+        real(self, path, *args, **kwargs)
+
+    monkeypatch.setattr(tracks_io.TracksWriter, "__init__", counted)
     out = tmp_path / "out"
     assert main(_args(video, calib, out)) == 2
     assert "only one part" in capsys.readouterr().err

@@ -22,6 +22,7 @@ from vision_artic.core.learn_config import LearnConfig
 from vision_artic.core.model import KinematicModel
 from vision_artic.core.part_tracks import PartTracks
 from vision_artic.core.process_config import DEFAULT_GROWTH, ProcessConfig
+from vision_artic.core.track_blocks import TrackBlocks
 from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
@@ -30,6 +31,7 @@ from vision_artic.learning.bias_model import with_pose_errors
 from vision_artic.learning.learn import learn
 from vision_artic.parts import RigidPartGrouping, build_parts
 from vision_artic.refine import ModelRefinement, refine_model
+from vision_artic.tracking.frame_sample import FrameSample
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +46,9 @@ _WARNED_MOVING: set[str] = set()
 class ProcessResult:
     """What ``process`` produced, with the time spent in each stage (seconds).
 
+    ``tracks`` are the rows grouped and learned from, unsmoothed (every row of a video of
+    up to :data:`~vision_artic.tracking.frame_sample.MAX_FRAMES` frames, a sample of a
+    longer one; all rows, smoothed, are in ``outdir/tracks.csv``);
     ``growth`` holds (last frame, model learned on the frames up to it) per growth step;
     ``n_frames`` the frames the input announced (None when it does not say);
     ``refinement`` what the joint-constrained refinement found per link (its parts'
@@ -143,11 +148,10 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
     write_recording : bool
         Write the rerun recording (default ``outdir/recording.rrd``, or ``rrd_path``).
     """
-    from vision_artic.io.model_file import write_model
-    from vision_artic.io.tracks import write_tracks
+    from vision_artic.io.tracks import TracksWriter
+    from vision_artic.io.tracks_spill import TracksSpill
     from vision_artic.io.video import open_frames
-    from vision_artic.tracking.smoothing import smooth_tracks
-    from vision_artic.tracking.track import track_video
+    from vision_artic.tracking.track import EXTRA_COLUMNS, track_video
 
     config.validate()
     learn_config = dataclasses.replace(config.learn, progress=config.progress)
@@ -157,28 +161,68 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
 
     # with smoothing, the markers are grouped on the raw tracks (the rigidity test
     # measures their noise: on smoothed tracks the rendered cabinet's two body markers
-    # were no longer grouped), then the fused part poses and the written tracks smoothed
+    # were no longer grouped), then the fused part poses smoothed; the written tracks
+    # are the tracker's smoothed ones
     kind = "images" if Path(video).is_dir() or any(c in str(video) for c in "*?[") \
         else "video"
     smooth = config.track.smoothing_for(kind) == "cv"
     t0 = time.perf_counter()
+    # the rows go to tracks.csv and (for the recording) to a temporary file as they
+    # are finished; a bounded sample of the raw ones is kept for grouping and learning
+    writer = TracksWriter(outdir / "tracks.csv", EXTRA_COLUMNS)
+    spill = TracksSpill() if write_recording else None
+    sample = FrameSample()
+    done = False
 
-    def keep_so_far(so_far: Tracks) -> None:  # Ctrl-C or a truncated video
-        write_tracks(outdir / "tracks.csv", so_far)
+    def on_rows(t: Tracks) -> None:
+        writer.write(t)
+        if spill is not None:
+            spill.append(t)
+        if not smooth:
+            sample.add(t)
+
+    def keep_so_far(_: Tracks) -> None:  # Ctrl-C or a truncated video
+        nonlocal done
+        writer.commit()
+        done = True
         log.warning("%s: stopped early; %d observations so far written to %s", video,
-                    len(so_far), outdir / "tracks.csv")
+                    writer.rows, outdir / "tracks.csv")
 
-    frames = open_frames(video, fps=config.track.fps)
-    raw = track_video(frames, intrinsics,
-                      dataclasses.replace(config.track, smoothing="none") if smooth
-                      else config.track, progress=config.progress, on_stop=keep_so_far)
-    # the written tracks are smoothed (per marker, whatever the grouping) and written once
-    tracks = smooth_tracks(raw) if smooth else raw
-    write_tracks(outdir / "tracks.csv", tracks)
-    timings["track"] = time.perf_counter() - t0
-    if len(tracks) == 0:
+    try:
+        frames = open_frames(video, fps=config.track.fps)
+        track_video(frames, intrinsics, config.track, progress=config.progress,
+                    on_stop=keep_so_far, on_rows=on_rows, keep=False,
+                    on_raw_rows=sample.add if smooth else None)
+        writer.commit()
+        done = True
+        timings["track"] = time.perf_counter() - t0
+        return _learn_and_record(video, intrinsics, outdir, config, learn_config, sample,
+                                 spill, smooth, timings, frames.n_frames or None,
+                                 writer.rows, write_recording, rrd_path)
+    finally:
+        if not done:
+            writer.abort()
+        if spill is not None:
+            spill.close()
+
+
+def _learn_and_record(video: str | Path, intrinsics: CameraIntrinsics, outdir: Path,
+                      config: ProcessConfig, learn_config: LearnConfig, sample: FrameSample,
+                      spill: TrackBlocks | None, smooth: bool, timings: dict[str, float],
+                      n_frames: int | None, n_rows: int, write_recording: bool,
+                      rrd_path: str | Path | None) -> ProcessResult:
+    """:func:`process_video` after tracking: group, learn, refine, write the model and
+    the recording."""
+    from vision_artic.io.model_file import write_model
+
+    raw = sample.tracks()
+    if n_rows == 0:
         raise VisionArticError(f"{video}: no markers of {config.track.dictionary} were found "
                                "in any frame; check the dictionary and the video")
+    if sample.thinned:
+        log.warning("%s: %d frames; grouped and learned on %d of them, stretches of %d "
+                    "consecutive frames spread over the whole video (memory stays bounded)",
+                    video, sample.n_frames, sample.n_frames_kept, sample.chunk_frames)
     far = distance_problem(raw)
     if far:
         sizes = marker_size_problem([config.track.size_of(m) for m in raw.markers])
@@ -213,14 +257,13 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
         growth_models = learn_growth(parts, config.learn, config.growth)
         timings["growth"] = time.perf_counter() - t0
 
-    if write_recording:
+    if write_recording and spill is not None:
         from vision_artic.recording.writer import write_process_recording
 
         t0 = time.perf_counter()
         rrd_path = Path(rrd_path) if rrd_path is not None else outdir / "recording.rrd"
-        write_process_recording(rrd_path, video, intrinsics, tracks, model, part_tracks=parts,
+        write_process_recording(rrd_path, video, intrinsics, spill, model, part_tracks=parts,
                                 groups=grouping.groups_, growth=growth_models or None)
         timings["record"] = time.perf_counter() - t0
-    return ProcessResult(outdir, tracks, parts, model, growth_models, timings,
-                         rrd_path if write_recording else None, frames.n_frames or None,
-                         refinement)
+    return ProcessResult(outdir, raw, parts, model, growth_models, timings,
+                         rrd_path if write_recording else None, n_frames, refinement)

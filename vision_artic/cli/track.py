@@ -147,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
 
     from vision_artic.io.calibration import read_calibration
     from vision_artic.io.tracks import TracksWriter
+    from vision_artic.io.tracks_spill import TracksSpill
     from vision_artic.io.video import open_frames
     from vision_artic.tracking.track import EXTRA_COLUMNS, track_video
 
@@ -155,14 +156,18 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     frames = open_frames(args.input, fps=config.fps)
     # the rows are written as they are finished (a long video's tracks are never all
-    # in memory); kept only for the recording
+    # in memory)
     writer = TracksWriter(out, EXTRA_COLUMNS)
     check = _DistanceCheck()
     done = False
+    # kept for the recording on disk, not in memory (read back a block at a time)
+    spill = TracksSpill() if args.rrd else None
 
     def on_rows(tracks: Tracks) -> None:
         writer.write(tracks)
         check.add(tracks)
+        if spill is not None:
+            spill.append(tracks)
 
     def keep_so_far(_: Tracks) -> None:
         nonlocal done
@@ -172,18 +177,20 @@ def run(args: argparse.Namespace) -> int:
                     writer.rows, out)
 
     try:
-        tracks = track_video(frames, intrinsics, config, progress=args.progress,
-                             on_stop=keep_so_far, on_rows=on_rows, keep=bool(args.rrd))
+        track_video(frames, intrinsics, config, progress=args.progress,
+                    on_stop=keep_so_far, on_rows=on_rows, keep=False)
         writer.commit()
         done = True
+        problem = check.problem()
+        if problem:
+            logging.getLogger("vision_artic.checks").warning("%s: %s", out, problem)
+        if spill is not None:
+            from vision_artic.recording.writer import write_track_recording
+
+            write_track_recording(args.rrd, args.input, intrinsics, spill)
     finally:
         if not done:
             writer.abort()
-    problem = check.problem()
-    if problem:
-        logging.getLogger("vision_artic.checks").warning("%s: %s", out, problem)
-    if args.rrd:
-        from vision_artic.recording.writer import write_track_recording
-
-        write_track_recording(args.rrd, args.input, intrinsics, tracks)
+        if spill is not None:
+            spill.close()
     return 0

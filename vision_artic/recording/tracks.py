@@ -12,7 +12,8 @@ import rerun as rr
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.model import KinematicModel
 from vision_artic.core.part_tracks import PartTracks
-from vision_artic.core.tracks import CORNER_COLUMNS, Tracks
+from vision_artic.core.track_blocks import TrackBlocks, TrackSummary, tracks_in_blocks
+from vision_artic.core.tracks import CORNER_COLUMNS, Tracks, empty_tracks
 from vision_artic.io.tracks import BASE_COLUMNS, QUAT_COLUMNS
 from vision_artic.recording import schema
 from vision_artic.recording.stream import Clock, clear_in_gaps
@@ -61,9 +62,9 @@ def marker_group_index(markers: list[int], groups: list[list[int]] | None) -> di
     return out
 
 
-def _tracks_info(tracks: Tracks) -> rr.DynamicArchetype:
+def _tracks_info(tracks: TrackSummary) -> rr.DynamicArchetype:
     columns = (BASE_COLUMNS + ([] if tracks.position_only else QUAT_COLUMNS)
-               + list(tracks.extra))
+               + list(tracks.extra_columns))
     info: dict[str, Any] = {schema.INFO_COLUMNS: columns,
                             schema.INFO_POSITION_ONLY: [bool(tracks.position_only)],
                             schema.INFO_SOURCE: [str(tracks.source)]}
@@ -74,30 +75,69 @@ def _tracks_info(tracks: Tracks) -> rr.DynamicArchetype:
     return rr.DynamicArchetype(schema.TRACKS_INFO_ARCHETYPE, components=info)
 
 
-def log_tracks(rec: rr.RecordingStream, tracks: Tracks, *, groups: list[list[int]] | None = None,
-               clock: Clock | None = None, n_frames: int | None = None) -> None:
-    """Marker poses (exact and drawable), trails and 2D detections of ``tracks``.
+def log_tracks(rec: rr.RecordingStream, tracks: Tracks | TrackBlocks, *,
+               groups: list[list[int]] | None = None, clock: Clock | None = None,
+               n_frames: int | None = None) -> None:
+    """Marker poses (exact and drawable), trails and 2D detections of ``tracks``, a block
+    of whole frames at a time (:class:`TrackBlocks`: a long video's rows are never all in
+    memory; tracks in memory are served the same way).
 
     ``groups`` (marker-id lists, e.g. the super-markers) pick each marker's colour;
     markers are labelled with their id and, when ``tracks.names`` has one, their name.
     """
-    clock = clock or Clock.of(tracks.frame, tracks.time)
-    n_frames = max(n_frames or 0, tracks.n_frames)
-    colour = marker_group_index(tracks.markers, groups)
-    rec.log(schema.MARKERS, _tracks_info(tracks), static=True)
-    for m in tracks.markers:
-        # the marker's row indices, not a copy of its rows: a block at a time is built
-        idx = np.flatnonzero(tracks.marker == m)
-        idx = idx[np.argsort(tracks.frame[idx], kind="stable")]
-        path = schema.marker_path(m)
-        for rows in _row_blocks(len(idx)):
-            _send_marker(rec, path, tracks.select(idx[rows]), clock, colour[m], tracks.names)
-        frames = tracks.frame[idx]
-        clear_in_gaps(rec, path, frames, clock, n_frames)
-        send_trail(rec, schema.marker_trail_path(m), frames, tracks.position[idx],
-                   color_of(colour[m], 160), clock, n_frames, radius=-1.0)
-        del idx, frames
-    _log_detections(rec, tracks, colour, clock, n_frames)
+    blocks = tracks if isinstance(tracks, TrackBlocks) else tracks_in_blocks(tracks)
+    s = blocks.summary
+    clock = clock or Clock.of(s.frames, s.times)
+    n_frames = max(n_frames or 0, s.n_frames)
+    markers = sorted(s.markers)
+    colour = marker_group_index(markers, groups)
+    rec.log(schema.MARKERS, _tracks_info(s), static=True)
+    has_corners = all(c in s.extra_columns for c in CORNER_COLUMNS)
+    trails: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # marker: last frames, positions
+    last: dict[int, int] = {}  # marker: its last frame so far
+    next_frame = 0  # the first frame whose detections row is not sent yet
+    for block in blocks.blocks():
+        for m in np.unique(block.marker).tolist():
+            t = block.select(np.flatnonzero(block.marker == m))
+            path = schema.marker_path(m)
+            for rows in _row_blocks(len(t)):
+                _send_marker(rec, path, t.select(rows), clock, colour[m], s.names)
+            prev, prev_pos = trails.get(m, (np.empty(0, np.int64), np.empty((0, 3))))
+            frames = np.concatenate([prev, t.frame])
+            positions = np.concatenate([prev_pos, t.position])
+            gaps = _gaps(last.get(m), t.frame)
+            if len(gaps):
+                _clear(rec, path, gaps, clock)
+            send_trail(rec, schema.marker_trail_path(m), frames, positions,
+                       color_of(colour[m], 160), clock, n_frames, radius=-1.0,
+                       new=len(t), gaps=gaps)
+            keep = frames > frames[-1] - TRAIL_FRAMES
+            trails[m] = frames[keep], positions[keep]
+            last[m] = int(t.frame[-1])
+        if has_corners:
+            stop = int(block.frame[-1]) + 1
+            _log_detections(rec, block, colour, clock, next_frame, stop)
+            next_frame = stop
+    for m, f in last.items():  # cleared after the marker's last frame
+        if f + 1 < n_frames:
+            _clear(rec, schema.marker_path(m), np.array([f + 1]), clock)
+            _clear(rec, schema.marker_trail_path(m), np.array([f + 1]), clock)
+    if has_corners and next_frame < n_frames:  # empty rows to the end
+        _log_detections(rec, empty_tracks(extra_columns=CORNER_COLUMNS), colour, clock,
+                        next_frame, n_frames)
+
+
+def _gaps(last: int | None, frames: np.ndarray) -> np.ndarray:
+    """Frames right after each run of consecutive observed frames ended, up to ``frames``
+    (the marker's next ones; ``last`` its frame before them, None for none)."""
+    f = frames if last is None else np.concatenate([[last], frames])
+    ends = f[:-1][np.diff(f) > 1] + 1
+    return ends
+
+
+def _clear(rec: rr.RecordingStream, path: str, frames: np.ndarray, clock: Clock) -> None:
+    rec.send_columns(path, indexes=clock.indexes(frames),
+                     columns=rr.Clear.columns(is_recursive=[False] * len(frames)))
 
 
 def _send_marker(rec: rr.RecordingStream, path: str, t: Tracks, clock: Clock, colour: int,
@@ -127,46 +167,48 @@ def _send_marker(rec: rr.RecordingStream, path: str, t: Tracks, clock: Clock, co
 
 
 def send_trail(rec: rr.RecordingStream, path: str, frames: np.ndarray, positions: np.ndarray,
-               rgba: list[int], clock: Clock, n_frames: int, radius: float) -> None:
+               rgba: list[int], clock: Clock, n_frames: int, radius: float, *,
+               new: int | None = None, gaps: np.ndarray | None = None) -> None:
     """At each of ``frames``, the line through the last :data:`TRAIL_FRAMES` of
-    ``positions`` ((k, 3), metres); cleared in the gaps."""
+    ``positions`` ((k, 3), metres); cleared in the gaps. With ``new``: only the last
+    ``new`` frames are sent (the ones before are context), cleared at ``gaps`` (the
+    caller's, up to them; the end is the caller's too)."""
     if len(frames) == 0:
         return
+    first = 0 if new is None else len(frames) - new
     starts = np.searchsorted(frames, frames - TRAIL_FRAMES + 1, side="left")
-    for rows in _row_blocks(len(frames)):
+    for rows in _row_blocks(len(frames) - first):
+        rows = slice(rows.start + first, rows.stop + first)
         strips = [positions[s:i + 1] for i, s in enumerate(starts[rows], start=rows.start)]
         k = len(strips)
         rec.send_columns(path, indexes=clock.indexes(frames[rows]),
                          columns=rr.LineStrips3D.columns(strips=strips,
                                                          colors=np.tile(rgba, (k, 1)),
                                                          radii=np.full(k, radius)))
-    clear_in_gaps(rec, path, frames, clock, n_frames)
+    if new is None:
+        clear_in_gaps(rec, path, frames, clock, n_frames)
+    elif gaps is not None and len(gaps):
+        _clear(rec, path, gaps, clock)
 
 
 def _log_detections(rec: rr.RecordingStream, tracks: Tracks, colour: dict[int, int],
-                    clock: Clock, n_frames: int) -> None:
-    """Quads and corners over the image, one row per frame (empty rows clear the view)."""
-    if not all(c in tracks.extra for c in CORNER_COLUMNS):
-        return
-    # row indices by (frame, marker) with finite corners: each block's corners are
-    # gathered for it alone
+                    clock: Clock, start: int, stop: int) -> None:
+    """Quads and corners over the image, one row per frame of ``start .. stop - 1`` (empty
+    rows clear the view); ``tracks`` the rows of those frames, in (frame, marker) order."""
     finite = np.all([np.isfinite(tracks.extra[c]) for c in CORNER_COLUMNS], axis=0)
-    order = np.lexsort((tracks.marker, tracks.frame))
-    order = order[finite[order]]
-    del finite
-    frame = tracks.frame[order]
-    all_lengths = np.bincount(frame, minlength=n_frames)[:n_frames]
-    bounds = np.searchsorted(frame, np.arange(0, n_frames + ROWS_PER_SEND, ROWS_PER_SEND))
-    for b, rows in enumerate(_row_blocks(n_frames)):  # frames: one row each
-        obs = slice(bounds[b], bounds[b + 1])
-        at = order[obs]
-        corners = np.stack([tracks.extra[c][at] for c in CORNER_COLUMNS], 1).reshape(-1, 4, 2)
-        marker, lengths = tracks.marker[at], all_lengths[rows]
+    at = np.flatnonzero(finite)
+    frame = tracks.frame[at]
+    all_lengths = np.bincount(frame - start, minlength=stop - start)[:stop - start]
+    bounds = np.searchsorted(frame, np.arange(start, stop + ROWS_PER_SEND, ROWS_PER_SEND))
+    for b, rows in enumerate(_row_blocks(stop - start)):  # frames: one row each
+        obs = at[bounds[b]:bounds[b + 1]]
+        corners = np.stack([tracks.extra[c][obs] for c in CORNER_COLUMNS], 1).reshape(-1, 4, 2)
+        marker, lengths = tracks.marker[obs], all_lengths[rows]
         quads = [np.vstack([c, c[:1]]) for c in corners]
         rgba = np.array([color_of(colour[int(m)]) for m in marker],
                         dtype=np.uint8).reshape(-1, 4)
         labels = [marker_label(m, tracks.names) for m in marker]
-        idx = clock.indexes(np.arange(rows.start, rows.stop))
+        idx = clock.indexes(np.arange(start + rows.start, start + rows.stop))
         rec.send_columns(schema.DETECTIONS, indexes=idx,
                          columns=rr.LineStrips2D.columns(strips=quads, colors=rgba,
                                                          labels=labels,

@@ -19,6 +19,7 @@ import numpy as np
 from vision_artic.core.camera import CameraIntrinsics
 from vision_artic.core.model import KinematicModel
 from vision_artic.core.part_tracks import PartTracks
+from vision_artic.core.track_blocks import TrackBlocks, tracks_in_blocks
 from vision_artic.core.tracks import Tracks
 from vision_artic.errors import VisionArticError
 from vision_artic.recording import video
@@ -34,8 +35,8 @@ def _check_model(model: Any) -> KinematicModel:
 
 
 def write_track_recording(path: str | os.PathLike, video_path: str | os.PathLike | None,
-                          intrinsics: CameraIntrinsics | None, tracks: Tracks, *,
-                          recording_id: str | None = None,
+                          intrinsics: CameraIntrinsics | None, tracks: Tracks | TrackBlocks,
+                          *, recording_id: str | None = None,
                           groups: list[list[int]] | None = None) -> None:
     """Recording of a tracking run: camera, video, detections, marker poses and trails.
 
@@ -49,8 +50,9 @@ def write_track_recording(path: str | os.PathLike, video_path: str | os.PathLike
         When OpenCV reads no frame of it, the rest is written (with a warning).
     intrinsics : CameraIntrinsics or None
         The camera (pinhole at ``camera/image``).
-    tracks : Tracks
-        Marker poses ``cam_T_marker`` (metres), with corner columns for the 2D overlay.
+    tracks : Tracks or TrackBlocks
+        Marker poses ``cam_T_marker`` (metres), with corner columns for the 2D overlay;
+        a long video's as :class:`TrackBlocks` (read a block at a time).
     recording_id : str, optional
         Rerun recording id (random when None).
     groups : list of list of int, optional
@@ -72,33 +74,41 @@ def write_learn_recording(path: str | os.PathLike, tracks: Tracks, model: Kinema
 
 
 def write_process_recording(path: str | os.PathLike, video_path: str | os.PathLike | None,
-                            intrinsics: CameraIntrinsics | None, tracks: Tracks,
-                            model: KinematicModel, *, part_tracks: PartTracks | None = None,
+                            intrinsics: CameraIntrinsics | None,
+                            tracks: Tracks | TrackBlocks, model: KinematicModel, *,
+                            part_tracks: PartTracks | None = None,
                             groups: list[list[int]] | None = None,
                             growth: list[tuple[int, KinematicModel]] | None = None,
                             recording_id: str | None = None) -> None:
     """The full recording of ``vision-artic process``: everything of the track and learn
     recordings. ``groups`` (marker-id lists: the super-markers) colour the markers;
-    without them the model's parts do."""
+    without them the model's parts do. ``tracks`` as :class:`TrackBlocks` (a long
+    video's) need ``part_tracks``."""
     _write(path, video_path=video_path, intrinsics=intrinsics, tracks=tracks,
            model=_check_model(model), part_tracks=part_tracks, groups=groups, growth=growth,
            recording_id=recording_id)
 
 
 def _write(path: str | os.PathLike, *, video_path: Any, intrinsics: CameraIntrinsics | None,
-           tracks: Tracks, model: KinematicModel | None, part_tracks: PartTracks | None,
+           tracks: Tracks | TrackBlocks, model: KinematicModel | None,
+           part_tracks: PartTracks | None,
            groups: list[list[int]] | None, growth: list[tuple[int, KinematicModel]] | None,
            recording_id: str | None, with_parts: bool = True) -> None:
-    if not isinstance(tracks, Tracks):
+    if isinstance(tracks, Tracks):
+        blocks = tracks_in_blocks(tracks)
+    elif isinstance(tracks, TrackBlocks):
+        blocks = tracks
+    else:
         raise VisionArticError(f"tracks must be a Tracks, got {type(tracks).__name__}")
+    s = blocks.summary
     has_camera = intrinsics is not None or video_path is not None
     # the costs have a timeline to show only with models at two or more frames
     cost_timeline = len({int(f) for f, _ in growth or []}) > 1
     with open_recording(path, recording_id=recording_id, has_camera=has_camera,
-                        has_model=model is not None, scene_points=tracks.position,
+                        has_model=model is not None, scene_points=s.scene_points,
                         cost_timeline=cost_timeline) as rec:
-        clock = Clock.of(tracks.frame, tracks.time)
-        n_frames = tracks.n_frames
+        clock = Clock.of(s.frames, s.times)
+        n_frames = s.n_frames
         if intrinsics is not None:
             log_camera(rec, intrinsics)
         if video_path is not None:
@@ -109,9 +119,11 @@ def _write(path: str | os.PathLike, *, video_path: Any, intrinsics: CameraIntrin
                     clock = Clock.of(np.arange(len(ts)), ts * 1e-9)
         if groups is None and model is not None:
             groups = [model.markers[p] for p in model.parts] or None
-        log_tracks(rec, tracks, groups=groups, clock=clock, n_frames=n_frames)
+        log_tracks(rec, blocks, groups=groups, clock=clock, n_frames=n_frames)
         parts = None
         if with_parts:
+            if part_tracks is None and not isinstance(tracks, Tracks):
+                raise VisionArticError("tracks read in blocks need their part tracks given")
             parts = part_tracks if part_tracks is not None else parts_from_model(tracks, model)
             log_parts(rec, parts, clock, n_frames)
         if model is not None:

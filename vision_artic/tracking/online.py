@@ -72,6 +72,9 @@ OBS_FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
     "err": ((2,), np.float64), "corners": ((4, 2), np.float64),
     "ambiguity": ((), np.float64), "sigma": ((), np.float64), "choice": ((), np.int64),
     "pose": ((4, 4), np.float64), "smooth": ((4, 4), np.float64)}
+#: Key prefix of the unsmoothed rows beside the finished ones (:class:`Collector`'s
+#: ``raw_sink``).
+RAW_PREFIX = "raw_"
 #: Field -> (shape, dtype) of a finished row.
 ROW_FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
     "frame": ((), np.int64), "time": ((), np.float64), "marker": ((), np.int64),
@@ -138,6 +141,7 @@ class MarkerStream:
         self.n_out = 0  # observations turned into rows (or dropped)
         self.invalid = 0
         self.grazing = 0
+        self.with_raw = False  # rows carry the unsmoothed ones too (RAW_PREFIX keys)
 
     @property
     def first_pending_frame(self) -> int | None:
@@ -243,25 +247,36 @@ class MarkerStream:
         lo, hi = self.n_out, self.n_final
         if hi <= lo:
             return None
-        T = self.obs.get("smooth" if self.config.smoothing == "cv" else "pose", lo, hi)
+        smoothed = self.config.smoothing == "cv"
+        rows = self._rows_of(self.obs.get("smooth" if smoothed else "pose", lo, hi), lo, hi,
+                             count=True)
+        if self.with_raw:  # the unsmoothed poses too, dropped by their own checks
+            raw = self._rows_of(self.obs.get("pose", lo, hi), lo, hi) if smoothed else rows
+            rows = {**rows, **{RAW_PREFIX + k: v for k, v in raw.items()}}
+        self.n_out = hi
+        self.obs.drop_before(min(hi - KEEP_BEHIND, self.block_start - 1))
+        return rows
+
+    def _rows_of(self, T: np.ndarray, lo: int, hi: int, count: bool = False
+                 ) -> dict[str, np.ndarray]:
+        """The rows of observations ``lo .. hi - 1`` with poses ``T``, without the invalid
+        and too oblique ones (counted with ``count``)."""
         err = self.obs.get("err", lo, hi)[np.arange(hi - lo), self.obs.get("choice", lo, hi)]
         ok = is_valid_pose(T) & np.isfinite(err)
         grazing = ok & (view_angles(T) > np.deg2rad(self.config.max_view_angle_deg))
-        self.invalid += int((~ok).sum())
-        self.grazing += int(grazing.sum())
+        if count:
+            self.invalid += int((~ok).sum())
+            self.grazing += int(grazing.sum())
         quat = Rotation.from_matrix(np.where(ok[:, None, None], T[:, :3, :3],
                                              np.eye(3))).as_quat()
         keep = ok & ~grazing
-        rows = {"frame": self.obs.get("frame", lo, hi)[keep].copy(),
+        return {"frame": self.obs.get("frame", lo, hi)[keep].copy(),
                 "time": self.obs.get("time", lo, hi)[keep].copy(),
                 "marker": np.full(int(keep.sum()), self.marker, np.int64),
                 "position": T[keep, :3, 3].copy(), "quat": quat[keep],
                 "corners": self.obs.get("corners", lo, hi).reshape(-1, 8)[keep].copy(),
                 "reproj_err": err[keep],
                 "ambiguity": self.obs.get("ambiguity", lo, hi)[keep].copy()}
-        self.n_out = hi
-        self.obs.drop_before(min(hi - KEEP_BEHIND, self.block_start - 1))
-        return rows
 
     @property
     def held(self) -> int:
@@ -293,6 +308,21 @@ class RowStore:
         return out
 
 
+def _finished(ready: list[dict[str, np.ndarray]], mark: int, final: bool
+              ) -> tuple[list[dict[str, np.ndarray]], dict[str, np.ndarray] | None]:
+    """(rows still to wait for, rows before frame ``mark`` (all with ``final``) in (frame,
+    marker) order or None)."""
+    if not ready:
+        return [], None
+    rows = _concat(ready)
+    out = np.ones(len(rows["frame"]), bool) if final else rows["frame"] < mark
+    rest = [{k: v[~out] for k, v in rows.items()}] if not out.all() else []
+    if not out.any():
+        return rest, None
+    order = np.lexsort((rows["marker"][out], rows["frame"][out]))
+    return rest, {k: v[out][order] for k, v in rows.items()}
+
+
 def _concat(chunks: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     if not chunks:
         return {k: np.empty((0, *s), d) for k, (s, d) in ROW_FIELDS.items()}
@@ -313,14 +343,19 @@ def rows_to_tracks(rows: dict[str, np.ndarray], source: str) -> Tracks:
 
 class Collector:
     """All markers' streams: observations in, finished rows out in (frame, marker) order,
-    to ``sink`` (a :class:`Tracks` per batch) and/or kept (``keep``)."""
+    to ``sink`` (a :class:`Tracks` per batch) and/or kept (``keep``); with ``raw_sink``,
+    the same rows unsmoothed go to it (each as the tracker without smoothing drops or
+    keeps it), batch by batch beside them."""
 
     def __init__(self, config: TrackConfig, kind: str = "video", source: str = "",
-                 sink: Callable[[Tracks], None] | None = None, keep: bool = True) -> None:
+                 sink: Callable[[Tracks], None] | None = None, keep: bool = True,
+                 raw_sink: Callable[[Tracks], None] | None = None) -> None:
         self.config = config
         self.kind = kind
         self.source = source
         self.sink = sink
+        self.raw_sink = raw_sink
+        self.ready_raw: list[dict[str, np.ndarray]] = []  # the same, unsmoothed
         self.kept = RowStore() if keep else None
         self.streams: dict[int, MarkerStream] = {}
         self.ready: list[dict[str, np.ndarray]] = []  # finished, an earlier row may come
@@ -343,6 +378,7 @@ class Collector:
         stream = self.streams.get(marker)
         if stream is None:
             stream = self.streams[marker] = MarkerStream(marker, self.config, self.kind)
+            stream.with_raw = self.raw_sink is not None
         stream.add(frame, t, cand, corners)
         self.n_added += 1
         self.last_frame = max(self.last_frame, frame)
@@ -352,23 +388,25 @@ class Collector:
         for s in self.streams.values():
             rows = s.advance(frame, final)
             if rows is not None and len(rows["frame"]):
-                self.ready.append(rows)
-        if not self.ready:
+                self.ready.append({k: rows[k] for k in ROW_FIELDS})
+            if rows is not None and self.raw_sink is not None \
+                    and len(rows[RAW_PREFIX + "frame"]):
+                self.ready_raw.append({k: rows[RAW_PREFIX + k] for k in ROW_FIELDS})
+        if not self.ready and not self.ready_raw:
             return
         pending = [f for f in (s.first_pending_frame for s in self.streams.values())
                    if f is not None]
         # no marker can still add a row before its oldest unfinished observation
         mark = min(pending, default=frame + 1)
-        rows = _concat(self.ready)
-        out = np.ones(len(rows["frame"]), bool) if final else rows["frame"] < mark
-        self.ready = [{k: v[~out] for k, v in rows.items()}] if not out.all() else []
-        if out.any():
-            order = np.lexsort((rows["marker"][out], rows["frame"][out]))
-            done = {k: v[out][order] for k, v in rows.items()}
+        self.ready, done = _finished(self.ready, mark, final)
+        if done is not None:
             if self.kept is not None:
                 self.kept.add(done)
             if self.sink is not None:
                 self.sink(rows_to_tracks(done, self.source))
+        self.ready_raw, done = _finished(self.ready_raw, mark, final)
+        if done is not None and self.raw_sink is not None:
+            self.raw_sink(rows_to_tracks(done, self.source))
 
     def close(self) -> Tracks:
         """End the input: everything out; the kept rows (all of them) as tracks (the same
@@ -391,10 +429,11 @@ class Collector:
         """A copy of the state so far, without the sink, to :meth:`finish` later or
         elsewhere (it pickles as a few buffers)."""
         sink, self.sink = self.sink, None
+        raw_sink, self.raw_sink = self.raw_sink, None
         try:
             other = copy.deepcopy(self)
         finally:
-            self.sink = sink
+            self.sink, self.raw_sink = sink, raw_sink
         if other.kept is None:
             other.kept = RowStore()
         return other

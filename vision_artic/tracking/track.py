@@ -140,11 +140,14 @@ class MarkerTracker:
     keep : bool
         Keep the finished rows (compactly) for :meth:`finish` / :meth:`close`; False:
         they only go to ``on_rows``.
+    on_raw_rows : callable or None
+        The same rows unsmoothed, batch by batch (see :func:`track_video`).
     """
 
     def __init__(self, intrinsics: CameraIntrinsics, config: TrackConfig,
                  kind: str = "video", source: str = "",
-                 on_rows: Callable[[Tracks], None] | None = None, keep: bool = True) -> None:
+                 on_rows: Callable[[Tracks], None] | None = None, keep: bool = True,
+                 on_raw_rows: Callable[[Tracks], None] | None = None) -> None:
         config.validate()
         self.intrinsics = intrinsics
         self.config = config
@@ -152,7 +155,8 @@ class MarkerTracker:
         self.source = source
         self.detector = make_detector(config.dictionary, config.detector, kind=kind,
                                       allowed_ids=config.tracked_ids(), intrinsics=intrinsics)
-        self._collector = Collector(config, kind, source, sink=on_rows, keep=keep)
+        self._collector = Collector(config, kind, source, sink=on_rows, keep=keep,
+                                    raw_sink=on_raw_rows)
         self._copies = _CopyNumbering(self.detector.n_ids, config.max_gap_frames)
         self._previous = None  # the last frame's quads
         # reported marker number -> (frame last seen, its quad (4, 2)): hints for the detector
@@ -246,7 +250,8 @@ def track_video(frames: FrameSource, intrinsics: CameraIntrinsics, config: Track
                 progress: bool | None = None,
                 on_frame: Callable[[int, np.ndarray, Detections], None] | None = None,
                 on_stop: Callable[[Tracks], None] | None = None,
-                on_rows: Callable[[Tracks], None] | None = None, keep: bool = True) -> Tracks:
+                on_rows: Callable[[Tracks], None] | None = None, keep: bool = True,
+                on_raw_rows: Callable[[Tracks], None] | None = None) -> Tracks:
     """Track the markers of a stream of frames (a video, a folder or a glob of images).
 
     Parameters
@@ -273,6 +278,9 @@ def track_video(frames: FrameSource, intrinsics: CameraIntrinsics, config: Track
     keep : bool
         Also keep all rows to return them (compactly); False: the tracks returned are
         empty and the rows only go to ``on_rows`` (memory flat in the video's length).
+    on_raw_rows : callable or None
+        ``on_raw_rows(tracks)`` with the same rows unsmoothed (as tracked with
+        ``smoothing="none"``), each batch right after its ``on_rows`` one.
 
     Returns
     -------
@@ -292,7 +300,7 @@ def track_video(frames: FrameSource, intrinsics: CameraIntrinsics, config: Track
             f"{intrinsics.width}x{intrinsics.height}; use the calibration of this camera mode")
     config = dataclasses.replace(config, smoothing=config.smoothing_for(frames.kind))
     tracker = MarkerTracker(intrinsics, config, kind=frames.kind, source=source,
-                            on_rows=on_rows, keep=keep)
+                            on_rows=on_rows, keep=keep, on_raw_rows=on_raw_rows)
     bar = frame_bar("track", frames.n_frames, progress)
     try:
         for i, t, image in frames:

@@ -18,10 +18,18 @@ outwards positive: a scale error, which reads as distance) and the quad's mean s
   blurred 0.8 px, noise 2.5), and the same drawn antialiased (8 times the resolution);
 - ``seeded``: :func:`vision_artic.render.conditions.random_conditions` clips before
   encoding (``--seeds``, 10 frames each);
+- ``apriltag``: the cupboard's body marker read by AprilTag 3 (``pupil_apriltags``,
+  decimate 1, on the undistorted frame, its own pose) beside our default tracker (IPPE,
+  the solution nearer the truth), on the video and on the marker re-drawn at its true
+  pose (:func:`frontal_tilt.redraw`, point-sampled at 2x and antialiased): the corners'
+  radial error and shift, the depth error of the pose, the depth error with the rotation
+  held at the truth (what the corners alone give), and the error of the angle from
+  head-on;
 - ``photos``: the real photos against their reference corners (OpenCV's are integers,
   AprilTag's and Ubiquity's those detectors' own: a reference, not a truth).
 
-    python benchmarks/corner_bias.py [--frames 20] [--seeds 8] [--validation DIR]
+    python benchmarks/corner_bias.py [--frames 20] [--seeds 8] [--apriltag-frames 120]
+        [--validation DIR]
 """
 
 from __future__ import annotations
@@ -249,6 +257,96 @@ def seeded_rows(seeds: int) -> list:
     return rows
 
 
+def _apriltag(gray: np.ndarray, det, cam, side: float, mid: int, quad: np.ndarray):
+    """AprilTag 3's quad (4, 2) of ``mid`` (in the order of the true ``quad``) and its
+    cam_T_marker (4, 4) on the undistorted grey frame; None when not found."""
+    from track_accuracy import AT_T_MARKER
+
+    K = cam.camera_matrix
+    tags = [t for t in det.detect(gray, estimate_tag_pose=True, tag_size=side,
+                                  camera_params=(K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
+            if t.tag_id == mid]
+    if not tags:
+        return None
+    c = np.asarray(tags[0].corners, float)
+    c = min((np.roll(c[::s], j, axis=0) for j in range(4) for s in (1, -1)),
+            key=lambda q: np.abs(q - quad).max())
+    T = np.eye(4)
+    T[:3, :3] = tags[0].pose_R @ AT_T_MARKER
+    T[:3, 3] = tags[0].pose_t.ravel()
+    return c, T
+
+
+def _pose_terms(quad: np.ndarray, gt: np.ndarray, T: np.ndarray, T_true: np.ndarray,
+                cam, side: float) -> list[float]:
+    """Radial error (px), shift x, y (px), depth error (mm), depth error with the rotation
+    held true (mm), error of the angle from head-on (deg) of one reading."""
+    obj = marker_corners(side)
+    R = T_true[:3, :3]
+
+    def residual(t):
+        return (cam.project_points(obj @ R.T + t) - quad).ravel()
+
+    t = least_squares(residual, T_true[:3, 3]).x
+    radial, shift = split_error(quad, gt)
+    tilt = np.degrees(np.arccos(-T[2, 2]) - np.arccos(-T_true[2, 2]))
+    return [radial, *shift, 1000 * (T[2, 3] - T_true[2, 3]), 1000 * (t[2] - T_true[2, 3]),
+            tilt]
+
+
+def apriltag_rows(folder: Path, n_frames: int) -> list:
+    """The cupboard's body marker read by AprilTag 3 and by us, on the video and
+    re-drawn (means over frames)."""
+    from frontal_tilt import redraw
+    from pupil_apriltags import Detector
+
+    from vision_artic.tracking.poses import estimate_pose
+
+    mid = 71
+    truth, side, dictionary = read_truth(folder, "cupboard")
+    cam = read_calibration(folder / "camera.yaml")
+    ideal = cam.ideal()
+    obj = marker_corners(side)
+    mx, my = cv2.initUndistortRectifyMap(cam.camera_matrix, cam.dist_coeffs, None,
+                                         cam.camera_matrix, (cam.width, cam.height),
+                                         cv2.CV_32FC1)
+    at3 = Detector(families="tag36h11", quad_decimate=1)
+    ours = _detector(dictionary, "auto", "video", cam)
+    rng = np.random.default_rng(2)
+    video = list(_frames(folder / "cupboard.mp4", n_frames))
+    rows = []
+    for label in ("video", "redrawn 2x", "redrawn 8x antialiased"):
+        terms: dict = {"AprilTag 3": [], "ours": []}
+        for f in range(len(video)):
+            T_true = truth[f, mid]
+            if label == "video":
+                img = video[f]
+            else:
+                q = ideal.project_points(transform_points(T_true, obj))
+                img = redraw(cam, {mid: q}, dictionary, 2 if label == "redrawn 2x" else 8, rng,
+                             antialiased=label != "redrawn 2x")
+            gray = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+            gt_seen = cam.project_points(transform_points(T_true, obj))
+            gt_ideal = ideal.project_points(transform_points(T_true, obj))
+            found = _apriltag(cv2.remap(gray, mx, my, cv2.INTER_LINEAR), at3, cam, side, mid,
+                              gt_ideal)
+            if found is not None:
+                terms["AprilTag 3"].append(_pose_terms(found[0], gt_ideal, found[1], T_true,
+                                                       ideal, side))
+            d = detect_markers(img, ours)
+            k = np.flatnonzero(d.ids == mid)
+            if len(k):
+                cand = estimate_pose(d.corners[k[0]], side, cam).cam_T_marker
+                T = min(cand, key=lambda T: np.abs(T[:3, :3] - T_true[:3, :3]).sum())
+                terms["ours"].append(_pose_terms(d.corners[k[0]], gt_seen, T, T_true, cam,
+                                                 side))
+        for who, v in terms.items():
+            m = np.mean(v, axis=0)
+            rows.append([f"{label}, {who}", len(v), f"{m[0]:+.3f}", f"{m[1]:+.3f}, {m[2]:+.3f}",
+                         f"{m[3]:+.2f}", f"{m[4]:+.2f}", f"{m[5]:+.2f}"])
+    return rows
+
+
 def photo_rows() -> list:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import tracking_regression as tr
@@ -282,6 +380,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--apriltag-frames", type=int, default=120,
+                    help="frames of the AprilTag 3 block (its pose varies from frame to frame)")
     ap.add_argument("--validation", default=None)
     add_write_flag(ap)
     args = ap.parse_args()
@@ -307,6 +407,12 @@ def main() -> int:
               "as far along its diagonal, the radial figures above)")
         print("\nThe cupboard's body marker re-drawn at its true corners:")
         print(table(reproduced_rows(folder), ["drawn", "edge", "edge+blur", "pattern"]))
+        print("\nThe cupboard's body marker (71), AprilTag 3 (decimate 1, own pose) and us "
+              "(default, IPPE): corners against the truth (px), depth error of the pose and "
+              "with the rotation held true (mm), error of the angle from head-on (deg):")
+        print(table(apriltag_rows(folder, args.apriltag_frames),
+                    ["source, reader", "frames", "radial", "shift x, y", "depth",
+                     "depth, true rotation", "view angle"]))
     print("\nSeeded renders (before encoding):")
     print(table(seeded_rows(args.seeds), head))
     print("\nReal photos against their reference corners:")

@@ -141,6 +141,18 @@ def redraw(cam, quads_ideal: dict, dictionary: str, scale: int,
     return np.clip(img, 0, 255).round().astype(np.uint8)
 
 
+def snapped_quad(quad: np.ndarray) -> np.ndarray:
+    """A quad (4, 2) whose sides run along the pixel rows and columns (top, right,
+    bottom, left from corner 0), ideal pixels, as point-sampling on a canvas of twice
+    the resolution draws it when no side crosses a sample: each side at the nearest
+    boundary between samples (the half-pixel grid)."""
+    top, bottom = (np.round(2 * quad[[0, 1], 1].mean()) / 2,
+                   np.round(2 * quad[[2, 3], 1].mean()) / 2)
+    left, right = (np.round(2 * quad[[0, 3], 0].mean()) / 2,
+                   np.round(2 * quad[[1, 2], 0].mean()) / 2)
+    return np.array([[left, top], [right, top], [right, bottom], [left, bottom]])
+
+
 def _tilt(T_true: np.ndarray, R_est: np.ndarray) -> np.ndarray:
     """Rotation error (3,) in the marker's own frame, degrees."""
     return np.degrees(Rotation.from_matrix(T_true[:3, :3].T @ R_est).as_rotvec())
@@ -294,9 +306,13 @@ def main() -> int:
     gt = cam.project_points(transform_points(T0, marker_corners(side)))
     img = next(_frames(folders[0] / f"{NAME}.mp4", 1))
     q = side_lines(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), gt)
-    print(f"\nMarker {PARENT} in frame 0, corners (px): the truth and the image's own edges")
-    print(table([[k, f"{gt[k, 0]:.3f}, {gt[k, 1]:.3f}", f"{q[k, 0]:.3f}, {q[k, 1]:.3f}"]
-                 for k in range(4)], ["corner", "truth", "image edges"]))
+    snap = snapped_quad(cam.ideal().project_points(transform_points(T0, marker_corners(side))))
+    snap = cam.distort_points(snap)
+    print(f"\nMarker {PARENT} in frame 0, corners (px): the truth, the image's own edges, and "
+          "each side moved to the nearest boundary between samples of the doubled canvas")
+    print(table([[k, f"{gt[k, 0]:.3f}, {gt[k, 1]:.3f}", f"{q[k, 0]:.3f}, {q[k, 1]:.3f}",
+                  f"{snap[k, 0]:.3f}, {snap[k, 1]:.3f}"] for k in range(4)],
+                ["corner", "truth", "image edges", "snapped"]))
     page.write()
     return 0
 

@@ -105,7 +105,8 @@ def read_truth(folder: Path, name: str) -> tuple[dict, float, str]:
     return out, float(info["marker_size"]), info["dictionary"]
 
 
-def _frames(path: Path, n: int):
+def video_frames(path: Path, n: int):
+    """The first ``n`` frames (BGR) of the video at ``path``, fewer if it is shorter."""
     cap = cv2.VideoCapture(str(path))
     for _ in range(n):
         ok, img = cap.read()
@@ -123,7 +124,7 @@ def validation_rows(folder: Path, name: str, n_frames: int) -> tuple[list, dict]
     hints = dict.fromkeys(MODES)
     errs: dict = {}
     quads: dict = {}
-    for f, img in enumerate(_frames(folder / f"{name}.mp4", n_frames)):
+    for f, img in enumerate(video_frames(folder / f"{name}.mp4", n_frames)):
         for m in MODES:
             d = _detect(img, dets[m], m, hints[m])
             hints[m] = d.corners if len(d) else None
@@ -178,7 +179,7 @@ def image_edge_offset(gray: np.ndarray, quad: np.ndarray) -> float:
 
 def image_rows(folder: Path, name: str, quads: dict, n_frames: int) -> list:
     per: dict = {}
-    for f, img in enumerate(_frames(folder / f"{name}.mp4", n_frames)):
+    for f, img in enumerate(video_frames(folder / f"{name}.mp4", n_frames)):
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
         for (ff, mid), q in quads.items():
             if ff == f:
@@ -313,7 +314,7 @@ def apriltag_rows(folder: Path, n_frames: int) -> list:
     at3 = Detector(families="tag36h11", quad_decimate=1)
     ours = _detector(dictionary, "auto", "video", cam)
     rng = np.random.default_rng(2)
-    video = list(_frames(folder / "cupboard.mp4", n_frames))
+    video = list(video_frames(folder / "cupboard.mp4", n_frames))
     rows = []
     for label in ("video", "redrawn 2x", "redrawn 8x antialiased"):
         terms: dict = {"AprilTag 3": [], "ours": []}

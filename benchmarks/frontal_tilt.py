@@ -40,7 +40,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 from common import table
-from corner_bias import _frames, read_truth
+from corner_bias import read_truth, video_frames
 from measurements import Section, add_write_flag
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
@@ -179,7 +179,7 @@ def corner_sources(folder: Path, n_frames: int) -> tuple[dict, dict, float]:
     writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), 30,
                              (cam.width, cam.height))
     seen: dict = {}
-    for f, img in enumerate(_frames(folder / f"{NAME}.mp4", n_frames)):
+    for f, img in enumerate(video_frames(folder / f"{NAME}.mp4", n_frames)):
         here = {m: T for (ff, m), T in truth.items() if ff == f}
         d = detect_markers(img, det, hints)
         hints = d.corners if len(d) else None
@@ -201,7 +201,7 @@ def corner_sources(folder: Path, n_frames: int) -> tuple[dict, dict, float]:
             if q is not None:
                 out["image edges"][f, m] = _best(q, side, cam, T)
     writer.release()
-    for f, img in enumerate(_frames(tmp, len(seen))):
+    for f, img in enumerate(video_frames(tmp, len(seen))):
         dd = detect_markers(img, det)
         for m, T in seen[f].items():
             k = np.flatnonzero(dd.ids == m)
@@ -304,7 +304,7 @@ def main() -> int:
     cam = read_calibration(folders[0] / "camera.yaml")
     T0 = truth[0, PARENT]
     gt = cam.project_points(transform_points(T0, marker_corners(side)))
-    img = next(_frames(folders[0] / f"{NAME}.mp4", 1))
+    img = next(video_frames(folders[0] / f"{NAME}.mp4", 1))
     q = side_lines(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), gt)
     snap = snapped_quad(cam.ideal().project_points(transform_points(T0, marker_corners(side))))
     snap = cam.distort_points(snap)

@@ -174,6 +174,7 @@ def corner_sources(folder: Path, n_frames: int) -> tuple[dict, dict, float]:
     rng = np.random.default_rng(3)
     out: dict = {k: {} for k in ("our corners", "image edges", "redrawn 2x",
                                  "redrawn 2x, mp4v", "redrawn 8x antialiased")}
+    out["quads"] = {}
     hints = None
     tmp = Path(tempfile.mkdtemp()) / "redrawn.mp4"
     writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), 30,
@@ -197,6 +198,8 @@ def corner_sources(folder: Path, n_frames: int) -> tuple[dict, dict, float]:
                 k = np.flatnonzero(dd.ids == m)
                 if len(k):
                     out[src][f, m] = _best(dd.corners[k[0]], side, cam, T)
+                    if src == "our corners":
+                        out["quads"][f, m] = dd.corners[k[0]]
             q = side_lines(gray, gt)
             if q is not None:
                 out["image edges"][f, m] = _best(q, side, cam, T)
@@ -208,6 +211,42 @@ def corner_sources(folder: Path, n_frames: int) -> tuple[dict, dict, float]:
             if len(k):
                 out["redrawn 2x, mp4v"][f, m] = _best(dd.corners[k[0]], side, cam, T)
     return out, truth, side
+
+
+def height_rows(quads: dict, truth: dict, cam, side: float) -> list:
+    """Per marker and band of distance from the principal point (px): the error of our
+    quads' height (the mean of the left and right sides, px) against the projected truth,
+    what moving the top and bottom sides to the doubled canvas's rows predicts, and the
+    rest; and the width's error."""
+    obj = marker_corners(side)
+    rows = []
+    bands = ((0, 60), (60, 150), (150, 200), (200, 250), (250, 400))
+    for m in (PARENT, CHILD):
+        per: dict = {}
+        for (f, mm), q in quads.items():
+            if mm != m:
+                continue
+            P = transform_points(truth[f, m], obj)
+            seen, ideal = cam.project_points(P), cam.ideal().project_points(P)
+            top, bottom = ideal[[0, 1], 1].mean(), ideal[[2, 3], 1].mean()
+            snap = (np.round(2 * bottom) - np.round(2 * top)) / 2 - (bottom - top)
+
+            def height(c):
+                return c[[2, 3], 1].mean() - c[[0, 1], 1].mean()
+
+            def width(c):
+                return c[[1, 2], 0].mean() - c[[0, 3], 0].mean()
+
+            r = np.linalg.norm(seen.mean(axis=0) - [cam.cx, cam.cy])
+            band = next(b for b in bands if b[0] <= r < b[1])
+            per.setdefault(band, []).append([height(q) - height(seen), snap,
+                                             width(q) - width(seen)])
+        for band, v in sorted(per.items()):
+            v = np.array(v)
+            rows.append([m, f"{band[0]}-{band[1]}", len(v), f"{v[:, 0].mean():+.3f}",
+                         f"{v[:, 1].mean():+.3f}", f"{(v[:, 0] - v[:, 1]).mean():+.3f}",
+                         f"{v[:, 2].mean():+.3f}"])
+    return rows
 
 
 def tracker_sources(folder: Path, n_frames: int) -> dict:
@@ -286,6 +325,7 @@ def main() -> int:
         print(f"no validation {NAME} video found", file=sys.stderr)
         return 2
     sources, truth, side = corner_sources(folders[0], args.frames)
+    quads = sources.pop("quads")
     sources.update(tracker_sources(folders[0], args.frames))
     print(f"Validation {NAME}, orientation error per marker against the truth (degrees; "
           "tilt about the marker's x / y, mean; spread: per-frame std of those two):")
@@ -302,6 +342,11 @@ def main() -> int:
     print(table([[src] + axis_split(p, truth) for src, p in sources.items()],
                 ["poses", "axis", "parent's part", "path's part"]))
     cam = read_calibration(folders[0] / "camera.yaml")
+    print("\nOur quads' height and width against the projected truth (px), by the marker's "
+          "distance from the principal point (px); snapped: what moving the top and "
+          "bottom sides to the doubled canvas's rows predicts:")
+    print(table(height_rows(quads, truth, cam, side),
+                ["marker", "distance", "frames", "height", "snapped", "rest", "width"]))
     T0 = truth[0, PARENT]
     gt = cam.project_points(transform_points(T0, marker_corners(side)))
     img = next(video_frames(folders[0] / f"{NAME}.mp4", 1))

@@ -1,6 +1,8 @@
 """Memory of long inputs: peak RSS of ``track``, ``track --rrd`` and ``process`` (with its
 recording) on synthetic 1080p videos of growing length (it should stay flat: frames are
-streamed, into the recording too), this tree against a baseline commit's code, and of
+streamed, into the recording too; rows go to disk; ``process`` learns on a bounded sample
+of the frames, so it is flat beyond that sample's size), this tree against a baseline
+commit's code, and of
 reading tracks files of growing row counts, up to 10 million rows (refused beyond
 ``MAX_TRACKS_ROWS`` with one line, in bounded memory, instead of an out-of-memory kill).
 
@@ -46,8 +48,9 @@ DICT = "DICT_4X4_50"
 H264_BIT_RATE = 12_000_000
 #: Frames encoded for the H.264 videos; longer ones repeat them (:func:`long_video`).
 SEGMENT_FRAMES = 1800
-#: The code before the recording streamed its video (one AssetVideo of the whole file).
-BASELINE_REF = "5db4073"
+#: The code before the tracks went to disk for the recording and ``process`` learned on
+#: a bounded sample (the recording and the learner held every row).
+BASELINE_REF = "cc3ef1e"
 
 #: ``python -c CLI CODE ARGS...``: the command line of the package at CODE.
 CLI = IMPORT_FROM_ARGV1 + r"""

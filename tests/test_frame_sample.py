@@ -53,8 +53,9 @@ def test_a_longer_video_keeps_whole_chunks_spread_over_it(n_frames):
 
 @pytest.mark.slow
 def test_process_learns_on_a_sample_and_writes_every_row(tmp_path, monkeypatch, caplog):
-    """The cabinet video with a sample of half its frames: tracks.csv and the recording
-    hold every row, the model is learned on the sample (whole chunks), and is right."""
+    """The cabinet video with a sample of half its frames: no finished row is kept in
+    memory, tracks.csv and the recording hold every row, the model is learned on the
+    sample (whole chunks), and is right."""
     import vision_artic.tracking.frame_sample as fs
     from vision_artic.core.process_config import ProcessConfig
     from vision_artic.core.track_config import TrackConfig
@@ -67,6 +68,12 @@ def test_process_learns_on_a_sample_and_writes_every_row(tmp_path, monkeypatch, 
     d = ROOT / "videos" / "cabinet"
     gt = json.loads((d / "ground_truth.json").read_text())
     n = int(gt["n_frames"])
+    from vision_artic.tracking import online
+
+    def kept(self, rows):
+        raise AssertionError("a finished row was kept in memory")
+
+    monkeypatch.setattr(online.RowStore, "add", kept)  # the code before kept every one
     monkeypatch.setattr(fs, "MAX_FRAMES", n // 2)
     monkeypatch.setattr(fs, "CHUNK_FRAMES", n // 12)
     sizes = {int(k): float(v) for k, v in gt["marker_sizes"].items()}

@@ -127,3 +127,39 @@ def test_a_full_disk_while_spilling_is_an_output_error(monkeypatch):
     with pytest.raises(OutputWriteError, match="No space left"):
         spill.append(make_tracks())
     spill.close()
+
+
+def test_track_rrd_keeps_no_row_in_memory(tmp_path, camera, calib, monkeypatch):
+    """``track --rrd``: the tracker keeps no finished row (the code before kept every
+    one for the recording); the recording still holds every row of the tracks file."""
+    import cv2
+    from scipy.spatial.transform import Rotation
+
+    from vision_artic.cli.main import main
+    from vision_artic.geometry import make_transforms
+    from vision_artic.io.tracks import read_tracks
+    from vision_artic.recording.reader import read_tracks_from_recording
+    from vision_artic.render.marker_images import render_markers_image
+    from vision_artic.tracking import online
+
+    def kept(self, rows):
+        raise AssertionError("a finished row was kept in memory")
+
+    monkeypatch.setattr(online.RowStore, "add", kept)
+    facing = Rotation.from_euler("x", 180, degrees=True)
+    video = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30,
+                        (camera.intrinsics.width, camera.intrinsics.height))
+    for i in range(10):
+        T = make_transforms(facing, np.array([[0.01 * i, 0.0, 0.6]]))[0]
+        w.write(render_markers_image(camera, [(3, 0.06, T)], supersample=2, noise=2.0,
+                                     seed=i))
+    w.release()
+    assert main(["track", str(video), "--calib", str(calib), "--marker-size", "0.06",
+                 "-o", str(tmp_path / "t.csv"), "--rrd", str(tmp_path / "t.rrd"),
+                 "--no-progress"]) == 0
+    written = read_tracks(tmp_path / "t.csv")
+    recorded = read_tracks_from_recording(tmp_path / "t.rrd")
+    assert len(written) == 10
+    np.testing.assert_array_equal(recorded.frame, written.frame)
+    np.testing.assert_allclose(recorded.position, written.position, atol=1e-8)

@@ -54,7 +54,7 @@ def main(scene: str, argv: list[str] | None = None, growth: bool = False) -> int
     except VisionArticError as exc:
         print(f"{scene}: error: {exc}", file=sys.stderr)
         return 2
-    print(f"{scene}: {len(res.tracks)} marker observations, {len(res.parts.ids)} parts")
+    print(f"{scene}: {res.n_rows} marker observations, {len(res.parts.ids)} parts")
     for pid in res.parts.ids:
         print(f"  part {pid}: markers {res.parts.markers[pid]}")
     for lk in res.model.links:

@@ -52,7 +52,8 @@ class ProcessResult:
     ``growth`` holds (last frame, model learned on the frames up to it) per growth step;
     ``n_frames`` the frames the input announced (None when it does not say);
     ``refinement`` what the joint-constrained refinement found per link (its parts'
-    refined poses among them; None when ``ProcessConfig.refine`` is off).
+    refined poses among them; None when ``ProcessConfig.refine`` is off); ``n_rows`` the
+    rows written to ``tracks.csv``.
     """
 
     outdir: Path
@@ -64,6 +65,7 @@ class ProcessResult:
     rrd_path: Path | None = None
     n_frames: int | None = None
     refinement: ModelRefinement | None = None
+    n_rows: int = 0
 
 
 def learn_growth(parts: PartTracks, learn_config: LearnConfig,
@@ -266,4 +268,4 @@ def _learn_and_record(video: str | Path, intrinsics: CameraIntrinsics, outdir: P
                                 groups=grouping.groups_, growth=growth_models or None)
         timings["record"] = time.perf_counter() - t0
     return ProcessResult(outdir, raw, parts, model, growth_models, timings,
-                         rrd_path if write_recording else None, n_frames, refinement)
+                         rrd_path if write_recording else None, n_frames, refinement, n_rows)

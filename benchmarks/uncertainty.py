@@ -19,6 +19,14 @@ regions a learned model reports (MODEL.json's ``uncertainty``); target 60-76% fo
   RENDER_SCENES, ``--render-seeds`` each: trajectories, background, lighting and sensor
   noise drawn from the seed), tracked and learned the same way; rendered once into
   ``--cache``.
+- ``stated``: the validation renders again with their edge-placement step stated
+  (``edge_step_px`` 0.5: point-sampled at 2x, their README's recipe), which adds the
+  lasting side offsets of :mod:`vision_artic.learning.uncertainty_edge_phase`; by
+  default (``videos``) a calibration states none;
+- ``conditions``: new seeded renders (``benchmarks/uncertainty_conditions.py``), each
+  drawn point-sampled or antialiased and head-on (axis-aligned, far) or oblique, the
+  step stated where point-sampled; grouped by condition. Neither these nor ``stated``
+  are pooled into ``tracked all``;
 - ``real``: the authors' labelled logs (no reference axes): a split-half check, each
   log's two halves fitted alone with the selected type; the two estimates must differ by
   no more than their combined regions (radius sqrt(r1² + r2²)) as often as the level says.
@@ -31,7 +39,8 @@ No factor is tuned on any of this: the regions are the bootstrap's (plus, for tr
 video, the systematic term) as learned.
 
     python benchmarks/uncertainty.py [--fast] [--seeds N] [--render-seeds N]
-        [--sets fixed,sim,videos,renders,real,shrink] [--plot docs/uncertainty.png]
+        [--sets fixed,sim,videos,stated,renders,conditions,real,shrink]
+        [--plot docs/uncertainty.png]
         [--cache DIR] [--boot B]
 """
 
@@ -64,7 +73,14 @@ SIM_OBJECTS = ("microwave", "cabinet", "yard_stick", "jar_lid", "valve", "lamp_h
 #: (position std m, orientation std rad) of the simulated noise levels.
 NOISE = ((0.001, math.radians(0.5)), (0.003, math.radians(1.5)), (0.006, math.radians(3.0)))
 #: Table groups of the tracked videos by the first word of a job's name.
-GROUPS = {"shipped": "shipped", "render": "validation", "seeded": "seeded renders"}
+GROUPS = {"shipped": "shipped", "render": "validation", "seeded": "seeded renders",
+          "stated": "validation, edge step stated", "cond": "conditions"}
+#: Groups not pooled into "tracked all" (the same videos again, or a set of its own).
+OWN_GROUPS = ("stated", "cond")
+#: The validation renderer's edge-placement step, pixels: its markers are warped onto
+#: an image at 2x resolution (its README), point-sampled, so edges lie on a half-pixel
+#: grid (benchmarks/corner_bias.py reproduces its drawing).
+VALIDATION_EDGE_STEP_PX = 0.5
 #: Scenes of the seeded renders (the ``renders`` set).
 RENDER_SCENES = ("microwave", "cabinet", "yard_stick", "lamp_head", "valve")
 #: The keys whose coverage is counted, and the truth's parameters each needs.
@@ -179,6 +195,14 @@ def video_jobs() -> list[tuple]:
     return jobs
 
 
+def stated_jobs() -> list[tuple]:
+    """The validation renders again, with their edge-placement step stated
+    (:data:`VALIDATION_EDGE_STEP_PX`, the calibration's ``edge_step_px``)."""
+    return [(name.replace("render", "stated", 1), *rest,
+             {"edge_step_px": VALIDATION_EDGE_STEP_PX})
+            for name, *rest in video_jobs() if name.startswith("render")]
+
+
 def render_jobs(cache: Path, seeds: range, seconds: float) -> list[tuple]:
     """Seeded renders of the project's renderer (:mod:`vision_artic.render`): each scene of
     RENDER_SCENES per seed (its trajectories, background, lighting and sensor noise
@@ -206,9 +230,11 @@ def run_jobs(rows: dict, cache: Path, boot: int, jobs: list[tuple]) -> int:
     from vision_artic.io.calibration import read_calibration
     from vision_artic.pipeline import process_video
     missed = 0
-    for name, video, calib, dictionary, sizes, markers, links in jobs:
+    for name, video, calib, dictionary, sizes, markers, links, *extra in jobs:
         out = cache / name.replace(" ", "_")
         intr = read_calibration(calib)
+        for k, v in (extra[0] if extra else {}).items():  # what the calibration states
+            intr.extra[k] = float(v)
         t0 = time.perf_counter()
         cfg = ProcessConfig(track=TrackConfig(dictionary=dictionary,
                                               marker_size_m=next(iter(sizes.values())),
@@ -217,9 +243,15 @@ def run_jobs(rows: dict, cache: Path, boot: int, jobs: list[tuple]) -> int:
         model = process_video(video, intr, out, cfg, write_recording=False).model
         pairs, m = match_links(model, links, markers)
         missed += m
+        kind = name.split()[0]
         for lk, t in pairs:
-            record(rows, "tracked " + GROUPS[name.split()[0]], lk, t)
-            record(rows, "tracked all", lk, t)
+            record(rows, "tracked " + GROUPS[kind], lk, t)
+            if kind not in OWN_GROUPS:
+                record(rows, "tracked all", lk, t)
+            if kind == "cond":  # by condition: point-sampled or not, head-on or not
+                tags = name.split("-")[-2:]
+                record(rows, "conditions " + ("point" if "point" in tags else "antialiased")
+                        + (" head-on" if "headon" in tags else ""), lk, t)
             errs = link_errors(lk, t)
             unc = lk.uncertainty or {}
             print(f"  {name:18s} {lk.name:7s} {lk.type:10s} "
@@ -425,7 +457,7 @@ def main() -> int:
     p.add_argument("--frames", type=int, default=300, help="frames per simulated recording")
     p.add_argument("--boot", type=int, default=None, help="bootstrap refits (default: the "
                    "learner's)")
-    p.add_argument("--sets", default="fixed,sim,videos,renders,real,shrink")
+    p.add_argument("--sets", default="fixed,sim,videos,stated,renders,conditions,real,shrink")
     p.add_argument("--render-seeds", type=int, default=None,
                    help="seeded renders per scene (default 3, --fast 1)")
     p.add_argument("--seconds", type=float, default=8.0, help="length of a seeded render")
@@ -459,6 +491,16 @@ def main() -> int:
         missed["renders"] = run_jobs(rows, args.cache, boot, render_jobs(
             args.cache, range(args.render_seeds or (1 if args.fast else 3)), args.seconds))
         print(f"seeded renders done ({time.perf_counter() - t0:.0f} s)", flush=True)
+    if "stated" in sets:
+        missed["stated"] = run_jobs(rows, args.cache, boot, stated_jobs())
+        print(f"validation, edge step stated, done ({time.perf_counter() - t0:.0f} s)",
+              flush=True)
+    if "conditions" in sets:
+        from uncertainty_conditions import condition_jobs
+        missed["conditions"] = run_jobs(rows, args.cache, boot, condition_jobs(
+            args.cache, range(args.render_seeds or (1 if args.fast else 3)), args.seconds,
+            shipped_job))
+        print(f"conditions done ({time.perf_counter() - t0:.0f} s)", flush=True)
     if "real" in sets:
         run_real(rows, boot, args.max_obs)
         print(f"real logs done ({time.perf_counter() - t0:.0f} s)", flush=True)

@@ -47,6 +47,7 @@ from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import CORNER_COLUMNS, Tracks
 from vision_artic.geometry import marker_corners, relative
 from vision_artic.learning.refits import refit_deviations
+from vision_artic.learning.uncertainty_edge_phase import side_phase_sigma, side_to_corners
 
 logger = logging.getLogger(__name__)
 
@@ -66,6 +67,49 @@ MATCH_M = 1e-5
 
 
 # ---- the model of one recording ---------------------------------------------------------
+def still_stretches(corners_px: np.ndarray, frames: np.ndarray) -> list[tuple[int, int]]:
+    """The stretches ``[start, stop)`` of at least :data:`MIN_STILL_OBS` consecutive
+    observations (corners (n, 4, 2) pixels, in frames ``frames`` (n,)) in which the
+    marker stands still in the image: its corners move less than :data:`STILL_PX` per
+    frame, frame after frame."""
+    c = np.asarray(corners_px, dtype=np.float64)
+    df = np.diff(np.asarray(frames))
+    step = np.linalg.norm(np.diff(c, axis=0), axis=2).mean(axis=1)
+    still = np.r_[False, (step / np.maximum(df, 1) < STILL_PX) & (df == 1)]
+    # runs of still steps, each with the observation before it
+    out, start = [], None
+    for i in range(1, len(c) + 1):
+        if i < len(c) and still[i]:
+            start = i - 1 if start is None else start
+            continue
+        if start is not None and i - start >= MIN_STILL_OBS:
+            out.append((start, i))
+        start = None
+    return out
+
+
+def lasting_side_offsets(tracks: Tracks, marker_id: int, step_px: float) -> np.ndarray:
+    """Standard deviation (4,) in pixels of the lasting normal offset of each side of a
+    marker in an image whose edges are placed on a grid of ``step_px``
+    (:func:`~vision_artic.learning.uncertainty_edge_phase.side_phase_sigma` at its
+    tracked corners), over its still observations (:func:`still_stretches`; a moving
+    side's phase changes from frame to frame, which the bootstrap sees), times the square
+    root of their share of its observations. Zeros without corner columns."""
+    if step_px <= 0 or not all(c in tracks.extra for c in CORNER_COLUMNS):
+        return np.zeros(4)
+    t = tracks.of_marker(marker_id)
+    if not len(t):
+        return np.zeros(4)
+    c = np.stack([t.extra[k] for k in CORNER_COLUMNS], axis=1).astype(np.float64)
+    c = c.reshape(-1, 4, 2)
+    still = [i for a, b in still_stretches(c, t.frame) for i in range(a, b)]
+    still = [i for i in still if np.isfinite(c[i]).all()]
+    if not still:
+        return np.zeros(4)
+    var = side_phase_sigma(c[still], step_px) ** 2
+    return np.sqrt(var.sum(axis=0) / len(t))
+
+
 def persistent_corner_noise(tracks: Tracks, marker_id: int, intrinsics: CameraIntrinsics,
                             size_m: float) -> tuple[float, int] | None:
     """The corner error of a marker that repeats from frame to frame, pixels, and the
@@ -91,25 +135,15 @@ def persistent_corner_noise(tracks: Tracks, marker_id: int, intrinsics: CameraIn
     P = np.einsum("nij,kj->nki", T[:, :3, :3], marker_corners(size_m)) + T[:, None, :3, 3]
     with np.errstate(all="ignore"):
         res = (c - intrinsics.project_points(P)).reshape(len(t), 8)
-    step = np.linalg.norm(np.diff(c, axis=0), axis=2).mean(axis=1)
-    still = np.r_[False, (step / np.maximum(np.diff(t.frame), 1) < STILL_PX)
-                  & (np.diff(t.frame) == 1)]
-    # stretches: runs of still steps, each with the observation before it
     sums, weight = 0.0, 0
-    start = None
-    for i in range(1, len(t) + 1):
-        if i < len(t) and still[i]:
-            start = i - 1 if start is None else start
-            continue
-        if start is not None and i - start >= MIN_STILL_OBS:
-            r = res[start:i]
-            r = r[np.isfinite(r).all(axis=1)]
-            if len(r) >= MIN_STILL_OBS:
-                mean_sq = float(np.mean(r.mean(axis=0) ** 2))
-                noise_sq = float(np.mean(r.var(axis=0, ddof=1))) / len(r)
-                sums += (mean_sq - noise_sq) * len(r)
-                weight += len(r)
-        start = None
+    for start, stop in still_stretches(c, t.frame):
+        r = res[start:stop]
+        r = r[np.isfinite(r).all(axis=1)]
+        if len(r) >= MIN_STILL_OBS:
+            mean_sq = float(np.mean(r.mean(axis=0) ** 2))
+            noise_sq = float(np.mean(r.var(axis=0, ddof=1))) / len(r)
+            sums += (mean_sq - noise_sq) * len(r)
+            weight += len(r)
     if not weight:
         return None
     return max(2.0 * float(np.sqrt(max(sums / weight, 0.0))), MIN_SIGMA_PX), weight
@@ -117,8 +151,8 @@ def persistent_corner_noise(tracks: Tracks, marker_id: int, intrinsics: CameraIn
 
 def pose_error_model(tracks: Tracks, intrinsics: CameraIntrinsics,
                      part_markers: dict[str, list[int]], marker_size: Callable[[int], float],
-                     default_sigma_px: float = 0.1, n_draws: int = DEFAULT_DRAWS
-                     ) -> PoseErrorModel:
+                     default_sigma_px: float = 0.1, n_draws: int = DEFAULT_DRAWS,
+                     edge_step_px: float | None = None) -> PoseErrorModel:
     """The :class:`PoseErrorModel` of tracked ``tracks`` (``fixed_T_marker`` in the
     camera frame, with the tracker's ``reproj_err`` and corner columns) whose markers
     form the parts ``part_markers`` (part id -> marker ids, the first the part frame);
@@ -129,7 +163,9 @@ def pose_error_model(tracks: Tracks, intrinsics: CameraIntrinsics,
     none has one. A
     part's other markers sit at their mean pose relative to its first. The focal
     length's standard deviation is the calibration's ``fx_std`` (pixels) when it states
-    one, else 0."""
+    one, else 0. Each marker's sides carry :func:`lasting_side_offsets` for the image's
+    edge-placement step ``edge_step_px`` (pixels; default the calibration's
+    ``edge_step_px``, else 0: edges area-sampled, no such offsets)."""
     K = np.asarray(intrinsics.camera_matrix, dtype=np.float64)
     own = {m: persistent_corner_noise(tracks, m, intrinsics, marker_size(int(m)))
            for ms in part_markers.values() for m in ms}
@@ -137,12 +173,14 @@ def pose_error_model(tracks: Tracks, intrinsics: CameraIntrinsics,
     fallback = (float(np.sqrt(sum(s * s * w for s, w in known) / sum(w for _, w in known)))
                 if known else default_sigma_px)
     own = {m: None if v is None else v[0] for m, v in own.items()}
-    corners, sigmas = {}, {}
+    if edge_step_px is None:
+        edge_step_px = float(intrinsics.extra.get("edge_step_px", 0.0) or 0.0)
+    corners, sigmas, sides = {}, {}, {}
     for pid, markers in part_markers.items():
         if not markers:
             continue
         f0, T0 = tracks.marker_poses(markers[0])
-        pts, sig = [], []
+        pts, sig, side = [], [], []
         for m in markers:
             X = marker_corners(marker_size(int(m)))
             if m != markers[0]:
@@ -155,10 +193,14 @@ def pose_error_model(tracks: Tracks, intrinsics: CameraIntrinsics,
                 X = X @ R.T + np.median(rel[:, :3, 3], axis=0)
             pts.append(X)
             sig.append(np.full(4, fallback if own[m] is None else own[m]))
+            side.append(lasting_side_offsets(tracks, m, edge_step_px))
         corners[pid] = np.concatenate(pts)
         sigmas[pid] = np.concatenate(sig)
+        if edge_step_px > 0:
+            sides[pid] = np.stack(side)
     fx_std = float(intrinsics.extra.get("fx_std", 0.0) or 0.0)
     return PoseErrorModel(camera_matrix=K, part_corners=corners, corner_sigma_px=sigmas,
+                          side_sigma_px=sides,
                           focal_rel_std=fx_std / K[0, 0] if K[0, 0] > 0 else 0.0,
                           n_draws=n_draws)
 
@@ -206,19 +248,38 @@ def corner_jacobian(cam_T_part: np.ndarray, X: np.ndarray, K: np.ndarray) -> np.
 def biased_poses(cam_T_part: np.ndarray, X: np.ndarray, K: np.ndarray,
                  offsets_px: np.ndarray, focal_scale: float = 0.0) -> np.ndarray:
     """The poses (n, 4, 4) a tracker reports for ``cam_T_part`` (n, 4, 4) when the
-    corners ``X`` (k, 3) are off by ``offsets_px`` (k, 2) pixels in every frame (the
-    least-squares pose change) and the focal length by the fraction ``focal_scale``
-    (depths scaled by 1 + it)."""
+    corners ``X`` (k, 3) are off by ``offsets_px`` pixels, (k, 2) the same in every
+    frame or (n, k, 2) per frame (the least-squares pose change), and the focal length
+    by the fraction ``focal_scale`` (depths scaled by 1 + it)."""
     T = np.array(cam_T_part, dtype=np.float64)
     if len(X):
         J = corner_jacobian(T, X, K)
         JtJ = np.einsum("nai,naj->nij", J, J) + 1e-12 * np.eye(6)
-        Jtb = np.einsum("nai,a->ni", J, offsets_px.reshape(-1))
+        b = np.broadcast_to(np.asarray(offsets_px, dtype=np.float64).reshape(
+            (-1, 2 * len(X)) if np.ndim(offsets_px) == 3 else (1, 2 * len(X))),
+            (len(T), 2 * len(X)))
+        Jtb = np.einsum("nai,na->ni", J, b)
         d = np.linalg.solve(JtJ, Jtb[..., None])[..., 0]
         T[:, :3, :3] = T[:, :3, :3] @ Rotation.from_rotvec(d[:, :3]).as_matrix()
         T[:, :3, 3] += np.einsum("nij,nj->ni", cam_T_part[:, :3, :3], d[:, 3:])
     T[:, 2, 3] *= 1.0 + focal_scale
     return T
+
+
+def side_offsets(cam_T_part: np.ndarray, X: np.ndarray, K: np.ndarray,
+                 side_sigma_px: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Corner offsets (n, k, 2) pixels in each frame of ``cam_T_part`` (n, 4, 4) from one
+    draw of lasting normal offsets of the sides of each marker (standard deviations
+    ``side_sigma_px`` (k // 4, 4)) whose corners ``X`` (k, 3) are in the part frame; the
+    sides' directions are those of the corners projected by pinhole ``K`` there."""
+    d = rng.normal(size=np.shape(side_sigma_px)) * side_sigma_px      # (m, 4)
+    P = np.einsum("nij,kj->nki", cam_T_part[:, :3, :3], X) + cam_T_part[:, None, :3, 3]
+    uv = P[..., :2] / np.maximum(P[..., 2:], 1e-6) * [K[0, 0], K[1, 1]] + K[:2, 2]
+    out = np.zeros(P.shape[:2] + (2,))
+    for m in range(len(d)):
+        A = side_to_corners(uv[:, 4 * m:4 * m + 4])                     # (n, 8, 4)
+        out[:, 4 * m:4 * m + 4] = (A @ d[m]).reshape(-1, 4, 2)
+    return out
 
 
 def systematic_deviations(model: LinkModel, cam_T_parent: np.ndarray, cam_T_child: np.ndarray,
@@ -235,8 +296,12 @@ def systematic_deviations(model: LinkModel, cam_T_parent: np.ndarray, cam_T_chil
         return {}
     sp = pem.corner_sigma_px.get(parent, np.zeros(0))
     sc = pem.corner_sigma_px.get(child, np.zeros(0))
+    dp, dc = pem.side_sigma_px.get(parent), pem.side_sigma_px.get(child)
+    dp = dp if dp is not None and len(dp) == len(Xp) // 4 and np.any(dp > 0) else None
+    dc = dc if dc is not None and len(dc) == len(Xc) // 4 and np.any(dc > 0) else None
     proto = model.for_bootstrap() if proto is None else proto
     rng = np.random.default_rng(seed)
+    side_rng = np.random.default_rng([seed, 1])  # its own stream: the others' unchanged
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
@@ -249,10 +314,14 @@ def systematic_deviations(model: LinkModel, cam_T_parent: np.ndarray, cam_T_chil
             for _ in range(pem.n_draws):
                 eps = (float(rng.normal(scale=pem.focal_rel_std)) if pem.focal_rel_std > 0
                        else 0.0)
-                P = biased_poses(cam_T_parent, Xp, K,
-                                 rng.normal(size=(len(Xp), 2)) * sp[:, None], eps)
-                C = biased_poses(cam_T_child, Xc, K,
-                                 rng.normal(size=(len(Xc), 2)) * sc[:, None], eps)
+                op = rng.normal(size=(len(Xp), 2)) * sp[:, None]
+                oc = rng.normal(size=(len(Xc), 2)) * sc[:, None]
+                if dp is not None:
+                    op = op + side_offsets(cam_T_parent, Xp, K, dp, side_rng)
+                if dc is not None:
+                    oc = oc + side_offsets(cam_T_child, Xc, K, dc, side_rng)
+                P = biased_poses(cam_T_parent, Xp, K, op, eps)
+                C = biased_poses(cam_T_child, Xc, K, oc, eps)
                 yield P, C
 
         return refit_deviations(proto, ref, draws(), max(2, pem.n_draws // 2), "systematic")

@@ -465,6 +465,8 @@ def main() -> int:
                    help="tracks of the videos, kept between runs")
     p.add_argument("--plot", type=Path, default=None, help="write the shrinkage plot here")
     p.add_argument("--max-obs", type=int, default=300, help="observations per real log")
+    p.add_argument("--unstated", action="store_true",
+                   help="conditions: state no edge step for the point-sampled renders")
     p.add_argument("--max-blocks", type=int, default=None,
                    help="UncertaintyConfig.max_blocks (default: the learner's)")
     args = p.parse_args()
@@ -497,9 +499,11 @@ def main() -> int:
               flush=True)
     if "conditions" in sets:
         from uncertainty_conditions import condition_jobs
-        missed["conditions"] = run_jobs(rows, args.cache, boot, condition_jobs(
-            args.cache, range(args.render_seeds or (1 if args.fast else 3)), args.seconds,
-            shipped_job))
+        jobs = condition_jobs(args.cache, range(args.render_seeds or (1 if args.fast else 3)),
+                              args.seconds, shipped_job)
+        if args.unstated:  # the same renders, no step stated: the term left out
+            jobs = [(*j[:7], {}) for j in jobs]
+        missed["conditions"] = run_jobs(rows, args.cache, boot, jobs)
         print(f"conditions done ({time.perf_counter() - t0:.0f} s)", flush=True)
     if "real" in sets:
         run_real(rows, boot, args.max_obs)

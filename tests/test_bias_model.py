@@ -14,6 +14,7 @@ from vision_artic.learning.bias_model import (
     corner_jacobian,
     persistent_corner_noise,
     pose_error_model,
+    reported_poses,
     systematic_deviations,
 )
 from vision_artic.learning.models import LINK_MODELS
@@ -69,6 +70,25 @@ def test_depth_error_grows_with_the_square_of_the_distance():
         spread.append(np.std(dz))
     assert spread[1] / spread[0] == pytest.approx(4.0, rel=0.25)
     assert spread[2] / spread[1] == pytest.approx(4.0, rel=0.25)
+
+
+def test_an_aspect_error_tilts_a_head_on_marker_to_second_order():
+    X = marker_corners(0.08)
+    T = make_transforms(Rotation.from_rotvec([np.pi, 0, 0]), [0.0, 0.0, 2.0])  # head-on
+    eps = 0.002                                            # the height 0.2% too large
+    off = np.array([[0, -1], [0, -1], [0, 1], [0, 1]]) * eps * 36 / 2
+    exact = reported_poses(T, X, K, off)[0]
+    tilt = np.linalg.norm(Rotation.from_matrix(T[0, :3, :3].T @ exact[:3, :3]).as_rotvec())
+    assert tilt == pytest.approx(np.arccos(1 / (1 + eps)), rel=0.15)   # foreshortened
+    lin = biased_poses(T, X, K, off)[0]
+    assert np.linalg.norm(Rotation.from_matrix(T[0, :3, :3].T @ lin[:3, :3]).as_rotvec()) \
+        < 0.05 * tilt
+    oblique = poses(1, z=2.0, tilt=0.3, seed=3)            # far from head-on: they agree
+    small = np.random.default_rng(1).normal(scale=0.02, size=(4, 2))
+    a, b = reported_poses(oblique, X, K, small)[0], biased_poses(oblique, X, K, small)[0]
+    d = np.linalg.norm(Rotation.from_matrix(a[:3, :3].T @ b[:3, :3]).as_rotvec())
+    assert d < 0.1 * np.linalg.norm(Rotation.from_matrix(
+        oblique[0, :3, :3].T @ b[:3, :3]).as_rotvec())
 
 
 def test_focal_error_scales_depth_only():
@@ -142,7 +162,8 @@ def test_systematic_term_widens_the_bars_and_grows_with_the_corner_noise():
     small = systematic_deviations(model, parent, child, "a", "b", pem(0.05))
     large = systematic_deviations(model, parent, child, "a", "b", pem(0.5))
     assert set(small) >= {"axis_deg", "center_mm"}
-    assert np.sqrt((large["axis_deg"] ** 2).sum(1)).mean() > 4 * np.sqrt(
+    # the parent is head-on: its tilt grows about as the square root of the noise
+    assert np.sqrt((large["axis_deg"] ** 2).sum(1)).mean() > 2 * np.sqrt(
         (small["axis_deg"] ** 2).sum(1)).mean()
     cam = CameraPoses("a", "b", parent, child)
     plain = link_uncertainty(model, rel, UncertaintyConfig(n_boot=4))

@@ -61,6 +61,8 @@ MIN_SIGMA_PX = 1e-3
 STILL_PX = 0.5
 #: Still observations needed for a marker's own still corner noise.
 MIN_STILL_OBS = 10
+#: Whether a one-marker part's drawn poses are solved exactly (:func:`reported_poses`).
+EXACT_SINGLE_MARKER = True
 #: Largest distance (m) of a fit pose from the pair's pose it is taken to be (MODEL.json
 #: stores poses rounded).
 MATCH_M = 1e-5
@@ -266,6 +268,44 @@ def biased_poses(cam_T_part: np.ndarray, X: np.ndarray, K: np.ndarray,
     return T
 
 
+def reported_poses(cam_T_part: np.ndarray, X: np.ndarray, K: np.ndarray,
+                   offsets_px: np.ndarray, focal_scale: float = 0.0) -> np.ndarray:
+    """:func:`biased_poses`, except that a part of one marker (``X`` its 4 corners, (4,
+    3)) gets the pose planar PnP (``cv2`` IPPE) finds for the offset corners projected
+    by pinhole ``K``, of its two solutions the one nearer the least-squares change: near
+    head-on an aspect error of the image is a tilt only to second order, which the
+    least-squares change (first order) misses. Without :data:`EXACT_SINGLE_MARKER`,
+    :func:`biased_poses`."""
+    lin = biased_poses(cam_T_part, X, K, offsets_px, 0.0)
+    if not EXACT_SINGLE_MARKER or len(X) != 4:
+        lin[:, 2, 3] *= 1.0 + focal_scale
+        return lin
+    import cv2
+    T = np.asarray(cam_T_part, dtype=np.float64)
+    off = np.broadcast_to(np.asarray(offsets_px, dtype=np.float64).reshape(-1, 4, 2),
+                          (len(T), 4, 2))
+    P = np.einsum("nij,kj->nki", T[:, :3, :3], X) + T[:, None, :3, 3]
+    uv = P[..., :2] / np.maximum(P[..., 2:], 1e-6) * [K[0, 0], K[1, 1]] + K[:2, 2] + off
+    out = lin.copy()
+    Xc = np.ascontiguousarray(X, dtype=np.float64)
+    for i in range(len(T)):
+        try:
+            n, rvecs, tvecs, _ = cv2.solvePnPGeneric(Xc, np.ascontiguousarray(uv[i]), K,
+                                                     None, flags=cv2.SOLVEPNP_IPPE)
+        except cv2.error:
+            continue
+        best = None
+        for rv, tv in zip(rvecs[:n], tvecs[:n], strict=True):
+            R = cv2.Rodrigues(rv)[0]
+            a = np.linalg.norm(Rotation.from_matrix(lin[i, :3, :3].T @ R).as_rotvec())
+            if best is None or a < best[0]:
+                best = (a, R, tv.reshape(3))
+        if best is not None:
+            out[i, :3, :3], out[i, :3, 3] = best[1], best[2]
+    out[:, 2, 3] *= 1.0 + focal_scale
+    return out
+
+
 def side_offsets(cam_T_part: np.ndarray, X: np.ndarray, K: np.ndarray,
                  side_sigma_px: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Corner offsets (n, k, 2) pixels in each frame of ``cam_T_part`` (n, 4, 4) from one
@@ -320,8 +360,8 @@ def systematic_deviations(model: LinkModel, cam_T_parent: np.ndarray, cam_T_chil
                     op = op + side_offsets(cam_T_parent, Xp, K, dp, side_rng)
                 if dc is not None:
                     oc = oc + side_offsets(cam_T_child, Xc, K, dc, side_rng)
-                P = biased_poses(cam_T_parent, Xp, K, op, eps)
-                C = biased_poses(cam_T_child, Xc, K, oc, eps)
+                P = reported_poses(cam_T_parent, Xp, K, op, eps)
+                C = reported_poses(cam_T_child, Xc, K, oc, eps)
                 yield P, C
 
         return refit_deviations(proto, ref, draws(), max(2, pem.n_draws // 2), "systematic")

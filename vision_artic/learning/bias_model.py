@@ -297,9 +297,9 @@ def reported_poses(cam_T_part: np.ndarray, X: np.ndarray, K: np.ndarray,
         best = None
         for rv, tv in zip(rvecs[:n], tvecs[:n], strict=True):
             R = cv2.Rodrigues(rv)[0]
-            a = np.linalg.norm(Rotation.from_matrix(lin[i, :3, :3].T @ R).as_rotvec())
-            if best is None or a < best[0]:
-                best = (a, R, tv.reshape(3))
+            closeness = float(np.einsum("ij,ij->", lin[i, :3, :3], R))  # 1 + 2 cos(angle)
+            if best is None or closeness > best[0]:
+                best = (closeness, R, tv.reshape(3))
         if best is not None:
             out[i, :3, :3], out[i, :3, 3] = best[1], best[2]
     out[:, 2, 3] *= 1.0 + focal_scale

@@ -25,9 +25,10 @@ class PoseErrorModel:
         marker, the marker's own corner order).
     corner_sigma_px : dict of str to ndarray of shape (k,)
         Per part id, the corner noise of each of those corners, pixels (its marker's).
-    side_sigma_px : dict of str to ndarray of shape (k // 4, 4)
-        Per part id, the lasting normal offset of each side of its markers, pixels (side
-        ``j`` from corner ``j`` to ``j + 1``; an image's edge placement on a grid,
+    side_cov_px2 : dict of str to ndarray of shape (k // 4, 4, 2, 2)
+        Per part id, the covariance (px²) of the lasting normal offsets of each side of
+        its markers at its start and end corner (side ``j`` from corner ``j`` to
+        ``j + 1``; an image's edge placement on a grid,
         :mod:`vision_artic.learning.uncertainty_edge_phase`); absent: none.
     focal_rel_std : float
         Standard deviation of the calibration's focal length, as a fraction of it (0:
@@ -39,7 +40,7 @@ class PoseErrorModel:
     camera_matrix: np.ndarray
     part_corners: dict[str, np.ndarray] = field(default_factory=dict)
     corner_sigma_px: dict[str, np.ndarray] = field(default_factory=dict)
-    side_sigma_px: dict[str, np.ndarray] = field(default_factory=dict)
+    side_cov_px2: dict[str, np.ndarray] = field(default_factory=dict)
     focal_rel_std: float = 0.0
     n_draws: int = 8
 
@@ -52,7 +53,7 @@ class PoseErrorModel:
             if s is None or len(s) != len(X):
                 raise ValueError(f"PoseErrorModel: part {p} has {len(X)} corners and "
                                  f"{0 if s is None else len(s)} corner noises")
-            d = self.side_sigma_px.get(p)
-            if d is not None and np.shape(d) != (len(X) // 4, 4):
+            d = self.side_cov_px2.get(p)
+            if d is not None and np.shape(d) != (len(X) // 4, 4, 2, 2):
                 raise ValueError(f"PoseErrorModel: part {p} has {len(X)} corners and side "
                                  f"offsets of shape {np.shape(d)}")

@@ -47,7 +47,7 @@ from vision_artic.core.track_config import TrackConfig
 from vision_artic.core.tracks import CORNER_COLUMNS, Tracks
 from vision_artic.geometry import marker_corners, relative
 from vision_artic.learning.refits import refit_deviations
-from vision_artic.learning.uncertainty_edge_phase import side_phase_sigma, side_to_corners
+from vision_artic.learning.uncertainty_edge_phase import side_end_cov, side_to_corners
 
 logger = logging.getLogger(__name__)
 
@@ -91,25 +91,25 @@ def still_stretches(corners_px: np.ndarray, frames: np.ndarray) -> list[tuple[in
 
 
 def lasting_side_offsets(tracks: Tracks, marker_id: int, step_px: float) -> np.ndarray:
-    """Standard deviation (4,) in pixels of the lasting normal offset of each side of a
-    marker in an image whose edges are placed on a grid of ``step_px``
-    (:func:`~vision_artic.learning.uncertainty_edge_phase.side_phase_sigma` at its
-    tracked corners), over its still observations (:func:`still_stretches`; a moving
-    side's phase changes from frame to frame, which the bootstrap sees), times the square
-    root of their share of its observations. Zeros without corner columns."""
+    """Covariance (4, 2, 2) in px² of the lasting normal offsets of each side of a marker
+    at its two corners, in an image whose edges lie on a grid of ``step_px``
+    (:func:`~vision_artic.learning.uncertainty_edge_phase.side_end_cov` at its tracked
+    corners), over its still observations (:func:`still_stretches`; a moving side's
+    phase changes from frame to frame, which the bootstrap sees), times their share of
+    its observations. Zeros without corner columns."""
+    zero = np.zeros((4, 2, 2))
     if step_px <= 0 or not all(c in tracks.extra for c in CORNER_COLUMNS):
-        return np.zeros(4)
+        return zero
     t = tracks.of_marker(marker_id)
     if not len(t):
-        return np.zeros(4)
+        return zero
     c = np.stack([t.extra[k] for k in CORNER_COLUMNS], axis=1).astype(np.float64)
     c = c.reshape(-1, 4, 2)
     still = [i for a, b in still_stretches(c, t.frame) for i in range(a, b)]
     still = [i for i in still if np.isfinite(c[i]).all()]
     if not still:
-        return np.zeros(4)
-    var = side_phase_sigma(c[still], step_px) ** 2
-    return np.sqrt(var.sum(axis=0) / len(t))
+        return zero
+    return side_end_cov(c[still], step_px).sum(axis=0) / len(t)
 
 
 def persistent_corner_noise(tracks: Tracks, marker_id: int, intrinsics: CameraIntrinsics,
@@ -202,7 +202,7 @@ def pose_error_model(tracks: Tracks, intrinsics: CameraIntrinsics,
             sides[pid] = np.stack(side)
     fx_std = float(intrinsics.extra.get("fx_std", 0.0) or 0.0)
     return PoseErrorModel(camera_matrix=K, part_corners=corners, corner_sigma_px=sigmas,
-                          side_sigma_px=sides,
+                          side_cov_px2=sides,
                           focal_rel_std=fx_std / K[0, 0] if K[0, 0] > 0 else 0.0,
                           n_draws=n_draws)
 
@@ -307,17 +307,20 @@ def reported_poses(cam_T_part: np.ndarray, X: np.ndarray, K: np.ndarray,
 
 
 def side_offsets(cam_T_part: np.ndarray, X: np.ndarray, K: np.ndarray,
-                 side_sigma_px: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+                 side_cov_px2: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Corner offsets (n, k, 2) pixels in each frame of ``cam_T_part`` (n, 4, 4) from one
-    draw of lasting normal offsets of the sides of each marker (standard deviations
-    ``side_sigma_px`` (k // 4, 4)) whose corners ``X`` (k, 3) are in the part frame; the
-    sides' directions are those of the corners projected by pinhole ``K`` there."""
-    d = rng.normal(size=np.shape(side_sigma_px)) * side_sigma_px      # (m, 4)
+    draw of the lasting normal offsets of the sides of each marker at their two corners
+    (covariances ``side_cov_px2`` (k // 4, 4, 2, 2)) whose corners ``X`` (k, 3) are in
+    the part frame; the sides' directions are those of the corners projected by pinhole
+    ``K`` there."""
+    w, V = np.linalg.eigh(side_cov_px2)                             # (m, 4, 2), (m, 4, 2, 2)
+    z = rng.normal(size=w.shape) * np.sqrt(np.maximum(w, 0.0))
+    d = np.einsum("mkij,mkj->mki", V, z).reshape(len(side_cov_px2), 8)  # (side, end)
     P = np.einsum("nij,kj->nki", cam_T_part[:, :3, :3], X) + cam_T_part[:, None, :3, 3]
     uv = P[..., :2] / np.maximum(P[..., 2:], 1e-6) * [K[0, 0], K[1, 1]] + K[:2, 2]
     out = np.zeros(P.shape[:2] + (2,))
     for m in range(len(d)):
-        A = side_to_corners(uv[:, 4 * m:4 * m + 4])                     # (n, 8, 4)
+        A = side_to_corners(uv[:, 4 * m:4 * m + 4])                     # (n, 8, 8)
         out[:, 4 * m:4 * m + 4] = (A @ d[m]).reshape(-1, 4, 2)
     return out
 
@@ -336,7 +339,7 @@ def systematic_deviations(model: LinkModel, cam_T_parent: np.ndarray, cam_T_chil
         return {}
     sp = pem.corner_sigma_px.get(parent, np.zeros(0))
     sc = pem.corner_sigma_px.get(child, np.zeros(0))
-    dp, dc = pem.side_sigma_px.get(parent), pem.side_sigma_px.get(child)
+    dp, dc = pem.side_cov_px2.get(parent), pem.side_cov_px2.get(child)
     dp = dp if dp is not None and len(dp) == len(Xp) // 4 and np.any(dp > 0) else None
     dc = dc if dc is not None and len(dc) == len(Xc) // 4 and np.any(dc > 0) else None
     proto = model.for_bootstrap() if proto is None else proto

@@ -18,7 +18,13 @@ geometry, no tuned factor:
   corner offset) and is largest in orientation for a small marker seen head-on, and it
   changes with the view over the recording as the real one does;
 - the calibration's focal length error (a fraction of it, when the calibration states
-  one) scales every depth alike.
+  one) scales every depth alike;
+- where the camera states the grid its image places edges on (``edge_step_px``: a
+  point-sampled image), each still side's lasting offsets at its two corners
+  (:mod:`vision_artic.learning.uncertainty_edge_phase`), which the pose absorbs;
+- a one-marker part's pose is solved again by planar PnP for the offset corners (near
+  head-on an aspect error is a tilt only to second order, which the linear change
+  misses); a part of several markers takes the least-squares change.
 
 A draw perturbs both parts of a link in every frame, the link is fitted again
 (:meth:`LinkModel.for_bootstrap`'s clone) and its deviation from the refit of the

@@ -371,7 +371,7 @@ class Collector:
     def held(self) -> int:
         """Observations and finished rows held until they can go out (not those kept)."""
         return sum(s.held for s in self.streams.values()) + \
-            sum(len(r["frame"]) for r in self.ready)
+            sum(len(r["frame"]) for r in self.ready + self.ready_raw)
 
     def add(self, frame: int, t: float, marker: int, cand, corners: np.ndarray) -> None:
         """One observation (frames increasing)."""

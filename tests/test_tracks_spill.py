@@ -113,6 +113,7 @@ def test_recording_from_spill_equals_recording_from_memory(tmp_path):
 
 
 def test_a_full_disk_while_spilling_is_an_output_error(monkeypatch):
+    """The spill stops at the refused write; reading it back says why, one line."""
     import tempfile
 
     class Full:
@@ -124,28 +125,44 @@ def test_a_full_disk_while_spilling_is_an_output_error(monkeypatch):
 
     monkeypatch.setattr(tempfile, "TemporaryFile", lambda **kw: Full())
     spill = TracksSpill()
-    with pytest.raises(OutputWriteError, match="No space left"):
-        spill.append(make_tracks())
+    spill.append(make_tracks())  # the caller goes on (its tracks file may still be written)
+    spill.append(make_tracks())
+    with pytest.raises(OutputWriteError, match="No space left on device"):
+        list(spill.blocks())
     spill.close()
 
 
-def test_track_rrd_keeps_no_row_in_memory(tmp_path, camera, calib, monkeypatch):
-    """``track --rrd``: the tracker keeps no finished row (the code before kept every
-    one for the recording); the recording still holds every row of the tracks file."""
+def test_track_rrd_with_a_full_temporary_disk_keeps_the_tracks(tmp_path, camera, calib,
+                                                               monkeypatch, capsys):
+    """``track --rrd`` whose rows find no room for the recording: tracks.csv is written
+    whole, the recording is not, one line and exit 2."""
+    import tempfile
+
+    from vision_artic.cli.main import main
+    from vision_artic.io.tracks import read_tracks
+
+    def full(**kw):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", full)
+    video = _small_video(tmp_path, camera)
+    assert main(["track", str(video), "--calib", str(calib), "--marker-size", "0.06",
+                 "-o", str(tmp_path / "t.csv"), "--rrd", str(tmp_path / "t.rrd"),
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "No space left on device" in err[0] and "Traceback" not in err[0]
+    assert len(read_tracks(tmp_path / "t.csv")) == 10
+    assert not (tmp_path / "t.rrd").exists()
+
+
+def _small_video(tmp_path, camera):
+    """Ten frames of marker 3 facing the camera, moving sideways (MJPG)."""
     import cv2
     from scipy.spatial.transform import Rotation
 
-    from vision_artic.cli.main import main
     from vision_artic.geometry import make_transforms
-    from vision_artic.io.tracks import read_tracks
-    from vision_artic.recording.reader import read_tracks_from_recording
     from vision_artic.render.marker_images import render_markers_image
-    from vision_artic.tracking import online
 
-    def kept(self, rows):
-        raise AssertionError("a finished row was kept in memory")
-
-    monkeypatch.setattr(online.RowStore, "add", kept)
     facing = Rotation.from_euler("x", 180, degrees=True)
     video = tmp_path / "v.avi"
     w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30,
@@ -155,6 +172,22 @@ def test_track_rrd_keeps_no_row_in_memory(tmp_path, camera, calib, monkeypatch):
         w.write(render_markers_image(camera, [(3, 0.06, T)], supersample=2, noise=2.0,
                                      seed=i))
     w.release()
+    return video
+
+
+def test_track_rrd_keeps_no_row_in_memory(tmp_path, camera, calib, monkeypatch):
+    """``track --rrd``: the tracker keeps no finished row (the code before kept every
+    one for the recording); the recording still holds every row of the tracks file."""
+    from vision_artic.cli.main import main
+    from vision_artic.io.tracks import read_tracks
+    from vision_artic.recording.reader import read_tracks_from_recording
+    from vision_artic.tracking import online
+
+    def kept(self, rows):
+        raise AssertionError("a finished row was kept in memory")
+
+    monkeypatch.setattr(online.RowStore, "add", kept)
+    video = _small_video(tmp_path, camera)
     assert main(["track", str(video), "--calib", str(calib), "--marker-size", "0.06",
                  "-o", str(tmp_path / "t.csv"), "--rrd", str(tmp_path / "t.rrd"),
                  "--no-progress"]) == 0

@@ -38,6 +38,7 @@ class TracksSpill(TrackBlocks):
         self._fh = None
         self._dtype: np.dtype | None = None
         self._extra: list[str] = []
+        self.error: str | None = None  # why the rows could not be kept
 
     def _layout(self, t: Tracks) -> np.dtype:
         fields = [("frame", "<i8"), ("time", "<f8"), ("marker", "<i8"),
@@ -49,20 +50,16 @@ class TracksSpill(TrackBlocks):
         return np.dtype(fields)
 
     def append(self, t: Tracks) -> None:
-        """Write the rows of ``t``.
-
-        Raises
-        ------
-        OutputWriteError
-            The disk refused the write.
-        """
+        """Write the rows of ``t``. A write the disk refuses does not stop the caller (its
+        tracks file may still be written): the spill stops there, and :meth:`blocks`
+        raises :class:`OutputWriteError` saying why."""
         if self._dtype is None:
             self._dtype = self._layout(t)
         elif list(t.extra) != self._extra or (t.position_only != self.summary.position_only
                                               and self.summary.n_rows):
             raise VisionArticError(f"{t.source}: rows with other columns than before")
         self.summary.add(t)
-        if len(t) == 0:
+        if len(t) == 0 or self.error is not None:
             return
         rec = np.empty(len(t), self._dtype)
         rec["frame"], rec["time"], rec["marker"] = t.frame, t.time, t.marker
@@ -77,11 +74,20 @@ class TracksSpill(TrackBlocks):
                                                   dir=self._directory)
             self._fh.write(rec.tobytes())
         except OSError as exc:
-            raise OutputWriteError(f"cannot keep the tracked rows in a temporary file "
-                                   f"({exc.strerror or exc})") from None
+            self.error = ("cannot keep the tracked rows for the recording in a temporary "
+                          f"file ({exc.strerror or exc})")
+            self.close()
 
     def blocks(self) -> Iterator[Tracks]:
-        """The rows back, whole frames a block, as :class:`Tracks`."""
+        """The rows back, whole frames a block, as :class:`Tracks`.
+
+        Raises
+        ------
+        OutputWriteError
+            Writing them had failed (:meth:`append`).
+        """
+        if self.error is not None:
+            raise OutputWriteError(self.error)
         if self._fh is None or self._dtype is None:
             return
         self._fh.flush()

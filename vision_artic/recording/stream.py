@@ -127,7 +127,11 @@ def clear_in_gaps(rec: rr.RecordingStream, path: str, frames: np.ndarray, clock:
                   n_frames: int) -> None:
     """A non-recursive Clear of ``path`` in the first frame of each gap of ``frames``, so
     that an unseen pose does not linger."""
-    gaps = gap_starts(frames, n_frames)
-    if len(gaps):
-        rec.send_columns(path, indexes=clock.indexes(gaps),
-                         columns=rr.Clear.columns(is_recursive=[False] * len(gaps)))
+    clear_at(rec, path, gap_starts(frames, n_frames), clock)
+
+
+def clear_at(rec: rr.RecordingStream, path: str, frames: np.ndarray, clock: Clock) -> None:
+    """A non-recursive Clear of ``path`` in each of ``frames`` (none when empty)."""
+    if len(frames):
+        rec.send_columns(path, indexes=clock.indexes(frames),
+                         columns=rr.Clear.columns(is_recursive=[False] * len(frames)))

@@ -16,7 +16,7 @@ from vision_artic.core.track_blocks import TrackBlocks, TrackSummary, tracks_in_
 from vision_artic.core.tracks import CORNER_COLUMNS, Tracks, empty_tracks
 from vision_artic.io.tracks import BASE_COLUMNS, QUAT_COLUMNS
 from vision_artic.recording import schema
-from vision_artic.recording.stream import Clock, clear_in_gaps
+from vision_artic.recording.stream import Clock, clear_at, clear_in_gaps, gap_starts
 from vision_artic.recording.style import (
     MARKER_AXIS_M,
     PART_AXIS_M,
@@ -106,8 +106,7 @@ def log_tracks(rec: rr.RecordingStream, tracks: Tracks | TrackBlocks, *,
             frames = np.concatenate([prev, t.frame])
             positions = np.concatenate([prev_pos, t.position])
             gaps = _gaps(last.get(m), t.frame)
-            if len(gaps):
-                _clear(rec, path, gaps, clock)
+            clear_at(rec, path, gaps, clock)
             send_trail(rec, schema.marker_trail_path(m), frames, positions,
                        color_of(colour[m], 160), clock, n_frames, radius=-1.0,
                        new=len(t), gaps=gaps)
@@ -120,8 +119,8 @@ def log_tracks(rec: rr.RecordingStream, tracks: Tracks | TrackBlocks, *,
             next_frame = stop
     for m, f in last.items():  # cleared after the marker's last frame
         if f + 1 < n_frames:
-            _clear(rec, schema.marker_path(m), np.array([f + 1]), clock)
-            _clear(rec, schema.marker_trail_path(m), np.array([f + 1]), clock)
+            clear_at(rec, schema.marker_path(m), np.array([f + 1]), clock)
+            clear_at(rec, schema.marker_trail_path(m), np.array([f + 1]), clock)
     if has_corners and next_frame < n_frames:  # empty rows to the end
         _log_detections(rec, empty_tracks(extra_columns=CORNER_COLUMNS), colour, clock,
                         next_frame, n_frames)
@@ -129,15 +128,10 @@ def log_tracks(rec: rr.RecordingStream, tracks: Tracks | TrackBlocks, *,
 
 def _gaps(last: int | None, frames: np.ndarray) -> np.ndarray:
     """Frames right after each run of consecutive observed frames ended, up to ``frames``
-    (the marker's next ones; ``last`` its frame before them, None for none)."""
+    (the marker's next ones; ``last`` its frame before them, None for none): the gaps
+    :func:`gap_starts` finds, but the one after the last run (more frames may follow)."""
     f = frames if last is None else np.concatenate([[last], frames])
-    ends = f[:-1][np.diff(f) > 1] + 1
-    return ends
-
-
-def _clear(rec: rr.RecordingStream, path: str, frames: np.ndarray, clock: Clock) -> None:
-    rec.send_columns(path, indexes=clock.indexes(frames),
-                     columns=rr.Clear.columns(is_recursive=[False] * len(frames)))
+    return gap_starts(f, np.iinfo(np.int64).max)[:-1]
 
 
 def _send_marker(rec: rr.RecordingStream, path: str, t: Tracks, clock: Clock, colour: int,
@@ -187,8 +181,8 @@ def send_trail(rec: rr.RecordingStream, path: str, frames: np.ndarray, positions
                                                          radii=np.full(k, radius)))
     if new is None:
         clear_in_gaps(rec, path, frames, clock, n_frames)
-    elif gaps is not None and len(gaps):
-        _clear(rec, path, gaps, clock)
+    elif gaps is not None:
+        clear_at(rec, path, gaps, clock)
 
 
 def _log_detections(rec: rr.RecordingStream, tracks: Tracks, colour: dict[int, int],

@@ -200,7 +200,7 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
         timings["track"] = time.perf_counter() - t0
         return _learn_and_record(video, intrinsics, outdir, config, learn_config, sample,
                                  spill, smooth, timings, frames.n_frames or None,
-                                 writer.rows, write_recording, rrd_path)
+                                 writer.rows, rrd_path)
     finally:
         if not done:
             writer.abort()
@@ -211,10 +211,10 @@ def process_video(video: str | Path, intrinsics: CameraIntrinsics, outdir: str |
 def _learn_and_record(video: str | Path, intrinsics: CameraIntrinsics, outdir: Path,
                       config: ProcessConfig, learn_config: LearnConfig, sample: FrameSample,
                       spill: TrackBlocks | None, smooth: bool, timings: dict[str, float],
-                      n_frames: int | None, n_rows: int, write_recording: bool,
-                      rrd_path: str | Path | None) -> ProcessResult:
+                      n_frames: int | None, n_rows: int, rrd_path: str | Path | None
+                      ) -> ProcessResult:
     """:func:`process_video` after tracking: group, learn, refine, write the model and
-    the recording."""
+    the recording (from ``spill``; none without it)."""
     from vision_artic.io.model_file import write_model
 
     raw = sample.tracks()
@@ -259,7 +259,7 @@ def _learn_and_record(video: str | Path, intrinsics: CameraIntrinsics, outdir: P
         growth_models = learn_growth(parts, config.learn, config.growth)
         timings["growth"] = time.perf_counter() - t0
 
-    if write_recording and spill is not None:
+    if spill is not None:
         from vision_artic.recording.writer import write_process_recording
 
         t0 = time.perf_counter()
@@ -268,4 +268,5 @@ def _learn_and_record(video: str | Path, intrinsics: CameraIntrinsics, outdir: P
                                 groups=grouping.groups_, growth=growth_models or None)
         timings["record"] = time.perf_counter() - t0
     return ProcessResult(outdir, raw, parts, model, growth_models, timings,
-                         rrd_path if write_recording else None, n_frames, refinement, n_rows)
+                         rrd_path if spill is not None else None, n_frames, refinement,
+                         n_rows)
